@@ -1,0 +1,198 @@
+//! `rths`: the offline tool — the whole virtual test in one process, and the model checks.
+
+use clap::{Parser, Subcommand};
+use rths::config::{CompensatorKind, Config, Integrator};
+use rths::error::InputError;
+use rths::model_check::ModelCheck;
+use rths::output::{Summary, write_run_dir};
+use rths::simulation::{Outcome, ground_motion, run};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+/// Exit code of bad input (config, record, arguments), as clap uses for bad arguments.
+const EXIT_INPUT: u8 = 2;
+/// Exit code of a test that diverged and was stopped.
+const EXIT_DIVERGED: u8 = 3;
+/// Exit code of a failure to write results.
+const EXIT_IO: u8 = 1;
+
+#[derive(Parser)]
+#[command(
+    name = "rths",
+    version,
+    about = "Force-based real-time hybrid simulation: offline virtual tests and model checks"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the whole virtual test in one process, tick by tick in the daemons' order.
+    Simulate(SimulateArgs),
+    /// Print the model checks: natural frequencies, the rig against Eq 10, A_ini, IFF taps.
+    CheckModel {
+        /// The test config (TOML).
+        #[arg(long, default_value = "configs/paper.toml")]
+        config: PathBuf,
+    },
+}
+
+#[derive(clap::Args)]
+struct SimulateArgs {
+    /// The test config (TOML).
+    #[arg(long, default_value = "configs/paper.toml")]
+    config: PathBuf,
+    /// Compensator: none, iff or ambc (default: the config's).
+    #[arg(long)]
+    compensator: Option<CompensatorKind>,
+    /// Seed of the sensor noise (default: the config's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Ground-motion record, a two-column CSV or a PEER .AT2 file (default: the config's).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Fraction of the record's PGA to apply (default: the config's).
+    #[arg(long)]
+    scale: Option<f64>,
+    /// Run only the first SECONDS of the record.
+    #[arg(long, value_name = "SECONDS")]
+    duration: Option<f64>,
+    /// Discretisation: rk4 or zoh (default: the config's).
+    #[arg(long)]
+    integrator: Option<IntegratorArg>,
+    /// Switch every sensor's noise off.
+    #[arg(long)]
+    no_noise: bool,
+    /// Write summary.json, samples.csv and the config used into this directory.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the summary as one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum IntegratorArg {
+    Rk4,
+    Zoh,
+}
+
+/// Applies the command line on top of the config, validating the result again.
+fn configure(args: &SimulateArgs) -> Result<Config, InputError> {
+    let mut c = Config::load(&args.config)?;
+    if let Some(k) = args.compensator {
+        c.compensator.kind = k;
+    }
+    if let Some(s) = args.seed {
+        c.test.seed = s;
+    }
+    if let Some(r) = &args.record {
+        c.ground_motion.record = r.clone();
+    }
+    if let Some(s) = args.scale {
+        c.ground_motion.pga_fraction = s;
+    }
+    if let Some(d) = args.duration {
+        c.test.duration_s = Some(d);
+    }
+    if let Some(i) = args.integrator {
+        c.test.integrator = match i {
+            IntegratorArg::Rk4 => Integrator::Rk4,
+            IntegratorArg::Zoh => Integrator::Zoh,
+        };
+    }
+    if args.no_noise {
+        c.sensors.silence();
+    }
+    c.validate().map_err(|e| match e {
+        // Overrides come from the command line: say so.
+        InputError::Invalid { key, value, reason } => InputError::Invalid {
+            key: format!("{key} (after command-line overrides)"),
+            value,
+            reason,
+        },
+        other => other,
+    })?;
+    Ok(c)
+}
+
+fn simulate(args: &SimulateArgs) -> Result<ExitCode, ExitCode> {
+    let fail = |code: u8, msg: String| {
+        eprintln!("error: {msg}");
+        ExitCode::from(code)
+    };
+    let config = configure(args).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    let ag = ground_motion(&config).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    tracing::info!(
+        ticks = ag.len(),
+        compensator = config.compensator.kind.name(),
+        "simulating"
+    );
+    let start = Instant::now();
+    let result = run(&config, &ag);
+    let summary = Summary::new(&config, &result, start.elapsed().as_secs_f64());
+    if let Some(dir) = &args.out {
+        write_run_dir(dir, &config, &result, &summary).map_err(|e| {
+            fail(
+                EXIT_IO,
+                format!("cannot write results to {}: {e}", dir.display()),
+            )
+        })?;
+        tracing::info!(dir = %dir.display(), "results written");
+    }
+    if args.json {
+        println!("{}", summary.to_json());
+    } else {
+        println!(
+            "{} ({}): {} of {} ticks, J2 {:.3} %, A2 {:.3} %, tau_d {:.3} ms, SNR {:.2} dB, J4 {:.3} % ({:.3} s)",
+            summary.test,
+            summary.compensator,
+            summary.ticks,
+            ag.len(),
+            summary.j2_pct,
+            summary.a2_pct,
+            summary.tau_d_ms,
+            summary.snr_db,
+            summary.j4_pct,
+            summary.wall_time_s
+        );
+    }
+    match result.outcome {
+        Outcome::Completed => Ok(ExitCode::SUCCESS),
+        Outcome::Diverged { tick } => Err(fail(
+            EXIT_DIVERGED,
+            format!(
+                "the test diverged at tick {tick} (t = {:.4} s): a signal left ±{} mm; stopped there",
+                tick as f64 / config.test.fs_hz,
+                config.test.divergence_bound_mm
+            ),
+        )),
+    }
+}
+
+fn check_model(path: &std::path::Path) -> Result<ExitCode, ExitCode> {
+    let config = Config::load(path).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(EXIT_INPUT)
+    })?;
+    print!("{}", ModelCheck::new(&config).report());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
+        )
+        .init();
+    let cli = Cli::parse();
+    let outcome = match &cli.command {
+        Command::Simulate(args) => simulate(args),
+        Command::CheckModel { config } => check_model(config),
+    };
+    outcome.unwrap_or_else(|code| code)
+}

@@ -1,0 +1,555 @@
+//! The test configuration: one TOML file per test, every physical key named with its unit.
+//!
+//! Units are kN, mm and s throughout. Loading validates everything before anything runs; a bad value
+//! is an [`InputError`] naming the key and the value.
+
+use crate::error::InputError;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A whole test: loading, structure, specimen, rig, sensors and compensation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Sampling, integration, seed and run bounds.
+    pub test: TestSection,
+    /// The ground-motion record and its scaling.
+    pub ground_motion: GroundMotionSection,
+    /// The reference structure (Table 1 of the paper).
+    pub structure: StructureSection,
+    /// The numerical substructure's nominal model of the specimen.
+    pub substructure: SubstructureSection,
+    /// The physical specimen in the rig (its true properties).
+    pub specimen: SpecimenSection,
+    /// Servo-valve, actuator and piston (Table 2).
+    pub actuator: ActuatorSection,
+    /// The compliance spring between piston and specimen.
+    pub spring: SpringSection,
+    /// Sensor noise and the command's D/A stage.
+    pub sensors: SensorsSection,
+    /// The compensator and its settings.
+    pub compensator: CompensatorSection,
+}
+
+/// How each subsystem's continuous model is turned into a per-tick step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Integrator {
+    /// Fixed-step fourth-order Runge-Kutta with inputs held over the step (the paper's solver).
+    #[default]
+    Rk4,
+    /// Exact zero-order-hold discretisation.
+    Zoh,
+}
+
+/// Which compensator the controller runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum CompensatorKind {
+    /// x_c = x_t.
+    None,
+    /// Inverse feedforward from a third-order plant model.
+    Iff,
+    /// Adaptive model-based compensation.
+    #[default]
+    Ambc,
+}
+
+impl CompensatorKind {
+    /// The name used in configs, on the command line and in summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            CompensatorKind::None => "none",
+            CompensatorKind::Iff => "iff",
+            CompensatorKind::Ambc => "ambc",
+        }
+    }
+}
+
+impl std::str::FromStr for CompensatorKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "none" => Ok(CompensatorKind::None),
+            "iff" => Ok(CompensatorKind::Iff),
+            "ambc" => Ok(CompensatorKind::Ambc),
+            other => Err(format!(
+                "unknown compensator `{other}` (expected none, iff or ambc)"
+            )),
+        }
+    }
+}
+
+/// Sampling, integration, seed and run bounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TestSection {
+    /// A short name for the test, used in run directory names.
+    pub name: String,
+    /// Tick rate of the whole test.
+    pub fs_hz: f64,
+    /// Discretisation of every continuous model.
+    #[serde(default)]
+    pub integrator: Integrator,
+    /// Seed of every noise stream.
+    #[serde(default)]
+    pub seed: u64,
+    /// Run only this much of the record (the whole record when absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duration_s: Option<f64>,
+    /// The test stops as diverged when |x_t|, |x_p| or |x_e| exceeds this (or x_c is not finite).
+    pub divergence_bound_mm: f64,
+}
+
+/// Units of acceleration in a two-column CSV record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum AccelUnit {
+    /// Metres per second squared.
+    #[default]
+    #[serde(rename = "m/s2")]
+    MPerS2,
+    /// Millimetres per second squared.
+    #[serde(rename = "mm/s2")]
+    MmPerS2,
+    /// Standard gravity (9.80665 m/s²).
+    #[serde(rename = "g")]
+    G,
+}
+
+impl AccelUnit {
+    /// Factor that turns a value in this unit into mm/s².
+    pub fn to_mm_s2(self) -> f64 {
+        match self {
+            AccelUnit::MPerS2 => 1000.0,
+            AccelUnit::MmPerS2 => 1.0,
+            AccelUnit::G => crate::record::G_MM_S2,
+        }
+    }
+}
+
+/// The ground-motion record and its scaling.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroundMotionSection {
+    /// A two-column CSV (time, acceleration) or a PEER NGA `.AT2` file, relative to the config file.
+    pub record: PathBuf,
+    /// Fraction of the record's own PGA to apply (0.8 = 80 %).
+    pub pga_fraction: f64,
+    /// Acceleration unit of a CSV record (`.AT2` files are always in g).
+    #[serde(default)]
+    pub csv_units: AccelUnit,
+}
+
+/// The reference structure: three lumped masses, story stiffnesses and modal damping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StructureSection {
+    /// Floor masses m1, m2, m3.
+    pub mass_kn_s2_per_mm: [f64; 3],
+    /// Story stiffnesses k1w (story 1 with the wall), k2, k3.
+    pub stiffness_kn_per_mm: [f64; 3],
+    /// Modal damping ratios of modes 1-3, as fractions (0.0031 = 0.31 %).
+    pub damping_ratio: [f64; 3],
+}
+
+/// What the numerical substructure assumes the specimen provides physically.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SubstructureSection {
+    /// Nominal specimen damping, removed from row 1 of the target force.
+    pub specimen_damping_kn_s_per_mm: f64,
+    /// Nominal specimen stiffness, removed from row 1 of the target force.
+    pub specimen_stiffness_kn_per_mm: f64,
+}
+
+/// The physical specimen's true properties.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpecimenSection {
+    /// Specimen mass me.
+    pub mass_kn_s2_per_mm: f64,
+    /// Specimen damping ce.
+    pub damping_kn_s_per_mm: f64,
+    /// Specimen stiffness ke.
+    pub stiffness_kn_per_mm: f64,
+}
+
+/// Servo-valve, actuator (with control-structure interaction) and piston, with the unity P-loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorSection {
+    /// Servo-valve gain a1·β0 (per s, from mm of error to flow).
+    pub a1_beta0: f64,
+    /// Natural velocity feedback a2 (kN·s/mm).
+    pub a2_kn_s_per_mm: f64,
+    /// Actuator leakage pole a3.
+    pub a3_per_s: f64,
+    /// Servo-valve damping term β1.
+    pub beta1_per_s: f64,
+    /// Servo-valve stiffness term β2.
+    pub beta2_per_s2: f64,
+    /// Piston mass mp.
+    pub piston_mass_kn_s2_per_mm: f64,
+}
+
+/// The compliance spring: what the controller believes and what the rig has.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpringSection {
+    /// Stiffness the controller divides the target force by.
+    pub kc_nominal_kn_per_mm: f64,
+    /// Stiffness of the spring in the rig, seen by the load cell.
+    pub kc_true_kn_per_mm: f64,
+}
+
+/// Sensor noise (band-limited white noise powers, as Simulink's block takes them) and the D/A stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorsSection {
+    /// Load-cell noise power; rms = sqrt(P·fs).
+    pub load_cell_noise_power_kn2_s: f64,
+    /// Piston displacement transducer noise power.
+    pub piston_noise_power_mm2_s: f64,
+    /// Specimen displacement transducer noise power.
+    pub specimen_noise_power_mm2_s: f64,
+    /// Specimen velocity sensor noise power ((mm/s)²·s).
+    pub specimen_velocity_noise_power_mm2_per_s: f64,
+    /// The command's digital-to-analog stage.
+    #[serde(default)]
+    pub dac: DacSection,
+}
+
+impl SensorsSection {
+    /// Switches every sensor's noise off.
+    pub fn silence(&mut self) {
+        self.load_cell_noise_power_kn2_s = 0.0;
+        self.piston_noise_power_mm2_s = 0.0;
+        self.specimen_noise_power_mm2_s = 0.0;
+        self.specimen_velocity_noise_power_mm2_per_s = 0.0;
+    }
+
+    /// Whether any sensor is noisy.
+    pub fn noisy(&self) -> bool {
+        self.load_cell_noise_power_kn2_s > 0.0
+            || self.piston_noise_power_mm2_s > 0.0
+            || self.specimen_noise_power_mm2_s > 0.0
+            || self.specimen_velocity_noise_power_mm2_per_s > 0.0
+    }
+}
+
+/// Saturation and quantisation of the command, as the benchmark's D/A block does.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DacSection {
+    /// Whether the stage is applied at all.
+    pub enabled: bool,
+    /// Symmetric saturation limit.
+    pub range_mm: f64,
+    /// Resolution over the full range 2·range_mm.
+    pub bits: u32,
+}
+
+impl Default for DacSection {
+    fn default() -> Self {
+        DacSection {
+            enabled: false,
+            range_mm: 3.8,
+            bits: 18,
+        }
+    }
+}
+
+/// The compensator and the settings of each kind.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CompensatorSection {
+    /// Which compensator runs.
+    pub kind: CompensatorKind,
+    /// Inverse feedforward settings.
+    pub iff: IffSection,
+    /// Adaptive model-based settings.
+    pub ambc: AmbcSection,
+}
+
+/// The third-order plant model G(s) = gain / (s³ + d2 s² + d1 s + d0) the IFF inverts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IffSection {
+    /// Numerator gain of the model.
+    pub model_gain: f64,
+    /// Denominator coefficients from s³ down to s⁰.
+    pub model_denominator: [f64; 4],
+}
+
+/// Adaptation gains and the filter of the adaptive law.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AmbcSection {
+    /// log10 of the diagonal adaptation gains Γ for a0..a3.
+    pub log10_gamma: [f64; 4],
+    /// Cut-off of the 4th-order Butterworth low-pass on command and measurement.
+    pub filter_cutoff_hz: f64,
+}
+
+fn parse_error(path: &Path, text: &str, err: toml::de::Error) -> InputError {
+    let line = err
+        .span()
+        .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+    InputError::Parse {
+        path: path.to_path_buf(),
+        line,
+        message: err.message().replace('\n', " "),
+    }
+}
+
+impl Config {
+    /// Reads, parses and validates a config file; the record path becomes relative to the current directory.
+    pub fn load(path: &Path) -> Result<Config, InputError> {
+        let text = std::fs::read_to_string(path).map_err(|e| InputError::Io {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let mut config = Config::parse(path, &text)?;
+        if config.ground_motion.record.is_relative() {
+            let base = path.parent().unwrap_or(Path::new(""));
+            config.ground_motion.record = base.join(&config.ground_motion.record);
+        }
+        Ok(config)
+    }
+
+    /// Parses and validates config text; `path` only names the source in errors.
+    pub fn parse(path: &Path, text: &str) -> Result<Config, InputError> {
+        let config: Config = toml::from_str(text).map_err(|e| parse_error(path, text, e))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The config as TOML text, as written next to a run's results.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a validated config always serialises")
+    }
+
+    /// Checks every value's range; the first bad one is returned.
+    pub fn validate(&self) -> Result<(), InputError> {
+        let t = &self.test;
+        positive("test.fs_hz", t.fs_hz)?;
+        if let Some(d) = t.duration_s {
+            positive("test.duration_s", d)?;
+        }
+        positive("test.divergence_bound_mm", t.divergence_bound_mm)?;
+        if t.name.is_empty() || t.name.contains(['/', '\\']) {
+            return Err(InputError::invalid(
+                "test.name",
+                format!("{:?}", t.name),
+                "must be a non-empty name without slashes",
+            ));
+        }
+        positive(
+            "ground_motion.pga_fraction",
+            self.ground_motion.pga_fraction,
+        )?;
+        let s = &self.structure;
+        for i in 0..3 {
+            positive(
+                &format!("structure.mass_kn_s2_per_mm[{i}]"),
+                s.mass_kn_s2_per_mm[i],
+            )?;
+            positive(
+                &format!("structure.stiffness_kn_per_mm[{i}]"),
+                s.stiffness_kn_per_mm[i],
+            )?;
+            fraction(&format!("structure.damping_ratio[{i}]"), s.damping_ratio[i])?;
+        }
+        non_negative(
+            "substructure.specimen_damping_kn_s_per_mm",
+            self.substructure.specimen_damping_kn_s_per_mm,
+        )?;
+        positive(
+            "substructure.specimen_stiffness_kn_per_mm",
+            self.substructure.specimen_stiffness_kn_per_mm,
+        )?;
+        let sp = &self.specimen;
+        positive("specimen.mass_kn_s2_per_mm", sp.mass_kn_s2_per_mm)?;
+        non_negative("specimen.damping_kn_s_per_mm", sp.damping_kn_s_per_mm)?;
+        positive("specimen.stiffness_kn_per_mm", sp.stiffness_kn_per_mm)?;
+        let a = &self.actuator;
+        positive("actuator.a1_beta0", a.a1_beta0)?;
+        non_negative("actuator.a2_kn_s_per_mm", a.a2_kn_s_per_mm)?;
+        non_negative("actuator.a3_per_s", a.a3_per_s)?;
+        positive("actuator.beta1_per_s", a.beta1_per_s)?;
+        positive("actuator.beta2_per_s2", a.beta2_per_s2)?;
+        positive(
+            "actuator.piston_mass_kn_s2_per_mm",
+            a.piston_mass_kn_s2_per_mm,
+        )?;
+        positive(
+            "spring.kc_nominal_kn_per_mm",
+            self.spring.kc_nominal_kn_per_mm,
+        )?;
+        positive("spring.kc_true_kn_per_mm", self.spring.kc_true_kn_per_mm)?;
+        let n = &self.sensors;
+        non_negative(
+            "sensors.load_cell_noise_power_kn2_s",
+            n.load_cell_noise_power_kn2_s,
+        )?;
+        non_negative(
+            "sensors.piston_noise_power_mm2_s",
+            n.piston_noise_power_mm2_s,
+        )?;
+        non_negative(
+            "sensors.specimen_noise_power_mm2_s",
+            n.specimen_noise_power_mm2_s,
+        )?;
+        non_negative(
+            "sensors.specimen_velocity_noise_power_mm2_per_s",
+            n.specimen_velocity_noise_power_mm2_per_s,
+        )?;
+        positive("sensors.dac.range_mm", n.dac.range_mm)?;
+        if !(1..=32).contains(&n.dac.bits) {
+            return Err(InputError::invalid(
+                "sensors.dac.bits",
+                n.dac.bits,
+                "must be between 1 and 32",
+            ));
+        }
+        let iff = &self.compensator.iff;
+        positive("compensator.iff.model_gain", iff.model_gain)?;
+        positive(
+            "compensator.iff.model_denominator[0]",
+            iff.model_denominator[0],
+        )?;
+        for (i, d) in iff.model_denominator.iter().enumerate() {
+            non_negative(&format!("compensator.iff.model_denominator[{i}]"), *d)?;
+        }
+        let ambc = &self.compensator.ambc;
+        for (i, g) in ambc.log10_gamma.iter().enumerate() {
+            finite(&format!("compensator.ambc.log10_gamma[{i}]"), *g)?;
+        }
+        positive("compensator.ambc.filter_cutoff_hz", ambc.filter_cutoff_hz)?;
+        if ambc.filter_cutoff_hz >= t.fs_hz / 2.0 {
+            return Err(InputError::invalid(
+                "compensator.ambc.filter_cutoff_hz",
+                ambc.filter_cutoff_hz,
+                format!(
+                    "must be below the Nyquist frequency fs/2 = {} Hz",
+                    t.fs_hz / 2.0
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The tick period 1/fs.
+    pub fn dt(&self) -> f64 {
+        1.0 / self.test.fs_hz
+    }
+}
+
+fn finite(key: &str, v: f64) -> Result<(), InputError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(InputError::invalid(key, v, "must be a finite number"))
+    }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), InputError> {
+    finite(key, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(InputError::invalid(key, v, "must be positive"))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> Result<(), InputError> {
+    finite(key, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(InputError::invalid(key, v, "must not be negative"))
+    }
+}
+
+fn fraction(key: &str, v: f64) -> Result<(), InputError> {
+    finite(key, v)?;
+    if (0.0..1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(InputError::invalid(key, v, "must be a fraction in [0, 1)"))
+    }
+}
+
+/// Shared fixtures for unit tests.
+#[cfg(test)]
+pub(crate) mod tests_support {
+    use super::*;
+
+    /// The shipped paper config.
+    pub fn paper() -> Config {
+        Config::load(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../configs/paper.toml"
+        )))
+        .unwrap()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper_text() -> String {
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../configs/paper.toml"
+        ))
+        .unwrap()
+    }
+
+    #[test]
+    fn paper_config_parses_and_round_trips() {
+        let c = Config::parse(Path::new("paper.toml"), &paper_text()).unwrap();
+        let again = Config::parse(Path::new("again.toml"), &c.to_toml()).unwrap();
+        assert_eq!(c, again);
+    }
+
+    #[test]
+    fn negative_stiffness_names_the_key_and_value() {
+        let text = paper_text().replace(
+            "stiffness_kn_per_mm = 10.79",
+            "stiffness_kn_per_mm = -10.79",
+        );
+        let err = Config::parse(Path::new("x.toml"), &text)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("specimen_stiffness_kn_per_mm`"), "{err}");
+        assert!(err.contains("-10.79"), "{err}");
+    }
+
+    #[test]
+    fn unknown_key_is_reported_with_its_line() {
+        let text = paper_text().replace("[spring]", "[spring]\nkc_typo = 1.0");
+        let err = Config::parse(Path::new("x.toml"), &text).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("kc_typo") && msg.contains("line"), "{msg}");
+        assert!(!msg.contains('\n'), "one line: {msg}");
+    }
+
+    #[test]
+    fn nan_and_zero_fs_are_rejected() {
+        let text = paper_text().replace("fs_hz = 4096.0", "fs_hz = 0.0");
+        let err = Config::parse(Path::new("x.toml"), &text)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("test.fs_hz") && err.contains('0'), "{err}");
+        let text = paper_text().replace("pga_fraction = 0.8", "pga_fraction = nan");
+        let err = Config::parse(Path::new("x.toml"), &text)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("ground_motion.pga_fraction") && err.contains("NaN"),
+            "{err}"
+        );
+    }
+}

@@ -1,0 +1,30 @@
+//! Force-based real-time hybrid simulation (RTHS) of a three-story building with a compliance spring:
+//! the one implementation of every model, compensator and criterion, shared by the offline `rths`
+//! tool and the three real-time daemons. Units are kN, mm and s throughout.
+//!
+//! Contents, in the order a tick uses them:
+//! - [`config`]: the test configuration, validated before anything runs; [`error`]: input errors.
+//! - [`record`]: ground-motion records (CSV, PEER `.AT2`) on the tick grid.
+//! - [`lti`]: fixed-step discretisation (RK4 with held inputs, exact ZOH); [`transfer`]: transfer functions.
+//! - [`structure`]: the reference structure (M, K, modal C) and its simulation, the ground truth.
+//! - [`substructure`]: the numerical substructure (Eq 7) and the target-force rule.
+//! - [`rig`]: the virtual servo-hydraulic rig with spring and specimen; [`sensors`]: noise and D/A.
+//! - [`compensator`]: none, IFF and AMBC; [`filters`]: backward differences and Butterworth.
+//! - [`simulation`]: the whole virtual test tick by tick; [`metrics`]: J2, A2, τ_d, SNR, J4.
+//! - [`output`]: `samples.csv` and `summary.json`; [`model_check`]: the model checks of MODEL.md.
+
+pub mod compensator;
+pub mod config;
+pub mod error;
+pub mod filters;
+pub mod lti;
+pub mod metrics;
+pub mod model_check;
+pub mod output;
+pub mod record;
+pub mod rig;
+pub mod sensors;
+pub mod simulation;
+pub mod structure;
+pub mod substructure;
+pub mod transfer;

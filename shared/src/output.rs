@@ -1,0 +1,143 @@
+//! A run's results on disk: `samples.csv` (one row per tick), `summary.json` and the config used.
+//!
+//! Every writer of samples (the offline tool, the daemons) formats rows here, so that the same
+//! samples give the same bytes.
+
+use crate::config::Config;
+use crate::metrics::Metrics;
+use crate::simulation::{Outcome, RunResult, Sample};
+use serde::Serialize;
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::Path;
+
+/// Header of `samples.csv`; units in the names.
+pub const SAMPLES_HEADER: &str =
+    "time_s,ag_mm_s2,f_t_kn,f_m_kn,x_t_mm,x_c_mm,x_p_mm,x_e_mm,a0,a1,a2,a3,x1_ref_mm";
+
+/// Writes one row of `samples.csv` for tick `k` (shortest round-trip decimal form of each value).
+pub fn write_sample_row(w: &mut impl Write, k: usize, fs_hz: f64, s: &Sample) -> io::Result<()> {
+    let t = k as f64 / fs_hz;
+    writeln!(
+        w,
+        "{t},{},{},{},{},{},{},{},{},{},{},{},{}",
+        s.ag, s.f_t, s.f_m, s.x_t, s.x_c, s.x_p, s.x_e, s.a[0], s.a[1], s.a[2], s.a[3], s.x1_ref
+    )
+}
+
+/// Writes a whole `samples.csv`.
+pub fn write_samples(path: &Path, samples: &[Sample], fs_hz: f64) -> io::Result<()> {
+    let mut w = BufWriter::new(File::create(path)?);
+    writeln!(w, "{SAMPLES_HEADER}")?;
+    for (k, s) in samples.iter().enumerate() {
+        write_sample_row(&mut w, k, fs_hz, s)?;
+    }
+    w.flush()
+}
+
+/// The summary of one run, as `rths simulate --json` prints it and `summary.json` holds it.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// The config's test name.
+    pub test: String,
+    /// none, iff or ambc.
+    pub compensator: &'static str,
+    /// "completed" or "diverged".
+    pub status: &'static str,
+    /// The tick at which a diverged run stopped.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub diverged_at_tick: Option<usize>,
+    /// Ticks that ran.
+    pub ticks: usize,
+    /// Tick rate, Hz.
+    pub fs_hz: f64,
+    /// Noise seed.
+    pub seed: u64,
+    /// Whether sensor noise was on.
+    pub noise: bool,
+    /// rk4 or zoh.
+    pub integrator: crate::config::Integrator,
+    /// The ground-motion record.
+    pub record: String,
+    /// Fraction of the record's PGA applied.
+    pub pga_fraction: f64,
+    /// Displacement tracking error, %.
+    pub j2_pct: f64,
+    /// Force tracking error, %.
+    pub a2_pct: f64,
+    /// Delay of x_p behind x_t, ms.
+    pub tau_d_ms: f64,
+    /// |FEI| of x_p against x_t.
+    pub fei_amplitude: f64,
+    /// Measured force SNR, dB.
+    pub snr_db: f64,
+    /// Hybrid x_e against the reference structure's x1, %.
+    pub j4_pct: f64,
+    /// Peak target force, kN.
+    pub peak_f_t_kn: f64,
+    /// Peak piston displacement, mm.
+    pub peak_x_p_mm: f64,
+    /// Wall time of the simulation, s.
+    pub wall_time_s: f64,
+}
+
+impl Summary {
+    /// The summary of a run of `config` with `opts`.
+    pub fn new(config: &Config, result: &RunResult, wall_time_s: f64) -> Self {
+        let Metrics {
+            j2_pct,
+            a2_pct,
+            tau_d_ms,
+            fei_amplitude,
+            snr_db,
+            j4_pct,
+        } = result.metrics;
+        let peak =
+            |f: fn(&Sample) -> f64| result.samples.iter().fold(0.0f64, |m, s| m.max(f(s).abs()));
+        let (status, diverged_at_tick) = match result.outcome {
+            Outcome::Completed => ("completed", None),
+            Outcome::Diverged { tick } => ("diverged", Some(tick)),
+        };
+        Summary {
+            test: config.test.name.clone(),
+            compensator: config.compensator.kind.name(),
+            status,
+            diverged_at_tick,
+            ticks: result.samples.len(),
+            fs_hz: config.test.fs_hz,
+            seed: config.test.seed,
+            noise: config.sensors.noisy(),
+            integrator: config.test.integrator,
+            record: config.ground_motion.record.display().to_string(),
+            pga_fraction: config.ground_motion.pga_fraction,
+            j2_pct,
+            a2_pct,
+            tau_d_ms,
+            fei_amplitude,
+            snr_db,
+            j4_pct,
+            peak_f_t_kn: peak(|s| s.f_t),
+            peak_x_p_mm: peak(|s| s.x_p),
+            wall_time_s,
+        }
+    }
+
+    /// The summary as one line of JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("a summary always serialises")
+    }
+}
+
+/// Writes a run directory: `config.toml` (the config as run), `samples.csv`, then `summary.json`.
+pub fn write_run_dir(
+    dir: &Path,
+    config: &Config,
+    result: &RunResult,
+    summary: &Summary,
+) -> io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    std::fs::write(dir.join("config.toml"), config.to_toml())?;
+    write_samples(&dir.join("samples.csv"), &result.samples, result.fs_hz)?;
+    let json = serde_json::to_string_pretty(summary).expect("a summary always serialises");
+    std::fs::write(dir.join("summary.json"), json + "\n")
+}

@@ -1,0 +1,281 @@
+//! Ground-motion records: two-column CSV and PEER NGA `.AT2`, scaled and put onto the tick grid.
+
+use crate::config::AccelUnit;
+use crate::error::InputError;
+use std::path::{Path, PathBuf};
+
+/// Standard gravity in mm/s².
+pub const G_MM_S2: f64 = 9806.65;
+
+/// A ground-acceleration record in mm/s² at its own (strictly increasing) times in s.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Record {
+    /// Where it was read from.
+    pub source: PathBuf,
+    /// Sample times.
+    pub time_s: Vec<f64>,
+    /// Ground acceleration.
+    pub accel_mm_s2: Vec<f64>,
+}
+
+impl Record {
+    /// Reads a record; `.AT2` (any case) is read as PEER NGA, anything else as two-column CSV.
+    pub fn load(path: &Path, csv_units: AccelUnit) -> Result<Record, InputError> {
+        let text = std::fs::read_to_string(path).map_err(|e| InputError::Io {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let is_at2 = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("at2"));
+        if is_at2 {
+            Record::parse_at2(path, &text)
+        } else {
+            Record::parse_csv(path, &text, csv_units)
+        }
+    }
+
+    /// Parses a two-column CSV (time, acceleration) with an optional header line.
+    pub fn parse_csv(path: &Path, text: &str, units: AccelUnit) -> Result<Record, InputError> {
+        let err = |line: usize, message: String| InputError::Record {
+            path: path.to_path_buf(),
+            line: Some(line),
+            message,
+        };
+        let mut time_s = Vec::new();
+        let mut accel = Vec::new();
+        for (i, raw) in text.lines().enumerate() {
+            let line = raw.trim();
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            let cols: Vec<&str> = line
+                .split([',', ';', '\t', ' '])
+                .filter(|c| !c.is_empty())
+                .collect();
+            let parsed: Option<Vec<f64>> = cols.iter().map(|c| c.parse::<f64>().ok()).collect();
+            let Some(values) = parsed else {
+                if time_s.is_empty() && i == 0 {
+                    continue; // a header line
+                }
+                return Err(err(i + 1, format!("not a number in `{line}`")));
+            };
+            if values.len() != 2 {
+                return Err(err(
+                    i + 1,
+                    format!(
+                        "expected 2 columns (time, acceleration), found {}",
+                        values.len()
+                    ),
+                ));
+            }
+            let (t, a) = (values[0], values[1]);
+            if !t.is_finite() {
+                return Err(err(i + 1, format!("time is {t}")));
+            }
+            if !a.is_finite() {
+                return Err(err(i + 1, format!("acceleration is {a}")));
+            }
+            if let Some(&last) = time_s.last()
+                && t <= last
+            {
+                return Err(err(
+                    i + 1,
+                    format!("time {t} does not increase (previous {last})"),
+                ));
+            }
+            time_s.push(t);
+            accel.push(a * units.to_mm_s2());
+        }
+        Record::finish(path, time_s, accel)
+    }
+
+    /// Parses a PEER NGA `.AT2`: four header lines, the fourth giving NPTS and DT, then values in g.
+    pub fn parse_at2(path: &Path, text: &str) -> Result<Record, InputError> {
+        let err = |line: Option<usize>, message: String| InputError::Record {
+            path: path.to_path_buf(),
+            line,
+            message,
+        };
+        let lines: Vec<&str> = text.lines().collect();
+        if lines.len() < 4 {
+            return Err(err(None, "an .AT2 file needs 4 header lines".into()));
+        }
+        let (npts, dt) = parse_at2_header(lines[3]).ok_or_else(|| {
+            err(
+                Some(4),
+                format!("cannot find NPTS and DT in `{}`", lines[3].trim()),
+            )
+        })?;
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(err(Some(4), format!("DT = {dt} must be positive")));
+        }
+        let mut accel = Vec::with_capacity(npts);
+        for (i, line) in lines.iter().enumerate().skip(4) {
+            for tok in line.split_whitespace() {
+                let a: f64 = tok
+                    .parse()
+                    .map_err(|_| err(Some(i + 1), format!("not a number: `{tok}`")))?;
+                if !a.is_finite() {
+                    return Err(err(Some(i + 1), format!("acceleration is {a}")));
+                }
+                accel.push(a * G_MM_S2);
+            }
+        }
+        if accel.len() != npts {
+            return Err(err(
+                None,
+                format!(
+                    "header says NPTS = {npts} but the file holds {} values",
+                    accel.len()
+                ),
+            ));
+        }
+        let time_s = (0..npts).map(|k| k as f64 * dt).collect();
+        Record::finish(path, time_s, accel)
+    }
+
+    fn finish(path: &Path, time_s: Vec<f64>, accel_mm_s2: Vec<f64>) -> Result<Record, InputError> {
+        if time_s.len() < 2 {
+            return Err(InputError::Record {
+                path: path.to_path_buf(),
+                line: None,
+                message: format!("needs at least 2 samples, found {}", time_s.len()),
+            });
+        }
+        Ok(Record {
+            source: path.to_path_buf(),
+            time_s,
+            accel_mm_s2,
+        })
+    }
+
+    /// Peak ground acceleration, mm/s².
+    pub fn pga_mm_s2(&self) -> f64 {
+        self.accel_mm_s2.iter().fold(0.0, |m, a| m.max(a.abs()))
+    }
+
+    /// Length of the record in s, from its first to its last sample.
+    pub fn duration_s(&self) -> f64 {
+        self.time_s[self.time_s.len() - 1] - self.time_s[0]
+    }
+
+    /// The record scaled by `scale`, linearly interpolated at t_k = k/fs for every tick within it
+    /// (or within `duration_s` when given), starting at the record's first sample.
+    pub fn on_tick_grid(&self, fs_hz: f64, scale: f64, duration_s: Option<f64>) -> Vec<f64> {
+        let span = duration_s.map_or(self.duration_s(), |d| d.min(self.duration_s()));
+        // A tiny tolerance keeps the last sample when span·fs is an integer up to rounding.
+        let ticks = (span * fs_hz * (1.0 + 1e-12)).floor() as usize + 1;
+        let t0 = self.time_s[0];
+        let mut j = 0;
+        (0..ticks)
+            .map(|k| {
+                let t = t0 + k as f64 / fs_hz;
+                while j + 2 < self.time_s.len() && self.time_s[j + 1] <= t {
+                    j += 1;
+                }
+                let (ta, tb) = (self.time_s[j], self.time_s[j + 1]);
+                let w = ((t - ta) / (tb - ta)).clamp(0.0, 1.0);
+                scale * (self.accel_mm_s2[j] + w * (self.accel_mm_s2[j + 1] - self.accel_mm_s2[j]))
+            })
+            .collect()
+    }
+}
+
+/// Finds NPTS and DT in an AT2 fourth line, in either of the forms PEER has used
+/// (`NPTS=  2000, DT= .0100 SEC` or `2000    0.0100    NPTS, DT`).
+fn parse_at2_header(line: &str) -> Option<(usize, f64)> {
+    let upper = line.to_ascii_uppercase();
+    let numbers: Vec<&str> = upper
+        .split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == '+' || c == 'E'))
+        .filter(|t| t.chars().any(|c| c.is_ascii_digit()))
+        .collect();
+    if upper.contains("NPTS=") || upper.contains("NPTS =") {
+        let after = |key: &str| -> Option<&str> {
+            let pos = upper.find(key)? + key.len();
+            let rest = upper[pos..].trim_start_matches([' ', '=']);
+            let end = rest.find(|c: char| {
+                !(c.is_ascii_digit() || c == '.' || c == '-' || c == '+' || c == 'E')
+            });
+            Some(&rest[..end.unwrap_or(rest.len())])
+        };
+        let npts = after("NPTS")?.parse().ok()?;
+        let dt = after("DT")?.parse().ok()?;
+        return Some((npts, dt));
+    }
+    if numbers.len() >= 2 {
+        return Some((numbers[0].parse().ok()?, numbers[1].parse().ok()?));
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn csv(text: &str) -> Result<Record, InputError> {
+        Record::parse_csv(Path::new("r.csv"), text, AccelUnit::MPerS2)
+    }
+
+    #[test]
+    fn csv_with_header_is_read_in_mm_s2() {
+        let r = csv("time_s,accel_m_s2\n0,0\n0.02,1.5\n0.04,-2\n").unwrap();
+        assert_eq!(r.accel_mm_s2, vec![0.0, 1500.0, -2000.0]);
+        assert_eq!(r.pga_mm_s2(), 2000.0);
+    }
+
+    #[test]
+    fn csv_errors_name_the_line() {
+        let e = csv("t,a\n0,0\n0.02,NaN\n").unwrap_err().to_string();
+        assert!(e.contains("line 3") && e.contains("NaN"), "{e}");
+        let e = csv("0,0\n0.02,1\n0.01,1\n").unwrap_err().to_string();
+        assert!(
+            e.contains("line 3") && e.contains("does not increase"),
+            "{e}"
+        );
+        let e = csv("0,0,1\n").unwrap_err().to_string();
+        assert!(e.contains("2 columns"), "{e}");
+        let e = csv("t,a\n").unwrap_err().to_string();
+        assert!(e.contains("at least 2 samples"), "{e}");
+    }
+
+    #[test]
+    fn at2_both_header_forms() {
+        let body = "0.1 0.2 -0.3\n0.4\n";
+        let a = format!(
+            "PEER\nquake\nACCELERATION TIME SERIES IN UNITS OF G\nNPTS=    4, DT=   .0100 SEC\n{body}"
+        );
+        let r = Record::parse_at2(Path::new("a.AT2"), &a).unwrap();
+        assert_eq!(r.time_s, vec![0.0, 0.01, 0.02, 0.03]);
+        assert!((r.accel_mm_s2[2] + 0.3 * G_MM_S2).abs() < 1e-9);
+        let b = format!("PEER\nquake\nunits of g\n    4    0.0100    NPTS, DT\n{body}");
+        assert_eq!(
+            Record::parse_at2(Path::new("b.at2"), &b).unwrap(),
+            Record {
+                source: "b.at2".into(),
+                ..r
+            }
+        );
+    }
+
+    #[test]
+    fn at2_header_that_lies_about_npts_is_rejected() {
+        let a = "PEER\nquake\ng\nNPTS=    5, DT=   .0100 SEC\n0.1 0.2 0.3 0.4\n";
+        let e = Record::parse_at2(Path::new("a.AT2"), a)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("NPTS = 5") && e.contains("4 values"), "{e}");
+    }
+
+    #[test]
+    fn tick_grid_interpolates_linearly_and_scales() {
+        let r = csv("0,0\n0.02,1\n0.04,-1\n").unwrap();
+        let g = r.on_tick_grid(100.0, 0.5, None);
+        assert_eq!(g.len(), 5);
+        let expect = [0.0, 250.0, 500.0, 0.0, -500.0];
+        for (a, b) in g.iter().zip(expect) {
+            assert!((a - b).abs() < 1e-9, "{g:?}");
+        }
+        assert_eq!(r.on_tick_grid(100.0, 1.0, Some(0.011)).len(), 2);
+    }
+}

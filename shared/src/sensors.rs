@@ -1,0 +1,123 @@
+//! Sensor noise (seeded band-limited white noise, one stream per channel) and the command's D/A stage.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+/// The measurement channels, each with its own noise stream.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Channel {
+    /// Load cell on the spring, kN.
+    LoadCell = 0,
+    /// Piston displacement transducer, mm.
+    Piston = 1,
+    /// Specimen displacement transducer, mm.
+    Specimen = 2,
+    /// Specimen velocity, mm/s.
+    SpecimenVelocity = 3,
+}
+
+/// Band-limited white noise as Simulink's block makes it: a Gaussian sample per tick, held over the
+/// tick, with variance P/dt for a noise power P.
+#[derive(Debug, Clone)]
+pub struct WhiteNoise {
+    rng: ChaCha8Rng,
+    rms: f64,
+}
+
+impl WhiteNoise {
+    /// The stream of `channel` under `seed`, for noise power `power` sampled every `dt`.
+    pub fn new(seed: u64, channel: Channel, power: f64, dt: f64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(channel as u64);
+        WhiteNoise {
+            rng,
+            rms: (power / dt).sqrt(),
+        }
+    }
+
+    /// The rms value of the samples.
+    pub fn rms(&self) -> f64 {
+        self.rms
+    }
+
+    /// The next sample; a silent channel draws nothing.
+    #[inline]
+    pub fn sample(&mut self) -> f64 {
+        if self.rms == 0.0 {
+            return 0.0;
+        }
+        let z: f64 = StandardNormal.sample(&mut self.rng);
+        self.rms * z
+    }
+}
+
+/// Saturation at ±range and quantisation to a grid of 2^bits levels over the range.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Dac {
+    range: f64,
+    lsb: f64,
+}
+
+impl Dac {
+    /// A converter over ±`range` with `bits` of resolution.
+    pub fn new(range: f64, bits: u32) -> Self {
+        Dac {
+            range,
+            lsb: 2.0 * range / 2f64.powi(bits as i32),
+        }
+    }
+
+    /// The value the converter puts out for `x`.
+    #[inline]
+    pub fn convert(&self, x: f64) -> f64 {
+        ((x.clamp(-self.range, self.range) / self.lsb).round() * self.lsb)
+            .clamp(-self.range, self.range)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn noise_has_the_rms_of_its_power_and_streams_are_independent() {
+        let dt = 1.0 / 4096.0;
+        let mut a = WhiteNoise::new(0, Channel::LoadCell, 1.16e-9, dt);
+        assert!((a.rms() - 2.18e-3).abs() < 1e-5);
+        let mut b = WhiteNoise::new(0, Channel::Piston, 1.16e-9, dt);
+        let n = 200_000;
+        let (mut ss, mut sab) = (0.0, 0.0);
+        for _ in 0..n {
+            let (x, y) = (a.sample(), b.sample());
+            ss += x * x;
+            sab += x * y;
+        }
+        let rms = (ss / n as f64).sqrt();
+        assert!((rms / a.rms() - 1.0).abs() < 0.01, "{rms}");
+        let corr = sab / ss;
+        assert!(corr.abs() < 0.01, "channels correlate: {corr}");
+    }
+
+    #[test]
+    fn same_seed_same_noise_other_seed_other_noise() {
+        let dt = 1.0 / 4096.0;
+        let draw = |seed| {
+            let mut w = WhiteNoise::new(seed, Channel::Specimen, 1.0, dt);
+            (0..8).map(|_| w.sample()).collect::<Vec<_>>()
+        };
+        assert_eq!(draw(7), draw(7));
+        assert_ne!(draw(7), draw(8));
+    }
+
+    #[test]
+    fn dac_saturates_and_quantises() {
+        let d = Dac::new(3.8, 18);
+        let lsb = 7.6 / 262144.0;
+        assert_eq!(d.convert(10.0), 3.8);
+        assert_eq!(d.convert(-10.0), -3.8);
+        let x = 0.123456789;
+        assert!((d.convert(x) - x).abs() <= lsb / 2.0 + 1e-15);
+        assert!(((d.convert(x) / lsb).round() - d.convert(x) / lsb).abs() < 1e-6);
+    }
+}

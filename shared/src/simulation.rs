@@ -1,0 +1,275 @@
+//! The virtual test in one process: tick by tick in the order the three daemons use
+//! (measurement → numerical substructure → controller → rig), with the reference structure beside it.
+
+use crate::compensator::Compensator;
+use crate::config::{CompensatorKind, Config};
+use crate::error::InputError;
+use crate::metrics::{Metrics, frequency_evaluation, nrmse_pct, snr_db};
+use crate::record::Record;
+use crate::rig::{Measurement, VirtualRig};
+use crate::structure::{ReferenceSimulation, Structure};
+use crate::substructure::{NumericalSubstructure, Target};
+
+/// What the controller sends the rig each tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Command {
+    /// Target displacement f_t/kc_nominal + x_e, mm.
+    pub x_t: f64,
+    /// Compensated command, mm.
+    pub x_c: f64,
+    /// The compensator's coefficients A at this tick.
+    pub a: [f64; 4],
+}
+
+/// The controller stage: force to displacement through the nominal spring, then compensation.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    kc_nominal: f64,
+    compensator: Compensator,
+}
+
+impl Controller {
+    /// The controller of a config running `kind`.
+    pub fn new(c: &Config, kind: CompensatorKind) -> Self {
+        Controller {
+            kc_nominal: c.spring.kc_nominal_kn_per_mm,
+            compensator: Compensator::new(kind, c),
+        }
+    }
+
+    /// x_t = f_t/kc_nominal + x_e (measured), then x_c from the compensator.
+    #[inline]
+    pub fn step(&mut self, target: &Target, m: &Measurement) -> Command {
+        let x_t = target.f_t / self.kc_nominal + m.x_e;
+        let a = self.compensator.parameters();
+        let x_c = self.compensator.step(x_t, m.x_p);
+        Command { x_t, x_c, a }
+    }
+}
+
+/// One row of `samples.csv`: everything a tick produced.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sample {
+    /// Ground acceleration, mm/s².
+    pub ag: f64,
+    /// Target force, kN.
+    pub f_t: f64,
+    /// Measured force, kN.
+    pub f_m: f64,
+    /// Target displacement, mm.
+    pub x_t: f64,
+    /// Command, mm.
+    pub x_c: f64,
+    /// Measured piston displacement, mm.
+    pub x_p: f64,
+    /// Measured specimen displacement, mm.
+    pub x_e: f64,
+    /// Compensator coefficients.
+    pub a: [f64; 4],
+    /// Reference structure's floor-1 displacement, mm.
+    pub x1_ref: f64,
+    /// True spring force (noise-free), kN; kept for SNR, not written.
+    pub f_true: f64,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outcome {
+    /// Every tick of the record ran.
+    Completed,
+    /// A signal left the divergence bound (or went non-finite) at this tick; the test stopped there.
+    Diverged { tick: usize },
+}
+
+/// A finished run: its samples, criteria and how it ended.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// The ticks that ran.
+    pub samples: Vec<Sample>,
+    /// Criteria over those ticks.
+    pub metrics: Metrics,
+    /// Completed or diverged.
+    pub outcome: Outcome,
+    /// Tick rate.
+    pub fs_hz: f64,
+}
+
+/// Loads the config's ground motion onto the tick grid.
+pub fn ground_motion(c: &Config) -> Result<Vec<f64>, InputError> {
+    let r = Record::load(&c.ground_motion.record, c.ground_motion.csv_units)?;
+    Ok(r.on_tick_grid(
+        c.test.fs_hz,
+        c.ground_motion.pga_fraction,
+        c.test.duration_s,
+    ))
+}
+
+/// Every stage of a virtual test, ready to tick.
+#[derive(Debug, Clone)]
+pub struct VirtualTest {
+    /// The rig and its sensors.
+    pub rig: VirtualRig,
+    /// Floors 2-3.
+    pub substructure: NumericalSubstructure,
+    /// Force-to-displacement and compensation.
+    pub controller: Controller,
+    /// The ground truth.
+    pub reference: ReferenceSimulation,
+    bound: f64,
+}
+
+impl VirtualTest {
+    /// The stages of a config, at rest.
+    pub fn new(c: &Config) -> Self {
+        VirtualTest {
+            rig: VirtualRig::new(c),
+            substructure: NumericalSubstructure::new(c),
+            controller: Controller::new(c, c.compensator.kind),
+            reference: ReferenceSimulation::new(
+                &Structure::hybrid_truth(c),
+                c.dt(),
+                c.test.integrator,
+            ),
+            bound: c.test.divergence_bound_mm,
+        }
+    }
+
+    /// One tick with ground acceleration `ag`; `None` when a signal left the divergence bound.
+    #[inline]
+    pub fn tick(&mut self, ag: f64) -> Option<Sample> {
+        let f_true = self.rig.spring_force();
+        let m = self.rig.measure();
+        let target = self.substructure.step(ag, m.x_e, m.v_e);
+        let cmd = self.controller.step(&target, &m);
+        let x1_ref = self.reference.displacement(0);
+        self.rig.apply(cmd.x_c);
+        self.reference.step(ag);
+        let within = |v: f64| v.abs() <= self.bound; // false for NaN too
+        // The command itself may spike (IFF and AMBC difference x_t three times); the rig's motion may not.
+        if !(within(cmd.x_t) && within(m.x_p) && within(m.x_e) && cmd.x_c.is_finite()) {
+            return None;
+        }
+        Some(Sample {
+            ag,
+            f_t: target.f_t,
+            f_m: m.f_m,
+            x_t: cmd.x_t,
+            x_c: cmd.x_c,
+            x_p: m.x_p,
+            x_e: m.x_e,
+            a: cmd.a,
+            x1_ref,
+            f_true,
+        })
+    }
+}
+
+/// Runs a whole virtual test over the ground motion `ag` (one value per tick).
+pub fn run(c: &Config, ag: &[f64]) -> RunResult {
+    let mut test = VirtualTest::new(c);
+    let mut samples = Vec::with_capacity(ag.len());
+    let mut outcome = Outcome::Completed;
+    for (k, &a) in ag.iter().enumerate() {
+        match test.tick(a) {
+            Some(s) => samples.push(s),
+            None => {
+                outcome = Outcome::Diverged { tick: k };
+                break;
+            }
+        }
+    }
+    let metrics = evaluate(&samples, c.test.fs_hz);
+    RunResult {
+        samples,
+        metrics,
+        outcome,
+        fs_hz: c.test.fs_hz,
+    }
+}
+
+/// The criteria of a run's samples.
+pub fn evaluate(samples: &[Sample], fs_hz: f64) -> Metrics {
+    let col = |f: fn(&Sample) -> f64| samples.iter().map(f).collect::<Vec<f64>>();
+    let (x_t, x_p, f_t, f_m) = (
+        col(|s| s.x_t),
+        col(|s| s.x_p),
+        col(|s| s.f_t),
+        col(|s| s.f_m),
+    );
+    let (f_true, x_e, x1) = (col(|s| s.f_true), col(|s| s.x_e), col(|s| s.x1_ref));
+    let noise: Vec<f64> = f_m.iter().zip(&f_true).map(|(m, t)| m - t).collect();
+    let fe = frequency_evaluation(&x_t, &x_p, fs_hz);
+    Metrics {
+        j2_pct: nrmse_pct(&x_p, &x_t),
+        a2_pct: nrmse_pct(&f_m, &f_t),
+        tau_d_ms: 1e3 * fe.delay_s,
+        fei_amplitude: fe.amplitude,
+        snr_db: snr_db(&f_true, &noise),
+        j4_pct: nrmse_pct(&x_e, &x1),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::tests_support::paper;
+    use crate::lti::Discrete;
+    use nalgebra::{Matrix2, Matrix2x1, Vector1, Vector2};
+
+    #[test]
+    fn a_perfect_rig_leaves_model_md_coupling_error() {
+        // The specimen driven directly by f_t held over each tick, against the reference structure.
+        let c = paper();
+        let ag = ground_motion(&c).unwrap();
+        let s = &c.specimen;
+        let (me, ce, ke) = (
+            s.mass_kn_s2_per_mm,
+            s.damping_kn_s_per_mm,
+            s.stiffness_kn_per_mm,
+        );
+        let a = Matrix2::new(0.0, 1.0, -ke / me, -ce / me);
+        let b = Matrix2x1::new(0.0, 1.0 / me);
+        let specimen = Discrete::new(&a, &b, c.dt(), c.test.integrator);
+        let mut x = Vector2::zeros();
+        let mut ns = NumericalSubstructure::new(&c);
+        let mut reference =
+            ReferenceSimulation::new(&Structure::hybrid_truth(&c), c.dt(), c.test.integrator);
+        let (mut xe, mut x1) = (Vec::new(), Vec::new());
+        for &g in &ag {
+            let f = ns.step(g, x[0], x[1]).f_t;
+            xe.push(x[0]);
+            x1.push(reference.displacement(0));
+            specimen.step(&mut x, &Vector1::new(f));
+            reference.step(g);
+        }
+        let j4 = nrmse_pct(&xe, &x1);
+        assert!((4.0..4.9).contains(&j4), "J4 = {j4} %");
+    }
+
+    #[test]
+    fn zero_ground_motion_and_no_noise_stay_at_rest() {
+        let mut c = paper();
+        c.sensors.silence();
+        let r = run(&c, &[0.0; 1000]);
+        assert_eq!(r.outcome, Outcome::Completed);
+        assert!(
+            r.samples
+                .iter()
+                .all(|s| s.x_p == 0.0 && s.f_t == 0.0 && s.x_c == 0.0)
+        );
+    }
+
+    #[test]
+    fn divergence_is_detected_and_stops_the_run() {
+        let mut c = paper();
+        c.compensator.kind = CompensatorKind::Ambc;
+        c.compensator.ambc.log10_gamma = [9.0, 9.0, 9.0, 5.0];
+        let ag = ground_motion(&c).unwrap();
+        let r = run(&c, &ag);
+        let Outcome::Diverged { tick } = r.outcome else {
+            panic!("gains far above Γ* did not diverge")
+        };
+        assert_eq!(r.samples.len(), tick);
+        assert!(tick < ag.len());
+    }
+}

@@ -292,28 +292,34 @@ pub struct AmbcSection {
 }
 
 fn parse_error(path: &Path, text: &str, err: toml::de::Error) -> InputError {
-    let line = err
-        .span()
-        .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+    let mut message = err.message().replace('\n', " ");
+    let line = err.span().map(|span| {
+        let start = span.start.min(text.len());
+        let number = text[..start].matches('\n').count() + 1;
+        // Quote the offending line so that a type error names its key too.
+        let source = text.lines().nth(number - 1).unwrap_or("").trim();
+        if !source.is_empty() {
+            message = format!("`{source}`: {message}");
+        }
+        number
+    });
     InputError::Parse {
         path: path.to_path_buf(),
         line,
-        message: err.message().replace('\n', " "),
+        message,
     }
 }
 
 impl Config {
-    /// Reads, parses and validates a config file; the record path becomes relative to the current directory.
+    /// Reads, parses and validates a config file; the record path, relative to the file, becomes absolute.
     pub fn load(path: &Path) -> Result<Config, InputError> {
         let text = std::fs::read_to_string(path).map_err(|e| InputError::Io {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
         let mut config = Config::parse(path, &text)?;
-        if config.ground_motion.record.is_relative() {
-            let base = path.parent().unwrap_or(Path::new(""));
-            config.ground_motion.record = base.join(&config.ground_motion.record);
-        }
+        let base = path.parent().unwrap_or(Path::new(""));
+        config.ground_motion.record = absolute(&base.join(&config.ground_motion.record));
         Ok(config)
     }
 
@@ -443,6 +449,11 @@ impl Config {
     pub fn dt(&self) -> f64 {
         1.0 / self.test.fs_hz
     }
+}
+
+/// `p` made absolute against the current directory (without resolving links or requiring it to exist).
+pub fn absolute(p: &Path) -> PathBuf {
+    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
 }
 
 fn finite(key: &str, v: f64) -> Result<(), InputError> {

@@ -90,7 +90,7 @@ fn configure(args: &SimulateArgs) -> Result<Config, InputError> {
         c.test.seed = s;
     }
     if let Some(r) = &args.record {
-        c.ground_motion.record = r.clone();
+        c.ground_motion.record = rths::config::absolute(r);
     }
     if let Some(s) = args.scale {
         c.ground_motion.pga_fraction = s;

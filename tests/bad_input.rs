@@ -1,0 +1,97 @@
+//! Bad input gets one clear line naming the item and the value, exit code 2, and no panic.
+
+mod common;
+use common::{root, rths, stderr};
+
+/// Runs `rths simulate` and checks it failed as bad input, returning the message.
+fn rejected(args: &[&str]) -> String {
+    let o = rths(args);
+    let err = stderr(&o);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "expected exit 2 for {args:?}, got {:?}: {err}",
+        o.status.code()
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(o.stdout.is_empty(), "nothing on stdout for a rejected run");
+    err
+}
+
+fn config_with(dir: &std::path::Path, from: &str, to: &str) -> String {
+    let text = std::fs::read_to_string(root().join("configs/paper.toml")).unwrap();
+    assert!(
+        text.contains(from),
+        "fixture text {from:?} not in paper.toml"
+    );
+    let text = text
+        .replace(from, to)
+        .replace("../data/", &format!("{}/data/", root().display()));
+    let path = dir.join("bad.toml");
+    std::fs::write(&path, text).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+#[test]
+fn missing_config_file() {
+    let err = rejected(&["simulate", "--config", "configs/nope.toml"]);
+    assert!(err.contains("configs/nope.toml"), "{err}");
+}
+
+#[test]
+fn negative_stiffness_unknown_key_missing_key_and_bad_fs() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            "kc_true_kn_per_mm = 0.5397",
+            "kc_true_kn_per_mm = -0.5",
+            "spring.kc_true_kn_per_mm` = -0.5",
+        ),
+        ("fs_hz = 4096.0", "fs_hz = -4096.0", "test.fs_hz` = -4096"),
+        ("[spring]", "[spring]\nstifness = 1.0", "stifness"),
+        ("a3_per_s = 3.3\n", "", "a3_per_s"),
+        (
+            "mass_kn_s2_per_mm = [98.3e-6, 98.3e-6, 98.3e-6]",
+            "mass_kn_s2_per_mm = [98.3e-6, 0.0, 98.3e-6]",
+            "structure.mass_kn_s2_per_mm[1]` = 0",
+        ),
+        ("seed = 0", "seed = \"zero\"", "seed"),
+    ];
+    for (from, to, needle) in cases {
+        let path = config_with(dir.path(), from, to);
+        let err = rejected(&["simulate", "--config", &path]);
+        assert!(err.contains(needle), "{needle:?} not in {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    }
+}
+
+#[test]
+fn bad_records() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let nan = write("nan.csv", "time_s,accel_m_s2\n0,0\n0.02,0.1\n0.04,NaN\n");
+    assert!(rejected(&["simulate", "--record", &nan]).contains("line 4"));
+    let back = write("back.csv", "0,0\n0.02,0.1\n0.01,0.2\n");
+    assert!(rejected(&["simulate", "--record", &back]).contains("does not increase"));
+    let empty = write("empty.csv", "");
+    assert!(rejected(&["simulate", "--record", &empty]).contains("at least 2 samples"));
+    let lying = write(
+        "lie.AT2",
+        "PEER\nx\ng\nNPTS=   10, DT= .0100 SEC\n0.1 0.2\n",
+    );
+    assert!(rejected(&["simulate", "--record", &lying]).contains("NPTS = 10"));
+    let missing = rejected(&["simulate", "--record", "no/such/record.csv"]);
+    assert!(missing.contains("no/such/record.csv"), "{missing}");
+}
+
+#[test]
+fn bad_arguments() {
+    assert!(rejected(&["simulate", "--compensator", "pid"]).contains("pid"));
+    assert!(rejected(&["simulate", "--scale=-1"]).contains("ground_motion.pga_fraction"));
+    assert!(rejected(&["simulate", "--duration", "0"]).contains("test.duration_s"));
+    rejected(&["simulate", "--seed=-3"]);
+}

@@ -1,0 +1,209 @@
+//! The offline virtual test on the paper's case, through the real `rths` binary.
+
+mod common;
+use common::{root, rths, stderr, summary};
+
+fn metric(s: &serde_json::Value, key: &str) -> f64 {
+    s[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key} missing in {s}"))
+}
+
+#[test]
+fn paper_case_reproduces_the_papers_ranges() {
+    let run = |c| {
+        summary(&rths(&[
+            "simulate",
+            "--config",
+            "configs/paper.toml",
+            "--compensator",
+            c,
+            "--seed",
+            "0",
+            "--json",
+        ]))
+    };
+    let (none, iff, ambc) = (run("none"), run("iff"), run("ambc"));
+    for s in [&none, &iff, &ambc] {
+        assert_eq!(s["status"], "completed");
+        assert_eq!(s["ticks"], 168_674, "41.18 s at 4096 Hz");
+        let snr = metric(s, "snr_db");
+        assert!((38.0..46.0).contains(&snr), "SNR {snr} dB");
+    }
+    assert_eq!(none["compensator"], "none");
+    let (j2, a2) = (metric(&none, "j2_pct"), metric(&none, "a2_pct"));
+    assert!(
+        (60.0..80.0).contains(&j2) && (60.0..80.0).contains(&a2),
+        "none: J2 {j2}, A2 {a2}"
+    );
+    assert!(metric(&iff, "j2_pct") < 2.0, "IFF J2 {}", iff["j2_pct"]);
+    assert!(metric(&ambc, "j2_pct") < 1.2, "AMBC J2 {}", ambc["j2_pct"]);
+    // Compensation removes most of the uncompensated delay.
+    assert!(
+        metric(&none, "tau_d_ms") > 10.0
+            && metric(&iff, "tau_d_ms").abs() < 1.0
+            && metric(&ambc, "tau_d_ms").abs() < 1.0
+    );
+}
+
+#[test]
+fn same_seed_gives_identical_samples_and_another_seed_does_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = |name: &str, seed: &str| {
+        let d = dir.path().join(name);
+        let o = rths(&[
+            "simulate",
+            "--duration",
+            "6",
+            "--seed",
+            seed,
+            "--out",
+            d.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        std::fs::read(d.join("samples.csv")).unwrap()
+    };
+    let (a, b, c) = (out("a", "7"), out("b", "7"), out("c", "8"));
+    assert_eq!(
+        a, b,
+        "same config and seed must give byte-identical samples"
+    );
+    assert_ne!(a, c);
+}
+
+#[test]
+fn run_directory_holds_samples_summary_and_a_config_that_reproduces_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().join("run");
+    let first = summary(&rths(&[
+        "simulate",
+        "--compensator",
+        "iff",
+        "--duration",
+        "3",
+        "--seed",
+        "5",
+        "--json",
+        "--out",
+        d.to_str().unwrap(),
+    ]));
+    let csv = std::fs::read_to_string(d.join("samples.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header.len(), 13);
+    assert_eq!(header[0], "time_s");
+    assert_eq!(*header.last().unwrap(), "x1_ref_mm");
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len() as u64, first["ticks"].as_u64().unwrap());
+    assert!(rows.iter().all(|r| r.split(',').count() == 13));
+    let on_disk: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(on_disk["j2_pct"], first["j2_pct"]);
+    assert_eq!(on_disk["seed"], 5);
+    // The config written beside the results runs the same test without any override.
+    let d2 = dir.path().join("again");
+    let config = d.join("config.toml");
+    let again = rths(&[
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        d2.to_str().unwrap(),
+    ]);
+    assert!(again.status.success(), "{}", stderr(&again));
+    assert_eq!(
+        std::fs::read(d2.join("samples.csv")).unwrap(),
+        csv.as_bytes()
+    );
+}
+
+#[test]
+fn no_noise_switches_every_sensor_off() {
+    let s = summary(&rths(&[
+        "simulate",
+        "--compensator",
+        "none",
+        "--duration",
+        "8",
+        "--no-noise",
+        "--json",
+    ]));
+    assert_eq!(s["noise"], false);
+    assert!(
+        s["snr_db"].is_null(),
+        "no noise: SNR is infinite, printed as null: {}",
+        s["snr_db"]
+    );
+}
+
+#[test]
+fn an_at2_record_and_a_scale_can_replace_the_configs() {
+    let dir = tempfile::tempdir().unwrap();
+    // El Centro's first 8 s as a PEER .AT2 (values in g), five per line.
+    let csv = std::fs::read_to_string(root().join("data/elcentro_1940_ns.csv")).unwrap();
+    let accel_g: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .take(400)
+        .map(|l| l.split(',').nth(1).unwrap().parse::<f64>().unwrap() / 9.80665)
+        .collect();
+    let mut at2 = format!(
+        "PEER NGA STRONG MOTION DATABASE RECORD\nIMPERIAL VALLEY 05/19/40, EL CENTRO, 180\nACCELERATION TIME SERIES IN UNITS OF G\nNPTS=  {}, DT=   .0200 SEC\n",
+        accel_g.len()
+    );
+    for chunk in accel_g.chunks(5) {
+        at2 += &chunk
+            .iter()
+            .map(|a| format!("{a:.7E}"))
+            .collect::<Vec<_>>()
+            .join("  ");
+        at2.push('\n');
+    }
+    let path = dir.path().join("elcentro.AT2");
+    std::fs::write(&path, at2).unwrap();
+    let from_at2 = summary(&rths(&[
+        "simulate",
+        "--record",
+        path.to_str().unwrap(),
+        "--scale",
+        "0.8",
+        "--no-noise",
+        "--json",
+    ]));
+    let from_csv = summary(&rths(&[
+        "simulate",
+        "--duration",
+        "7.98",
+        "--scale",
+        "0.8",
+        "--no-noise",
+        "--json",
+    ]));
+    assert_eq!(from_at2["ticks"], from_csv["ticks"]);
+    let (a, c) = (metric(&from_at2, "j2_pct"), metric(&from_csv, "j2_pct"));
+    assert!((a / c - 1.0).abs() < 1e-3, "AT2 {a} vs CSV {c}");
+    let half = summary(&rths(&[
+        "simulate",
+        "--duration",
+        "7.98",
+        "--scale",
+        "0.4",
+        "--no-noise",
+        "--json",
+    ]));
+    let ratio = metric(&half, "peak_f_t_kn") / metric(&from_csv, "peak_f_t_kn");
+    assert!(
+        (ratio - 0.5).abs() < 0.05,
+        "half the PGA, about half the force: {ratio}"
+    );
+}
+
+#[test]
+fn check_model_prints_the_model_md_checks() {
+    let o = rths(&["check-model", "--config", "configs/paper.toml"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8(o.stdout).unwrap();
+    for needle in ["8.027", "21.28", "54.49", "A_ini", "IFF taps", "Eq 10"] {
+        assert!(text.contains(needle), "missing {needle} in\n{text}");
+    }
+}

@@ -207,3 +207,37 @@ fn check_model_prints_the_model_md_checks() {
         assert!(text.contains(needle), "missing {needle} in\n{text}");
     }
 }
+
+#[test]
+fn a_diverging_test_stops_with_exit_3_and_keeps_its_samples() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(root().join("configs/paper.toml")).unwrap();
+    let text = text
+        .replace(
+            "log10_gamma = [4.311, 5.852, 2.373, -1.726]",
+            "log10_gamma = [9.0, 9.0, 9.0, 5.0]",
+        )
+        .replace("../data/", &format!("{}/data/", root().display()));
+    let config = dir.path().join("unstable.toml");
+    std::fs::write(&config, text).unwrap();
+    let out = dir.path().join("run");
+    let o = rths(&[
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    assert!(stderr(&o).contains("diverged at tick"), "{}", stderr(&o));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["status"], "diverged");
+    let tick = s["diverged_at_tick"].as_u64().unwrap();
+    let rows = std::fs::read_to_string(out.join("samples.csv"))
+        .unwrap()
+        .lines()
+        .count() as u64
+        - 1;
+    assert_eq!(rows, tick, "every tick before the divergence is kept");
+}

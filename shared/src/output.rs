@@ -61,18 +61,9 @@ pub struct Summary {
     pub record: String,
     /// Fraction of the record's PGA applied.
     pub pga_fraction: f64,
-    /// Displacement tracking error, %.
-    pub j2_pct: f64,
-    /// Force tracking error, %.
-    pub a2_pct: f64,
-    /// Delay of x_p behind x_t, ms.
-    pub tau_d_ms: f64,
-    /// |FEI| of x_p against x_t.
-    pub fei_amplitude: f64,
-    /// Measured force SNR, dB.
-    pub snr_db: f64,
-    /// Hybrid x_e against the reference structure's x1, %.
-    pub j4_pct: f64,
+    /// The criteria: J2, A2, τ_d, |FEI|, SNR, J4.
+    #[serde(flatten)]
+    pub metrics: Metrics,
     /// Peak target force, kN.
     pub peak_f_t_kn: f64,
     /// Peak piston displacement, mm.
@@ -82,16 +73,8 @@ pub struct Summary {
 }
 
 impl Summary {
-    /// The summary of a run of `config` with `opts`.
+    /// The summary of a run of `config`.
     pub fn new(config: &Config, result: &RunResult, wall_time_s: f64) -> Self {
-        let Metrics {
-            j2_pct,
-            a2_pct,
-            tau_d_ms,
-            fei_amplitude,
-            snr_db,
-            j4_pct,
-        } = result.metrics;
         let peak =
             |f: fn(&Sample) -> f64| result.samples.iter().fold(0.0f64, |m, s| m.max(f(s).abs()));
         let (status, diverged_at_tick) = match result.outcome {
@@ -110,12 +93,7 @@ impl Summary {
             integrator: config.test.integrator,
             record: config.ground_motion.record.display().to_string(),
             pga_fraction: config.ground_motion.pga_fraction,
-            j2_pct,
-            a2_pct,
-            tau_d_ms,
-            fei_amplitude,
-            snr_db,
-            j4_pct,
+            metrics: result.metrics,
             peak_f_t_kn: peak(|s| s.f_t),
             peak_x_p_mm: peak(|s| s.x_p),
             wall_time_s,

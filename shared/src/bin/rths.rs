@@ -152,11 +152,11 @@ fn simulate(args: &SimulateArgs) -> Result<ExitCode, ExitCode> {
             summary.compensator,
             summary.ticks,
             ag.len(),
-            summary.j2_pct,
-            summary.a2_pct,
-            summary.tau_d_ms,
-            summary.snr_db,
-            summary.j4_pct,
+            summary.metrics.j2_pct,
+            summary.metrics.a2_pct,
+            summary.metrics.tau_d_ms,
+            summary.metrics.snr_db,
+            summary.metrics.j4_pct,
             summary.wall_time_s
         );
     }

@@ -81,3 +81,41 @@ impl Compensator {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::tests_support::paper;
+
+    #[test]
+    fn a_ini_is_the_inverse_of_the_bare_actuator() {
+        // Eq 18 prints A_ini from 5.035e6; the blocks give a1β0/a2 = 5.0355e6, 1e-4 apart.
+        let a = inverse_coefficients(&bare_actuator(&paper().actuator));
+        for (got, want) in a.iter().zip([1.0, 1.9861e-2, 8.4409e-5, 1.9861e-7]) {
+            assert!((got / want - 1.0).abs() < 2e-4, "{a:?}");
+        }
+    }
+
+    #[test]
+    fn every_compensator_is_x_c_equal_a_dot_differences_of_x_t() {
+        // With no adaptation (a constant target, so nothing to learn) all three apply x_c = A·X_t.
+        let c = paper();
+        for kind in [
+            CompensatorKind::None,
+            CompensatorKind::Iff,
+            CompensatorKind::Ambc,
+        ] {
+            let mut comp = Compensator::new(kind, &c);
+            let a = comp.parameters();
+            let mut x_c = 0.0;
+            for _ in 0..4 {
+                x_c = comp.step(0.5, 0.0);
+            }
+            assert!(
+                (x_c - 0.5 * a[0]).abs() < 1e-9,
+                "{kind:?}: {x_c} vs {}",
+                0.5 * a[0]
+            );
+        }
+    }
+}

@@ -1,14 +1,21 @@
-//! `rths-numerical-substructure`: floors 2-3 of the building, emitting the target force each tick.
+//! `rths-numerical-substructure`: floors 2-3 of the building, and the reference structure beside them.
 //!
-//! Today this binary checks a test config and builds the substructure from the shared library; its
-//! 4096 Hz loop over iceoryx2 is not built yet (the offline `rths simulate` runs the same stage).
+//! Per tick k it takes the measurement y_k, emits the target force f_t,k with the boundary kinematics,
+//! and integrates one step. It has no timer: it blocks on its input.
 
 use clap::Parser;
-use rths::config::Config;
-use rths::simulation::ground_motion;
+use rths::daemon::{DaemonArgs, DaemonError, LoopStats, Stage, main_of};
+use rths::ipc::{
+    Header, Kind, MEASUREMENT, MeasurementMsg, Receiver, Role, Sender, StageState, StopReason,
+    TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
+};
+use rths::realtime::{CountingAllocator, now_ns};
+use rths::structure::{ReferenceSimulation, Structure};
 use rths::substructure::NumericalSubstructure;
-use std::path::PathBuf;
 use std::process::ExitCode;
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 /// Command line of the numerical-substructure daemon.
 #[derive(Parser)]
@@ -17,27 +24,123 @@ use std::process::ExitCode;
     about = "RTHS numerical substructure: stories 2-3 and the target-force rule"
 )]
 struct Args {
-    /// The test config (TOML).
-    #[arg(long, default_value = "configs/paper.toml")]
-    config: PathBuf,
+    #[command(flatten)]
+    daemon: DaemonArgs,
+}
+
+fn run(args: Args) -> Result<(), DaemonError> {
+    let stage = Stage::load(Role::NumericalSubstructure, &args.daemon)?;
+    let c = &stage.config;
+    let node = node(Role::NumericalSubstructure.name(), &args.daemon.ipc_prefix)?;
+    let measurement: Receiver<MeasurementMsg> = Receiver::open(&node, MEASUREMENT)?;
+    let target: Sender<TargetMsg> = Sender::open(&node, TARGET)?;
+    let telemetry: Sender<TelemetryMsg> = Sender::open(&node, TELEMETRY)?;
+    let mut ns = NumericalSubstructure::new(c);
+    let mut reference =
+        ReferenceSimulation::new(&Structure::hybrid_truth(c), c.dt(), c.test.integrator);
+    let mut stats = LoopStats::default();
+    let rt = stage.realtime_setup();
+    let ticks = stage.ticks() as u64;
+    let every = stage.telemetry_every();
+    let send_telemetry = |state: StageState, k: u64, s: &LoopStats| {
+        let _ = telemetry.send(TelemetryMsg {
+            role: Role::NumericalSubstructure as u32,
+            state: state as u32,
+            tick: k,
+            ticks_total: ticks,
+            fs_hz: c.test.fs_hz,
+            compute_us: [s.last_compute_ns as f64 / 1e3, s.compute.percentiles().max],
+            ..Default::default()
+        });
+    };
+    send_telemetry(StageState::Starting, 0, &stats);
+    tracing::info!(ticks, "waiting for plant-sim");
+
+    let mut k: u64 = 0;
+    let mut stop_sent = false;
+    let mut timeout = stage.start_timeout();
+    let reason = loop {
+        let Some(m) = measurement.recv_timeout(timeout)? else {
+            let e = DaemonError::Peer(format!(
+                "no measurement for {:.1} s at tick {k}: plant-sim is silent",
+                timeout.as_secs_f64()
+            ));
+            send_telemetry(StageState::Failed, k, &stats);
+            return Err(e);
+        };
+        let t_recv = now_ns();
+        if m.header.is(Kind::Probe) {
+            stage.check_hash(Role::PlantSim, m.header.config_hash)?;
+            target.send(TargetMsg {
+                header: Header::new(Kind::Probe, m.header.tick, stage.hash),
+                ..Default::default()
+            })?;
+            continue;
+        }
+        if m.header.is(Kind::Stop) {
+            break StopReason::from_code(m.header.reason);
+        }
+        timeout = stage.input_timeout();
+        if m.header.tick != k || k >= ticks {
+            return Err(DaemonError::Peer(format!(
+                "plant-sim sent tick {} where tick {k} was due: the ring lost a sample",
+                m.header.tick
+            )));
+        }
+        if stage.interrupted() && !stop_sent {
+            // Replace this tick's output by a stop; the plant ends the ring and we hear of it.
+            target.send(TargetMsg {
+                header: Header::stop(k, StopReason::Interrupted, stage.hash),
+                ..Default::default()
+            })?;
+            stop_sent = true;
+            continue;
+        }
+        let ag = stage.ground[k as usize];
+        let t = ns.step(ag, m.x_e, m.v_e);
+        let x1_ref = reference.displacement(0);
+        reference.step(ag);
+        let header = Header::new(Kind::Data, k, stage.hash);
+        let t_ready = now_ns();
+        target.send(TargetMsg {
+            header,
+            ag,
+            f_t: t.f_t,
+            x_e: m.x_e,
+            v_e: m.v_e,
+            x_n: t.x_n,
+            v_n: t.v_n,
+            x1_ref,
+        })?;
+        stats.tick(
+            k,
+            t_ready - t_recv,
+            target.allocations() + telemetry.allocations(),
+        );
+        if k.is_multiple_of(every) {
+            send_telemetry(StageState::Running, k, &stats);
+        }
+        k += 1;
+    };
+    // The report is on disk before the stop goes on, so the controller can merge it.
+    let report = stats.report(
+        Role::NumericalSubstructure,
+        k,
+        reason,
+        &rt,
+        target.allocations() + telemetry.allocations(),
+    );
+    stage.write_report(&report)?;
+    target.send(TargetMsg {
+        header: Header::stop(k, reason, stage.hash),
+        ..Default::default()
+    })?;
+    send_telemetry(StageState::Finished, k, &stats);
+    tracing::info!(ticks = k, reason = reason.name(), "stopped");
+    Ok(())
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    let checked = Config::load(&args.config).and_then(|c| Ok((ground_motion(&c)?, c)));
-    match checked {
-        Ok((ag, c)) => {
-            let _ns = NumericalSubstructure::new(&c);
-            println!(
-                "numerical-substructure: config {} is valid, {} ticks of ground motion",
-                args.config.display(),
-                ag.len()
-            );
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(2)
-        }
-    }
+    main_of(Role::NumericalSubstructure, || run(args))
 }

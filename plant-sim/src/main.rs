@@ -1,41 +1,306 @@
 //! `rths-plant-sim`: the virtual servo-hydraulic rig and its sensors, and the test's only clock.
 //!
-//! Today this binary checks a test config and builds the virtual rig from the shared library; its
-//! 4096 Hz loop over iceoryx2 is not built yet (the offline `rths simulate` runs the same rig).
+//! Per tick k it wakes at its slot (or at once under free pacing), publishes the measurement y_k,
+//! waits for the command x_c,k and applies it over [k, k+1). It owns the schedule, counts late and
+//! skipped ticks, and measures the ring.
 
 use clap::Parser;
-use rths::config::Config;
+use rths::config::{Overrun, Pacing};
+use rths::daemon::{ClockReport, DaemonArgs, DaemonError, LoopStats, Stage, main_of};
+use rths::ipc::{
+    COMMAND, CommandMsg, Header, Kind, MEASUREMENT, MeasurementMsg, Receiver, Role, Sender,
+    StageState, StopReason, TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
+};
+use rths::realtime::{CountingAllocator, now_ns, sleep_until_ns};
 use rths::rig::VirtualRig;
-use std::path::PathBuf;
+use rths::timing::{Latency, Misses};
 use std::process::ExitCode;
+use std::time::Duration;
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 /// Command line of the plant daemon.
 #[derive(Parser)]
 #[command(
     version,
-    about = "RTHS virtual rig: servo-valve, actuator, piston, compliance spring, specimen"
+    about = "RTHS virtual rig and clock: servo-valve, actuator, piston, compliance spring, specimen"
 )]
 struct Args {
-    /// The test config (TOML).
-    #[arg(long, default_value = "configs/paper.toml")]
-    config: PathBuf,
+    #[command(flatten)]
+    daemon: DaemonArgs,
+}
+
+/// The ports of the clock.
+struct Ports {
+    measurement: Sender<MeasurementMsg>,
+    command: Receiver<CommandMsg>,
+    /// Only read when a command is missing, to tell which peer is silent.
+    target: Receiver<TargetMsg>,
+    telemetry: Sender<TelemetryMsg>,
+}
+
+impl Ports {
+    /// What the senders allocated inside iceoryx2 so far.
+    fn ipc_allocations(&self) -> u64 {
+        self.measurement.allocations() + self.telemetry.allocations()
+    }
+}
+
+/// Sends probes round the ring until `rounds` came back, or names the peer that is missing.
+fn start_barrier(stage: &Stage, ports: &Ports) -> Result<(), DaemonError> {
+    let deadline = now_ns() + stage.start_timeout().as_nanos() as u64;
+    let rounds = u64::from(stage.config.realtime.warmup_rounds.max(1));
+    let mut seq = 0;
+    while seq < rounds {
+        ports.measurement.update_connections()?;
+        ports.measurement.send(MeasurementMsg {
+            header: Header::new(Kind::Probe, seq, stage.hash),
+            ..Default::default()
+        })?;
+        while let Some(c) = ports
+            .command
+            .recv_timeout(Duration::from_millis(if seq == 0 { 20 } else { 200 }))?
+        {
+            if c.header.is(Kind::Probe) && c.header.tick == seq {
+                stage.check_hash(Role::Controller, c.header.config_hash)?;
+                seq += 1;
+                break;
+            }
+        }
+        if now_ns() > deadline {
+            let missing = if ports.measurement.subscribers() == 0 {
+                "numerical-substructure is not running (nobody subscribes to the measurements)"
+            } else if ports.command.publishers() == 0 {
+                "controller is not running (nobody publishes commands)"
+            } else {
+                "the ring does not close (a peer does not answer the start probes)"
+            };
+            return Err(DaemonError::Peer(format!(
+                "start barrier: after {:.1} s, {missing}",
+                stage.config.realtime.start_timeout_s
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Which peer is silent when the command of tick k does not come.
+fn silent_peer(ports: &Ports, k: u64) -> &'static str {
+    let mut target_seen = false;
+    while let Ok(Some(t)) = ports.target.try_recv() {
+        target_seen |= t.header.is(Kind::Data) && t.header.tick >= k;
+    }
+    if target_seen {
+        "controller"
+    } else {
+        "numerical-substructure"
+    }
+}
+
+fn run(args: Args) -> Result<(), DaemonError> {
+    let stage = Stage::load(Role::PlantSim, &args.daemon)?;
+    let node = node(Role::PlantSim.name(), &args.daemon.ipc_prefix)?;
+    let ports = Ports {
+        measurement: Sender::open(&node, MEASUREMENT)?,
+        command: Receiver::open(&node, COMMAND)?,
+        target: Receiver::open(&node, TARGET)?,
+        telemetry: Sender::open(&node, TELEMETRY)?,
+    };
+    let mut rig = VirtualRig::new(&stage.config);
+    let (mut wake, mut ring, mut round_trip) = (Latency::new(), Latency::new(), Latency::new());
+    let mut stats = LoopStats::default();
+    let mut misses = Misses::default();
+    let rt = stage.realtime_setup();
+    let r = &stage.config.realtime;
+    let period = (1e9 / stage.config.test.fs_hz).round() as u64;
+    let ticks = stage.ticks() as u64;
+    let telemetry_every = stage.telemetry_every();
+    let input_timeout = stage.input_timeout().as_nanos() as u64;
+    let bounded_wait = r.pacing == Pacing::Realtime && r.overrun != Overrun::Wait;
+    tracing::info!(ticks, pacing = ?r.pacing, overrun = ?r.overrun, "waiting for the ring");
+    let telemetry =
+        |state: StageState, k: u64, m: &Misses, wake: &Latency, ring: &Latency, s: &LoopStats| {
+            let (w, g) = (wake.percentiles(), ring.percentiles());
+            let _ = ports.telemetry.send(TelemetryMsg {
+                role: Role::PlantSim as u32,
+                state: state as u32,
+                tick: k,
+                ticks_total: ticks,
+                fs_hz: stage.config.test.fs_hz,
+                late_ticks: m.late_ticks,
+                skipped_ticks: m.skipped_ticks,
+                max_consecutive_misses: m.max_consecutive_misses,
+                wake_us: [w.p50, w.p99, w.p999, w.max],
+                ring_us: [g.p50, g.p99, g.p999, g.max],
+                compute_us: [s.last_compute_ns as f64 / 1e3, s.compute.percentiles().max],
+                running_pct: [f64::NAN; 2],
+            });
+        };
+    telemetry(StageState::Starting, 0, &misses, &wake, &ring, &stats);
+    start_barrier(&stage, &ports)?;
+    tracing::info!("ring closed, ticking");
+
+    let t0 = now_ns();
+    let mut slot: u64 = 0;
+    let mut last_x_c = 0.0;
+    let mut last_command_ns = t0;
+    let mut reason = StopReason::Completed;
+    let mut failure = None;
+    let mut k: u64 = 0;
+    while k < ticks {
+        // Wake at this tick's slot; a wake-up later than a whole period skips slots and re-anchors.
+        let mut t_slot = t0 + slot * period;
+        if r.pacing == Pacing::Realtime {
+            sleep_until_ns(t_slot);
+        }
+        let t_wake = now_ns();
+        if r.pacing == Pacing::Realtime {
+            let behind = (t_wake - t_slot) / period;
+            if behind > 0 {
+                misses.skipped_ticks += behind;
+                slot += behind;
+                t_slot += behind * period;
+            }
+            wake.record_ns(t_wake - t_slot);
+        } else {
+            t_slot = t_wake;
+        }
+        if stage.interrupted() {
+            reason = StopReason::Interrupted;
+            break;
+        }
+        let f_true = rig.spring_force();
+        let m = rig.measure();
+        let header = Header::new(Kind::Data, k, stage.hash);
+        let compute_measure = now_ns() - t_wake;
+        ports.measurement.send(MeasurementMsg {
+            header,
+            x_p: m.x_p,
+            x_e: m.x_e,
+            v_e: m.v_e,
+            f_m: m.f_m,
+            f_true,
+        })?;
+
+        // Wait for command k: until the next slot under hold/abort, else until the input timeout.
+        let deadline = t_slot + period;
+        let command = loop {
+            let now = now_ns();
+            if now - last_command_ns > input_timeout {
+                failure = Some(DaemonError::Peer(format!(
+                    "no command for tick {k} for {:.1} s: {} is silent",
+                    r.input_timeout_s,
+                    silent_peer(&ports, k)
+                )));
+                break None;
+            }
+            let limit = if bounded_wait {
+                deadline.saturating_sub(now)
+            } else {
+                input_timeout
+            };
+            match ports
+                .command
+                .recv_timeout(Duration::from_nanos(limit.min(input_timeout)))?
+            {
+                Some(c) if c.header.is(Kind::Data) && c.header.tick == k => break Some(c),
+                Some(c) if c.header.is(Kind::Stop) => {
+                    reason = StopReason::from_code(c.header.reason);
+                    break None;
+                }
+                Some(_) => continue, // a stale command of an earlier tick, or a leftover probe
+                None if bounded_wait && now_ns() >= deadline => break None,
+                None => continue,
+            }
+        };
+        let t_closed = now_ns();
+        let late = t_closed > deadline;
+        match command {
+            Some(c) => {
+                last_command_ns = t_closed;
+                let t0_apply = now_ns();
+                rig.apply(c.x_c);
+                last_x_c = c.x_c;
+                stats.tick(
+                    k,
+                    compute_measure + (now_ns() - t0_apply),
+                    ports.ipc_allocations(),
+                );
+                ring.record_ns(t_closed - t_slot);
+                round_trip.record_ns(t_closed - header.sent_ns);
+                misses.tick(late);
+            }
+            None if failure.is_none() && reason == StopReason::Completed && bounded_wait => {
+                // Hold: the command missed its slot; the rig keeps the last one.
+                rig.apply(last_x_c);
+                misses.tick(true);
+                if r.overrun == Overrun::Abort
+                    && misses.consecutive >= u64::from(r.abort_after_misses)
+                {
+                    reason = StopReason::Overrun;
+                    k += 1;
+                    break;
+                }
+            }
+            None => break,
+        }
+        if k.is_multiple_of(telemetry_every) {
+            telemetry(StageState::Running, k, &misses, &wake, &ring, &stats);
+        }
+        k += 1;
+        slot += 1;
+    }
+    let wall = (now_ns() - t0) as f64 / 1e9;
+    if failure.is_some() {
+        reason = StopReason::PeerFailed;
+    }
+    let mut report = stats.report(Role::PlantSim, k, reason, &rt, ports.ipc_allocations());
+    report.error = failure.as_ref().map(|e| e.to_string());
+    report.clock = Some(ClockReport {
+        expected_ticks: if r.pacing == Pacing::Realtime {
+            slot.min(k + misses.skipped_ticks)
+        } else {
+            k
+        },
+        late_ticks: misses.late_ticks,
+        skipped_ticks: misses.skipped_ticks,
+        max_consecutive_misses: misses.max_consecutive_misses,
+        wake_us: wake.percentiles(),
+        ring_us: ring.percentiles(),
+        round_trip_us: round_trip.percentiles(),
+        wall_time_s: wall,
+    });
+    // The report is on disk before the stop goes round, so the controller can merge it.
+    stage.write_report(&report)?;
+    let final_state = if failure.is_some() {
+        StageState::Failed
+    } else {
+        StageState::Finished
+    };
+    telemetry(final_state, k, &misses, &wake, &ring, &stats);
+    ports.measurement.send(MeasurementMsg {
+        header: Header::stop(k, reason, stage.hash),
+        ..Default::default()
+    })?;
+    tracing::info!(
+        ticks = k,
+        reason = reason.name(),
+        late = misses.late_ticks,
+        skipped = misses.skipped_ticks,
+        "stopped"
+    );
+    match (failure, reason) {
+        (Some(e), _) => Err(e),
+        (None, StopReason::Overrun) => Err(DaemonError::Overrun(format!(
+            "{} consecutive late commands at tick {k}: test aborted",
+            misses.consecutive
+        ))),
+        _ => Ok(()),
+    }
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    match Config::load(&args.config) {
-        Ok(c) => {
-            let _rig = VirtualRig::new(&c);
-            println!(
-                "plant-sim: config {} is valid, virtual rig at {} Hz",
-                args.config.display(),
-                c.test.fs_hz
-            );
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(2)
-        }
-    }
+    main_of(Role::PlantSim, || run(args))
 }

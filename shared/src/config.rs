@@ -29,10 +29,13 @@ pub struct Config {
     pub sensors: SensorsSection,
     /// The compensator and its settings.
     pub compensator: CompensatorSection,
+    /// How the three daemons keep time and use the operating system.
+    #[serde(default)]
+    pub realtime: RealtimeSection,
 }
 
 /// How each subsystem's continuous model is turned into a per-tick step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Integrator {
     /// Fixed-step fourth-order Runge-Kutta with inputs held over the step (the paper's solver).
@@ -43,7 +46,7 @@ pub enum Integrator {
 }
 
 /// Which compensator the controller runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum CompensatorKind {
     /// x_c = x_t.
@@ -62,20 +65,6 @@ impl CompensatorKind {
             CompensatorKind::None => "none",
             CompensatorKind::Iff => "iff",
             CompensatorKind::Ambc => "ambc",
-        }
-    }
-}
-
-impl std::str::FromStr for CompensatorKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "none" => Ok(CompensatorKind::None),
-            "iff" => Ok(CompensatorKind::Iff),
-            "ambc" => Ok(CompensatorKind::Ambc),
-            other => Err(format!(
-                "unknown compensator `{other}` (expected none, iff or ambc)"
-            )),
         }
     }
 }
@@ -291,6 +280,77 @@ pub struct AmbcSection {
     pub filter_cutoff_hz: f64,
 }
 
+/// How ticks follow each other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Pacing {
+    /// One tick per period of the wall clock.
+    #[default]
+    Realtime,
+    /// The next tick as soon as the ring closes (lockstep as fast as possible).
+    Free,
+}
+
+/// What the rig does when the command of a tick is late.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Overrun {
+    /// Wait for it: numerics stay exact, the lateness is recorded, the schedule re-anchors.
+    #[default]
+    Wait,
+    /// Apply the previous command and count the miss (what hardware does).
+    Hold,
+    /// Like hold, but stop the test after `abort_after_misses` consecutive misses.
+    Abort,
+}
+
+/// Real-time settings of the daemons; each OS facility that is refused is warned about once.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RealtimeSection {
+    /// Wall-clock or free pacing.
+    pub pacing: Pacing,
+    /// Behaviour on a late command.
+    pub overrun: Overrun,
+    /// Consecutive misses that stop a test under `overrun = "abort"`.
+    pub abort_after_misses: u32,
+    /// A daemon whose input is silent this long stops, naming the silent peer.
+    pub input_timeout_s: f64,
+    /// How long the clock waits for the whole ring at start.
+    pub start_timeout_s: f64,
+    /// Round trips of the ring before tick 0 (warm caches, faulted pages).
+    pub warmup_rounds: u32,
+    /// CPU all three daemons are pinned to (none: no pinning).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpu: Option<usize>,
+    /// SCHED_FIFO priorities of plant-sim, numerical-substructure and controller (0: no change).
+    pub priorities: [i32; 3],
+    /// Lock all memory (mlockall) before the loop.
+    pub lock_memory: bool,
+    /// Hold /dev/cpu_dma_latency at 0 in the clock process.
+    pub hold_dma_latency: bool,
+    /// Telemetry messages per second from each daemon.
+    pub telemetry_hz: f64,
+}
+
+impl Default for RealtimeSection {
+    fn default() -> Self {
+        RealtimeSection {
+            pacing: Pacing::Realtime,
+            overrun: Overrun::Wait,
+            abort_after_misses: 10,
+            input_timeout_s: 2.0,
+            start_timeout_s: 10.0,
+            warmup_rounds: 256,
+            cpu: Some(0),
+            priorities: [80, 79, 78],
+            lock_memory: true,
+            hold_dma_latency: true,
+            telemetry_hz: 10.0,
+        }
+    }
+}
+
 fn parse_error(path: &Path, text: &str, err: toml::de::Error) -> InputError {
     let mut message = err.message().replace('\n', " ");
     let line = err.span().map(|span| {
@@ -442,7 +502,36 @@ impl Config {
                 ),
             ));
         }
+        let r = &self.realtime;
+        if r.abort_after_misses == 0 {
+            return Err(InputError::invalid(
+                "realtime.abort_after_misses",
+                0,
+                "must be at least 1",
+            ));
+        }
+        positive("realtime.input_timeout_s", r.input_timeout_s)?;
+        positive("realtime.start_timeout_s", r.start_timeout_s)?;
+        positive("realtime.telemetry_hz", r.telemetry_hz)?;
+        for (i, p) in r.priorities.iter().enumerate() {
+            if !(0..=99).contains(p) {
+                return Err(InputError::invalid(
+                    format!("realtime.priorities[{i}]"),
+                    p,
+                    "must be between 0 and 99",
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// A hash of the whole config as run (FNV-1a over its TOML form), compared by the daemons at start.
+    pub fn hash(&self) -> u64 {
+        self.to_toml()
+            .bytes()
+            .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+                (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+            })
     }
 
     /// The tick period 1/fs.

@@ -13,18 +13,23 @@
 //! - [`simulation`]: the whole virtual test tick by tick; [`metrics`]: J2, A2, τ_d, SNR, J4.
 //! - [`output`]: `samples.csv` and `summary.json`; [`model_check`]: the model checks of MODEL.md.
 
+pub mod cli;
 pub mod compensator;
 pub mod config;
+pub mod daemon;
 pub mod error;
 pub mod filters;
+pub mod ipc;
 pub mod lti;
 pub mod metrics;
 pub mod model_check;
 pub mod output;
+pub mod realtime;
 pub mod record;
 pub mod rig;
 pub mod sensors;
 pub mod simulation;
 pub mod structure;
 pub mod substructure;
+pub mod timing;
 pub mod transfer;

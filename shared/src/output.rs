@@ -119,3 +119,136 @@ pub fn write_run_dir(
     let json = serde_json::to_string_pretty(summary).expect("a summary always serialises");
     std::fs::write(dir.join("summary.json"), json + "\n")
 }
+
+/// Takes samples from a real-time loop without blocking it and writes them to `samples.csv` on a
+/// thread of its own, flushing as it goes, so that a crash loses at most the last moments.
+pub struct SampleRecorder {
+    producer: rtrb::Producer<Sample>,
+    done: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    writer: std::thread::JoinHandle<io::Result<Vec<Sample>>>,
+}
+
+impl SampleRecorder {
+    /// Starts the writer for up to `capacity` samples (all of a test: the loop can never find it full).
+    /// Call before raising the loop's priority, so that the writer stays an ordinary thread.
+    pub fn start(path: Option<&Path>, capacity: usize, fs_hz: f64) -> io::Result<Self> {
+        use std::sync::atomic::Ordering;
+        let (producer, mut consumer) = rtrb::RingBuffer::<Sample>::new(capacity.max(1));
+        let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let mut file = match path {
+            Some(p) => {
+                let mut w = BufWriter::new(File::create(p)?);
+                writeln!(w, "{SAMPLES_HEADER}")?;
+                Some(w)
+            }
+            None => None,
+        };
+        let finished = done.clone();
+        let writer = std::thread::Builder::new()
+            .name("samples-writer".into())
+            .spawn(move || {
+                let mut samples = Vec::with_capacity(capacity);
+                loop {
+                    // Read the flag before draining, so that nothing pushed before it is left behind.
+                    let last = finished.load(Ordering::Acquire);
+                    let mut wrote = false;
+                    while let Ok(s) = consumer.pop() {
+                        if let Some(w) = file.as_mut() {
+                            write_sample_row(w, samples.len(), fs_hz, &s)?;
+                        }
+                        samples.push(s);
+                        wrote = true;
+                    }
+                    if let Some(w) = file.as_mut()
+                        && wrote
+                    {
+                        w.flush()?;
+                    }
+                    if last {
+                        return Ok(samples);
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                }
+            })?;
+        Ok(SampleRecorder {
+            producer,
+            done,
+            writer,
+        })
+    }
+
+    /// Hands one sample to the writer; never blocks or allocates. False if the buffer was full.
+    #[inline]
+    pub fn push(&mut self, s: Sample) -> bool {
+        self.producer.push(s).is_ok()
+    }
+
+    /// Waits for the writer to write everything and returns all samples.
+    pub fn finish(self) -> io::Result<Vec<Sample>> {
+        self.done.store(true, std::sync::atomic::Ordering::Release);
+        self.writer
+            .join()
+            .map_err(|_| io::Error::other("the samples writer panicked"))?
+    }
+}
+
+/// The summary of a run through the three daemons: the offline summary's keys, plus the clock's
+/// timing, each stage's compute time and allocations, the settings, the git commit and the kernel.
+/// Reports missing from `dir` (a daemon that died) are named in `missing_reports`.
+pub fn realtime_summary(
+    base: &Summary,
+    config: &Config,
+    dir: &Path,
+    reason: crate::ipc::StopReason,
+    git_commit: &str,
+    kernel: &str,
+) -> serde_json::Value {
+    use crate::ipc::Role;
+    use serde_json::{Map, Value, json};
+    let mut out = serde_json::to_value(base).expect("a summary always serialises");
+    let o = out.as_object_mut().expect("a summary is an object");
+    let (mut compute, mut allocations, mut refused, mut missing) =
+        (Map::new(), Map::new(), Map::new(), Vec::new());
+    for role in Role::ALL {
+        let path = dir.join(format!("{}.json", role.name()));
+        let Some(report) = std::fs::read_to_string(&path)
+            .ok()
+            .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+        else {
+            missing.push(role.name());
+            continue;
+        };
+        compute.insert(role.name().into(), report["compute_us"].clone());
+        allocations.insert(role.name().into(), report["loop_allocations"].clone());
+        refused.insert(role.name().into(), report["realtime_refused"].clone());
+        if role == Role::PlantSim
+            && let Some(clock) = report["clock"].as_object()
+        {
+            for key in [
+                "expected_ticks",
+                "late_ticks",
+                "skipped_ticks",
+                "max_consecutive_misses",
+                "wake_us",
+                "ring_us",
+                "round_trip_us",
+            ] {
+                o.insert(key.into(), clock.get(key).cloned().unwrap_or(Value::Null));
+            }
+        }
+    }
+    o.insert("stop_reason".into(), json!(reason.name()));
+    o.insert("compute_us".into(), Value::Object(compute));
+    o.insert("loop_allocations".into(), Value::Object(allocations));
+    o.insert("realtime_refused".into(), Value::Object(refused));
+    o.insert(
+        "realtime".into(),
+        serde_json::to_value(&config.realtime).expect("settings serialise"),
+    );
+    o.insert("git_commit".into(), json!(git_commit));
+    o.insert("kernel".into(), json!(kernel));
+    if !missing.is_empty() {
+        o.insert("missing_reports".into(), json!(missing));
+    }
+    out
+}

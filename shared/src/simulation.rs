@@ -72,6 +72,40 @@ pub struct Sample {
     pub f_true: f64,
 }
 
+impl Sample {
+    /// The row of one tick from what its three stages produced.
+    #[inline]
+    pub fn new(
+        ag: f64,
+        target: &Target,
+        m: &Measurement,
+        cmd: &Command,
+        x1_ref: f64,
+        f_true: f64,
+    ) -> Self {
+        Sample {
+            ag,
+            f_t: target.f_t,
+            f_m: m.f_m,
+            x_t: cmd.x_t,
+            x_c: cmd.x_c,
+            x_p: m.x_p,
+            x_e: m.x_e,
+            a: cmd.a,
+            x1_ref,
+            f_true,
+        }
+    }
+}
+
+/// Whether a tick stayed within the divergence bound: |x_t|, |x_p|, |x_e| ≤ bound and x_c finite.
+/// The command itself may spike (IFF and AMBC difference x_t three times); the rig's motion may not.
+#[inline]
+pub fn within_bound(bound: f64, cmd: &Command, m: &Measurement) -> bool {
+    let within = |v: f64| v.abs() <= bound; // false for NaN too
+    within(cmd.x_t) && within(m.x_p) && within(m.x_e) && cmd.x_c.is_finite()
+}
+
 /// How a run ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outcome {
@@ -144,23 +178,10 @@ impl VirtualTest {
         let x1_ref = self.reference.displacement(0);
         self.rig.apply(cmd.x_c);
         self.reference.step(ag);
-        let within = |v: f64| v.abs() <= self.bound; // false for NaN too
-        // The command itself may spike (IFF and AMBC difference x_t three times); the rig's motion may not.
-        if !(within(cmd.x_t) && within(m.x_p) && within(m.x_e) && cmd.x_c.is_finite()) {
+        if !within_bound(self.bound, &cmd, &m) {
             return None;
         }
-        Some(Sample {
-            ag,
-            f_t: target.f_t,
-            f_m: m.f_m,
-            x_t: cmd.x_t,
-            x_c: cmd.x_c,
-            x_p: m.x_p,
-            x_e: m.x_e,
-            a: cmd.a,
-            x1_ref,
-            f_true,
-        })
+        Some(Sample::new(ag, &target, &m, &cmd, x1_ref, f_true))
     }
 }
 

@@ -1,8 +1,8 @@
 //! `rths`: the offline tool — the whole virtual test in one process, and the model checks.
 
 use clap::{Parser, Subcommand};
-use rths::config::{CompensatorKind, Config, Integrator};
-use rths::error::InputError;
+use rths::cli::ConfigArgs;
+use rths::config::Config;
 use rths::model_check::ModelCheck;
 use rths::output::{Summary, write_run_dir};
 use rths::simulation::{Outcome, ground_motion, run};
@@ -42,30 +42,8 @@ enum Command {
 
 #[derive(clap::Args)]
 struct SimulateArgs {
-    /// The test config (TOML).
-    #[arg(long, default_value = "configs/paper.toml")]
-    config: PathBuf,
-    /// Compensator: none, iff or ambc (default: the config's).
-    #[arg(long)]
-    compensator: Option<CompensatorKind>,
-    /// Seed of the sensor noise (default: the config's).
-    #[arg(long)]
-    seed: Option<u64>,
-    /// Ground-motion record, a two-column CSV or a PEER .AT2 file (default: the config's).
-    #[arg(long)]
-    record: Option<PathBuf>,
-    /// Fraction of the record's PGA to apply (default: the config's).
-    #[arg(long)]
-    scale: Option<f64>,
-    /// Run only the first SECONDS of the record.
-    #[arg(long, value_name = "SECONDS")]
-    duration: Option<f64>,
-    /// Discretisation: rk4 or zoh (default: the config's).
-    #[arg(long)]
-    integrator: Option<IntegratorArg>,
-    /// Switch every sensor's noise off.
-    #[arg(long)]
-    no_noise: bool,
+    #[command(flatten)]
+    config: ConfigArgs,
     /// Write summary.json, samples.csv and the config used into this directory.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -74,57 +52,15 @@ struct SimulateArgs {
     json: bool,
 }
 
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum IntegratorArg {
-    Rk4,
-    Zoh,
-}
-
-/// Applies the command line on top of the config, validating the result again.
-fn configure(args: &SimulateArgs) -> Result<Config, InputError> {
-    let mut c = Config::load(&args.config)?;
-    if let Some(k) = args.compensator {
-        c.compensator.kind = k;
-    }
-    if let Some(s) = args.seed {
-        c.test.seed = s;
-    }
-    if let Some(r) = &args.record {
-        c.ground_motion.record = rths::config::absolute(r);
-    }
-    if let Some(s) = args.scale {
-        c.ground_motion.pga_fraction = s;
-    }
-    if let Some(d) = args.duration {
-        c.test.duration_s = Some(d);
-    }
-    if let Some(i) = args.integrator {
-        c.test.integrator = match i {
-            IntegratorArg::Rk4 => Integrator::Rk4,
-            IntegratorArg::Zoh => Integrator::Zoh,
-        };
-    }
-    if args.no_noise {
-        c.sensors.silence();
-    }
-    c.validate().map_err(|e| match e {
-        // Overrides come from the command line: say so.
-        InputError::Invalid { key, value, reason } => InputError::Invalid {
-            key: format!("{key} (after command-line overrides)"),
-            value,
-            reason,
-        },
-        other => other,
-    })?;
-    Ok(c)
-}
-
 fn simulate(args: &SimulateArgs) -> Result<ExitCode, ExitCode> {
     let fail = |code: u8, msg: String| {
         eprintln!("error: {msg}");
         ExitCode::from(code)
     };
-    let config = configure(args).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    let config = args
+        .config
+        .load()
+        .map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
     let ag = ground_motion(&config).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
     tracing::info!(
         ticks = ag.len(),

@@ -1,0 +1,328 @@
+//! What the three daemons share around their loops: the command line, start-up, stop signals,
+//! errors with their exit codes, and the report each writes when it stops.
+
+use crate::cli::{ConfigArgs, RealtimeArgs};
+use crate::config::Config;
+use crate::error::InputError;
+use crate::ipc::{IpcError, Role, StopReason};
+use crate::realtime::RealtimeSetup;
+use crate::simulation::ground_motion;
+use crate::timing::{Latency, Percentiles};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+/// The command line of every daemon.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DaemonArgs {
+    /// The test config and its overrides (the three daemons must be given the same).
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Pacing and overrun overrides.
+    #[command(flatten)]
+    pub realtime: RealtimeArgs,
+    /// Run directory for samples, reports and the summary.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Prefix of every iceoryx2 resource, so that two benches on one host stay apart.
+    #[arg(long, default_value = "rths_")]
+    pub ipc_prefix: String,
+}
+
+/// Why a daemon stopped with an error; each has its exit code.
+#[derive(Debug)]
+pub enum DaemonError {
+    /// Bad config, record or arguments.
+    Input(InputError),
+    /// The three daemons were given different configs.
+    ConfigMismatch(String),
+    /// iceoryx2 failed.
+    Ipc(IpcError),
+    /// A peer went silent or never came.
+    Peer(String),
+    /// The test diverged and was stopped.
+    Diverged(String),
+    /// Too many consecutive late commands under `overrun = "abort"`.
+    Overrun(String),
+    /// Results could not be written.
+    Io(String),
+}
+
+impl DaemonError {
+    /// The process exit code: 2 bad input, 3 diverged, 4 peer failure, 5 overrun, 1 otherwise.
+    pub fn exit_code(&self) -> ExitCode {
+        ExitCode::from(match self {
+            DaemonError::Input(_) | DaemonError::ConfigMismatch(_) => 2,
+            DaemonError::Diverged(_) => 3,
+            DaemonError::Peer(_) => 4,
+            DaemonError::Overrun(_) => 5,
+            DaemonError::Ipc(_) | DaemonError::Io(_) => 1,
+        })
+    }
+}
+
+impl std::fmt::Display for DaemonError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DaemonError::Input(e) => write!(f, "{e}"),
+            DaemonError::ConfigMismatch(m)
+            | DaemonError::Peer(m)
+            | DaemonError::Diverged(m)
+            | DaemonError::Overrun(m)
+            | DaemonError::Io(m) => write!(f, "{m}"),
+            DaemonError::Ipc(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl From<InputError> for DaemonError {
+    fn from(e: InputError) -> Self {
+        DaemonError::Input(e)
+    }
+}
+
+impl From<IpcError> for DaemonError {
+    fn from(e: IpcError) -> Self {
+        DaemonError::Ipc(e)
+    }
+}
+
+/// A daemon's loaded test: the config as run, its ground motion, and its stop flag.
+pub struct Stage {
+    /// Which daemon this is.
+    pub role: Role,
+    /// The config with every override applied.
+    pub config: Config,
+    /// Ground acceleration per tick, mm/s².
+    pub ground: Vec<f64>,
+    /// [`Config::hash`] of `config`.
+    pub hash: u64,
+    /// The run directory, if any.
+    pub out: Option<PathBuf>,
+    /// Set by SIGINT or SIGTERM.
+    pub interrupted: Arc<AtomicBool>,
+}
+
+impl Stage {
+    /// Loads the config and record and installs the stop-signal handler.
+    pub fn load(role: Role, args: &DaemonArgs) -> Result<Stage, DaemonError> {
+        let mut config = args.config.load()?;
+        args.realtime.apply(&mut config);
+        config.validate()?;
+        let ground = ground_motion(&config)?;
+        let interrupted = Arc::new(AtomicBool::new(false));
+        let flag = interrupted.clone();
+        // The handler only sets a flag; the loop turns it into a stop that travels round the ring.
+        ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+            .map_err(|e| DaemonError::Io(format!("cannot install the signal handler: {e}")))?;
+        if let Some(dir) = &args.out {
+            std::fs::create_dir_all(dir).map_err(|e| {
+                DaemonError::Io(format!(
+                    "cannot create run directory {}: {e}",
+                    dir.display()
+                ))
+            })?;
+        }
+        Ok(Stage {
+            role,
+            hash: config.hash(),
+            config,
+            ground,
+            out: args.out.clone(),
+            interrupted,
+        })
+    }
+
+    /// Ticks of the whole test.
+    pub fn ticks(&self) -> usize {
+        self.ground.len()
+    }
+
+    /// Whether SIGINT or SIGTERM arrived.
+    #[inline]
+    pub fn interrupted(&self) -> bool {
+        self.interrupted.load(Ordering::Relaxed)
+    }
+
+    /// The input timeout of the config.
+    pub fn input_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.config.realtime.input_timeout_s)
+    }
+
+    /// The start timeout of the config.
+    pub fn start_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.config.realtime.start_timeout_s)
+    }
+
+    /// Applies this daemon's real-time settings to the calling thread.
+    pub fn realtime_setup(&self) -> RealtimeSetup {
+        let r = &self.config.realtime;
+        let is_clock = self.role == Role::PlantSim;
+        RealtimeSetup::apply(
+            r.cpu,
+            r.priorities[self.role as usize],
+            r.lock_memory,
+            is_clock && r.hold_dma_latency,
+        )
+    }
+
+    /// Ticks between two telemetry messages.
+    pub fn telemetry_every(&self) -> u64 {
+        ((self.config.test.fs_hz / self.config.realtime.telemetry_hz).round() as u64).max(1)
+    }
+
+    /// Checks a peer's config hash against ours.
+    pub fn check_hash(&self, peer: Role, hash: u64) -> Result<(), DaemonError> {
+        if hash == self.hash {
+            Ok(())
+        } else {
+            Err(DaemonError::ConfigMismatch(format!(
+                "{} runs a different config (hash {hash:016x}) from {} ({:016x}): start all three with the same config and options",
+                peer.name(),
+                self.role.name(),
+                self.hash
+            )))
+        }
+    }
+
+    /// Writes this daemon's report into the run directory (if any).
+    pub fn write_report(&self, report: &StageReport) -> Result<(), DaemonError> {
+        let Some(dir) = &self.out else { return Ok(()) };
+        write_json(&dir.join(format!("{}.json", self.role.name())), report)
+    }
+}
+
+/// Writes pretty JSON to a file.
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), DaemonError> {
+    let text = serde_json::to_string_pretty(value).expect("reports always serialise") + "\n";
+    std::fs::write(path, text)
+        .map_err(|e| DaemonError::Io(format!("cannot write {}: {e}", path.display())))
+}
+
+/// What one daemon reports when it stops.
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct StageReport {
+    /// The daemon.
+    pub role: &'static str,
+    /// Ticks it executed.
+    pub ticks: u64,
+    /// Why the test stopped, as this daemon saw it.
+    pub stop_reason: &'static str,
+    /// The error that stopped it, if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Its compute time per tick, µs.
+    pub compute_us: Percentiles,
+    /// Heap allocations of the loop thread in steady state (from tick 1024 on), all of them.
+    pub loop_allocations: u64,
+    /// Of those, the ones made inside iceoryx2's send path.
+    pub loop_allocations_iceoryx2: u64,
+    /// Real-time facilities obtained.
+    pub realtime_obtained: Vec<String>,
+    /// Real-time facilities the OS refused.
+    pub realtime_refused: Vec<String>,
+    /// The clock's timing (plant-sim only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clock: Option<ClockReport>,
+}
+
+/// The clock's view of the ring (plant-sim).
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct ClockReport {
+    /// Tick slots of the wall clock from the first tick to the last (executed + skipped).
+    pub expected_ticks: u64,
+    /// Ticks whose command came after the next slot started, or never (hold).
+    pub late_ticks: u64,
+    /// Tick slots that passed without a tick.
+    pub skipped_ticks: u64,
+    /// Longest run of consecutive late ticks.
+    pub max_consecutive_misses: u64,
+    /// Wake-up lateness t_wake - t_slot, µs.
+    pub wake_us: Percentiles,
+    /// Ring closure t_command - t_slot, µs.
+    pub ring_us: Percentiles,
+    /// Round trip t_command - t_measurement_sent, µs.
+    pub round_trip_us: Percentiles,
+    /// Wall time from the first tick to the last, s.
+    pub wall_time_s: f64,
+}
+
+/// The loop state every daemon keeps: its compute-time histogram and allocation baseline.
+#[derive(Default)]
+pub struct LoopStats {
+    /// Compute time per tick.
+    pub compute: Latency,
+    /// Last compute time, ns.
+    pub last_compute_ns: u64,
+    /// Allocation count of the loop thread when steady state began.
+    pub alloc_baseline: Option<u64>,
+    /// Allocations inside iceoryx2 when steady state began.
+    pub ipc_baseline: u64,
+}
+
+/// The tick from which the loop counts allocations.
+pub const STEADY_STATE_TICK: u64 = 1024;
+
+impl LoopStats {
+    /// Records one tick's compute time and, at steady state, starts counting allocations;
+    /// `ipc_allocations` is what the loop's senders have allocated inside iceoryx2 so far.
+    #[inline]
+    pub fn tick(&mut self, tick: u64, compute_ns: u64, ipc_allocations: u64) {
+        self.compute.record_ns(compute_ns);
+        self.last_compute_ns = compute_ns;
+        if tick == STEADY_STATE_TICK {
+            self.alloc_baseline = Some(crate::realtime::thread_allocations());
+            self.ipc_baseline = ipc_allocations;
+        }
+    }
+
+    /// The report of a daemon that executed `ticks` and stopped for `reason`; call it on the loop's
+    /// thread, with the senders' iceoryx2 allocations, before anything else allocates there.
+    pub fn report(
+        &self,
+        role: Role,
+        ticks: u64,
+        reason: StopReason,
+        rt: &RealtimeSetup,
+        ipc_allocations: u64,
+    ) -> StageReport {
+        let total = self
+            .alloc_baseline
+            .map_or(0, |b| crate::realtime::thread_allocations() - b);
+        let ipc = self
+            .alloc_baseline
+            .map_or(0, |_| ipc_allocations - self.ipc_baseline);
+        StageReport {
+            role: role.name(),
+            ticks,
+            stop_reason: reason.name(),
+            error: None,
+            compute_us: self.compute.percentiles(),
+            loop_allocations: total,
+            loop_allocations_iceoryx2: ipc,
+            realtime_obtained: rt.obtained.clone(),
+            realtime_refused: rt.refused.clone(),
+            clock: None,
+        }
+    }
+}
+
+/// Runs a daemon body: logs to stderr, maps its error to a message and exit code.
+pub fn main_of(role: Role, body: impl FnOnce() -> Result<(), DaemonError>) -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .init();
+    match body() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{}: error: {e}", role.name());
+            e.exit_code()
+        }
+    }
+}

@@ -3,7 +3,7 @@
 //! measurement, the target and the command of every tick.
 
 use clap::Parser;
-use rths::daemon::{DaemonArgs, DaemonError, LoopStats, Stage, main_of, write_json};
+use rths::daemon::{DaemonArgs, DaemonError, LoopStats, Received, Stage, main_of, write_json};
 use rths::ipc::{
     COMMAND, CommandMsg, Header, Kind, MEASUREMENT, MeasurementMsg, Receiver, Role, Sender,
     StageState, StopReason, TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
@@ -132,12 +132,17 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let mut outcome = Outcome::Completed;
     let mut timeout = stage.start_timeout();
     let reason = loop {
-        let Some(t) = target_rx.recv_timeout(timeout)? else {
-            send_telemetry(StageState::Failed, k, &stats, &running);
-            return Err(DaemonError::Peer(format!(
-                "no target for {:.1} s at tick {k}: numerical-substructure is silent",
-                timeout.as_secs_f64()
-            )));
+        let t = match stage.receive(&target_rx, timeout)? {
+            Received::Message(t) => t,
+            Received::Interrupted if k == 0 => return Err(DaemonError::Interrupted),
+            Received::Interrupted => continue, // the stop is on its way round the ring
+            Received::Silent => {
+                send_telemetry(StageState::Failed, k, &stats, &running);
+                return Err(DaemonError::Peer(format!(
+                    "no target for {:.1} s at tick {k}: numerical-substructure is silent",
+                    timeout.as_secs_f64()
+                )));
+            }
         };
         let t_recv = now_ns();
         if t.header.is(Kind::Probe) {

@@ -4,7 +4,7 @@
 //! and integrates one step. It has no timer: it blocks on its input.
 
 use clap::Parser;
-use rths::daemon::{DaemonArgs, DaemonError, LoopStats, Stage, main_of};
+use rths::daemon::{DaemonArgs, DaemonError, LoopStats, Received, Stage, main_of};
 use rths::ipc::{
     Header, Kind, MEASUREMENT, MeasurementMsg, Receiver, Role, Sender, StageState, StopReason,
     TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
@@ -60,13 +60,17 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let mut stop_sent = false;
     let mut timeout = stage.start_timeout();
     let reason = loop {
-        let Some(m) = measurement.recv_timeout(timeout)? else {
-            let e = DaemonError::Peer(format!(
-                "no measurement for {:.1} s at tick {k}: plant-sim is silent",
-                timeout.as_secs_f64()
-            ));
-            send_telemetry(StageState::Failed, k, &stats);
-            return Err(e);
+        let m = match stage.receive(&measurement, timeout)? {
+            Received::Message(m) => m,
+            Received::Interrupted if k == 0 => return Err(DaemonError::Interrupted),
+            Received::Interrupted => continue, // plant-sim got the signal too and ends the ring
+            Received::Silent => {
+                send_telemetry(StageState::Failed, k, &stats);
+                return Err(DaemonError::Peer(format!(
+                    "no measurement for {:.1} s at tick {k}: plant-sim is silent",
+                    timeout.as_secs_f64()
+                )));
+            }
         };
         let t_recv = now_ns();
         if m.header.is(Kind::Probe) {

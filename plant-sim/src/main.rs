@@ -17,6 +17,9 @@ use rths::timing::{Latency, Misses};
 use std::process::ExitCode;
 use std::time::Duration;
 
+/// Longest single wait for a command, so that a stop signal is seen while a peer is slow.
+const SLICE_NS: u64 = 50_000_000;
+
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
 
@@ -67,6 +70,9 @@ fn start_barrier(stage: &Stage, ports: &Ports) -> Result<(), DaemonError> {
                 seq += 1;
                 break;
             }
+        }
+        if stage.interrupted() {
+            return Err(DaemonError::Interrupted);
         }
         if now_ns() > deadline {
             let missing = if ports.measurement.subscribers() == 0 {
@@ -202,7 +208,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
             };
             match ports
                 .command
-                .recv_timeout(Duration::from_nanos(limit.min(input_timeout)))?
+                .recv_timeout(Duration::from_nanos(limit.min(input_timeout).min(SLICE_NS)))?
             {
                 Some(c) if c.header.is(Kind::Data) && c.header.tick == k => break Some(c),
                 Some(c) if c.header.is(Kind::Stop) => {
@@ -211,11 +217,15 @@ fn run(args: Args) -> Result<(), DaemonError> {
                 }
                 Some(_) => continue, // a stale command of an earlier tick, or a leftover probe
                 None if bounded_wait && now_ns() >= deadline => break None,
+                None if stage.interrupted() => {
+                    reason = StopReason::Interrupted;
+                    break None;
+                }
                 None => continue,
             }
         };
         let t_closed = now_ns();
-        let late = t_closed > deadline;
+        let late = r.pacing == Pacing::Realtime && t_closed > deadline;
         match command {
             Some(c) => {
                 last_command_ns = t_closed;

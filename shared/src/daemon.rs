@@ -4,11 +4,13 @@
 use crate::cli::{ConfigArgs, RealtimeArgs};
 use crate::config::Config;
 use crate::error::InputError;
-use crate::ipc::{IpcError, Role, StopReason};
+use crate::ipc::{IpcError, Receiver, Role, StopReason};
 use crate::realtime::RealtimeSetup;
 use crate::simulation::ground_motion;
 use crate::timing::{Latency, Percentiles};
+use iceoryx2::prelude::ZeroCopySend;
 use serde::Serialize;
+use std::fmt::Debug;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -49,6 +51,8 @@ pub enum DaemonError {
     Overrun(String),
     /// Results could not be written.
     Io(String),
+    /// SIGINT or SIGTERM before the test started.
+    Interrupted,
 }
 
 impl DaemonError {
@@ -60,6 +64,7 @@ impl DaemonError {
             DaemonError::Peer(_) => 4,
             DaemonError::Overrun(_) => 5,
             DaemonError::Ipc(_) | DaemonError::Io(_) => 1,
+            DaemonError::Interrupted => 130,
         })
     }
 }
@@ -74,6 +79,7 @@ impl std::fmt::Display for DaemonError {
             | DaemonError::Overrun(m)
             | DaemonError::Io(m) => write!(f, "{m}"),
             DaemonError::Ipc(e) => write!(f, "{e}"),
+            DaemonError::Interrupted => write!(f, "interrupted before the test started"),
         }
     }
 }
@@ -174,6 +180,29 @@ impl Stage {
         ((self.config.test.fs_hz / self.config.realtime.telemetry_hz).round() as u64).max(1)
     }
 
+    /// Waits up to `timeout` for the next message, in short slices so that a stop signal is seen
+    /// while waiting; in steady state the first slice returns at once.
+    pub fn receive<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        rx: &Receiver<T>,
+        timeout: Duration,
+    ) -> Result<Received<T>, DaemonError> {
+        const SLICE: Duration = Duration::from_millis(50);
+        let start = std::time::Instant::now();
+        loop {
+            let waited = start.elapsed();
+            if waited >= timeout {
+                return Ok(Received::Silent);
+            }
+            if let Some(m) = rx.recv_timeout((timeout - waited).min(SLICE))? {
+                return Ok(Received::Message(m));
+            }
+            if self.interrupted() {
+                return Ok(Received::Interrupted);
+            }
+        }
+    }
+
     /// Checks a peer's config hash against ours.
     pub fn check_hash(&self, peer: Role, hash: u64) -> Result<(), DaemonError> {
         if hash == self.hash {
@@ -193,6 +222,17 @@ impl Stage {
         let Some(dir) = &self.out else { return Ok(()) };
         write_json(&dir.join(format!("{}.json", self.role.name())), report)
     }
+}
+
+/// What a wait for input ended with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Received<T> {
+    /// A message.
+    Message(T),
+    /// Nothing for the whole timeout.
+    Silent,
+    /// Nothing, and a stop signal arrived.
+    Interrupted,
 }
 
 /// Writes pretty JSON to a file.

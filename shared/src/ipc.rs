@@ -6,7 +6,7 @@
 //! arrives instead of polling.
 
 use crate::realtime::thread_allocations;
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -389,9 +389,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
                 return Ok(None);
             }
             // A notify that lands between receive() and the wait is not lost: the wait returns at once.
-            self.listener
-                .timed_wait(|_| {}, timeout - waited)
-                .map_err(ipc_err("wait failed"))?;
+            // A signal interrupting the wait is a spurious wake-up; the caller checks its stop flag.
+            match self.listener.timed_wait(|_| {}, timeout - waited) {
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(IpcError(format!("wait failed: {e:?}"))),
+            }
         }
     }
 

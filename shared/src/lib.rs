@@ -23,6 +23,7 @@ pub mod ipc;
 pub mod lti;
 pub mod metrics;
 pub mod model_check;
+pub mod monitor;
 pub mod output;
 pub mod realtime;
 pub mod record;

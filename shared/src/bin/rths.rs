@@ -38,6 +38,32 @@ enum Command {
         #[arg(long, default_value = "configs/paper.toml")]
         config: PathBuf,
     },
+    /// Watch a running test (tick, misses, latency percentiles, running J2/A2), or the last run.
+    Monitor {
+        /// Prefix of the bench's iceoryx2 resources.
+        #[arg(long, default_value = "rths_")]
+        ipc_prefix: String,
+        /// Where run directories are, for the last run when none is running.
+        #[arg(long, default_value = "runs")]
+        runs: PathBuf,
+        /// Print one screen and exit.
+        #[arg(long)]
+        once: bool,
+        /// Refresh period, ms.
+        #[arg(long, default_value_t = 200)]
+        interval_ms: u64,
+    },
+    /// Remove the iceoryx2 resources that dead daemons of an earlier crashed run left behind.
+    Clean {
+        /// Prefix of the bench's iceoryx2 resources.
+        #[arg(long, default_value = "rths_")]
+        ipc_prefix: String,
+    },
+    /// Print a run directory's summary.
+    Summary {
+        /// The run directory.
+        dir: PathBuf,
+    },
 }
 
 #[derive(clap::Args)]
@@ -129,6 +155,44 @@ fn main() -> ExitCode {
     let outcome = match &cli.command {
         Command::Simulate(args) => simulate(args),
         Command::CheckModel { config } => check_model(config),
+        Command::Monitor {
+            ipc_prefix,
+            runs,
+            once,
+            interval_ms,
+        } => rths::monitor::run(
+            ipc_prefix,
+            runs,
+            *once,
+            std::time::Duration::from_millis(*interval_ms),
+        )
+        .map(|()| ExitCode::SUCCESS)
+        .map_err(|e| {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_IO)
+        }),
+        Command::Clean { ipc_prefix } => match rths::ipc::clean_dead_nodes(ipc_prefix) {
+            Ok(n) => {
+                if n > 0 {
+                    eprintln!("removed the resources of {n} dead daemon(s)");
+                }
+                Ok(ExitCode::SUCCESS)
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                Err(ExitCode::from(EXIT_IO))
+            }
+        },
+        Command::Summary { dir } => match rths::monitor::describe_run(dir) {
+            Ok(text) => {
+                print!("{text}");
+                Ok(ExitCode::SUCCESS)
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                Err(ExitCode::from(EXIT_INPUT))
+            }
+        },
     };
     outcome.unwrap_or_else(|code| code)
 }

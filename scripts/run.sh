@@ -1,0 +1,93 @@
+#!/usr/bin/env bash
+# Runs one real-time hybrid test through the three daemons.
+#
+#   scripts/run.sh [CONFIG] [--compensator none|iff|ambc] [--pacing realtime|free]
+#                  [--overrun wait|hold|abort] [--duration SECONDS] [--seed N] [--out DIR]
+#                  [--ipc-prefix NAME]
+#
+# Builds in release if needed, removes what a crashed earlier run left in iceoryx2, starts
+# controller, numerical-substructure and plant-sim (the clock last), waits, stops all three on
+# Ctrl-C, prints the summary, and exits non-zero if any daemon failed. Results go to
+# runs/<UTC timestamp>-<config name>/ unless --out says otherwise.
+set -uo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+cd "$root"
+
+usage() { sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; }
+
+config=configs/paper.toml
+out=""
+prefix="rths_"
+overrides=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    -h|--help) usage; exit 0 ;;
+    --compensator|--pacing|--overrun|--duration|--seed)
+      [ $# -ge 2 ] || { echo "run.sh: $1 needs a value" >&2; exit 2; }
+      overrides+=("$1" "$2"); shift 2 ;;
+    --out) [ $# -ge 2 ] || { echo "run.sh: --out needs a value" >&2; exit 2; }; out="$2"; shift 2 ;;
+    --ipc-prefix) [ $# -ge 2 ] || { echo "run.sh: --ipc-prefix needs a value" >&2; exit 2; }; prefix="$2"; shift 2 ;;
+    -*) echo "run.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
+    *) config="$1"; shift ;;
+  esac
+done
+[ -f "$config" ] || { echo "run.sh: config $config not found" >&2; exit 2; }
+name="$(basename "$config" .toml)"
+[ -n "$out" ] || out="runs/$(date -u +%Y%m%dT%H%M%SZ)-$name"
+
+# RTHS_BIN_DIR runs binaries built elsewhere (the tests use the debug build); else build release.
+if [ -n "${RTHS_BIN_DIR:-}" ]; then
+  bin="$RTHS_BIN_DIR"
+else
+  cargo build --release --locked --quiet --bins || { echo "run.sh: build failed" >&2; exit 1; }
+  bin="$root/target/release"
+fi
+mkdir -p "$out" || exit 1
+"$bin/rths" clean --ipc-prefix "$prefix" || exit 1
+
+export RTHS_GIT_COMMIT="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
+args=(--config "$config" "${overrides[@]}" --out "$out" --ipc-prefix "$prefix")
+declare -A pids
+for role in controller numerical-substructure plant-sim; do
+  "$bin/rths-$role" "${args[@]}" 2>"$out/$role.log" &
+  pids[$role]=$!
+done
+
+stopping=0
+stop_all() {
+  stopping=1
+  for role in "${!pids[@]}"; do kill -TERM "${pids[$role]}" 2>/dev/null; done
+}
+trap stop_all INT TERM
+
+first_failed=""
+first_code=0
+remaining=3
+while [ $remaining -gt 0 ]; do
+  wait -n -p done_pid
+  code=$?
+  [ -n "${done_pid:-}" ] || continue   # a trapped signal interrupted the wait
+  remaining=$((remaining - 1))
+  for role in "${!pids[@]}"; do
+    if [ "${pids[$role]}" = "$done_pid" ]; then
+      # After a stop signal, 130 (stopped before the test started) is a clean exit too.
+      if [ $code -ne 0 ] && [ -z "$first_failed" ] && ! { [ $stopping -eq 1 ] && [ $code -eq 130 ]; }; then
+        first_failed=$role; first_code=$code
+        stop_all   # the others stop now instead of at their input timeouts
+      fi
+      unset "pids[$role]"
+    fi
+  done
+  done_pid=""
+done
+
+if [ -f "$out/summary.json" ]; then
+  "$bin/rths" summary "$out"
+fi
+if [ -n "$first_failed" ]; then
+  echo "run.sh: $first_failed failed first (exit $first_code):" >&2
+  grep -h "error" "$out/$first_failed.log" >&2 || tail -n 5 "$out/$first_failed.log" >&2
+  exit "$first_code"
+fi
+[ $stopping -eq 1 ] && { echo "run.sh: stopped by a signal; results so far in $out" >&2; exit 130; }
+echo "results in $out"

@@ -1,0 +1,371 @@
+//! The three daemons over iceoryx2, driven through `scripts/run.sh` with the binaries of this build.
+
+mod common;
+use common::{root, rths, stderr};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::Mutex;
+
+/// The daemons of one test share the machine's CPU 0 at real-time priority: run one bench at a time.
+static BENCH: Mutex<()> = Mutex::new(());
+
+fn bin_dir() -> PathBuf {
+    Path::new(env!("CARGO_BIN_EXE_rths"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// A copy of the paper config with `edits` applied; `no_rt` drops pinning and priorities, so that a
+/// free-running ring does not starve the machine the tests run on.
+fn config(dir: &Path, no_rt: bool, edits: &[(&str, &str)]) -> String {
+    let mut text = std::fs::read_to_string(root().join("configs/paper.toml")).unwrap();
+    text = text.replace("../data/", &format!("{}/data/", root().display()));
+    if no_rt {
+        text = text
+            .replace("priorities = [80, 79, 78]", "priorities = [0, 0, 0]")
+            .replace("\ncpu = 0 ", "\n# cpu = 0 ");
+        text = text
+            .replace("lock_memory = true", "lock_memory = false")
+            .replace("hold_dma_latency = true", "hold_dma_latency = false");
+    }
+    for (from, to) in edits {
+        assert!(text.contains(from), "{from:?} not in paper.toml");
+        text = text.replace(from, to);
+    }
+    let path = dir.join("test.toml");
+    std::fs::write(&path, text).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+fn run_sh(args: &[&str], prefix: &str) -> Output {
+    Command::new(root().join("scripts/run.sh"))
+        .args(args)
+        .args(["--ipc-prefix", prefix])
+        .env("RTHS_BIN_DIR", bin_dir())
+        .current_dir(root())
+        .output()
+        .expect("run.sh runs")
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(
+        &std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+    )
+    .unwrap()
+}
+
+fn logs(out: &Path) -> String {
+    ["plant-sim", "numerical-substructure", "controller"]
+        .iter()
+        .map(|r| {
+            format!(
+                "--- {r}\n{}",
+                std::fs::read_to_string(out.join(format!("{r}.log"))).unwrap_or_default()
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn three_processes_reproduce_the_offline_samples_byte_for_byte() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, &[]);
+    for kind in ["none", "iff", "ambc"] {
+        let out = dir.path().join(format!("rt-{kind}"));
+        let o = run_sh(
+            &[
+                &cfg,
+                "--compensator",
+                kind,
+                "--pacing",
+                "free",
+                "--duration",
+                "6",
+                "--seed",
+                "11",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            &format!("eq{kind}_"),
+        );
+        assert!(
+            o.status.success(),
+            "{kind}: run.sh failed: {}\n{}",
+            String::from_utf8_lossy(&o.stderr),
+            logs(&out)
+        );
+        let offline = dir.path().join(format!("off-{kind}"));
+        let s = rths(&[
+            "simulate",
+            "--config",
+            &cfg,
+            "--compensator",
+            kind,
+            "--duration",
+            "6",
+            "--seed",
+            "11",
+            "--out",
+            offline.to_str().unwrap(),
+        ]);
+        assert!(s.status.success(), "{}", stderr(&s));
+        let (a, b) = (
+            std::fs::read(out.join("samples.csv")).unwrap(),
+            std::fs::read(offline.join("samples.csv")).unwrap(),
+        );
+        assert!(a.len() > 24_000 * 13, "{kind}: samples.csv too short");
+        assert!(
+            a == b,
+            "{kind}: three-process samples differ from rths simulate"
+        );
+        let (rt, off) = (
+            json(&out.join("summary.json")),
+            json(&offline.join("summary.json")),
+        );
+        for key in ["ticks", "j2_pct", "a2_pct", "tau_d_ms", "snr_db", "j4_pct"] {
+            assert_eq!(rt[key], off[key], "{kind}: {key}");
+        }
+        assert_eq!(rt["stop_reason"], "completed");
+    }
+}
+
+#[test]
+fn realtime_timing_report_is_complete_and_consistent() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rt");
+    let cfg = config(dir.path(), false, &[]);
+    let o = run_sh(
+        &[
+            &cfg,
+            "--pacing",
+            "realtime",
+            "--duration",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "rtime_",
+    );
+    assert!(
+        o.status.success(),
+        "run.sh failed: {}\n{}",
+        String::from_utf8_lossy(&o.stderr),
+        logs(&out)
+    );
+    let s = json(&out.join("summary.json"));
+    let ticks = s["ticks"].as_u64().unwrap();
+    assert_eq!(
+        ticks, 12_289,
+        "3 s at 4096 Hz, every tick executed under wait"
+    );
+    let (expected, skipped) = (
+        s["expected_ticks"].as_u64().unwrap(),
+        s["skipped_ticks"].as_u64().unwrap(),
+    );
+    assert_eq!(
+        ticks + skipped,
+        expected,
+        "executed + skipped = expected tick slots"
+    );
+    assert!(s["late_ticks"].as_u64().unwrap() <= ticks);
+    assert!(s["max_consecutive_misses"].as_u64().unwrap() <= s["late_ticks"].as_u64().unwrap());
+    let ordered = |v: &serde_json::Value, what: &str| {
+        let q = |k: &str| {
+            v[k].as_f64()
+                .unwrap_or_else(|| panic!("{what}.{k} missing"))
+        };
+        assert!(
+            q("p50") > 0.0
+                && q("p50") <= q("p99")
+                && q("p99") <= q("p999")
+                && q("p999") <= q("max"),
+            "{what}: {v}"
+        );
+        assert_eq!(
+            v["count"].as_u64().unwrap(),
+            ticks,
+            "{what} counts every tick"
+        );
+    };
+    ordered(&s["ring_us"], "ring_us");
+    ordered(&s["wake_us"], "wake_us");
+    ordered(&s["round_trip_us"], "round_trip_us");
+    for role in ["plant-sim", "numerical-substructure", "controller"] {
+        ordered(&s["compute_us"][role], role);
+    }
+    // Realtime pacing takes about the test's duration of wall time (and never much less).
+    let wall = json(&out.join("plant-sim.json"))["clock"]["wall_time_s"]
+        .as_f64()
+        .unwrap();
+    assert!(wall >= 2.99, "3 s of test took {wall} s of wall time");
+    for key in ["git_commit", "kernel", "realtime"] {
+        assert!(!s[key].is_null(), "{key} missing");
+    }
+}
+
+#[test]
+fn steady_state_ticks_allocate_nothing_beyond_iceoryx2() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("alloc");
+    let cfg = config(dir.path(), true, &[]);
+    let o = run_sh(
+        &[
+            &cfg,
+            "--pacing",
+            "free",
+            "--duration",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "alloc_",
+    );
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stderr),
+        logs(&out)
+    );
+    for role in ["plant-sim", "numerical-substructure", "controller"] {
+        let r = json(&out.join(format!("{role}.json")));
+        let (total, ipc) = (
+            r["loop_allocations"].as_u64().unwrap(),
+            r["loop_allocations_iceoryx2"].as_u64().unwrap(),
+        );
+        let steady_ticks = r["ticks"].as_u64().unwrap() - 1024;
+        // iceoryx2 0.10 allocates once per send (its loan); everything else in the loop is preallocated.
+        assert_eq!(
+            total - ipc,
+            0,
+            "{role}: {} allocations of our own in {steady_ticks} steady-state ticks",
+            total - ipc
+        );
+        assert!(
+            ipc >= steady_ticks,
+            "{role}: the counter saw {ipc} iceoryx2 allocations in {steady_ticks} ticks"
+        );
+    }
+}
+
+#[test]
+fn a_missing_daemon_is_named_and_the_run_fails() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(
+        dir.path(),
+        true,
+        &[("start_timeout_s = 10.0", "start_timeout_s = 1.0")],
+    );
+    // plant-sim alone: nobody subscribes to its measurements.
+    let o = Command::new(bin_dir().join("rths-plant-sim"))
+        .args(["--config", &cfg, "--ipc-prefix", "lonely_"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("numerical-substructure is not running"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn daemons_started_with_different_configs_refuse_to_run() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(
+        dir.path(),
+        true,
+        &[("start_timeout_s = 10.0", "start_timeout_s = 2.0")],
+    );
+    let spawn = |bin: &str, seed: &str| {
+        Command::new(bin_dir().join(bin))
+            .args([
+                "--config",
+                &cfg,
+                "--ipc-prefix",
+                "mismatch_",
+                "--seed",
+                seed,
+                "--duration",
+                "1",
+                "--pacing",
+                "free",
+            ])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let c = spawn("rths-controller", "1");
+    let n = spawn("rths-numerical-substructure", "1");
+    let p = spawn("rths-plant-sim", "2").wait_with_output().unwrap();
+    let n = n.wait_with_output().unwrap();
+    let c = c.wait_with_output().unwrap();
+    assert_eq!(
+        n.status.code(),
+        Some(2),
+        "numerical-substructure: {}",
+        stderr(&n)
+    );
+    assert!(stderr(&n).contains("different config"), "{}", stderr(&n));
+    assert_ne!(p.status.code(), Some(0), "plant-sim: {}", stderr(&p));
+    assert_ne!(c.status.code(), Some(0), "controller: {}", stderr(&c));
+}
+
+#[test]
+fn ctrl_c_stops_all_three_and_keeps_the_results_so_far() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sigint");
+    let cfg = config(dir.path(), false, &[]);
+    let child = Command::new(root().join("scripts/run.sh"))
+        .args([
+            &cfg,
+            "--out",
+            out.to_str().unwrap(),
+            "--ipc-prefix",
+            "sigint_",
+        ])
+        .env("RTHS_BIN_DIR", bin_dir())
+        .current_dir(root())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Let the ring run for a while, then interrupt run.sh as a terminal's Ctrl-C would.
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    send_signal(child.id(), 2);
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stderr),
+        logs(&out)
+    );
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["stop_reason"], "interrupted");
+    let ticks = s["ticks"].as_u64().unwrap();
+    assert!(ticks > 1000 && ticks < 168_674, "{ticks}");
+    let rows = std::fs::read_to_string(out.join("samples.csv"))
+        .unwrap()
+        .lines()
+        .count() as u64
+        - 1;
+    assert_eq!(rows, ticks, "every executed tick is in samples.csv");
+}
+
+/// Sends `signal` to process `pid` with the system's kill command.
+fn send_signal(pid: u32, signal: i32) {
+    let ok = Command::new("kill")
+        .arg(format!("-{signal}"))
+        .arg(pid.to_string())
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill -{signal} {pid}");
+}

@@ -47,38 +47,37 @@ mkdir -p "$out" || exit 1
 
 export RTHS_GIT_COMMIT="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
 args=(--config "$config" "${overrides[@]}" --out "$out" --ipc-prefix "$prefix")
-declare -A pids
-for role in controller numerical-substructure plant-sim; do
+roles=(controller numerical-substructure plant-sim)
+pids=()
+for role in "${roles[@]}"; do
   "$bin/rths-$role" "${args[@]}" 2>"$out/$role.log" &
-  pids[$role]=$!
+  pids+=($!)
 done
 
 stopping=0
 stop_all() {
   stopping=1
-  for role in "${!pids[@]}"; do kill -TERM "${pids[$role]}" 2>/dev/null; done
+  kill -TERM "${pids[@]}" 2>/dev/null
 }
 trap stop_all INT TERM
 
 first_failed=""
 first_code=0
-remaining=3
-while [ $remaining -gt 0 ]; do
+remaining=${#pids[@]}
+while [ "$remaining" -gt 0 ]; do
+  done_pid=""
   wait -n -p done_pid
   code=$?
   [ -n "${done_pid:-}" ] || continue   # a trapped signal interrupted the wait
   remaining=$((remaining - 1))
-  for role in "${!pids[@]}"; do
-    if [ "${pids[$role]}" = "$done_pid" ]; then
-      # After a stop signal, 130 (stopped before the test started) is a clean exit too.
-      if [ $code -ne 0 ] && [ -z "$first_failed" ] && ! { [ $stopping -eq 1 ] && [ $code -eq 130 ]; }; then
-        first_failed=$role; first_code=$code
-        stop_all   # the others stop now instead of at their input timeouts
-      fi
-      unset "pids[$role]"
+  for i in "${!pids[@]}"; do
+    [ "${pids[$i]}" = "$done_pid" ] || continue
+    # After a stop signal, 130 (stopped before the test started) is a clean exit too.
+    if [ "$code" -ne 0 ] && [ -z "$first_failed" ] && ! { [ $stopping -eq 1 ] && [ "$code" -eq 130 ]; }; then
+      first_failed=${roles[$i]}; first_code=$code
+      stop_all   # the others stop now instead of at their input timeouts
     fi
   done
-  done_pid=""
 done
 
 if [ -f "$out/summary.json" ]; then

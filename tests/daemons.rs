@@ -369,3 +369,282 @@ fn send_signal(pid: u32, signal: i32) {
         .success();
     assert!(ok, "kill -{signal} {pid}");
 }
+
+/// The faults section that makes the controller sleep 600 µs (over two periods) every 1000 ticks.
+const SLOW_CONTROLLER: (&str, &str) = (
+    "[realtime]",
+    "[faults]\nstage = \"controller\"\nevery_ticks = 1000\nsleep_us = 600\n\n[realtime]",
+);
+
+#[test]
+fn under_wait_late_commands_are_counted_and_the_samples_stay_exact() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("wait");
+    let cfg = config(dir.path(), false, &[SLOW_CONTROLLER]);
+    let o = run_sh(
+        &[
+            &cfg,
+            "--overrun",
+            "wait",
+            "--duration",
+            "3",
+            "--compensator",
+            "iff",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "wait_",
+    );
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stderr),
+        logs(&out)
+    );
+    let s = json(&out.join("summary.json"));
+    assert!(
+        s["late_ticks"].as_u64().unwrap() >= 12,
+        "12 injected overruns: {}",
+        s["late_ticks"]
+    );
+    assert!(
+        s["skipped_ticks"].as_u64().unwrap() >= 12,
+        "each costs at least a slot: {}",
+        s["skipped_ticks"]
+    );
+    let offline = dir.path().join("off");
+    let r = rths(&[
+        "simulate",
+        "--config",
+        &cfg,
+        "--duration",
+        "3",
+        "--compensator",
+        "iff",
+        "--out",
+        offline.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    assert!(
+        std::fs::read(out.join("samples.csv")).unwrap()
+            == std::fs::read(offline.join("samples.csv")).unwrap(),
+        "wait keeps the numerics exact whatever the timing"
+    );
+}
+
+#[test]
+fn under_hold_the_test_goes_on_and_under_abort_it_stops() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let hold = dir.path().join("hold");
+    let cfg = config(dir.path(), false, &[SLOW_CONTROLLER]);
+    let o = run_sh(
+        &[
+            &cfg,
+            "--overrun",
+            "hold",
+            "--duration",
+            "3",
+            "--out",
+            hold.to_str().unwrap(),
+        ],
+        "hold_",
+    );
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stderr),
+        logs(&hold)
+    );
+    let s = json(&hold.join("summary.json"));
+    assert_eq!(s["ticks"], 12_289);
+    assert!(
+        s["late_ticks"].as_u64().unwrap() >= 12,
+        "{}",
+        s["late_ticks"]
+    );
+
+    let abort = dir.path().join("abort");
+    // 2 ms asleep: several periods, so at least two consecutive misses whatever the phase.
+    let stall = (
+        "[realtime]",
+        "[faults]\nstage = \"controller\"\nevery_ticks = 1000\nsleep_us = 2000\n\n[realtime]",
+    );
+    let cfg = config(
+        dir.path(),
+        false,
+        &[stall, ("abort_after_misses = 10", "abort_after_misses = 2")],
+    );
+    let o = run_sh(
+        &[
+            &cfg,
+            "--overrun",
+            "abort",
+            "--duration",
+            "3",
+            "--out",
+            abort.to_str().unwrap(),
+        ],
+        "abort_",
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(5),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stderr),
+        logs(&abort)
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("plant-sim failed first") && err.contains("consecutive late commands"),
+        "{err}"
+    );
+    let s = json(&abort.join("summary.json"));
+    assert_eq!(s["stop_reason"], "overrun");
+    assert!(
+        s["ticks"].as_u64().unwrap() < 2000,
+        "stopped at the first double miss, tick 999-1000: {}",
+        s["ticks"]
+    );
+}
+
+#[test]
+fn a_peer_that_goes_silent_mid_test_is_named() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("silent");
+    // The substructure stalls for 3 s at tick 5000; the others' input timeout is 1 s.
+    let cfg = config(
+        dir.path(),
+        false,
+        &[
+            ("input_timeout_s = 2.0", "input_timeout_s = 1.0"),
+            (
+                "[realtime]",
+                "[faults]\nstage = \"numerical-substructure\"\nevery_ticks = 5001\nsleep_us = 3000000\n\n[realtime]",
+            ),
+        ],
+    );
+    let o = run_sh(
+        &[&cfg, "--duration", "3", "--out", out.to_str().unwrap()],
+        "silent_",
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(4),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stderr),
+        logs(&out)
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("numerical-substructure is silent"), "{err}");
+}
+
+#[test]
+fn the_monitor_shows_a_running_test_and_then_the_last_run() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let runs = dir.path().join("runs");
+    let out = runs.join("watched");
+    let cfg = config(dir.path(), false, &[]);
+    let monitor = |prefix: &str| {
+        let o = rths(&[
+            "monitor",
+            "--once",
+            "--ipc-prefix",
+            prefix,
+            "--runs",
+            runs.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    assert!(
+        monitor("watch_").contains("no test running"),
+        "before the run"
+    );
+    let child = Command::new(root().join("scripts/run.sh"))
+        .args([
+            &cfg,
+            "--duration",
+            "4",
+            "--out",
+            out.to_str().unwrap(),
+            "--ipc-prefix",
+            "watch_",
+        ])
+        .env("RTHS_BIN_DIR", bin_dir())
+        .current_dir(root())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(2000));
+    let during = monitor("watch_");
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success());
+    for needle in ["plant-sim", "running", "test time", "wake-up", "ring", "J2"] {
+        assert!(
+            during.contains(needle),
+            "{needle:?} not on the screen during the run:\n{during}"
+        );
+    }
+    let after = monitor("watch_");
+    assert!(
+        after.contains("no test running") && after.contains("watched") && after.contains("J2"),
+        "after the run:\n{after}"
+    );
+}
+
+#[test]
+fn a_run_right_after_a_crash_needs_no_clean_up() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, &[]);
+    let crashed = dir.path().join("crashed");
+    let child = Command::new(root().join("scripts/run.sh"))
+        .args([
+            &cfg,
+            "--out",
+            crashed.to_str().unwrap(),
+            "--ipc-prefix",
+            "crash_",
+        ])
+        .env("RTHS_BIN_DIR", bin_dir())
+        .current_dir(root())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // kill -9 every daemon of this bench: nothing of theirs is cleaned up on the way out.
+    let killed = Command::new("pkill")
+        .args(["-9", "-f", "--", "--ipc-prefix crash_"])
+        .status()
+        .unwrap();
+    assert!(killed.success(), "no daemon to kill");
+    let _ = child.wait_with_output();
+    let again = dir.path().join("again");
+    let o = run_sh(
+        &[
+            &cfg,
+            "--pacing",
+            "free",
+            "--duration",
+            "2",
+            "--out",
+            again.to_str().unwrap(),
+        ],
+        "crash_",
+    );
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stderr),
+        logs(&again)
+    );
+    assert_eq!(
+        json(&again.join("summary.json"))["stop_reason"],
+        "completed"
+    );
+}

@@ -132,10 +132,9 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let mut outcome = Outcome::Completed;
     let mut timeout = stage.start_timeout();
     let reason = loop {
-        let t = match stage.receive(&target_rx, timeout)? {
+        let t = match stage.receive(&target_rx, timeout, k == 0)? {
             Received::Message(t) => t,
-            Received::Interrupted if k == 0 => return Err(DaemonError::Interrupted),
-            Received::Interrupted => continue, // the stop is on its way round the ring
+            Received::Interrupted => return Err(DaemonError::Interrupted),
             Received::Silent => {
                 send_telemetry(StageState::Failed, k, &stats, &running);
                 return Err(DaemonError::Peer(format!(
@@ -198,6 +197,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
         }
         let header = Header::new(Kind::Data, k, stage.hash);
         let t_ready = now_ns();
+        stage.inject_fault(k);
         command_tx.send(CommandMsg {
             header,
             x_t: cmd.x_t,

@@ -60,10 +60,9 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let mut stop_sent = false;
     let mut timeout = stage.start_timeout();
     let reason = loop {
-        let m = match stage.receive(&measurement, timeout)? {
+        let m = match stage.receive(&measurement, timeout, k == 0)? {
             Received::Message(m) => m,
-            Received::Interrupted if k == 0 => return Err(DaemonError::Interrupted),
-            Received::Interrupted => continue, // plant-sim got the signal too and ends the ring
+            Received::Interrupted => return Err(DaemonError::Interrupted),
             Received::Silent => {
                 send_telemetry(StageState::Failed, k, &stats);
                 return Err(DaemonError::Peer(format!(
@@ -106,6 +105,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
         reference.step(ag);
         let header = Header::new(Kind::Data, k, stage.hash);
         let t_ready = now_ns();
+        stage.inject_fault(k);
         target.send(TargetMsg {
             header,
             ag,

@@ -245,16 +245,15 @@ fn run(args: Args) -> Result<(), DaemonError> {
                 // Hold: the command missed its slot; the rig keeps the last one.
                 rig.apply(last_x_c);
                 misses.tick(true);
-                if r.overrun == Overrun::Abort
-                    && misses.consecutive >= u64::from(r.abort_after_misses)
-                {
-                    reason = StopReason::Overrun;
-                    k += 1;
-                    break;
-                }
             }
             None => break,
         }
+        if r.overrun == Overrun::Abort && misses.consecutive >= u64::from(r.abort_after_misses) {
+            reason = StopReason::Overrun;
+            k += 1;
+            break;
+        }
+        stage.inject_fault(k);
         if k.is_multiple_of(telemetry_every) {
             telemetry(StageState::Running, k, &misses, &wake, &ring, &stats);
         }

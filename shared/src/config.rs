@@ -32,6 +32,36 @@ pub struct Config {
     /// How the three daemons keep time and use the operating system.
     #[serde(default)]
     pub realtime: RealtimeSection,
+    /// Deliberate faults, for tests of the real-time behaviour; none by default.
+    #[serde(default)]
+    pub faults: FaultsSection,
+}
+
+/// The daemon a fault is injected into.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum FaultStage {
+    /// No fault.
+    #[default]
+    None,
+    /// The rig and clock.
+    PlantSim,
+    /// Floors 2-3.
+    NumericalSubstructure,
+    /// Compensation.
+    Controller,
+}
+
+/// A stage that sleeps past its deadline every so many ticks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct FaultsSection {
+    /// Which daemon sleeps.
+    pub stage: FaultStage,
+    /// It sleeps on every tick k with k % every_ticks == every_ticks - 1 (0: never).
+    pub every_ticks: u64,
+    /// For this long, µs, before it publishes that tick's output.
+    pub sleep_us: u64,
 }
 
 /// How each subsystem's continuous model is turned into a per-tick step.

@@ -2,7 +2,7 @@
 //! errors with their exit codes, and the report each writes when it stops.
 
 use crate::cli::{ConfigArgs, RealtimeArgs};
-use crate::config::Config;
+use crate::config::{Config, FaultStage};
 use crate::error::InputError;
 use crate::ipc::{IpcError, Receiver, Role, StopReason};
 use crate::realtime::RealtimeSetup;
@@ -181,11 +181,14 @@ impl Stage {
     }
 
     /// Waits up to `timeout` for the next message, in short slices so that a stop signal is seen
-    /// while waiting; in steady state the first slice returns at once.
+    /// while waiting if `interruptible` (before the test starts; once it runs, plant-sim turns a
+    /// signal into a stop that comes round the ring, and a dead plant-sim is a timeout).
+    /// In steady state the first slice returns at once.
     pub fn receive<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
         rx: &Receiver<T>,
         timeout: Duration,
+        interruptible: bool,
     ) -> Result<Received<T>, DaemonError> {
         const SLICE: Duration = Duration::from_millis(50);
         let start = std::time::Instant::now();
@@ -197,9 +200,27 @@ impl Stage {
             if let Some(m) = rx.recv_timeout((timeout - waited).min(SLICE))? {
                 return Ok(Received::Message(m));
             }
-            if self.interrupted() {
+            if interruptible && self.interrupted() {
                 return Ok(Received::Interrupted);
             }
+        }
+    }
+
+    /// Sleeps if the config injects a fault into this daemon at tick `k` (a test facility).
+    #[inline]
+    pub fn inject_fault(&self, k: u64) {
+        let f = &self.config.faults;
+        let mine = matches!(
+            (f.stage, self.role),
+            (FaultStage::PlantSim, Role::PlantSim)
+                | (
+                    FaultStage::NumericalSubstructure,
+                    Role::NumericalSubstructure
+                )
+                | (FaultStage::Controller, Role::Controller)
+        );
+        if mine && f.every_ticks > 0 && k % f.every_ticks == f.every_ticks - 1 {
+            std::thread::sleep(Duration::from_micros(f.sleep_us));
         }
     }
 

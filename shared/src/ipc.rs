@@ -344,6 +344,8 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
 pub struct Receiver<T: Debug + ZeroCopySend + 'static> {
     subscriber: Subscriber<ipc::Service, T, ()>,
     listener: Listener<ipc::Service>,
+    /// The listener's socket, for ppoll.
+    fd: i32,
     publishers: PubSub<T>,
 }
 
@@ -359,9 +361,12 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
             .listener_builder()
             .create()
             .map_err(ipc_err("cannot create a listener"))?;
+        // SAFETY: the descriptor is only used for ppoll, while the listener that owns it lives.
+        let fd = unsafe { listener.file_descriptor().native_handle() };
         Ok(Receiver {
             subscriber,
             listener,
+            fd,
             publishers: pubsub,
         })
     }
@@ -377,6 +382,10 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
     }
 
     /// The next sample, waiting at most `timeout` for it.
+    ///
+    /// The wait is a `ppoll` on the listener's socket, which keeps microsecond deadlines:
+    /// iceoryx2's own `timed_wait` sets a socket receive timeout, which the kernel rounds to its
+    /// timer tick (milliseconds), too coarse for a 244 µs period.
     #[inline]
     pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<T>, IpcError> {
         let start = Instant::now();
@@ -388,11 +397,26 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
             if waited >= timeout {
                 return Ok(None);
             }
-            // A notify that lands between receive() and the wait is not lost: the wait returns at once.
-            // A signal interrupting the wait is a spurious wake-up; the caller checks its stop flag.
-            match self.listener.timed_wait(|_| {}, timeout - waited) {
-                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-                Err(e) => return Err(IpcError(format!("wait failed: {e:?}"))),
+            let left = timeout - waited;
+            let ts = libc::timespec {
+                tv_sec: left.as_secs() as libc::time_t,
+                tv_nsec: left.subsec_nanos() as libc::c_long,
+            };
+            let mut pfd = libc::pollfd {
+                fd: self.fd,
+                events: libc::POLLIN,
+                revents: 0,
+            };
+            // SAFETY: one valid pollfd and a valid timespec; the fd lives as long as the listener.
+            // A notify that lands between receive() and ppoll() leaves the socket readable: not lost.
+            // EINTR (a signal) is a spurious wake-up; the caller checks its stop flag.
+            let ready = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+            if ready > 0 {
+                // Consume the notifications, so the next ppoll blocks again.
+                match self.listener.try_wait(|_| {}) {
+                    Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                    Err(e) => return Err(IpcError(format!("wait failed: {e:?}"))),
+                }
             }
         }
     }

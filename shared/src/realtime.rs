@@ -40,6 +40,52 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     {}
 }
 
+/// What a bare timer loop saw: the platform's own wake-up latency, without any of the stack.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TimerReport {
+    /// Ticks run.
+    pub ticks: u64,
+    /// Wake-up lateness t_wake - t_slot, µs.
+    pub wake_us: crate::timing::Percentiles,
+    /// Wake-ups later than one period.
+    pub late_ticks: u64,
+    /// Slots skipped by re-anchoring after such wake-ups.
+    pub skipped_ticks: u64,
+    /// Real-time facilities the OS refused.
+    pub refused: Vec<String>,
+}
+
+/// Sleeps to each slot of a `fs_hz` schedule for `seconds`, as plant-sim does, and records only
+/// the wake-up lateness: what the platform itself allows.
+pub fn timer_loop(seconds: f64, fs_hz: f64, cpu: Option<usize>, priority: i32) -> TimerReport {
+    let setup = RealtimeSetup::apply(cpu, priority, true, true);
+    let period = (1e9 / fs_hz).round() as u64;
+    let total = (seconds * fs_hz) as u64;
+    let mut wake = crate::timing::Latency::new();
+    let (mut late, mut skipped, mut slot, mut ticks) = (0, 0, 1u64, 0u64);
+    let t0 = now_ns();
+    while slot < total {
+        let t_slot = t0 + slot * period;
+        sleep_until_ns(t_slot);
+        let lateness = now_ns() - t_slot;
+        wake.record_ns(lateness);
+        ticks += 1;
+        let behind = lateness / period;
+        if behind > 0 {
+            late += 1;
+            skipped += behind;
+        }
+        slot += 1 + behind;
+    }
+    TimerReport {
+        ticks,
+        wake_us: wake.percentiles(),
+        late_ticks: late,
+        skipped_ticks: skipped,
+        refused: setup.refused,
+    }
+}
+
 /// The facilities a daemon obtained, and what the OS refused.
 #[derive(Debug, Default)]
 pub struct RealtimeSetup {

@@ -59,6 +59,24 @@ enum Command {
         #[arg(long, default_value = "rths_")]
         ipc_prefix: String,
     },
+    /// Measure the platform alone: a bare 4096 Hz timer loop's wake-up latency, set up like plant-sim.
+    Timer {
+        /// How long to run, s.
+        #[arg(long, default_value_t = 41.18)]
+        seconds: f64,
+        /// Tick rate, Hz.
+        #[arg(long, default_value_t = 4096.0)]
+        fs_hz: f64,
+        /// SCHED_FIFO priority (0: none).
+        #[arg(long, default_value_t = 80)]
+        priority: i32,
+        /// CPU to pin to (negative: none).
+        #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+        cpu: i64,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print a run directory's summary.
     Summary {
         /// The run directory.
@@ -183,6 +201,38 @@ fn main() -> ExitCode {
                 Err(ExitCode::from(EXIT_IO))
             }
         },
+        Command::Timer {
+            seconds,
+            fs_hz,
+            priority,
+            cpu,
+            json,
+        } => {
+            let cpu = usize::try_from(*cpu).ok();
+            let report = rths::realtime::timer_loop(*seconds, *fs_hz, cpu, *priority);
+            if *json {
+                println!(
+                    "{}",
+                    serde_json::to_string(&report).expect("report serialises")
+                );
+            } else {
+                let w = report.wake_us;
+                println!(
+                    "bare timer loop, {} ticks at {} Hz: wake-up p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs; \
+                     late {} ({:.3} %), skipped slots {}",
+                    report.ticks,
+                    fs_hz,
+                    w.p50,
+                    w.p99,
+                    w.p999,
+                    w.max,
+                    report.late_ticks,
+                    100.0 * report.late_ticks as f64 / report.ticks.max(1) as f64,
+                    report.skipped_ticks
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Summary { dir } => match rths::monitor::describe_run(dir) {
             Ok(text) => {
                 print!("{text}");

@@ -3,7 +3,7 @@
 //! measurement, the target and the command of every tick.
 
 use clap::Parser;
-use rths::daemon::{DaemonArgs, DaemonError, LoopStats, Received, Stage, main_of, write_json};
+use rths::daemon::{DaemonArgs, DaemonError, Input, LoopStats, Stage, main_of, write_json};
 use rths::ipc::{
     COMMAND, CommandMsg, Header, Kind, MEASUREMENT, MeasurementMsg, Receiver, Role, Sender,
     StageState, StopReason, TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
@@ -130,38 +130,22 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let mut k: u64 = 0;
     let mut stop_sent = false;
     let mut outcome = Outcome::Completed;
-    let mut timeout = stage.start_timeout();
     let reason = loop {
-        let t = match stage.receive(&target_rx, timeout, k == 0)? {
-            Received::Message(t) => t,
-            Received::Interrupted => return Err(DaemonError::Interrupted),
-            Received::Silent => {
+        let probe = |seq| {
+            Ok(command_tx.send(CommandMsg {
+                header: Header::new(Kind::Probe, seq, stage.hash),
+                ..Default::default()
+            })?)
+        };
+        let t = match stage.next_input(&target_rx, Role::NumericalSubstructure, k, probe) {
+            Ok(Input::Data(t)) => t,
+            Ok(Input::Stop(reason)) => break reason,
+            Err(e) => {
                 send_telemetry(StageState::Failed, k, &stats, &running);
-                return Err(DaemonError::Peer(format!(
-                    "no target for {:.1} s at tick {k}: numerical-substructure is silent",
-                    timeout.as_secs_f64()
-                )));
+                return Err(e);
             }
         };
         let t_recv = now_ns();
-        if t.header.is(Kind::Probe) {
-            stage.check_hash(Role::NumericalSubstructure, t.header.config_hash)?;
-            command_tx.send(CommandMsg {
-                header: Header::new(Kind::Probe, t.header.tick, stage.hash),
-                ..Default::default()
-            })?;
-            continue;
-        }
-        if t.header.is(Kind::Stop) {
-            break StopReason::from_code(t.header.reason);
-        }
-        timeout = stage.input_timeout();
-        if t.header.tick != k || k >= ticks {
-            return Err(DaemonError::Peer(format!(
-                "numerical-substructure sent tick {} where tick {k} was due: the ring lost a sample",
-                t.header.tick
-            )));
-        }
         let m = measurement_of(&measurement_rx, &stage, k)?;
         if stop_sent {
             continue; // a stop is on its way round the ring

@@ -4,7 +4,7 @@
 //! and integrates one step. It has no timer: it blocks on its input.
 
 use clap::Parser;
-use rths::daemon::{DaemonArgs, DaemonError, LoopStats, Received, Stage, main_of};
+use rths::daemon::{DaemonArgs, DaemonError, Input, LoopStats, Stage, main_of};
 use rths::ipc::{
     Header, Kind, MEASUREMENT, MeasurementMsg, Receiver, Role, Sender, StageState, StopReason,
     TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
@@ -58,38 +58,22 @@ fn run(args: Args) -> Result<(), DaemonError> {
 
     let mut k: u64 = 0;
     let mut stop_sent = false;
-    let mut timeout = stage.start_timeout();
     let reason = loop {
-        let m = match stage.receive(&measurement, timeout, k == 0)? {
-            Received::Message(m) => m,
-            Received::Interrupted => return Err(DaemonError::Interrupted),
-            Received::Silent => {
+        let probe = |seq| {
+            Ok(target.send(TargetMsg {
+                header: Header::new(Kind::Probe, seq, stage.hash),
+                ..Default::default()
+            })?)
+        };
+        let m = match stage.next_input(&measurement, Role::PlantSim, k, probe) {
+            Ok(Input::Data(m)) => m,
+            Ok(Input::Stop(reason)) => break reason,
+            Err(e) => {
                 send_telemetry(StageState::Failed, k, &stats);
-                return Err(DaemonError::Peer(format!(
-                    "no measurement for {:.1} s at tick {k}: plant-sim is silent",
-                    timeout.as_secs_f64()
-                )));
+                return Err(e);
             }
         };
         let t_recv = now_ns();
-        if m.header.is(Kind::Probe) {
-            stage.check_hash(Role::PlantSim, m.header.config_hash)?;
-            target.send(TargetMsg {
-                header: Header::new(Kind::Probe, m.header.tick, stage.hash),
-                ..Default::default()
-            })?;
-            continue;
-        }
-        if m.header.is(Kind::Stop) {
-            break StopReason::from_code(m.header.reason);
-        }
-        timeout = stage.input_timeout();
-        if m.header.tick != k || k >= ticks {
-            return Err(DaemonError::Peer(format!(
-                "plant-sim sent tick {} where tick {k} was due: the ring lost a sample",
-                m.header.tick
-            )));
-        }
         if stage.interrupted() && !stop_sent {
             // Replace this tick's output by a stop; the plant ends the ring and we hear of it.
             target.send(TargetMsg {

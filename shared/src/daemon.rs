@@ -4,7 +4,7 @@
 use crate::cli::{ConfigArgs, RealtimeArgs};
 use crate::config::{Config, FaultStage};
 use crate::error::InputError;
-use crate::ipc::{IpcError, Receiver, Role, StopReason};
+use crate::ipc::{IpcError, Kind, Receiver, RingMessage, Role, StopReason};
 use crate::realtime::RealtimeSetup;
 use crate::simulation::ground_motion;
 use crate::timing::{Latency, Percentiles};
@@ -224,6 +224,52 @@ impl Stage {
         }
     }
 
+    /// The next message of tick `k` from `peer` on `rx`: probes of the start barrier are checked
+    /// (config hash) and answered with `answer_probe(seq)`; a stop ends the input; a silent peer, a
+    /// lost tick or a signal before the start is an error.
+    pub fn next_input<T: RingMessage>(
+        &self,
+        rx: &Receiver<T>,
+        peer: Role,
+        k: u64,
+        mut answer_probe: impl FnMut(u64) -> Result<(), DaemonError>,
+    ) -> Result<Input<T>, DaemonError> {
+        let timeout = if k == 0 {
+            self.start_timeout()
+        } else {
+            self.input_timeout()
+        };
+        loop {
+            let m = match self.receive(rx, timeout, k == 0)? {
+                Received::Message(m) => m,
+                Received::Interrupted => return Err(DaemonError::Interrupted),
+                Received::Silent => {
+                    return Err(DaemonError::Peer(format!(
+                        "nothing from {} for {:.1} s at tick {k}: {} is silent",
+                        peer.name(),
+                        timeout.as_secs_f64(),
+                        peer.name()
+                    )));
+                }
+            };
+            let h = *m.header();
+            if h.is(Kind::Probe) {
+                self.check_hash(peer, h.config_hash)?;
+                answer_probe(h.tick)?;
+            } else if h.is(Kind::Stop) {
+                return Ok(Input::Stop(StopReason::from_code(h.reason)));
+            } else if h.tick != k || k >= self.ticks() as u64 {
+                return Err(DaemonError::Peer(format!(
+                    "{} sent tick {} where tick {k} was due: the ring lost a sample",
+                    peer.name(),
+                    h.tick
+                )));
+            } else {
+                return Ok(Input::Data(m));
+            }
+        }
+    }
+
     /// Checks a peer's config hash against ours.
     pub fn check_hash(&self, peer: Role, hash: u64) -> Result<(), DaemonError> {
         if hash == self.hash {
@@ -243,6 +289,15 @@ impl Stage {
         let Some(dir) = &self.out else { return Ok(()) };
         write_json(&dir.join(format!("{}.json", self.role.name())), report)
     }
+}
+
+/// The next input of a stage that has no clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Input<T> {
+    /// The data of the tick that was due.
+    Data(T),
+    /// The test stops.
+    Stop(StopReason),
 }
 
 /// What a wait for input ended with.

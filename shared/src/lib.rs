@@ -24,6 +24,7 @@ pub mod lti;
 pub mod metrics;
 pub mod model_check;
 pub mod monitor;
+pub mod montecarlo;
 pub mod output;
 pub mod realtime;
 pub mod record;

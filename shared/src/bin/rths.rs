@@ -77,11 +77,137 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Robustness by Monte Carlo: Latin hypercube samples, every compensator on the same samples (Table 4).
+    Montecarlo(MontecarloArgs),
     /// Print a run directory's summary.
     Summary {
         /// The run directory.
         dir: PathBuf,
     },
+}
+
+#[derive(clap::Args)]
+struct MontecarloArgs {
+    /// The base test config (TOML).
+    #[arg(long, default_value = "configs/paper.toml")]
+    config: PathBuf,
+    /// Samples per uncertainty level.
+    #[arg(long, default_value_t = 100)]
+    n: usize,
+    /// Uncertainty levels, %.
+    #[arg(long, value_delimiter = ',', default_value = "10,20,30")]
+    levels: Vec<f64>,
+    /// Half-width of each factor's range as a fraction of the level (0.5: "30 %" is U[0.85, 1.15]).
+    #[arg(long, default_value_t = 0.5)]
+    half_width: f64,
+    /// Compensators, run on the same samples.
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "none,iff,ambc"
+    )]
+    compensators: Vec<rths::config::CompensatorKind>,
+    /// Seed of the sampling and the noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Run only the first SECONDS of the record.
+    #[arg(long, value_name = "SECONDS")]
+    duration: Option<f64>,
+    /// Output directory for runs.csv, table.md and table.json.
+    #[arg(long, default_value = "runs/montecarlo")]
+    out: PathBuf,
+}
+
+fn montecarlo(a: &MontecarloArgs) -> Result<ExitCode, ExitCode> {
+    let fail = |code: u8, msg: String| {
+        eprintln!("error: {msg}");
+        ExitCode::from(code)
+    };
+    if a.n == 0 {
+        return Err(fail(EXIT_INPUT, "--n must be at least 1".into()));
+    }
+    if let Some(l) = a
+        .levels
+        .iter()
+        .find(|l| !(l.is_finite() && **l >= 0.0 && **l * a.half_width < 100.0))
+    {
+        return Err(fail(
+            EXIT_INPUT,
+            format!(
+                "--levels: {l} % with --half-width {} leaves no positive range",
+                a.half_width
+            ),
+        ));
+    }
+    if !(a.half_width.is_finite() && a.half_width > 0.0) {
+        return Err(fail(
+            EXIT_INPUT,
+            format!("--half-width {} must be positive", a.half_width),
+        ));
+    }
+    let mut config = Config::load(&a.config).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    if let Some(d) = a.duration {
+        config.test.duration_s = Some(d);
+        config
+            .validate()
+            .map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    }
+    let ag =
+        rths::simulation::ground_motion(&config).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    let study = rths::montecarlo::Study {
+        n: a.n,
+        levels_pct: a.levels.clone(),
+        half_width: a.half_width,
+        compensators: a.compensators.clone(),
+        seed: a.seed,
+    };
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let total = (a.n * a.levels.len() * a.compensators.len()) as u64;
+    let bar = indicatif::ProgressBar::new(total).with_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} runs, eta {eta}",
+        )
+        .expect("valid template"),
+    );
+    let start = Instant::now();
+    let result = rths::montecarlo::run_study(&config, &ag, &study, jobs, &|| bar.inc(1))
+        .map_err(|e| fail(EXIT_IO, e))?;
+    bar.finish_and_clear();
+    let wall = start.elapsed().as_secs_f64();
+    let ticks: usize = ag.len() * total as usize;
+    let md = result.markdown()
+        + &format!(
+            "\n{total} runs in {wall:.1} s on {jobs} thread(s): {:.1} ns per simulated tick (wall / ticks).\n",
+            wall * 1e9 / ticks as f64
+        );
+    let write = |name: &str, text: &str| {
+        std::fs::write(a.out.join(name), text).map_err(|e| {
+            fail(
+                EXIT_IO,
+                format!("cannot write {}: {e}", a.out.join(name).display()),
+            )
+        })
+    };
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| fail(EXIT_IO, format!("cannot create {}: {e}", a.out.display())))?;
+    write("runs.csv", &result.runs_csv())?;
+    write("table.md", &md)?;
+    let json = serde_json::json!({
+        "n": result.n, "seed": result.seed, "half_width": result.half_width, "levels_pct": a.levels,
+        "jobs": jobs, "wall_time_s": wall, "table": result.table,
+    });
+    write(
+        "table.json",
+        &(serde_json::to_string_pretty(&json).expect("serialises") + "\n"),
+    )?;
+    print!("{md}");
+    Ok(ExitCode::SUCCESS)
 }
 
 #[derive(clap::Args)]
@@ -233,6 +359,7 @@ fn main() -> ExitCode {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Montecarlo(args) => montecarlo(args),
         Command::Summary { dir } => match rths::monitor::describe_run(dir) {
             Ok(text) => {
                 print!("{text}");

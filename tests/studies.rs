@@ -1,0 +1,74 @@
+//! The studies through the real `rths` binary.
+
+mod common;
+use common::{rths, stderr};
+
+#[test]
+fn montecarlo_is_the_same_whatever_the_number_of_jobs() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |jobs: &str| {
+        let out = dir.path().join(format!("jobs{jobs}"));
+        let o = rths(&[
+            "montecarlo",
+            "--n",
+            "4",
+            "--levels",
+            "10,30",
+            "--duration",
+            "6",
+            "--seed",
+            "5",
+            "--jobs",
+            jobs,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        (
+            std::fs::read_to_string(out.join("runs.csv")).unwrap(),
+            String::from_utf8(o.stdout).unwrap(),
+        )
+    };
+    let (one, table) = run("1");
+    let (two, _) = run("2");
+    assert_eq!(one, two, "runs.csv must not depend on --jobs");
+    assert_eq!(
+        one.lines().count(),
+        1 + 4 * 2 * 3,
+        "4 samples × 2 levels × 3 compensators"
+    );
+    for needle in [
+        "| 10 % | none",
+        "| 30 % | ambc",
+        "ambc (paper)",
+        "total-width reading",
+    ] {
+        assert!(table.contains(needle), "{needle:?} missing in\n{table}");
+    }
+    // Every compensator saw the same sample: the factor columns agree within a (level, sample).
+    let rows: Vec<Vec<&str>> = one
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    for chunk in rows.chunks(3) {
+        assert!(
+            chunk
+                .iter()
+                .all(|r| r[3..13] == chunk[0][3..13] && r[1] == chunk[0][1]),
+            "{chunk:?}"
+        );
+    }
+}
+
+#[test]
+fn montecarlo_rejects_bad_arguments() {
+    for args in [
+        vec!["montecarlo", "--n", "0"],
+        vec!["montecarlo", "--levels", "250"],
+        vec!["montecarlo", "--half-width=-1"],
+    ] {
+        let o = rths(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+    }
+}

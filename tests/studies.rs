@@ -72,3 +72,50 @@ fn montecarlo_rejects_bad_arguments() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn tune_resumed_from_a_checkpoint_ends_where_an_uninterrupted_run_ends() {
+    let dir = tempfile::tempdir().unwrap();
+    let tune = |out: &std::path::Path, generations: &str, resume: bool| {
+        let mut args = vec![
+            "tune",
+            "--particles",
+            "4",
+            "--samples",
+            "6",
+            "--window",
+            "5,6.5",
+            "--seed",
+            "3",
+            "--generations",
+            generations,
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if resume {
+            args.push("--resume");
+        }
+        let o = rths(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let straight = dir.path().join("straight");
+    let printed = tune(&straight, "3", false);
+    assert!(printed.contains("log10_gamma = ["), "{printed}");
+    let split = dir.path().join("split");
+    tune(&split, "2", false);
+    tune(&split, "3", true);
+    let read = |d: &std::path::Path, f: &str| std::fs::read_to_string(d.join(f)).unwrap();
+    assert_eq!(read(&straight, "best.toml"), read(&split, "best.toml"));
+    assert_eq!(read(&straight, "history.csv"), read(&split, "history.csv"));
+    assert_eq!(read(&straight, "history.csv").lines().count(), 1 + 3);
+    // A best.toml is a valid config fragment with the four gains.
+    let best: toml::Value = toml::from_str(&read(&straight, "best.toml")).unwrap();
+    assert_eq!(
+        best["compensator"]["ambc"]["log10_gamma"]
+            .as_array()
+            .unwrap()
+            .len(),
+        4
+    );
+}

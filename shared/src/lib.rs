@@ -35,3 +35,4 @@ pub mod structure;
 pub mod substructure;
 pub mod timing;
 pub mod transfer;
+pub mod tuning;

@@ -104,6 +104,11 @@ impl ReferenceSimulation {
         }
     }
 
+    /// The state now: displacements of floors 1-3 (mm), then their velocities (mm/s).
+    pub fn state(&self) -> &SVector<f64, 6> {
+        &self.state
+    }
+
     /// Displacement of floor `i` (0-based) now, mm.
     pub fn displacement(&self, i: usize) -> f64 {
         self.state[i]

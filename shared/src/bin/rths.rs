@@ -79,6 +79,8 @@ enum Command {
     },
     /// Robustness by Monte Carlo: Latin hypercube samples, every compensator on the same samples (Table 4).
     Montecarlo(MontecarloArgs),
+    /// Tune the AMBC gains: a particle swarm over log10 Γ in the open-loop set-up of Fig 8.
+    Tune(TuneArgs),
     /// Print a run directory's summary.
     Summary {
         /// The run directory.
@@ -207,6 +209,204 @@ fn montecarlo(a: &MontecarloArgs) -> Result<ExitCode, ExitCode> {
         &(serde_json::to_string_pretty(&json).expect("serialises") + "\n"),
     )?;
     print!("{md}");
+    Ok(ExitCode::SUCCESS)
+}
+
+#[derive(clap::Args)]
+struct TuneArgs {
+    /// The base test config (TOML).
+    #[arg(long, default_value = "configs/paper.toml")]
+    config: PathBuf,
+    /// Particles.
+    #[arg(long, default_value_t = 20)]
+    particles: usize,
+    /// Generations.
+    #[arg(long, default_value_t = 50)]
+    generations: usize,
+    /// Calibration samples (Table 3, Latin hypercube) per particle.
+    #[arg(long, default_value_t = 100)]
+    samples: usize,
+    /// Scored window of the record, s (start,end).
+    #[arg(long, value_delimiter = ',', default_value = "5,12")]
+    window: Vec<f64>,
+    /// Lower bounds of log10 Γ.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_negative_numbers = true,
+        default_value = "2,0,-2,-4"
+    )]
+    lower: Vec<f64>,
+    /// Upper bounds of log10 Γ.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_negative_numbers = true,
+        default_value = "10,8,6,4"
+    )]
+    upper: Vec<f64>,
+    /// Inertia weight.
+    #[arg(long, default_value_t = 0.5)]
+    inertia: f64,
+    /// Acceleration weights towards the particle's and the swarm's best.
+    #[arg(long, value_delimiter = ',', default_value = "0.5,0.5")]
+    weights: Vec<f64>,
+    /// Seed of the samples, the noise and the swarm.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Continue from the checkpoint in --out.
+    #[arg(long)]
+    resume: bool,
+    /// Output directory: checkpoint.json, history.csv, best.toml.
+    #[arg(long, default_value = "runs/tune")]
+    out: PathBuf,
+}
+
+fn four(name: &str, v: &[f64]) -> Result<[f64; 4], String> {
+    <[f64; 4]>::try_from(v)
+        .map_err(|_| format!("--{name} takes 4 comma-separated numbers, got {}", v.len()))
+}
+
+fn tune(a: &TuneArgs) -> Result<ExitCode, ExitCode> {
+    use rths::tuning::{Swarm, SwarmState, r2, table3_samples};
+    let fail = |code: u8, msg: String| {
+        eprintln!("error: {msg}");
+        ExitCode::from(code)
+    };
+    let (lower, upper) = (
+        four("lower", &a.lower).map_err(|e| fail(EXIT_INPUT, e))?,
+        four("upper", &a.upper).map_err(|e| fail(EXIT_INPUT, e))?,
+    );
+    let increasing = |a: f64, b: f64| a.is_finite() && b.is_finite() && a < b;
+    if (0..4).any(|d| !increasing(lower[d], upper[d])) {
+        return Err(fail(
+            EXIT_INPUT,
+            format!("--lower {lower:?} must be below --upper {upper:?}"),
+        ));
+    }
+    if a.particles == 0
+        || a.samples == 0
+        || a.window.len() != 2
+        || a.weights.len() != 2
+        || !increasing(a.window[0], a.window[1])
+    {
+        return Err(fail(EXIT_INPUT, "--particles and --samples must be positive, --window start,end increasing, --weights two numbers".into()));
+    }
+    let config = Config::load(&a.config).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    let ag =
+        rths::simulation::ground_motion(&config).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    let fs = config.test.fs_hz;
+    let window = (
+        (a.window[0] * fs) as usize,
+        ((a.window[1] * fs) as usize).min(ag.len()),
+    );
+    let settings = Swarm {
+        particles: a.particles,
+        generations: a.generations,
+        samples: a.samples,
+        lower,
+        upper,
+        inertia: a.inertia,
+        cognitive: a.weights[0],
+        social: a.weights[1],
+        window_s: (a.window[0], a.window[1]),
+        seed: a.seed,
+    };
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| fail(EXIT_IO, format!("cannot create {}: {e}", a.out.display())))?;
+    let checkpoint = a.out.join("checkpoint.json");
+    let mut state = if a.resume {
+        let text = std::fs::read_to_string(&checkpoint).map_err(|e| {
+            fail(
+                EXIT_INPUT,
+                format!("cannot resume from {}: {e}", checkpoint.display()),
+            )
+        })?;
+        let mut s: SwarmState = serde_json::from_str(&text)
+            .map_err(|e| fail(EXIT_INPUT, format!("{}: {e}", checkpoint.display())))?;
+        // Only the number of generations may change on resume.
+        if (Swarm {
+            generations: s.settings.generations,
+            ..settings.clone()
+        }) != s.settings
+        {
+            return Err(fail(
+                EXIT_INPUT,
+                format!(
+                    "{} was written with other settings: resume with the same options",
+                    checkpoint.display()
+                ),
+            ));
+        }
+        s.settings.generations = settings.generations;
+        s
+    } else {
+        SwarmState::new(settings.clone())
+    };
+    let samples = table3_samples(a.samples, a.seed);
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| fail(EXIT_IO, e.to_string()))?;
+    let left = (a.generations.saturating_sub(state.generation) * a.particles) as u64;
+    let bar = indicatif::ProgressBar::new(left).with_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} particles, eta {eta} {msg}",
+        )
+        .expect("valid template"),
+    );
+    let start = Instant::now();
+    let mut evaluated = 0u64;
+    while state.generation < a.generations {
+        pool.install(|| {
+            state.step(&mut |p| {
+                let v = r2(&config, &ag, &samples, window, *p);
+                bar.inc(1);
+                evaluated += 1;
+                v
+            })
+        });
+        bar.set_message(format!("best R2 {:.3} %", state.global.1));
+        let json = serde_json::to_string_pretty(&state).expect("state serialises");
+        std::fs::write(&checkpoint, json).map_err(|e| {
+            fail(
+                EXIT_IO,
+                format!("cannot write {}: {e}", checkpoint.display()),
+            )
+        })?;
+    }
+    bar.finish_and_clear();
+    let wall = start.elapsed().as_secs_f64();
+    let mut history = String::from("generation,best_r2_pct,mean_r2_pct\n");
+    for (g, (best, mean)) in state.history.iter().enumerate() {
+        history += &format!("{},{best},{mean}\n", g + 1);
+    }
+    let (g, r) = state.global;
+    let best = format!(
+        "# Best gains of rths tune ({} particles x {} generations x {} samples, seed {}): R2 = {r:.4} %\n[compensator.ambc]\nlog10_gamma = [{:.3}, {:.3}, {:.3}, {:.3}]\n",
+        a.particles, a.generations, a.samples, a.seed, g[0], g[1], g[2], g[3]
+    );
+    for (name, text) in [("history.csv", &history), ("best.toml", &best)] {
+        std::fs::write(a.out.join(name), text)
+            .map_err(|e| fail(EXIT_IO, format!("cannot write {name}: {e}")))?;
+    }
+    let sims = evaluated * a.samples as u64;
+    let ticks = sims * (window.1 - window.0) as u64;
+    print!("{best}");
+    println!(
+        "{sims} simulations in {wall:.1} s on {jobs} thread(s) ({:.1} ns per rig tick, wall / ticks); paper: Γ* = [4.311, 5.852, 2.373, -1.726], R2 = 4.55 %",
+        if ticks > 0 {
+            wall * 1e9 / ticks as f64
+        } else {
+            0.0
+        }
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -360,6 +560,7 @@ fn main() -> ExitCode {
             Ok(ExitCode::SUCCESS)
         }
         Command::Montecarlo(args) => montecarlo(args),
+        Command::Tune(args) => tune(args),
         Command::Summary { dir } => match rths::monitor::describe_run(dir) {
             Ok(text) => {
                 print!("{text}");

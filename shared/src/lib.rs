@@ -26,6 +26,7 @@ pub mod model_check;
 pub mod monitor;
 pub mod montecarlo;
 pub mod output;
+pub mod plots;
 pub mod realtime;
 pub mod record;
 pub mod rig;

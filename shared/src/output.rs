@@ -252,3 +252,47 @@ pub fn realtime_summary(
     }
     out
 }
+
+/// Reads a `samples.csv` back: the time of each row and its sample (the noise-free force, not
+/// written, reads as NaN).
+pub fn read_samples(path: &Path) -> Result<(Vec<f64>, Vec<Sample>), String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let mut lines = text.lines();
+    if lines.next() != Some(SAMPLES_HEADER) {
+        return Err(format!(
+            "{}: not a samples.csv (its header differs)",
+            path.display()
+        ));
+    }
+    let (mut t, mut s) = (Vec::new(), Vec::new());
+    for (i, line) in lines.enumerate() {
+        let v: Vec<f64> = line
+            .split(',')
+            .map(|x| x.parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|e| format!("{} line {}: {e}", path.display(), i + 2))?;
+        if v.len() != 13 {
+            return Err(format!(
+                "{} line {}: {} columns, expected 13",
+                path.display(),
+                i + 2,
+                v.len()
+            ));
+        }
+        t.push(v[0]);
+        s.push(Sample {
+            ag: v[1],
+            f_t: v[2],
+            f_m: v[3],
+            x_t: v[4],
+            x_c: v[5],
+            x_p: v[6],
+            x_e: v[7],
+            a: [v[8], v[9], v[10], v[11]],
+            x1_ref: v[12],
+            f_true: f64::NAN,
+        });
+    }
+    Ok((t, s))
+}

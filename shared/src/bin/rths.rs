@@ -81,6 +81,11 @@ enum Command {
     Montecarlo(MontecarloArgs),
     /// Tune the AMBC gains: a particle swarm over log10 Γ in the open-loop set-up of Fig 8.
     Tune(TuneArgs),
+    /// Draw a run directory's figures (PNG and SVG) into RUN_DIR/figures.
+    Plot {
+        /// The run directory (from rths simulate --out or scripts/run.sh).
+        dir: PathBuf,
+    },
     /// Print a run directory's summary.
     Summary {
         /// The run directory.
@@ -199,6 +204,7 @@ fn montecarlo(a: &MontecarloArgs) -> Result<ExitCode, ExitCode> {
     std::fs::create_dir_all(&a.out)
         .map_err(|e| fail(EXIT_IO, format!("cannot create {}: {e}", a.out.display())))?;
     write("runs.csv", &result.runs_csv())?;
+    rths::plots::montecarlo_figures(&a.out, &result).map_err(|e| fail(EXIT_IO, e))?;
     write("table.md", &md)?;
     let json = serde_json::json!({
         "n": result.n, "seed": result.seed, "half_width": result.half_width, "levels_pct": a.levels,
@@ -396,6 +402,7 @@ fn tune(a: &TuneArgs) -> Result<ExitCode, ExitCode> {
         std::fs::write(a.out.join(name), text)
             .map_err(|e| fail(EXIT_IO, format!("cannot write {name}: {e}")))?;
     }
+    rths::plots::convergence(&a.out, &state.history).map_err(|e| fail(EXIT_IO, e))?;
     let sims = evaluated * a.samples as u64;
     let ticks = sims * (window.1 - window.0) as u64;
     print!("{best}");
@@ -560,6 +567,18 @@ fn main() -> ExitCode {
             Ok(ExitCode::SUCCESS)
         }
         Command::Montecarlo(args) => montecarlo(args),
+        Command::Plot { dir } => match rths::plots::run_figures(dir) {
+            Ok(files) => {
+                for f in files {
+                    println!("{}", f.display());
+                }
+                Ok(ExitCode::SUCCESS)
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                Err(ExitCode::from(EXIT_INPUT))
+            }
+        },
         Command::Tune(args) => tune(args),
         Command::Summary { dir } => match rths::monitor::describe_run(dir) {
             Ok(text) => {

@@ -152,3 +152,37 @@ fn plot_draws_every_figure_of_a_run_directory_and_rejects_a_missing_one() {
     let o = rths(&["plot", dir.path().join("nothing").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
+
+#[test]
+fn identify_fits_a_three_pole_model_that_the_iff_can_use() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = rths(&[
+        "identify",
+        "--duration",
+        "30",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(dir.path().join("identified.toml")).unwrap();
+    let fit: f64 = text
+        .split("fit ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(fit > 98.0, "fit {fit} %");
+    // The written section is a valid [compensator.iff] of a config.
+    let v: toml::Value = toml::from_str(&text).unwrap();
+    let den = v["compensator"]["iff"]["model_denominator"]
+        .as_array()
+        .unwrap();
+    assert_eq!(den.len(), 4);
+    assert!(
+        den.iter().all(|d| d.as_float().unwrap() > 0.0),
+        "a stable model: {den:?}"
+    );
+}

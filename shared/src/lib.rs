@@ -19,6 +19,7 @@ pub mod config;
 pub mod daemon;
 pub mod error;
 pub mod filters;
+pub mod identify;
 pub mod ipc;
 pub mod lti;
 pub mod metrics;

@@ -79,6 +79,24 @@ enum Command {
     },
     /// Robustness by Monte Carlo: Latin hypercube samples, every compensator on the same samples (Table 4).
     Montecarlo(MontecarloArgs),
+    /// Identify the rig: an open-loop chirp from 0.1 to 20 Hz and a 3-pole, no-zero model (Eq 11).
+    Identify {
+        /// The test config (TOML).
+        #[arg(long, default_value = "configs/paper.toml")]
+        config: PathBuf,
+        /// Chirp length, s.
+        #[arg(long, default_value_t = 60.0)]
+        duration: f64,
+        /// Chirp amplitude, mm.
+        #[arg(long, default_value_t = 1.0)]
+        amplitude: f64,
+        /// Seed of the sensor noise.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Output directory for identified.toml.
+        #[arg(long, default_value = "runs/identify")]
+        out: PathBuf,
+    },
     /// Tune the AMBC gains: a particle swarm over log10 Γ in the open-loop set-up of Fig 8.
     Tune(TuneArgs),
     /// Draw a run directory's figures (PNG and SVG) into RUN_DIR/figures.
@@ -269,6 +287,59 @@ struct TuneArgs {
     /// Output directory: checkpoint.json, history.csv, best.toml.
     #[arg(long, default_value = "runs/tune")]
     out: PathBuf,
+}
+
+fn identify(
+    path: &std::path::Path,
+    duration: f64,
+    amplitude: f64,
+    seed: Option<u64>,
+    out: &std::path::Path,
+) -> Result<ExitCode, ExitCode> {
+    let fail = |code: u8, msg: String| {
+        eprintln!("error: {msg}");
+        ExitCode::from(code)
+    };
+    if !(duration.is_finite() && duration >= 10.0 && amplitude.is_finite() && amplitude > 0.0) {
+        return Err(fail(
+            EXIT_INPUT,
+            format!(
+                "--duration {duration} must be at least 10 s and --amplitude {amplitude} positive"
+            ),
+        ));
+    }
+    let mut config = Config::load(path).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    if let Some(s) = seed {
+        config.test.seed = s;
+    }
+    let chirp = rths::identify::Chirp {
+        duration_s: duration,
+        amplitude_mm: amplitude,
+        ..Default::default()
+    };
+    let found = rths::identify::identify(&config, &chirp);
+    let m = found.model.monic();
+    let taps = rths::compensator::Iff::new(&m, config.dt()).taps();
+    let text = format!(
+        "# Identified by rths identify: chirp 0.1-20 Hz, {duration} s, {amplitude} mm; fit {:.3} % (paper: 99.97 %)\n\
+         # IFF taps at {} Hz: 1e4*[{:.4}, {:.4}, {:.4}, {:.4}]\n[compensator.iff]\nmodel_gain = {:.6e}\nmodel_denominator = [1.0, {:.6e}, {:.6e}, {:.6e}]\n",
+        found.fit_pct,
+        config.test.fs_hz,
+        taps[0] / 1e4,
+        taps[1] / 1e4,
+        taps[2] / 1e4,
+        taps[3] / 1e4,
+        m.num[0],
+        m.den[1],
+        m.den[2],
+        m.den[3]
+    );
+    std::fs::create_dir_all(out)
+        .map_err(|e| fail(EXIT_IO, format!("cannot create {}: {e}", out.display())))?;
+    std::fs::write(out.join("identified.toml"), &text)
+        .map_err(|e| fail(EXIT_IO, format!("cannot write identified.toml: {e}")))?;
+    print!("{text}");
+    Ok(ExitCode::SUCCESS)
 }
 
 fn four(name: &str, v: &[f64]) -> Result<[f64; 4], String> {
@@ -580,6 +651,13 @@ fn main() -> ExitCode {
             }
         },
         Command::Tune(args) => tune(args),
+        Command::Identify {
+            config,
+            duration,
+            amplitude,
+            seed,
+            out,
+        } => identify(config, *duration, *amplitude, *seed, out),
         Command::Summary { dir } => match rths::monitor::describe_run(dir) {
             Ok(text) => {
                 print!("{text}");

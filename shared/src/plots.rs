@@ -79,6 +79,7 @@ fn draw_lines<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     x: &[f64],
     x_label: &str,
+    log_x: bool,
     panels: &[Panel],
 ) -> Result<(), String> {
     let areas = root.split_evenly((panels.len(), 1));
@@ -106,6 +107,13 @@ fn draw_lines<DB: DrawingBackend>(
             .configure_mesh()
             .x_desc(x_label)
             .y_desc(&p.y_label)
+            .x_label_formatter(&|v: &f64| {
+                if log_x {
+                    format!("{:.3}", 10f64.powf(*v))
+                } else {
+                    format!("{v:.1}")
+                }
+            })
             .y_label_formatter(&y_fmt)
             .draw()
             .map_err(|e| e.to_string())?;
@@ -131,13 +139,66 @@ fn draw_lines<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Stacked panels of line series against `x` (time histories, adaptive parameters, Bode).
+/// Stacked panels of line series against `x` (time histories, adaptive parameters).
 pub fn lines(stem: &Path, x: &[f64], x_label: &str, panels: &[Panel]) -> PlotResult {
     both!(
         stem,
         (1200, 300 * panels.len() as u32),
-        draw_lines(x, x_label, panels)
+        draw_lines(x, x_label, false, panels)
     )
+}
+
+/// Bode plot (Fig 6): magnitude in dB and phase in degrees of each response, log frequency axis.
+pub fn bode(
+    stem: &Path,
+    f_hz: &[f64],
+    curves: &[(&str, Vec<nalgebra::Complex<f64>>)],
+) -> PlotResult {
+    let x: Vec<f64> = f_hz.iter().map(|f| f.log10()).collect();
+    let mag: Vec<Vec<f64>> = curves
+        .iter()
+        .map(|(_, g)| g.iter().map(|v| 20.0 * v.norm().log10()).collect())
+        .collect();
+    let phase: Vec<Vec<f64>> = curves.iter().map(|(_, g)| unwrap_phase_deg(g)).collect();
+    let panels = [
+        Panel {
+            title: "Magnitude".into(),
+            y_label: "dB".into(),
+            lines: curves
+                .iter()
+                .zip(&mag)
+                .map(|((n, _), m)| (*n, m.as_slice()))
+                .collect(),
+        },
+        Panel {
+            title: "Phase".into(),
+            y_label: "deg".into(),
+            lines: curves
+                .iter()
+                .zip(&phase)
+                .map(|((n, _), p)| (*n, p.as_slice()))
+                .collect(),
+        },
+    ];
+    both!(
+        stem,
+        (1000, 800),
+        draw_lines(&x, "frequency [Hz]", true, &panels)
+    )
+}
+
+/// Phase in degrees without the ±180° jumps.
+fn unwrap_phase_deg(g: &[nalgebra::Complex<f64>]) -> Vec<f64> {
+    let mut out: Vec<f64> = Vec::with_capacity(g.len());
+    let mut offset = 0.0;
+    for v in g {
+        let p = v.arg().to_degrees();
+        if let Some(&last) = out.last() {
+            offset -= 360.0 * ((p + offset - last) / 360.0).round();
+        }
+        out.push(p + offset);
+    }
+    out
 }
 
 fn draw_subspace<DB: DrawingBackend>(

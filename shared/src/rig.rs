@@ -112,16 +112,20 @@ impl RigModel {
     }
 }
 
-/// The bare actuator under its P-loop against a unit spring in SI units, 1 N/m = 1e-6 kN/mm
-/// (MODEL.md §3, Eq 18): the model the AMBC starts from.
-pub fn bare_actuator(act: &ActuatorSection) -> TransferFunction {
-    const UNIT_SPRING_KN_PER_MM: f64 = 1e-6;
-    let k = UNIT_SPRING_KN_PER_MM;
+/// The actuator under its P-loop pushing a massless spring of stiffness `k`: x_p/x_c.
+pub fn actuator_against_spring(act: &ActuatorSection, k: f64) -> TransferFunction {
     let valve = [1.0, act.beta1_per_s, act.beta2_per_s2];
     // F (s + a3) = q - a2 s x_p with x_p = F / k, so x_p / q = 1 / ((k + a2) s + a3 k).
     let actuator = [k + act.a2_kn_s_per_mm, act.a3_per_s * k];
     let open = TransferFunction::new(vec![act.a1_beta0], poly_mul(&valve, &actuator));
     open.unity_feedback().monic()
+}
+
+/// The bare actuator against a unit spring in SI units, 1 N/m = 1e-6 kN/mm (MODEL.md §3, Eq 18):
+/// the model the AMBC starts from.
+pub fn bare_actuator(act: &ActuatorSection) -> TransferFunction {
+    const UNIT_SPRING_KN_PER_MM: f64 = 1e-6;
+    actuator_against_spring(act, UNIT_SPRING_KN_PER_MM)
 }
 
 /// The paper's 5th-order x_p/x_c model of the rig with specimen and spring (Eq 10), for comparison.

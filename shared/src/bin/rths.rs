@@ -37,6 +37,9 @@ enum Command {
         /// The test config (TOML).
         #[arg(long, default_value = "configs/paper.toml")]
         config: PathBuf,
+        /// Also draw the Bode plot of Fig 6 (bode.png, bode.svg) into this directory.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Watch a running test (tick, misses, latency percentiles, running J2/A2), or the last run.
     Monitor {
@@ -557,12 +560,57 @@ fn simulate(args: &SimulateArgs) -> Result<ExitCode, ExitCode> {
     }
 }
 
-fn check_model(path: &std::path::Path) -> Result<ExitCode, ExitCode> {
+fn check_model(
+    path: &std::path::Path,
+    out: Option<&std::path::Path>,
+) -> Result<ExitCode, ExitCode> {
     let config = Config::load(path).map_err(|e| {
         eprintln!("error: {e}");
         ExitCode::from(EXIT_INPUT)
     })?;
     print!("{}", ModelCheck::new(&config).report());
+    if let Some(dir) = out {
+        use rths::rig::{RigModel, actuator_against_spring, bare_actuator};
+        let f: Vec<f64> = (0..=300)
+            .map(|i| 10f64.powf(-1.0 + 2.5 * i as f64 / 300.0))
+            .collect();
+        let act = &config.actuator;
+        let g_ini = bare_actuator(act);
+        let g_e = actuator_against_spring(act, config.specimen.stiffness_kn_per_mm);
+        let rig = RigModel::from_config(&config);
+        let iff = &config.compensator.iff;
+        let g_est = rths::transfer::TransferFunction::new(
+            vec![iff.model_gain],
+            iff.model_denominator.to_vec(),
+        );
+        let curves = [
+            (
+                "G_ini: actuator alone",
+                f.iter().map(|&x| g_ini.at_hz(x)).collect(),
+            ),
+            (
+                "G_e: actuator on the specimen",
+                f.iter().map(|&x| g_e.at_hz(x)).collect(),
+            ),
+            (
+                "G_p: with the compliance spring",
+                f.iter().map(|&x| rig.piston_response_at_hz(x)).collect(),
+            ),
+            (
+                "G_est: the IFF model",
+                f.iter().map(|&x| g_est.at_hz(x)).collect(),
+            ),
+        ];
+        std::fs::create_dir_all(dir).map_err(|e| {
+            eprintln!("error: cannot create {}: {e}", dir.display());
+            ExitCode::from(EXIT_IO)
+        })?;
+        rths::plots::bode(&dir.join("bode"), &f, &curves).map_err(|e| {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_IO)
+        })?;
+        println!("\nBode plot: {}", dir.join("bode.png").display());
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -576,7 +624,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match &cli.command {
         Command::Simulate(args) => simulate(args),
-        Command::CheckModel { config } => check_model(config),
+        Command::CheckModel { config, out } => check_model(config, out.as_deref()),
         Command::Monitor {
             ipc_prefix,
             runs,

@@ -186,3 +186,31 @@ fn identify_fits_a_three_pole_model_that_the_iff_can_use() {
         "a stable model: {den:?}"
     );
 }
+
+#[test]
+fn neighbourhood_maps_every_pair_of_gains() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = rths(&[
+        "neighbourhood",
+        "--samples",
+        "2",
+        "--grid",
+        "3",
+        "--window",
+        "5,6",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(dir.path().join("maps.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 6 * 9, "6 pairs × 3 × 3 points");
+    assert!(
+        csv.lines()
+            .skip(1)
+            .all(|l| l.split(',').nth(4).unwrap().parse::<f64>().unwrap() >= 0.0)
+    );
+    assert!(
+        dir.path().join("neighbourhood.png").is_file()
+            && dir.path().join("neighbourhood.svg").is_file()
+    );
+}

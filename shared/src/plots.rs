@@ -546,3 +546,83 @@ pub fn convergence(out: &Path, history: &[(f64, f64)]) -> PlotResult {
         ],
     )
 }
+
+/// One map of Fig 9: R2 over a grid of two log10 gains, and the point the others are fixed at.
+pub struct Map {
+    /// Title.
+    pub title: String,
+    /// Axis labels.
+    pub labels: (String, String),
+    /// Grid values of the two gains.
+    pub x: Vec<f64>,
+    /// Grid values of the second gain.
+    pub y: Vec<f64>,
+    /// R2 at (x[i], y[j]) as z[i][j], %.
+    pub z: Vec<Vec<f64>>,
+    /// The tuned gains, marked.
+    pub mark: (f64, f64),
+}
+
+fn draw_maps<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    maps: &[Map],
+) -> Result<(), String> {
+    let cols = 3.min(maps.len()).max(1);
+    let rows = maps.len().div_ceil(cols);
+    let areas = root.split_evenly((rows, cols));
+    for (area, m) in areas.iter().zip(maps) {
+        let half = |v: &[f64]| {
+            if v.len() > 1 {
+                0.5 * (v[1] - v[0])
+            } else {
+                0.5
+            }
+        };
+        let (hx, hy) = (half(&m.x), half(&m.y));
+        let mut chart = ChartBuilder::on(area)
+            .caption(&m.title, ("sans-serif", 16))
+            .margin(8)
+            .x_label_area_size(34)
+            .y_label_area_size(44)
+            .build_cartesian_2d(
+                (m.x[0] - hx)..(m.x[m.x.len() - 1] + hx),
+                (m.y[0] - hy)..(m.y[m.y.len() - 1] + hy),
+            )
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc(&m.labels.0)
+            .y_desc(&m.labels.1)
+            .draw()
+            .map_err(|e| e.to_string())?;
+        // Colour by log10 R2 from 0.1 % (dark) to 100 % and more (yellow), as Fig 9.
+        let colour = |r: f64| {
+            let t = ((r.max(0.1).log10() + 1.0) / 3.0).clamp(0.0, 1.0);
+            use plotters::style::colors::colormaps::ViridisRGB;
+            ViridisRGB::get_color(t)
+        };
+        let cells =
+            m.x.iter()
+                .enumerate()
+                .flat_map(|(i, &x)| m.y.iter().enumerate().map(move |(j, &y)| (i, j, x, y)));
+        chart
+            .draw_series(cells.map(|(i, j, x, y)| {
+                Rectangle::new(
+                    [(x - hx, y - hy), (x + hx, y + hy)],
+                    colour(m.z[i][j]).filled(),
+                )
+            }))
+            .map_err(|e| e.to_string())?;
+        chart
+            .draw_series(std::iter::once(Cross::new(m.mark, 6, RED.stroke_width(2))))
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// The neighbourhood maps of Fig 9 (viridis of log10 R2, 0.1 % to 100 %; the tuned point in red).
+pub fn maps(stem: &Path, maps: &[Map]) -> PlotResult {
+    let rows = maps.len().div_ceil(3) as u32;
+    both!(stem, (1200, 400 * rows.max(1)), draw_maps(maps))
+}

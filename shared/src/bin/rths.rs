@@ -100,6 +100,33 @@ enum Command {
         #[arg(long, default_value = "runs/identify")]
         out: PathBuf,
     },
+    /// Neighbourhood maps of Fig 9: two gains fixed at the config's, the other two on a grid.
+    Neighbourhood {
+        /// The test config (TOML); its log10_gamma is the point mapped around.
+        #[arg(long, default_value = "configs/paper.toml")]
+        config: PathBuf,
+        /// Calibration samples (Table 3) per grid point.
+        #[arg(long, default_value_t = 20)]
+        samples: usize,
+        /// Grid points per axis.
+        #[arg(long, default_value_t = 11)]
+        grid: usize,
+        /// Half-width of each axis in decades of Γ.
+        #[arg(long, default_value_t = 2.0)]
+        span: f64,
+        /// Scored window of the record, s (start,end).
+        #[arg(long, value_delimiter = ',', default_value = "5,12")]
+        window: Vec<f64>,
+        /// Seed of the samples and the noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Output directory: maps.csv and the figure.
+        #[arg(long, default_value = "runs/neighbourhood")]
+        out: PathBuf,
+    },
     /// Tune the AMBC gains: a particle swarm over log10 Γ in the open-loop set-up of Fig 8.
     Tune(TuneArgs),
     /// Draw a run directory's figures (PNG and SVG) into RUN_DIR/figures.
@@ -342,6 +369,94 @@ fn identify(
     std::fs::write(out.join("identified.toml"), &text)
         .map_err(|e| fail(EXIT_IO, format!("cannot write identified.toml: {e}")))?;
     print!("{text}");
+    Ok(ExitCode::SUCCESS)
+}
+
+#[allow(clippy::too_many_arguments)] // one per command-line option
+fn neighbourhood(
+    path: &std::path::Path,
+    samples: usize,
+    grid: usize,
+    span: f64,
+    window: &[f64],
+    seed: u64,
+    jobs: Option<usize>,
+    out: &std::path::Path,
+) -> Result<ExitCode, ExitCode> {
+    let fail = |code: u8, msg: String| {
+        eprintln!("error: {msg}");
+        ExitCode::from(code)
+    };
+    if samples == 0
+        || grid < 2
+        || !(span.is_finite() && span > 0.0)
+        || window.len() != 2
+        || window[0] >= window[1]
+    {
+        return Err(fail(
+            EXIT_INPUT,
+            "--samples ≥ 1, --grid ≥ 2, --span > 0 and --window start,end increasing".into(),
+        ));
+    }
+    let config = Config::load(path).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    let ag =
+        rths::simulation::ground_motion(&config).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    let fs = config.test.fs_hz;
+    let win = (
+        (window[0] * fs) as usize,
+        ((window[1] * fs) as usize).min(ag.len()),
+    );
+    let draws = rths::tuning::table3_samples(samples, seed);
+    let centre = config.compensator.ambc.log10_gamma;
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| fail(EXIT_IO, e.to_string()))?;
+    let pairs: Vec<(usize, usize)> = (0..4)
+        .flat_map(|i| ((i + 1)..4).map(move |j| (i, j)))
+        .collect();
+    let axis = |c: f64| {
+        (0..grid)
+            .map(|k| c - span + 2.0 * span * k as f64 / (grid - 1) as f64)
+            .collect::<Vec<f64>>()
+    };
+    let bar = indicatif::ProgressBar::new((pairs.len() * grid * grid) as u64);
+    let mut csv = String::from("gain_x,gain_y,log10_gamma_x,log10_gamma_y,r2_pct\n");
+    let mut maps = Vec::new();
+    for &(i, j) in &pairs {
+        let (xs, ys) = (axis(centre[i]), axis(centre[j]));
+        let mut z = vec![vec![0.0; grid]; grid];
+        for (a, &x) in xs.iter().enumerate() {
+            for (b, &y) in ys.iter().enumerate() {
+                let mut g = centre;
+                g[i] = x;
+                g[j] = y;
+                z[a][b] = pool.install(|| rths::tuning::r2(&config, &ag, &draws, win, g));
+                csv += &format!("{i},{j},{x},{y},{}\n", z[a][b]);
+                bar.inc(1);
+            }
+        }
+        maps.push(rths::plots::Map {
+            title: format!("R2 over log10 Γ{i} and log10 Γ{j}"),
+            labels: (format!("log10 Γ{i}"), format!("log10 Γ{j}")),
+            x: xs,
+            y: ys,
+            z,
+            mark: (centre[i], centre[j]),
+        });
+    }
+    bar.finish_and_clear();
+    std::fs::create_dir_all(out)
+        .map_err(|e| fail(EXIT_IO, format!("cannot create {}: {e}", out.display())))?;
+    std::fs::write(out.join("maps.csv"), csv)
+        .map_err(|e| fail(EXIT_IO, format!("cannot write maps.csv: {e}")))?;
+    rths::plots::maps(&out.join("neighbourhood"), &maps).map_err(|e| fail(EXIT_IO, e))?;
+    println!(
+        "{} grid points × {samples} samples around log10 Γ = {centre:?}: {}",
+        pairs.len() * grid * grid,
+        out.join("neighbourhood.png").display()
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -699,6 +814,16 @@ fn main() -> ExitCode {
             }
         },
         Command::Tune(args) => tune(args),
+        Command::Neighbourhood {
+            config,
+            samples,
+            grid,
+            span,
+            window,
+            seed,
+            jobs,
+            out,
+        } => neighbourhood(config, *samples, *grid, *span, window, *seed, *jobs, out),
         Command::Identify {
             config,
             duration,

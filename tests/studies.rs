@@ -214,3 +214,30 @@ fn neighbourhood_maps_every_pair_of_gains() {
             && dir.path().join("neighbourhood.svg").is_file()
     );
 }
+
+#[test]
+fn reproduce_paper_writes_a_report_beside_the_papers_numbers() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = rths(&[
+        "reproduce",
+        "paper",
+        "--n",
+        "2",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    for needle in [
+        "Against the paper at 30 %",
+        "| ambc | j2_pct | 0.75 |",
+        "| iff | a2_pct | 6.99 |",
+        "r2-boxplot.png",
+    ] {
+        assert!(report.contains(needle), "{needle:?} missing in\n{report}");
+    }
+    assert!(
+        dir.path().join("bode.png").is_file()
+            && dir.path().join("montecarlo/r2-boxplot.svg").is_file()
+    );
+}

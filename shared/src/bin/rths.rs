@@ -127,6 +127,24 @@ enum Command {
         #[arg(long, default_value = "runs/neighbourhood")]
         out: PathBuf,
     },
+    /// Reproduce the paper's Table 4 and Fig 10 (and Fig 6) with fixed seeds: report.md and figures.
+    Reproduce {
+        /// What to reproduce (only `paper`).
+        #[arg(value_parser = ["paper"])]
+        what: String,
+        /// The base test config (TOML).
+        #[arg(long, default_value = "configs/paper.toml")]
+        config: PathBuf,
+        /// Samples per level.
+        #[arg(long, default_value_t = 100)]
+        n: usize,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Output directory.
+        #[arg(long, default_value = "runs/reproduce-paper")]
+        out: PathBuf,
+    },
     /// Tune the AMBC gains: a particle swarm over log10 Γ in the open-loop set-up of Fig 8.
     Tune(TuneArgs),
     /// Draw a run directory's figures (PNG and SVG) into RUN_DIR/figures.
@@ -457,6 +475,93 @@ fn neighbourhood(
         pairs.len() * grid * grid,
         out.join("neighbourhood.png").display()
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn reproduce(
+    config: &std::path::Path,
+    n: usize,
+    jobs: Option<usize>,
+    out: &std::path::Path,
+) -> Result<ExitCode, ExitCode> {
+    let mc = out.join("montecarlo");
+    let args = MontecarloArgs {
+        config: config.to_path_buf(),
+        n,
+        levels: vec![10.0, 20.0, 30.0],
+        half_width: 0.5,
+        compensators: vec![
+            rths::config::CompensatorKind::None,
+            rths::config::CompensatorKind::Iff,
+            rths::config::CompensatorKind::Ambc,
+        ],
+        seed: 0,
+        jobs,
+        duration: None,
+        out: mc.clone(),
+    };
+    montecarlo(&args)?;
+    check_model(config, Some(out))?;
+    let table: serde_json::Value = std::fs::read_to_string(mc.join("table.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or_else(|| ExitCode::from(EXIT_IO))?;
+    let mut report = String::from("# The paper's Table 4 and Fig 10, reproduced\n\n");
+    report += "Command: `rths reproduce paper` (seed 0, 100 Latin hypercube samples per level, El Centro 1940 NS).\n\n";
+    report += &std::fs::read_to_string(mc.join("table.md")).unwrap_or_default();
+    report += "\n## Against the paper at 30 %\n\n| case | criterion | paper | ours (mean) | ours (median) | off by (mean) |\n|---|---|---|---|---|---|\n";
+    let mut far = Vec::new();
+    for row in table["table"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter(|r| r["level_pct"].as_f64() == Some(30.0))
+    {
+        let case = row["compensator"].as_str().unwrap_or("?");
+        let Some(paper) = rths::montecarlo::paper_table4(case) else {
+            continue;
+        };
+        for (i, key) in ["a2_pct", "j2_pct", "tau_d_ms", "snr_db"]
+            .iter()
+            .enumerate()
+        {
+            let (mean, median) = (
+                row[key]["mean"].as_f64().unwrap_or(f64::NAN),
+                row[key]["median"].as_f64().unwrap_or(f64::NAN),
+            );
+            let off = 100.0 * (mean / paper[i] - 1.0);
+            report += &format!(
+                "| {case} | {key} | {} | {mean:.3} | {median:.3} | {off:+.1} % |\n",
+                paper[i]
+            );
+            if case != "none" && *key != "tau_d_ms" && off.abs() > 15.0 {
+                far.push(format!(
+                    "{case} {key}: {off:+.1} % (median {median:.3} against {})",
+                    paper[i]
+                ));
+            }
+        }
+    }
+    report += "\n";
+    if far.is_empty() {
+        report += "Every IFF and AMBC value of A2, J2 and SNR is within 15 % of the paper's.\n";
+    } else {
+        report += "Further than 15 % from the paper (IFF and AMBC, A2, J2, SNR):\n\n";
+        for f in &far {
+            report += &format!("- {f}\n");
+        }
+        report += "\nWhy: with Γ* the AMBC loop sits near its stability margin in this plant (MODEL.md §4); a few \
+                   samples per level diverge (listed above, left out) and a few more come close, so the mean J2 is \
+                   carried by a handful of runs; compare the medians. The paper reports no diverged run and does \
+                   not say whether its cells are means or medians.\n";
+    }
+    report += "\n## Figures\n\n- R2 box plots per case and level (Fig 10): `montecarlo/r2-boxplot.png`\n\
+               - Bode plot of G_ini, G_e, G_p and the IFF model (Fig 6): `bode.png`\n";
+    std::fs::write(out.join("report.md"), report).map_err(|e| {
+        eprintln!("error: cannot write report.md: {e}");
+        ExitCode::from(EXIT_IO)
+    })?;
+    println!("report: {}", out.join("report.md").display());
     Ok(ExitCode::SUCCESS)
 }
 
@@ -814,6 +919,13 @@ fn main() -> ExitCode {
             }
         },
         Command::Tune(args) => tune(args),
+        Command::Reproduce {
+            what: _,
+            config,
+            n,
+            jobs,
+            out,
+        } => reproduce(config, *n, *jobs, out),
         Command::Neighbourhood {
             config,
             samples,

@@ -2,8 +2,9 @@
 //! the one implementation of every model, compensator and criterion, shared by the offline `rths`
 //! tool and the three real-time daemons. Units are kN, mm and s throughout.
 //!
-//! Contents, in the order a tick uses them:
-//! - [`config`]: the test configuration, validated before anything runs; [`error`]: input errors.
+//! The physics, in the order a tick uses it:
+//! - [`config`]: the test configuration, validated before anything runs; [`error`]: input errors;
+//!   [`cli`]: the command-line overrides every binary shares.
 //! - [`record`]: ground-motion records (CSV, PEER `.AT2`) on the tick grid.
 //! - [`lti`]: fixed-step discretisation (RK4 with held inputs, exact ZOH); [`transfer`]: transfer functions.
 //! - [`structure`]: the reference structure (M, K, modal C) and its simulation, the ground truth.
@@ -11,7 +12,16 @@
 //! - [`rig`]: the virtual servo-hydraulic rig with spring and specimen; [`sensors`]: noise and D/A.
 //! - [`compensator`]: none, IFF and AMBC; [`filters`]: backward differences and Butterworth.
 //! - [`simulation`]: the whole virtual test tick by tick; [`metrics`]: J2, A2, τ_d, SNR, J4.
-//! - [`output`]: `samples.csv` and `summary.json`; [`model_check`]: the model checks of MODEL.md.
+//! - [`output`]: `samples.csv`, `summary.json`, the samples writer; [`model_check`]: MODEL.md's checks.
+//!
+//! Real time, for the daemons:
+//! - [`ipc`]: the ring's messages and every iceoryx2 service; [`daemon`]: start-up, inputs, reports.
+//! - [`realtime`]: clock, sleeps, scheduling, locked memory, allocation counting; [`timing`]: histograms.
+//! - [`monitor`]: the terminal view of a running test.
+//!
+//! Studies:
+//! - [`identify`]: chirp identification; [`montecarlo`]: Table 4; [`tuning`]: open-loop R2 and the swarm.
+//! - [`plots`]: every figure, PNG and SVG.
 
 pub mod cli;
 pub mod compensator;

@@ -49,7 +49,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
             tick: k,
             ticks_total: ticks,
             fs_hz: c.test.fs_hz,
-            compute_us: [s.last_compute_ns as f64 / 1e3, s.compute.percentiles().max],
+            compute_us: [s.last_compute_ns as f64 / 1e3, s.compute.max_us()],
             ..Default::default()
         });
     };

@@ -139,7 +139,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
                 max_consecutive_misses: m.max_consecutive_misses,
                 wake_us: [w.p50, w.p99, w.p999, w.max],
                 ring_us: [g.p50, g.p99, g.p999, g.max],
-                compute_us: [s.last_compute_ns as f64 / 1e3, s.compute.percentiles().max],
+                compute_us: [s.last_compute_ns as f64 / 1e3, s.compute.max_us()],
                 running_pct: [f64::NAN; 2],
             });
         };

@@ -50,6 +50,16 @@ impl Latency {
         self.hist.len()
     }
 
+    /// The largest value, µs: cheap, unlike the percentiles, for use inside a loop.
+    #[inline]
+    pub fn max_us(&self) -> f64 {
+        if self.hist.is_empty() {
+            0.0
+        } else {
+            self.hist.max() as f64 / 1e3
+        }
+    }
+
     /// The percentiles, µs.
     pub fn percentiles(&self) -> Percentiles {
         let us = |q: f64| {

@@ -21,7 +21,7 @@ const EXIT_IO: u8 = 1;
 #[command(
     name = "rths",
     version,
-    about = "Force-based real-time hybrid simulation: offline virtual tests and model checks"
+    about = "Force-based real-time hybrid simulation: offline virtual tests, model checks, studies, figures and monitoring"
 )]
 struct Cli {
     #[command(subcommand)]

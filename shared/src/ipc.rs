@@ -425,13 +425,6 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
     pub fn publishers(&self) -> usize {
         self.publishers.dynamic_config().number_of_publishers()
     }
-
-    /// Connects to publishers that appeared since the last receive.
-    pub fn update_connections(&self) -> Result<(), IpcError> {
-        self.subscriber
-            .update_connections()
-            .map_err(ipc_err("update_connections failed"))
-    }
 }
 
 /// The daemon a telemetry message comes from.

@@ -7,7 +7,6 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::fs::File;
 use std::io::Write;
-use std::sync::atomic::{AtomicU64, Ordering};
 
 /// CLOCK_MONOTONIC now, ns.
 #[inline]
@@ -154,16 +153,9 @@ impl RealtimeSetup {
 /// A global allocator that counts allocations, so a loop can prove it allocates nothing.
 pub struct CountingAllocator;
 
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
 thread_local! {
     // Const-initialised and without a destructor: reading it never allocates.
     static THREAD_ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-/// Heap allocations (alloc, alloc_zeroed, realloc) since the process started, all threads together.
-pub fn allocations() -> u64 {
-    ALLOCATIONS.load(Ordering::Relaxed)
 }
 
 /// Heap allocations made by the calling thread (when the counting allocator is installed).
@@ -173,7 +165,6 @@ pub fn thread_allocations() -> u64 {
 
 #[inline]
 fn count() {
-    ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
     let _ = THREAD_ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
 }
 

@@ -73,11 +73,7 @@ impl Latency {
             p50: us(0.5),
             p99: us(0.99),
             p999: us(0.999),
-            max: if self.hist.is_empty() {
-                0.0
-            } else {
-                self.hist.max() as f64 / 1e3
-            },
+            max: self.max_us(),
             count: self.hist.len(),
         }
     }

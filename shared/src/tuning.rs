@@ -138,6 +138,7 @@ pub fn r2(
                 .collect();
             open_loop_j2(&c, &scaled, window)
         })
+        // Collected first and summed in order: a parallel float sum would depend on the thread count.
         .collect::<Vec<f64>>()
         .iter()
         .sum();

@@ -17,6 +17,12 @@ const EXIT_DIVERGED: u8 = 3;
 /// Exit code of a failure to write results.
 const EXIT_IO: u8 = 1;
 
+/// Reports an error on stderr and gives the exit code to leave with.
+fn fail(code: u8, msg: String) -> ExitCode {
+    eprintln!("error: {msg}");
+    ExitCode::from(code)
+}
+
 #[derive(Parser)]
 #[command(
     name = "rths",
@@ -196,10 +202,6 @@ struct MontecarloArgs {
 }
 
 fn montecarlo(a: &MontecarloArgs) -> Result<ExitCode, ExitCode> {
-    let fail = |code: u8, msg: String| {
-        eprintln!("error: {msg}");
-        ExitCode::from(code)
-    };
     if a.n == 0 {
         return Err(fail(EXIT_INPUT, "--n must be at least 1".into()));
     }
@@ -344,10 +346,6 @@ fn identify(
     seed: Option<u64>,
     out: &std::path::Path,
 ) -> Result<ExitCode, ExitCode> {
-    let fail = |code: u8, msg: String| {
-        eprintln!("error: {msg}");
-        ExitCode::from(code)
-    };
     if !(duration.is_finite() && duration >= 10.0 && amplitude.is_finite() && amplitude > 0.0) {
         return Err(fail(
             EXIT_INPUT,
@@ -401,10 +399,6 @@ fn neighbourhood(
     jobs: Option<usize>,
     out: &std::path::Path,
 ) -> Result<ExitCode, ExitCode> {
-    let fail = |code: u8, msg: String| {
-        eprintln!("error: {msg}");
-        ExitCode::from(code)
-    };
     if samples == 0
         || grid < 2
         || !(span.is_finite() && span > 0.0)
@@ -572,10 +566,6 @@ fn four(name: &str, v: &[f64]) -> Result<[f64; 4], String> {
 
 fn tune(a: &TuneArgs) -> Result<ExitCode, ExitCode> {
     use rths::tuning::{Swarm, SwarmState, r2, table3_samples};
-    let fail = |code: u8, msg: String| {
-        eprintln!("error: {msg}");
-        ExitCode::from(code)
-    };
     let (lower, upper) = (
         four("lower", &a.lower).map_err(|e| fail(EXIT_INPUT, e))?,
         four("upper", &a.upper).map_err(|e| fail(EXIT_INPUT, e))?,
@@ -724,10 +714,6 @@ struct SimulateArgs {
 }
 
 fn simulate(args: &SimulateArgs) -> Result<ExitCode, ExitCode> {
-    let fail = |code: u8, msg: String| {
-        eprintln!("error: {msg}");
-        ExitCode::from(code)
-    };
     let config = args
         .config
         .load()

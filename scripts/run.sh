@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Runs one real-time hybrid test through the three daemons.
 #
-#   scripts/run.sh [CONFIG] [--compensator none|iff|ambc] [--pacing realtime|free]
-#                  [--overrun wait|hold|abort] [--duration SECONDS] [--seed N] [--out DIR]
-#                  [--ipc-prefix NAME]
+#   scripts/run.sh [CONFIG] [--compensator none|iff|ambc] [--force-tracking]
+#                  [--pacing realtime|free] [--overrun wait|hold|abort] [--duration SECONDS]
+#                  [--seed N] [--out DIR] [--ipc-prefix NAME]
 #
 # Builds in release if needed, removes what a crashed earlier run left in iceoryx2, starts
 # controller, numerical-substructure and plant-sim (the clock last), waits, stops all three on
@@ -25,6 +25,7 @@ while [ $# -gt 0 ]; do
     --compensator|--pacing|--overrun|--duration|--seed)
       [ $# -ge 2 ] || { echo "run.sh: $1 needs a value" >&2; exit 2; }
       overrides+=("$1" "$2"); shift 2 ;;
+    --force-tracking) overrides+=("$1"); shift ;;
     --out) [ $# -ge 2 ] || { echo "run.sh: --out needs a value" >&2; exit 2; }; out="$2"; shift 2 ;;
     --ipc-prefix) [ $# -ge 2 ] || { echo "run.sh: --ipc-prefix needs a value" >&2; exit 2; }; prefix="$2"; shift 2 ;;
     -*) echo "run.sh: unknown option $1 (see --help)" >&2; exit 2 ;;

@@ -90,12 +90,13 @@ fn run_directory_holds_samples_summary_and_a_config_that_reproduces_the_run() {
     let csv = std::fs::read_to_string(d.join("samples.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(header.len(), 13);
+    assert_eq!(header.len(), 15);
     assert_eq!(header[0], "time_s");
-    assert_eq!(*header.last().unwrap(), "x1_ref_mm");
+    assert_eq!(header[12], "x1_ref_mm");
+    assert_eq!(*header.last().unwrap(), "force_correction_mm");
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len() as u64, first["ticks"].as_u64().unwrap());
-    assert!(rows.iter().all(|r| r.split(',').count() == 13));
+    assert!(rows.iter().all(|r| r.split(',').count() == 15));
     let on_disk: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
     assert_eq!(on_disk["j2_pct"], first["j2_pct"]);
@@ -240,4 +241,60 @@ fn a_diverging_test_stops_with_exit_3_and_keeps_its_samples() {
         .count() as u64
         - 1;
     assert_eq!(rows, tick, "every tick before the divergence is kept");
+}
+
+/// The paper's config with the spring in the rig 15 % softer than the controller believes.
+fn soft_spring_config(dir: &std::path::Path) -> String {
+    let text = std::fs::read_to_string(root().join("configs/paper.toml")).unwrap();
+    let record = root().join("data/elcentro_1940_ns.csv");
+    let text = text
+        .replace(
+            "kc_true_kn_per_mm = 0.5397",
+            &format!("kc_true_kn_per_mm = {}", 0.85 * 0.5397),
+        )
+        .replace(
+            "\"../data/elcentro_1940_ns.csv\"",
+            &format!("{:?}", record.to_str().unwrap()),
+        );
+    let path = dir.join("soft.toml");
+    std::fs::write(&path, text).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+#[test]
+fn force_tracking_holds_a_spring_15_percent_softer_where_the_papers_compensators_lose_the_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = soft_spring_config(dir.path());
+    let run = |c: &str, plus: bool| {
+        let mut args = vec![
+            "simulate",
+            "--config",
+            &config,
+            "--compensator",
+            c,
+            "--json",
+        ];
+        if plus {
+            args.push("--force-tracking");
+        }
+        let o = rths(&args);
+        let s: serde_json::Value = serde_json::from_slice(&o.stdout).expect("a JSON summary");
+        (o.status.code(), s)
+    };
+    // The paper's compensators divide by the nominal spring: the force is off by about 15 % (and the
+    // AMBC diverges for some spring stiffnesses near this one).
+    for c in ["iff", "ambc"] {
+        let (_, s) = run(c, false);
+        let lost = s["status"] == "diverged" || metric(&s, "a2_pct") > 10.0;
+        assert!(lost, "{c}: {s}");
+    }
+    for c in ["iff", "ambc"] {
+        let (code, s) = run(c, true);
+        assert_eq!((code, &s["status"]), (Some(0), &"completed".into()), "{s}");
+        let (a2, j4) = (metric(&s, "a2_pct"), metric(&s, "j4_pct"));
+        assert!(
+            a2 < 2.0 && j4 < 8.0,
+            "{c} with force tracking: A2 {a2}, J4 {j4}"
+        );
+    }
 }

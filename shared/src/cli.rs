@@ -31,6 +31,9 @@ pub struct ConfigArgs {
     /// Switch every sensor's noise off.
     #[arg(long)]
     pub no_noise: bool,
+    /// Switch on force tracking: spring estimate, force loop, coupling lead and the robust AMBC law.
+    #[arg(long)]
+    pub force_tracking: bool,
 }
 
 /// The real-time settings the command line can change.
@@ -68,6 +71,9 @@ impl ConfigArgs {
         }
         if self.no_noise {
             c.sensors.silence();
+        }
+        if self.force_tracking {
+            c.enable_force_tracking(true);
         }
         c.validate().map_err(|e| match e {
             InputError::Invalid { key, value, reason } => InputError::Invalid {

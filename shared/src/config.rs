@@ -179,6 +179,28 @@ pub struct SubstructureSection {
     pub specimen_damping_kn_s_per_mm: f64,
     /// Nominal specimen stiffness, removed from row 1 of the target force.
     pub specimen_stiffness_kn_per_mm: f64,
+    /// Compensation of the one-tick coupling delay between the substructure and the specimen.
+    #[serde(default)]
+    pub coupling: CouplingSection,
+}
+
+/// Linear extrapolation of the target force by a fraction of a tick, against the coupling delay.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CouplingSection {
+    /// Whether the target force is extrapolated at all.
+    pub enabled: bool,
+    /// Ticks ahead: f_t + lead·(f_t[k] - f_t[k-1]).
+    pub lead_ticks: f64,
+}
+
+impl Default for CouplingSection {
+    fn default() -> Self {
+        CouplingSection {
+            enabled: false,
+            lead_ticks: 0.5,
+        }
+    }
 }
 
 /// The physical specimen's true properties.
@@ -288,6 +310,59 @@ pub struct CompensatorSection {
     pub iff: IffSection,
     /// Adaptive model-based settings.
     pub ambc: AmbcSection,
+    /// Online estimate of the spring's true stiffness, used in place of the nominal one.
+    #[serde(default)]
+    pub spring_estimate: SpringEstimateSection,
+    /// Slow outer loop on the measured force.
+    #[serde(default)]
+    pub force_loop: ForceLoopSection,
+}
+
+/// Recursive least squares with forgetting on f_m = kc·(x_p - x_e), for every compensator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpringEstimateSection {
+    /// Whether the controller divides by the estimate instead of the nominal stiffness.
+    pub enabled: bool,
+    /// Forgetting factor per tick, in (0, 1]; the memory is about 1/(1 - λ) ticks.
+    pub forgetting_factor: f64,
+    /// No update while the measured elongation |x_p - x_e| is below this (too little excitation), mm.
+    pub min_elongation_mm: f64,
+    /// The estimate stays within [lower, upper]·kc_nominal.
+    pub bounds: [f64; 2],
+}
+
+impl Default for SpringEstimateSection {
+    fn default() -> Self {
+        SpringEstimateSection {
+            enabled: false,
+            forgetting_factor: 0.9995,
+            min_elongation_mm: 0.01,
+            bounds: [0.5, 2.0],
+        }
+    }
+}
+
+/// Integral correction of the target displacement from the force error, with bounded authority.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ForceLoopSection {
+    /// Whether the loop runs.
+    pub enabled: bool,
+    /// Integral gain: the correction grows by dt·gain·(f_t - f_m)/kc per tick, 1/s.
+    pub gain_per_s: f64,
+    /// The correction stays within ±limit, mm.
+    pub limit_mm: f64,
+}
+
+impl Default for ForceLoopSection {
+    fn default() -> Self {
+        ForceLoopSection {
+            enabled: false,
+            gain_per_s: 5.0,
+            limit_mm: 0.5,
+        }
+    }
 }
 
 /// The third-order plant model G(s) = gain / (s³ + d2 s² + d1 s + d0) the IFF inverts.
@@ -308,6 +383,34 @@ pub struct AmbcSection {
     pub log10_gamma: [f64; 4],
     /// Cut-off of the 4th-order Butterworth low-pass on command and measurement.
     pub filter_cutoff_hz: f64,
+    /// Robust modifications of the adaptive law; off by default (the paper's law).
+    #[serde(default)]
+    pub robust: RobustSection,
+}
+
+/// Projection, leakage and dead zone for the AMBC's adaptive law.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobustSection {
+    /// Whether the law is modified at all.
+    pub enabled: bool,
+    /// Each A_i is projected onto [lower, upper]·A_ini_i (the integrator itself, so it cannot wind up).
+    pub projection: [f64; 2],
+    /// σ-modification: every tick A leaks towards A_ini at this rate, 1/s (0: none).
+    pub leakage_per_s: f64,
+    /// No gradient step while the normalised error |ε| is below this, mm (0: none).
+    pub dead_zone_mm: f64,
+}
+
+impl Default for RobustSection {
+    fn default() -> Self {
+        RobustSection {
+            enabled: false,
+            projection: [0.7, 1.3],
+            leakage_per_s: 0.01,
+            dead_zone_mm: 0.0,
+        }
+    }
 }
 
 /// How ticks follow each other.
@@ -532,6 +635,7 @@ impl Config {
                 ),
             ));
         }
+        self.validate_force_tracking()?;
         let r = &self.realtime;
         if r.abort_after_misses == 0 {
             return Err(InputError::invalid(
@@ -555,6 +659,51 @@ impl Config {
         Ok(())
     }
 
+    fn validate_force_tracking(&self) -> Result<(), InputError> {
+        let lead = self.substructure.coupling.lead_ticks;
+        finite("substructure.coupling.lead_ticks", lead)?;
+        if !(0.0..=2.0).contains(&lead) {
+            return Err(InputError::invalid(
+                "substructure.coupling.lead_ticks",
+                lead,
+                "must be between 0 and 2 ticks",
+            ));
+        }
+        let e = &self.compensator.spring_estimate;
+        let lambda = e.forgetting_factor;
+        finite("compensator.spring_estimate.forgetting_factor", lambda)?;
+        if !(lambda > 0.0 && lambda <= 1.0) {
+            return Err(InputError::invalid(
+                "compensator.spring_estimate.forgetting_factor",
+                lambda,
+                "must be in (0, 1]",
+            ));
+        }
+        positive(
+            "compensator.spring_estimate.min_elongation_mm",
+            e.min_elongation_mm,
+        )?;
+        bounds_around_one("compensator.spring_estimate.bounds", e.bounds)?;
+        let f = &self.compensator.force_loop;
+        non_negative("compensator.force_loop.gain_per_s", f.gain_per_s)?;
+        if f.gain_per_s >= self.test.fs_hz / 10.0 {
+            return Err(InputError::invalid(
+                "compensator.force_loop.gain_per_s",
+                f.gain_per_s,
+                format!(
+                    "must stay well below the tick rate (under fs/10 = {} 1/s)",
+                    self.test.fs_hz / 10.0
+                ),
+            ));
+        }
+        non_negative("compensator.force_loop.limit_mm", f.limit_mm)?;
+        let r = &self.compensator.ambc.robust;
+        bounds_around_one("compensator.ambc.robust.projection", r.projection)?;
+        non_negative("compensator.ambc.robust.leakage_per_s", r.leakage_per_s)?;
+        non_negative("compensator.ambc.robust.dead_zone_mm", r.dead_zone_mm)?;
+        Ok(())
+    }
+
     /// A hash of the whole config as run (FNV-1a over its TOML form), compared by the daemons at start.
     pub fn hash(&self) -> u64 {
         self.to_toml()
@@ -562,6 +711,15 @@ impl Config {
             .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
                 (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
             })
+    }
+
+    /// Switches the extensions beyond the paper on or off together: the spring-stiffness estimate,
+    /// the outer force loop, the coupling lead and the robust AMBC law (their settings stay).
+    pub fn enable_force_tracking(&mut self, on: bool) {
+        self.compensator.spring_estimate.enabled = on;
+        self.compensator.force_loop.enabled = on;
+        self.substructure.coupling.enabled = on;
+        self.compensator.ambc.robust.enabled = on;
     }
 
     /// The tick period 1/fs.
@@ -598,6 +756,21 @@ fn non_negative(key: &str, v: f64) -> Result<(), InputError> {
         Ok(())
     } else {
         Err(InputError::invalid(key, v, "must not be negative"))
+    }
+}
+
+/// A pair of factors [lower, upper] with 0 < lower ≤ 1 ≤ upper.
+fn bounds_around_one(key: &str, b: [f64; 2]) -> Result<(), InputError> {
+    positive(&format!("{key}[0]"), b[0])?;
+    positive(&format!("{key}[1]"), b[1])?;
+    if b[0] <= 1.0 && 1.0 <= b[1] {
+        Ok(())
+    } else {
+        Err(InputError::invalid(
+            key,
+            format!("[{}, {}]", b[0], b[1]),
+            "must be [lower, upper] with lower <= 1 <= upper",
+        ))
     }
 }
 

@@ -11,6 +11,7 @@
 //! - [`substructure`]: the numerical substructure (Eq 7) and the target-force rule.
 //! - [`rig`]: the virtual servo-hydraulic rig with spring and specimen; [`sensors`]: noise and D/A.
 //! - [`compensator`]: none, IFF and AMBC; [`filters`]: backward differences and Butterworth.
+//! - [`force_tracking`]: the spring-stiffness estimate and the outer force loop, for every compensator.
 //! - [`simulation`]: the whole virtual test tick by tick; [`metrics`]: J2, A2, τ_d, SNR, J4.
 //! - [`output`]: `samples.csv`, `summary.json`, the samples writer; [`model_check`]: MODEL.md's checks.
 //!
@@ -29,6 +30,7 @@ pub mod config;
 pub mod daemon;
 pub mod error;
 pub mod filters;
+pub mod force_tracking;
 pub mod identify;
 pub mod ipc;
 pub mod lti;

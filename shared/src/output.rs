@@ -12,16 +12,28 @@ use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
 /// Header of `samples.csv`; units in the names.
-pub const SAMPLES_HEADER: &str =
-    "time_s,ag_mm_s2,f_t_kn,f_m_kn,x_t_mm,x_c_mm,x_p_mm,x_e_mm,a0,a1,a2,a3,x1_ref_mm";
+pub const SAMPLES_HEADER: &str = "time_s,ag_mm_s2,f_t_kn,f_m_kn,x_t_mm,x_c_mm,x_p_mm,x_e_mm,a0,a1,a2,a3,x1_ref_mm,kc_kn_per_mm,force_correction_mm";
 
 /// Writes one row of `samples.csv` for tick `k` (shortest round-trip decimal form of each value).
 pub fn write_sample_row(w: &mut impl Write, k: usize, fs_hz: f64, s: &Sample) -> io::Result<()> {
     let t = k as f64 / fs_hz;
     writeln!(
         w,
-        "{t},{},{},{},{},{},{},{},{},{},{},{},{}",
-        s.ag, s.f_t, s.f_m, s.x_t, s.x_c, s.x_p, s.x_e, s.a[0], s.a[1], s.a[2], s.a[3], s.x1_ref
+        "{t},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        s.ag,
+        s.f_t,
+        s.f_m,
+        s.x_t,
+        s.x_c,
+        s.x_p,
+        s.x_e,
+        s.a[0],
+        s.a[1],
+        s.a[2],
+        s.a[3],
+        s.x1_ref,
+        s.kc,
+        s.force_correction
     )
 }
 
@@ -272,9 +284,9 @@ pub fn read_samples(path: &Path) -> Result<(Vec<f64>, Vec<Sample>), String> {
             .map(|x| x.parse::<f64>())
             .collect::<Result<_, _>>()
             .map_err(|e| format!("{} line {}: {e}", path.display(), i + 2))?;
-        if v.len() != 13 {
+        if v.len() != 15 {
             return Err(format!(
-                "{} line {}: {} columns, expected 13",
+                "{} line {}: {} columns, expected 15",
                 path.display(),
                 i + 2,
                 v.len()
@@ -291,6 +303,8 @@ pub fn read_samples(path: &Path) -> Result<(Vec<f64>, Vec<Sample>), String> {
             x_e: v[7],
             a: [v[8], v[9], v[10], v[11]],
             x1_ref: v[12],
+            kc: v[13],
+            force_correction: v[14],
             f_true: f64::NAN,
         });
     }

@@ -4,6 +4,7 @@
 use crate::compensator::Compensator;
 use crate::config::{CompensatorKind, Config};
 use crate::error::InputError;
+use crate::force_tracking::{ForceLoop, SpringEstimator};
 use crate::metrics::{Metrics, frequency_evaluation, nrmse_pct, snr_db};
 use crate::record::Record;
 use crate::rig::{Measurement, VirtualRig};
@@ -19,31 +20,57 @@ pub struct Command {
     pub x_c: f64,
     /// The compensator's coefficients A at this tick.
     pub a: [f64; 4],
+    /// The spring stiffness the target force was divided by, kN/mm.
+    pub kc: f64,
+    /// The outer force loop's correction included in x_t, mm.
+    pub force_correction: f64,
 }
 
-/// The controller stage: force to displacement through the nominal spring, then compensation.
+/// The controller stage: force to displacement through the spring (nominal or estimated), an
+/// optional outer force loop, then compensation.
 #[derive(Debug, Clone)]
 pub struct Controller {
     kc_nominal: f64,
+    spring: Option<SpringEstimator>,
+    force_loop: Option<ForceLoop>,
     compensator: Compensator,
 }
 
 impl Controller {
     /// The controller of a config running `kind`.
     pub fn new(c: &Config, kind: CompensatorKind) -> Self {
+        let kc_nominal = c.spring.kc_nominal_kn_per_mm;
+        let (se, fl) = (&c.compensator.spring_estimate, &c.compensator.force_loop);
         Controller {
-            kc_nominal: c.spring.kc_nominal_kn_per_mm,
+            kc_nominal,
+            spring: se.enabled.then(|| SpringEstimator::new(kc_nominal, se)),
+            force_loop: fl.enabled.then(|| ForceLoop::new(fl, c.dt())),
             compensator: Compensator::new(kind, c),
         }
     }
 
-    /// x_t = f_t/kc_nominal + x_e (measured), then x_c from the compensator.
+    /// x_t = f_t/kc + x_e (measured) + the force loop's correction, then x_c from the compensator;
+    /// kc is the nominal stiffness or, when estimated, the estimate after this tick's measurement.
     #[inline]
     pub fn step(&mut self, target: &Target, m: &Measurement) -> Command {
-        let x_t = target.f_t / self.kc_nominal + m.x_e;
+        let kc = match &mut self.spring {
+            Some(est) => est.update(m.f_m, m.x_p - m.x_e),
+            None => self.kc_nominal,
+        };
+        let force_correction = match &mut self.force_loop {
+            Some(fl) => fl.update(target.f_t, m.f_m, kc),
+            None => 0.0,
+        };
+        let x_t = target.f_t / kc + m.x_e + force_correction;
         let a = self.compensator.parameters();
         let x_c = self.compensator.step(x_t, m.x_p);
-        Command { x_t, x_c, a }
+        Command {
+            x_t,
+            x_c,
+            a,
+            kc,
+            force_correction,
+        }
     }
 }
 
@@ -68,6 +95,10 @@ pub struct Sample {
     pub a: [f64; 4],
     /// Reference structure's floor-1 displacement, mm.
     pub x1_ref: f64,
+    /// Spring stiffness used for x_t, kN/mm.
+    pub kc: f64,
+    /// Force-loop correction in x_t, mm.
+    pub force_correction: f64,
     /// True spring force (noise-free), kN; kept for SNR, not written.
     pub f_true: f64,
 }
@@ -93,6 +124,8 @@ impl Sample {
             x_e: m.x_e,
             a: cmd.a,
             x1_ref,
+            kc: cmd.kc,
+            force_correction: cmd.force_correction,
             f_true,
         }
     }
@@ -237,11 +270,9 @@ mod tests {
     use crate::lti::Discrete;
     use nalgebra::{Matrix2, Matrix2x1, Vector1, Vector2};
 
-    #[test]
-    fn a_perfect_rig_leaves_model_md_coupling_error() {
-        // The specimen driven directly by f_t held over each tick, against the reference structure.
-        let c = paper();
-        let ag = ground_motion(&c).unwrap();
+    /// J4 of the specimen driven directly by f_t held over each tick, against the reference structure.
+    fn perfect_rig_j4(c: &Config) -> f64 {
+        let ag = ground_motion(c).unwrap();
         let s = &c.specimen;
         let (me, ce, ke) = (
             s.mass_kn_s2_per_mm,
@@ -252,9 +283,9 @@ mod tests {
         let b = Matrix2x1::new(0.0, 1.0 / me);
         let specimen = Discrete::new(&a, &b, c.dt(), c.test.integrator);
         let mut x = Vector2::zeros();
-        let mut ns = NumericalSubstructure::new(&c);
+        let mut ns = NumericalSubstructure::new(c);
         let mut reference =
-            ReferenceSimulation::new(&Structure::hybrid_truth(&c), c.dt(), c.test.integrator);
+            ReferenceSimulation::new(&Structure::hybrid_truth(c), c.dt(), c.test.integrator);
         let (mut xe, mut x1) = (Vec::new(), Vec::new());
         for &g in &ag {
             let f = ns.step(g, x[0], x[1]).f_t;
@@ -263,8 +294,28 @@ mod tests {
             specimen.step(&mut x, &Vector1::new(f));
             reference.step(g);
         }
-        let j4 = nrmse_pct(&xe, &x1);
+        nrmse_pct(&xe, &x1)
+    }
+
+    #[test]
+    fn a_perfect_rig_leaves_model_md_coupling_error() {
+        let j4 = perfect_rig_j4(&paper());
         assert!((4.0..4.9).contains(&j4), "J4 = {j4} %");
+    }
+
+    #[test]
+    fn the_coupling_lead_reduces_the_perfect_rig_error() {
+        let mut c = paper();
+        c.substructure.coupling.enabled = true;
+        let mut j4 = Vec::new();
+        for lead in [0.0, 0.25, 0.5, 1.0] {
+            c.substructure.coupling.lead_ticks = lead;
+            j4.push(perfect_rig_j4(&c));
+        }
+        eprintln!("perfect-rig J4 for leads 0, 0.25, 0.5, 1 tick: {j4:?}");
+        // A held force lags by about a tick; a one-tick lead removes most of that error.
+        assert!(j4.windows(2).all(|w| w[1] < w[0]), "{j4:?}");
+        assert!(j4[3] < 0.25 * j4[0], "{j4:?}");
     }
 
     #[test]

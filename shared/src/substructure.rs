@@ -62,19 +62,26 @@ pub struct NumericalSubstructure {
     pub rule: TargetForceRule,
     step: Discrete<4, 3>,
     state: SVector<f64, 4>,
+    lead_ticks: f64,
+    last_force: f64,
 }
 
 impl NumericalSubstructure {
     /// Splits the configured building at DOF 1 and discretises floors 2-3 at the test's rate.
     pub fn new(config: &Config) -> Self {
         let s = Structure::from_section(&config.structure);
-        Self::split(
+        let mut ns = Self::split(
             &s,
             config.substructure.specimen_damping_kn_s_per_mm,
             config.substructure.specimen_stiffness_kn_per_mm,
             config.dt(),
             config.test.integrator,
-        )
+        );
+        let coupling = &config.substructure.coupling;
+        if coupling.enabled {
+            ns.lead_ticks = coupling.lead_ticks;
+        }
+        ns
     }
 
     /// Splits `s` at DOF 1, the specimen providing mass m1, damping `ce` and stiffness `ke`.
@@ -112,22 +119,27 @@ impl NumericalSubstructure {
             rule,
             step: Discrete::new(&a, &b, dt, method),
             state: SVector::zeros(),
+            lead_ticks: 0.0,
+            last_force: 0.0,
         }
     }
 
     /// One tick: takes the ground acceleration and the specimen measurement of this tick, emits the
     /// target force from them and the floors' state at this tick, then integrates floors 2-3 over the
     /// tick with the inputs held. The force applied over [k, k+1) so rests on the measurement of
-    /// tick k: the coupling delay a lab has too (≈ 4.4 % J4 with a perfect rig, MODEL.md §2).
+    /// tick k: the coupling delay a lab has too (≈ 4.4 % J4 with a perfect rig, MODEL.md §2). With a
+    /// coupling lead L the force emitted is extrapolated L ticks ahead, f + L·(f[k] - f[k-1]).
     #[inline]
     pub fn step(&mut self, ag: f64, x_e: f64, v_e: f64) -> Target {
         let x_n = [self.state[0], self.state[1]];
         let v_n = [self.state[2], self.state[3]];
+        let f = self.rule.force(ag, x_e, v_e, x_n, v_n);
         let target = Target {
-            f_t: self.rule.force(ag, x_e, v_e, x_n, v_n),
+            f_t: f + self.lead_ticks * (f - self.last_force),
             x_n,
             v_n,
         };
+        self.last_force = f;
         self.step
             .step(&mut self.state, &SVector::<f64, 3>::new(ag, x_e, v_e));
         target

@@ -1,7 +1,18 @@
 //! Adaptive model-based compensation (Eqs 17-20): x_c = A·X_t with A adapted online by a normalised
 //! gradient law on low-passed command and measurement (MODEL.md §4).
 
+use crate::config::RobustSection;
 use crate::filters::{BackwardDifferences, Butterworth4};
+
+/// The robust modifications of the law, resolved against A_ini.
+#[derive(Debug, Clone, Copy)]
+struct Robust {
+    lower: [f64; 4],
+    upper: [f64; 4],
+    a_ini: [f64; 4],
+    leakage_dt: f64,
+    dead_zone: f64,
+}
 
 /// The AMBC's state: the adapted parameters and the filters feeding the law.
 #[derive(Debug, Clone)]
@@ -14,6 +25,8 @@ pub struct Ambc {
     measured: BackwardDifferences,
     command_filter: Butterworth4,
     measured_filter: Butterworth4,
+    robust: Option<Robust>,
+    last_error: f64,
 }
 
 #[inline]
@@ -34,7 +47,27 @@ impl Ambc {
             measured: BackwardDifferences::new(dt),
             command_filter: Butterworth4::new(fc_hz, fs_hz),
             measured_filter: Butterworth4::new(fc_hz, fs_hz),
+            robust: None,
+            last_error: 0.0,
         }
+    }
+
+    /// The same law with projection onto [lower, upper]·A_ini, leakage towards A_ini and a dead zone.
+    pub fn robust(mut self, r: &RobustSection) -> Self {
+        let a_ini = self.integrator;
+        self.robust = Some(Robust {
+            lower: a_ini.map(|a| r.projection[0] * a),
+            upper: a_ini.map(|a| r.projection[1] * a),
+            a_ini,
+            leakage_dt: r.leakage_per_s * self.dt,
+            dead_zone: r.dead_zone_mm,
+        });
+        self
+    }
+
+    /// The normalised error ε of the last adaptation step, mm.
+    pub fn error(&self) -> f64 {
+        self.last_error
     }
 
     /// The parameters A applied at this tick.
@@ -44,21 +77,37 @@ impl Ambc {
 
     /// Commands x_c = A[k]·X_t[k], then adapts: ε = (x̃_c - A·X̃_m)/(1 + X̃_m·X̃_m), I += dt·Γ·ε·X̃_m,
     /// A = max(I, 0) (forward Euler on the unsaturated integrator, as Simulink's Integrator + Saturation).
+    /// The robust law skips the gradient inside the dead zone, leaks I towards A_ini and projects I
+    /// onto its box, so A = I stays bounded whatever the excitation.
     #[inline]
+    #[allow(clippy::needless_range_loop)] // four parallel arrays, indexed alike
     pub fn step(&mut self, x_t: f64, x_p_measured: f64) -> f64 {
         let xt = self.target.push(x_t);
         let x_c = dot(&self.a, &xt);
         let xc_f = self.command_filter.step(x_c);
         let xm = self.measured.push(self.measured_filter.step(x_p_measured));
         let eps = (xc_f - dot(&self.a, &xm)) / (1.0 + dot(&xm, &xm));
-        for ((integ, a), (g, x)) in self
-            .integrator
-            .iter_mut()
-            .zip(&mut self.a)
-            .zip(self.gamma.iter().zip(&xm))
-        {
-            *integ += self.dt * g * eps * x;
-            *a = integ.max(0.0);
+        self.last_error = eps;
+        match self.robust {
+            None => {
+                for i in 0..4 {
+                    self.integrator[i] += self.dt * self.gamma[i] * eps * xm[i];
+                    self.a[i] = self.integrator[i].max(0.0);
+                }
+            }
+            Some(r) => {
+                let learn = if eps.abs() > r.dead_zone { eps } else { 0.0 };
+                for i in 0..4 {
+                    let integ = self.integrator[i];
+                    let next = integ + self.dt * self.gamma[i] * learn * xm[i]
+                        - r.leakage_dt * (integ - r.a_ini[i]);
+                    // A non-finite step (a NaN measurement) leaves the parameter where it was.
+                    if next.is_finite() {
+                        self.integrator[i] = next.clamp(r.lower[i], r.upper[i]);
+                    }
+                    self.a[i] = self.integrator[i];
+                }
+            }
         }
         x_c
     }
@@ -90,6 +139,53 @@ mod tests {
         }
         let a = ambc.parameters();
         assert!((a[0] - 2.0).abs() < 0.02, "{a:?}");
+    }
+
+    #[test]
+    fn robust_law_stays_in_its_box_and_leaks_back_to_a_ini() {
+        let a_ini = [1.0, 0.02, 8e-5, 2e-7];
+        let r = RobustSection {
+            enabled: true,
+            projection: [0.5, 2.0],
+            leakage_per_s: 1.0,
+            dead_zone_mm: 0.0,
+        };
+        let mut ambc = Ambc::new(a_ini, [1e8; 4], 20.0, 4096.0).robust(&r);
+        // A measurement unrelated to the command drives the plain law far away.
+        for k in 0..4096 * 2 {
+            ambc.step((k as f64 * 0.01).sin(), (k as f64 * 0.05).cos() * 10.0);
+            let a = ambc.parameters();
+            for i in 0..4 {
+                assert!((0.5 * a_ini[i]..=2.0 * a_ini[i]).contains(&a[i]), "{a:?}");
+            }
+        }
+        // With nothing to learn, leakage returns A to A_ini (1/s: e^-10 after 10 s).
+        for _ in 0..4096 * 10 {
+            ambc.step(0.0, 0.0);
+        }
+        let a = ambc.parameters();
+        for i in 0..4 {
+            assert!((a[i] / a_ini[i] - 1.0).abs() < 1e-3, "{a:?}");
+        }
+    }
+
+    #[test]
+    fn dead_zone_ignores_errors_below_it() {
+        let a_ini = [1.0, 0.0, 0.0, 0.0];
+        let r = RobustSection {
+            enabled: true,
+            projection: [0.5, 2.0],
+            leakage_per_s: 0.0,
+            dead_zone_mm: 1.0,
+        };
+        let mut ambc = Ambc::new(a_ini, [1e5, 0.0, 0.0, 0.0], 20.0, 4096.0).robust(&r);
+        let mut x_m = 0.0;
+        for k in 0..4096 * 5 {
+            let t = k as f64 / 4096.0;
+            let x_c = ambc.step(0.01 * (2.0 * std::f64::consts::PI * t).sin(), x_m);
+            x_m = 0.5 * x_c; // an error of ~0.005 mm, far inside the 1 mm dead zone
+        }
+        assert_eq!(ambc.parameters(), a_ini);
     }
 
     #[test]

@@ -52,12 +52,12 @@ impl Compensator {
                 let a = &c.compensator.ambc;
                 let a_ini = inverse_coefficients(&bare_actuator(&c.actuator));
                 let gamma = a.log10_gamma.map(|g| 10f64.powf(g));
-                Compensator::Ambc(Box::new(Ambc::new(
-                    a_ini,
-                    gamma,
-                    a.filter_cutoff_hz,
-                    c.test.fs_hz,
-                )))
+                let ambc = Ambc::new(a_ini, gamma, a.filter_cutoff_hz, c.test.fs_hz);
+                Compensator::Ambc(Box::new(if a.robust.enabled {
+                    ambc.robust(&a.robust)
+                } else {
+                    ambc
+                }))
             }
         }
     }

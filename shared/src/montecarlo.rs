@@ -56,6 +56,66 @@ pub fn perturb(base: &Config, f: &[f64; 10]) -> Config {
     c
 }
 
+/// A row of the study: a compensator as the paper runs it, or with this platform's force tracking.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Case {
+    /// The compensator.
+    pub kind: CompensatorKind,
+    /// With the spring estimate, the force loop, the coupling lead and (AMBC) the robust law.
+    pub plus: bool,
+}
+
+impl Case {
+    /// The paper's cases, then the same compensators with force tracking.
+    pub const ALL: [Case; 6] = [
+        Case::paper(CompensatorKind::None),
+        Case::paper(CompensatorKind::Iff),
+        Case::paper(CompensatorKind::Ambc),
+        Case::plus(CompensatorKind::None),
+        Case::plus(CompensatorKind::Iff),
+        Case::plus(CompensatorKind::Ambc),
+    ];
+
+    /// The compensator exactly as in the paper (every extension off).
+    pub const fn paper(kind: CompensatorKind) -> Self {
+        Case { kind, plus: false }
+    }
+
+    /// The compensator with every force-tracking extension on.
+    pub const fn plus(kind: CompensatorKind) -> Self {
+        Case { kind, plus: true }
+    }
+
+    /// The case's name in tables: `ambc`, or `ambc+` with the extensions.
+    pub fn name(self) -> &'static str {
+        match (self.kind, self.plus) {
+            (CompensatorKind::None, false) => "none",
+            (CompensatorKind::Iff, false) => "iff",
+            (CompensatorKind::Ambc, false) => "ambc",
+            (CompensatorKind::None, true) => "none+",
+            (CompensatorKind::Iff, true) => "iff+",
+            (CompensatorKind::Ambc, true) => "ambc+",
+        }
+    }
+
+    /// Parses a case name (`none`, `iff`, `ambc`, each optionally followed by `+`).
+    pub fn parse(s: &str) -> Result<Case, String> {
+        Case::ALL
+            .into_iter()
+            .find(|c| c.name() == s)
+            .ok_or_else(|| {
+                format!("unknown case {s:?}: expected one of none, iff, ambc, none+, iff+, ambc+")
+            })
+    }
+
+    /// The config of this case: the compensator set, the extensions switched on or off (their
+    /// settings are the config's).
+    pub fn apply(self, c: &mut Config) {
+        c.compensator.kind = self.kind;
+        c.enable_force_tracking(self.plus);
+    }
+}
+
 /// What a study runs.
 #[derive(Debug, Clone)]
 pub struct Study {
@@ -65,8 +125,8 @@ pub struct Study {
     pub levels_pct: Vec<f64>,
     /// Half-width of a factor's range as a fraction of the level: 0.5 reads "30 %" as U[0.85, 1.15].
     pub half_width: f64,
-    /// Compensators, each run on the same samples.
-    pub compensators: Vec<CompensatorKind>,
+    /// Cases, each run on the same samples.
+    pub cases: Vec<Case>,
     /// Seed of the sampling and, per sample, of the noise.
     pub seed: u64,
 }
@@ -78,7 +138,7 @@ pub struct RunRecord {
     pub level_pct: f64,
     /// Sample index within the level.
     pub sample: usize,
-    /// Compensator.
+    /// Case (compensator, `+` with force tracking).
     pub compensator: &'static str,
     /// The sample's factors, in the order of [`FACTORS`].
     pub factors: [f64; 10],
@@ -197,9 +257,9 @@ pub fn run_study(
     progress: &(dyn Fn() + Sync),
 ) -> Result<StudyResult, String> {
     let draws = samples(study);
-    let work: Vec<(f64, usize, [f64; 10], CompensatorKind)> = draws
+    let work: Vec<(f64, usize, [f64; 10], Case)> = draws
         .iter()
-        .flat_map(|&(level, i, f)| study.compensators.iter().map(move |&k| (level, i, f, k)))
+        .flat_map(|&(level, i, f)| study.cases.iter().map(move |&k| (level, i, f, k)))
         .collect();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.max(1))
@@ -209,7 +269,7 @@ pub fn run_study(
         work.par_iter()
             .map(|&(level, sample, factors, kind)| {
                 let mut c = perturb(base, &factors);
-                c.compensator.kind = kind;
+                kind.apply(&mut c);
                 c.test.seed = study.seed.wrapping_add(sample as u64);
                 // The record scales linearly: scale the base tick grid instead of reloading it.
                 let scale = c.ground_motion.pga_fraction / base.ground_motion.pga_fraction;
@@ -233,7 +293,7 @@ pub fn run_study(
     });
     let mut table = Vec::new();
     for &level in &study.levels_pct {
-        for &kind in &study.compensators {
+        for &kind in &study.cases {
             let row: Vec<&RunRecord> = runs
                 .iter()
                 .filter(|r| r.level_pct == level && r.compensator == kind.name())
@@ -408,7 +468,7 @@ mod tests {
             n: 20,
             levels_pct: vec![30.0],
             half_width: 0.5,
-            compensators: vec![],
+            cases: vec![],
             seed: 1,
         };
         let s = samples(&study);
@@ -416,6 +476,21 @@ mod tests {
         let all: Vec<f64> = s.iter().flat_map(|(_, _, f)| f.to_vec()).collect();
         assert!(all.iter().all(|&f| (0.85..1.15).contains(&f)));
         assert!(all.iter().any(|&f| f < 0.87) && all.iter().any(|&f| f > 1.13));
+    }
+
+    #[test]
+    fn case_names_parse_back_and_plus_switches_every_extension() {
+        for case in Case::ALL {
+            assert_eq!(Case::parse(case.name()), Ok(case));
+        }
+        assert!(Case::parse("ambc++").unwrap_err().contains("ambc+"));
+        let mut c = crate::config::tests_support::paper();
+        Case::plus(CompensatorKind::Iff).apply(&mut c);
+        assert!(c.compensator.spring_estimate.enabled && c.compensator.force_loop.enabled);
+        assert!(c.substructure.coupling.enabled && c.compensator.ambc.robust.enabled);
+        Case::paper(CompensatorKind::Ambc).apply(&mut c);
+        assert!(!c.compensator.spring_estimate.enabled && !c.compensator.ambc.robust.enabled);
+        assert_eq!(c.compensator.kind, CompensatorKind::Ambc);
     }
 
     #[test]

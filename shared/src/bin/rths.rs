@@ -179,14 +179,15 @@ struct MontecarloArgs {
     /// Half-width of each factor's range as a fraction of the level (0.5: "30 %" is U[0.85, 1.15]).
     #[arg(long, default_value_t = 0.5)]
     half_width: f64,
-    /// Compensators, run on the same samples.
+    /// Cases, run on the same samples: none, iff, ambc as in the paper; a trailing + adds force
+    /// tracking (spring estimate, force loop, coupling lead, robust AMBC law).
     #[arg(
         long,
-        value_enum,
         value_delimiter = ',',
+        value_parser = rths::montecarlo::Case::parse,
         default_value = "none,iff,ambc"
     )]
-    compensators: Vec<rths::config::CompensatorKind>,
+    compensators: Vec<rths::montecarlo::Case>,
     /// Seed of the sampling and the noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -237,7 +238,7 @@ fn montecarlo(a: &MontecarloArgs) -> Result<ExitCode, ExitCode> {
         n: a.n,
         levels_pct: a.levels.clone(),
         half_width: a.half_width,
-        compensators: a.compensators.clone(),
+        cases: a.compensators.clone(),
         seed: a.seed,
     };
     let jobs = a
@@ -484,11 +485,7 @@ fn reproduce(
         n,
         levels: vec![10.0, 20.0, 30.0],
         half_width: 0.5,
-        compensators: vec![
-            rths::config::CompensatorKind::None,
-            rths::config::CompensatorKind::Iff,
-            rths::config::CompensatorKind::Ambc,
-        ],
+        compensators: rths::montecarlo::Case::ALL.to_vec(),
         seed: 0,
         jobs,
         duration: None,

@@ -233,11 +233,23 @@ fn reproduce_paper_writes_a_report_beside_the_papers_numbers() {
         "| ambc | j2_pct | 0.75 |",
         "| iff | a2_pct | 6.99 |",
         "r2-boxplot.png",
+        "Beyond the paper at 30 %",
+        "| ambc+ |",
+        "| iff+ |",
     ] {
         assert!(report.contains(needle), "{needle:?} missing in\n{report}");
     }
     assert!(
         dir.path().join("bode.png").is_file()
             && dir.path().join("montecarlo/r2-boxplot.svg").is_file()
+            && dir.path().join("montecarlo/criteria-boxplot.png").is_file()
     );
+}
+
+#[test]
+fn montecarlo_names_an_unknown_case() {
+    let o = rths(&["montecarlo", "--n", "1", "--compensators", "iff,ambc++"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.contains("ambc++") && e.contains("ambc+"), "{e}");
 }

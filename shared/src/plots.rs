@@ -496,7 +496,8 @@ pub fn run_figures(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
         .collect())
 }
 
-/// R2 box plots of a Monte Carlo study: one panel per compensator, one box per level (Fig 10).
+/// R2 box plots of a Monte Carlo study, one panel per case and one box per level (Fig 10), and A2, J2
+/// and J4 of every case side by side at the highest level.
 pub fn montecarlo_figures(out: &Path, r: &crate::montecarlo::StudyResult) -> PlotResult {
     let mut cases: Vec<BoxCase> = Vec::new();
     for row in &r.table {
@@ -520,6 +521,50 @@ pub fn montecarlo_figures(out: &Path, r: &crate::montecarlo::StudyResult) -> Plo
         &out.join("r2-boxplot"),
         "J2 per run (R2 is their mean) [%]",
         &cases,
+    )?;
+    // The force and end-to-end errors of every case side by side, at the highest level.
+    let Some(level) = r.table.iter().map(|row| row.level_pct).reduce(f64::max) else {
+        return Ok(());
+    };
+    type Criterion = fn(&crate::metrics::Metrics) -> f64;
+    let criteria: [(&str, Criterion); 3] = [
+        ("A2", |m| m.a2_pct),
+        ("J2", |m| m.j2_pct),
+        ("J4", |m| m.j4_pct),
+    ];
+    type Groups = Vec<(String, Vec<f64>)>;
+    let panels: Vec<(String, Groups)> = criteria
+        .iter()
+        .map(|(name, f)| {
+            let groups = r
+                .table
+                .iter()
+                .filter(|row| row.level_pct == level)
+                .map(|row| {
+                    let values = r
+                        .runs
+                        .iter()
+                        .filter(|x| {
+                            x.compensator == row.compensator
+                                && x.level_pct == level
+                                && x.diverged_at_tick.is_none()
+                        })
+                        .map(|x| f(&x.metrics))
+                        .collect();
+                    (row.compensator.to_string(), values)
+                })
+                .collect();
+            (format!("{name} at {level} %"), groups)
+        })
+        .collect();
+    let panels: Vec<BoxCase> = panels
+        .iter()
+        .map(|(t, g)| (t.as_str(), g.clone()))
+        .collect();
+    boxes(
+        &out.join("criteria-boxplot"),
+        "per run [%] (completed runs)",
+        &panels,
     )
 }
 

@@ -546,7 +546,9 @@ fn reproduce(
                    carried by a handful of runs; compare the medians. The paper reports no diverged run and does \
                    not say whether its cells are means or medians.\n";
     }
+    report += &beyond_paper(&table);
     report += "\n## Figures\n\n- R2 box plots per case and level (Fig 10): `montecarlo/r2-boxplot.png`\n\
+               - A2, J2 and J4 of every case at 30 %: `montecarlo/criteria-boxplot.png`\n\
                - Bode plot of G_ini, G_e, G_p and the IFF model (Fig 6): `bode.png`\n";
     std::fs::write(out.join("report.md"), report).map_err(|e| {
         eprintln!("error: cannot write report.md: {e}");
@@ -554,6 +556,46 @@ fn reproduce(
     })?;
     println!("report: {}", out.join("report.md").display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// The force-tracking cases against the paper's at 30 %: A2 below 2 %, J4 at least halved, J2 no
+/// worse than the paper's AMBC, no diverged run.
+fn beyond_paper(table: &serde_json::Value) -> String {
+    let row = |case: &str| {
+        table["table"].as_array().into_iter().flatten().find(|r| {
+            r["level_pct"].as_f64() == Some(30.0) && r["compensator"].as_str() == Some(case)
+        })
+    };
+    let get =
+        |r: &serde_json::Value, key: &str, what: &str| r[key][what].as_f64().unwrap_or(f64::NAN);
+    let mut s = String::from(
+        "\n## Beyond the paper at 30 %: force tracking (cases with +)\n\n\
+         Targets: A2 < 2 %, J4 at most half the paper case's, J2 no worse than the paper's AMBC, no diverged run.\n\n\
+         | case | A2 mean [%] | J4 mean [%] (paper case) | J2 mean / median [%] (paper AMBC) | diverged | all met |\n\
+         |---|---|---|---|---|---|\n",
+    );
+    let Some(ambc) = row("ambc") else {
+        return s + "(the study has no 30 % AMBC row)\n";
+    };
+    for (plus, base) in [("iff+", "iff"), ("ambc+", "ambc")] {
+        let (Some(p), Some(b)) = (row(plus), row(base)) else {
+            continue;
+        };
+        let (a2, j4, j4_base) = (
+            get(p, "a2_pct", "mean"),
+            get(p, "j4_pct", "mean"),
+            get(b, "j4_pct", "mean"),
+        );
+        let (j2, j2_med) = (get(p, "j2_pct", "mean"), get(p, "j2_pct", "median"));
+        let (j2_ambc, j2_ambc_med) = (get(ambc, "j2_pct", "mean"), get(ambc, "j2_pct", "median"));
+        let diverged = p["diverged"].as_u64().unwrap_or(u64::MAX);
+        let met = a2 < 2.0 && j4 <= 0.5 * j4_base && j2 <= j2_ambc && diverged == 0;
+        s += &format!(
+            "| {plus} | {a2:.2} | {j4:.2} ({j4_base:.2}) | {j2:.3} / {j2_med:.3} ({j2_ambc:.3} / {j2_ambc_med:.3}) | {diverged} | {} |\n",
+            if met { "yes" } else { "no" }
+        );
+    }
+    s
 }
 
 fn four(name: &str, v: &[f64]) -> Result<[f64; 4], String> {

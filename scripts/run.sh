@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Runs one real-time hybrid test through the three daemons.
 #
-#   scripts/run.sh [CONFIG] [--compensator none|iff|ambc] [--force-tracking]
+#   scripts/run.sh [CONFIG] [--compensator none|iff|ambc] [--force-tracking] [--rig virtual|ideal|udp]
 #                  [--pacing realtime|free] [--overrun wait|hold|abort] [--duration SECONDS]
 #                  [--seed N] [--out DIR] [--ipc-prefix NAME]
 #
@@ -22,7 +22,7 @@ overrides=()
 while [ $# -gt 0 ]; do
   case "$1" in
     -h|--help) usage; exit 0 ;;
-    --compensator|--pacing|--overrun|--duration|--seed)
+    --compensator|--rig|--pacing|--overrun|--duration|--seed)
       [ $# -ge 2 ] || { echo "run.sh: $1 needs a value" >&2; exit 2; }
       overrides+=("$1" "$2"); shift 2 ;;
     --force-tracking) overrides+=("$1"); shift ;;

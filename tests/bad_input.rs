@@ -95,3 +95,34 @@ fn bad_arguments() {
     assert!(rejected(&["simulate", "--duration", "0"]).contains("test.duration_s"));
     rejected(&["simulate", "--seed=-3"]);
 }
+
+#[test]
+fn force_tracking_and_rig_settings_are_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    for (from, to, needle) in [
+        (
+            "forgetting_factor = 0.9995",
+            "forgetting_factor = 1.5",
+            "compensator.spring_estimate.forgetting_factor",
+        ),
+        (
+            "projection = [0.7, 1.3]",
+            "projection = [1.2, 1.3]",
+            "compensator.ambc.robust.projection",
+        ),
+        (
+            "lead_ticks = 0.5",
+            "lead_ticks = -1.0",
+            "substructure.coupling.lead_ticks",
+        ),
+        (
+            "[compensator]\n",
+            "[rig.udp]\ntarget = \"rig.local\"\n\n[compensator]\n",
+            "rig.udp.target",
+        ),
+    ] {
+        let cfg = config_with(dir.path(), from, to);
+        let err = rejected(&["simulate", "--config", &cfg]);
+        assert!(err.contains(needle), "{needle}: {err}");
+    }
+}

@@ -648,3 +648,157 @@ fn a_run_right_after_a_crash_needs_no_clean_up() {
         "completed"
     );
 }
+
+/// Appends a `[rig]` section to a config written by [`config`].
+fn with_rig(cfg: &str, rig: &str) {
+    let mut text = std::fs::read_to_string(cfg).unwrap();
+    text.push_str(rig);
+    std::fs::write(cfg, text).unwrap();
+}
+
+/// A free UDP port on loopback (bound and released; the tests run one at a time).
+fn free_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn the_virtual_rig_behind_udp_gives_the_virtual_rigs_samples() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, &[]);
+    let port = free_port();
+    // The stand-in external target: the same config's virtual rig, served over loopback.
+    let server = Command::new(env!("CARGO_BIN_EXE_rths"))
+        .args(["rig-server", "--config", &cfg, "--once"])
+        .args(["--listen", &format!("127.0.0.1:{port}")])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let udp_cfg = dir.path().join("udp.toml");
+    std::fs::copy(&cfg, &udp_cfg).unwrap();
+    let udp_cfg = udp_cfg.to_str().unwrap().to_string();
+    with_rig(
+        &udp_cfg,
+        &format!("\n[rig]\nkind = \"udp\"\n\n[rig.udp]\ntarget = \"127.0.0.1:{port}\"\n"),
+    );
+    let out = dir.path().join("udp");
+    let args = [&udp_cfg, "--pacing", "free", "--duration", "4"];
+    let o = run_sh(
+        &[&args[..], &["--out", out.to_str().unwrap()]].concat(),
+        "udp_",
+    );
+    let served = server.wait_with_output().unwrap();
+    assert!(
+        o.status.success(),
+        "run.sh failed: {}\n{}\nserver: {}",
+        String::from_utf8_lossy(&o.stderr),
+        logs(&out),
+        String::from_utf8_lossy(&served.stderr)
+    );
+    let rows = std::fs::read_to_string(out.join("samples.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    let served = String::from_utf8_lossy(&served.stderr).into_owned();
+    assert!(
+        served.contains(&format!("1 test(s), {rows} steps, 0 datagrams refused")),
+        "{rows} samples; {served}"
+    );
+    let offline = dir.path().join("offline");
+    let s = rths(&[
+        "simulate",
+        "--config",
+        &cfg,
+        "--duration",
+        "4",
+        "--out",
+        offline.to_str().unwrap(),
+    ]);
+    assert!(s.status.success(), "{}", stderr(&s));
+    let (a, b) = (
+        std::fs::read_to_string(out.join("samples.csv")).unwrap(),
+        std::fs::read_to_string(offline.join("samples.csv")).unwrap(),
+    );
+    let first = a.lines().zip(b.lines()).position(|(x, y)| x != y);
+    assert!(
+        a == b,
+        "samples through the UDP rig differ from the virtual rig's from row {first:?}: {:?}",
+        first.map(|i| (a.lines().nth(i), b.lines().nth(i)))
+    );
+    let summary = json(&out.join("summary.json"));
+    assert_eq!(summary["rig"], "udp");
+    assert!(summary["rig_round_trip_us"]["p50"].as_f64().unwrap() > 0.0);
+    let offline_summary = json(&offline.join("summary.json"));
+    assert_eq!(summary["j4_pct"], offline_summary["j4_pct"]);
+}
+
+#[test]
+fn the_ideal_rig_runs_through_the_daemons_and_an_absent_udp_target_is_named() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, &[]);
+    let out = dir.path().join("ideal");
+    let o = run_sh(
+        &[
+            &cfg,
+            "--rig",
+            "ideal",
+            "--pacing",
+            "free",
+            "--duration",
+            "4",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "ideal_",
+    );
+    assert!(o.status.success(), "{}\n{}", stderr(&o), logs(&out));
+    let offline = dir.path().join("offline");
+    let s = rths(&[
+        "simulate",
+        "--config",
+        &cfg,
+        "--rig",
+        "ideal",
+        "--duration",
+        "4",
+        "--out",
+        offline.to_str().unwrap(),
+    ]);
+    assert!(s.status.success(), "{}", stderr(&s));
+    assert!(
+        std::fs::read(out.join("samples.csv")).unwrap()
+            == std::fs::read(offline.join("samples.csv")).unwrap()
+    );
+    assert_eq!(json(&out.join("summary.json"))["rig"], "ideal");
+
+    // Nobody at the target's address: plant-sim stops at arming and names the rig.
+    let port = free_port();
+    with_rig(
+        &cfg,
+        &format!(
+            "\n[rig]\nkind = \"udp\"\n\n[rig.udp]\ntarget = \"127.0.0.1:{port}\"\narm_timeout_ms = 300.0\n"
+        ),
+    );
+    let out = dir.path().join("absent");
+    let o = run_sh(
+        &[
+            &cfg,
+            "--pacing",
+            "free",
+            "--duration",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "absent_",
+    );
+    assert!(!o.status.success());
+    let text = stderr(&o) + &logs(&out);
+    assert!(text.contains("rig udp failed to arm"), "{text}");
+}

@@ -298,3 +298,27 @@ fn force_tracking_holds_a_spring_15_percent_softer_where_the_papers_compensators
         );
     }
 }
+
+#[test]
+fn the_ideal_rig_leaves_only_the_coupling_error() {
+    let s = summary(&rths(&[
+        "simulate",
+        "--rig",
+        "ideal",
+        "--no-noise",
+        "--json",
+    ]));
+    assert_eq!(s["rig"], "ideal");
+    let j4 = metric(&s, "j4_pct");
+    assert!((4.0..4.9).contains(&j4), "MODEL.md §2 gives ≈ 4.4 %: {j4}");
+    // The one-tick lead removes most of it, as it does for the perfect rig of the unit tests.
+    let lead = summary(&rths(&[
+        "simulate",
+        "--rig",
+        "ideal",
+        "--no-noise",
+        "--force-tracking",
+        "--json",
+    ]));
+    assert!(metric(&lead, "j4_pct") < 0.7 * j4, "{lead}");
+}

@@ -186,6 +186,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
             header,
             x_t: cmd.x_t,
             x_c: cmd.x_c,
+            f_t: target.f_t,
             a: cmd.a,
         })?;
         let sample = Sample::new(t.ag, &target, &meas, &cmd, t.x1_ref, m.f_true);
@@ -223,6 +224,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
         samples,
         outcome,
         fs_hz: c.test.fs_hz,
+        fault: None, // a rig fault is plant-sim's to report; it reaches here as a stop reason
     };
     let summary = Summary::new(c, &result, wall);
     println!(
@@ -249,7 +251,8 @@ fn run(args: Args) -> Result<(), DaemonError> {
             tick as f64 / c.test.fs_hz,
             c.test.divergence_bound_mm
         ))),
-        Outcome::Completed => Ok(()),
+        // A rig fault is found by plant-sim, which reports it; here it is a stop like any other.
+        Outcome::Completed | Outcome::RigFault { .. } => Ok(()),
     }
 }
 

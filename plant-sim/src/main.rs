@@ -1,8 +1,10 @@
-//! `rths-plant-sim`: the virtual servo-hydraulic rig and its sensors, and the test's only clock.
+//! `rths-plant-sim`: the host of the rig the config names (virtual, ideal, UDP target), and the
+//! test's only clock.
 //!
-//! Per tick k it wakes at its slot (or at once under free pacing), publishes the measurement y_k,
-//! waits for the command x_c,k and applies it over [k, k+1). It owns the schedule, counts late and
-//! skipped ticks, and measures the ring.
+//! Per tick k it wakes at its slot (or at once under free pacing), reads the rig and publishes the
+//! measurement y_k, waits for the command x_c,k and hands it to the rig over [k, k+1). It owns the
+//! schedule, counts late and skipped ticks, and measures the ring. The rig is armed before the ring
+//! starts and disarmed whatever ends the test.
 
 use clap::Parser;
 use rths::config::{Overrun, Pacing};
@@ -12,7 +14,7 @@ use rths::ipc::{
     StageState, StopReason, TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
 };
 use rths::realtime::{CountingAllocator, now_ns, sleep_until_ns};
-use rths::rig::VirtualRig;
+use rths::rig::{Rig, RigCommand};
 use rths::timing::{Latency, Misses};
 use std::process::ExitCode;
 use std::time::Duration;
@@ -113,7 +115,17 @@ fn run(args: Args) -> Result<(), DaemonError> {
         target: Receiver::open(&node, TARGET)?,
         telemetry: Sender::open(&node, TELEMETRY)?,
     };
-    let mut rig = VirtualRig::new(&stage.config);
+    let mut rig = rths::rig::build(&stage.config)
+        .map_err(|e| DaemonError::Peer(format!("rig {}: {e}", stage.config.rig.kind.name())))?;
+    rig.arm()
+        .map_err(|e| DaemonError::Peer(format!("rig {} failed to arm: {e}", rig.name())))?;
+    let result = tick_loop(&stage, &ports, rig.as_mut());
+    rig.disarm();
+    result
+}
+
+/// The 4096 Hz loop: from the start barrier to the stop message.
+fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), DaemonError> {
     let (mut wake, mut ring, mut round_trip) = (Latency::new(), Latency::new(), Latency::new());
     let mut stats = LoopStats::default();
     let mut misses = Misses::default();
@@ -144,12 +156,12 @@ fn run(args: Args) -> Result<(), DaemonError> {
             });
         };
     telemetry(StageState::Starting, 0, &misses, &wake, &ring, &stats);
-    start_barrier(&stage, &ports)?;
+    start_barrier(stage, ports)?;
     tracing::info!("ring closed, ticking");
 
     let t0 = now_ns();
     let mut slot: u64 = 0;
-    let mut last_x_c = 0.0;
+    let mut last_command = RigCommand::default();
     let mut last_command_ns = t0;
     let mut reason = StopReason::Completed;
     let mut failure = None;
@@ -176,8 +188,17 @@ fn run(args: Args) -> Result<(), DaemonError> {
             reason = StopReason::Interrupted;
             break;
         }
-        let f_true = rig.spring_force();
-        let m = rig.measure();
+        let reading = match rig.measure(k) {
+            Ok(r) => r,
+            Err(e) => {
+                failure = Some(DaemonError::Peer(format!(
+                    "rig {} at tick {k}: {e}",
+                    rig.name()
+                )));
+                break;
+            }
+        };
+        let (m, f_true) = (reading.measurement, reading.f_true);
         let header = Header::new(Kind::Data, k, stage.hash);
         let compute_measure = now_ns() - t_wake;
         ports.measurement.send(MeasurementMsg {
@@ -197,7 +218,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
                 failure = Some(DaemonError::Peer(format!(
                     "no command for tick {k} for {:.1} s: {} is silent",
                     r.input_timeout_s,
-                    silent_peer(&ports, k)
+                    silent_peer(ports, k)
                 )));
                 break None;
             }
@@ -226,12 +247,16 @@ fn run(args: Args) -> Result<(), DaemonError> {
         };
         let t_closed = now_ns();
         let late = r.pacing == Pacing::Realtime && t_closed > deadline;
-        match command {
+        let applied = match command {
             Some(c) => {
                 last_command_ns = t_closed;
                 let t0_apply = now_ns();
-                rig.apply(c.x_c);
-                last_x_c = c.x_c;
+                last_command = RigCommand {
+                    tick: k,
+                    x_c: c.x_c,
+                    f_t: c.f_t,
+                };
+                let applied = rig.apply(&last_command);
                 stats.tick(
                     k,
                     compute_measure + (now_ns() - t0_apply),
@@ -240,13 +265,23 @@ fn run(args: Args) -> Result<(), DaemonError> {
                 ring.record_ns(t_closed - t_slot);
                 round_trip.record_ns(t_closed - header.sent_ns);
                 misses.tick(late);
+                applied
             }
             None if failure.is_none() && reason == StopReason::Completed && bounded_wait => {
                 // Hold: the command missed its slot; the rig keeps the last one.
-                rig.apply(last_x_c);
                 misses.tick(true);
+                last_command.tick = k;
+                rig.apply(&last_command)
             }
             None => break,
+        };
+        if let Err(e) = applied {
+            failure = Some(DaemonError::Peer(format!(
+                "rig {} at tick {k}: {e}",
+                rig.name()
+            )));
+            k += 1;
+            break;
         }
         if r.overrun == Overrun::Abort && misses.consecutive >= u64::from(r.abort_after_misses) {
             reason = StopReason::Overrun;
@@ -278,6 +313,8 @@ fn run(args: Args) -> Result<(), DaemonError> {
         wake_us: wake.percentiles(),
         ring_us: ring.percentiles(),
         round_trip_us: round_trip.percentiles(),
+        rig: rig.name(),
+        rig_round_trip_us: rig.round_trip_us(),
         wall_time_s: wall,
     });
     // The report is on disk before the stop goes round, so the controller can merge it.

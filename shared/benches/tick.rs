@@ -33,8 +33,8 @@ fn per_tick(cr: &mut Criterion) {
             b.iter_batched_ref(
                 || VirtualTest::new(&c),
                 |t| {
-                    for &a in window {
-                        black_box(t.tick(black_box(a)));
+                    for (k, &a) in window.iter().enumerate() {
+                        let _ = black_box(t.tick(k as u64, black_box(a)));
                     }
                 },
                 BatchSize::SmallInput,

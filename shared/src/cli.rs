@@ -31,6 +31,9 @@ pub struct ConfigArgs {
     /// Switch every sensor's noise off.
     #[arg(long)]
     pub no_noise: bool,
+    /// The rig behind the plant (default: the config's).
+    #[arg(long, value_enum)]
+    pub rig: Option<crate::config::RigKind>,
     /// Switch on force tracking: spring estimate, force loop, coupling lead and the robust AMBC law.
     #[arg(long)]
     pub force_tracking: bool,
@@ -71,6 +74,9 @@ impl ConfigArgs {
         }
         if self.no_noise {
             c.sensors.silence();
+        }
+        if let Some(r) = self.rig {
+            c.rig.kind = r;
         }
         if self.force_tracking {
             c.enable_force_tracking(true);

@@ -27,6 +27,9 @@ pub struct Config {
     pub spring: SpringSection,
     /// Sensor noise and the command's D/A stage.
     pub sensors: SensorsSection,
+    /// Which rig the plant host drives: the virtual rig, an ideal force source, or a UDP target.
+    #[serde(default)]
+    pub rig: RigSection,
     /// The compensator and its settings.
     pub compensator: CompensatorSection,
     /// How the three daemons keep time and use the operating system.
@@ -296,6 +299,65 @@ impl Default for DacSection {
             enabled: false,
             range_mm: 3.8,
             bits: 18,
+        }
+    }
+}
+
+/// The kinds of rig behind the plant host.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum RigKind {
+    /// The simulated servo-hydraulic rig with spring, specimen and sensors.
+    #[default]
+    Virtual,
+    /// The target force applied exactly to the specimen (isolates the coupling error).
+    Ideal,
+    /// An external real-time target over UDP.
+    Udp,
+}
+
+impl RigKind {
+    /// The name used in configs and summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            RigKind::Virtual => "virtual",
+            RigKind::Ideal => "ideal",
+            RigKind::Udp => "udp",
+        }
+    }
+}
+
+/// The rig the plant host drives.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct RigSection {
+    /// Which rig.
+    pub kind: RigKind,
+    /// Settings of the UDP bridge.
+    pub udp: UdpSection,
+}
+
+/// Where the UDP target is and how long to wait for it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct UdpSection {
+    /// The target's address, host:port.
+    pub target: String,
+    /// The local address to bind, host:port (port 0: any).
+    pub bind: String,
+    /// Longest wait for a tick's reading before the test stops, ms.
+    pub timeout_ms: f64,
+    /// Longest wait for the target to answer the arming, ms.
+    pub arm_timeout_ms: f64,
+}
+
+impl Default for UdpSection {
+    fn default() -> Self {
+        UdpSection {
+            target: "127.0.0.1:47100".into(),
+            bind: "0.0.0.0:0".into(),
+            timeout_ms: 100.0,
+            arm_timeout_ms: 5000.0,
         }
     }
 }
@@ -636,6 +698,18 @@ impl Config {
             ));
         }
         self.validate_force_tracking()?;
+        let u = &self.rig.udp;
+        for (key, addr) in [("rig.udp.target", &u.target), ("rig.udp.bind", &u.bind)] {
+            if addr.parse::<std::net::SocketAddr>().is_err() {
+                return Err(InputError::invalid(
+                    key,
+                    format!("{addr:?}"),
+                    "must be an IP address with a port, like 127.0.0.1:47100",
+                ));
+            }
+        }
+        positive("rig.udp.timeout_ms", u.timeout_ms)?;
+        positive("rig.udp.arm_timeout_ms", u.arm_timeout_ms)?;
         let r = &self.realtime;
         if r.abort_after_misses == 0 {
             return Err(InputError::invalid(

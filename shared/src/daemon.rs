@@ -362,6 +362,11 @@ pub struct ClockReport {
     pub ring_us: Percentiles,
     /// Round trip t_command - t_measurement_sent, µs.
     pub round_trip_us: Percentiles,
+    /// The rig driven (virtual, ideal, udp).
+    pub rig: &'static str,
+    /// Round trips to the rig's own target (UDP), µs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rig_round_trip_us: Option<Percentiles>,
     /// Wall time from the first tick to the last, s.
     pub wall_time_s: f64,
 }

@@ -160,6 +160,8 @@ pub struct CommandMsg {
     pub x_t: f64,
     /// Compensated command, mm.
     pub x_c: f64,
+    /// Target force, kN (for rigs that apply the force directly).
+    pub f_t: f64,
     /// Compensator coefficients A.
     pub a: [f64; 4],
 }
@@ -397,21 +399,9 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
             if waited >= timeout {
                 return Ok(None);
             }
-            let left = timeout - waited;
-            let ts = libc::timespec {
-                tv_sec: left.as_secs() as libc::time_t,
-                tv_nsec: left.subsec_nanos() as libc::c_long,
-            };
-            let mut pfd = libc::pollfd {
-                fd: self.fd,
-                events: libc::POLLIN,
-                revents: 0,
-            };
-            // SAFETY: one valid pollfd and a valid timespec; the fd lives as long as the listener.
-            // A notify that lands between receive() and ppoll() leaves the socket readable: not lost.
-            // EINTR (a signal) is a spurious wake-up; the caller checks its stop flag.
-            let ready = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
-            if ready > 0 {
+            // A notify that lands between receive() and the poll leaves the socket readable: not lost.
+            // The fd lives as long as the listener.
+            if crate::realtime::wait_readable(self.fd, timeout - waited) {
                 // Consume the notifications, so the next ppoll blocks again.
                 match self.listener.try_wait(|_| {}) {
                     Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}

@@ -283,7 +283,7 @@ pub fn run_study(
                     factors,
                     seed: c.test.seed,
                     diverged_at_tick: match r.outcome {
-                        Outcome::Diverged { tick } => Some(tick),
+                        Outcome::Diverged { tick } | Outcome::RigFault { tick } => Some(tick),
                         Outcome::Completed => None,
                     },
                     metrics: r.metrics,

@@ -54,11 +54,16 @@ pub struct Summary {
     pub test: String,
     /// none, iff or ambc.
     pub compensator: &'static str,
-    /// "completed" or "diverged".
+    /// The rig driven: virtual, ideal or udp.
+    pub rig: &'static str,
+    /// "completed", "diverged" or "rig-fault".
     pub status: &'static str,
     /// The tick at which a diverged run stopped.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub diverged_at_tick: Option<usize>,
+    /// The rig's fault that stopped the run, and its tick.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rig_fault: Option<String>,
     /// Ticks that ran.
     pub ticks: usize,
     /// Tick rate, Hz.
@@ -92,12 +97,19 @@ impl Summary {
         let (status, diverged_at_tick) = match result.outcome {
             Outcome::Completed => ("completed", None),
             Outcome::Diverged { tick } => ("diverged", Some(tick)),
+            Outcome::RigFault { .. } => ("rig-fault", None),
+        };
+        let rig_fault = match (result.outcome, &result.fault) {
+            (Outcome::RigFault { tick }, Some(f)) => Some(format!("tick {tick}: {f}")),
+            _ => None,
         };
         Summary {
             test: config.test.name.clone(),
             compensator: config.compensator.kind.name(),
+            rig: config.rig.kind.name(),
             status,
             diverged_at_tick,
+            rig_fault,
             ticks: result.samples.len(),
             fs_hz: config.test.fs_hz,
             seed: config.test.seed,
@@ -244,6 +256,8 @@ pub fn realtime_summary(
                 "wake_us",
                 "ring_us",
                 "round_trip_us",
+                "rig",
+                "rig_round_trip_us",
             ] {
                 o.insert(key.into(), clock.get(key).cloned().unwrap_or(Value::Null));
             }

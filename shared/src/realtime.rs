@@ -187,6 +187,23 @@ unsafe impl GlobalAlloc for CountingAllocator {
     }
 }
 
+/// Waits until `fd` is readable or `timeout` passed (ppoll keeps µs deadlines, unlike SO_RCVTIMEO,
+/// which the kernel rounds to its timer tick); true when readable. EINTR counts as a spurious wake-up.
+#[inline]
+pub fn wait_readable(fd: std::os::fd::RawFd, timeout: std::time::Duration) -> bool {
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    let mut pfd = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // SAFETY: one valid pollfd and a valid timespec; the caller keeps fd open for the call.
+    unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) > 0 }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -7,7 +7,7 @@ use crate::error::InputError;
 use crate::force_tracking::{ForceLoop, SpringEstimator};
 use crate::metrics::{Metrics, frequency_evaluation, nrmse_pct, snr_db};
 use crate::record::Record;
-use crate::rig::{Measurement, VirtualRig};
+use crate::rig::{Measurement, Rig, RigCommand, RigFault, VirtualRig};
 use crate::structure::{ReferenceSimulation, Structure};
 use crate::substructure::{NumericalSubstructure, Target};
 
@@ -146,6 +146,8 @@ pub enum Outcome {
     Completed,
     /// A signal left the divergence bound (or went non-finite) at this tick; the test stopped there.
     Diverged { tick: usize },
+    /// The rig reported a fault at this tick; the test stopped there.
+    RigFault { tick: usize },
 }
 
 /// A finished run: its samples, criteria and how it ended.
@@ -159,6 +161,8 @@ pub struct RunResult {
     pub outcome: Outcome,
     /// Tick rate.
     pub fs_hz: f64,
+    /// The rig's fault, when it ended the run.
+    pub fault: Option<RigFault>,
 }
 
 /// Loads the config's ground motion onto the tick grid.
@@ -172,10 +176,9 @@ pub fn ground_motion(c: &Config) -> Result<Vec<f64>, InputError> {
 }
 
 /// Every stage of a virtual test, ready to tick.
-#[derive(Debug, Clone)]
 pub struct VirtualTest {
     /// The rig and its sensors.
-    pub rig: VirtualRig,
+    pub rig: Box<dyn Rig>,
     /// Floors 2-3.
     pub substructure: NumericalSubstructure,
     /// Force-to-displacement and compensation.
@@ -186,10 +189,15 @@ pub struct VirtualTest {
 }
 
 impl VirtualTest {
-    /// The stages of a config, at rest.
+    /// The stages of a config with the virtual rig, at rest.
     pub fn new(c: &Config) -> Self {
+        Self::with_rig(c, Box::new(VirtualRig::new(c)))
+    }
+
+    /// The stages of a config around `rig`, at rest.
+    pub fn with_rig(c: &Config, rig: Box<dyn Rig>) -> Self {
         VirtualTest {
-            rig: VirtualRig::new(c),
+            rig,
             substructure: NumericalSubstructure::new(c),
             controller: Controller::new(c, c.compensator.kind),
             reference: ReferenceSimulation::new(
@@ -201,43 +209,72 @@ impl VirtualTest {
         }
     }
 
-    /// One tick with ground acceleration `ag`; `None` when a signal left the divergence bound.
+    /// Tick `k` with ground acceleration `ag`; `Ok(None)` when a signal left the divergence bound.
     #[inline]
-    pub fn tick(&mut self, ag: f64) -> Option<Sample> {
-        let f_true = self.rig.spring_force();
-        let m = self.rig.measure();
+    pub fn tick(&mut self, k: u64, ag: f64) -> Result<Option<Sample>, RigFault> {
+        let reading = self.rig.measure(k)?;
+        let m = reading.measurement;
         let target = self.substructure.step(ag, m.x_e, m.v_e);
         let cmd = self.controller.step(&target, &m);
         let x1_ref = self.reference.displacement(0);
-        self.rig.apply(cmd.x_c);
+        self.rig.apply(&RigCommand {
+            tick: k,
+            x_c: cmd.x_c,
+            f_t: target.f_t,
+        })?;
         self.reference.step(ag);
         if !within_bound(self.bound, &cmd, &m) {
-            return None;
+            return Ok(None);
         }
-        Some(Sample::new(ag, &target, &m, &cmd, x1_ref, f_true))
+        Ok(Some(Sample::new(
+            ag,
+            &target,
+            &m,
+            &cmd,
+            x1_ref,
+            reading.f_true,
+        )))
     }
 }
 
-/// Runs a whole virtual test over the ground motion `ag` (one value per tick).
+/// Runs a whole virtual test on the virtual rig over the ground motion `ag` (one value per tick).
 pub fn run(c: &Config, ag: &[f64]) -> RunResult {
-    let mut test = VirtualTest::new(c);
+    run_on(c, ag, Box::new(VirtualRig::new(c)))
+}
+
+/// Runs a whole test on `rig`: armed first, disarmed at the end, stopped at a divergence or a fault.
+pub fn run_on(c: &Config, ag: &[f64], rig: Box<dyn Rig>) -> RunResult {
+    let mut test = VirtualTest::with_rig(c, rig);
     let mut samples = Vec::with_capacity(ag.len());
     let mut outcome = Outcome::Completed;
-    for (k, &a) in ag.iter().enumerate() {
-        match test.tick(a) {
-            Some(s) => samples.push(s),
-            None => {
-                outcome = Outcome::Diverged { tick: k };
-                break;
+    let mut fault = test.rig.arm().err();
+    if fault.is_some() {
+        outcome = Outcome::RigFault { tick: 0 };
+    }
+    if fault.is_none() {
+        for (k, &a) in ag.iter().enumerate() {
+            match test.tick(k as u64, a) {
+                Ok(Some(s)) => samples.push(s),
+                Ok(None) => {
+                    outcome = Outcome::Diverged { tick: k };
+                    break;
+                }
+                Err(e) => {
+                    outcome = Outcome::RigFault { tick: k };
+                    fault = Some(e);
+                    break;
+                }
             }
         }
     }
+    test.rig.disarm();
     let metrics = evaluate(&samples, c.test.fs_hz);
     RunResult {
         samples,
         metrics,
         outcome,
         fs_hz: c.test.fs_hz,
+        fault,
     }
 }
 

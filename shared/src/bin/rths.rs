@@ -5,7 +5,7 @@ use rths::cli::ConfigArgs;
 use rths::config::Config;
 use rths::model_check::ModelCheck;
 use rths::output::{Summary, write_run_dir};
-use rths::simulation::{Outcome, ground_motion, run};
+use rths::simulation::{Outcome, ground_motion, run_on};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -16,6 +16,8 @@ const EXIT_INPUT: u8 = 2;
 const EXIT_DIVERGED: u8 = 3;
 /// Exit code of a failure to write results.
 const EXIT_IO: u8 = 1;
+/// Exit code of a rig that failed (cannot be reached, timed out, tripped), as the daemons use.
+const EXIT_RIG: u8 = 4;
 
 /// Reports an error on stderr and gives the exit code to leave with.
 fn fail(code: u8, msg: String) -> ExitCode {
@@ -162,6 +164,21 @@ enum Command {
     Summary {
         /// The run directory.
         dir: PathBuf,
+    },
+    /// Serve a rig over UDP (the stand-in for an external real-time target, docs/hil.md).
+    RigServer {
+        /// The test config (TOML): the served rig's model, noise and seed.
+        #[arg(long, default_value = "configs/paper.toml")]
+        config: PathBuf,
+        /// The rig behind the socket.
+        #[arg(long, value_enum, default_value = "virtual")]
+        rig: rths::config::RigKind,
+        /// Address to listen on, host:port.
+        #[arg(long, default_value = "127.0.0.1:47100")]
+        listen: String,
+        /// Exit after the first test is disarmed.
+        #[arg(long)]
+        once: bool,
     },
 }
 
@@ -598,6 +615,37 @@ fn beyond_paper(table: &serde_json::Value) -> String {
     s
 }
 
+fn rig_server(
+    config: &std::path::Path,
+    kind: rths::config::RigKind,
+    listen: &str,
+    once: bool,
+) -> Result<ExitCode, ExitCode> {
+    use rths::config::RigKind;
+    let config = Config::load(config).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    let socket = std::net::UdpSocket::bind(listen)
+        .map_err(|e| fail(EXIT_RIG, format!("cannot listen on {listen}: {e}")))?;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed))
+        .map_err(|e| fail(EXIT_IO, format!("cannot handle Ctrl-C: {e}")))?;
+    let mut make = || -> Box<dyn rths::rig::Rig> {
+        match kind {
+            RigKind::Ideal => Box::new(rths::rig::IdealRig::new(&config)),
+            // A UDP server serves the simulated rig: it is the stand-in for the external target.
+            RigKind::Virtual | RigKind::Udp => Box::new(rths::rig::VirtualRig::new(&config)),
+        }
+    };
+    eprintln!("serving the {} rig on {listen}", kind.name());
+    let stats = rths::rig::udp::serve(&socket, &mut make, &stop, once)
+        .map_err(|e| fail(EXIT_RIG, format!("rig server: {e}")))?;
+    eprintln!(
+        "served {} test(s), {} steps, {} datagrams refused",
+        stats.tests, stats.steps, stats.refused
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 fn four(name: &str, v: &[f64]) -> Result<[f64; 4], String> {
     <[f64; 4]>::try_from(v)
         .map_err(|_| format!("--{name} takes 4 comma-separated numbers, got {}", v.len()))
@@ -763,8 +811,10 @@ fn simulate(args: &SimulateArgs) -> Result<ExitCode, ExitCode> {
         compensator = config.compensator.kind.name(),
         "simulating"
     );
+    let rig = rths::rig::build(&config)
+        .map_err(|e| fail(EXIT_RIG, format!("rig {}: {e}", config.rig.kind.name())))?;
     let start = Instant::now();
-    let result = run(&config, &ag);
+    let result = run_on(&config, &ag, rig);
     let summary = Summary::new(&config, &result, start.elapsed().as_secs_f64());
     if let Some(dir) = &args.out {
         write_run_dir(dir, &config, &result, &summary).map_err(|e| {
@@ -794,6 +844,14 @@ fn simulate(args: &SimulateArgs) -> Result<ExitCode, ExitCode> {
     }
     match result.outcome {
         Outcome::Completed => Ok(ExitCode::SUCCESS),
+        Outcome::RigFault { tick } => Err(fail(
+            EXIT_RIG,
+            format!(
+                "rig {} failed at tick {tick}: {}; the samples up to it are kept",
+                config.rig.kind.name(),
+                result.fault.as_ref().map_or("?".into(), |f| f.to_string())
+            ),
+        )),
         Outcome::Diverged { tick } => Err(fail(
             EXIT_DIVERGED,
             format!(
@@ -968,6 +1026,12 @@ fn main() -> ExitCode {
             seed,
             out,
         } => identify(config, *duration, *amplitude, *seed, out),
+        Command::RigServer {
+            config,
+            rig,
+            listen,
+            once,
+        } => rig_server(config, *rig, listen, *once),
         Command::Summary { dir } => match rths::monitor::describe_run(dir) {
             Ok(text) => {
                 print!("{text}");

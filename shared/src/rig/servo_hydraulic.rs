@@ -10,6 +10,7 @@
 //! me ẍ_e + ce ẋ_e + ke x_e = kc (x_p - x_e)   specimen
 //! ```
 
+use super::{Measurement, Reading, Rig, RigCommand, RigFault};
 use crate::config::{ActuatorSection, Config};
 use crate::lti::Discrete;
 use crate::sensors::{Channel, Dac, WhiteNoise};
@@ -21,19 +22,6 @@ pub const RIG_STATES: usize = 7;
 const XP: usize = 3;
 const XE: usize = 5;
 const VE: usize = 6;
-
-/// What the rig's sensors read at a tick.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Measurement {
-    /// Piston displacement, mm.
-    pub x_p: f64,
-    /// Specimen displacement, mm.
-    pub x_e: f64,
-    /// Specimen velocity, mm/s.
-    pub v_e: f64,
-    /// Load-cell force, kN.
-    pub f_m: f64,
-}
 
 /// The rig's continuous model ẋ = A x + B x_c.
 #[derive(Debug, Clone, PartialEq)]
@@ -198,6 +186,33 @@ impl VirtualRig {
         let u = self.dac.map_or(x_c, |d| d.convert(x_c));
         self.step.step(&mut self.state, &SVector::<f64, 1>::new(u));
     }
+}
+
+impl Rig for VirtualRig {
+    fn name(&self) -> &'static str {
+        "virtual"
+    }
+
+    fn arm(&mut self) -> Result<(), RigFault> {
+        Ok(())
+    }
+
+    #[inline]
+    fn measure(&mut self, _tick: u64) -> Result<Reading, RigFault> {
+        let f_true = self.spring_force();
+        Ok(Reading {
+            measurement: VirtualRig::measure(self),
+            f_true,
+        })
+    }
+
+    #[inline]
+    fn apply(&mut self, command: &RigCommand) -> Result<(), RigFault> {
+        VirtualRig::apply(self, command.x_c);
+        Ok(())
+    }
+
+    fn disarm(&mut self) {}
 }
 
 #[cfg(test)]

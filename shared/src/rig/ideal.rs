@@ -1,0 +1,95 @@
+//! The ideal rig: the target force applied exactly to the specimen, held over the tick. No actuator,
+//! no spring dynamics, no delay but the one tick every hybrid test has: what remains of J4 is the
+//! numerical coupling error alone (≈ 4.4 % for the paper's case, MODEL.md §2).
+
+use super::{Measurement, Reading, Rig, RigCommand, RigFault};
+use crate::config::Config;
+use crate::lti::Discrete;
+use crate::sensors::{Channel, WhiteNoise};
+use nalgebra::{Matrix2, Matrix2x1, Vector1, Vector2};
+
+/// The specimen (me, ce, ke) driven by the held target force, read by the configured sensors.
+#[derive(Debug, Clone)]
+pub struct IdealRig {
+    step: Discrete<2, 1>,
+    state: Vector2<f64>,
+    force: f64,
+    kc: f64,
+    load_cell: WhiteNoise,
+    piston: WhiteNoise,
+    specimen: WhiteNoise,
+    specimen_velocity: WhiteNoise,
+}
+
+impl IdealRig {
+    /// The ideal rig of a config at rest (its true specimen and spring, its sensor noise and seed).
+    pub fn new(c: &Config) -> Self {
+        let s = &c.specimen;
+        let (me, ce, ke) = (
+            s.mass_kn_s2_per_mm,
+            s.damping_kn_s_per_mm,
+            s.stiffness_kn_per_mm,
+        );
+        let a = Matrix2::new(0.0, 1.0, -ke / me, -ce / me);
+        let b = Matrix2x1::new(0.0, 1.0 / me);
+        let (seed, dt, n) = (c.test.seed, c.dt(), &c.sensors);
+        let channel = |ch, p: f64| WhiteNoise::new(seed, ch, p, dt);
+        IdealRig {
+            step: Discrete::new(&a, &b, dt, c.test.integrator),
+            state: Vector2::zeros(),
+            force: 0.0,
+            kc: c.spring.kc_true_kn_per_mm,
+            load_cell: channel(Channel::LoadCell, n.load_cell_noise_power_kn2_s),
+            piston: channel(Channel::Piston, n.piston_noise_power_mm2_s),
+            specimen: channel(Channel::Specimen, n.specimen_noise_power_mm2_s),
+            specimen_velocity: channel(
+                Channel::SpecimenVelocity,
+                n.specimen_velocity_noise_power_mm2_per_s,
+            ),
+        }
+    }
+}
+
+impl Rig for IdealRig {
+    fn name(&self) -> &'static str {
+        "ideal"
+    }
+
+    fn arm(&mut self) -> Result<(), RigFault> {
+        Ok(())
+    }
+
+    /// The force read is the one that acted over the last tick; the piston sits where a spring of the
+    /// true stiffness would put it under that force.
+    #[inline]
+    fn measure(&mut self, _tick: u64) -> Result<Reading, RigFault> {
+        let (x_e, v_e) = (self.state[0], self.state[1]);
+        Ok(Reading {
+            measurement: Measurement {
+                x_p: x_e + self.force / self.kc + self.piston.sample(),
+                x_e: x_e + self.specimen.sample(),
+                v_e: v_e + self.specimen_velocity.sample(),
+                f_m: self.force + self.load_cell.sample(),
+            },
+            f_true: self.force,
+        })
+    }
+
+    #[inline]
+    fn apply(&mut self, command: &RigCommand) -> Result<(), RigFault> {
+        // A non-finite target is refused, as a real force source's interlock would.
+        if !command.f_t.is_finite() {
+            return Err(RigFault::Tripped(format!(
+                "target force {} kN at tick {}",
+                command.f_t, command.tick
+            )));
+        }
+        self.force = command.f_t;
+        self.step.step(&mut self.state, &Vector1::new(command.f_t));
+        Ok(())
+    }
+
+    fn disarm(&mut self) {
+        self.force = 0.0;
+    }
+}

@@ -364,7 +364,8 @@ pub struct ClockReport {
     pub round_trip_us: Percentiles,
     /// The rig driven (virtual, ideal, udp).
     pub rig: &'static str,
-    /// Round trips to the rig's own target (UDP), µs.
+    /// UDP rig: command sent → its reading taken, µs. Under realtime pacing the reading is taken at
+    /// the next tick slot, so this sits near one period unless the target is late.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rig_round_trip_us: Option<Percentiles>,
     /// Wall time from the first tick to the last, s.

@@ -587,7 +587,8 @@ fn beyond_paper(table: &serde_json::Value) -> String {
         |r: &serde_json::Value, key: &str, what: &str| r[key][what].as_f64().unwrap_or(f64::NAN);
     let mut s = String::from(
         "\n## Beyond the paper at 30 %: force tracking (cases with +)\n\n\
-         Targets: A2 < 2 %, J4 at most half the paper case's, J2 no worse than the paper's AMBC, no diverged run.\n\n\
+         Targets: A2 < 2 %, J4 at most half the paper case's, J2 no worse than the paper's AMBC (mean and \
+         median), no diverged run.\n\n\
          | case | A2 mean [%] | J4 mean [%] (paper case) | J2 mean / median [%] (paper AMBC) | diverged | all met |\n\
          |---|---|---|---|---|---|\n",
     );
@@ -606,7 +607,12 @@ fn beyond_paper(table: &serde_json::Value) -> String {
         let (j2, j2_med) = (get(p, "j2_pct", "mean"), get(p, "j2_pct", "median"));
         let (j2_ambc, j2_ambc_med) = (get(ambc, "j2_pct", "mean"), get(ambc, "j2_pct", "median"));
         let diverged = p["diverged"].as_u64().unwrap_or(u64::MAX);
-        let met = a2 < 2.0 && j4 <= 0.5 * j4_base && j2 <= j2_ambc && diverged == 0;
+        // J2 is judged by mean and median both: the paper's AMBC mean carries a few near-divergent runs.
+        let met = a2 < 2.0
+            && j4 <= 0.5 * j4_base
+            && j2 <= j2_ambc
+            && j2_med <= j2_ambc_med
+            && diverged == 0;
         s += &format!(
             "| {plus} | {a2:.2} | {j4:.2} ({j4_base:.2}) | {j2:.3} / {j2_med:.3} ({j2_ambc:.3} / {j2_ambc_med:.3}) | {diverged} | {} |\n",
             if met { "yes" } else { "no" }

@@ -81,6 +81,10 @@ while [ "$remaining" -gt 0 ]; do
   done
 done
 
+# A controller that died wrote no summary: rebuild one from the samples kept, marked incomplete.
+if [ ! -f "$out/summary.json" ] && [ -f "$out/samples.csv" ] && [ -n "$first_failed" ]; then
+  "$bin/rths" recover "$out" --config "$config" --reason "$first_failed failed first (exit $first_code)" || true
+fi
 if [ -f "$out/summary.json" ]; then
   "$bin/rths" summary "$out"
 fi

@@ -116,9 +116,19 @@ fn force_tracking_and_rig_settings_are_checked() {
             "substructure.coupling.lead_ticks",
         ),
         (
-            "[compensator]\n",
-            "[rig.udp]\ntarget = \"rig.local\"\n\n[compensator]\n",
+            "target = \"127.0.0.1:47100\"",
+            "target = \"rig.local\"",
             "rig.udp.target",
+        ),
+        (
+            "stroke_mm = 10.0",
+            "stroke_mm = -1.0",
+            "rig.envelope.stroke_mm",
+        ),
+        (
+            "tracking_indicator_min = 0.0",
+            "tracking_indicator_min = 0.5",
+            "health.tracking_indicator_min",
         ),
     ] {
         let cfg = config_with(dir.path(), from, to);

@@ -649,10 +649,16 @@ fn a_run_right_after_a_crash_needs_no_clean_up() {
     );
 }
 
-/// Appends a `[rig]` section to a config written by [`config`].
-fn with_rig(cfg: &str, rig: &str) {
-    let mut text = std::fs::read_to_string(cfg).unwrap();
-    text.push_str(rig);
+/// Points a config written by [`config`] at a UDP target on loopback `port`.
+fn with_udp_rig(cfg: &str, port: u16, arm_timeout_ms: f64) {
+    let text = std::fs::read_to_string(cfg)
+        .unwrap()
+        .replace("kind = \"virtual\"", "kind = \"udp\"")
+        .replace("127.0.0.1:47100", &format!("127.0.0.1:{port}"))
+        .replace(
+            "arm_timeout_ms = 5000.0",
+            &format!("arm_timeout_ms = {arm_timeout_ms:?}"),
+        );
     std::fs::write(cfg, text).unwrap();
 }
 
@@ -672,7 +678,7 @@ fn the_virtual_rig_behind_udp_gives_the_virtual_rigs_samples() {
     let cfg = config(dir.path(), true, &[]);
     let port = free_port();
     // The stand-in external target: the same config's virtual rig, served over loopback.
-    let server = Command::new(env!("CARGO_BIN_EXE_rths"))
+    let mut server = Command::new(env!("CARGO_BIN_EXE_rths"))
         .args(["rig-server", "--config", &cfg, "--once"])
         .args(["--listen", &format!("127.0.0.1:{port}")])
         .stderr(std::process::Stdio::piped())
@@ -681,16 +687,16 @@ fn the_virtual_rig_behind_udp_gives_the_virtual_rigs_samples() {
     let udp_cfg = dir.path().join("udp.toml");
     std::fs::copy(&cfg, &udp_cfg).unwrap();
     let udp_cfg = udp_cfg.to_str().unwrap().to_string();
-    with_rig(
-        &udp_cfg,
-        &format!("\n[rig]\nkind = \"udp\"\n\n[rig.udp]\ntarget = \"127.0.0.1:{port}\"\n"),
-    );
+    with_udp_rig(&udp_cfg, port, 5000.0);
     let out = dir.path().join("udp");
     let args = [&udp_cfg, "--pacing", "free", "--duration", "4"];
     let o = run_sh(
         &[&args[..], &["--out", out.to_str().unwrap()]].concat(),
         "udp_",
     );
+    if !o.status.success() {
+        let _ = server.kill(); // it would wait for a disarm that never comes
+    }
     let served = server.wait_with_output().unwrap();
     assert!(
         o.status.success(),
@@ -705,8 +711,10 @@ fn the_virtual_rig_behind_udp_gives_the_virtual_rigs_samples() {
         .count()
         - 1;
     let served = String::from_utf8_lossy(&served.stderr).into_owned();
+    // Every tick, then the ramp to a safe hold (0.25 s at 4096 Hz) before the disarm.
+    let steps = rows + 1024;
     assert!(
-        served.contains(&format!("1 test(s), {rows} steps, 0 datagrams refused")),
+        served.contains(&format!("1 test(s), {steps} steps, 0 datagrams refused")),
         "{rows} samples; {served}"
     );
     let offline = dir.path().join("offline");
@@ -779,12 +787,7 @@ fn the_ideal_rig_runs_through_the_daemons_and_an_absent_udp_target_is_named() {
 
     // Nobody at the target's address: plant-sim stops at arming and names the rig.
     let port = free_port();
-    with_rig(
-        &cfg,
-        &format!(
-            "\n[rig]\nkind = \"udp\"\n\n[rig.udp]\ntarget = \"127.0.0.1:{port}\"\narm_timeout_ms = 300.0\n"
-        ),
-    );
+    with_udp_rig(&cfg, port, 300.0);
     let out = dir.path().join("absent");
     let o = run_sh(
         &[

@@ -209,23 +209,46 @@ fn check_model_prints_the_model_md_checks() {
     }
 }
 
-#[test]
-fn a_diverging_test_stops_with_exit_3_and_keeps_its_samples() {
-    let dir = tempfile::tempdir().unwrap();
+/// The paper's config with AMBC gains far above Γ*, and the safety checks on or off.
+fn unstable_config(dir: &std::path::Path, safety: bool) -> String {
     let text = std::fs::read_to_string(root().join("configs/paper.toml")).unwrap();
-    let text = text
+    let mut text = text
         .replace(
             "log10_gamma = [4.311, 5.852, 2.373, -1.726]",
             "log10_gamma = [9.0, 9.0, 9.0, 5.0]",
         )
         .replace("../data/", &format!("{}/data/", root().display()));
-    let config = dir.path().join("unstable.toml");
+    if !safety {
+        // Switch off the first `enabled = true` after each section header.
+        for section in ["[rig.envelope]", "[health]"] {
+            let at = text.find(section).unwrap();
+            let key = at + text[at..].find("enabled = true").unwrap();
+            text.replace_range(key..key + "enabled = true".len(), "enabled = false");
+        }
+    }
+    let config = dir.join(if safety { "safe.toml" } else { "unstable.toml" });
     std::fs::write(&config, text).unwrap();
+    config.to_str().unwrap().to_string()
+}
+
+/// Rows of a run's samples.csv.
+fn rows(out: &std::path::Path) -> u64 {
+    std::fs::read_to_string(out.join("samples.csv"))
+        .unwrap()
+        .lines()
+        .count() as u64
+        - 1
+}
+
+#[test]
+fn a_diverging_test_stops_with_exit_3_and_keeps_its_samples() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = unstable_config(dir.path(), false);
     let out = dir.path().join("run");
     let o = rths(&[
         "simulate",
         "--config",
-        config.to_str().unwrap(),
+        &config,
         "--out",
         out.to_str().unwrap(),
     ]);
@@ -235,12 +258,36 @@ fn a_diverging_test_stops_with_exit_3_and_keeps_its_samples() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["status"], "diverged");
     let tick = s["diverged_at_tick"].as_u64().unwrap();
-    let rows = std::fs::read_to_string(out.join("samples.csv"))
+    assert_eq!(rows(&out), tick, "every tick before the divergence is kept");
+}
+
+#[test]
+fn the_same_test_with_the_safety_checks_on_trips_early_with_exit_7() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = unstable_config(dir.path(), true);
+    let out = dir.path().join("run");
+    let o = rths(&[
+        "simulate",
+        "--config",
+        &config,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(7), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("AMBC parameter growth"), "{e}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["status"], "health-trip");
+    let tick: u64 = s["trip"]
+        .as_str()
         .unwrap()
-        .lines()
-        .count() as u64
-        - 1;
-    assert_eq!(rows, tick, "every tick before the divergence is kept");
+        .rsplit(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(rows(&out), tick, "every tick before the trip is kept");
 }
 
 /// The paper's config with the spring in the rig 15 % softer than the controller believes.

@@ -6,11 +6,12 @@ use clap::Parser;
 use rths::daemon::{DaemonArgs, DaemonError, Input, LoopStats, Stage, main_of, write_json};
 use rths::ipc::{
     COMMAND, CommandMsg, Header, Kind, MEASUREMENT, MeasurementMsg, Receiver, Role, Sender,
-    StageState, StopReason, TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
+    StopReason, TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
 };
 use rths::output::{SampleRecorder, Summary, realtime_summary};
 use rths::realtime::{CountingAllocator, now_ns};
 use rths::rig::Measurement;
+use rths::safety::TestState;
 use rths::simulation::{Command, Controller, Outcome, RunResult, Sample, evaluate, within_bound};
 use rths::substructure::Target;
 use std::process::ExitCode;
@@ -107,7 +108,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let mut running = Running::default();
     let rt = stage.realtime_setup();
     let every = stage.telemetry_every();
-    let send_telemetry = |state: StageState, k: u64, s: &LoopStats, r: &Running| {
+    let send_telemetry = |state: TestState, k: u64, s: &LoopStats, r: &Running| {
         let _ = telemetry.send(TelemetryMsg {
             role: Role::Controller as u32,
             state: state as u32,
@@ -119,7 +120,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
             ..Default::default()
         });
     };
-    send_telemetry(StageState::Starting, 0, &stats, &running);
+    send_telemetry(TestState::RampIn, 0, &stats, &running);
     tracing::info!(
         ticks,
         compensator = c.compensator.kind.name(),
@@ -141,7 +142,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
             Ok(Input::Data(t)) => t,
             Ok(Input::Stop(reason)) => break reason,
             Err(e) => {
-                send_telemetry(StageState::Failed, k, &stats, &running);
+                send_telemetry(TestState::Latched, k, &stats, &running);
                 return Err(e);
             }
         };
@@ -179,6 +180,16 @@ fn run(args: Args) -> Result<(), DaemonError> {
             stop_sent = true;
             continue;
         }
+        if let Err(trip) = controller.check(k, &cmd, &meas, target.f_t) {
+            command_tx.send(CommandMsg {
+                header: Header::stop(k, StopReason::HealthTrip, stage.hash),
+                ..Default::default()
+            })?;
+            tracing::error!(%trip, "health check tripped");
+            outcome = Outcome::Tripped(trip);
+            stop_sent = true;
+            continue;
+        }
         let header = Header::new(Kind::Data, k, stage.hash);
         let t_ready = now_ns();
         stage.inject_fault(k);
@@ -198,7 +209,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
             command_tx.allocations() + telemetry.allocations(),
         );
         if k.is_multiple_of(every) {
-            send_telemetry(StageState::Running, k, &stats, &running);
+            send_telemetry(TestState::Running, k, &stats, &running);
         }
         k += 1;
     };
@@ -210,11 +221,16 @@ fn run(args: Args) -> Result<(), DaemonError> {
         &rt,
         command_tx.allocations() + telemetry.allocations(),
     );
-    if let Outcome::Diverged { .. } = outcome {
-        report.stop_reason = StopReason::Diverged.name();
+    match outcome {
+        Outcome::Diverged { .. } => report.stop_reason = StopReason::Diverged.name(),
+        Outcome::Tripped(t) => {
+            report.stop_reason = StopReason::HealthTrip.name();
+            report.error = Some(t.to_string());
+        }
+        _ => {}
     }
     stage.write_report(&report)?;
-    send_telemetry(StageState::Finished, k, &stats, &running);
+    send_telemetry(TestState::Done, k, &stats, &running);
 
     let samples = recorder
         .finish()
@@ -241,7 +257,15 @@ fn run(args: Args) -> Result<(), DaemonError> {
     if let Some(dir) = &stage.out {
         std::fs::write(dir.join("config.toml"), c.to_toml())
             .map_err(|e| DaemonError::Io(format!("cannot write config.toml: {e}")))?;
-        let full = realtime_summary(&summary, c, dir, reason, &git_commit(), &kernel());
+        let full = realtime_summary(
+            &summary,
+            c,
+            dir,
+            reason,
+            stage.ticks(),
+            &git_commit(),
+            &kernel(),
+        );
         write_json(&dir.join("summary.json"), &full)?;
     }
     tracing::info!(ticks = k, reason = reason.name(), "stopped");
@@ -250,6 +274,9 @@ fn run(args: Args) -> Result<(), DaemonError> {
             "the test diverged at tick {tick} (t = {:.4} s): a signal left ±{} mm; stopped there",
             tick as f64 / c.test.fs_hz,
             c.test.divergence_bound_mm
+        ))),
+        Outcome::Tripped(t) => Err(DaemonError::Health(format!(
+            "health check tripped: {t}; the test was stopped and the rig ramped to a safe hold"
         ))),
         // A rig fault is found by plant-sim, which reports it; here it is a stop like any other.
         Outcome::Completed | Outcome::RigFault { .. } => Ok(()),

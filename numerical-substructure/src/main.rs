@@ -6,10 +6,11 @@
 use clap::Parser;
 use rths::daemon::{DaemonArgs, DaemonError, Input, LoopStats, Stage, main_of};
 use rths::ipc::{
-    Header, Kind, MEASUREMENT, MeasurementMsg, Receiver, Role, Sender, StageState, StopReason,
-    TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
+    Header, Kind, MEASUREMENT, MeasurementMsg, Receiver, Role, Sender, StopReason, TARGET,
+    TELEMETRY, TargetMsg, TelemetryMsg, node,
 };
 use rths::realtime::{CountingAllocator, now_ns};
+use rths::safety::TestState;
 use rths::structure::{ReferenceSimulation, Structure};
 use rths::substructure::NumericalSubstructure;
 use std::process::ExitCode;
@@ -42,7 +43,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let rt = stage.realtime_setup();
     let ticks = stage.ticks() as u64;
     let every = stage.telemetry_every();
-    let send_telemetry = |state: StageState, k: u64, s: &LoopStats| {
+    let send_telemetry = |state: TestState, k: u64, s: &LoopStats| {
         let _ = telemetry.send(TelemetryMsg {
             role: Role::NumericalSubstructure as u32,
             state: state as u32,
@@ -53,7 +54,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
             ..Default::default()
         });
     };
-    send_telemetry(StageState::Starting, 0, &stats);
+    send_telemetry(TestState::RampIn, 0, &stats);
     tracing::info!(ticks, "waiting for plant-sim");
 
     let mut k: u64 = 0;
@@ -69,7 +70,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
             Ok(Input::Data(m)) => m,
             Ok(Input::Stop(reason)) => break reason,
             Err(e) => {
-                send_telemetry(StageState::Failed, k, &stats);
+                send_telemetry(TestState::Latched, k, &stats);
                 return Err(e);
             }
         };
@@ -106,7 +107,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
             target.allocations() + telemetry.allocations(),
         );
         if k.is_multiple_of(every) {
-            send_telemetry(StageState::Running, k, &stats);
+            send_telemetry(TestState::Running, k, &stats);
         }
         k += 1;
     };
@@ -123,7 +124,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
         header: Header::stop(k, reason, stage.hash),
         ..Default::default()
     })?;
-    send_telemetry(StageState::Finished, k, &stats);
+    send_telemetry(TestState::Done, k, &stats);
     tracing::info!(ticks = k, reason = reason.name(), "stopped");
     Ok(())
 }

@@ -8,13 +8,15 @@
 
 use clap::Parser;
 use rths::config::{Overrun, Pacing};
-use rths::daemon::{ClockReport, DaemonArgs, DaemonError, LoopStats, Stage, main_of};
+use rths::daemon::{ClockReport, DaemonArgs, DaemonError, LoopStats, SafeHold, Stage, main_of};
 use rths::ipc::{
     COMMAND, CommandMsg, Header, Kind, MEASUREMENT, MeasurementMsg, Receiver, Role, Sender,
-    StageState, StopReason, TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
+    StopReason, TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
 };
 use rths::realtime::{CountingAllocator, now_ns, sleep_until_ns};
 use rths::rig::{Rig, RigCommand};
+use rths::safety::TestState;
+use rths::safety::{Envelope, Ramp, Trip};
 use rths::timing::{Latency, Misses};
 use std::process::ExitCode;
 use std::time::Duration;
@@ -127,6 +129,14 @@ fn run(args: Args) -> Result<(), DaemonError> {
 /// The 4096 Hz loop: from the start barrier to the stop message.
 fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), DaemonError> {
     let (mut wake, mut ring, mut round_trip) = (Latency::new(), Latency::new(), Latency::new());
+    let c = &stage.config;
+    let mut envelope = c
+        .rig
+        .envelope
+        .enabled
+        .then(|| Envelope::new(&c.rig.envelope, c.test.fs_hz));
+    let mut trip: Option<Trip> = None;
+    let mut last_x_p = 0.0;
     let mut stats = LoopStats::default();
     let mut misses = Misses::default();
     let rt = stage.realtime_setup();
@@ -138,7 +148,7 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
     let bounded_wait = r.pacing == Pacing::Realtime && r.overrun != Overrun::Wait;
     tracing::info!(ticks, pacing = ?r.pacing, overrun = ?r.overrun, "waiting for the ring");
     let telemetry =
-        |state: StageState, k: u64, m: &Misses, wake: &Latency, ring: &Latency, s: &LoopStats| {
+        |state: TestState, k: u64, m: &Misses, wake: &Latency, ring: &Latency, s: &LoopStats| {
             let (w, g) = (wake.percentiles(), ring.percentiles());
             let _ = ports.telemetry.send(TelemetryMsg {
                 role: Role::PlantSim as u32,
@@ -155,7 +165,7 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
                 running_pct: [f64::NAN; 2],
             });
         };
-    telemetry(StageState::Starting, 0, &misses, &wake, &ring, &stats);
+    telemetry(TestState::RampIn, 0, &misses, &wake, &ring, &stats);
     start_barrier(stage, ports)?;
     tracing::info!("ring closed, ticking");
 
@@ -198,7 +208,17 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
                 break;
             }
         };
-        let (m, f_true) = (reading.measurement, reading.f_true);
+        let (mut m, f_true) = (reading.measurement, reading.f_true);
+        if c.faults.nan_at_tick == Some(k) {
+            m.f_m = f64::NAN; // an injected sensor fault
+        }
+        if let Some(e) = &mut envelope
+            && let Err(t) = e.check_measurement(k, &m)
+        {
+            trip = Some(t);
+            break;
+        }
+        last_x_p = m.x_p;
         let header = Header::new(Kind::Data, k, stage.hash);
         let compute_measure = now_ns() - t_wake;
         ports.measurement.send(MeasurementMsg {
@@ -250,6 +270,12 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
         let applied = match command {
             Some(c) => {
                 last_command_ns = t_closed;
+                if let Some(e) = &envelope
+                    && let Err(t) = e.check_command(k, c.x_c)
+                {
+                    trip = Some(t);
+                    break;
+                }
                 let t0_apply = now_ns();
                 last_command = RigCommand {
                     tick: k,
@@ -290,7 +316,7 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
         }
         stage.inject_fault(k);
         if k.is_multiple_of(telemetry_every) {
-            telemetry(StageState::Running, k, &misses, &wake, &ring, &stats);
+            telemetry(TestState::Running, k, &misses, &wake, &ring, &stats);
         }
         k += 1;
         slot += 1;
@@ -299,8 +325,32 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
     if failure.is_some() {
         reason = StopReason::PeerFailed;
     }
+    if let Some(t) = &trip {
+        reason = StopReason::EnvelopeTrip;
+        tracing::error!(%t, "envelope left: latched");
+        failure = Some(DaemonError::Envelope(format!(
+            "the rig left its envelope: {t}; the command ramped to a safe hold"
+        )));
+    }
+    // Whatever ended the test, the command ramps from the last one to where the piston is, and holds.
+    let state = if reason.is_fault() {
+        TestState::Abort
+    } else {
+        TestState::RampOut
+    };
+    telemetry(state, k, &misses, &wake, &ring, &stats);
+    let hold = safe_hold(
+        stage,
+        rig,
+        k,
+        &last_command,
+        last_x_p,
+        t0 + slot * period,
+        period,
+    );
     let mut report = stats.report(Role::PlantSim, k, reason, &rt, ports.ipc_allocations());
     report.error = failure.as_ref().map(|e| e.to_string());
+    report.safe_hold = Some(hold);
     report.clock = Some(ClockReport {
         expected_ticks: if r.pacing == Pacing::Realtime {
             slot.min(k + misses.skipped_ticks)
@@ -319,10 +369,10 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
     });
     // The report is on disk before the stop goes round, so the controller can merge it.
     stage.write_report(&report)?;
-    let final_state = if failure.is_some() {
-        StageState::Failed
+    let final_state = if reason.is_fault() {
+        TestState::Latched
     } else {
-        StageState::Finished
+        TestState::Done
     };
     telemetry(final_state, k, &misses, &wake, &ring, &stats);
     ports.measurement.send(MeasurementMsg {
@@ -343,6 +393,49 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
             misses.consecutive
         ))),
         _ => Ok(()),
+    }
+}
+
+/// Ramps the command from the last one to the piston's last measured position `hold` (and a force
+/// source's target force to zero) over the config's ramp time, on the clock's slots (realtime pacing)
+/// from `next_slot`, and returns how it went. Readings taken meanwhile only move the rig; a rig that
+/// fails during the ramp ends it where it is.
+fn safe_hold(
+    stage: &Stage,
+    rig: &mut dyn Rig,
+    k: u64,
+    last: &RigCommand,
+    hold: f64,
+    next_slot: u64,
+    period: u64,
+) -> SafeHold {
+    let from = last.x_c;
+    let c = &stage.config;
+    let t_start = now_ns();
+    let ticks = (c.rig.envelope.ramp_s * c.test.fs_hz).round().max(1.0) as u64;
+    let (mut ramp, mut force) = (
+        Ramp::new(from, hold, ticks),
+        Ramp::new(last.f_t, 0.0, ticks),
+    );
+    let mut n = 0;
+    loop {
+        if c.realtime.pacing == Pacing::Realtime {
+            sleep_until_ns(next_slot + n * period);
+        }
+        let (x_c, f_t) = (ramp.step().0, force.step().0);
+        let tick = k + n;
+        let ok = rig.measure(tick).is_ok() && rig.apply(&RigCommand { tick, x_c, f_t }).is_ok();
+        n += 1;
+        if !ok || n >= ticks {
+            break;
+        }
+    }
+    SafeHold {
+        from_tick: k,
+        ramp_ticks: n,
+        from_mm: from,
+        hold_mm: hold,
+        seconds: (now_ns() - t_start) as f64 / 1e9,
     }
 }
 

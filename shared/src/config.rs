@@ -35,6 +35,9 @@ pub struct Config {
     /// How the three daemons keep time and use the operating system.
     #[serde(default)]
     pub realtime: RealtimeSection,
+    /// Online health checks of the running test.
+    #[serde(default)]
+    pub health: HealthSection,
     /// Deliberate faults, for tests of the real-time behaviour; none by default.
     #[serde(default)]
     pub faults: FaultsSection,
@@ -65,6 +68,14 @@ pub struct FaultsSection {
     pub every_ticks: u64,
     /// For this long, µs, before it publishes that tick's output.
     pub sleep_us: u64,
+    /// The stage stalls once, at this tick, for `stall_s` (a hung process).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stall_at_tick: Option<u64>,
+    /// How long the stall lasts, s.
+    pub stall_s: f64,
+    /// The load cell reads NaN at this tick (plant-sim; a broken sensor).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nan_at_tick: Option<u64>,
 }
 
 /// How each subsystem's continuous model is turned into a per-tick step.
@@ -335,6 +346,79 @@ pub struct RigSection {
     pub kind: RigKind,
     /// Settings of the UDP bridge.
     pub udp: UdpSection,
+    /// The limits the host checks on every measurement and command, for every rig.
+    pub envelope: EnvelopeSection,
+}
+
+/// The rig's envelope: leaving it is a latched fault (ramp to a safe hold, stop, exit code 6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvelopeSection {
+    /// Whether the limits are checked (the studies switch them off to score every run).
+    pub enabled: bool,
+    /// Piston stroke, |x_p| at most this, mm.
+    pub stroke_mm: f64,
+    /// Piston velocity from two measurements, |v_p| at most this, mm/s.
+    pub velocity_mm_per_s: f64,
+    /// Actuator force capacity on the load cell, |f_m| at most this, kN (8.9 kN: the benchmark's).
+    pub force_kn: f64,
+    /// Command range, |x_c| at most this, mm.
+    pub command_mm: f64,
+    /// Specimen displacement, |x_e| at most this, mm.
+    pub specimen_mm: f64,
+    /// Time of the ramp from the last command to the safe hold, s.
+    pub ramp_s: f64,
+}
+
+impl Default for EnvelopeSection {
+    fn default() -> Self {
+        // The paper's El Centro case peaks at |x_p| 3.4 mm, |v_p| 160 mm/s, |f_m| 1.75 kN,
+        // |x_e| 0.16 mm; IFF and AMBC commands spike to about 90 mm for single ticks at the record's
+        // kinks (their third-derivative term), which the rig filters out.
+        EnvelopeSection {
+            enabled: true,
+            stroke_mm: 10.0,
+            velocity_mm_per_s: 500.0,
+            force_kn: 8.9,
+            command_mm: 200.0,
+            specimen_mm: 1.0,
+            ramp_s: 0.25,
+        }
+    }
+}
+
+/// Online health checks run by the controller every tick; a trip is a latched fault (exit code 7).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HealthSection {
+    /// Whether the checks run (the studies switch them off to score every run).
+    pub enabled: bool,
+    /// Window of the running criteria, s.
+    pub window_s: f64,
+    /// Below this rms of x_t over the window the running criteria are not judged (noise only), mm.
+    pub min_rms_mm: f64,
+    /// Trip when the running J2 over the window exceeds this, % (0: off).
+    pub running_j2_pct: f64,
+    /// Trip when the normalised tracking indicator falls below this, in (-1, 0) (0: off).
+    pub tracking_indicator_min: f64,
+    /// Trip when an AMBC parameter grows beyond this multiple of A_ini (0: off).
+    pub ambc_growth: f64,
+}
+
+impl Default for HealthSection {
+    fn default() -> Self {
+        HealthSection {
+            enabled: true,
+            window_s: 1.0,
+            min_rms_mm: 0.05,
+            // The paper's uncompensated case runs at J2 ≈ 71 % with a tracking indicator that sinks
+            // below -0.8 (its 18 ms lag injects energy); the defaults let it run, to compare against:
+            // the indicator is off unless set.
+            running_j2_pct: 100.0,
+            tracking_indicator_min: 0.0,
+            ambc_growth: 10.0,
+        }
+    }
 }
 
 /// Where the UDP target is and how long to wait for it.
@@ -709,6 +793,34 @@ impl Config {
             }
         }
         positive("rig.udp.timeout_ms", u.timeout_ms)?;
+        non_negative("faults.stall_s", self.faults.stall_s)?;
+        let e = &self.rig.envelope;
+        positive("rig.envelope.stroke_mm", e.stroke_mm)?;
+        positive("rig.envelope.velocity_mm_per_s", e.velocity_mm_per_s)?;
+        positive("rig.envelope.force_kn", e.force_kn)?;
+        positive("rig.envelope.command_mm", e.command_mm)?;
+        positive("rig.envelope.specimen_mm", e.specimen_mm)?;
+        positive("rig.envelope.ramp_s", e.ramp_s)?;
+        let h = &self.health;
+        positive("health.window_s", h.window_s)?;
+        if h.window_s * t.fs_hz > 1e7 {
+            return Err(InputError::invalid(
+                "health.window_s",
+                h.window_s,
+                "is longer than 10 million ticks",
+            ));
+        }
+        non_negative("health.min_rms_mm", h.min_rms_mm)?;
+        non_negative("health.running_j2_pct", h.running_j2_pct)?;
+        finite("health.tracking_indicator_min", h.tracking_indicator_min)?;
+        if !(-1.0..=0.0).contains(&h.tracking_indicator_min) {
+            return Err(InputError::invalid(
+                "health.tracking_indicator_min",
+                h.tracking_indicator_min,
+                "must be in [-1, 0] (0: off)",
+            ));
+        }
+        non_negative("health.ambc_growth", h.ambc_growth)?;
         positive("rig.udp.arm_timeout_ms", u.arm_timeout_ms)?;
         let r = &self.realtime;
         if r.abort_after_misses == 0 {

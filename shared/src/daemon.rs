@@ -53,16 +53,23 @@ pub enum DaemonError {
     Io(String),
     /// SIGINT or SIGTERM before the test started.
     Interrupted,
+    /// The rig left its envelope: latched, ramped to a safe hold.
+    Envelope(String),
+    /// An online health check tripped: latched, ramped to a safe hold.
+    Health(String),
 }
 
 impl DaemonError {
-    /// The process exit code: 2 bad input, 3 diverged, 4 peer failure, 5 overrun, 1 otherwise.
+    /// The process exit code: 2 bad input, 3 diverged, 4 peer or rig failure, 5 overrun, 6 envelope
+    /// trip, 7 health trip, 130 interrupted before the start, 1 otherwise.
     pub fn exit_code(&self) -> ExitCode {
         ExitCode::from(match self {
             DaemonError::Input(_) | DaemonError::ConfigMismatch(_) => 2,
             DaemonError::Diverged(_) => 3,
             DaemonError::Peer(_) => 4,
             DaemonError::Overrun(_) => 5,
+            DaemonError::Envelope(_) => 6,
+            DaemonError::Health(_) => 7,
             DaemonError::Ipc(_) | DaemonError::Io(_) => 1,
             DaemonError::Interrupted => 130,
         })
@@ -77,6 +84,8 @@ impl std::fmt::Display for DaemonError {
             | DaemonError::Peer(m)
             | DaemonError::Diverged(m)
             | DaemonError::Overrun(m)
+            | DaemonError::Envelope(m)
+            | DaemonError::Health(m)
             | DaemonError::Io(m) => write!(f, "{m}"),
             DaemonError::Ipc(e) => write!(f, "{e}"),
             DaemonError::Interrupted => write!(f, "interrupted before the test started"),
@@ -222,6 +231,9 @@ impl Stage {
         if mine && f.every_ticks > 0 && k % f.every_ticks == f.every_ticks - 1 {
             std::thread::sleep(Duration::from_micros(f.sleep_us));
         }
+        if mine && f.stall_at_tick == Some(k) {
+            std::thread::sleep(Duration::from_secs_f64(f.stall_s));
+        }
     }
 
     /// The next message of tick `k` from `peer` on `rx`: probes of the start barrier are checked
@@ -343,6 +355,26 @@ pub struct StageReport {
     /// The clock's timing (plant-sim only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub clock: Option<ClockReport>,
+    /// The state the test ended in, as this daemon saw it: done or latched.
+    pub final_state: &'static str,
+    /// The ramp to a safe hold (plant-sim only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub safe_hold: Option<SafeHold>,
+}
+
+/// How the rig was brought to a safe hold at the end of a test.
+#[derive(Debug, Clone, Copy, Serialize, Default)]
+pub struct SafeHold {
+    /// The tick of the fault or stop the ramp started from.
+    pub from_tick: u64,
+    /// Ticks of the ramp until the hold was reached.
+    pub ramp_ticks: u64,
+    /// The command the ramp started from, mm.
+    pub from_mm: f64,
+    /// The hold: the piston's measured position when the ramp started, mm.
+    pub hold_mm: f64,
+    /// Seconds from the fault or stop to the hold (wall clock).
+    pub seconds: f64,
 }
 
 /// The clock's view of the ring (plant-sim).
@@ -428,6 +460,12 @@ impl LoopStats {
             realtime_obtained: rt.obtained.clone(),
             realtime_refused: rt.refused.clone(),
             clock: None,
+            final_state: if reason.is_fault() {
+                crate::safety::TestState::Latched.name()
+            } else {
+                crate::safety::TestState::Done.name()
+            },
+            safe_hold: None,
         }
     }
 }

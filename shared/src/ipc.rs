@@ -42,6 +42,10 @@ pub enum StopReason {
     Overrun = 3,
     /// A daemon stopped because a peer failed.
     PeerFailed = 4,
+    /// The rig left its envelope (found by plant-sim).
+    EnvelopeTrip = 5,
+    /// An online health check tripped (found by the controller).
+    HealthTrip = 6,
 }
 
 impl StopReason {
@@ -52,6 +56,8 @@ impl StopReason {
             1 => StopReason::Diverged,
             2 => StopReason::Interrupted,
             3 => StopReason::Overrun,
+            5 => StopReason::EnvelopeTrip,
+            6 => StopReason::HealthTrip,
             _ => StopReason::PeerFailed,
         }
     }
@@ -64,7 +70,14 @@ impl StopReason {
             StopReason::Interrupted => "interrupted",
             StopReason::Overrun => "overrun",
             StopReason::PeerFailed => "peer-failed",
+            StopReason::EnvelopeTrip => "envelope-trip",
+            StopReason::HealthTrip => "health-trip",
         }
+    }
+
+    /// Whether the stop is a latched fault (the test ends in Abort → Latched, not RampOut → Done).
+    pub fn is_fault(self) -> bool {
+        !matches!(self, StopReason::Completed | StopReason::Interrupted)
     }
 }
 
@@ -447,27 +460,13 @@ impl Role {
     }
 }
 
-/// The state a daemon reports in its telemetry.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[repr(u32)]
-pub enum StageState {
-    /// Waiting at the start barrier.
-    Starting = 0,
-    /// Ticking.
-    Running = 1,
-    /// Stopped cleanly.
-    Finished = 2,
-    /// Stopped on an error.
-    Failed = 3,
-}
-
 /// Telemetry of one daemon, published about ten times a second outside the ring's messages.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct TelemetryMsg {
     /// A [`Role`] code.
     pub role: u32,
-    /// A [`StageState`] code.
+    /// A [`crate::safety::TestState`] code.
     pub state: u32,
     /// Ticks done.
     pub tick: u64,

@@ -12,6 +12,7 @@
 //! - [`rig`]: the virtual servo-hydraulic rig with spring and specimen; [`sensors`]: noise and D/A.
 //! - [`compensator`]: none, IFF and AMBC; [`filters`]: backward differences and Butterworth.
 //! - [`force_tracking`]: the spring-stiffness estimate and the outer force loop, for every compensator.
+//! - [`safety`]: the test's state machine, the rig envelope, health checks, the ramp to a safe hold.
 //! - [`simulation`]: the whole virtual test tick by tick; [`metrics`]: J2, A2, τ_d, SNR, J4.
 //! - [`output`]: `samples.csv`, `summary.json`, the samples writer; [`model_check`]: MODEL.md's checks.
 //!
@@ -43,6 +44,7 @@ pub mod plots;
 pub mod realtime;
 pub mod record;
 pub mod rig;
+pub mod safety;
 pub mod sensors;
 pub mod simulation;
 pub mod structure;

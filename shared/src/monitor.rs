@@ -1,7 +1,8 @@
 //! `rths monitor`: a terminal view of a running test from the daemons' telemetry, and of the last
 //! finished run when none is running.
 
-use crate::ipc::{IpcError, Receiver, Role, StageState, TELEMETRY, TelemetryMsg, node};
+use crate::ipc::{IpcError, Receiver, Role, TELEMETRY, TelemetryMsg, node};
+use crate::safety::TestState;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -16,12 +17,7 @@ pub struct View {
 const STALE: Duration = Duration::from_secs(2);
 
 fn state_name(code: u32) -> &'static str {
-    match code {
-        0 => "starting",
-        1 => "running",
-        2 => "finished",
-        _ => "failed",
-    }
+    TestState::from_code(code).name()
 }
 
 impl View {
@@ -160,6 +156,24 @@ pub fn describe_run(dir: &Path) -> Result<String, String> {
             pct("wake_us", "p99"),
         );
     }
+    if let Some(state) = v["test_state"].as_str() {
+        let _ = writeln!(s, "  test state: {state}");
+    }
+    if v["complete"] == serde_json::Value::Bool(false) {
+        let _ = writeln!(
+            s,
+            "  INCOMPLETE: {}",
+            v["incomplete_reason"].as_str().unwrap_or("?")
+        );
+    }
+    if let Some(errors) = v["errors"].as_object() {
+        for (role, e) in errors {
+            let _ = writeln!(s, "  {role}: {}", e.as_str().unwrap_or("?"));
+        }
+    }
+    if let Some(t) = v["trip"].as_str() {
+        let _ = writeln!(s, "  tripped: {t}");
+    }
     Ok(s)
 }
 
@@ -179,12 +193,12 @@ pub fn run(prefix: &str, runs: &Path, once: bool, interval: Duration) -> Result<
             screen += &view.render(now);
         } else {
             screen += "no test running";
-            if view
-                .latest
-                .iter()
-                .flatten()
-                .any(|(m, _)| m.state >= StageState::Finished as u32)
-            {
+            if view.latest.iter().flatten().any(|(m, _)| {
+                matches!(
+                    TestState::from_code(m.state),
+                    TestState::Done | TestState::Latched
+                )
+            }) {
                 screen += " (the last one has stopped)";
             }
             screen += "\n\n";

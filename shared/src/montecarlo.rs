@@ -270,6 +270,9 @@ pub fn run_study(
             .map(|&(level, sample, factors, kind)| {
                 let mut c = perturb(base, &factors);
                 kind.apply(&mut c);
+                // A study scores every run to its end (or divergence); the live test's trips are off.
+                c.rig.envelope.enabled = false;
+                c.health.enabled = false;
                 c.test.seed = study.seed.wrapping_add(sample as u64);
                 // The record scales linearly: scale the base tick grid instead of reloading it.
                 let scale = c.ground_motion.pga_fraction / base.ground_motion.pga_fraction;
@@ -284,6 +287,7 @@ pub fn run_study(
                     seed: c.test.seed,
                     diverged_at_tick: match r.outcome {
                         Outcome::Diverged { tick } | Outcome::RigFault { tick } => Some(tick),
+                        Outcome::Tripped(t) => Some(t.tick as usize),
                         Outcome::Completed => None,
                     },
                     metrics: r.metrics,

@@ -64,6 +64,9 @@ pub struct Summary {
     /// The rig's fault that stopped the run, and its tick.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rig_fault: Option<String>,
+    /// The envelope limit or health check that stopped the run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trip: Option<String>,
     /// Ticks that ran.
     pub ticks: usize,
     /// Tick rate, Hz.
@@ -98,9 +101,15 @@ impl Summary {
             Outcome::Completed => ("completed", None),
             Outcome::Diverged { tick } => ("diverged", Some(tick)),
             Outcome::RigFault { .. } => ("rig-fault", None),
+            Outcome::Tripped(t) if t.limit.is_envelope() => ("envelope-trip", None),
+            Outcome::Tripped(_) => ("health-trip", None),
         };
         let rig_fault = match (result.outcome, &result.fault) {
             (Outcome::RigFault { tick }, Some(f)) => Some(format!("tick {tick}: {f}")),
+            _ => None,
+        };
+        let trip = match result.outcome {
+            Outcome::Tripped(t) => Some(t.to_string()),
             _ => None,
         };
         Summary {
@@ -110,6 +119,7 @@ impl Summary {
             status,
             diverged_at_tick,
             rig_fault,
+            trip,
             ticks: result.samples.len(),
             fs_hz: config.test.fs_hz,
             seed: config.test.seed,
@@ -224,6 +234,7 @@ pub fn realtime_summary(
     config: &Config,
     dir: &Path,
     reason: crate::ipc::StopReason,
+    total_ticks: usize,
     git_commit: &str,
     kernel: &str,
 ) -> serde_json::Value {
@@ -233,6 +244,7 @@ pub fn realtime_summary(
     let o = out.as_object_mut().expect("a summary is an object");
     let (mut compute, mut allocations, mut refused, mut missing) =
         (Map::new(), Map::new(), Map::new(), Vec::new());
+    let (mut errors, mut test_state) = (Map::new(), Value::Null);
     for role in Role::ALL {
         let path = dir.join(format!("{}.json", role.name()));
         let Some(report) = std::fs::read_to_string(&path)
@@ -245,6 +257,13 @@ pub fn realtime_summary(
         compute.insert(role.name().into(), report["compute_us"].clone());
         allocations.insert(role.name().into(), report["loop_allocations"].clone());
         refused.insert(role.name().into(), report["realtime_refused"].clone());
+        if let Some(e) = report["error"].as_str() {
+            errors.insert(role.name().into(), json!(e));
+        }
+        if role == Role::PlantSim {
+            test_state = report["final_state"].clone();
+            o.insert("safe_hold".into(), report["safe_hold"].clone());
+        }
         if role == Role::PlantSim
             && let Some(clock) = report["clock"].as_object()
         {
@@ -264,6 +283,23 @@ pub fn realtime_summary(
         }
     }
     o.insert("stop_reason".into(), json!(reason.name()));
+    o.insert("test_state".into(), test_state);
+    let total = total_ticks;
+    let complete = reason == crate::ipc::StopReason::Completed && base.ticks == total;
+    o.insert("complete".into(), json!(complete));
+    if !complete {
+        o.insert(
+            "incomplete_reason".into(),
+            json!(format!(
+                "{}: {} of {total} ticks recorded",
+                reason.name(),
+                base.ticks
+            )),
+        );
+    }
+    if !errors.is_empty() {
+        o.insert("errors".into(), Value::Object(errors));
+    }
     o.insert("compute_us".into(), Value::Object(compute));
     o.insert("loop_allocations".into(), Value::Object(allocations));
     o.insert("realtime_refused".into(), Value::Object(refused));
@@ -323,4 +359,49 @@ pub fn read_samples(path: &Path) -> Result<(Vec<f64>, Vec<Sample>), String> {
         });
     }
     Ok((t, s))
+}
+
+/// Rebuilds `summary.json` for a run whose controller died before writing it: the criteria over the
+/// samples that reached `samples.csv`, the reports that exist, marked incomplete with `reason`.
+pub fn recover_summary(dir: &Path, config: &Config, reason: &str) -> Result<usize, String> {
+    let (_, samples) = read_samples(&dir.join("samples.csv"))?;
+    let result = RunResult {
+        metrics: crate::simulation::evaluate(&samples, config.test.fs_hz),
+        samples,
+        outcome: Outcome::Completed,
+        fs_hz: config.test.fs_hz,
+        fault: None,
+    };
+    let total = crate::simulation::ground_motion(config)
+        .map_err(|e| e.to_string())?
+        .len();
+    let base = Summary::new(config, &result, f64::NAN);
+    let mut v = realtime_summary(
+        &base,
+        config,
+        dir,
+        crate::ipc::StopReason::PeerFailed,
+        total,
+        &std::env::var("RTHS_GIT_COMMIT").unwrap_or_else(|_| "unknown".into()),
+        "unknown",
+    );
+    let o = v.as_object_mut().expect("a summary is an object");
+    o.insert("status".into(), serde_json::json!("incomplete"));
+    o.insert("complete".into(), serde_json::json!(false));
+    o.insert(
+        "incomplete_reason".into(),
+        serde_json::json!(format!(
+            "{reason}; {} of {total} ticks recorded",
+            result.samples.len()
+        )),
+    );
+    o.insert("recovered".into(), serde_json::json!(true));
+    if !dir.join("config.toml").exists() {
+        std::fs::write(dir.join("config.toml"), config.to_toml())
+            .map_err(|e| format!("cannot write config.toml: {e}"))?;
+    }
+    let text = serde_json::to_string_pretty(&v).expect("serialises") + "\n";
+    std::fs::write(dir.join("summary.json"), text)
+        .map_err(|e| format!("cannot write summary.json: {e}"))?;
+    Ok(result.samples.len())
 }

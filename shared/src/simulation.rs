@@ -8,6 +8,7 @@ use crate::force_tracking::{ForceLoop, SpringEstimator};
 use crate::metrics::{Metrics, frequency_evaluation, nrmse_pct, snr_db};
 use crate::record::Record;
 use crate::rig::{Measurement, Rig, RigCommand, RigFault, VirtualRig};
+use crate::safety::{Envelope, Health, Trip};
 use crate::structure::{ReferenceSimulation, Structure};
 use crate::substructure::{NumericalSubstructure, Target};
 
@@ -34,6 +35,8 @@ pub struct Controller {
     spring: Option<SpringEstimator>,
     force_loop: Option<ForceLoop>,
     compensator: Compensator,
+    health: Option<Health>,
+    adaptive: bool,
 }
 
 impl Controller {
@@ -45,7 +48,23 @@ impl Controller {
             kc_nominal,
             spring: se.enabled.then(|| SpringEstimator::new(kc_nominal, se)),
             force_loop: fl.enabled.then(|| ForceLoop::new(fl, c.dt())),
+            health: c.health.enabled.then(|| {
+                let a_ini = crate::compensator::inverse_coefficients(&crate::rig::bare_actuator(
+                    &c.actuator,
+                ));
+                Health::new(&c.health, c.test.fs_hz, a_ini)
+            }),
+            adaptive: kind == CompensatorKind::Ambc,
             compensator: Compensator::new(kind, c),
+        }
+    }
+
+    /// The health checks on tick `k`'s command, measurement and target force (none when disabled).
+    #[inline]
+    pub fn check(&mut self, k: u64, cmd: &Command, m: &Measurement, f_t: f64) -> Result<(), Trip> {
+        match &mut self.health {
+            Some(h) => h.step(k, [cmd.x_t, m.x_p], [f_t, m.f_m], &cmd.a, self.adaptive),
+            None => Ok(()),
         }
     }
 
@@ -148,6 +167,19 @@ pub enum Outcome {
     Diverged { tick: usize },
     /// The rig reported a fault at this tick; the test stopped there.
     RigFault { tick: usize },
+    /// The envelope or a health check tripped; the test stopped there.
+    Tripped(Trip),
+}
+
+/// Why a tick did not complete.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Stop {
+    /// A signal left the divergence bound.
+    Diverged,
+    /// The envelope or a health check tripped.
+    Tripped(Trip),
+    /// The rig failed.
+    Rig(RigFault),
 }
 
 /// A finished run: its samples, criteria and how it ended.
@@ -185,6 +217,7 @@ pub struct VirtualTest {
     pub controller: Controller,
     /// The ground truth.
     pub reference: ReferenceSimulation,
+    envelope: Option<Envelope>,
     bound: f64,
 }
 
@@ -205,35 +238,46 @@ impl VirtualTest {
                 c.dt(),
                 c.test.integrator,
             ),
+            envelope: c
+                .rig
+                .envelope
+                .enabled
+                .then(|| Envelope::new(&c.rig.envelope, c.test.fs_hz)),
             bound: c.test.divergence_bound_mm,
         }
     }
 
-    /// Tick `k` with ground acceleration `ag`; `Ok(None)` when a signal left the divergence bound.
+    /// Tick `k` with ground acceleration `ag`, in the daemons' order and with their checks: the
+    /// envelope on the measurement, the divergence bound and the health checks on the command, the
+    /// envelope on the command, then the rig.
     #[inline]
-    pub fn tick(&mut self, k: u64, ag: f64) -> Result<Option<Sample>, RigFault> {
-        let reading = self.rig.measure(k)?;
+    pub fn tick(&mut self, k: u64, ag: f64) -> Result<Sample, Stop> {
+        let reading = self.rig.measure(k).map_err(Stop::Rig)?;
         let m = reading.measurement;
+        if let Some(e) = &mut self.envelope {
+            e.check_measurement(k, &m).map_err(Stop::Tripped)?;
+        }
         let target = self.substructure.step(ag, m.x_e, m.v_e);
         let cmd = self.controller.step(&target, &m);
         let x1_ref = self.reference.displacement(0);
-        self.rig.apply(&RigCommand {
-            tick: k,
-            x_c: cmd.x_c,
-            f_t: target.f_t,
-        })?;
-        self.reference.step(ag);
         if !within_bound(self.bound, &cmd, &m) {
-            return Ok(None);
+            return Err(Stop::Diverged);
         }
-        Ok(Some(Sample::new(
-            ag,
-            &target,
-            &m,
-            &cmd,
-            x1_ref,
-            reading.f_true,
-        )))
+        self.controller
+            .check(k, &cmd, &m, target.f_t)
+            .map_err(Stop::Tripped)?;
+        if let Some(e) = &self.envelope {
+            e.check_command(k, cmd.x_c).map_err(Stop::Tripped)?;
+        }
+        self.rig
+            .apply(&RigCommand {
+                tick: k,
+                x_c: cmd.x_c,
+                f_t: target.f_t,
+            })
+            .map_err(Stop::Rig)?;
+        self.reference.step(ag);
+        Ok(Sample::new(ag, &target, &m, &cmd, x1_ref, reading.f_true))
     }
 }
 
@@ -254,14 +298,16 @@ pub fn run_on(c: &Config, ag: &[f64], rig: Box<dyn Rig>) -> RunResult {
     if fault.is_none() {
         for (k, &a) in ag.iter().enumerate() {
             match test.tick(k as u64, a) {
-                Ok(Some(s)) => samples.push(s),
-                Ok(None) => {
-                    outcome = Outcome::Diverged { tick: k };
-                    break;
-                }
-                Err(e) => {
-                    outcome = Outcome::RigFault { tick: k };
-                    fault = Some(e);
+                Ok(s) => samples.push(s),
+                Err(stop) => {
+                    outcome = match stop {
+                        Stop::Diverged => Outcome::Diverged { tick: k },
+                        Stop::Tripped(t) => Outcome::Tripped(t),
+                        Stop::Rig(e) => {
+                            fault = Some(e);
+                            Outcome::RigFault { tick: k }
+                        }
+                    };
                     break;
                 }
             }
@@ -373,6 +419,8 @@ mod tests {
         let mut c = paper();
         c.compensator.kind = CompensatorKind::Ambc;
         c.compensator.ambc.log10_gamma = [9.0, 9.0, 9.0, 5.0];
+        c.rig.envelope.enabled = false;
+        c.health.enabled = false;
         let ag = ground_motion(&c).unwrap();
         let r = run(&c, &ag);
         let Outcome::Diverged { tick } = r.outcome else {
@@ -380,5 +428,36 @@ mod tests {
         };
         assert_eq!(r.samples.len(), tick);
         assert!(tick < ag.len());
+        // With the safety checks on, the same test is stopped by one of them, and sooner.
+        c.rig.envelope.enabled = true;
+        c.health.enabled = true;
+        let safe = run(&c, &ag);
+        let Outcome::Tripped(t) = safe.outcome else {
+            panic!("no trip: {:?}", safe.outcome)
+        };
+        assert!((t.tick as usize) < tick, "{t} after divergence at {tick}");
+        assert_eq!(safe.samples.len(), t.tick as usize);
+    }
+
+    #[test]
+    fn the_paper_cases_run_clear_of_every_safety_check() {
+        let mut c = paper();
+        let ag = ground_motion(&c).unwrap();
+        for kind in [
+            CompensatorKind::None,
+            CompensatorKind::Iff,
+            CompensatorKind::Ambc,
+        ] {
+            for plus in [false, true] {
+                c.compensator.kind = kind;
+                c.enable_force_tracking(plus);
+                let r = run(&c, &ag);
+                assert_eq!(
+                    r.outcome,
+                    Outcome::Completed,
+                    "{kind:?}, force tracking {plus}"
+                );
+            }
+        }
     }
 }

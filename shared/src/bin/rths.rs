@@ -18,6 +18,10 @@ const EXIT_DIVERGED: u8 = 3;
 const EXIT_IO: u8 = 1;
 /// Exit code of a rig that failed (cannot be reached, timed out, tripped), as the daemons use.
 const EXIT_RIG: u8 = 4;
+/// Exit code of a test stopped because the rig left its envelope.
+const EXIT_ENVELOPE: u8 = 6;
+/// Exit code of a test stopped by an online health check.
+const EXIT_HEALTH: u8 = 7;
 
 /// Reports an error on stderr and gives the exit code to leave with.
 fn fail(code: u8, msg: String) -> ExitCode {
@@ -164,6 +168,17 @@ enum Command {
     Summary {
         /// The run directory.
         dir: PathBuf,
+    },
+    /// Write the summary of a run whose controller died: the samples kept, marked incomplete.
+    Recover {
+        /// The run directory.
+        dir: PathBuf,
+        /// The config the run used.
+        #[arg(long)]
+        config: PathBuf,
+        /// Why the run is incomplete (put into the summary).
+        #[arg(long)]
+        reason: String,
     },
     /// Serve a rig over UDP (the stand-in for an external real-time target, docs/hil.md).
     RigServer {
@@ -850,6 +865,14 @@ fn simulate(args: &SimulateArgs) -> Result<ExitCode, ExitCode> {
     }
     match result.outcome {
         Outcome::Completed => Ok(ExitCode::SUCCESS),
+        Outcome::Tripped(t) => Err(fail(
+            if t.limit.is_envelope() {
+                EXIT_ENVELOPE
+            } else {
+                EXIT_HEALTH
+            },
+            format!("stopped: {t}; the samples up to it are kept"),
+        )),
         Outcome::RigFault { tick } => Err(fail(
             EXIT_RIG,
             format!(
@@ -1038,6 +1061,19 @@ fn main() -> ExitCode {
             listen,
             once,
         } => rig_server(config, *rig, listen, *once),
+        Command::Recover {
+            dir,
+            config,
+            reason,
+        } => Config::load(config)
+            .map_err(|e| fail(EXIT_INPUT, e.to_string()))
+            .and_then(|c| {
+                rths::output::recover_summary(dir, &c, reason).map_err(|e| fail(EXIT_IO, e))
+            })
+            .map(|n| {
+                eprintln!("summary.json rebuilt from {n} samples: incomplete ({reason})");
+                ExitCode::SUCCESS
+            }),
         Command::Summary { dir } => match rths::monitor::describe_run(dir) {
             Ok(text) => {
                 print!("{text}");

@@ -84,6 +84,16 @@ fn bad_records() {
         "PEER\nx\ng\nNPTS=   10, DT= .0100 SEC\n0.1 0.2\n",
     );
     assert!(rejected(&["simulate", "--record", &lying]).contains("NPTS = 10"));
+    let columns = write("cols.csv", "0,0,1\n0.02,0.1,1\n");
+    assert!(rejected(&["simulate", "--record", &columns]).contains("expected 2 columns"));
+    // A sparse file: 300 MiB on paper, nothing on disk.
+    let huge = dir.path().join("huge.csv");
+    std::fs::File::create(&huge)
+        .unwrap()
+        .set_len(300 << 20)
+        .unwrap();
+    let e = rejected(&["simulate", "--record", huge.to_str().unwrap()]);
+    assert!(e.contains("too large") && e.contains("300 MiB"), "{e}");
     let missing = rejected(&["simulate", "--record", "no/such/record.csv"]);
     assert!(missing.contains("no/such/record.csv"), "{missing}");
 }

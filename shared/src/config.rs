@@ -987,6 +987,7 @@ pub(crate) mod tests_support {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::strategy::Strategy as _;
 
     fn paper_text() -> String {
         std::fs::read_to_string(concat!(
@@ -1023,6 +1024,62 @@ mod tests {
         let msg = err.to_string();
         assert!(msg.contains("kc_typo") && msg.contains("line"), "{msg}");
         assert!(!msg.contains('\n'), "one line: {msg}");
+    }
+
+    proptest::proptest! {
+        /// Any value put in place of any number of the paper config is either accepted by a
+        /// validation that still holds, or rejected with one line that names the file.
+        #[test]
+        fn config_parser_never_panics_on_any_number(index in 0usize..400, value in proptest::prop_oneof![
+            proptest::num::f64::ANY.prop_map(|v| format!("{v:?}")),
+            proptest::strategy::Just("nan".to_string()),
+            proptest::strategy::Just("-inf".to_string()),
+            proptest::strategy::Just("\"text\"".to_string()),
+            proptest::strategy::Just("[]".to_string()),
+            (-1e12f64..1e12).prop_map(|v| format!("{v:?}")),
+        ]) {
+            let text = paper_text();
+            let numbers: Vec<(usize, usize)> = number_spans(&text);
+            let (start, end) = numbers[index % numbers.len()];
+            let edited = format!("{}{}{}", &text[..start], value, &text[end..]);
+            match Config::parse(Path::new("x.toml"), &edited) {
+                Ok(c) => proptest::prop_assert!(c.validate().is_ok()),
+                Err(e) => {
+                    let m = e.to_string();
+                    proptest::prop_assert!(m.contains("x.toml") || m.contains('`'), "{}", m);
+                    proptest::prop_assert!(!m.contains('\n'), "{}", m);
+                }
+            }
+        }
+
+        /// Arbitrary text is rejected without a panic.
+        #[test]
+        fn config_parser_never_panics_on_any_text(text in "\\PC{0,300}") {
+            let _ = Config::parse(Path::new("x.toml"), &text);
+        }
+    }
+
+    /// Byte spans of the numeric literals after `=` in TOML text.
+    fn number_spans(text: &str) -> Vec<(usize, usize)> {
+        let mut spans = Vec::new();
+        let bytes = text.as_bytes();
+        let mut i = 0;
+        while i < bytes.len() {
+            let numeric = |b: u8| b.is_ascii_digit() || b"+-.eE".contains(&b);
+            if (bytes[i].is_ascii_digit() || bytes[i] == b'-')
+                && i > 0
+                && matches!(bytes[i - 1], b' ' | b'[' | b',')
+            {
+                let start = i;
+                while i < bytes.len() && numeric(bytes[i]) {
+                    i += 1;
+                }
+                spans.push((start, i));
+            } else {
+                i += 1;
+            }
+        }
+        spans
     }
 
     #[test]

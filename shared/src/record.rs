@@ -21,6 +21,21 @@ pub struct Record {
 impl Record {
     /// Reads a record; `.AT2` (any case) is read as PEER NGA, anything else as two-column CSV.
     pub fn load(path: &Path, csv_units: AccelUnit) -> Result<Record, InputError> {
+        // A ground-motion record is kilobytes to a few MB; refuse what is surely something else.
+        const MAX_BYTES: u64 = 256 << 20;
+        if let Ok(meta) = std::fs::metadata(path)
+            && meta.len() > MAX_BYTES
+        {
+            return Err(InputError::Record {
+                path: path.to_path_buf(),
+                line: None,
+                message: format!(
+                    "{} MiB is too large for a ground-motion record (at most {} MiB)",
+                    meta.len() >> 20,
+                    MAX_BYTES >> 20
+                ),
+            });
+        }
         let text = std::fs::read_to_string(path).map_err(|e| InputError::Io {
             path: path.to_path_buf(),
             message: e.to_string(),
@@ -265,6 +280,42 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("NPTS = 5") && e.contains("4 values"), "{e}");
+    }
+
+    proptest::proptest! {
+        /// Any text is either a valid record (finite, increasing time) or one error naming a line.
+        #[test]
+        fn csv_parser_never_panics_and_accepts_only_valid_records(text in "[0-9eE.,;+\\- \n#a-zN]{0,200}") {
+            match csv(&text) {
+                Ok(r) => {
+                    proptest::prop_assert!(r.time_s.len() >= 2);
+                    proptest::prop_assert!(r.time_s.windows(2).all(|w| w[1] > w[0]));
+                    proptest::prop_assert!(r.accel_mm_s2.iter().all(|a| a.is_finite()));
+                }
+                Err(e) => {
+                    let m = e.to_string();
+                    proptest::prop_assert!(m.contains("r.csv") && !m.contains('\n'), "{}", m);
+                }
+            }
+        }
+
+        /// Well-formed records with a random time step and values parse back to what was written.
+        #[test]
+        fn csv_round_trips_generated_records(dt in 1e-4f64..0.1, values in proptest::collection::vec(-20.0f64..20.0, 2..50)) {
+            let text: String = values.iter().enumerate().map(|(i, a)| format!("{},{a}\n", i as f64 * dt)).collect();
+            let r = csv(&text).unwrap();
+            proptest::prop_assert_eq!(r.time_s.len(), values.len());
+            for (got, a) in r.accel_mm_s2.iter().zip(&values) {
+                proptest::prop_assert!((got - a * 1000.0).abs() <= 1e-9 * a.abs().max(1.0) * 1000.0);
+            }
+        }
+
+        /// Any AT2 text is parsed or rejected, never a panic.
+        #[test]
+        fn at2_parser_never_panics(header in "[A-Za-z0-9=., ]{0,40}", body in "[0-9eE.+\\- \n]{0,120}") {
+            let text = format!("PEER\nx\ng\n{header}\n{body}");
+            let _ = Record::parse_at2(Path::new("x.AT2"), &text);
+        }
     }
 
     #[test]

@@ -1,71 +1,12 @@
 //! The three daemons over iceoryx2, driven through `scripts/run.sh` with the binaries of this build.
 
 mod common;
-use common::{root, rths, stderr};
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use common::{bin_dir, config, json, logs, root, rths, run_sh, send_signal, stderr};
+use std::process::Command;
 use std::sync::Mutex;
 
 /// The daemons of one test share the machine's CPU 0 at real-time priority: run one bench at a time.
 static BENCH: Mutex<()> = Mutex::new(());
-
-fn bin_dir() -> PathBuf {
-    Path::new(env!("CARGO_BIN_EXE_rths"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-/// A copy of the paper config with `edits` applied; `no_rt` drops pinning and priorities, so that a
-/// free-running ring does not starve the machine the tests run on.
-fn config(dir: &Path, no_rt: bool, edits: &[(&str, &str)]) -> String {
-    let mut text = std::fs::read_to_string(root().join("configs/paper.toml")).unwrap();
-    text = text.replace("../data/", &format!("{}/data/", root().display()));
-    if no_rt {
-        text = text
-            .replace("priorities = [80, 79, 78]", "priorities = [0, 0, 0]")
-            .replace("\ncpu = 0 ", "\n# cpu = 0 ");
-        text = text
-            .replace("lock_memory = true", "lock_memory = false")
-            .replace("hold_dma_latency = true", "hold_dma_latency = false");
-    }
-    for (from, to) in edits {
-        assert!(text.contains(from), "{from:?} not in paper.toml");
-        text = text.replace(from, to);
-    }
-    let path = dir.join("test.toml");
-    std::fs::write(&path, text).unwrap();
-    path.to_str().unwrap().to_string()
-}
-
-fn run_sh(args: &[&str], prefix: &str) -> Output {
-    Command::new(root().join("scripts/run.sh"))
-        .args(args)
-        .args(["--ipc-prefix", prefix])
-        .env("RTHS_BIN_DIR", bin_dir())
-        .current_dir(root())
-        .output()
-        .expect("run.sh runs")
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(
-        &std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
-    )
-    .unwrap()
-}
-
-fn logs(out: &Path) -> String {
-    ["plant-sim", "numerical-substructure", "controller"]
-        .iter()
-        .map(|r| {
-            format!(
-                "--- {r}\n{}",
-                std::fs::read_to_string(out.join(format!("{r}.log"))).unwrap_or_default()
-            )
-        })
-        .collect()
-}
 
 #[test]
 fn three_processes_reproduce_the_offline_samples_byte_for_byte() {
@@ -359,17 +300,6 @@ fn ctrl_c_stops_all_three_and_keeps_the_results_so_far() {
     assert_eq!(rows, ticks, "every executed tick is in samples.csv");
 }
 
-/// Sends `signal` to process `pid` with the system's kill command.
-fn send_signal(pid: u32, signal: i32) {
-    let ok = Command::new("kill")
-        .arg(format!("-{signal}"))
-        .arg(pid.to_string())
-        .status()
-        .unwrap()
-        .success();
-    assert!(ok, "kill -{signal} {pid}");
-}
-
 /// The faults section that makes the controller sleep 600 µs (over two periods) every 1000 ticks.
 const SLOW_CONTROLLER: (&str, &str) = (
     "[realtime]",
@@ -538,7 +468,12 @@ fn a_peer_that_goes_silent_mid_test_is_named() {
         logs(&out)
     );
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("numerical-substructure is silent"), "{err}");
+    // The controller finds it silent and stops the ring blaming it; whoever exits first names it.
+    assert!(
+        err.contains("numerical-substructure is silent")
+            || err.contains("numerical-substructure failed"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -131,7 +131,8 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let mut k: u64 = 0;
     let mut stop_sent = false;
     let mut outcome = Outcome::Completed;
-    let reason = loop {
+    let mut failure: Option<DaemonError> = None;
+    let (reason, culprit) = loop {
         let probe = |seq| {
             Ok(command_tx.send(CommandMsg {
                 header: Header::new(Kind::Probe, seq, stage.hash),
@@ -140,14 +141,32 @@ fn run(args: Args) -> Result<(), DaemonError> {
         };
         let t = match stage.next_input(&target_rx, Role::NumericalSubstructure, k, probe) {
             Ok(Input::Data(t)) => t,
-            Ok(Input::Stop(reason)) => break reason,
+            Ok(Input::Stop(reason, culprit)) => break (reason, culprit),
             Err(e) => {
-                send_telemetry(TestState::Latched, k, &stats, &running);
-                return Err(e);
+                // plant-sim hears of it at once and ramps the rig to a safe hold; the samples so far
+                // and the summary are still written below.
+                let culprit = e.culprit();
+                let _ = command_tx.send(CommandMsg {
+                    header: Header::stop(k, StopReason::PeerFailed, stage.hash).blaming(culprit),
+                    ..Default::default()
+                });
+                failure = Some(e);
+                break (StopReason::PeerFailed, culprit);
             }
         };
         let t_recv = now_ns();
-        let m = measurement_of(&measurement_rx, &stage, k)?;
+        let m = match measurement_of(&measurement_rx, &stage, k) {
+            Ok(m) => m,
+            Err(e) => {
+                let _ = command_tx.send(CommandMsg {
+                    header: Header::stop(k, StopReason::PeerFailed, stage.hash)
+                        .blaming(Some(Role::PlantSim)),
+                    ..Default::default()
+                });
+                failure = Some(e);
+                break (StopReason::PeerFailed, Some(Role::PlantSim));
+            }
+        };
         if stop_sent {
             continue; // a stop is on its way round the ring
         }
@@ -221,6 +240,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
         &rt,
         command_tx.allocations() + telemetry.allocations(),
     );
+    report.error = failure.as_ref().map(|e| e.to_string());
     match outcome {
         Outcome::Diverged { .. } => report.stop_reason = StopReason::Diverged.name(),
         Outcome::Tripped(t) => {
@@ -255,6 +275,17 @@ fn run(args: Args) -> Result<(), DaemonError> {
         summary.metrics.j4_pct,
     );
     if let Some(dir) = &stage.out {
+        // On a stop signal every daemon stops on its own, and plant-sim ramps the rig before it writes
+        // its report: give the others' reports a moment to land so the summary can merge them.
+        let waited = std::time::Instant::now();
+        while reason == StopReason::Interrupted
+            && Role::ALL
+                .iter()
+                .any(|r| !dir.join(format!("{}.json", r.name())).exists())
+            && waited.elapsed() < std::time::Duration::from_secs(2)
+        {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
         std::fs::write(dir.join("config.toml"), c.to_toml())
             .map_err(|e| DaemonError::Io(format!("cannot write config.toml: {e}")))?;
         let full = realtime_summary(
@@ -269,6 +300,12 @@ fn run(args: Args) -> Result<(), DaemonError> {
         write_json(&dir.join("summary.json"), &full)?;
     }
     tracing::info!(ticks = k, reason = reason.name(), "stopped");
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    if reason == StopReason::PeerFailed {
+        return Err(DaemonError::stopped_by(culprit, Role::Controller));
+    }
     match outcome {
         Outcome::Diverged { tick } => Err(DaemonError::Diverged(format!(
             "the test diverged at tick {tick} (t = {:.4} s): a signal left ±{} mm; stopped there",

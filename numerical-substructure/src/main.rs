@@ -59,7 +59,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
 
     let mut k: u64 = 0;
     let mut stop_sent = false;
-    let reason = loop {
+    let (reason, culprit) = loop {
         let probe = |seq| {
             Ok(target.send(TargetMsg {
                 header: Header::new(Kind::Probe, seq, stage.hash),
@@ -68,8 +68,14 @@ fn run(args: Args) -> Result<(), DaemonError> {
         };
         let m = match stage.next_input(&measurement, Role::PlantSim, k, probe) {
             Ok(Input::Data(m)) => m,
-            Ok(Input::Stop(reason)) => break reason,
+            Ok(Input::Stop(reason, culprit)) => break (reason, culprit),
             Err(e) => {
+                // The controller hears of it at once, not at its own timeout.
+                let _ = target.send(TargetMsg {
+                    header: Header::stop(k, StopReason::PeerFailed, stage.hash)
+                        .blaming(e.culprit()),
+                    ..Default::default()
+                });
                 send_telemetry(TestState::Latched, k, &stats);
                 return Err(e);
             }
@@ -121,12 +127,23 @@ fn run(args: Args) -> Result<(), DaemonError> {
     );
     stage.write_report(&report)?;
     target.send(TargetMsg {
-        header: Header::stop(k, reason, stage.hash),
+        header: Header::stop(k, reason, stage.hash).blaming(culprit),
         ..Default::default()
     })?;
-    send_telemetry(TestState::Done, k, &stats);
+    let state = if reason.is_fault() {
+        TestState::Latched
+    } else {
+        TestState::Done
+    };
+    send_telemetry(state, k, &stats);
     tracing::info!(ticks = k, reason = reason.name(), "stopped");
-    Ok(())
+    match reason {
+        StopReason::PeerFailed => Err(DaemonError::stopped_by(
+            culprit,
+            Role::NumericalSubstructure,
+        )),
+        _ => Ok(()),
+    }
 }
 
 fn main() -> ExitCode {

@@ -172,6 +172,8 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
     let t0 = now_ns();
     let mut slot: u64 = 0;
     let mut last_command = RigCommand::default();
+    let mut next_dead_check = 0;
+    let mut stop_culprit = None;
     let mut last_command_ns = t0;
     let mut reason = StopReason::Completed;
     let mut failure = None;
@@ -254,15 +256,30 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
                 Some(c) if c.header.is(Kind::Data) && c.header.tick == k => break Some(c),
                 Some(c) if c.header.is(Kind::Stop) => {
                     reason = StopReason::from_code(c.header.reason);
+                    stop_culprit = c.header.culprit();
                     break None;
                 }
                 Some(_) => continue, // a stale command of an earlier tick, or a leftover probe
-                None if bounded_wait && now_ns() >= deadline => break None,
-                None if stage.interrupted() => {
-                    reason = StopReason::Interrupted;
-                    break None;
+                None => {
+                    let now = now_ns();
+                    // No command for a whole slice: a peer that died is named now, not at the timeout.
+                    if now - last_command_ns > SLICE_NS && now >= next_dead_check {
+                        next_dead_check = now + SLICE_NS;
+                        if let Some(dead) = stage.dead_peer() {
+                            failure = Some(DaemonError::Peer(format!(
+                                "{dead} died (its process is gone, seen by iceoryx2) before the command of tick {k}"
+                            )));
+                            break None;
+                        }
+                    }
+                    if bounded_wait && now >= deadline {
+                        break None;
+                    }
+                    if stage.interrupted() {
+                        reason = StopReason::Interrupted;
+                        break None;
+                    }
                 }
-                None => continue,
             }
         };
         let t_closed = now_ns();
@@ -322,8 +339,12 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
         slot += 1;
     }
     let wall = (now_ns() - t0) as f64 / 1e9;
-    if failure.is_some() {
+    if reason == StopReason::PeerFailed && failure.is_none() {
+        failure = Some(DaemonError::stopped_by(stop_culprit, Role::PlantSim));
+    }
+    if let Some(f) = &failure {
         reason = StopReason::PeerFailed;
+        stop_culprit = stop_culprit.or(f.culprit());
     }
     if let Some(t) = &trip {
         reason = StopReason::EnvelopeTrip;
@@ -376,7 +397,7 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
     };
     telemetry(final_state, k, &misses, &wake, &ring, &stats);
     ports.measurement.send(MeasurementMsg {
-        header: Header::stop(k, reason, stage.hash),
+        header: Header::stop(k, reason, stage.hash).blaming(stop_culprit),
         ..Default::default()
     })?;
     tracing::info!(

@@ -93,6 +93,31 @@ impl std::fmt::Display for DaemonError {
     }
 }
 
+impl DaemonError {
+    /// The peer this error blames, when it is a peer's failure.
+    pub fn culprit(&self) -> Option<Role> {
+        match self {
+            DaemonError::Peer(m) => Role::named_in(m),
+            _ => None,
+        }
+    }
+
+    /// The error of a daemon stopped by the ring because `culprit` failed.
+    pub fn stopped_by(culprit: Option<Role>, reporter: Role) -> Self {
+        DaemonError::Peer(match culprit {
+            Some(c) => format!(
+                "{} failed; the test was stopped ({} stops too)",
+                c.name(),
+                reporter.name()
+            ),
+            None => format!(
+                "a peer failed; the test was stopped ({} stops too)",
+                reporter.name()
+            ),
+        })
+    }
+}
+
 impl From<InputError> for DaemonError {
     fn from(e: InputError) -> Self {
         DaemonError::Input(e)
@@ -119,6 +144,8 @@ pub struct Stage {
     pub out: Option<PathBuf>,
     /// Set by SIGINT or SIGTERM.
     pub interrupted: Arc<AtomicBool>,
+    /// The bench's iceoryx2 prefix, to ask which peers died.
+    pub ipc_prefix: String,
 }
 
 impl Stage {
@@ -148,6 +175,7 @@ impl Stage {
             ground,
             out: args.out.clone(),
             interrupted,
+            ipc_prefix: args.ipc_prefix.clone(),
         })
     }
 
@@ -212,7 +240,19 @@ impl Stage {
             if interruptible && self.interrupted() {
                 return Ok(Received::Interrupted);
             }
+            // Late by a whole slice: a peer that died is named now, not at the timeout.
+            if let Some(dead) = self.dead_peer() {
+                return Ok(Received::Dead(dead));
+            }
         }
+    }
+
+    /// A peer of this bench that iceoryx2 sees dead, if any.
+    pub fn dead_peer(&self) -> Option<String> {
+        crate::ipc::dead_daemons(&self.ipc_prefix)
+            .ok()?
+            .into_iter()
+            .find(|d| d != self.role.name())
     }
 
     /// Sleeps if the config injects a fault into this daemon at tick `k` (a test facility).
@@ -255,6 +295,12 @@ impl Stage {
             let m = match self.receive(rx, timeout, k == 0)? {
                 Received::Message(m) => m,
                 Received::Interrupted => return Err(DaemonError::Interrupted),
+                Received::Dead(name) => {
+                    return Err(DaemonError::Peer(format!(
+                        "{name} died (its process is gone, seen by iceoryx2) while {} waited for tick {k}",
+                        self.role.name()
+                    )));
+                }
                 Received::Silent => {
                     return Err(DaemonError::Peer(format!(
                         "nothing from {} for {:.1} s at tick {k}: {} is silent",
@@ -269,7 +315,7 @@ impl Stage {
                 self.check_hash(peer, h.config_hash)?;
                 answer_probe(h.tick)?;
             } else if h.is(Kind::Stop) {
-                return Ok(Input::Stop(StopReason::from_code(h.reason)));
+                return Ok(Input::Stop(StopReason::from_code(h.reason), h.culprit()));
             } else if h.tick != k || k >= self.ticks() as u64 {
                 return Err(DaemonError::Peer(format!(
                     "{} sent tick {} where tick {k} was due: the ring lost a sample",
@@ -308,12 +354,12 @@ impl Stage {
 pub enum Input<T> {
     /// The data of the tick that was due.
     Data(T),
-    /// The test stops.
-    Stop(StopReason),
+    /// The test stops, for this reason, blaming this daemon if one failed.
+    Stop(StopReason, Option<Role>),
 }
 
 /// What a wait for input ended with.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Received<T> {
     /// A message.
     Message(T),
@@ -321,6 +367,8 @@ pub enum Received<T> {
     Silent,
     /// Nothing, and a stop signal arrived.
     Interrupted,
+    /// Nothing, and iceoryx2 sees this daemon dead.
+    Dead(String),
 }
 
 /// Writes pretty JSON to a file.

@@ -6,6 +6,7 @@
 //! arrives instead of polling.
 
 use crate::realtime::thread_allocations;
+use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -95,6 +96,8 @@ pub struct Header {
     pub config_hash: u64,
     /// CLOCK_MONOTONIC time of sending, ns.
     pub sent_ns: u64,
+    /// For a stop after a failure: 1 + the [`Role`] code of the daemon that failed, else 0.
+    pub culprit: u32,
 }
 
 impl Header {
@@ -106,7 +109,21 @@ impl Header {
             reason: 0,
             config_hash,
             sent_ns: crate::realtime::now_ns(),
+            culprit: 0,
         }
+    }
+
+    /// The same header naming the daemon that failed.
+    pub fn blaming(mut self, culprit: Option<Role>) -> Self {
+        self.culprit = culprit.map_or(0, |r| r as u32 + 1);
+        self
+    }
+
+    /// The daemon a stop blames, if any.
+    pub fn culprit(&self) -> Option<Role> {
+        Role::ALL
+            .into_iter()
+            .find(|r| *r as u32 + 1 == self.culprit)
     }
 
     /// A stop header with its reason.
@@ -264,6 +281,26 @@ pub fn clean_dead_nodes(prefix: &str) -> Result<usize, IpcError> {
     })
     .map_err(ipc_err("cannot list nodes"))?;
     Ok(cleaned)
+}
+
+/// The daemons of the bench `prefix` that iceoryx2 sees dead (their process is gone), by role name.
+/// A directory scan: for when a peer is already late, not for every tick.
+pub fn dead_daemons(prefix: &str) -> Result<Vec<String>, IpcError> {
+    let config = ipc_config(prefix)?;
+    let mut dead = Vec::new();
+    Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Dead(view) = state
+            && let Some(details) = view.details()
+        {
+            let name = details.name().as_str();
+            if Role::ALL.iter().any(|r| r.name() == name) {
+                dead.push(name.to_string());
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(ipc_err("cannot list nodes"))?;
+    Ok(dead)
 }
 
 type PubSub<T> =
@@ -449,6 +486,15 @@ impl Role {
         Role::NumericalSubstructure,
         Role::Controller,
     ];
+
+    /// The daemon named first in an error message, if any.
+    pub fn named_in(message: &str) -> Option<Role> {
+        Role::ALL
+            .into_iter()
+            .filter_map(|r| message.find(r.name()).map(|at| (at, r)))
+            .min_by_key(|(at, _)| *at)
+            .map(|(_, r)| r)
+    }
 
     /// The daemon's name, as in its binary `rths-<name>` and its report `<name>.json`.
     pub fn name(self) -> &'static str {

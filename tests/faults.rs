@@ -1,0 +1,374 @@
+//! The fault-injection suite: one scripted scenario per fault, each asserting who stopped, how fast,
+//! the exit codes, and what the run directory holds. The daemons run with this build's binaries,
+//! free pacing, no real-time settings (so that the machine running the tests stays usable).
+
+mod common;
+use common::{bin_dir, config, json, logs, run_sh, send_signal, stderr};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// One bench at a time: the scenarios share the iceoryx2 prefix space and the CPUs.
+static BENCH: Mutex<()> = Mutex::new(());
+
+const ROLES: [&str; 3] = ["controller", "numerical-substructure", "plant-sim"];
+
+/// Rows of a run's samples.csv (0 when it is missing).
+fn rows(out: &Path) -> u64 {
+    std::fs::read_to_string(out.join("samples.csv"))
+        .map_or(0, |t| t.lines().count().saturating_sub(1) as u64)
+}
+
+/// Every line of samples.csv has all its columns (nothing half-written).
+fn samples_are_whole(out: &Path) -> bool {
+    let text = std::fs::read_to_string(out.join("samples.csv")).unwrap_or_default();
+    let mut lines = text.lines();
+    let header = lines.next().map_or(0, |h| h.split(',').count());
+    header > 0 && lines.all(|l| l.split(',').count() == header)
+}
+
+/// Starts the three daemons directly (no run.sh), controller first, as run.sh does.
+fn spawn_all(cfg: &str, out: &Path, prefix: &str, extra: &[&str]) -> Vec<Child> {
+    let clean = Command::new(bin_dir().join("rths"))
+        .args(["clean", "--ipc-prefix", prefix])
+        .status()
+        .unwrap();
+    assert!(clean.success());
+    std::fs::create_dir_all(out).unwrap();
+    ROLES
+        .iter()
+        .map(|role| {
+            let log = std::fs::File::create(out.join(format!("{role}.log"))).unwrap();
+            Command::new(bin_dir().join(format!("rths-{role}")))
+                .args(["--config", cfg, "--ipc-prefix", prefix, "--pacing", "free"])
+                .args(["--out", out.to_str().unwrap()])
+                .args(extra)
+                .stderr(Stdio::from(log))
+                .spawn()
+                .unwrap()
+        })
+        .collect()
+}
+
+/// Waits for a child up to `limit`; kills it and fails the test if it hangs.
+fn wait_within(child: &mut Child, limit: Duration, what: &str) -> (Option<i32>, Duration) {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return (status.code(), start.elapsed());
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            panic!("{what} did not stop within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Waits until samples.csv holds at least `ticks` rows.
+fn wait_for_ticks(out: &Path, ticks: u64) {
+    let start = Instant::now();
+    while rows(out) < ticks {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the test did not reach tick {ticks}:\n{}",
+            logs(out)
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+#[test]
+fn kill_9_of_each_daemon_is_seen_dead_by_its_peers_long_before_any_timeout() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    // A 30 s input timeout: a peer found within a second was found by iceoryx2, not by the timeout.
+    let cfg = config(
+        dir.path(),
+        true,
+        &[("input_timeout_s = 2.0", "input_timeout_s = 30.0")],
+    );
+    // The kill ticks, drawn once from a seeded generator and fixed here so a failure replays.
+    for (role, tick) in [
+        ("controller", 9_137u64),
+        ("numerical-substructure", 21_602),
+        ("plant-sim", 14_455),
+    ] {
+        let out = dir.path().join(format!("kill-{role}"));
+        let mut children = spawn_all(&cfg, &out, &format!("k9{}_", &role[..3]), &[]);
+        wait_for_ticks(&out, tick);
+        let victim = ROLES.iter().position(|r| *r == role).unwrap();
+        send_signal(children[victim].id(), 9);
+        let killed = Instant::now();
+        for (i, child) in children.iter_mut().enumerate() {
+            let (code, _) = wait_within(child, Duration::from_secs(10), ROLES[i]);
+            let stopped_after = killed.elapsed();
+            if i == victim {
+                assert_eq!(code, None, "{role} died by the signal");
+                continue;
+            }
+            let log = std::fs::read_to_string(out.join(format!("{}.log", ROLES[i]))).unwrap();
+            eprintln!(
+                "{role} killed near tick {tick}: {} stopped after {stopped_after:?}",
+                ROLES[i]
+            );
+            assert_eq!(
+                code,
+                Some(4),
+                "{} after {role} was killed:\n{log}",
+                ROLES[i]
+            );
+            assert!(
+                stopped_after < Duration::from_secs(2),
+                "{} took {stopped_after:?} to stop",
+                ROLES[i]
+            );
+            assert!(
+                log.contains(role) && (log.contains("died") || log.contains("peer")),
+                "{} does not name {role}:\n{log}",
+                ROLES[i]
+            );
+        }
+        assert!(samples_are_whole(&out), "{role}: a half-written row");
+        if role != "controller" {
+            // The controller survived: it wrote the summary, marked incomplete.
+            let s = json(&out.join("summary.json"));
+            assert_eq!(s["complete"], false, "{s}");
+            let state = if role == "plant-sim" {
+                serde_json::Value::Null // it died: no report
+            } else {
+                "latched".into()
+            };
+            assert_eq!(s["test_state"], state, "{role}");
+            assert!(
+                rows(&out) >= tick - 2,
+                "{role}: samples up to the kill are kept"
+            );
+        }
+    }
+}
+
+#[test]
+fn kill_9_under_run_sh_is_named_and_the_summary_is_rebuilt() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, &[]);
+    for role in ROLES {
+        let out = dir.path().join(format!("run-{role}"));
+        let prefix = format!("rk{}_", &role[..3]);
+        let mut run = Command::new(common::root().join("scripts/run.sh"))
+            .args([&cfg, "--pacing", "free", "--out", out.to_str().unwrap()])
+            .args(["--ipc-prefix", &prefix])
+            .env("RTHS_BIN_DIR", bin_dir())
+            .stderr(Stdio::piped())
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap();
+        wait_for_ticks(&out, 12_000);
+        let killed = Command::new("pkill")
+            .args(["-9", "-f", &format!("rths-{role} .*--ipc-prefix {prefix}")])
+            .status()
+            .unwrap();
+        assert!(killed.success(), "pkill {role}");
+        let (code, _) = wait_within(&mut run, Duration::from_secs(20), "run.sh");
+        let mut err = String::new();
+        std::io::Read::read_to_string(&mut run.stderr.take().unwrap(), &mut err).unwrap();
+        assert_eq!(code, Some(137), "{role}: {err}");
+        assert!(
+            err.contains(&format!("{role} failed first (exit 137)")),
+            "{err}"
+        );
+        let s = json(&out.join("summary.json"));
+        assert_eq!(s["complete"], false, "{role}: {s}");
+        assert!(rows(&out) >= 12_000 && samples_are_whole(&out), "{role}");
+        if role == "controller" {
+            assert_eq!(s["recovered"], true, "rebuilt by run.sh: {s}");
+            assert_eq!(s["ticks"].as_u64(), Some(rows(&out)));
+        }
+    }
+    // A new run right after the crashes needs no clean-up.
+    let out = dir.path().join("after");
+    let o = run_sh(
+        &[
+            &cfg,
+            "--pacing",
+            "free",
+            "--duration",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "rkcon_",
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn sigterm_to_run_sh_ramps_out_and_keeps_the_data() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, &[]);
+    let out = dir.path().join("term");
+    let mut run = Command::new(common::root().join("scripts/run.sh"))
+        .args([&cfg, "--pacing", "free", "--out", out.to_str().unwrap()])
+        .args(["--ipc-prefix", "term_"])
+        .env("RTHS_BIN_DIR", bin_dir())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for_ticks(&out, 8_000);
+    send_signal(run.id(), 15);
+    let (code, took) = wait_within(&mut run, Duration::from_secs(20), "run.sh");
+    assert_eq!(code, Some(130), "{}", logs(&out));
+    assert!(took < Duration::from_secs(5), "{took:?}");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["stop_reason"], "interrupted");
+    assert_eq!(
+        s["test_state"], "done",
+        "a stop request is a ramp-out, not a fault"
+    );
+    assert_eq!(s["complete"], false);
+    assert_eq!(s["safe_hold"]["ramp_ticks"], 1024, "0.25 s at 4096 Hz");
+    assert_eq!(s["ticks"].as_u64(), Some(rows(&out)));
+    assert!(samples_are_whole(&out));
+}
+
+#[test]
+fn each_envelope_limit_and_a_nan_measurement_latch_ramp_and_exit_6() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    for (name, from, to, limit) in [
+        (
+            "stroke",
+            "stroke_mm = 10.0",
+            "stroke_mm = 1.0",
+            "piston stroke",
+        ),
+        (
+            "velocity",
+            "velocity_mm_per_s = 500.0",
+            "velocity_mm_per_s = 50.0",
+            "piston velocity",
+        ),
+        (
+            "force",
+            "force_kn = 8.9",
+            "force_kn = 0.5",
+            "actuator force",
+        ),
+        (
+            "command",
+            "command_mm = 200.0",
+            "command_mm = 10.0",
+            "command range",
+        ),
+        (
+            "specimen",
+            "specimen_mm = 1.0",
+            "specimen_mm = 0.05",
+            "specimen displacement",
+        ),
+        (
+            "nan",
+            "[realtime]",
+            "[faults]\nstage = \"plant-sim\"\nnan_at_tick = 7000\n\n[realtime]",
+            "non-finite signal (NaN) at tick 7000",
+        ),
+    ] {
+        let sub = dir.path().join(name);
+        std::fs::create_dir_all(&sub).unwrap();
+        let cfg = config(&sub, true, &[(from, to)]);
+        let out = sub.join("run");
+        let o = run_sh(
+            &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
+            &format!("env{name}_"),
+        );
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(6), "{name}: {err}\n{}", logs(&out));
+        assert!(
+            err.contains("plant-sim failed first (exit 6)"),
+            "{name}: {err}"
+        );
+        assert!(err.contains(limit), "{name}: {err}");
+        let s = json(&out.join("summary.json"));
+        assert_eq!(s["stop_reason"], "envelope-trip", "{name}");
+        assert_eq!(s["test_state"], "latched", "{name}");
+        assert_eq!(s["complete"], false, "{name}");
+        // Every tick before the one that tripped is kept (for a refused command, its tick too: the
+        // controller logged the command it sent); the trip's tick is where the ramp began.
+        let hold = &s["safe_hold"];
+        let kept = rows(&out) - u64::from(name == "command");
+        assert_eq!(hold["from_tick"].as_u64(), Some(kept), "{name}: {s}");
+        assert_eq!(hold["ramp_ticks"], 1024, "{name}");
+        assert!(samples_are_whole(&out), "{name}");
+        if name == "nan" {
+            assert_eq!(rows(&out), 7000);
+        }
+    }
+}
+
+#[test]
+fn a_diverging_ambc_trips_the_health_check_with_exit_7() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(
+        dir.path(),
+        true,
+        &[(
+            "log10_gamma = [4.311, 5.852, 2.373, -1.726]",
+            "log10_gamma = [7.0, 7.0, 5.0, 3.0]",
+        )],
+    );
+    let out = dir.path().join("run");
+    let o = run_sh(
+        &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
+        "health_",
+    );
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(7), "{err}\n{}", logs(&out));
+    assert!(err.contains("controller failed first (exit 7)"), "{err}");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["stop_reason"], "health-trip");
+    assert_eq!(s["test_state"], "latched");
+    let trip = s["errors"]["controller"].as_str().unwrap();
+    let tick: u64 = trip.rsplit(' ').next().unwrap().parse().unwrap();
+    assert_eq!(rows(&out), tick, "{trip}");
+    assert_eq!(s["safe_hold"]["from_tick"].as_u64(), Some(tick));
+}
+
+#[test]
+fn a_stalled_stage_is_named_after_its_timeout() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(
+        dir.path(),
+        true,
+        &[
+            ("input_timeout_s = 2.0", "input_timeout_s = 0.5"),
+            (
+                "[realtime]",
+                "[faults]\nstage = \"numerical-substructure\"\nstall_at_tick = 6000\nstall_s = 3.0\n\n[realtime]",
+            ),
+        ],
+    );
+    let out = dir.path().join("run");
+    let start = Instant::now();
+    let o = run_sh(
+        &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
+        "stall_",
+    );
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(4), "{err}\n{}", logs(&out));
+    assert!(
+        err.contains("numerical-substructure failed")
+            || err.contains("numerical-substructure is silent"),
+        "{err}"
+    );
+    assert!(start.elapsed() < Duration::from_secs(30));
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["complete"], false);
+    assert_eq!(s["test_state"], "latched");
+    assert_eq!(rows(&out), 6000, "every tick before the stall is kept");
+}

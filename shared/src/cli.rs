@@ -34,7 +34,7 @@ pub struct ConfigArgs {
     /// The rig behind the plant (default: the config's).
     #[arg(long, value_enum)]
     pub rig: Option<crate::config::RigKind>,
-    /// Switch on force tracking: spring estimate, force loop, coupling lead and the robust AMBC law.
+    /// Switch on force tracking: spring estimate, coupling lead and the robust AMBC law.
     #[arg(long)]
     pub force_tracking: bool,
 }

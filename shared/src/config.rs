@@ -900,10 +900,14 @@ impl Config {
     }
 
     /// Switches the extensions beyond the paper on or off together: the spring-stiffness estimate,
-    /// the outer force loop, the coupling lead and the robust AMBC law (their settings stay).
+    /// the coupling lead and the robust AMBC law (their settings stay). The outer force loop is not
+    /// among them: at the 30 % level it removes nothing the estimate leaves (A2 0.82 % without it,
+    /// 0.86 % with it); it stays a setting of its own, and off for the paper's cases.
     pub fn enable_force_tracking(&mut self, on: bool) {
         self.compensator.spring_estimate.enabled = on;
-        self.compensator.force_loop.enabled = on;
+        if !on {
+            self.compensator.force_loop.enabled = false;
+        }
         self.substructure.coupling.enabled = on;
         self.compensator.ambc.robust.enabled = on;
     }

@@ -61,7 +61,7 @@ pub fn perturb(base: &Config, f: &[f64; 10]) -> Config {
 pub struct Case {
     /// The compensator.
     pub kind: CompensatorKind,
-    /// With the spring estimate, the force loop, the coupling lead and (AMBC) the robust law.
+    /// With the spring estimate, the coupling lead and (AMBC) the robust law.
     pub plus: bool,
 }
 
@@ -490,7 +490,7 @@ mod tests {
         assert!(Case::parse("ambc++").unwrap_err().contains("ambc+"));
         let mut c = crate::config::tests_support::paper();
         Case::plus(CompensatorKind::Iff).apply(&mut c);
-        assert!(c.compensator.spring_estimate.enabled && c.compensator.force_loop.enabled);
+        assert!(c.compensator.spring_estimate.enabled && !c.compensator.force_loop.enabled);
         assert!(c.substructure.coupling.enabled && c.compensator.ambc.robust.enabled);
         Case::paper(CompensatorKind::Ambc).apply(&mut c);
         assert!(!c.compensator.spring_estimate.enabled && !c.compensator.ambc.robust.enabled);

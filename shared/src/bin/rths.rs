@@ -212,7 +212,7 @@ struct MontecarloArgs {
     #[arg(long, default_value_t = 0.5)]
     half_width: f64,
     /// Cases, run on the same samples: none, iff, ambc as in the paper; a trailing + adds force
-    /// tracking (spring estimate, force loop, coupling lead, robust AMBC law).
+    /// tracking (spring estimate, coupling lead, robust AMBC law).
     #[arg(
         long,
         value_delimiter = ',',

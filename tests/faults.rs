@@ -372,3 +372,33 @@ fn a_stalled_stage_is_named_after_its_timeout() {
     assert_eq!(s["test_state"], "latched");
     assert_eq!(rows(&out), 6000, "every tick before the stall is kept");
 }
+
+#[test]
+fn sigterm_to_any_one_daemon_stops_all_three_cleanly() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, &[]);
+    for (victim, role) in ROLES.iter().enumerate() {
+        let out = dir.path().join(format!("term-{role}"));
+        let mut children = spawn_all(&cfg, &out, &format!("t1{}_", &role[..3]), &[]);
+        wait_for_ticks(&out, 6_000);
+        send_signal(children[victim].id(), 15);
+        for (i, child) in children.iter_mut().enumerate() {
+            let (code, took) = wait_within(child, Duration::from_secs(10), ROLES[i]);
+            assert_eq!(
+                code,
+                Some(0),
+                "{} after SIGTERM to {role}:\n{}",
+                ROLES[i],
+                logs(&out)
+            );
+            assert!(took < Duration::from_secs(3), "{}: {took:?}", ROLES[i]);
+        }
+        let s = json(&out.join("summary.json"));
+        assert_eq!(s["stop_reason"], "interrupted", "{role}");
+        assert_eq!(s["test_state"], "done", "{role}: a ramp-out");
+        assert_eq!(s["complete"], false);
+        assert_eq!(s["ticks"].as_u64(), Some(rows(&out)), "{role}");
+        assert!(samples_are_whole(&out));
+    }
+}

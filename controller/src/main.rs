@@ -141,7 +141,15 @@ fn run(args: Args) -> Result<(), DaemonError> {
         };
         let t = match stage.next_input(&target_rx, Role::NumericalSubstructure, k, probe) {
             Ok(Input::Data(t)) => t,
-            Ok(Input::Stop(reason, culprit)) => break (reason, culprit),
+            Ok(Input::Stop(reason, culprit)) => {
+                // A stop that began upstream (a signal to numerical-substructure) goes on to
+                // plant-sim, which ramps the rig out; one that began there is simply ignored by it.
+                let _ = command_tx.send(CommandMsg {
+                    header: Header::stop(k, reason, stage.hash).blaming(culprit),
+                    ..Default::default()
+                });
+                break (reason, culprit);
+            }
             Err(e) => {
                 // plant-sim hears of it at once and ramps the rig to a safe hold; the samples so far
                 // and the summary are still written below.

@@ -9,7 +9,8 @@
 //! - [`lti`]: fixed-step discretisation (RK4 with held inputs, exact ZOH); [`transfer`]: transfer functions.
 //! - [`structure`]: the reference structure (M, K, modal C) and its simulation, the ground truth.
 //! - [`substructure`]: the numerical substructure (Eq 7) and the target-force rule.
-//! - [`rig`]: the virtual servo-hydraulic rig with spring and specimen; [`sensors`]: noise and D/A.
+//! - [`rig`]: the rig contract and its rigs: the virtual servo-hydraulic rig with spring and specimen,
+//!   the ideal force source, the UDP bridge; [`sensors`]: noise and D/A.
 //! - [`compensator`]: none, IFF and AMBC; [`filters`]: backward differences and Butterworth.
 //! - [`force_tracking`]: the spring-stiffness estimate and the outer force loop, for every compensator.
 //! - [`safety`]: the test's state machine, the rig envelope, health checks, the ramp to a safe hold.

@@ -54,5 +54,10 @@ fn whole_run(cr: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, per_tick, whole_run);
+criterion_group! {
+    name = benches;
+    // Numbers on the terminal; criterion's HTML plots fail on machines without its fonts.
+    config = Criterion::default().without_plots();
+    targets = per_tick, whole_run
+}
 criterion_main!(benches);

@@ -267,39 +267,44 @@ pub fn node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, IpcError> {
         .map_err(ipc_err("cannot create the node"))
 }
 
-/// Removes what dead nodes of an earlier crashed run left behind; returns how many were cleaned.
-pub fn clean_dead_nodes(prefix: &str) -> Result<usize, IpcError> {
+/// Calls `f` with every node of the bench `prefix` that iceoryx2 sees dead (its process is gone).
+fn for_each_dead_node(
+    prefix: &str,
+    mut f: impl FnMut(&iceoryx2::node::DeadNodeView<ipc::Service>),
+) -> Result<(), IpcError> {
     let config = ipc_config(prefix)?;
-    let mut cleaned = 0;
     Node::<ipc::Service>::list(&config, |state| {
-        if let NodeState::Dead(view) = state
-            && view.try_remove_stale_resources().is_ok()
-        {
-            cleaned += 1;
+        if let NodeState::Dead(view) = state {
+            f(&view);
         }
         CallbackProgression::Continue
     })
-    .map_err(ipc_err("cannot list nodes"))?;
+    .map_err(ipc_err("cannot list nodes"))
+}
+
+/// Removes what dead nodes of an earlier crashed run left behind; returns how many were cleaned.
+pub fn clean_dead_nodes(prefix: &str) -> Result<usize, IpcError> {
+    let mut cleaned = 0;
+    for_each_dead_node(prefix, |view| {
+        if view.clone().try_remove_stale_resources().is_ok() {
+            cleaned += 1;
+        }
+    })?;
     Ok(cleaned)
 }
 
-/// The daemons of the bench `prefix` that iceoryx2 sees dead (their process is gone), by role name.
-/// A directory scan: for when a peer is already late, not for every tick.
+/// The daemons of the bench `prefix` that iceoryx2 sees dead, by role name. A directory scan: for
+/// when a peer is already late, not for every tick.
 pub fn dead_daemons(prefix: &str) -> Result<Vec<String>, IpcError> {
-    let config = ipc_config(prefix)?;
     let mut dead = Vec::new();
-    Node::<ipc::Service>::list(&config, |state| {
-        if let NodeState::Dead(view) = state
-            && let Some(details) = view.details()
-        {
+    for_each_dead_node(prefix, |view| {
+        if let Some(details) = view.details() {
             let name = details.name().as_str();
             if Role::ALL.iter().any(|r| r.name() == name) {
                 dead.push(name.to_string());
             }
         }
-        CallbackProgression::Continue
-    })
-    .map_err(ipc_err("cannot list nodes"))?;
+    })?;
     Ok(dead)
 }
 

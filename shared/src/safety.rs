@@ -239,11 +239,11 @@ impl Envelope {
     }
 }
 
-/// Sums over the last `n` ticks, updated in O(1) from a preallocated ring.
+/// Two sums over the last `n` ticks, updated in O(1) from a preallocated ring.
 #[derive(Debug, Clone)]
 struct Window {
-    values: Vec<[f64; 3]>,
-    sums: [f64; 3],
+    values: Vec<[f64; 2]>,
+    sums: [f64; 2],
     next: usize,
     full: bool,
 }
@@ -251,15 +251,15 @@ struct Window {
 impl Window {
     fn new(n: usize) -> Self {
         Window {
-            values: vec![[0.0; 3]; n.max(1)],
-            sums: [0.0; 3],
+            values: vec![[0.0; 2]; n.max(1)],
+            sums: [0.0; 2],
             next: 0,
             full: false,
         }
     }
 
     #[inline]
-    fn push(&mut self, v: [f64; 3]) {
+    fn push(&mut self, v: [f64; 2]) {
         let old = self.values[self.next];
         for ((sum, x), o) in self.sums.iter_mut().zip(&v).zip(&old) {
             *sum += x - o;
@@ -270,7 +270,7 @@ impl Window {
             self.next = 0;
             self.full = true;
             // Re-sum once per window, so rounding does not accumulate over a long test.
-            self.sums = [0.0; 3];
+            self.sums = [0.0; 2];
             for v in &self.values {
                 for (sum, x) in self.sums.iter_mut().zip(v) {
                     *sum += x;
@@ -306,21 +306,20 @@ impl Health {
 
     /// The running J2 over the window, %, once the window is full and the target moves enough.
     pub fn running_j2_pct(&self) -> Option<f64> {
-        let [err2, target2, _] = self.j2.sums;
-        let n = self.j2.values.len() as f64;
-        (self.j2.full && (target2 / n).sqrt() >= self.s.min_rms_mm)
-            .then(|| 100.0 * (err2 / target2).sqrt())
+        let [err2, target2] = self.j2.sums;
+        (self.j2.full && self.target_moves()).then(|| 100.0 * (err2 / target2).sqrt())
     }
 
     /// The normalised tracking indicator over the window, in [-1, 1]: the signed area of the loop of
     /// measured against target force over the total area swept; negative when the measured force lags
     /// the target (the rig then feeds energy into the hybrid structure).
     pub fn tracking_indicator(&self) -> Option<f64> {
-        let [area, swept, _] = self.ti.sums;
-        (self.ti.full && swept > 0.0 && self.j2_moving()).then(|| area / swept)
+        let [area, swept] = self.ti.sums;
+        (self.ti.full && swept > 0.0 && self.target_moves()).then(|| area / swept)
     }
 
-    fn j2_moving(&self) -> bool {
+    /// Whether the rms of x_t over the window reaches `min_rms_mm` (below it, noise only).
+    fn target_moves(&self) -> bool {
         let n = self.j2.values.len() as f64;
         (self.j2.sums[1] / n).sqrt() >= self.s.min_rms_mm
     }
@@ -350,14 +349,11 @@ impl Health {
                 }
             }
         }
-        self.j2.push([(x_p - x_t).powi(2), x_t * x_t, 0.0]);
+        self.j2.push([(x_p - x_t).powi(2), x_t * x_t]);
         if let Some((ft0, fm0)) = self.last {
             let (dt, dm) = (f_t - ft0, f_m - fm0);
-            self.ti.push([
-                f_m * dt - f_t * dm,
-                (f_m * dt).abs() + (f_t * dm).abs(),
-                0.0,
-            ]);
+            self.ti
+                .push([f_m * dt - f_t * dm, (f_m * dt).abs() + (f_t * dm).abs()]);
         }
         self.last = Some((f_t, f_m));
         if self.s.running_j2_pct > 0.0

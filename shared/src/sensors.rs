@@ -52,6 +52,44 @@ impl WhiteNoise {
     }
 }
 
+/// A rig's four noisy sensors, with the config's noise powers and seed.
+#[derive(Debug, Clone)]
+pub struct Sensors {
+    load_cell: WhiteNoise,
+    piston: WhiteNoise,
+    specimen: WhiteNoise,
+    specimen_velocity: WhiteNoise,
+}
+
+impl Sensors {
+    /// The sensors of a config.
+    pub fn new(c: &crate::config::Config) -> Self {
+        let (seed, dt, n) = (c.test.seed, c.dt(), &c.sensors);
+        let channel = |ch, p: f64| WhiteNoise::new(seed, ch, p, dt);
+        Sensors {
+            load_cell: channel(Channel::LoadCell, n.load_cell_noise_power_kn2_s),
+            piston: channel(Channel::Piston, n.piston_noise_power_mm2_s),
+            specimen: channel(Channel::Specimen, n.specimen_noise_power_mm2_s),
+            specimen_velocity: channel(
+                Channel::SpecimenVelocity,
+                n.specimen_velocity_noise_power_mm2_per_s,
+            ),
+        }
+    }
+
+    /// Reads the true piston and specimen displacements, specimen velocity and spring force (one
+    /// noise sample per channel, always in this order, so the streams stay reproducible).
+    #[inline]
+    pub fn read(&mut self, x_p: f64, x_e: f64, v_e: f64, force: f64) -> crate::rig::Measurement {
+        crate::rig::Measurement {
+            x_p: x_p + self.piston.sample(),
+            x_e: x_e + self.specimen.sample(),
+            v_e: v_e + self.specimen_velocity.sample(),
+            f_m: force + self.load_cell.sample(),
+        }
+    }
+}
+
 /// Saturation at ±range and quantisation to a grid of 2^bits levels over the range.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Dac {

@@ -49,10 +49,11 @@ impl Controller {
             spring: se.enabled.then(|| SpringEstimator::new(kc_nominal, se)),
             force_loop: fl.enabled.then(|| ForceLoop::new(fl, c.dt())),
             health: c.health.enabled.then(|| {
-                let a_ini = crate::compensator::inverse_coefficients(&crate::rig::bare_actuator(
-                    &c.actuator,
-                ));
-                Health::new(&c.health, c.test.fs_hz, a_ini)
+                Health::new(
+                    &c.health,
+                    c.test.fs_hz,
+                    crate::compensator::a_ini(&c.actuator),
+                )
             }),
             adaptive: kind == CompensatorKind::Ambc,
             compensator: Compensator::new(kind, c),
@@ -350,34 +351,16 @@ pub fn evaluate(samples: &[Sample], fs_hz: f64) -> Metrics {
 mod tests {
     use super::*;
     use crate::config::tests_support::paper;
-    use crate::lti::Discrete;
-    use nalgebra::{Matrix2, Matrix2x1, Vector1, Vector2};
 
-    /// J4 of the specimen driven directly by f_t held over each tick, against the reference structure.
+    /// J4 of the ideal rig (the specimen driven directly by f_t held over each tick), noise off.
     fn perfect_rig_j4(c: &Config) -> f64 {
-        let ag = ground_motion(c).unwrap();
-        let s = &c.specimen;
-        let (me, ce, ke) = (
-            s.mass_kn_s2_per_mm,
-            s.damping_kn_s_per_mm,
-            s.stiffness_kn_per_mm,
-        );
-        let a = Matrix2::new(0.0, 1.0, -ke / me, -ce / me);
-        let b = Matrix2x1::new(0.0, 1.0 / me);
-        let specimen = Discrete::new(&a, &b, c.dt(), c.test.integrator);
-        let mut x = Vector2::zeros();
-        let mut ns = NumericalSubstructure::new(c);
-        let mut reference =
-            ReferenceSimulation::new(&Structure::hybrid_truth(c), c.dt(), c.test.integrator);
-        let (mut xe, mut x1) = (Vec::new(), Vec::new());
-        for &g in &ag {
-            let f = ns.step(g, x[0], x[1]).f_t;
-            xe.push(x[0]);
-            x1.push(reference.displacement(0));
-            specimen.step(&mut x, &Vector1::new(f));
-            reference.step(g);
-        }
-        nrmse_pct(&xe, &x1)
+        let mut c = c.clone();
+        c.sensors.silence();
+        c.compensator.kind = CompensatorKind::None; // the ideal rig ignores the command
+        let ag = ground_motion(&c).unwrap();
+        let r = run_on(&c, &ag, Box::new(crate::rig::IdealRig::new(&c)));
+        assert_eq!(r.outcome, Outcome::Completed);
+        r.metrics.j4_pct
     }
 
     #[test]

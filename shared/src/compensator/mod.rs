@@ -25,6 +25,11 @@ pub fn inverse_coefficients(model: &TransferFunction) -> [f64; 4] {
     [d[3] / g, d[2] / g, d[1] / g, d[0] / g]
 }
 
+/// The AMBC's starting point A_ini: the inverse of the bare actuator against a unit spring (Eq 18).
+pub fn a_ini(act: &crate::config::ActuatorSection) -> [f64; 4] {
+    inverse_coefficients(&bare_actuator(act))
+}
+
 /// The compensator of a test, called once per tick.
 #[derive(Debug, Clone)]
 pub enum Compensator {
@@ -50,7 +55,7 @@ impl Compensator {
             }
             CompensatorKind::Ambc => {
                 let a = &c.compensator.ambc;
-                let a_ini = inverse_coefficients(&bare_actuator(&c.actuator));
+                let a_ini = a_ini(&c.actuator);
                 let gamma = a.log10_gamma.map(|g| 10f64.powf(g));
                 let ambc = Ambc::new(a_ini, gamma, a.filter_cutoff_hz, c.test.fs_hz);
                 Compensator::Ambc(Box::new(if a.robust.enabled {

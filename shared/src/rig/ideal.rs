@@ -2,10 +2,10 @@
 //! no spring dynamics, no delay but the one tick every hybrid test has: what remains of J4 is the
 //! numerical coupling error alone (≈ 4.4 % for the paper's case, MODEL.md §2).
 
-use super::{Measurement, Reading, Rig, RigCommand, RigFault};
+use super::{Reading, Rig, RigCommand, RigFault};
 use crate::config::Config;
 use crate::lti::Discrete;
-use crate::sensors::{Channel, WhiteNoise};
+use crate::sensors::Sensors;
 use nalgebra::{Matrix2, Matrix2x1, Vector1, Vector2};
 
 /// The specimen (me, ce, ke) driven by the held target force, read by the configured sensors.
@@ -15,10 +15,7 @@ pub struct IdealRig {
     state: Vector2<f64>,
     force: f64,
     kc: f64,
-    load_cell: WhiteNoise,
-    piston: WhiteNoise,
-    specimen: WhiteNoise,
-    specimen_velocity: WhiteNoise,
+    sensors: Sensors,
 }
 
 impl IdealRig {
@@ -32,20 +29,12 @@ impl IdealRig {
         );
         let a = Matrix2::new(0.0, 1.0, -ke / me, -ce / me);
         let b = Matrix2x1::new(0.0, 1.0 / me);
-        let (seed, dt, n) = (c.test.seed, c.dt(), &c.sensors);
-        let channel = |ch, p: f64| WhiteNoise::new(seed, ch, p, dt);
         IdealRig {
-            step: Discrete::new(&a, &b, dt, c.test.integrator),
+            step: Discrete::new(&a, &b, c.dt(), c.test.integrator),
             state: Vector2::zeros(),
             force: 0.0,
             kc: c.spring.kc_true_kn_per_mm,
-            load_cell: channel(Channel::LoadCell, n.load_cell_noise_power_kn2_s),
-            piston: channel(Channel::Piston, n.piston_noise_power_mm2_s),
-            specimen: channel(Channel::Specimen, n.specimen_noise_power_mm2_s),
-            specimen_velocity: channel(
-                Channel::SpecimenVelocity,
-                n.specimen_velocity_noise_power_mm2_per_s,
-            ),
+            sensors: Sensors::new(c),
         }
     }
 }
@@ -64,13 +53,9 @@ impl Rig for IdealRig {
     #[inline]
     fn measure(&mut self, _tick: u64) -> Result<Reading, RigFault> {
         let (x_e, v_e) = (self.state[0], self.state[1]);
+        let x_p = x_e + self.force / self.kc;
         Ok(Reading {
-            measurement: Measurement {
-                x_p: x_e + self.force / self.kc + self.piston.sample(),
-                x_e: x_e + self.specimen.sample(),
-                v_e: v_e + self.specimen_velocity.sample(),
-                f_m: self.force + self.load_cell.sample(),
-            },
+            measurement: self.sensors.read(x_p, x_e, v_e, self.force),
             f_true: self.force,
         })
     }

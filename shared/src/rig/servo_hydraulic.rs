@@ -13,7 +13,7 @@
 use super::{Measurement, Reading, Rig, RigCommand, RigFault};
 use crate::config::{ActuatorSection, Config};
 use crate::lti::Discrete;
-use crate::sensors::{Channel, Dac, WhiteNoise};
+use crate::sensors::{Dac, Sensors};
 use crate::transfer::{TransferFunction, poly_mul};
 use nalgebra::{Complex, DMatrix, SMatrix, SVector};
 
@@ -130,10 +130,7 @@ pub struct VirtualRig {
     step: Discrete<RIG_STATES, 1>,
     state: SVector<f64, RIG_STATES>,
     kc_true: f64,
-    load_cell: WhiteNoise,
-    piston: WhiteNoise,
-    specimen: WhiteNoise,
-    specimen_velocity: WhiteNoise,
+    sensors: Sensors,
     dac: Option<Dac>,
 }
 
@@ -141,19 +138,12 @@ impl VirtualRig {
     /// The rig of a config at rest.
     pub fn new(c: &Config) -> Self {
         let model = RigModel::from_config(c);
-        let (seed, dt, n) = (c.test.seed, c.dt(), &c.sensors);
-        let channel = |ch, p: f64| WhiteNoise::new(seed, ch, p, dt);
+        let n = &c.sensors;
         VirtualRig {
-            step: Discrete::new(&model.a, &model.b, dt, c.test.integrator),
+            step: Discrete::new(&model.a, &model.b, c.dt(), c.test.integrator),
             state: SVector::zeros(),
             kc_true: c.spring.kc_true_kn_per_mm,
-            load_cell: channel(Channel::LoadCell, n.load_cell_noise_power_kn2_s),
-            piston: channel(Channel::Piston, n.piston_noise_power_mm2_s),
-            specimen: channel(Channel::Specimen, n.specimen_noise_power_mm2_s),
-            specimen_velocity: channel(
-                Channel::SpecimenVelocity,
-                n.specimen_velocity_noise_power_mm2_per_s,
-            ),
+            sensors: Sensors::new(c),
             dac: n.dac.enabled.then(|| Dac::new(n.dac.range_mm, n.dac.bits)),
         }
     }
@@ -161,12 +151,9 @@ impl VirtualRig {
     /// Reads every sensor at the current tick (one noise sample per channel).
     #[inline]
     pub fn measure(&mut self) -> Measurement {
-        Measurement {
-            x_p: self.state[XP] + self.piston.sample(),
-            x_e: self.state[XE] + self.specimen.sample(),
-            v_e: self.state[VE] + self.specimen_velocity.sample(),
-            f_m: self.spring_force() + self.load_cell.sample(),
-        }
+        let force = self.spring_force();
+        self.sensors
+            .read(self.state[XP], self.state[XE], self.state[VE], force)
     }
 
     /// The true force in the spring now, kN (what the load cell would read without noise).

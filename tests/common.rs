@@ -66,16 +66,28 @@ pub fn config(dir: &Path, no_rt: bool, edits: &[(&str, &str)]) -> String {
     path.to_str().unwrap().to_string()
 }
 
+/// `scripts/run.sh` with `args`, this build's binaries and the bench `prefix`, ready to run or spawn.
+#[allow(dead_code)]
+pub fn run_sh_command(args: &[&str], prefix: &str) -> Command {
+    let mut c = Command::new(root().join("scripts/run.sh"));
+    c.args(args)
+        .args(["--ipc-prefix", prefix])
+        .env("RTHS_BIN_DIR", bin_dir())
+        .current_dir(root());
+    c
+}
+
 /// Runs `scripts/run.sh` with this build's binaries on the bench `prefix`.
 #[allow(dead_code)]
 pub fn run_sh(args: &[&str], prefix: &str) -> Output {
-    Command::new(root().join("scripts/run.sh"))
-        .args(args)
-        .args(["--ipc-prefix", prefix])
-        .env("RTHS_BIN_DIR", bin_dir())
-        .current_dir(root())
-        .output()
-        .expect("run.sh runs")
+    run_sh_command(args, prefix).output().expect("run.sh runs")
+}
+
+/// Rows of a run's samples.csv (0 when it is missing).
+#[allow(dead_code)]
+pub fn rows(out: &Path) -> u64 {
+    std::fs::read_to_string(out.join("samples.csv"))
+        .map_or(0, |t| t.lines().count().saturating_sub(1) as u64)
 }
 
 /// A JSON file, parsed.

@@ -1,7 +1,7 @@
 //! The three daemons over iceoryx2, driven through `scripts/run.sh` with the binaries of this build.
 
 mod common;
-use common::{bin_dir, config, json, logs, root, rths, run_sh, send_signal, stderr};
+use common::{bin_dir, config, json, logs, rths, run_sh, run_sh_command, send_signal, stderr};
 use std::process::Command;
 use std::sync::Mutex;
 
@@ -263,16 +263,7 @@ fn ctrl_c_stops_all_three_and_keeps_the_results_so_far() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sigint");
     let cfg = config(dir.path(), false, &[]);
-    let child = Command::new(root().join("scripts/run.sh"))
-        .args([
-            &cfg,
-            "--out",
-            out.to_str().unwrap(),
-            "--ipc-prefix",
-            "sigint_",
-        ])
-        .env("RTHS_BIN_DIR", bin_dir())
-        .current_dir(root())
+    let child = run_sh_command(&[&cfg, "--out", out.to_str().unwrap()], "sigint_")
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -499,21 +490,13 @@ fn the_monitor_shows_a_running_test_and_then_the_last_run() {
         monitor("watch_").contains("no test running"),
         "before the run"
     );
-    let child = Command::new(root().join("scripts/run.sh"))
-        .args([
-            &cfg,
-            "--duration",
-            "4",
-            "--out",
-            out.to_str().unwrap(),
-            "--ipc-prefix",
-            "watch_",
-        ])
-        .env("RTHS_BIN_DIR", bin_dir())
-        .current_dir(root())
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let child = run_sh_command(
+        &[&cfg, "--duration", "4", "--out", out.to_str().unwrap()],
+        "watch_",
+    )
+    .stdout(std::process::Stdio::null())
+    .spawn()
+    .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(2000));
     let during = monitor("watch_");
     let o = child.wait_with_output().unwrap();
@@ -537,16 +520,7 @@ fn a_run_right_after_a_crash_needs_no_clean_up() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, &[]);
     let crashed = dir.path().join("crashed");
-    let child = Command::new(root().join("scripts/run.sh"))
-        .args([
-            &cfg,
-            "--out",
-            crashed.to_str().unwrap(),
-            "--ipc-prefix",
-            "crash_",
-        ])
-        .env("RTHS_BIN_DIR", bin_dir())
-        .current_dir(root())
+    let child = run_sh_command(&[&cfg, "--out", crashed.to_str().unwrap()], "crash_")
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()

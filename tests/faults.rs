@@ -3,7 +3,7 @@
 //! free pacing, no real-time settings (so that the machine running the tests stays usable).
 
 mod common;
-use common::{bin_dir, config, json, logs, run_sh, send_signal, stderr};
+use common::{bin_dir, config, json, logs, rows, run_sh, run_sh_command, send_signal, stderr};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
@@ -13,12 +13,6 @@ use std::time::{Duration, Instant};
 static BENCH: Mutex<()> = Mutex::new(());
 
 const ROLES: [&str; 3] = ["controller", "numerical-substructure", "plant-sim"];
-
-/// Rows of a run's samples.csv (0 when it is missing).
-fn rows(out: &Path) -> u64 {
-    std::fs::read_to_string(out.join("samples.csv"))
-        .map_or(0, |t| t.lines().count().saturating_sub(1) as u64)
-}
 
 /// Every line of samples.csv has all its columns (nothing half-written).
 fn samples_are_whole(out: &Path) -> bool {
@@ -157,14 +151,14 @@ fn kill_9_under_run_sh_is_named_and_the_summary_is_rebuilt() {
     for role in ROLES {
         let out = dir.path().join(format!("run-{role}"));
         let prefix = format!("rk{}_", &role[..3]);
-        let mut run = Command::new(common::root().join("scripts/run.sh"))
-            .args([&cfg, "--pacing", "free", "--out", out.to_str().unwrap()])
-            .args(["--ipc-prefix", &prefix])
-            .env("RTHS_BIN_DIR", bin_dir())
-            .stderr(Stdio::piped())
-            .stdout(Stdio::null())
-            .spawn()
-            .unwrap();
+        let mut run = run_sh_command(
+            &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
+            &prefix,
+        )
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
         wait_for_ticks(&out, 12_000);
         let killed = Command::new("pkill")
             .args(["-9", "-f", &format!("rths-{role} .*--ipc-prefix {prefix}")])
@@ -210,14 +204,14 @@ fn sigterm_to_run_sh_ramps_out_and_keeps_the_data() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, &[]);
     let out = dir.path().join("term");
-    let mut run = Command::new(common::root().join("scripts/run.sh"))
-        .args([&cfg, "--pacing", "free", "--out", out.to_str().unwrap()])
-        .args(["--ipc-prefix", "term_"])
-        .env("RTHS_BIN_DIR", bin_dir())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut run = run_sh_command(
+        &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
+        "term_",
+    )
+    .stdout(Stdio::null())
+    .stderr(Stdio::null())
+    .spawn()
+    .unwrap();
     wait_for_ticks(&out, 8_000);
     send_signal(run.id(), 15);
     let (code, took) = wait_within(&mut run, Duration::from_secs(20), "run.sh");

@@ -1,7 +1,7 @@
 //! The offline virtual test on the paper's case, through the real `rths` binary.
 
 mod common;
-use common::{root, rths, stderr, summary};
+use common::{root, rows, rths, stderr, summary};
 
 fn metric(s: &serde_json::Value, key: &str) -> f64 {
     s[key]
@@ -229,15 +229,6 @@ fn unstable_config(dir: &std::path::Path, safety: bool) -> String {
     let config = dir.join(if safety { "safe.toml" } else { "unstable.toml" });
     std::fs::write(&config, text).unwrap();
     config.to_str().unwrap().to_string()
-}
-
-/// Rows of a run's samples.csv.
-fn rows(out: &std::path::Path) -> u64 {
-    std::fs::read_to_string(out.join("samples.csv"))
-        .unwrap()
-        .lines()
-        .count() as u64
-        - 1
 }
 
 #[test]

@@ -6,10 +6,8 @@ use std::process::{Command, Output};
 /// The workspace root, where `configs/` and `data/` live.
 #[allow(dead_code)]
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
+    // The tests belong to shared/studies; the workspace is two levels up.
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
 /// Runs `rths` with `args` from the workspace root.

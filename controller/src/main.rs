@@ -1,19 +1,20 @@
 //! `rths-controller`: turns the target force into the target displacement, compensates it (none, IFF,
 //! AMBC) and sends the command; it also records the test, since it is the one stage that sees the
 //! measurement, the target and the command of every tick.
+//!
+//! The loop is the runtime's [`run_follower`]; the tick is the model's [`ControllerStage`].
 
 use clap::Parser;
-use rths::daemon::{DaemonArgs, DaemonError, Input, LoopStats, Stage, main_of, write_json};
-use rths::ipc::{
-    COMMAND, CommandMsg, Header, Kind, MEASUREMENT, MeasurementMsg, Receiver, Role, Sender,
-    StopReason, TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
-};
-use rths::output::{SampleRecorder, Summary, realtime_summary};
-use rths::realtime::{CountingAllocator, now_ns};
-use rths::rig::Measurement;
-use rths::safety::TestState;
-use rths::simulation::{Command, Controller, Outcome, RunResult, Sample, evaluate, within_bound};
-use rths::substructure::Target;
+use rths_model::controller::Control;
+use rths_model::output::Summary;
+use rths_model::simulation::{Outcome, RunResult, Sample, evaluate};
+use rths_model::stages::{ControllerStage, Stop};
+use rths_runtime::daemon::{Daemon, DaemonArgs, Follower, main_of, run_follower, write_json};
+use rths_runtime::error::DaemonError;
+use rths_runtime::ipc::{CommandMsg, RingMessage, Role, StopReason, TargetMsg, TelemetryMsg};
+use rths_runtime::realtime::CountingAllocator;
+use rths_runtime::recorder::SampleRecorder;
+use rths_runtime::run_dir::realtime_summary;
 use std::process::ExitCode;
 
 #[global_allocator]
@@ -55,27 +56,34 @@ impl Running {
     }
 }
 
-/// The measurement of tick `k`, which plant-sim published before the target of that tick existed.
-fn measurement_of(
-    rx: &Receiver<MeasurementMsg>,
-    stage: &Stage,
-    k: u64,
-) -> Result<MeasurementMsg, DaemonError> {
-    loop {
-        let Some(m) = rx.recv_timeout(stage.input_timeout())? else {
-            return Err(DaemonError::Peer(format!(
-                "no measurement of tick {k}: plant-sim is silent"
-            )));
-        };
-        if m.header.is(Kind::Data) && m.header.tick == k {
-            return Ok(m);
-        }
-        if m.header.is(Kind::Data) && m.header.tick > k {
-            return Err(DaemonError::Peer(format!(
-                "measurement of tick {k} lost (got tick {})",
-                m.header.tick
-            )));
-        }
+/// The controller stage, the samples writer and the running criteria.
+struct Controlling {
+    stage: ControllerStage,
+    last: Control,
+    recorder: SampleRecorder,
+    running: Running,
+}
+
+impl Follower for Controlling {
+    type In = TargetMsg;
+    type Out = CommandMsg;
+
+    #[inline]
+    fn tick(&mut self, k: u64, t: &TargetMsg) -> Result<CommandMsg, Stop> {
+        let tick = t.tick();
+        self.last = self.stage.tick(k, &tick)?;
+        Ok(CommandMsg::of(*t.header(), &tick, &self.last))
+    }
+
+    #[inline]
+    fn after(&mut self, _k: u64, t: &TargetMsg, _c: &CommandMsg) {
+        let sample = Sample::of(&t.tick(), &self.last);
+        self.recorder.push(sample);
+        self.running.add(&sample);
+    }
+
+    fn telemetry(&self, m: &mut TelemetryMsg) {
+        m.running_pct = self.running.pct();
     }
 }
 
@@ -92,201 +100,47 @@ fn git_commit() -> String {
 }
 
 fn run(args: Args) -> Result<(), DaemonError> {
-    let stage = Stage::load(Role::Controller, &args.daemon)?;
-    let c = &stage.config;
-    let node = node(Role::Controller.name(), &args.daemon.ipc_prefix)?;
-    let target_rx: Receiver<TargetMsg> = Receiver::open(&node, TARGET)?;
-    let measurement_rx: Receiver<MeasurementMsg> = Receiver::open(&node, MEASUREMENT)?;
-    let command_tx: Sender<CommandMsg> = Sender::open(&node, COMMAND)?;
-    let telemetry: Sender<TelemetryMsg> = Sender::open(&node, TELEMETRY)?;
-    let mut controller = Controller::new(c, c.compensator.kind);
-    let ticks = stage.ticks() as u64;
-    let samples_path = stage.out.as_ref().map(|d| d.join("samples.csv"));
-    let mut recorder = SampleRecorder::start(samples_path.as_deref(), stage.ticks(), c.test.fs_hz)
-        .map_err(|e| DaemonError::Io(format!("cannot start the samples writer: {e}")))?;
-    let mut stats = LoopStats::default();
-    let mut running = Running::default();
-    let rt = stage.realtime_setup();
-    let every = stage.telemetry_every();
-    let send_telemetry = |state: TestState, k: u64, s: &LoopStats, r: &Running| {
-        let _ = telemetry.send(TelemetryMsg {
-            role: Role::Controller as u32,
-            state: state as u32,
-            tick: k,
-            ticks_total: ticks,
-            fs_hz: c.test.fs_hz,
-            compute_us: [s.last_compute_ns as f64 / 1e3, s.compute.max_us()],
-            running_pct: r.pct(),
-            ..Default::default()
-        });
+    let d = Daemon::load(Role::Controller, &args.daemon)?;
+    let c = &d.config;
+    let samples_path = d.out.as_ref().map(|dir| dir.join("samples.csv"));
+    // Started before the loop raises its priority, so that the writer stays an ordinary thread.
+    let recorder = SampleRecorder::start(samples_path.as_deref(), d.ticks(), c.test.fs_hz)
+        .map_err(DaemonError::io("start the samples writer"))?;
+    let mut stage = Controlling {
+        stage: ControllerStage::new(c),
+        last: Control::default(),
+        recorder,
+        running: Running::default(),
     };
-    send_telemetry(TestState::RampIn, 0, &stats, &running);
-    tracing::info!(
-        ticks,
-        compensator = c.compensator.kind.name(),
-        "waiting for the ring"
-    );
+    tracing::info!(compensator = c.compensator.kind.name(), "controller");
+    let end = run_follower(&d, &mut stage)?;
 
-    let start = now_ns();
-    let mut k: u64 = 0;
-    let mut stop_sent = false;
-    let mut outcome = Outcome::Completed;
-    let mut failure: Option<DaemonError> = None;
-    let (reason, culprit) = loop {
-        let probe = |seq| {
-            Ok(command_tx.send(CommandMsg {
-                header: Header::new(Kind::Probe, seq, stage.hash),
-                ..Default::default()
-            })?)
-        };
-        let t = match stage.next_input(&target_rx, Role::NumericalSubstructure, k, probe) {
-            Ok(Input::Data(t)) => t,
-            Ok(Input::Stop(reason, culprit)) => {
-                // A stop that began upstream (a signal to numerical-substructure) goes on to
-                // plant-sim, which ramps the rig out; one that began there is simply ignored by it.
-                let _ = command_tx.send(CommandMsg {
-                    header: Header::stop(k, reason, stage.hash).blaming(culprit),
-                    ..Default::default()
-                });
-                break (reason, culprit);
-            }
-            Err(e) => {
-                // plant-sim hears of it at once and ramps the rig to a safe hold; the samples so far
-                // and the summary are still written below.
-                let culprit = e.culprit();
-                let _ = command_tx.send(CommandMsg {
-                    header: Header::stop(k, StopReason::PeerFailed, stage.hash).blaming(culprit),
-                    ..Default::default()
-                });
-                failure = Some(e);
-                break (StopReason::PeerFailed, culprit);
-            }
-        };
-        let t_recv = now_ns();
-        let m = match measurement_of(&measurement_rx, &stage, k) {
-            Ok(m) => m,
-            Err(e) => {
-                let _ = command_tx.send(CommandMsg {
-                    header: Header::stop(k, StopReason::PeerFailed, stage.hash)
-                        .blaming(Some(Role::PlantSim)),
-                    ..Default::default()
-                });
-                failure = Some(e);
-                break (StopReason::PeerFailed, Some(Role::PlantSim));
-            }
-        };
-        if stop_sent {
-            continue; // a stop is on its way round the ring
-        }
-        if stage.interrupted() {
-            command_tx.send(CommandMsg {
-                header: Header::stop(k, StopReason::Interrupted, stage.hash),
-                ..Default::default()
-            })?;
-            stop_sent = true;
-            continue;
-        }
-        let target = Target {
-            f_t: t.f_t,
-            x_n: t.x_n,
-            v_n: t.v_n,
-        };
-        let meas = Measurement {
-            x_p: m.x_p,
-            x_e: m.x_e,
-            v_e: m.v_e,
-            f_m: m.f_m,
-        };
-        let cmd: Command = controller.step(&target, &meas);
-        if !within_bound(c.test.divergence_bound_mm, &cmd, &meas) {
-            command_tx.send(CommandMsg {
-                header: Header::stop(k, StopReason::Diverged, stage.hash),
-                ..Default::default()
-            })?;
-            outcome = Outcome::Diverged { tick: k as usize };
-            stop_sent = true;
-            continue;
-        }
-        if let Err(trip) = controller.check(k, &cmd, &meas, target.f_t) {
-            command_tx.send(CommandMsg {
-                header: Header::stop(k, StopReason::HealthTrip, stage.hash),
-                ..Default::default()
-            })?;
-            tracing::error!(%trip, "health check tripped");
-            outcome = Outcome::Tripped(trip);
-            stop_sent = true;
-            continue;
-        }
-        let header = Header::new(Kind::Data, k, stage.hash);
-        let t_ready = now_ns();
-        stage.inject_fault(k);
-        command_tx.send(CommandMsg {
-            header,
-            x_t: cmd.x_t,
-            x_c: cmd.x_c,
-            f_t: target.f_t,
-            a: cmd.a,
-        })?;
-        let sample = Sample::new(t.ag, &target, &meas, &cmd, t.x1_ref, m.f_true);
-        recorder.push(sample);
-        running.add(&sample);
-        stats.tick(
-            k,
-            t_ready - t_recv,
-            command_tx.allocations() + telemetry.allocations(),
-        );
-        if k.is_multiple_of(every) {
-            send_telemetry(TestState::Running, k, &stats, &running);
-        }
-        k += 1;
-    };
-    let wall = (now_ns() - start) as f64 / 1e9;
-    let mut report = stats.report(
-        Role::Controller,
-        k,
-        reason,
-        &rt,
-        command_tx.allocations() + telemetry.allocations(),
-    );
-    report.error = failure.as_ref().map(|e| e.to_string());
-    match outcome {
-        Outcome::Diverged { .. } => report.stop_reason = StopReason::Diverged.name(),
-        Outcome::Tripped(t) => {
-            report.stop_reason = StopReason::HealthTrip.name();
-            report.error = Some(t.to_string());
-        }
-        _ => {}
-    }
-    stage.write_report(&report)?;
-    send_telemetry(TestState::Done, k, &stats, &running);
-
-    let samples = recorder
+    let samples = stage
+        .recorder
         .finish()
-        .map_err(|e| DaemonError::Io(format!("samples.csv: {e}")))?;
+        .map_err(DaemonError::io("write samples.csv"))?;
+    let outcome = match &end.own_stop {
+        Some((tick, Stop::Diverged)) => Outcome::Diverged {
+            tick: *tick as usize,
+        },
+        Some((_, Stop::Tripped(t))) => Outcome::Tripped(*t),
+        // A rig fault is plant-sim's to report; it reaches here as a stop reason.
+        Some((_, Stop::Rig(_))) | None => Outcome::Completed,
+    };
     let result = RunResult {
         metrics: evaluate(&samples, c.test.fs_hz),
         samples,
         outcome,
         fs_hz: c.test.fs_hz,
-        fault: None, // a rig fault is plant-sim's to report; it reaches here as a stop reason
+        fault: None,
     };
-    let summary = Summary::new(c, &result, wall);
-    println!(
-        "{} ({}): {} of {ticks} ticks, J2 {:.3} %, A2 {:.3} %, tau_d {:.3} ms, SNR {:.2} dB, J4 {:.3} %",
-        summary.test,
-        summary.compensator,
-        summary.ticks,
-        summary.metrics.j2_pct,
-        summary.metrics.a2_pct,
-        summary.metrics.tau_d_ms,
-        summary.metrics.snr_db,
-        summary.metrics.j4_pct,
-    );
-    if let Some(dir) = &stage.out {
+    let summary = Summary::new(c, &result, end.wall_s);
+    println!("{}", summary.one_line(d.ticks()));
+    if let Some(dir) = &d.out {
         // On a stop signal every daemon stops on its own, and plant-sim ramps the rig before it writes
         // its report: give the others' reports a moment to land so the summary can merge them.
         let waited = std::time::Instant::now();
-        while reason == StopReason::Interrupted
+        while end.reason == StopReason::Interrupted
             && Role::ALL
                 .iter()
                 .any(|r| !dir.join(format!("{}.json", r.name())).exists())
@@ -295,37 +149,19 @@ fn run(args: Args) -> Result<(), DaemonError> {
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
         std::fs::write(dir.join("config.toml"), c.to_toml())
-            .map_err(|e| DaemonError::Io(format!("cannot write config.toml: {e}")))?;
+            .map_err(DaemonError::io("write config.toml"))?;
         let full = realtime_summary(
             &summary,
             c,
             dir,
-            reason,
-            stage.ticks(),
+            end.reason,
+            d.ticks(),
             &git_commit(),
             &kernel(),
         );
         write_json(&dir.join("summary.json"), &full)?;
     }
-    tracing::info!(ticks = k, reason = reason.name(), "stopped");
-    if let Some(e) = failure {
-        return Err(e);
-    }
-    if reason == StopReason::PeerFailed {
-        return Err(DaemonError::stopped_by(culprit, Role::Controller));
-    }
-    match outcome {
-        Outcome::Diverged { tick } => Err(DaemonError::Diverged(format!(
-            "the test diverged at tick {tick} (t = {:.4} s): a signal left ±{} mm; stopped there",
-            tick as f64 / c.test.fs_hz,
-            c.test.divergence_bound_mm
-        ))),
-        Outcome::Tripped(t) => Err(DaemonError::Health(format!(
-            "health check tripped: {t}; the test was stopped and the rig ramped to a safe hold"
-        ))),
-        // A rig fault is found by plant-sim, which reports it; here it is a stop like any other.
-        Outcome::Completed | Outcome::RigFault { .. } => Ok(()),
-    }
+    end.result(&d)
 }
 
 fn main() -> ExitCode {

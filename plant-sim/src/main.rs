@@ -7,17 +7,20 @@
 //! starts and disarmed whatever ends the test.
 
 use clap::Parser;
-use rths::config::{Overrun, Pacing};
-use rths::daemon::{ClockReport, DaemonArgs, DaemonError, LoopStats, SafeHold, Stage, main_of};
-use rths::ipc::{
-    COMMAND, CommandMsg, Header, Kind, MEASUREMENT, MeasurementMsg, Receiver, Role, Sender,
-    StopReason, TARGET, TELEMETRY, TargetMsg, TelemetryMsg, node,
+use rths_model::config::{Overrun, Pacing};
+use rths_model::rig::{Command, Rig};
+use rths_model::safety::{Ramp, TestState, Trip};
+use rths_model::stages::{PlantStage, Stop};
+use rths_runtime::daemon::{
+    ClockReport, Daemon, DaemonArgs, LoopStats, SafeHold, Telemetry, main_of,
 };
-use rths::realtime::{CountingAllocator, now_ns, sleep_until_ns};
-use rths::rig::{Rig, RigCommand};
-use rths::safety::TestState;
-use rths::safety::{Envelope, Ramp, Trip};
-use rths::timing::{Latency, Misses};
+use rths_runtime::error::{DaemonError, PeerCause};
+use rths_runtime::ipc::{
+    CommandMsg, Header, Kind, MeasurementMsg, Receiver, RingMessage, Role, Sender, StopReason,
+    TARGET, TargetMsg,
+};
+use rths_runtime::realtime::{CountingAllocator, now_ns, sleep_until_ns};
+use rths_runtime::timing::{Latency, Misses};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -44,7 +47,7 @@ struct Ports {
     command: Receiver<CommandMsg>,
     /// Only read when a command is missing, to tell which peer is silent.
     target: Receiver<TargetMsg>,
-    telemetry: Sender<TelemetryMsg>,
+    telemetry: Telemetry,
 }
 
 impl Ports {
@@ -55,16 +58,17 @@ impl Ports {
 }
 
 /// Sends probes round the ring until `rounds` came back, or names the peer that is missing.
-fn start_barrier(stage: &Stage, ports: &Ports) -> Result<(), DaemonError> {
+fn start_barrier(stage: &Daemon, ports: &Ports) -> Result<(), DaemonError> {
     let deadline = now_ns() + stage.start_timeout().as_nanos() as u64;
     let rounds = u64::from(stage.config.realtime.warmup_rounds.max(1));
     let mut seq = 0;
     while seq < rounds {
         ports.measurement.update_connections()?;
-        ports.measurement.send(MeasurementMsg {
-            header: Header::new(Kind::Probe, seq, stage.hash),
-            ..Default::default()
-        })?;
+        ports.measurement.send(MeasurementMsg::only(Header::new(
+            Kind::Probe,
+            seq,
+            stage.hash,
+        )))?;
         while let Some(c) = ports
             .command
             .recv_timeout(Duration::from_millis(if seq == 0 { 20 } else { 200 }))?
@@ -86,97 +90,100 @@ fn start_barrier(stage: &Stage, ports: &Ports) -> Result<(), DaemonError> {
             } else {
                 "the ring does not close (a peer does not answer the start probes)"
             };
-            return Err(DaemonError::Peer(format!(
-                "start barrier: after {:.1} s, {missing}",
-                stage.config.realtime.start_timeout_s
-            )));
+            return Err(DaemonError::Peer {
+                reporter: Role::PlantSim,
+                culprit: None,
+                cause: PeerCause::NeverCame {
+                    seconds: stage.config.realtime.start_timeout_s,
+                    missing,
+                },
+            });
         }
     }
     Ok(())
 }
 
 /// Which peer is silent when the command of tick k does not come.
-fn silent_peer(ports: &Ports, k: u64) -> &'static str {
+fn silent_peer(ports: &Ports, k: u64) -> Role {
     let mut target_seen = false;
     while let Ok(Some(t)) = ports.target.try_recv() {
         target_seen |= t.header.is(Kind::Data) && t.header.tick >= k;
     }
     if target_seen {
-        "controller"
+        Role::Controller
     } else {
-        "numerical-substructure"
+        Role::NumericalSubstructure
     }
 }
 
 fn run(args: Args) -> Result<(), DaemonError> {
-    let stage = Stage::load(Role::PlantSim, &args.daemon)?;
-    let node = node(Role::PlantSim.name(), &args.daemon.ipc_prefix)?;
+    let d = Daemon::load(Role::PlantSim, &args.daemon)?;
     let ports = Ports {
-        measurement: Sender::open(&node, MEASUREMENT)?,
-        command: Receiver::open(&node, COMMAND)?,
-        target: Receiver::open(&node, TARGET)?,
-        telemetry: Sender::open(&node, TELEMETRY)?,
+        measurement: Sender::open(&d.node, Role::PlantSim.output_service())?,
+        command: Receiver::open(&d.node, Role::PlantSim.upstream().output_service())?,
+        target: Receiver::open(&d.node, TARGET)?,
+        telemetry: Telemetry::open(&d)?,
     };
-    let mut rig = rths::rig::build(&stage.config)
-        .map_err(|e| DaemonError::Peer(format!("rig {}: {e}", stage.config.rig.kind.name())))?;
-    rig.arm()
-        .map_err(|e| DaemonError::Peer(format!("rig {} failed to arm: {e}", rig.name())))?;
-    let result = tick_loop(&stage, &ports, rig.as_mut());
-    rig.disarm();
+    let c = &d.config;
+    let rig_failed = |rig: &'static str| {
+        move |fault| DaemonError::Rig {
+            rig,
+            tick: None,
+            fault,
+        }
+    };
+    let rig = rths_runtime::rigs::build(c).map_err(rig_failed(c.rig.kind.name()))?;
+    let mut plant = PlantStage::new(c, rig);
+    let name = plant.rig().name();
+    plant.rig_mut().arm().map_err(rig_failed(name))?;
+    let result = tick_loop(&d, &ports, &mut plant);
+    plant.rig_mut().disarm();
     result
 }
 
 /// The 4096 Hz loop: from the start barrier to the stop message.
-fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), DaemonError> {
+fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), DaemonError> {
     let (mut wake, mut ring, mut round_trip) = (Latency::new(), Latency::new(), Latency::new());
-    let c = &stage.config;
-    let mut envelope = c
-        .rig
-        .envelope
-        .enabled
-        .then(|| Envelope::new(&c.rig.envelope, c.test.fs_hz));
     let mut trip: Option<Trip> = None;
     let mut last_x_p = 0.0;
     let mut stats = LoopStats::default();
     let mut misses = Misses::default();
-    let rt = stage.realtime_setup();
-    let r = &stage.config.realtime;
-    let period = (1e9 / stage.config.test.fs_hz).round() as u64;
-    let ticks = stage.ticks() as u64;
-    let telemetry_every = stage.telemetry_every();
-    let input_timeout = stage.input_timeout().as_nanos() as u64;
+    let rt = d.realtime_setup();
+    let r = &d.config.realtime;
+    let period = (1e9 / d.config.test.fs_hz).round() as u64;
+    let ticks = d.ticks() as u64;
+    let input_timeout = d.input_timeout().as_nanos() as u64;
     let bounded_wait = r.pacing == Pacing::Realtime && r.overrun != Overrun::Wait;
     tracing::info!(ticks, pacing = ?r.pacing, overrun = ?r.overrun, "waiting for the ring");
     let telemetry =
         |state: TestState, k: u64, m: &Misses, wake: &Latency, ring: &Latency, s: &LoopStats| {
             let (w, g) = (wake.percentiles(), ring.percentiles());
-            let _ = ports.telemetry.send(TelemetryMsg {
-                role: Role::PlantSim as u32,
-                state: state as u32,
-                tick: k,
-                ticks_total: ticks,
-                fs_hz: stage.config.test.fs_hz,
-                late_ticks: m.late_ticks,
-                skipped_ticks: m.skipped_ticks,
-                max_consecutive_misses: m.max_consecutive_misses,
-                wake_us: [w.p50, w.p99, w.p999, w.max],
-                ring_us: [g.p50, g.p99, g.p999, g.max],
-                compute_us: [s.last_compute_ns as f64 / 1e3, s.compute.max_us()],
-                running_pct: [f64::NAN; 2],
+            ports.telemetry.send(state, k, s, |t| {
+                t.late_ticks = m.late_ticks;
+                t.skipped_ticks = m.skipped_ticks;
+                t.max_consecutive_misses = m.max_consecutive_misses;
+                t.wake_us = [w.p50, w.p99, w.p999, w.max];
+                t.ring_us = [g.p50, g.p99, g.p999, g.max];
             });
         };
     telemetry(TestState::RampIn, 0, &misses, &wake, &ring, &stats);
-    start_barrier(stage, ports)?;
+    start_barrier(d, ports)?;
     tracing::info!("ring closed, ticking");
 
     let t0 = now_ns();
     let mut slot: u64 = 0;
-    let mut last_command = RigCommand::default();
+    let mut last_command = Command::default();
     let mut next_dead_check = 0;
     let mut stop_culprit = None;
     let mut last_command_ns = t0;
     let mut reason = StopReason::Completed;
     let mut failure = None;
+    let rig_name = plant.rig().name();
+    let rig_failed = |tick, fault| DaemonError::Rig {
+        rig: rig_name,
+        tick: Some(tick),
+        fault,
+    };
     let mut k: u64 = 0;
     while k < ticks {
         // Wake at this tick's slot; a wake-up later than a whole period skips slots and re-anchors.
@@ -196,52 +203,43 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
         } else {
             t_slot = t_wake;
         }
-        if stage.interrupted() {
+        if d.interrupted() {
             reason = StopReason::Interrupted;
             break;
         }
-        let reading = match rig.measure(k) {
+        let reading = match plant.measure(k) {
             Ok(r) => r,
-            Err(e) => {
-                failure = Some(DaemonError::Peer(format!(
-                    "rig {} at tick {k}: {e}",
-                    rig.name()
-                )));
+            Err(Stop::Tripped(t)) => {
+                trip = Some(t);
                 break;
             }
+            Err(Stop::Rig(e)) => {
+                failure = Some(rig_failed(k, e));
+                break;
+            }
+            Err(Stop::Diverged) => unreachable!("the plant stage never diverges"),
         };
-        let (mut m, f_true) = (reading.measurement, reading.f_true);
-        if c.faults.nan_at_tick == Some(k) {
-            m.f_m = f64::NAN; // an injected sensor fault
-        }
-        if let Some(e) = &mut envelope
-            && let Err(t) = e.check_measurement(k, &m)
-        {
-            trip = Some(t);
-            break;
-        }
-        last_x_p = m.x_p;
-        let header = Header::new(Kind::Data, k, stage.hash);
+        last_x_p = reading.measurement.x_p;
+        let header = Header::new(Kind::Data, k, d.hash);
         let compute_measure = now_ns() - t_wake;
-        ports.measurement.send(MeasurementMsg {
-            header,
-            x_p: m.x_p,
-            x_e: m.x_e,
-            v_e: m.v_e,
-            f_m: m.f_m,
-            f_true,
-        })?;
+        ports
+            .measurement
+            .send(MeasurementMsg::of(header, &reading))?;
 
         // Wait for command k: until the next slot under hold/abort, else until the input timeout.
         let deadline = t_slot + period;
         let command = loop {
             let now = now_ns();
             if now - last_command_ns > input_timeout {
-                failure = Some(DaemonError::Peer(format!(
-                    "no command for tick {k} for {:.1} s: {} is silent",
-                    r.input_timeout_s,
-                    silent_peer(ports, k)
-                )));
+                let culprit = silent_peer(ports, k);
+                failure = Some(DaemonError::Peer {
+                    reporter: Role::PlantSim,
+                    culprit: Some(culprit),
+                    cause: PeerCause::Silent {
+                        seconds: r.input_timeout_s,
+                        tick: k,
+                    },
+                });
                 break None;
             }
             let limit = if bounded_wait {
@@ -265,17 +263,19 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
                     // No command for a whole slice: a peer that died is named now, not at the timeout.
                     if now - last_command_ns > SLICE_NS && now >= next_dead_check {
                         next_dead_check = now + SLICE_NS;
-                        if let Some(dead) = stage.dead_peer() {
-                            failure = Some(DaemonError::Peer(format!(
-                                "{dead} died (its process is gone, seen by iceoryx2) before the command of tick {k}"
-                            )));
+                        if let Some(dead) = d.dead_peer() {
+                            failure = Some(DaemonError::Peer {
+                                reporter: Role::PlantSim,
+                                culprit: Some(dead),
+                                cause: PeerCause::Died { tick: k },
+                            });
                             break None;
                         }
                     }
                     if bounded_wait && now >= deadline {
                         break None;
                     }
-                    if stage.interrupted() {
+                    if d.interrupted() {
                         reason = StopReason::Interrupted;
                         break None;
                     }
@@ -287,23 +287,17 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
         let applied = match command {
             Some(c) => {
                 last_command_ns = t_closed;
-                if let Some(e) = &envelope
-                    && let Err(t) = e.check_command(k, c.x_c)
-                {
+                let t0_apply = now_ns();
+                last_command = c.command();
+                let applied = plant.apply(&last_command);
+                if let Err(Stop::Tripped(t)) = applied {
                     trip = Some(t);
                     break;
                 }
-                let t0_apply = now_ns();
-                last_command = RigCommand {
-                    tick: k,
-                    x_c: c.x_c,
-                    f_t: c.f_t,
-                };
-                let applied = rig.apply(&last_command);
                 stats.tick(
                     k,
                     compute_measure + (now_ns() - t0_apply),
-                    ports.ipc_allocations(),
+                    ports.measurement.allocations() + ports.telemetry.allocations(),
                 );
                 ring.record_ns(t_closed - t_slot);
                 round_trip.record_ns(t_closed - header.sent_ns);
@@ -314,15 +308,12 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
                 // Hold: the command missed its slot; the rig keeps the last one.
                 misses.tick(true);
                 last_command.tick = k;
-                rig.apply(&last_command)
+                plant.hold(&last_command)
             }
             None => break,
         };
-        if let Err(e) = applied {
-            failure = Some(DaemonError::Peer(format!(
-                "rig {} at tick {k}: {e}",
-                rig.name()
-            )));
+        if let Err(Stop::Rig(e)) = applied {
+            failure = Some(rig_failed(k, e));
             k += 1;
             break;
         }
@@ -331,8 +322,8 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
             k += 1;
             break;
         }
-        stage.inject_fault(k);
-        if k.is_multiple_of(telemetry_every) {
+        d.inject_fault(k);
+        if ports.telemetry.due(k) {
             telemetry(TestState::Running, k, &misses, &wake, &ring, &stats);
         }
         k += 1;
@@ -346,12 +337,10 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
         reason = StopReason::PeerFailed;
         stop_culprit = stop_culprit.or(f.culprit());
     }
-    if let Some(t) = &trip {
+    if let Some(t) = trip {
         reason = StopReason::EnvelopeTrip;
         tracing::error!(%t, "envelope left: latched");
-        failure = Some(DaemonError::Envelope(format!(
-            "the rig left its envelope: {t}; the command ramped to a safe hold"
-        )));
+        failure = Some(DaemonError::Envelope(t));
     }
     // Whatever ended the test, the command ramps from the last one to where the piston is, and holds.
     let state = if reason.is_fault() {
@@ -361,15 +350,16 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
     };
     telemetry(state, k, &misses, &wake, &ring, &stats);
     let hold = safe_hold(
-        stage,
-        rig,
+        d,
+        plant.rig_mut(),
         k,
         &last_command,
         last_x_p,
         t0 + slot * period,
         period,
     );
-    let mut report = stats.report(Role::PlantSim, k, reason, &rt, ports.ipc_allocations());
+    let ipc_allocations = ports.measurement.allocations() + ports.telemetry.allocations();
+    let mut report = stats.report(Role::PlantSim, k, reason, &rt, ipc_allocations);
     report.error = failure.as_ref().map(|e| e.to_string());
     report.safe_hold = Some(hold);
     report.clock = Some(ClockReport {
@@ -384,22 +374,21 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
         wake_us: wake.percentiles(),
         ring_us: ring.percentiles(),
         round_trip_us: round_trip.percentiles(),
-        rig: rig.name(),
-        rig_round_trip_us: rig.round_trip_us(),
+        rig: plant.rig().name().into(),
+        rig_round_trip_us: plant.rig().round_trip_us(),
         wall_time_s: wall,
     });
     // The report is on disk before the stop goes round, so the controller can merge it.
-    stage.write_report(&report)?;
+    d.write_report(&report)?;
     let final_state = if reason.is_fault() {
         TestState::Latched
     } else {
         TestState::Done
     };
     telemetry(final_state, k, &misses, &wake, &ring, &stats);
-    ports.measurement.send(MeasurementMsg {
-        header: Header::stop(k, reason, stage.hash).blaming(stop_culprit),
-        ..Default::default()
-    })?;
+    ports.measurement.send(MeasurementMsg::only(
+        Header::stop(k, reason, d.hash).blaming(stop_culprit),
+    ))?;
     tracing::info!(
         ticks = k,
         reason = reason.name(),
@@ -409,10 +398,10 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
     );
     match (failure, reason) {
         (Some(e), _) => Err(e),
-        (None, StopReason::Overrun) => Err(DaemonError::Overrun(format!(
-            "{} consecutive late commands at tick {k}: test aborted",
-            misses.consecutive
-        ))),
+        (None, StopReason::Overrun) => Err(DaemonError::Overrun {
+            misses: misses.consecutive,
+            tick: k,
+        }),
         _ => Ok(()),
     }
 }
@@ -422,10 +411,10 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
 /// from `next_slot`, and returns how it went. Readings taken meanwhile only move the rig; a rig that
 /// fails during the ramp ends it where it is.
 fn safe_hold(
-    stage: &Stage,
+    stage: &Daemon,
     rig: &mut dyn Rig,
     k: u64,
-    last: &RigCommand,
+    last: &Command,
     hold: f64,
     next_slot: u64,
     period: u64,
@@ -445,7 +434,7 @@ fn safe_hold(
         }
         let (x_c, f_t) = (ramp.step().0, force.step().0);
         let tick = k + n;
-        let ok = rig.measure(tick).is_ok() && rig.apply(&RigCommand { tick, x_c, f_t }).is_ok();
+        let ok = rig.measure(tick).is_ok() && rig.apply(&Command { tick, x_c, f_t }).is_ok();
         n += 1;
         if !ok || n >= ticks {
             break;

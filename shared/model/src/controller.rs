@@ -1,0 +1,99 @@
+//! The controller's tick: the target force to a target displacement through the spring (nominal or
+//! estimated), an optional outer force loop, then the compensator's command.
+
+use crate::compensator::Compensator;
+use crate::config::{CompensatorKind, Config};
+use crate::force_tracking::{ForceLoop, SpringEstimator};
+use crate::rig::Measurement;
+use crate::safety::{Health, Trip};
+use crate::substructure::Target;
+
+/// What the controller computes each tick: the target, the command and the compensator's state.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Control {
+    /// Target displacement f_t/kc_nominal + x_e, mm.
+    pub x_t: f64,
+    /// Compensated command, mm.
+    pub x_c: f64,
+    /// The compensator's coefficients A at this tick.
+    pub a: [f64; 4],
+    /// The spring stiffness the target force was divided by, kN/mm.
+    pub kc: f64,
+    /// The outer force loop's correction included in x_t, mm.
+    pub force_correction: f64,
+}
+
+/// The controller stage: force to displacement through the spring (nominal or estimated), an
+/// optional outer force loop, then compensation.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    kc_nominal: f64,
+    spring: Option<SpringEstimator>,
+    force_loop: Option<ForceLoop>,
+    compensator: Compensator,
+    health: Option<Health>,
+    adaptive: bool,
+}
+
+impl Controller {
+    /// The controller of a config running `kind`.
+    pub fn new(c: &Config, kind: CompensatorKind) -> Self {
+        let kc_nominal = c.spring.kc_nominal_kn_per_mm;
+        let (se, fl) = (&c.compensator.spring_estimate, &c.compensator.force_loop);
+        Controller {
+            kc_nominal,
+            spring: se.enabled.then(|| SpringEstimator::new(kc_nominal, se)),
+            force_loop: fl.enabled.then(|| ForceLoop::new(fl, c.dt())),
+            health: c.health.enabled.then(|| {
+                Health::new(
+                    &c.health,
+                    c.test.fs_hz,
+                    crate::compensator::a_ini(&c.actuator),
+                )
+            }),
+            adaptive: kind == CompensatorKind::Ambc,
+            compensator: Compensator::new(kind, c),
+        }
+    }
+
+    /// The health checks on tick `k`'s command, measurement and target force (none when disabled).
+    #[inline]
+    pub fn check(&mut self, k: u64, cmd: &Control, m: &Measurement, f_t: f64) -> Result<(), Trip> {
+        match &mut self.health {
+            Some(h) => h.step(k, [cmd.x_t, m.x_p], [f_t, m.f_m], &cmd.a, self.adaptive),
+            None => Ok(()),
+        }
+    }
+
+    /// x_t = f_t/kc + x_e (measured) + the force loop's correction, then x_c from the compensator;
+    /// kc is the nominal stiffness or, when estimated, the estimate after this tick's measurement.
+    #[inline]
+    pub fn step(&mut self, target: &Target, m: &Measurement) -> Control {
+        let kc = match &mut self.spring {
+            Some(est) => est.update(m.f_m, m.x_p - m.x_e),
+            None => self.kc_nominal,
+        };
+        let force_correction = match &mut self.force_loop {
+            Some(fl) => fl.update(target.f_t, m.f_m, kc),
+            None => 0.0,
+        };
+        let x_t = target.f_t / kc + m.x_e + force_correction;
+        let a = self.compensator.parameters();
+        let x_c = self.compensator.step(x_t, m.x_p);
+        Control {
+            x_t,
+            x_c,
+            a,
+            kc,
+            force_correction,
+        }
+    }
+}
+
+/// Whether a tick stayed within the divergence bound: |x_t|, |x_p|, |x_e| ≤ bound and x_c finite.
+/// The command itself may spike (IFF and AMBC difference x_t three times); the rig's motion may not.
+#[inline]
+pub fn within_bound(bound: f64, cmd: &Control, m: &Measurement) -> bool {
+    let within = |v: f64| v.abs() <= bound; // false for NaN too
+    within(cmd.x_t) && within(m.x_p) && within(m.x_e) && cmd.x_c.is_finite()
+}

@@ -1,0 +1,42 @@
+//! What a tick of a force-based real-time hybrid simulation (RTHS) computes: the one implementation of
+//! every model, compensator and criterion, shared by the offline `rths` tool and the three real-time
+//! daemons. No I/O beyond reading a test's inputs, no operating system. Units are kN, mm and s
+//! throughout; the physics is derived in `docs/model.md`.
+//!
+//! In the order a tick uses them:
+//! - [`config`]: the test configuration, each section checked beside its struct; [`error`]: input errors.
+//! - [`record`]: ground-motion records (CSV, PEER `.AT2`) on the tick grid.
+//! - [`lti`]: fixed-step discretisation (RK4 with held inputs, exact ZOH); [`transfer`]: transfer functions.
+//! - [`structure`]: the reference structure (M, K, modal C) and its simulation, the ground truth.
+//! - [`substructure`]: the numerical substructure (Eq 7) and the target-force rule.
+//! - [`rig`]: the rig contract, the virtual servo-hydraulic rig with spring and specimen, the ideal force
+//!   source; [`sensors`]: noise and D/A.
+//! - [`compensator`]: none, IFF and AMBC; [`filters`]: backward differences and Butterworth.
+//! - [`force_tracking`]: the spring-stiffness estimate and the outer force loop, for every compensator.
+//! - [`safety`]: the test's state machine, the rig envelope, health checks, the ramp to a safe hold.
+//! - [`stages`]: the three stages of a tick (plant, numerical substructure, controller), each a struct
+//!   with a `tick`, stepped by the daemons and by [`simulation`], the whole virtual test in one process.
+//! - [`metrics`]: J2, A2, τ_d, SNR, J4; [`output`]: `samples.csv` rows and the run's summary;
+//!   [`percentiles`]: timing percentiles as reports give them.
+//! - [`model_check`]: the numerical checks of `docs/model.md`.
+
+pub mod compensator;
+pub mod config;
+pub mod controller;
+pub mod error;
+pub mod filters;
+pub mod force_tracking;
+pub mod lti;
+pub mod metrics;
+pub mod model_check;
+pub mod output;
+pub mod percentiles;
+pub mod record;
+pub mod rig;
+pub mod safety;
+pub mod sensors;
+pub mod simulation;
+pub mod stages;
+pub mod structure;
+pub mod substructure;
+pub mod transfer;

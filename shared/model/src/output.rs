@@ -1,0 +1,248 @@
+//! A run's results on disk: `samples.csv` (one row per tick), `summary.json` and the config used.
+//!
+//! Every writer of samples (the offline tool, the daemons) formats rows here, so that the same
+//! samples give the same bytes.
+
+use crate::config::Config;
+use crate::config::{CompensatorKind, Integrator, RigKind};
+use crate::metrics::Metrics;
+use crate::simulation::{Outcome, RunResult, Sample};
+use serde::{Deserialize, Deserializer, Serialize};
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::Path;
+
+/// Header of `samples.csv`; units in the names.
+pub const SAMPLES_HEADER: &str = "time_s,ag_mm_s2,f_t_kn,f_m_kn,x_t_mm,x_c_mm,x_p_mm,x_e_mm,a0,a1,a2,a3,x1_ref_mm,kc_kn_per_mm,force_correction_mm";
+
+/// Writes one row of `samples.csv` for tick `k` (shortest round-trip decimal form of each value).
+pub fn write_sample_row(w: &mut impl Write, k: usize, fs_hz: f64, s: &Sample) -> io::Result<()> {
+    let t = k as f64 / fs_hz;
+    writeln!(
+        w,
+        "{t},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        s.ag,
+        s.f_t,
+        s.f_m,
+        s.x_t,
+        s.x_c,
+        s.x_p,
+        s.x_e,
+        s.a[0],
+        s.a[1],
+        s.a[2],
+        s.a[3],
+        s.x1_ref,
+        s.kc,
+        s.force_correction
+    )
+}
+
+/// Writes a whole `samples.csv`.
+pub fn write_samples(path: &Path, samples: &[Sample], fs_hz: f64) -> io::Result<()> {
+    let mut w = BufWriter::new(File::create(path)?);
+    writeln!(w, "{SAMPLES_HEADER}")?;
+    for (k, s) in samples.iter().enumerate() {
+        write_sample_row(&mut w, k, fs_hz, s)?;
+    }
+    w.flush()
+}
+
+/// A number of a summary: JSON has no NaN or infinity, so they are written as null and read back
+/// as NaN.
+pub fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// How a run ended, as summaries say it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, strum::IntoStaticStr)]
+#[serde(rename_all = "kebab-case")]
+#[strum(serialize_all = "kebab-case")]
+pub enum Status {
+    /// Every tick ran (or, through the daemons, the test stopped without a fault of the rig's).
+    Completed,
+    /// A signal left the divergence bound.
+    Diverged,
+    /// The rig reported a fault.
+    RigFault,
+    /// The rig left its envelope.
+    EnvelopeTrip,
+    /// A health check tripped.
+    HealthTrip,
+    /// Rebuilt after a crash from the samples that reached the disk.
+    Incomplete,
+}
+
+/// The summary of one run, as `rths simulate --json` prints it and `summary.json` holds it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Summary {
+    /// The config's test name.
+    pub test: String,
+    /// none, iff or ambc.
+    pub compensator: CompensatorKind,
+    /// The rig driven: virtual, ideal or udp.
+    pub rig: RigKind,
+    /// How the run ended.
+    pub status: Status,
+    /// The tick at which a diverged run stopped.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diverged_at_tick: Option<usize>,
+    /// The rig's fault that stopped the run, and its tick.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig_fault: Option<String>,
+    /// The envelope limit or health check that stopped the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trip: Option<String>,
+    /// Ticks that ran.
+    pub ticks: usize,
+    /// Tick rate, Hz.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub fs_hz: f64,
+    /// Noise seed.
+    pub seed: u64,
+    /// Whether sensor noise was on.
+    pub noise: bool,
+    /// rk4 or zoh.
+    pub integrator: Integrator,
+    /// The ground-motion record.
+    pub record: String,
+    /// Fraction of the record's PGA applied.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub pga_fraction: f64,
+    /// The criteria: J2, A2, τ_d, |FEI|, SNR, J4.
+    #[serde(flatten)]
+    pub metrics: Metrics,
+    /// Peak target force, kN.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub peak_f_t_kn: f64,
+    /// Peak piston displacement, mm.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub peak_x_p_mm: f64,
+    /// Wall time of the simulation, s.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub wall_time_s: f64,
+}
+
+impl Summary {
+    /// The summary of a run of `config`.
+    pub fn new(config: &Config, result: &RunResult, wall_time_s: f64) -> Self {
+        let peak =
+            |f: fn(&Sample) -> f64| result.samples.iter().fold(0.0f64, |m, s| m.max(f(s).abs()));
+        let (status, diverged_at_tick) = match result.outcome {
+            Outcome::Completed => (Status::Completed, None),
+            Outcome::Diverged { tick } => (Status::Diverged, Some(tick)),
+            Outcome::RigFault { .. } => (Status::RigFault, None),
+            Outcome::Tripped(t) if t.limit.is_envelope() => (Status::EnvelopeTrip, None),
+            Outcome::Tripped(_) => (Status::HealthTrip, None),
+        };
+        let rig_fault = match (result.outcome, &result.fault) {
+            (Outcome::RigFault { tick }, Some(f)) => Some(format!("tick {tick}: {f}")),
+            _ => None,
+        };
+        let trip = match result.outcome {
+            Outcome::Tripped(t) => Some(t.to_string()),
+            _ => None,
+        };
+        Summary {
+            test: config.test.name.clone(),
+            compensator: config.compensator.kind,
+            rig: config.rig.kind,
+            status,
+            diverged_at_tick,
+            rig_fault,
+            trip,
+            ticks: result.samples.len(),
+            fs_hz: config.test.fs_hz,
+            seed: config.test.seed,
+            noise: config.sensors.noisy(),
+            integrator: config.test.integrator,
+            record: config.ground_motion.record.display().to_string(),
+            pga_fraction: config.ground_motion.pga_fraction,
+            metrics: result.metrics,
+            peak_f_t_kn: peak(|s| s.f_t),
+            peak_x_p_mm: peak(|s| s.x_p),
+            wall_time_s,
+        }
+    }
+
+    /// The summary as one line of JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// The summary in one line for a person, of a test of `total_ticks`.
+    pub fn one_line(&self, total_ticks: usize) -> String {
+        let m = &self.metrics;
+        format!(
+            "{} ({}): {} of {total_ticks} ticks, J2 {:.3} %, A2 {:.3} %, tau_d {:.3} ms, SNR {:.2} dB, J4 {:.3} %",
+            self.test,
+            self.compensator.name(),
+            self.ticks,
+            m.j2_pct,
+            m.a2_pct,
+            m.tau_d_ms,
+            m.snr_db,
+            m.j4_pct,
+        )
+    }
+}
+
+/// Writes a run directory: `config.toml` (the config as run), `samples.csv`, then `summary.json`.
+pub fn write_run_dir(
+    dir: &Path,
+    config: &Config,
+    result: &RunResult,
+    summary: &Summary,
+) -> io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    std::fs::write(dir.join("config.toml"), config.to_toml())?;
+    write_samples(&dir.join("samples.csv"), &result.samples, result.fs_hz)?;
+    let json = serde_json::to_string_pretty(summary).map_err(io::Error::other)?;
+    std::fs::write(dir.join("summary.json"), json + "\n")
+}
+
+/// Reads a `samples.csv` back: the time of each row and its sample (the noise-free force, not
+/// written, reads as NaN).
+pub fn read_samples(path: &Path) -> Result<(Vec<f64>, Vec<Sample>), String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let mut lines = text.lines();
+    if lines.next() != Some(SAMPLES_HEADER) {
+        return Err(format!(
+            "{}: not a samples.csv (its header differs)",
+            path.display()
+        ));
+    }
+    let (mut t, mut s) = (Vec::new(), Vec::new());
+    for (i, line) in lines.enumerate() {
+        let v: Vec<f64> = line
+            .split(',')
+            .map(|x| x.parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|e| format!("{} line {}: {e}", path.display(), i + 2))?;
+        if v.len() != 15 {
+            return Err(format!(
+                "{} line {}: {} columns, expected 15",
+                path.display(),
+                i + 2,
+                v.len()
+            ));
+        }
+        t.push(v[0]);
+        s.push(Sample {
+            ag: v[1],
+            f_t: v[2],
+            f_m: v[3],
+            x_t: v[4],
+            x_c: v[5],
+            x_p: v[6],
+            x_e: v[7],
+            a: [v[8], v[9], v[10], v[11]],
+            x1_ref: v[12],
+            kc: v[13],
+            force_correction: v[14],
+            f_true: f64::NAN,
+        });
+    }
+    Ok((t, s))
+}

@@ -1,0 +1,80 @@
+//! The ideal rig: the target force applied exactly to the specimen, held over the tick. No actuator,
+//! no spring dynamics, no delay but the one tick every hybrid test has: what remains of J4 is the
+//! numerical coupling error alone (≈ 4.4 % for the paper's case, MODEL.md §2).
+
+use super::{Command, Reading, Rig, RigFault};
+use crate::config::Config;
+use crate::lti::Discrete;
+use crate::sensors::Sensors;
+use nalgebra::{Matrix2, Matrix2x1, Vector1, Vector2};
+
+/// The specimen (me, ce, ke) driven by the held target force, read by the configured sensors.
+#[derive(Debug, Clone)]
+pub struct IdealRig {
+    step: Discrete<2, 1>,
+    state: Vector2<f64>,
+    force: f64,
+    kc: f64,
+    sensors: Sensors,
+}
+
+impl IdealRig {
+    /// The ideal rig of a config at rest (its true specimen and spring, its sensor noise and seed).
+    pub fn new(c: &Config) -> Self {
+        let s = &c.specimen;
+        let (me, ce, ke) = (
+            s.mass_kn_s2_per_mm,
+            s.damping_kn_s_per_mm,
+            s.stiffness_kn_per_mm,
+        );
+        let a = Matrix2::new(0.0, 1.0, -ke / me, -ce / me);
+        let b = Matrix2x1::new(0.0, 1.0 / me);
+        IdealRig {
+            step: Discrete::new(&a, &b, c.dt(), c.test.integrator),
+            state: Vector2::zeros(),
+            force: 0.0,
+            kc: c.spring.kc_true_kn_per_mm,
+            sensors: Sensors::new(c),
+        }
+    }
+}
+
+impl Rig for IdealRig {
+    fn name(&self) -> &'static str {
+        "ideal"
+    }
+
+    fn arm(&mut self) -> Result<(), RigFault> {
+        Ok(())
+    }
+
+    /// The force read is the one that acted over the last tick; the piston sits where a spring of the
+    /// true stiffness would put it under that force.
+    #[inline]
+    fn measure(&mut self, _tick: u64) -> Result<Reading, RigFault> {
+        let (x_e, v_e) = (self.state[0], self.state[1]);
+        let x_p = x_e + self.force / self.kc;
+        Ok(Reading {
+            measurement: self.sensors.read(x_p, x_e, v_e, self.force),
+            f_true: self.force,
+        })
+    }
+
+    #[inline]
+    fn apply(&mut self, command: &Command) -> Result<(), RigFault> {
+        // A non-finite target is refused, as a real force source's interlock would.
+        if !command.f_t.is_finite() {
+            return Err(RigFault::Tripped(format!(
+                "target force {} kN at tick {}",
+                command.f_t, command.tick
+            )));
+        }
+        self.force = command.f_t;
+        self.step.step(&mut self.state, &Vector1::new(command.f_t));
+        Ok(())
+    }
+
+    fn disarm(&mut self) {
+        self.force = 0.0;
+    }
+}

@@ -1,0 +1,112 @@
+//! The rig contract and the rigs that fulfil it.
+//!
+//! A rig is whatever stands between the controller's command and the sensors: the simulated
+//! servo-hydraulic rig, an ideal force source, or a bridge to an external real-time target that drives
+//! the real actuator. The host (`rths-plant-sim`, or `rths simulate` offline) owns the clock and calls
+//! the rig in this order, once per tick k, never concurrently:
+//!
+//! 1. [`Rig::arm`] once before tick 0: the rig is ready, at rest, and its sensors read tick 0;
+//! 2. [`Rig::measure`]`(k)`: the sensors at tick k (for the measurement message of tick k);
+//! 3. [`Rig::apply`]`(command k)`: the command held over [k, k+1) — under `overrun = "hold"` the host
+//!    repeats the previous command when the new one is late;
+//! 4. [`Rig::disarm`] once at the end, whatever the reason: bring the actuator to a safe hold.
+//!
+//! Units are mm, mm/s and kN; positive displacement and force point the same way (the spring in
+//! tension pulls the specimen towards +x). A rig that cannot do its part of a tick returns a
+//! [`RigFault`]; the host then stops the test, names the rig and keeps every sample up to the fault.
+//! See docs/hil.md for a driver author's obligations.
+
+mod ideal;
+mod servo_hydraulic;
+
+pub use ideal::IdealRig;
+pub use servo_hydraulic::{
+    RIG_STATES, RigModel, VirtualRig, actuator_against_spring, bare_actuator, paper_eq10,
+};
+
+use crate::percentiles::Percentiles;
+use std::fmt;
+
+/// What the rig's sensors read at a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Measurement {
+    /// Piston displacement, mm.
+    pub x_p: f64,
+    /// Specimen displacement, mm.
+    pub x_e: f64,
+    /// Specimen velocity, mm/s.
+    pub v_e: f64,
+    /// Load-cell force, kN.
+    pub f_m: f64,
+}
+
+/// A tick's sensor readings and, where the rig knows it, the noise-free spring force.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Reading {
+    /// The sensors.
+    pub measurement: Measurement,
+    /// The true spring force, kN; NaN when the rig cannot know it (real hardware).
+    pub f_true: f64,
+}
+
+/// What the rig receives for tick k.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Command {
+    /// The tick the command is for.
+    pub tick: u64,
+    /// Actuator command, mm: what a servo-hydraulic rig follows.
+    pub x_c: f64,
+    /// Target force, kN: what an ideal force source applies; a real rig ignores it.
+    pub f_t: f64,
+}
+
+/// Why a rig could not do its part of a tick.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RigFault {
+    /// No reading of `tick` within the rig's timeout.
+    Timeout {
+        /// The tick whose reading is missing.
+        tick: u64,
+        /// How long the rig waited, ms.
+        waited_ms: f64,
+    },
+    /// The other side answered with something that breaks the protocol.
+    Protocol(String),
+    /// The rig itself reported a fault (interlock, hydraulics, its own limits).
+    Tripped(String),
+    /// The operating system refused (socket, device).
+    Io(String),
+}
+
+impl fmt::Display for RigFault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RigFault::Timeout { tick, waited_ms } => {
+                write!(f, "no reading of tick {tick} within {waited_ms:.1} ms")
+            }
+            RigFault::Protocol(m) => write!(f, "protocol error: {m}"),
+            RigFault::Tripped(m) => write!(f, "rig tripped: {m}"),
+            RigFault::Io(m) => write!(f, "I/O error: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for RigFault {}
+
+/// The rig contract: one implementation per kind of rig, called by the host once per tick.
+pub trait Rig: Send {
+    /// The rig's name in logs and summaries (`virtual`, `ideal`, `udp`).
+    fn name(&self) -> &'static str;
+    /// Gets ready for tick 0; the rig is at rest afterwards.
+    fn arm(&mut self) -> Result<(), RigFault>;
+    /// The sensors at tick `tick`.
+    fn measure(&mut self, tick: u64) -> Result<Reading, RigFault>;
+    /// Applies the command over [k, k+1).
+    fn apply(&mut self, command: &Command) -> Result<(), RigFault>;
+    /// Brings the rig to a safe hold at the end of a test, whatever ended it; never fails.
+    fn disarm(&mut self);
+    /// Round trips to the rig's own hardware or target, when it has any to measure.
+    fn round_trip_us(&self) -> Option<Percentiles> {
+        None
+    }
+}

@@ -1,0 +1,300 @@
+//! The virtual servo-hydraulic rig: servo-valve, actuator with control-structure interaction, piston,
+//! compliance spring and specimen (MODEL.md §3), with its sensors.
+//!
+//! State [q, q̇, F, x_p, ẋ_p, x_e, ẋ_e], input the command x_c (held over the tick):
+//!
+//! ```text
+//! q̈ + β1 q̇ + β2 q = a1β0 (x_c - x_p)        servo-valve under the unity P-loop
+//! Ḟ + a3 F = q - a2 ẋ_p                       actuator, a2 ẋ_p the natural velocity feedback
+//! mp ẍ_p = F - kc (x_p - x_e)                 piston
+//! me ẍ_e + ce ẋ_e + ke x_e = kc (x_p - x_e)   specimen
+//! ```
+
+use super::{Command, Measurement, Reading, Rig, RigFault};
+use crate::config::{ActuatorSection, Config};
+use crate::lti::Discrete;
+use crate::sensors::{Dac, Sensors};
+use crate::transfer::{TransferFunction, poly_mul};
+use nalgebra::{Complex, DMatrix, SMatrix, SVector};
+
+/// Number of rig states.
+pub const RIG_STATES: usize = 7;
+const XP: usize = 3;
+const XE: usize = 5;
+const VE: usize = 6;
+
+/// The rig's continuous model ẋ = A x + B x_c.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigModel {
+    /// State matrix.
+    pub a: SMatrix<f64, RIG_STATES, RIG_STATES>,
+    /// Input matrix.
+    pub b: SMatrix<f64, RIG_STATES, 1>,
+}
+
+impl RigModel {
+    /// The rig of a config, with the *true* spring and specimen.
+    pub fn from_config(c: &Config) -> Self {
+        let s = &c.specimen;
+        Self::new(
+            &c.actuator,
+            c.spring.kc_true_kn_per_mm,
+            s.mass_kn_s2_per_mm,
+            s.damping_kn_s_per_mm,
+            s.stiffness_kn_per_mm,
+        )
+    }
+
+    /// The rig from its parts: actuator, spring kc and specimen (me, ce, ke).
+    pub fn new(act: &ActuatorSection, kc: f64, me: f64, ce: f64, ke: f64) -> Self {
+        let mp = act.piston_mass_kn_s2_per_mm;
+        let mut a = SMatrix::<f64, RIG_STATES, RIG_STATES>::zeros();
+        a[(0, 1)] = 1.0;
+        a[(1, 0)] = -act.beta2_per_s2;
+        a[(1, 1)] = -act.beta1_per_s;
+        a[(1, XP)] = -act.a1_beta0;
+        a[(2, 0)] = 1.0;
+        a[(2, 2)] = -act.a3_per_s;
+        a[(2, 4)] = -act.a2_kn_s_per_mm;
+        a[(XP, 4)] = 1.0;
+        a[(4, 2)] = 1.0 / mp;
+        a[(4, XP)] = -kc / mp;
+        a[(4, XE)] = kc / mp;
+        a[(XE, VE)] = 1.0;
+        a[(VE, XP)] = kc / me;
+        a[(VE, XE)] = -(kc + ke) / me;
+        a[(VE, VE)] = -ce / me;
+        let mut b = SMatrix::<f64, RIG_STATES, 1>::zeros();
+        b[1] = act.a1_beta0;
+        RigModel { a, b }
+    }
+
+    /// Frequency response from the command x_c to state `output` (3 = x_p, 5 = x_e) at `f_hz`.
+    pub fn response_at_hz(&self, output: usize, f_hz: f64) -> Complex<f64> {
+        let jw = Complex::new(0.0, 2.0 * std::f64::consts::PI * f_hz);
+        let n = RIG_STATES;
+        let m = DMatrix::from_fn(
+            n,
+            n,
+            |r, c| if r == c { jw } else { Complex::new(0.0, 0.0) } - self.a[(r, c)],
+        );
+        let b = DMatrix::from_fn(n, 1, |r, _| Complex::new(self.b[r], 0.0));
+        let x = m
+            .lu()
+            .solve(&b)
+            .expect("jωI - A is regular on the imaginary axis of a stable rig");
+        x[(output, 0)]
+    }
+
+    /// x_p/x_c response.
+    pub fn piston_response_at_hz(&self, f_hz: f64) -> Complex<f64> {
+        self.response_at_hz(XP, f_hz)
+    }
+
+    /// The rig's poles.
+    pub fn poles(&self) -> Vec<Complex<f64>> {
+        crate::transfer::sorted(nalgebra::DVector::from_iterator(
+            RIG_STATES,
+            self.a.complex_eigenvalues().iter().copied(),
+        ))
+    }
+}
+
+/// The actuator under its P-loop pushing a massless spring of stiffness `k`: x_p/x_c.
+pub fn actuator_against_spring(act: &ActuatorSection, k: f64) -> TransferFunction {
+    let valve = [1.0, act.beta1_per_s, act.beta2_per_s2];
+    // F (s + a3) = q - a2 s x_p with x_p = F / k, so x_p / q = 1 / ((k + a2) s + a3 k).
+    let actuator = [k + act.a2_kn_s_per_mm, act.a3_per_s * k];
+    let open = TransferFunction::new(vec![act.a1_beta0], poly_mul(&valve, &actuator));
+    open.unity_feedback().monic()
+}
+
+/// The bare actuator against a unit spring in SI units, 1 N/m = 1e-6 kN/mm (MODEL.md §3, Eq 18):
+/// the model the AMBC starts from.
+pub fn bare_actuator(act: &ActuatorSection) -> TransferFunction {
+    const UNIT_SPRING_KN_PER_MM: f64 = 1e-6;
+    actuator_against_spring(act, UNIT_SPRING_KN_PER_MM)
+}
+
+/// The paper's 5th-order x_p/x_c model of the rig with specimen and spring (Eq 10), for comparison.
+pub fn paper_eq10() -> TransferFunction {
+    TransferFunction::new(
+        vec![2.13e13],
+        vec![1.0, 428.3, 4.764e6, 1.983e9, 4.670e11, 2.152e13],
+    )
+}
+
+/// The virtual rig: the rig model stepped once per tick, with its sensors and optional D/A stage.
+#[derive(Debug, Clone)]
+pub struct VirtualRig {
+    step: Discrete<RIG_STATES, 1>,
+    state: SVector<f64, RIG_STATES>,
+    kc_true: f64,
+    sensors: Sensors,
+    dac: Option<Dac>,
+}
+
+impl VirtualRig {
+    /// The rig of a config at rest.
+    pub fn new(c: &Config) -> Self {
+        let model = RigModel::from_config(c);
+        let n = &c.sensors;
+        VirtualRig {
+            step: Discrete::new(&model.a, &model.b, c.dt(), c.test.integrator),
+            state: SVector::zeros(),
+            kc_true: c.spring.kc_true_kn_per_mm,
+            sensors: Sensors::new(c),
+            dac: n.dac.enabled.then(|| Dac::new(n.dac.range_mm, n.dac.bits)),
+        }
+    }
+
+    /// Reads every sensor at the current tick (one noise sample per channel).
+    #[inline]
+    pub fn measure(&mut self) -> Measurement {
+        let force = self.spring_force();
+        self.sensors
+            .read(self.state[XP], self.state[XE], self.state[VE], force)
+    }
+
+    /// The true force in the spring now, kN (what the load cell would read without noise).
+    #[inline]
+    pub fn spring_force(&self) -> f64 {
+        self.kc_true * (self.state[XP] - self.state[XE])
+    }
+
+    /// The true state [q, q̇, F, x_p, ẋ_p, x_e, ẋ_e].
+    pub fn state(&self) -> &SVector<f64, RIG_STATES> {
+        &self.state
+    }
+
+    /// Applies the command over one tick: through the D/A stage, then held while the rig moves.
+    #[inline]
+    pub fn apply(&mut self, x_c: f64) {
+        let u = self.dac.map_or(x_c, |d| d.convert(x_c));
+        self.step.step(&mut self.state, &SVector::<f64, 1>::new(u));
+    }
+}
+
+impl Rig for VirtualRig {
+    fn name(&self) -> &'static str {
+        "virtual"
+    }
+
+    fn arm(&mut self) -> Result<(), RigFault> {
+        Ok(())
+    }
+
+    #[inline]
+    fn measure(&mut self, _tick: u64) -> Result<Reading, RigFault> {
+        let f_true = self.spring_force();
+        Ok(Reading {
+            measurement: VirtualRig::measure(self),
+            f_true,
+        })
+    }
+
+    #[inline]
+    fn apply(&mut self, command: &Command) -> Result<(), RigFault> {
+        VirtualRig::apply(self, command.x_c);
+        Ok(())
+    }
+
+    fn disarm(&mut self) {}
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn actuator() -> ActuatorSection {
+        ActuatorSection {
+            a1_beta0: 2.13e7,
+            a2_kn_s_per_mm: 4.23,
+            a3_per_s: 3.3,
+            beta1_per_s: 425.0,
+            beta2_per_s2: 1e5,
+            piston_mass_kn_s2_per_mm: 1e-6,
+        }
+    }
+
+    fn paper_rig() -> RigModel {
+        RigModel::new(&actuator(), 0.5397, 98.3e-6, 365.3e-6, 10.79)
+    }
+
+    #[test]
+    fn piston_response_matches_eq10() {
+        let rig = paper_rig();
+        let eq10 = paper_eq10();
+        let mut f = 0.1;
+        while f <= 20.0 + 1e-9 {
+            let (g, p) = (rig.piston_response_at_hz(f), eq10.at_hz(f));
+            let mag_err = (g.norm() / p.norm() - 1.0).abs();
+            let phase_err = (g / p).arg().to_degrees().abs();
+            let mag_tol = if f <= 10.0 { 0.015 } else { 0.02 };
+            assert!(
+                mag_err < mag_tol,
+                "{f} Hz: magnitude off by {:.2} %",
+                100.0 * mag_err
+            );
+            assert!(phase_err < 1.0, "{f} Hz: phase off by {phase_err:.2}°");
+            f *= 1.05;
+        }
+        // MODEL.md's spot values at 10 Hz.
+        let g = rig.piston_response_at_hz(10.0);
+        assert!(
+            (g.norm() - 0.673).abs() < 0.002 && (g.arg().to_degrees() + 64.8).abs() < 0.2,
+            "{g}"
+        );
+    }
+
+    #[test]
+    fn rig_poles_sit_where_model_md_says() {
+        let poles = paper_rig().poles();
+        let near = |re: f64, im: f64| {
+            poles
+                .iter()
+                .any(|p| (p.re - re).abs() < 1.0 && (p.im - im).abs() < 2.0)
+        };
+        assert!(
+            near(-57.2, 0.0)
+                || poles
+                    .iter()
+                    .any(|p| p.im == 0.0 && (p.re + 57.2).abs() < 3.0),
+            "{poles:?}"
+        );
+        assert!(near(-1.88, 338.5) && near(-1.92, 2184.0), "{poles:?}");
+        assert!(poles.iter().all(|p| p.re < 0.0));
+    }
+
+    #[test]
+    fn bare_actuator_gives_eq18_and_a_ini() {
+        let g = bare_actuator(&actuator());
+        assert_eq!(g.den.len(), 4);
+        let want = [1.0, 425.0, 1e5, 5.035e6];
+        for (got, w) in g.den.iter().zip(want) {
+            assert!((got / w - 1.0).abs() < 2e-4, "{:?}", g.den);
+        }
+        assert!((g.num[0] / 5.035e6 - 1.0).abs() < 2e-4);
+    }
+
+    #[test]
+    fn rig_at_rest_stays_at_rest_and_static_gain_is_one() {
+        let mut c = crate::config::tests_support::paper();
+        c.sensors.silence();
+        let mut rig = VirtualRig::new(&c);
+        for _ in 0..100 {
+            rig.apply(0.0);
+        }
+        assert_eq!(rig.measure(), Measurement::default());
+        // A held command of 1 mm settles the piston near 1 mm (unity P-loop, a3 leaks a little).
+        for _ in 0..4096 * 6 {
+            rig.apply(1.0);
+        }
+        let g0 = paper_rig().piston_response_at_hz(0.0).re;
+        let x_p = rig.measure().x_p;
+        assert!(
+            (x_p - g0).abs() < 1e-7 && (g0 - 1.0).abs() < 0.01,
+            "{x_p} vs {g0}"
+        );
+    }
+}

@@ -1,0 +1,318 @@
+//! The virtual test in one process: tick by tick in the order the three daemons use
+//! (measurement → numerical substructure → controller → rig), with the reference structure beside it.
+
+use crate::config::Config;
+use crate::controller::Control;
+use crate::error::InputError;
+use crate::metrics::{Metrics, frequency_evaluation, nrmse_pct, snr_db};
+use crate::record::Record;
+use crate::rig::{Command, Rig, RigFault, VirtualRig};
+use crate::safety::Trip;
+use crate::stages::{ControllerStage, PlantStage, SubstructureStage, TargetTick};
+
+/// One row of `samples.csv`: everything a tick produced.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sample {
+    /// Ground acceleration, mm/s².
+    pub ag: f64,
+    /// Target force, kN.
+    pub f_t: f64,
+    /// Measured force, kN.
+    pub f_m: f64,
+    /// Target displacement, mm.
+    pub x_t: f64,
+    /// Command, mm.
+    pub x_c: f64,
+    /// Measured piston displacement, mm.
+    pub x_p: f64,
+    /// Measured specimen displacement, mm.
+    pub x_e: f64,
+    /// Compensator coefficients.
+    pub a: [f64; 4],
+    /// Reference structure's floor-1 displacement, mm.
+    pub x1_ref: f64,
+    /// Spring stiffness used for x_t, kN/mm.
+    pub kc: f64,
+    /// Force-loop correction in x_t, mm.
+    pub force_correction: f64,
+    /// True spring force (noise-free), kN; kept for SNR, not written.
+    pub f_true: f64,
+}
+
+impl Sample {
+    /// The row of one tick from what its stages produced.
+    #[inline]
+    pub fn of(t: &TargetTick, cmd: &Control) -> Self {
+        let (ag, target, m, x1_ref, f_true) = (
+            t.ag,
+            &t.target,
+            &t.reading.measurement,
+            t.x1_ref,
+            t.reading.f_true,
+        );
+        Sample {
+            ag,
+            f_t: target.f_t,
+            f_m: m.f_m,
+            x_t: cmd.x_t,
+            x_c: cmd.x_c,
+            x_p: m.x_p,
+            x_e: m.x_e,
+            a: cmd.a,
+            x1_ref,
+            kc: cmd.kc,
+            force_correction: cmd.force_correction,
+            f_true,
+        }
+    }
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outcome {
+    /// Every tick of the record ran.
+    Completed,
+    /// A signal left the divergence bound (or went non-finite) at this tick; the test stopped there.
+    Diverged {
+        /// The tick.
+        tick: usize,
+    },
+    /// The rig reported a fault at this tick; the test stopped there.
+    RigFault {
+        /// The tick.
+        tick: usize,
+    },
+    /// The envelope or a health check tripped; the test stopped there.
+    Tripped(Trip),
+}
+
+pub use crate::stages::Stop;
+
+/// A finished run: its samples, criteria and how it ended.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// The ticks that ran.
+    pub samples: Vec<Sample>,
+    /// Criteria over those ticks.
+    pub metrics: Metrics,
+    /// Completed or diverged.
+    pub outcome: Outcome,
+    /// Tick rate.
+    pub fs_hz: f64,
+    /// The rig's fault, when it ended the run.
+    pub fault: Option<RigFault>,
+}
+
+/// Loads the config's ground motion onto the tick grid.
+pub fn ground_motion(c: &Config) -> Result<Vec<f64>, InputError> {
+    let r = Record::load(&c.ground_motion.record, c.ground_motion.csv_units)?;
+    Ok(r.on_tick_grid(
+        c.test.fs_hz,
+        c.ground_motion.pga_fraction,
+        c.test.duration_s,
+    ))
+}
+
+/// Every stage of a virtual test, ready to tick: the daemons' three stages in one process.
+pub struct VirtualTest {
+    /// The rig behind its envelope.
+    pub plant: PlantStage,
+    /// The numerical substructure and the reference structure.
+    pub substructure: SubstructureStage,
+    /// Force-to-displacement, compensation and the checks on the command.
+    pub controller: ControllerStage,
+}
+
+impl VirtualTest {
+    /// The stages of a config with the virtual rig, at rest.
+    pub fn new(c: &Config) -> Self {
+        Self::with_rig(c, Box::new(VirtualRig::new(c)))
+    }
+
+    /// The stages of a config around `rig`, at rest.
+    pub fn with_rig(c: &Config, rig: Box<dyn Rig>) -> Self {
+        VirtualTest {
+            plant: PlantStage::new(c, rig),
+            substructure: SubstructureStage::new(c),
+            controller: ControllerStage::new(c),
+        }
+    }
+
+    /// Tick `k` with ground acceleration `ag`: the three stages in the daemons' order.
+    #[inline]
+    pub fn tick(&mut self, k: u64, ag: f64) -> Result<Sample, Stop> {
+        let reading = self.plant.measure(k)?;
+        let t = self.substructure.tick(ag, &reading);
+        let cmd = self.controller.tick(k, &t)?;
+        self.plant.apply(&Command {
+            tick: k,
+            x_c: cmd.x_c,
+            f_t: t.target.f_t,
+        })?;
+        Ok(Sample::of(&t, &cmd))
+    }
+}
+
+/// Runs a whole virtual test on the virtual rig over the ground motion `ag` (one value per tick).
+pub fn run(c: &Config, ag: &[f64]) -> RunResult {
+    run_on(c, ag, Box::new(VirtualRig::new(c)))
+}
+
+/// Runs a whole test on `rig`: armed first, disarmed at the end, stopped at a divergence or a fault.
+pub fn run_on(c: &Config, ag: &[f64], rig: Box<dyn Rig>) -> RunResult {
+    let mut test = VirtualTest::with_rig(c, rig);
+    let mut samples = Vec::with_capacity(ag.len());
+    let mut outcome = Outcome::Completed;
+    let mut fault = test.plant.rig_mut().arm().err();
+    if fault.is_some() {
+        outcome = Outcome::RigFault { tick: 0 };
+    }
+    if fault.is_none() {
+        for (k, &a) in ag.iter().enumerate() {
+            match test.tick(k as u64, a) {
+                Ok(s) => samples.push(s),
+                Err(stop) => {
+                    outcome = match stop {
+                        Stop::Diverged => Outcome::Diverged { tick: k },
+                        Stop::Tripped(t) => Outcome::Tripped(t),
+                        Stop::Rig(e) => {
+                            fault = Some(e);
+                            Outcome::RigFault { tick: k }
+                        }
+                    };
+                    break;
+                }
+            }
+        }
+    }
+    test.plant.rig_mut().disarm();
+    let metrics = evaluate(&samples, c.test.fs_hz);
+    RunResult {
+        samples,
+        metrics,
+        outcome,
+        fs_hz: c.test.fs_hz,
+        fault,
+    }
+}
+
+/// The criteria of a run's samples.
+pub fn evaluate(samples: &[Sample], fs_hz: f64) -> Metrics {
+    let col = |f: fn(&Sample) -> f64| samples.iter().map(f).collect::<Vec<f64>>();
+    let (x_t, x_p, f_t, f_m) = (
+        col(|s| s.x_t),
+        col(|s| s.x_p),
+        col(|s| s.f_t),
+        col(|s| s.f_m),
+    );
+    let (f_true, x_e, x1) = (col(|s| s.f_true), col(|s| s.x_e), col(|s| s.x1_ref));
+    let noise: Vec<f64> = f_m.iter().zip(&f_true).map(|(m, t)| m - t).collect();
+    let fe = frequency_evaluation(&x_t, &x_p, fs_hz);
+    Metrics {
+        j2_pct: nrmse_pct(&x_p, &x_t),
+        a2_pct: nrmse_pct(&f_m, &f_t),
+        tau_d_ms: 1e3 * fe.delay_s,
+        fei_amplitude: fe.amplitude,
+        snr_db: snr_db(&f_true, &noise),
+        j4_pct: nrmse_pct(&x_e, &x1),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::CompensatorKind;
+    use crate::config::tests_support::paper;
+
+    /// J4 of the ideal rig (the specimen driven directly by f_t held over each tick), noise off.
+    fn perfect_rig_j4(c: &Config) -> f64 {
+        let mut c = c.clone();
+        c.sensors.silence();
+        c.compensator.kind = CompensatorKind::None; // the ideal rig ignores the command
+        let ag = ground_motion(&c).unwrap();
+        let r = run_on(&c, &ag, Box::new(crate::rig::IdealRig::new(&c)));
+        assert_eq!(r.outcome, Outcome::Completed);
+        r.metrics.j4_pct
+    }
+
+    #[test]
+    fn a_perfect_rig_leaves_model_md_coupling_error() {
+        let j4 = perfect_rig_j4(&paper());
+        assert!((4.0..4.9).contains(&j4), "J4 = {j4} %");
+    }
+
+    #[test]
+    fn the_coupling_lead_reduces_the_perfect_rig_error() {
+        let mut c = paper();
+        c.substructure.coupling.enabled = true;
+        let mut j4 = Vec::new();
+        for lead in [0.0, 0.25, 0.5, 1.0] {
+            c.substructure.coupling.lead_ticks = lead;
+            j4.push(perfect_rig_j4(&c));
+        }
+        eprintln!("perfect-rig J4 for leads 0, 0.25, 0.5, 1 tick: {j4:?}");
+        // A held force lags by about a tick; a one-tick lead removes most of that error.
+        assert!(j4.windows(2).all(|w| w[1] < w[0]), "{j4:?}");
+        assert!(j4[3] < 0.25 * j4[0], "{j4:?}");
+    }
+
+    #[test]
+    fn zero_ground_motion_and_no_noise_stay_at_rest() {
+        let mut c = paper();
+        c.sensors.silence();
+        let r = run(&c, &[0.0; 1000]);
+        assert_eq!(r.outcome, Outcome::Completed);
+        assert!(
+            r.samples
+                .iter()
+                .all(|s| s.x_p == 0.0 && s.f_t == 0.0 && s.x_c == 0.0)
+        );
+    }
+
+    #[test]
+    fn divergence_is_detected_and_stops_the_run() {
+        let mut c = paper();
+        c.compensator.kind = CompensatorKind::Ambc;
+        c.compensator.ambc.log10_gamma = [9.0, 9.0, 9.0, 5.0];
+        c.rig.envelope.enabled = false;
+        c.health.enabled = false;
+        let ag = ground_motion(&c).unwrap();
+        let r = run(&c, &ag);
+        let Outcome::Diverged { tick } = r.outcome else {
+            panic!("gains far above Γ* did not diverge")
+        };
+        assert_eq!(r.samples.len(), tick);
+        assert!(tick < ag.len());
+        // With the safety checks on, the same test is stopped by one of them, and sooner.
+        c.rig.envelope.enabled = true;
+        c.health.enabled = true;
+        let safe = run(&c, &ag);
+        let Outcome::Tripped(t) = safe.outcome else {
+            panic!("no trip: {:?}", safe.outcome)
+        };
+        assert!((t.tick as usize) < tick, "{t} after divergence at {tick}");
+        assert_eq!(safe.samples.len(), t.tick as usize);
+    }
+
+    #[test]
+    fn the_paper_cases_run_clear_of_every_safety_check() {
+        let mut c = paper();
+        let ag = ground_motion(&c).unwrap();
+        for kind in [
+            CompensatorKind::None,
+            CompensatorKind::Iff,
+            CompensatorKind::Ambc,
+        ] {
+            for plus in [false, true] {
+                c.compensator.kind = kind;
+                c.enable_force_tracking(plus);
+                let r = run(&c, &ag);
+                assert_eq!(
+                    r.outcome,
+                    Outcome::Completed,
+                    "{kind:?}, force tracking {plus}"
+                );
+            }
+        }
+    }
+}

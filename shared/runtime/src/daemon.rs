@@ -1,0 +1,673 @@
+//! The stage skeleton every daemon runs around its stage of the model: the command line, start-up,
+//! the wait for input (probes, stops, dead and silent peers, signals), telemetry, loop statistics,
+//! the stop that goes round the ring and the report each daemon writes when it stops.
+//!
+//! The two daemons without a clock (numerical-substructure, controller) are a [`Follower`] each and
+//! run [`run_follower`], the one loop they share; plant-sim, the clock, runs its own loop in its
+//! `main.rs` on the same pieces.
+
+use crate::cli::{ConfigArgs, RealtimeArgs};
+use crate::error::{DaemonError, PeerCause};
+use crate::ipc::{
+    Header, Kind, Receiver, RingMessage, Role, Sender, StopReason, TELEMETRY, TelemetryMsg, node,
+};
+use crate::realtime::{RealtimeSetup, now_ns};
+use crate::timing::{Latency, Percentiles};
+use iceoryx2::prelude::{Node, ZeroCopySend, ipc};
+use rths_model::config::{Config, FaultStage};
+use rths_model::safety::TestState;
+use rths_model::simulation::ground_motion;
+use rths_model::stages::Stop;
+use serde::{Deserialize, Serialize};
+use std::fmt::Debug;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+/// The command line of every daemon.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DaemonArgs {
+    /// The test config and its overrides (the three daemons must be given the same).
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Pacing and overrun overrides.
+    #[command(flatten)]
+    pub realtime: RealtimeArgs,
+    /// Run directory for samples, reports and the summary.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Prefix of every iceoryx2 resource, so that two benches on one host stay apart.
+    #[arg(long, default_value = "rths_")]
+    pub ipc_prefix: String,
+}
+
+/// A daemon's loaded test: the config as run, its ground motion, its iceoryx2 node and stop flag.
+pub struct Daemon {
+    /// Which daemon this is.
+    pub role: Role,
+    /// The config with every override applied.
+    pub config: Config,
+    /// Ground acceleration per tick, mm/s².
+    pub ground: Vec<f64>,
+    /// [`Config::hash`] of `config`.
+    pub hash: u64,
+    /// The run directory, if any.
+    pub out: Option<PathBuf>,
+    /// Set by SIGINT or SIGTERM.
+    pub interrupted: Arc<AtomicBool>,
+    /// The bench's iceoryx2 prefix, to ask which peers died.
+    pub ipc_prefix: String,
+    /// The daemon's iceoryx2 node.
+    pub node: Node<ipc::Service>,
+}
+
+impl Daemon {
+    /// Loads the config and record, installs the stop-signal handler and creates the node.
+    pub fn load(role: Role, args: &DaemonArgs) -> Result<Daemon, DaemonError> {
+        let mut config = args.config.load()?;
+        args.realtime.apply(&mut config);
+        config.validate()?;
+        let ground = ground_motion(&config)?;
+        let interrupted = Arc::new(AtomicBool::new(false));
+        let flag = interrupted.clone();
+        // The handler only sets a flag; the loop turns it into a stop that travels round the ring.
+        ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+            .map_err(|e| DaemonError::io("install the signal handler")(std::io::Error::other(e)))?;
+        if let Some(dir) = &args.out {
+            std::fs::create_dir_all(dir).map_err(DaemonError::io(format!(
+                "create run directory {}",
+                dir.display()
+            )))?;
+        }
+        Ok(Daemon {
+            role,
+            hash: config.hash(),
+            config,
+            ground,
+            out: args.out.clone(),
+            interrupted,
+            ipc_prefix: args.ipc_prefix.clone(),
+            node: node(role.name(), &args.ipc_prefix)?,
+        })
+    }
+
+    /// Ticks of the whole test.
+    pub fn ticks(&self) -> usize {
+        self.ground.len()
+    }
+
+    /// Whether SIGINT or SIGTERM arrived.
+    #[inline]
+    pub fn interrupted(&self) -> bool {
+        self.interrupted.load(Ordering::Relaxed)
+    }
+
+    /// The input timeout of the config.
+    pub fn input_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.config.realtime.input_timeout_s)
+    }
+
+    /// The start timeout of the config.
+    pub fn start_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.config.realtime.start_timeout_s)
+    }
+
+    /// Applies this daemon's real-time settings to the calling thread.
+    pub fn realtime_setup(&self) -> RealtimeSetup {
+        let r = &self.config.realtime;
+        let is_clock = self.role == Role::PlantSim;
+        RealtimeSetup::apply(
+            r.cpu,
+            r.priorities[self.role as usize],
+            r.lock_memory,
+            is_clock && r.hold_dma_latency,
+        )
+    }
+
+    /// Waits up to `timeout` for the next message, in short slices so that a stop signal is seen
+    /// while waiting if `interruptible` (before the test starts; once it runs, plant-sim turns a
+    /// signal into a stop that comes round the ring, and a dead plant-sim is a timeout).
+    /// In steady state the first slice returns at once.
+    pub fn receive<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        rx: &Receiver<T>,
+        timeout: Duration,
+        interruptible: bool,
+    ) -> Result<Received<T>, DaemonError> {
+        const SLICE: Duration = Duration::from_millis(50);
+        let start = std::time::Instant::now();
+        loop {
+            let waited = start.elapsed();
+            if waited >= timeout {
+                return Ok(Received::Silent);
+            }
+            if let Some(m) = rx.recv_timeout((timeout - waited).min(SLICE))? {
+                return Ok(Received::Message(m));
+            }
+            if interruptible && self.interrupted() {
+                return Ok(Received::Interrupted);
+            }
+            // Late by a whole slice: a peer that died is named now, not at the timeout.
+            if let Some(dead) = self.dead_peer() {
+                return Ok(Received::Dead(dead));
+            }
+        }
+    }
+
+    /// A peer of this bench that iceoryx2 sees dead, if any.
+    pub fn dead_peer(&self) -> Option<Role> {
+        crate::ipc::dead_daemons(&self.ipc_prefix)
+            .ok()?
+            .into_iter()
+            .find(|d| *d != self.role)
+    }
+
+    /// Sleeps if the config injects a fault into this daemon at tick `k` (a test facility).
+    #[inline]
+    pub fn inject_fault(&self, k: u64) {
+        let f = &self.config.faults;
+        let mine = matches!(
+            (f.stage, self.role),
+            (FaultStage::PlantSim, Role::PlantSim)
+                | (
+                    FaultStage::NumericalSubstructure,
+                    Role::NumericalSubstructure
+                )
+                | (FaultStage::Controller, Role::Controller)
+        );
+        if mine && f.every_ticks > 0 && k % f.every_ticks == f.every_ticks - 1 {
+            std::thread::sleep(Duration::from_micros(f.sleep_us));
+        }
+        if mine && f.stall_at_tick == Some(k) {
+            std::thread::sleep(Duration::from_secs_f64(f.stall_s));
+        }
+    }
+
+    /// The next message of tick `k` from `peer` on `rx`: probes of the start barrier are checked
+    /// (config hash) and answered with `answer_probe(seq)`; a stop ends the input; a silent peer, a
+    /// lost tick or a signal before the start is an error.
+    pub fn next_input<T: RingMessage>(
+        &self,
+        rx: &Receiver<T>,
+        peer: Role,
+        k: u64,
+        mut answer_probe: impl FnMut(u64) -> Result<(), DaemonError>,
+    ) -> Result<Input<T>, DaemonError> {
+        let timeout = if k == 0 {
+            self.start_timeout()
+        } else {
+            self.input_timeout()
+        };
+        let failed = |culprit, cause| DaemonError::Peer {
+            reporter: self.role,
+            culprit: Some(culprit),
+            cause,
+        };
+        loop {
+            let m = match self.receive(rx, timeout, k == 0)? {
+                Received::Message(m) => m,
+                Received::Interrupted => return Err(DaemonError::Interrupted),
+                Received::Dead(dead) => return Err(failed(dead, PeerCause::Died { tick: k })),
+                Received::Silent => {
+                    let seconds = timeout.as_secs_f64();
+                    return Err(failed(peer, PeerCause::Silent { seconds, tick: k }));
+                }
+            };
+            let h = *m.header();
+            if h.is(Kind::Probe) {
+                self.check_hash(peer, h.config_hash)?;
+                answer_probe(h.tick)?;
+            } else if h.is(Kind::Stop) {
+                return Ok(Input::Stop(StopReason::from_code(h.reason), h.culprit()));
+            } else if h.tick != k || k >= self.ticks() as u64 {
+                let cause = PeerCause::LostTick {
+                    sent: h.tick,
+                    due: k,
+                };
+                return Err(failed(peer, cause));
+            } else {
+                return Ok(Input::Data(m));
+            }
+        }
+    }
+
+    /// Checks a peer's config hash against ours.
+    pub fn check_hash(&self, peer: Role, hash: u64) -> Result<(), DaemonError> {
+        if hash == self.hash {
+            Ok(())
+        } else {
+            Err(DaemonError::ConfigMismatch {
+                me: self.role,
+                peer,
+                theirs: hash,
+                ours: self.hash,
+            })
+        }
+    }
+
+    /// Writes this daemon's report into the run directory (if any).
+    pub fn write_report(&self, report: &StageReport) -> Result<(), DaemonError> {
+        let Some(dir) = &self.out else { return Ok(()) };
+        write_json(&dir.join(format!("{}.json", self.role.name())), report)
+    }
+}
+
+/// The next input of a stage that has no clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Input<T> {
+    /// The data of the tick that was due.
+    Data(T),
+    /// The test stops, for this reason, blaming this daemon if one failed.
+    Stop(StopReason, Option<Role>),
+}
+
+/// What a wait for input ended with.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Received<T> {
+    /// A message.
+    Message(T),
+    /// Nothing for the whole timeout.
+    Silent,
+    /// Nothing, and a stop signal arrived.
+    Interrupted,
+    /// Nothing, and iceoryx2 sees this daemon dead.
+    Dead(Role),
+}
+
+/// The telemetry port of a daemon, with the fields every daemon fills the same way.
+pub struct Telemetry {
+    tx: Sender<TelemetryMsg>,
+    role: Role,
+    ticks_total: u64,
+    fs_hz: f64,
+    every: u64,
+}
+
+impl Telemetry {
+    /// Opens the telemetry service for daemon `d`.
+    pub fn open(d: &Daemon) -> Result<Self, DaemonError> {
+        let c = &d.config;
+        Ok(Telemetry {
+            tx: Sender::open(&d.node, TELEMETRY)?,
+            role: d.role,
+            ticks_total: d.ticks() as u64,
+            fs_hz: c.test.fs_hz,
+            every: ((c.test.fs_hz / c.realtime.telemetry_hz).round() as u64).max(1),
+        })
+    }
+
+    /// Whether tick `k` sends telemetry (about ten times a second).
+    #[inline]
+    pub fn due(&self, k: u64) -> bool {
+        k.is_multiple_of(self.every)
+    }
+
+    /// Sends the state at tick `k` with the loop's compute times; `fill` adds the daemon's own fields.
+    /// A lost telemetry message is no fault of the test's.
+    #[inline]
+    pub fn send(
+        &self,
+        state: TestState,
+        k: u64,
+        stats: &LoopStats,
+        fill: impl FnOnce(&mut TelemetryMsg),
+    ) {
+        let mut m = TelemetryMsg {
+            role: self.role as u32,
+            state: state as u32,
+            tick: k,
+            ticks_total: self.ticks_total,
+            fs_hz: self.fs_hz,
+            compute_us: [stats.last_compute_ns as f64 / 1e3, stats.compute.max_us()],
+            running_pct: [f64::NAN; 2],
+            ..Default::default()
+        };
+        fill(&mut m);
+        let _ = self.tx.send(m);
+    }
+
+    /// Heap allocations the telemetry sender made inside iceoryx2 so far.
+    pub fn allocations(&self) -> u64 {
+        self.tx.allocations()
+    }
+}
+
+/// A stage without a clock, as the skeleton steps it: per tick one input from upstream in, one
+/// output downstream out.
+pub trait Follower {
+    /// What it receives from upstream.
+    type In: RingMessage;
+    /// What it sends downstream.
+    type Out: RingMessage;
+    /// Tick `k`: the output for the input (its header is set by the skeleton), or a stop.
+    fn tick(&mut self, k: u64, input: &Self::In) -> Result<Self::Out, Stop>;
+    /// After tick `k`'s output went out, off the tick's compute time: recording, running criteria.
+    fn after(&mut self, _k: u64, _input: &Self::In, _output: &Self::Out) {}
+    /// The stage's own fields of a telemetry message.
+    fn telemetry(&self, _m: &mut TelemetryMsg) {}
+}
+
+/// How a follower's loop ended.
+#[derive(Debug)]
+pub struct FollowerEnd {
+    /// Ticks executed.
+    pub ticks: u64,
+    /// Why the test stopped.
+    pub reason: StopReason,
+    /// The daemon that failed, if one did.
+    pub culprit: Option<Role>,
+    /// The stop this stage itself raised, and its tick.
+    pub own_stop: Option<(u64, Stop)>,
+    /// This daemon's own failure, if any.
+    pub failure: Option<DaemonError>,
+    /// Wall time of the loop, s.
+    pub wall_s: f64,
+}
+
+impl FollowerEnd {
+    /// The daemon's result: its own failure, a peer's, its own stop, or success.
+    pub fn result(self, d: &Daemon) -> Result<(), DaemonError> {
+        if let Some(e) = self.failure {
+            return Err(e);
+        }
+        if self.reason == StopReason::PeerFailed {
+            return Err(DaemonError::stopped_by(self.culprit, d.role));
+        }
+        match self.own_stop {
+            Some((tick, Stop::Diverged)) => Err(DaemonError::Diverged {
+                tick,
+                t_s: tick as f64 / d.config.test.fs_hz,
+                bound_mm: d.config.test.divergence_bound_mm,
+            }),
+            Some((_, Stop::Tripped(t))) if t.limit.is_envelope() => Err(DaemonError::Envelope(t)),
+            Some((_, Stop::Tripped(t))) => Err(DaemonError::Health(t)),
+            // A rig fault is plant-sim's to find; a follower's stage never raises it.
+            Some((_, Stop::Rig(_))) | None => Ok(()),
+        }
+    }
+}
+
+/// The stop reason a stage's own stop travels round the ring with.
+pub fn reason_of(stop: &Stop) -> StopReason {
+    match stop {
+        Stop::Diverged => StopReason::Diverged,
+        Stop::Tripped(t) if t.limit.is_envelope() => StopReason::EnvelopeTrip,
+        Stop::Tripped(_) => StopReason::HealthTrip,
+        Stop::Rig(_) => StopReason::PeerFailed,
+    }
+}
+
+/// The loop of a daemon without a clock, from the start barrier to the stop: inputs, probes, the
+/// stage's tick, stops raised by the stage or by a signal, telemetry, statistics and the report.
+pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEnd, DaemonError> {
+    let (role, upstream) = (d.role, d.role.upstream());
+    let rx: Receiver<F::In> = Receiver::open(&d.node, upstream.output_service())?;
+    let tx: Sender<F::Out> = Sender::open(&d.node, role.output_service())?;
+    let telemetry = Telemetry::open(d)?;
+    let stop_msg =
+        |k, reason, culprit| F::Out::only(Header::stop(k, reason, d.hash).blaming(culprit));
+    let mut stats = LoopStats::default();
+    let rt = d.realtime_setup();
+    telemetry.send(TestState::RampIn, 0, &stats, |m| stage.telemetry(m));
+    tracing::info!(ticks = d.ticks(), "waiting for {}", upstream.name());
+
+    let start = now_ns();
+    let mut k: u64 = 0;
+    let mut stop_sent = false;
+    let mut own_stop = None;
+    let mut failure = None;
+    let (reason, culprit) = loop {
+        let probe = |seq| Ok(tx.send(F::Out::only(Header::new(Kind::Probe, seq, d.hash)))?);
+        let input = match d.next_input(&rx, upstream, k, probe) {
+            Ok(Input::Data(m)) => m,
+            Ok(Input::Stop(reason, culprit)) => break (reason, culprit),
+            Err(e) => {
+                // Downstream hears of it at once (plant-sim ramps the rig to a safe hold); the
+                // report is still written below.
+                let culprit = e.culprit();
+                let _ = tx.send(stop_msg(k, StopReason::PeerFailed, culprit));
+                failure = Some(e);
+                break (StopReason::PeerFailed, culprit);
+            }
+        };
+        let t_recv = now_ns();
+        if stop_sent {
+            continue; // a stop is on its way round the ring
+        }
+        if d.interrupted() {
+            // Replace this tick's output by a stop; it comes back round the ring.
+            tx.send(stop_msg(k, StopReason::Interrupted, None))?;
+            stop_sent = true;
+            continue;
+        }
+        let mut out = match stage.tick(k, &input) {
+            Ok(out) => out,
+            Err(stop) => {
+                tx.send(stop_msg(k, reason_of(&stop), None))?;
+                if let Stop::Tripped(t) = &stop {
+                    tracing::error!(%t, "tripped");
+                }
+                own_stop = Some((k, stop));
+                stop_sent = true;
+                continue;
+            }
+        };
+        out = F::Out::with_header(out, Header::new(Kind::Data, k, d.hash));
+        let t_ready = now_ns();
+        d.inject_fault(k);
+        tx.send(out)?;
+        stage.after(k, &input, &out);
+        stats.tick(
+            k,
+            t_ready - t_recv,
+            tx.allocations() + telemetry.allocations(),
+        );
+        if telemetry.due(k) {
+            telemetry.send(TestState::Running, k, &stats, |m| stage.telemetry(m));
+        }
+        k += 1;
+    };
+    let wall_s = (now_ns() - start) as f64 / 1e9;
+    let mut report = stats.report(
+        role,
+        k,
+        reason,
+        &rt,
+        tx.allocations() + telemetry.allocations(),
+    );
+    report.error = failure.as_ref().map(|e| e.to_string());
+    if let Some((_, stop)) = &own_stop {
+        report.stop_reason = reason_of(stop);
+        if let Stop::Tripped(t) = stop {
+            report.error = Some(t.to_string());
+        }
+    }
+    // The report is on disk before the stop goes on, so the controller can merge it.
+    d.write_report(&report)?;
+    if failure.is_none() {
+        let _ = tx.send(stop_msg(k, reason, culprit));
+    }
+    let state = if reason.is_fault() {
+        TestState::Latched
+    } else {
+        TestState::Done
+    };
+    telemetry.send(state, k, &stats, |m| stage.telemetry(m));
+    tracing::info!(ticks = k, reason = reason.name(), "stopped");
+    Ok(FollowerEnd {
+        ticks: k,
+        reason,
+        culprit,
+        own_stop,
+        failure,
+        wall_s,
+    })
+}
+
+/// Writes pretty JSON to a file.
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), DaemonError> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| DaemonError::Io {
+        what: format!("serialise {}", path.display()),
+        source: e.into(),
+    })? + "\n";
+    std::fs::write(path, text).map_err(DaemonError::io(format!("write {}", path.display())))
+}
+
+/// What one daemon reports when it stops.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+pub struct StageReport {
+    /// The daemon.
+    pub role: Role,
+    /// Ticks it executed.
+    pub ticks: u64,
+    /// Why the test stopped, as this daemon saw it.
+    pub stop_reason: StopReason,
+    /// The error that stopped it, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Its compute time per tick, µs.
+    pub compute_us: Percentiles,
+    /// Heap allocations of the loop thread in steady state (from tick 1024 on), all of them.
+    pub loop_allocations: u64,
+    /// Of those, the ones made inside iceoryx2's send path.
+    pub loop_allocations_iceoryx2: u64,
+    /// Real-time facilities obtained.
+    pub realtime_obtained: Vec<String>,
+    /// Real-time facilities the OS refused.
+    pub realtime_refused: Vec<String>,
+    /// The clock's timing (plant-sim only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock: Option<ClockReport>,
+    /// The state the test ended in, as this daemon saw it: done or latched.
+    pub final_state: TestState,
+    /// The ramp to a safe hold (plant-sim only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub safe_hold: Option<SafeHold>,
+}
+
+/// How the rig was brought to a safe hold at the end of a test.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, Default, PartialEq)]
+pub struct SafeHold {
+    /// The tick of the fault or stop the ramp started from.
+    pub from_tick: u64,
+    /// Ticks of the ramp until the hold was reached.
+    pub ramp_ticks: u64,
+    /// The command the ramp started from, mm.
+    pub from_mm: f64,
+    /// The hold: the piston's measured position when the ramp started, mm.
+    pub hold_mm: f64,
+    /// Seconds from the fault or stop to the hold (wall clock).
+    pub seconds: f64,
+}
+
+/// The clock's view of the ring (plant-sim).
+#[derive(Debug, Clone, Serialize, Deserialize, Default, PartialEq)]
+pub struct ClockReport {
+    /// Tick slots of the wall clock from the first tick to the last (executed + skipped).
+    pub expected_ticks: u64,
+    /// Ticks whose command came after the next slot started, or never (hold).
+    pub late_ticks: u64,
+    /// Tick slots that passed without a tick.
+    pub skipped_ticks: u64,
+    /// Longest run of consecutive late ticks.
+    pub max_consecutive_misses: u64,
+    /// Wake-up lateness t_wake - t_slot, µs.
+    pub wake_us: Percentiles,
+    /// Ring closure t_command - t_slot, µs.
+    pub ring_us: Percentiles,
+    /// Round trip t_command - t_measurement_sent, µs.
+    pub round_trip_us: Percentiles,
+    /// The rig driven (virtual, ideal, udp).
+    pub rig: String,
+    /// UDP rig: command sent → its reading taken, µs. Under realtime pacing the reading is taken at
+    /// the next tick slot, so this sits near one period unless the target is late.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig_round_trip_us: Option<Percentiles>,
+    /// Wall time from the first tick to the last, s.
+    pub wall_time_s: f64,
+}
+
+/// The loop state every daemon keeps: its compute-time histogram and allocation baseline.
+#[derive(Default)]
+pub struct LoopStats {
+    /// Compute time per tick.
+    pub compute: Latency,
+    /// Last compute time, ns.
+    pub last_compute_ns: u64,
+    /// Allocation count of the loop thread when steady state began.
+    pub alloc_baseline: Option<u64>,
+    /// Allocations inside iceoryx2 when steady state began.
+    pub ipc_baseline: u64,
+}
+
+/// The tick from which the loop counts allocations.
+pub const STEADY_STATE_TICK: u64 = 1024;
+
+impl LoopStats {
+    /// Records one tick's compute time and, at steady state, starts counting allocations;
+    /// `ipc_allocations` is what the loop's senders have allocated inside iceoryx2 so far.
+    #[inline]
+    pub fn tick(&mut self, tick: u64, compute_ns: u64, ipc_allocations: u64) {
+        self.compute.record_ns(compute_ns);
+        self.last_compute_ns = compute_ns;
+        if tick == STEADY_STATE_TICK {
+            self.alloc_baseline = Some(crate::realtime::thread_allocations());
+            self.ipc_baseline = ipc_allocations;
+        }
+    }
+
+    /// The report of a daemon that executed `ticks` and stopped for `reason`; call it on the loop's
+    /// thread, with the senders' iceoryx2 allocations, before anything else allocates there.
+    pub fn report(
+        &self,
+        role: Role,
+        ticks: u64,
+        reason: StopReason,
+        rt: &RealtimeSetup,
+        ipc_allocations: u64,
+    ) -> StageReport {
+        let total = self
+            .alloc_baseline
+            .map_or(0, |b| crate::realtime::thread_allocations() - b);
+        let ipc = self
+            .alloc_baseline
+            .map_or(0, |_| ipc_allocations - self.ipc_baseline);
+        StageReport {
+            role,
+            ticks,
+            stop_reason: reason,
+            error: None,
+            compute_us: self.compute.percentiles(),
+            loop_allocations: total,
+            loop_allocations_iceoryx2: ipc,
+            realtime_obtained: rt.obtained.clone(),
+            realtime_refused: rt.refused.clone(),
+            clock: None,
+            final_state: if reason.is_fault() {
+                TestState::Latched
+            } else {
+                TestState::Done
+            },
+            safe_hold: None,
+        }
+    }
+}
+
+/// Runs a daemon body: logs to stderr, maps its error to a message and exit code.
+pub fn main_of(role: Role, body: impl FnOnce() -> Result<(), DaemonError>) -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .init();
+    match body() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{}: error: {e}", role.name());
+            e.exit_code()
+        }
+    }
+}

@@ -1,0 +1,675 @@
+//! The messages of the tick ring and the construction of every iceoryx2 service, once for all daemons.
+//!
+//! Per tick k: plant-sim publishes the measurement y_k → numerical-substructure publishes the target
+//! f_t,k → controller publishes the command x_c,k → plant-sim applies it over [k, k+1). Each pub-sub
+//! service is paired with an event service of the same name, so a consumer can block until a sample
+//! arrives instead of polling.
+
+use crate::realtime::thread_allocations;
+use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use rths_model::controller::Control;
+use rths_model::rig::{Command, Measurement, Reading};
+use rths_model::stages::TargetTick;
+use rths_model::substructure::Target;
+use std::cell::Cell;
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+
+/// The kind of a ring message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Kind {
+    /// The data of tick `tick`.
+    Data = 0,
+    /// A start-barrier probe, forwarded round the ring before tick 0.
+    Probe = 1,
+    /// The test stops; `reason` says why.
+    Stop = 2,
+}
+
+/// Why a test stopped, carried by stop messages and reported in summaries.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    strum::IntoStaticStr,
+)]
+#[serde(rename_all = "kebab-case")]
+#[strum(serialize_all = "kebab-case")]
+#[repr(u32)]
+pub enum StopReason {
+    /// Every tick of the record ran.
+    #[default]
+    Completed = 0,
+    /// A signal left the divergence bound (found by the controller).
+    Diverged = 1,
+    /// SIGINT or SIGTERM.
+    Interrupted = 2,
+    /// Too many consecutive late commands under `overrun = "abort"`.
+    Overrun = 3,
+    /// A daemon stopped because a peer failed.
+    PeerFailed = 4,
+    /// The rig left its envelope (found by plant-sim).
+    EnvelopeTrip = 5,
+    /// An online health check tripped (found by the controller).
+    HealthTrip = 6,
+}
+
+impl StopReason {
+    /// Decodes a reason code; unknown codes read as a failed peer.
+    pub fn from_code(c: u32) -> Self {
+        match c {
+            0 => StopReason::Completed,
+            1 => StopReason::Diverged,
+            2 => StopReason::Interrupted,
+            3 => StopReason::Overrun,
+            5 => StopReason::EnvelopeTrip,
+            6 => StopReason::HealthTrip,
+            _ => StopReason::PeerFailed,
+        }
+    }
+
+    /// The name used in summaries.
+    pub fn name(self) -> &'static str {
+        self.into()
+    }
+
+    /// Whether the stop is a latched fault (the test ends in Abort → Latched, not RampOut → Done).
+    pub fn is_fault(self) -> bool {
+        !matches!(self, StopReason::Completed | StopReason::Interrupted)
+    }
+}
+
+/// What every ring message starts with.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct Header {
+    /// Tick index k (or probe sequence number).
+    pub tick: u64,
+    /// A [`Kind`] code.
+    pub kind: u32,
+    /// A [`StopReason`] code for stop messages.
+    pub reason: u32,
+    /// [`rths_model::config::Config::hash`] of the sender's config.
+    pub config_hash: u64,
+    /// CLOCK_MONOTONIC time of sending, ns.
+    pub sent_ns: u64,
+    /// For a stop after a failure: 1 + the [`Role`] code of the daemon that failed, else 0.
+    pub culprit: u32,
+}
+
+impl Header {
+    /// A header of `kind` for tick `tick`.
+    pub fn new(kind: Kind, tick: u64, config_hash: u64) -> Self {
+        Header {
+            tick,
+            kind: kind as u32,
+            reason: 0,
+            config_hash,
+            sent_ns: crate::realtime::now_ns(),
+            culprit: 0,
+        }
+    }
+
+    /// The same header naming the daemon that failed.
+    pub fn blaming(mut self, culprit: Option<Role>) -> Self {
+        self.culprit = culprit.map_or(0, |r| r as u32 + 1);
+        self
+    }
+
+    /// The daemon a stop blames, if any.
+    pub fn culprit(&self) -> Option<Role> {
+        Role::ALL
+            .into_iter()
+            .find(|r| *r as u32 + 1 == self.culprit)
+    }
+
+    /// A stop header with its reason.
+    pub fn stop(tick: u64, reason: StopReason, config_hash: u64) -> Self {
+        Header {
+            reason: reason as u32,
+            ..Header::new(Kind::Stop, tick, config_hash)
+        }
+    }
+
+    /// Whether this is a message of `kind`.
+    pub fn is(&self, kind: Kind) -> bool {
+        self.kind == kind as u32
+    }
+}
+
+/// plant-sim → ring: the rig's sensors at tick k.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct MeasurementMsg {
+    /// Tick, kind, config hash, timestamp.
+    pub header: Header,
+    /// Piston displacement, mm.
+    pub x_p: f64,
+    /// Specimen displacement, mm.
+    pub x_e: f64,
+    /// Specimen velocity, mm/s.
+    pub v_e: f64,
+    /// Load-cell force, kN.
+    pub f_m: f64,
+    /// Noise-free spring force, kN, for the SNR of a virtual rig (NaN from hardware).
+    pub f_true: f64,
+}
+
+/// numerical-substructure → controller: the target force and the substructure's boundary kinematics,
+/// with the measurement they were computed from (so the controller has one input).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct TargetMsg {
+    /// Tick, kind, config hash, timestamp.
+    pub header: Header,
+    /// Ground acceleration of the tick, mm/s².
+    pub ag: f64,
+    /// Target force, kN.
+    pub f_t: f64,
+    /// The measured piston displacement, mm.
+    pub x_p: f64,
+    /// The specimen displacement the substructure used, mm.
+    pub x_e: f64,
+    /// The specimen velocity the substructure used, mm/s.
+    pub v_e: f64,
+    /// The load-cell force, kN.
+    pub f_m: f64,
+    /// The noise-free spring force, kN (NaN from hardware).
+    pub f_true: f64,
+    /// Floors 2-3 displacements, mm.
+    pub x_n: [f64; 2],
+    /// Floors 2-3 velocities, mm/s.
+    pub v_n: [f64; 2],
+    /// The reference structure's floor-1 displacement, mm.
+    pub x1_ref: f64,
+}
+
+/// controller → plant-sim: the command of tick k.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct CommandMsg {
+    /// Tick, kind, config hash, timestamp.
+    pub header: Header,
+    /// Target displacement, mm.
+    pub x_t: f64,
+    /// Compensated command, mm.
+    pub x_c: f64,
+    /// Target force, kN (for rigs that apply the force directly).
+    pub f_t: f64,
+    /// Compensator coefficients A.
+    pub a: [f64; 4],
+}
+
+/// A payload that starts with a [`Header`].
+pub trait RingMessage: Copy + Debug + Default + ZeroCopySend + 'static {
+    /// The message's header.
+    fn header(&self) -> &Header;
+    /// A message with only a header: a probe or a stop.
+    fn only(header: Header) -> Self;
+    /// The same message under another header.
+    fn with_header(self, header: Header) -> Self;
+}
+
+macro_rules! ring_message {
+    ($($t:ty),*) => {$(
+        impl RingMessage for $t {
+            fn header(&self) -> &Header {
+                &self.header
+            }
+            fn only(header: Header) -> Self {
+                Self { header, ..Default::default() }
+            }
+            fn with_header(self, header: Header) -> Self {
+                Self { header, ..self }
+            }
+        }
+    )*};
+}
+ring_message!(MeasurementMsg, TargetMsg, CommandMsg);
+
+impl MeasurementMsg {
+    /// The message of a reading.
+    pub fn of(header: Header, r: &Reading) -> Self {
+        let m = &r.measurement;
+        MeasurementMsg {
+            header,
+            x_p: m.x_p,
+            x_e: m.x_e,
+            v_e: m.v_e,
+            f_m: m.f_m,
+            f_true: r.f_true,
+        }
+    }
+
+    /// The reading it carries.
+    pub fn reading(&self) -> Reading {
+        Reading {
+            measurement: Measurement {
+                x_p: self.x_p,
+                x_e: self.x_e,
+                v_e: self.v_e,
+                f_m: self.f_m,
+            },
+            f_true: self.f_true,
+        }
+    }
+}
+
+impl TargetMsg {
+    /// The message of a substructure tick.
+    pub fn of(header: Header, t: &TargetTick) -> Self {
+        let m = &t.reading.measurement;
+        TargetMsg {
+            header,
+            ag: t.ag,
+            f_t: t.target.f_t,
+            x_p: m.x_p,
+            x_e: m.x_e,
+            v_e: m.v_e,
+            f_m: m.f_m,
+            f_true: t.reading.f_true,
+            x_n: t.target.x_n,
+            v_n: t.target.v_n,
+            x1_ref: t.x1_ref,
+        }
+    }
+
+    /// The substructure tick it carries.
+    pub fn tick(&self) -> TargetTick {
+        TargetTick {
+            ag: self.ag,
+            target: Target {
+                f_t: self.f_t,
+                x_n: self.x_n,
+                v_n: self.v_n,
+            },
+            x1_ref: self.x1_ref,
+            reading: Reading {
+                measurement: Measurement {
+                    x_p: self.x_p,
+                    x_e: self.x_e,
+                    v_e: self.v_e,
+                    f_m: self.f_m,
+                },
+                f_true: self.f_true,
+            },
+        }
+    }
+}
+
+impl CommandMsg {
+    /// The message of a controller tick.
+    pub fn of(header: Header, t: &TargetTick, c: &Control) -> Self {
+        CommandMsg {
+            header,
+            x_t: c.x_t,
+            x_c: c.x_c,
+            f_t: t.target.f_t,
+            a: c.a,
+        }
+    }
+
+    /// The rig's command it carries.
+    pub fn command(&self) -> Command {
+        Command {
+            tick: self.header.tick,
+            x_c: self.x_c,
+            f_t: self.f_t,
+        }
+    }
+}
+
+/// Service name of the measurements.
+pub const MEASUREMENT: &str = "rths/measurement";
+/// Service name of the targets.
+pub const TARGET: &str = "rths/target";
+/// Service name of the commands.
+pub const COMMAND: &str = "rths/command";
+/// Service name of the telemetry.
+pub const TELEMETRY: &str = "rths/telemetry";
+
+/// Samples a subscriber can hold before the oldest is overwritten.
+const BUFFER: usize = 16;
+const MAX_PORTS: usize = 4;
+
+/// An iceoryx2 failure, with what was being done.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IpcError(pub String);
+
+impl std::fmt::Display for IpcError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "iceoryx2: {}", self.0)
+    }
+}
+
+impl std::error::Error for IpcError {}
+
+fn ipc_err<E: Debug>(what: &str) -> impl FnOnce(E) -> IpcError + '_ {
+    move |e| IpcError(format!("{what}: {e:?}"))
+}
+
+/// The iceoryx2 configuration of a test bench: `prefix` keeps two benches on one host apart.
+pub fn ipc_config(prefix: &str) -> Result<Config, IpcError> {
+    let mut config = Config::default();
+    config.global.prefix =
+        FileName::new(prefix.as_bytes()).map_err(ipc_err("invalid ipc prefix"))?;
+    Ok(config)
+}
+
+/// One daemon's iceoryx2 node (signals are the daemon's own business).
+pub fn node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, IpcError> {
+    set_log_level(LogLevel::Error);
+    let config = ipc_config(prefix)?;
+    NodeBuilder::new()
+        .name(&NodeName::new(name).map_err(ipc_err("invalid node name"))?)
+        .config(&config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(ipc_err("cannot create the node"))
+}
+
+/// Calls `f` with every node of the bench `prefix` that iceoryx2 sees dead (its process is gone).
+fn for_each_dead_node(
+    prefix: &str,
+    mut f: impl FnMut(&iceoryx2::node::DeadNodeView<ipc::Service>),
+) -> Result<(), IpcError> {
+    let config = ipc_config(prefix)?;
+    Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Dead(view) = state {
+            f(&view);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(ipc_err("cannot list nodes"))
+}
+
+/// Removes what dead nodes of an earlier crashed run left behind; returns how many were cleaned.
+pub fn clean_dead_nodes(prefix: &str) -> Result<usize, IpcError> {
+    let mut cleaned = 0;
+    for_each_dead_node(prefix, |view| {
+        if view.clone().try_remove_stale_resources().is_ok() {
+            cleaned += 1;
+        }
+    })?;
+    Ok(cleaned)
+}
+
+/// The daemons of the bench `prefix` that iceoryx2 sees dead. A directory scan: for when a peer is
+/// already late, not for every tick.
+pub fn dead_daemons(prefix: &str) -> Result<Vec<Role>, IpcError> {
+    let mut dead = Vec::new();
+    for_each_dead_node(prefix, |view| {
+        if let Some(details) = view.details()
+            && let Ok(role) = details.name().as_str().parse::<Role>()
+        {
+            dead.push(role);
+        }
+    })?;
+    Ok(dead)
+}
+
+type PubSub<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+fn services<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<(PubSub<T>, Event), IpcError> {
+    let service_name: ServiceName = name.try_into().map_err(ipc_err("invalid service name"))?;
+    let pubsub = node
+        .service_builder(&service_name)
+        .publish_subscribe::<T>()
+        .max_publishers(MAX_PORTS)
+        .max_subscribers(MAX_PORTS)
+        .subscriber_max_buffer_size(BUFFER)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| IpcError(format!("cannot open or create service {name}: {e:?}")))?;
+    let event = node
+        .service_builder(&service_name)
+        .event()
+        .max_notifiers(MAX_PORTS)
+        .max_listeners(MAX_PORTS)
+        .open_or_create()
+        .map_err(|e| IpcError(format!("cannot open or create event {name}: {e:?}")))?;
+    Ok((pubsub, event))
+}
+
+/// The sending end of a channel: publisher plus notifier.
+pub struct Sender<T: Debug + ZeroCopySend + 'static> {
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+    subscribers: PubSub<T>,
+    /// Heap allocations made inside iceoryx2's send path (0.10's loan allocates a small block).
+    allocations: Cell<u64>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
+    /// Opens (or creates) channel `name` for sending.
+    pub fn open(node: &Node<ipc::Service>, name: &str) -> Result<Self, IpcError> {
+        let (pubsub, event) = services::<T>(node, name)?;
+        let publisher = pubsub
+            .publisher_builder()
+            .create()
+            .map_err(ipc_err("cannot create a publisher"))?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(ipc_err("cannot create a notifier"))?;
+        Ok(Sender {
+            publisher,
+            notifier,
+            subscribers: pubsub,
+            allocations: Cell::new(0),
+        })
+    }
+
+    /// Publishes a copy of `value` and wakes the listeners; never blocks.
+    #[inline]
+    pub fn send(&self, value: T) -> Result<(), IpcError> {
+        let before = thread_allocations();
+        self.publisher
+            .send_copy(value)
+            .map_err(ipc_err("send failed"))?;
+        self.notifier.notify().map_err(ipc_err("notify failed"))?;
+        self.allocations
+            .set(self.allocations.get() + thread_allocations() - before);
+        Ok(())
+    }
+
+    /// Heap allocations the calling thread made inside iceoryx2's send path so far.
+    pub fn allocations(&self) -> u64 {
+        self.allocations.get()
+    }
+
+    /// How many subscribers the channel has now.
+    pub fn subscribers(&self) -> usize {
+        self.subscribers.dynamic_config().number_of_subscribers()
+    }
+
+    /// Connects to subscribers that appeared since the last send.
+    pub fn update_connections(&self) -> Result<(), IpcError> {
+        self.publisher
+            .update_connections()
+            .map_err(ipc_err("update_connections failed"))
+    }
+}
+
+/// The receiving end of a channel: subscriber plus listener, for blocking receives.
+pub struct Receiver<T: Debug + ZeroCopySend + 'static> {
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    listener: Listener<ipc::Service>,
+    /// The listener's socket, for ppoll.
+    fd: i32,
+    publishers: PubSub<T>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
+    /// Opens (or creates) channel `name` for receiving.
+    pub fn open(node: &Node<ipc::Service>, name: &str) -> Result<Self, IpcError> {
+        let (pubsub, event) = services::<T>(node, name)?;
+        let subscriber = pubsub
+            .subscriber_builder()
+            .create()
+            .map_err(ipc_err("cannot create a subscriber"))?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(ipc_err("cannot create a listener"))?;
+        // SAFETY: the descriptor is only used for ppoll, while the listener that owns it lives.
+        let fd = unsafe { listener.file_descriptor().native_handle() };
+        Ok(Receiver {
+            subscriber,
+            listener,
+            fd,
+            publishers: pubsub,
+        })
+    }
+
+    /// The next sample, if one is there.
+    #[inline]
+    pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
+        Ok(self
+            .subscriber
+            .receive()
+            .map_err(ipc_err("receive failed"))?
+            .map(|s| *s.payload()))
+    }
+
+    /// The next sample, waiting at most `timeout` for it.
+    ///
+    /// The wait is a `ppoll` on the listener's socket, which keeps microsecond deadlines:
+    /// iceoryx2's own `timed_wait` sets a socket receive timeout, which the kernel rounds to its
+    /// timer tick (milliseconds), too coarse for a 244 µs period.
+    #[inline]
+    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<T>, IpcError> {
+        let start = Instant::now();
+        loop {
+            if let Some(v) = self.try_recv()? {
+                return Ok(Some(v));
+            }
+            let waited = start.elapsed();
+            if waited >= timeout {
+                return Ok(None);
+            }
+            // A notify that lands between receive() and the poll leaves the socket readable: not lost.
+            // The fd lives as long as the listener.
+            if crate::realtime::wait_readable(self.fd, timeout - waited) {
+                // Consume the notifications, so the next ppoll blocks again.
+                match self.listener.try_wait(|_| {}) {
+                    Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                    Err(e) => return Err(IpcError(format!("wait failed: {e:?}"))),
+                }
+            }
+        }
+    }
+
+    /// How many publishers the channel has now.
+    pub fn publishers(&self) -> usize {
+        self.publishers.dynamic_config().number_of_publishers()
+    }
+}
+
+/// The daemon a telemetry message comes from.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    strum::IntoStaticStr,
+    strum::EnumString,
+)]
+#[serde(rename_all = "kebab-case")]
+#[strum(serialize_all = "kebab-case")]
+#[repr(u32)]
+pub enum Role {
+    /// The rig and the clock.
+    #[default]
+    PlantSim = 0,
+    /// Floors 2-3.
+    NumericalSubstructure = 1,
+    /// Compensation.
+    Controller = 2,
+}
+
+impl Role {
+    /// All roles in ring order.
+    pub const ALL: [Role; 3] = [
+        Role::PlantSim,
+        Role::NumericalSubstructure,
+        Role::Controller,
+    ];
+
+    /// The daemon before this one in the ring, whose output is this one's input.
+    pub fn upstream(self) -> Role {
+        match self {
+            Role::PlantSim => Role::Controller,
+            Role::NumericalSubstructure => Role::PlantSim,
+            Role::Controller => Role::NumericalSubstructure,
+        }
+    }
+
+    /// The service this daemon publishes its tick's output on.
+    pub fn output_service(self) -> &'static str {
+        match self {
+            Role::PlantSim => MEASUREMENT,
+            Role::NumericalSubstructure => TARGET,
+            Role::Controller => COMMAND,
+        }
+    }
+
+    /// The daemon's name, as in its binary `rths-<name>` and its report `<name>.json`.
+    pub fn name(self) -> &'static str {
+        self.into()
+    }
+}
+
+/// Telemetry of one daemon, published about ten times a second outside the ring's messages.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct TelemetryMsg {
+    /// A [`Role`] code.
+    pub role: u32,
+    /// A [`rths_model::safety::TestState`] code.
+    pub state: u32,
+    /// Ticks done.
+    pub tick: u64,
+    /// Ticks of the whole test.
+    pub ticks_total: u64,
+    /// Tick rate, Hz.
+    pub fs_hz: f64,
+    /// Late ticks so far (plant-sim).
+    pub late_ticks: u64,
+    /// Skipped tick slots so far (plant-sim).
+    pub skipped_ticks: u64,
+    /// Longest run of consecutive misses (plant-sim).
+    pub max_consecutive_misses: u64,
+    /// Wake-up lateness p50, p99, p99.9, max, µs (plant-sim).
+    pub wake_us: [f64; 4],
+    /// Ring closure after the tick p50, p99, p99.9, max, µs (plant-sim).
+    pub ring_us: [f64; 4],
+    /// This stage's compute time: last and max, µs.
+    pub compute_us: [f64; 2],
+    /// Running J2 and A2, % (controller).
+    pub running_pct: [f64; 2],
+}

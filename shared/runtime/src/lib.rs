@@ -1,0 +1,19 @@
+//! The real-time runtime of the three RTHS daemons: what runs around the models at 4096 Hz.
+//!
+//! - [`ipc`]: the ring's messages and every iceoryx2 service; [`daemon`]: the stage skeleton every
+//!   daemon runs (start-up, inputs, probes, stops, telemetry, loop statistics, the report).
+//! - [`realtime`]: clock, sleeps, scheduling, locked memory, allocation counting; [`timing`]: histograms.
+//! - [`recorder`]: the samples writer off the loop's thread; [`run_dir`]: the merged summary of a run.
+//! - [`rigs`]: the rig a config names; [`udp`]: the bridge to an outside real-time target.
+//! - [`cli`]: the command line every binary shares; [`error`]: the daemons' errors and the exit codes.
+
+pub mod cli;
+pub mod daemon;
+pub mod error;
+pub mod ipc;
+pub mod realtime;
+pub mod recorder;
+pub mod rigs;
+pub mod run_dir;
+pub mod timing;
+pub mod udp;

@@ -1,0 +1,14 @@
+//! The rig a config names: the model's simulated rigs, or the bridge to an outside target.
+
+use crate::udp::UdpRig;
+use rths_model::config::{Config, RigKind};
+use rths_model::rig::{IdealRig, Rig, RigFault, VirtualRig};
+
+/// The rig a config names, connected and ready to arm.
+pub fn build(c: &Config) -> Result<Box<dyn Rig>, RigFault> {
+    Ok(match c.rig.kind {
+        RigKind::Virtual => Box::new(VirtualRig::new(c)),
+        RigKind::Ideal => Box::new(IdealRig::new(c)),
+        RigKind::Udp => Box::new(UdpRig::connect(c)?),
+    })
+}

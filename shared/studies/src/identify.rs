@@ -1,0 +1,191 @@
+//! Identification of the rig (Eq 11): an open-loop chirp from 0.1 to 20 Hz, and a 3-pole, no-zero
+//! model fitted to the measured frequency response.
+
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix3x1};
+use rths_model::config::Config;
+use rths_model::lti::Discrete;
+use rths_model::metrics::nrmse_pct;
+use rths_model::rig::VirtualRig;
+use rths_model::transfer::TransferFunction;
+use rustfft::FftPlanner;
+use rustfft::num_complex::Complex;
+
+/// The chirp experiment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Chirp {
+    /// Start frequency, Hz.
+    pub f0_hz: f64,
+    /// End frequency, Hz.
+    pub f1_hz: f64,
+    /// Length, s.
+    pub duration_s: f64,
+    /// Amplitude of the command, mm.
+    pub amplitude_mm: f64,
+}
+
+impl Default for Chirp {
+    fn default() -> Self {
+        Chirp {
+            f0_hz: 0.1,
+            f1_hz: 20.0,
+            duration_s: 60.0,
+            amplitude_mm: 1.0,
+        }
+    }
+}
+
+/// What an identification found.
+#[derive(Debug, Clone)]
+pub struct Identified {
+    /// gain / (s³ + d2 s² + d1 s + d0).
+    pub model: TransferFunction,
+    /// Time-domain fit of the model's simulated response to the measured one, % (100 is perfect).
+    pub fit_pct: f64,
+}
+
+/// Linear chirp command at each tick.
+pub fn chirp_signal(c: &Chirp, fs_hz: f64) -> Vec<f64> {
+    let n = (c.duration_s * fs_hz) as usize;
+    let rate = (c.f1_hz - c.f0_hz) / c.duration_s;
+    (0..n)
+        .map(|k| {
+            let t = k as f64 / fs_hz;
+            c.amplitude_mm * (2.0 * std::f64::consts::PI * (c.f0_hz * t + 0.5 * rate * t * t)).sin()
+        })
+        .collect()
+}
+
+/// Drives the config's rig open loop with `input` and returns its measured piston displacement.
+pub fn drive_rig(config: &Config, input: &[f64]) -> Vec<f64> {
+    let mut rig = VirtualRig::new(config);
+    input
+        .iter()
+        .map(|&x_c| {
+            let y = rig.measure().x_p;
+            rig.apply(x_c);
+            y
+        })
+        .collect()
+}
+
+/// Fits gain/(s³ + d2 s² + d1 s + d0) to the response of `output` to `input` between `f_lo` and
+/// `f_hi`: linear least squares on the spectra (Levy), re-weighted a few times by the previous
+/// denominator (Sanathanan-Koerner) so that no frequency range dominates.
+pub fn fit_three_poles(
+    input: &[f64],
+    output: &[f64],
+    fs_hz: f64,
+    f_lo: f64,
+    f_hi: f64,
+) -> TransferFunction {
+    let n = input.len().min(output.len());
+    let fft = FftPlanner::<f64>::new().plan_fft_forward(n);
+    let spectrum = |x: &[f64]| {
+        let mut b: Vec<Complex<f64>> = x[..n].iter().map(|&v| Complex::new(v, 0.0)).collect();
+        fft.process(&mut b);
+        b
+    };
+    let (u, y) = (spectrum(input), spectrum(output));
+    let bins: Vec<(f64, Complex<f64>)> = (1..n / 2)
+        .map(|k| (k as f64 * fs_hz / n as f64, k))
+        .filter(|(f, _)| (f_lo..=f_hi).contains(f))
+        .map(|(f, k)| (2.0 * std::f64::consts::PI * f, y[k] / u[k]))
+        .collect();
+    let mut theta = [1.0, 1.0, 1.0, 1.0];
+    let mut weights = vec![1.0; bins.len()];
+    for _ in 0..6 {
+        // Unknowns [b0, d0, d1, d2]: G (d0 + d1 s + d2 s²) - b0 = -G s³.
+        let mut a = DMatrix::<f64>::zeros(2 * bins.len(), 4);
+        let mut b = DVector::<f64>::zeros(2 * bins.len());
+        for (i, ((w, g), wt)) in bins.iter().zip(&weights).enumerate() {
+            let s = Complex::new(0.0, *w);
+            let cols = [Complex::new(-1.0, 0.0), *g, *g * s, *g * s * s];
+            let rhs = -*g * s * s * s;
+            for (j, c) in cols.iter().enumerate() {
+                a[(2 * i, j)] = c.re * wt;
+                a[(2 * i + 1, j)] = c.im * wt;
+            }
+            b[2 * i] = rhs.re * wt;
+            b[2 * i + 1] = rhs.im * wt;
+        }
+        // Scale the columns so the normal equations stay well conditioned (s³ spans 1e-3..1e7).
+        let scale: Vec<f64> = (0..4).map(|j| a.column(j).norm().max(1e-300)).collect();
+        for (j, sc) in scale.iter().enumerate() {
+            a.column_mut(j).scale_mut(1.0 / sc);
+        }
+        let Some(x) = a.svd(true, true).solve(&b, 1e-14).ok() else {
+            break;
+        };
+        theta = std::array::from_fn(|j| x[j] / scale[j]);
+        weights = bins
+            .iter()
+            .map(|(w, _)| {
+                let s = Complex::new(0.0, *w);
+                1.0 / (s * s * s + s * s * theta[3] + s * theta[2] + theta[1]).norm()
+            })
+            .collect();
+    }
+    TransferFunction::new(vec![theta[0]], vec![1.0, theta[3], theta[2], theta[1]])
+}
+
+/// The response of a fitted model to `input`, simulated like the rig (RK4, input held per tick).
+pub fn simulate_model(model: &TransferFunction, input: &[f64], fs_hz: f64) -> Vec<f64> {
+    let m = model.monic();
+    let (d2, d1, d0, g) = (m.den[1], m.den[2], m.den[3], m.num[0]);
+    // Controllable canonical form: y = g x1.
+    let a = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, -d0, -d1, -d2);
+    let b = Matrix3x1::new(0.0, 0.0, 1.0);
+    let step = Discrete::new(&a, &b, 1.0 / fs_hz, rths_model::config::Integrator::Rk4);
+    let mut x = nalgebra::Vector3::zeros();
+    input
+        .iter()
+        .map(|&u| {
+            let y = g * x[0];
+            step.step(&mut x, &nalgebra::Vector1::new(u));
+            y
+        })
+        .collect()
+}
+
+/// Identifies the config's rig with a chirp: the fitted model and its time-domain fit.
+pub fn identify(config: &Config, chirp: &Chirp) -> Identified {
+    let fs = config.test.fs_hz;
+    let input = chirp_signal(chirp, fs);
+    let output = drive_rig(config, &input);
+    let model = fit_three_poles(&input, &output, fs, chirp.f0_hz, chirp.f1_hz);
+    let predicted = simulate_model(&model, &input, fs);
+    let mean = output.iter().sum::<f64>() / output.len() as f64;
+    let centred: Vec<f64> = output.iter().map(|y| y - mean).collect();
+    let shifted: Vec<f64> = predicted.iter().map(|y| y - mean).collect();
+    Identified {
+        model,
+        fit_pct: 100.0 - nrmse_pct(&shifted, &centred),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_known_third_order_model_is_recovered() {
+        let truth = TransferFunction::new(vec![4.875e6], vec![1.0, 436.7, 1.083e5, 4.875e6]);
+        let fs = 4096.0;
+        let input = chirp_signal(
+            &Chirp {
+                duration_s: 30.0,
+                ..Chirp::default()
+            },
+            fs,
+        );
+        let output = simulate_model(&truth, &input, fs);
+        let fitted = fit_three_poles(&input, &output, fs, 0.1, 20.0);
+        for f in [0.5, 2.0, 8.0, 15.0] {
+            let (a, b) = (fitted.at_hz(f), truth.at_hz(f));
+            assert!(
+                (a / b - 1.0).norm() < 0.02,
+                "{f} Hz: {a} vs {b}; fitted {fitted:?}"
+            );
+        }
+    }
+}

@@ -1,0 +1,224 @@
+//! `rths monitor`: a terminal view of a running test from the daemons' telemetry, and of the last
+//! finished run when none is running.
+
+use rths_model::safety::TestState;
+use rths_runtime::ipc::{IpcError, Receiver, Role, TELEMETRY, TelemetryMsg, node};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// The latest telemetry of each daemon and when it came.
+#[derive(Debug, Default, Clone)]
+pub struct View {
+    latest: [Option<(TelemetryMsg, Instant)>; 3],
+}
+
+/// Telemetry older than this means the daemon is gone.
+const STALE: Duration = Duration::from_secs(2);
+
+fn state_name(code: u32) -> &'static str {
+    TestState::from_code(code).name()
+}
+
+impl View {
+    /// Takes one telemetry message.
+    pub fn update(&mut self, m: TelemetryMsg, at: Instant) {
+        if let Some(slot) = self.latest.get_mut(m.role as usize) {
+            *slot = Some((m, at));
+        }
+    }
+
+    /// Whether any daemon spoke recently.
+    pub fn live(&self, now: Instant) -> bool {
+        self.latest
+            .iter()
+            .flatten()
+            .any(|(_, t)| now.duration_since(*t) < STALE)
+    }
+
+    /// The screen: the test's progress, misses, latency percentiles, compute times, running J2/A2.
+    pub fn render(&self, now: Instant) -> String {
+        let mut s = String::new();
+        let plant = self.latest[Role::PlantSim as usize].map(|(m, _)| m);
+        let controller = self.latest[Role::Controller as usize].map(|(m, _)| m);
+        for role in Role::ALL {
+            let line = match self.latest[role as usize] {
+                Some((m, t)) => {
+                    let age = now.duration_since(t).as_secs_f64();
+                    let stale = if age > STALE.as_secs_f64() {
+                        format!(" (silent for {age:.0} s)")
+                    } else {
+                        String::new()
+                    };
+                    format!(
+                        "{:<24} {:<9} tick {:>7}   compute last {:>7.2} µs  max {:>8.2} µs{stale}",
+                        role.name(),
+                        state_name(m.state),
+                        m.tick,
+                        m.compute_us[0],
+                        m.compute_us[1]
+                    )
+                }
+                None => format!("{:<24} not seen", role.name()),
+            };
+            let _ = writeln!(s, "{line}");
+        }
+        if let Some(p) = plant {
+            let total = p.ticks_total.max(1);
+            let _ = writeln!(
+                s,
+                "\ntest time {:>8.3} s of {:.3} s  ({:.1} %)",
+                p.tick as f64 / p.fs_hz,
+                p.ticks_total as f64 / p.fs_hz,
+                100.0 * p.tick as f64 / total as f64
+            );
+            let _ = writeln!(
+                s,
+                "misses    late {}  skipped {}  longest run {}",
+                p.late_ticks, p.skipped_ticks, p.max_consecutive_misses
+            );
+            let row = |name: &str, v: [f64; 4]| {
+                format!(
+                    "{name:<9} p50 {:>8.2}  p99 {:>8.2}  p99.9 {:>8.2}  max {:>9.2} µs",
+                    v[0], v[1], v[2], v[3]
+                )
+            };
+            let _ = writeln!(s, "{}", row("wake-up", p.wake_us));
+            let _ = writeln!(s, "{}", row("ring", p.ring_us));
+        }
+        if let Some(c) = controller {
+            let _ = writeln!(
+                s,
+                "running   J2 {:.3} %  A2 {:.3} %",
+                c.running_pct[0], c.running_pct[1]
+            );
+        }
+        s
+    }
+}
+
+/// The newest run directory under `runs` that has a summary.
+pub fn latest_run(runs: &Path) -> Option<PathBuf> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(runs)
+        .ok()?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.join("summary.json").is_file())
+        .collect();
+    dirs.sort_by_key(|p| {
+        std::fs::metadata(p.join("summary.json"))
+            .and_then(|m| m.modified())
+            .ok()
+    });
+    dirs.pop()
+}
+
+/// A run directory's summary in a few lines, or why there is none.
+pub fn describe_run(dir: &Path) -> Result<String, String> {
+    let path = dir.join("summary.json");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("{} is not JSON: {e}", path.display()))?;
+    let f = |k: &str| v[k].as_f64().map_or("-".to_string(), |x| format!("{x:.3}"));
+    let pct = |k: &str, q: &str| {
+        v[k][q]
+            .as_f64()
+            .map_or("-".to_string(), |x| format!("{x:.1}"))
+    };
+    let mut s = format!(
+        "{}\n  {} ({}), {}: {} ticks, J2 {} %, A2 {} %, tau_d {} ms, SNR {} dB, J4 {} %\n",
+        dir.display(),
+        v["test"].as_str().unwrap_or("?"),
+        v["compensator"].as_str().unwrap_or("?"),
+        v["stop_reason"]
+            .as_str()
+            .or(v["status"].as_str())
+            .unwrap_or("?"),
+        v["ticks"],
+        f("j2_pct"),
+        f("a2_pct"),
+        f("tau_d_ms"),
+        f("snr_db"),
+        f("j4_pct"),
+    );
+    if v.get("ring_us").is_some() {
+        let _ = writeln!(
+            s,
+            "  late {} / skipped {} / longest run {}; ring p50 {} p99 {} p99.9 {} max {} µs; wake-up p99 {} µs",
+            v["late_ticks"],
+            v["skipped_ticks"],
+            v["max_consecutive_misses"],
+            pct("ring_us", "p50"),
+            pct("ring_us", "p99"),
+            pct("ring_us", "p999"),
+            pct("ring_us", "max"),
+            pct("wake_us", "p99"),
+        );
+    }
+    if let Some(state) = v["test_state"].as_str() {
+        let _ = writeln!(s, "  test state: {state}");
+    }
+    if v["complete"] == serde_json::Value::Bool(false) {
+        let _ = writeln!(
+            s,
+            "  INCOMPLETE: {}",
+            v["incomplete_reason"].as_str().unwrap_or("?")
+        );
+    }
+    if let Some(errors) = v["errors"].as_object() {
+        for (role, e) in errors {
+            let _ = writeln!(s, "  {role}: {}", e.as_str().unwrap_or("?"));
+        }
+    }
+    if let Some(t) = v["trip"].as_str() {
+        let _ = writeln!(s, "  tripped: {t}");
+    }
+    Ok(s)
+}
+
+/// Shows the telemetry of the bench `prefix` until interrupted (or once, with `once`).
+pub fn run(prefix: &str, runs: &Path, once: bool, interval: Duration) -> Result<(), IpcError> {
+    let node = node("monitor", prefix)?;
+    let rx: Receiver<TelemetryMsg> = Receiver::open(&node, TELEMETRY)?;
+    let mut view = View::default();
+    let started = Instant::now();
+    loop {
+        let now = Instant::now();
+        while let Some(m) = rx.try_recv()? {
+            view.update(m, now);
+        }
+        let mut screen = String::new();
+        if view.live(now) {
+            screen += &view.render(now);
+        } else {
+            screen += "no test running";
+            if view.latest.iter().flatten().any(|(m, _)| {
+                matches!(
+                    TestState::from_code(m.state),
+                    TestState::Done | TestState::Latched
+                )
+            }) {
+                screen += " (the last one has stopped)";
+            }
+            screen += "\n\n";
+            if let Some(dir) = latest_run(runs) {
+                screen += "last run: ";
+                screen += &describe_run(&dir).unwrap_or_else(|e| e + "\n");
+            }
+        }
+        if once {
+            // Give a running test one telemetry period to show itself.
+            if !view.live(now) && started.elapsed() < Duration::from_millis(300) {
+                std::thread::sleep(Duration::from_millis(50));
+                continue;
+            }
+            print!("{screen}");
+            return Ok(());
+        }
+        // Home the cursor and clear the screen, then redraw.
+        print!("\x1b[H\x1b[2Jrths monitor: {prefix}, Ctrl-C to quit\n\n{screen}");
+        let _ = std::io::Write::flush(&mut std::io::stdout());
+        std::thread::sleep(interval);
+    }
+}

@@ -1,0 +1,506 @@
+//! Robustness by Monte Carlo (Sec 5.1, Table 4, MODEL.md §6): Latin hypercube samples of the
+//! uncertain parameters, every compensator run on the same samples, in parallel, reproducible.
+
+use rand::seq::SliceRandom;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use rths_model::config::{CompensatorKind, Config};
+use rths_model::metrics::Metrics;
+use rths_model::simulation::{Outcome, run};
+use serde::Serialize;
+use std::fmt::Write as _;
+
+/// The uncertain parameters, in the order of a sample's factors.
+pub const FACTORS: [&str; 10] = [
+    "me",
+    "ce",
+    "ke",
+    "kc_true",
+    "m2",
+    "m3",
+    "k2",
+    "k3",
+    "zeta",
+    "pga_scale",
+];
+
+/// Latin hypercube: `n` points in [0, 1)^D, one in each of the n strata of every dimension.
+pub fn latin_hypercube<const D: usize>(n: usize, rng: &mut ChaCha8Rng) -> Vec<[f64; D]> {
+    let mut points = vec![[0.0; D]; n];
+    for d in 0..D {
+        let mut strata: Vec<usize> = (0..n).collect();
+        strata.shuffle(rng);
+        for (p, s) in points.iter_mut().zip(strata) {
+            p[d] = (s as f64 + rng.random::<f64>()) / n as f64;
+        }
+    }
+    points
+}
+
+/// The config of one sample: every factor multiplies its parameter (ζ scales all three modes).
+pub fn perturb(base: &Config, f: &[f64; 10]) -> Config {
+    let mut c = base.clone();
+    c.specimen.mass_kn_s2_per_mm *= f[0];
+    c.specimen.damping_kn_s_per_mm *= f[1];
+    c.specimen.stiffness_kn_per_mm *= f[2];
+    c.spring.kc_true_kn_per_mm *= f[3];
+    c.structure.mass_kn_s2_per_mm[1] *= f[4];
+    c.structure.mass_kn_s2_per_mm[2] *= f[5];
+    c.structure.stiffness_kn_per_mm[1] *= f[6];
+    c.structure.stiffness_kn_per_mm[2] *= f[7];
+    for z in &mut c.structure.damping_ratio {
+        *z *= f[8];
+    }
+    c.ground_motion.pga_fraction *= f[9];
+    c
+}
+
+/// A row of the study: a compensator as the paper runs it, or with this platform's force tracking.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Case {
+    /// The compensator.
+    pub kind: CompensatorKind,
+    /// With the spring estimate, the coupling lead and (AMBC) the robust law.
+    pub plus: bool,
+}
+
+impl Case {
+    /// The paper's cases, then the same compensators with force tracking.
+    pub const ALL: [Case; 6] = [
+        Case::paper(CompensatorKind::None),
+        Case::paper(CompensatorKind::Iff),
+        Case::paper(CompensatorKind::Ambc),
+        Case::plus(CompensatorKind::None),
+        Case::plus(CompensatorKind::Iff),
+        Case::plus(CompensatorKind::Ambc),
+    ];
+
+    /// The compensator exactly as in the paper (every extension off).
+    pub const fn paper(kind: CompensatorKind) -> Self {
+        Case { kind, plus: false }
+    }
+
+    /// The compensator with every force-tracking extension on.
+    pub const fn plus(kind: CompensatorKind) -> Self {
+        Case { kind, plus: true }
+    }
+
+    /// The case's name in tables: `ambc`, or `ambc+` with the extensions.
+    pub fn name(self) -> &'static str {
+        match (self.kind, self.plus) {
+            (CompensatorKind::None, false) => "none",
+            (CompensatorKind::Iff, false) => "iff",
+            (CompensatorKind::Ambc, false) => "ambc",
+            (CompensatorKind::None, true) => "none+",
+            (CompensatorKind::Iff, true) => "iff+",
+            (CompensatorKind::Ambc, true) => "ambc+",
+        }
+    }
+
+    /// Parses a case name (`none`, `iff`, `ambc`, each optionally followed by `+`).
+    pub fn parse(s: &str) -> Result<Case, String> {
+        Case::ALL
+            .into_iter()
+            .find(|c| c.name() == s)
+            .ok_or_else(|| {
+                format!("unknown case {s:?}: expected one of none, iff, ambc, none+, iff+, ambc+")
+            })
+    }
+
+    /// The config of this case: the compensator set, the extensions switched on or off (their
+    /// settings are the config's).
+    pub fn apply(self, c: &mut Config) {
+        c.compensator.kind = self.kind;
+        c.enable_force_tracking(self.plus);
+    }
+}
+
+/// What a study runs.
+#[derive(Debug, Clone)]
+pub struct Study {
+    /// Samples per uncertainty level.
+    pub n: usize,
+    /// Uncertainty levels, % (the total width of each factor's range under the default reading).
+    pub levels_pct: Vec<f64>,
+    /// Half-width of a factor's range as a fraction of the level: 0.5 reads "30 %" as U[0.85, 1.15].
+    pub half_width: f64,
+    /// Cases, each run on the same samples.
+    pub cases: Vec<Case>,
+    /// Seed of the sampling and, per sample, of the noise.
+    pub seed: u64,
+}
+
+/// One run of the study.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunRecord {
+    /// Uncertainty level, %.
+    pub level_pct: f64,
+    /// Sample index within the level.
+    pub sample: usize,
+    /// Case (compensator, `+` with force tracking).
+    pub compensator: &'static str,
+    /// The sample's factors, in the order of [`FACTORS`].
+    pub factors: [f64; 10],
+    /// Noise seed of the run.
+    pub seed: u64,
+    /// The tick at which the run diverged and was stopped, if it did.
+    pub diverged_at_tick: Option<usize>,
+    /// Criteria (over the ticks that ran).
+    pub metrics: Metrics,
+}
+
+/// Mean, standard deviation and median of one criterion.
+#[derive(Debug, Clone, Copy, Serialize, Default)]
+pub struct Stat {
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation.
+    pub std: f64,
+    /// Median.
+    pub median: f64,
+}
+
+/// The statistics of a criterion over the completed runs of one row.
+pub fn stat(values: &[f64]) -> Stat {
+    let finite: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+    if finite.is_empty() {
+        return Stat {
+            mean: f64::NAN,
+            std: f64::NAN,
+            median: f64::NAN,
+        };
+    }
+    let n = finite.len() as f64;
+    let mean = finite.iter().sum::<f64>() / n;
+    let var = if finite.len() > 1 {
+        finite.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    let mut sorted = finite.clone();
+    sorted.sort_by(f64::total_cmp);
+    let m = sorted.len();
+    let median = if m % 2 == 1 {
+        sorted[m / 2]
+    } else {
+        0.5 * (sorted[m / 2 - 1] + sorted[m / 2])
+    };
+    Stat {
+        mean,
+        std: var.sqrt(),
+        median,
+    }
+}
+
+/// One row of the Table 4 layout: a compensator at an uncertainty level.
+#[derive(Debug, Clone, Serialize)]
+pub struct TableRow {
+    /// Uncertainty level, %.
+    pub level_pct: f64,
+    /// Compensator.
+    pub compensator: &'static str,
+    /// Runs that completed.
+    pub completed: usize,
+    /// Runs that diverged and were stopped (not in the statistics).
+    pub diverged: usize,
+    /// A2, %.
+    pub a2_pct: Stat,
+    /// J2, %.
+    pub j2_pct: Stat,
+    /// τ_d, ms.
+    pub tau_d_ms: Stat,
+    /// SNR, dB.
+    pub snr_db: Stat,
+    /// J4, %.
+    pub j4_pct: Stat,
+}
+
+/// A finished study.
+#[derive(Debug, Clone, Serialize)]
+pub struct StudyResult {
+    /// Half-width of the factor ranges as a fraction of the level.
+    pub half_width: f64,
+    /// Samples per level.
+    pub n: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Every run, in a fixed order (level, sample, compensator).
+    pub runs: Vec<RunRecord>,
+    /// The table.
+    pub table: Vec<TableRow>,
+}
+
+/// The samples of every level, drawn in a fixed order from the seed.
+pub fn samples(study: &Study) -> Vec<(f64, usize, [f64; 10])> {
+    let mut rng = ChaCha8Rng::seed_from_u64(study.seed);
+    let mut out = Vec::new();
+    for &level in &study.levels_pct {
+        let hw = study.half_width * level / 100.0;
+        for (i, u) in latin_hypercube::<10>(study.n, &mut rng)
+            .into_iter()
+            .enumerate()
+        {
+            out.push((level, i, u.map(|x| 1.0 - hw + 2.0 * hw * x)));
+        }
+    }
+    out
+}
+
+/// Runs a study on `jobs` threads; `progress` is called once per finished run. The result does not
+/// depend on `jobs`: every run has its own seed and the records keep a fixed order.
+pub fn run_study(
+    base: &Config,
+    ag_base: &[f64],
+    study: &Study,
+    jobs: usize,
+    progress: &(dyn Fn() + Sync),
+) -> Result<StudyResult, String> {
+    let draws = samples(study);
+    let work: Vec<(f64, usize, [f64; 10], Case)> = draws
+        .iter()
+        .flat_map(|&(level, i, f)| study.cases.iter().map(move |&k| (level, i, f, k)))
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| e.to_string())?;
+    let runs: Vec<RunRecord> = pool.install(|| {
+        work.par_iter()
+            .map(|&(level, sample, factors, kind)| {
+                let mut c = perturb(base, &factors);
+                kind.apply(&mut c);
+                // A study scores every run to its end (or divergence); the live test's trips are off.
+                c.rig.envelope.enabled = false;
+                c.health.enabled = false;
+                c.test.seed = study.seed.wrapping_add(sample as u64);
+                // The record scales linearly: scale the base tick grid instead of reloading it.
+                let scale = c.ground_motion.pga_fraction / base.ground_motion.pga_fraction;
+                let ag: Vec<f64> = ag_base.iter().map(|a| a * scale).collect();
+                let r = run(&c, &ag);
+                progress();
+                RunRecord {
+                    level_pct: level,
+                    sample,
+                    compensator: kind.name(),
+                    factors,
+                    seed: c.test.seed,
+                    diverged_at_tick: match r.outcome {
+                        Outcome::Diverged { tick } | Outcome::RigFault { tick } => Some(tick),
+                        Outcome::Tripped(t) => Some(t.tick as usize),
+                        Outcome::Completed => None,
+                    },
+                    metrics: r.metrics,
+                }
+            })
+            .collect()
+    });
+    let mut table = Vec::new();
+    for &level in &study.levels_pct {
+        for &kind in &study.cases {
+            let row: Vec<&RunRecord> = runs
+                .iter()
+                .filter(|r| r.level_pct == level && r.compensator == kind.name())
+                .collect();
+            let ok: Vec<&&RunRecord> = row
+                .iter()
+                .filter(|r| r.diverged_at_tick.is_none())
+                .collect();
+            let col = |f: fn(&Metrics) -> f64| {
+                stat(&ok.iter().map(|r| f(&r.metrics)).collect::<Vec<_>>())
+            };
+            table.push(TableRow {
+                level_pct: level,
+                compensator: kind.name(),
+                completed: ok.len(),
+                diverged: row.len() - ok.len(),
+                a2_pct: col(|m| m.a2_pct),
+                j2_pct: col(|m| m.j2_pct),
+                tau_d_ms: col(|m| m.tau_d_ms),
+                snr_db: col(|m| m.snr_db),
+                j4_pct: col(|m| m.j4_pct),
+            });
+        }
+    }
+    Ok(StudyResult {
+        half_width: study.half_width,
+        n: study.n,
+        seed: study.seed,
+        runs,
+        table,
+    })
+}
+
+/// The paper's Table 4 (30 % level): A2 %, J2 %, τ_d ms, SNR dB.
+pub fn paper_table4(kind: &str) -> Option<[f64; 4]> {
+    match kind {
+        "none" => Some([70.30, 61.02, 20.07, 39.13]),
+        "iff" => Some([6.99, 1.68, 0.316, 45.01]),
+        "ambc" => Some([7.49, 0.75, 0.042, 45.77]),
+        _ => None,
+    }
+}
+
+impl StudyResult {
+    /// The table as Markdown, in the layout of Table 4, with the paper's values beside the 30 % rows.
+    pub fn markdown(&self) -> String {
+        let mut s = String::new();
+        let reading = if (self.half_width - 0.5).abs() < 1e-12 {
+            "total-width reading: level L means factors in U[1 - L/2, 1 + L/2]".to_string()
+        } else {
+            format!(
+                "factors in U[1 - {0}·L, 1 + {0}·L] for level L",
+                self.half_width
+            )
+        };
+        let _ = writeln!(
+            s,
+            "Monte Carlo: {} samples per level, seed {}, {reading}.\n",
+            self.n, self.seed
+        );
+        let _ = writeln!(s, "Cells: mean ± std (median) over the completed runs.\n");
+        let _ = writeln!(
+            s,
+            "| level | case | runs ok / diverged | A2 [%] | J2 [%] | τ_d [ms] | SNR [dB] | J4 [%] |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+        let cell = |st: &Stat, digits: usize| {
+            format!(
+                "{:.d$} ± {:.d$} ({:.d$})",
+                st.mean,
+                st.std,
+                st.median,
+                d = digits
+            )
+        };
+        for r in &self.table {
+            let _ = writeln!(
+                s,
+                "| {} % | {} | {} / {} | {} | {} | {} | {} | {} |",
+                r.level_pct,
+                r.compensator,
+                r.completed,
+                r.diverged,
+                cell(&r.a2_pct, 2),
+                cell(&r.j2_pct, 3),
+                cell(&r.tau_d_ms, 3),
+                cell(&r.snr_db, 2),
+                cell(&r.j4_pct, 2)
+            );
+            if (r.level_pct - 30.0).abs() < 1e-9
+                && let Some(p) = paper_table4(r.compensator)
+            {
+                let _ = writeln!(
+                    s,
+                    "| 30 % | {} (paper) | | {} | {} | {} | {} | |",
+                    r.compensator, p[0], p[1], p[2], p[3]
+                );
+            }
+        }
+        let diverged: Vec<&RunRecord> = self
+            .runs
+            .iter()
+            .filter(|r| r.diverged_at_tick.is_some())
+            .collect();
+        if !diverged.is_empty() {
+            let _ = writeln!(
+                s,
+                "\nDiverged runs (stopped at the divergence bound, left out of the statistics):\n"
+            );
+            for r in diverged {
+                let _ = writeln!(
+                    s,
+                    "- level {} %, sample {}, {}: tick {}; factors {:?}",
+                    r.level_pct,
+                    r.sample,
+                    r.compensator,
+                    r.diverged_at_tick.unwrap_or(0),
+                    r.factors.map(|f| (f * 1e4).round() / 1e4)
+                );
+            }
+        }
+        s
+    }
+
+    /// Every run as CSV: level, sample, compensator, factors, seed, status, criteria.
+    pub fn runs_csv(&self) -> String {
+        let mut s = format!(
+            "level_pct,sample,compensator,{},seed,diverged_at_tick,j2_pct,a2_pct,tau_d_ms,snr_db,j4_pct\n",
+            FACTORS.join(",")
+        );
+        for r in &self.runs {
+            let f: Vec<String> = r.factors.iter().map(|v| v.to_string()).collect();
+            let m = &r.metrics;
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{},{},{},{},{}",
+                r.level_pct,
+                r.sample,
+                r.compensator,
+                f.join(","),
+                r.seed,
+                r.diverged_at_tick.map_or(String::new(), |t| t.to_string()),
+                m.j2_pct,
+                m.a2_pct,
+                m.tau_d_ms,
+                m.snr_db,
+                m.j4_pct
+            );
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn latin_hypercube_puts_one_point_in_every_stratum() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let pts = latin_hypercube::<4>(50, &mut rng);
+        for d in 0..4 {
+            let mut strata: Vec<usize> = pts.iter().map(|p| (p[d] * 50.0) as usize).collect();
+            strata.sort();
+            assert_eq!(strata, (0..50).collect::<Vec<_>>());
+        }
+    }
+
+    #[test]
+    fn samples_respect_the_total_width_reading() {
+        let study = Study {
+            n: 20,
+            levels_pct: vec![30.0],
+            half_width: 0.5,
+            cases: vec![],
+            seed: 1,
+        };
+        let s = samples(&study);
+        assert_eq!(s.len(), 20);
+        let all: Vec<f64> = s.iter().flat_map(|(_, _, f)| f.to_vec()).collect();
+        assert!(all.iter().all(|&f| (0.85..1.15).contains(&f)));
+        assert!(all.iter().any(|&f| f < 0.87) && all.iter().any(|&f| f > 1.13));
+    }
+
+    #[test]
+    fn case_names_parse_back_and_plus_switches_every_extension() {
+        for case in Case::ALL {
+            assert_eq!(Case::parse(case.name()), Ok(case));
+        }
+        assert!(Case::parse("ambc++").unwrap_err().contains("ambc+"));
+        let mut c = rths_model::config::tests_support::paper();
+        Case::plus(CompensatorKind::Iff).apply(&mut c);
+        assert!(c.compensator.spring_estimate.enabled && !c.compensator.force_loop.enabled);
+        assert!(c.substructure.coupling.enabled && c.compensator.ambc.robust.enabled);
+        Case::paper(CompensatorKind::Ambc).apply(&mut c);
+        assert!(!c.compensator.spring_estimate.enabled && !c.compensator.ambc.robust.enabled);
+        assert_eq!(c.compensator.kind, CompensatorKind::Ambc);
+    }
+
+    #[test]
+    fn stats_of_a_small_set() {
+        let s = stat(&[1.0, 2.0, 3.0, 10.0, f64::NAN]);
+        assert_eq!((s.mean, s.median), (4.0, 2.5));
+        assert!((s.std - ((9.0f64 + 4.0 + 1.0 + 36.0) / 3.0).sqrt()).abs() < 1e-12);
+    }
+}

@@ -1,4 +1,5 @@
 //! Bad input gets one clear line naming the item and the value, exit code 2, and no panic.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod common;
 use common::{root, rths, stderr};

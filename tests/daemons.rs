@@ -1,4 +1,5 @@
 //! The three daemons over iceoryx2, driven through `scripts/run.sh` with the binaries of this build.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod common;
 use common::{bin_dir, config, json, logs, rths, run_sh, run_sh_command, send_signal, stderr};

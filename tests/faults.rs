@@ -1,6 +1,7 @@
 //! The fault-injection suite: one scripted scenario per fault, each asserting who stopped, how fast,
 //! the exit codes, and what the run directory holds. The daemons run with this build's binaries,
 //! free pacing, no real-time settings (so that the machine running the tests stays usable).
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod common;
 use common::{bin_dir, config, json, logs, rows, run_sh, run_sh_command, send_signal, stderr};

@@ -1,4 +1,5 @@
 //! The offline virtual test on the paper's case, through the real `rths` binary.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod common;
 use common::{root, rows, rths, stderr, summary};

@@ -1,4 +1,5 @@
 //! The studies through the real `rths` binary.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod common;
 use common::{rths, stderr};

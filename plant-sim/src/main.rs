@@ -297,7 +297,7 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
                 stats.tick(
                     k,
                     compute_measure + (now_ns() - t0_apply),
-                    ports.measurement.allocations() + ports.telemetry.allocations(),
+                    ports.ipc_allocations(),
                 );
                 ring.record_ns(t_closed - t_slot);
                 round_trip.record_ns(t_closed - header.sent_ns);
@@ -358,7 +358,7 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
         t0 + slot * period,
         period,
     );
-    let ipc_allocations = ports.measurement.allocations() + ports.telemetry.allocations();
+    let ipc_allocations = ports.ipc_allocations();
     let mut report = stats.report(Role::PlantSim, k, reason, &rt, ipc_allocations);
     report.error = failure.as_ref().map(|e| e.to_string());
     report.safe_hold = Some(hold);

@@ -1,4 +1,4 @@
-//! Evaluation criteria (Sec 2.4, MODEL.md §5): J2, A2, τ_d, SNR and J4.
+//! Evaluation criteria (Sec 2.4, docs/model.md §5): J2, A2, τ_d, SNR and J4.
 
 use rustfft::FftPlanner;
 use rustfft::num_complex::Complex;

@@ -1,4 +1,4 @@
-//! The model checks of MODEL.md, computed from a config: what `rths check-model` prints.
+//! The model checks of docs/model.md, computed from a config: what `rths check-model` prints.
 
 use crate::compensator::{Iff, inverse_coefficients};
 use crate::config::Config;

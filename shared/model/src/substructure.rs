@@ -1,4 +1,4 @@
-//! The numerical substructure (stories 2-3, Eq 7) and the target-force rule (MODEL.md §2).
+//! The numerical substructure (stories 2-3, Eq 7) and the target-force rule (docs/model.md §2).
 
 use crate::config::{Config, Integrator};
 use crate::lti::Discrete;
@@ -127,7 +127,7 @@ impl NumericalSubstructure {
     /// One tick: takes the ground acceleration and the specimen measurement of this tick, emits the
     /// target force from them and the floors' state at this tick, then integrates floors 2-3 over the
     /// tick with the inputs held. The force applied over [k, k+1) so rests on the measurement of
-    /// tick k: the coupling delay a lab has too (≈ 4.4 % J4 with a perfect rig, MODEL.md §2). With a
+    /// tick k: the coupling delay a lab has too (≈ 4.4 % J4 with a perfect rig, docs/model.md §2). With a
     /// coupling lead L the force emitted is extrapolated L ticks ahead, f + L·(f[k] - f[k-1]).
     #[inline]
     pub fn step(&mut self, ag: f64, x_e: f64, v_e: f64) -> Target {

@@ -1,5 +1,5 @@
 //! Adaptive model-based compensation (Eqs 17-20): x_c = A·X_t with A adapted online by a normalised
-//! gradient law on low-passed command and measurement (MODEL.md §4).
+//! gradient law on low-passed command and measurement (docs/model.md §4).
 
 use crate::config::RobustSection;
 use crate::filters::{BackwardDifferences, Butterworth4};

@@ -1,6 +1,6 @@
 //! The ideal rig: the target force applied exactly to the specimen, held over the tick. No actuator,
 //! no spring dynamics, no delay but the one tick every hybrid test has: what remains of J4 is the
-//! numerical coupling error alone (≈ 4.4 % for the paper's case, MODEL.md §2).
+//! numerical coupling error alone (≈ 4.4 % for the paper's case, docs/model.md §2).
 
 use super::{Command, Reading, Rig, RigFault};
 use crate::config::Config;

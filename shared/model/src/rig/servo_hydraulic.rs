@@ -1,5 +1,5 @@
 //! The virtual servo-hydraulic rig: servo-valve, actuator with control-structure interaction, piston,
-//! compliance spring and specimen (MODEL.md §3), with its sensors.
+//! compliance spring and specimen (docs/model.md §3), with its sensors.
 //!
 //! State [q, q̇, F, x_p, ẋ_p, x_e, ẋ_e], input the command x_c (held over the tick):
 //!
@@ -109,7 +109,7 @@ pub fn actuator_against_spring(act: &ActuatorSection, k: f64) -> TransferFunctio
     open.unity_feedback().monic()
 }
 
-/// The bare actuator against a unit spring in SI units, 1 N/m = 1e-6 kN/mm (MODEL.md §3, Eq 18):
+/// The bare actuator against a unit spring in SI units, 1 N/m = 1e-6 kN/mm (docs/model.md §3, Eq 18):
 /// the model the AMBC starts from.
 pub fn bare_actuator(act: &ActuatorSection) -> TransferFunction {
     const UNIT_SPRING_KN_PER_MM: f64 = 1e-6;
@@ -239,7 +239,7 @@ mod tests {
             assert!(phase_err < 1.0, "{f} Hz: phase off by {phase_err:.2}°");
             f *= 1.05;
         }
-        // MODEL.md's spot values at 10 Hz.
+        // docs/model.md's spot values at 10 Hz.
         let g = rig.piston_response_at_hz(10.0);
         assert!(
             (g.norm() - 0.673).abs() < 0.002 && (g.arg().to_degrees() + 64.8).abs() < 0.2,

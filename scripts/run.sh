@@ -64,21 +64,37 @@ trap stop_all INT TERM
 
 first_failed=""
 first_code=0
-remaining=${#pids[@]}
-while [ "$remaining" -gt 0 ]; do
-  done_pid=""
-  wait -n -p done_pid
-  code=$?
-  [ -n "${done_pid:-}" ] || continue   # a trapped signal interrupted the wait
-  remaining=$((remaining - 1))
+declare -A ended=()
+# One daemon has ended with `code`: the first to fail decides run.sh's exit code and stops the others.
+ended_with() {
+  local pid=$1 code=$2 i
+  [ -z "${ended[$pid]:-}" ] || return 0
+  ended[$pid]=$code
   for i in "${!pids[@]}"; do
-    [ "${pids[$i]}" = "$done_pid" ] || continue
+    [ "${pids[$i]}" = "$pid" ] || continue
     # After a stop signal, 130 (stopped before the test started) is a clean exit too.
     if [ "$code" -ne 0 ] && [ -z "$first_failed" ] && ! { [ $stopping -eq 1 ] && [ "$code" -eq 130 ]; }; then
       first_failed=${roles[$i]}; first_code=$code
       stop_all   # the others stop now instead of at their input timeouts
     fi
   done
+}
+while [ "${#ended[@]}" -lt "${#pids[@]}" ]; do
+  done_pid=""
+  wait -n -p done_pid
+  code=$?
+  if [ -n "${done_pid:-}" ]; then
+    ended_with "$done_pid" "$code"
+  elif [ "$code" -eq 127 ]; then
+    # No child left to wait for: bash reaped them already (daemons that fail together at start-up
+    # can end inside a trap). `wait PID` still knows each one's status, so the loop always ends.
+    for pid in "${pids[@]}"; do
+      [ -n "${ended[$pid]:-}" ] && continue
+      wait "$pid"
+      ended_with "$pid" "$?"
+    done
+  fi
+  # Otherwise a trapped signal interrupted the wait: wait again.
 done
 
 # A controller that died wrote no summary: rebuild one from the samples kept, marked incomplete.

@@ -34,32 +34,199 @@ pub struct FrequencyEvaluation {
     pub delay_s: f64,
 }
 
+/// The sums of the frequency evaluation over one stretch of the signals: Σ|I|², Σ|I|²·f and Σ O·conj(I)
+/// over the one-sided spectra of that stretch.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SpectralSums {
+    p: f64,
+    pf: f64,
+    cross: Complex<f64>,
+}
+
+impl SpectralSums {
+    /// The sums of `target` and `measured` (the same length) sampled at `fs_hz`.
+    pub fn of(target: &[f64], measured: &[f64], fs_hz: f64) -> Self {
+        let n = target.len().min(measured.len());
+        let mut sums = SpectralSums::default();
+        if n == 0 {
+            return sums;
+        }
+        let fft = FftPlanner::<f64>::new().plan_fft_forward(n);
+        let spectrum = |x: &[f64]| {
+            let mut buf: Vec<Complex<f64>> = x[..n].iter().map(|&v| Complex::new(v, 0.0)).collect();
+            fft.process(&mut buf);
+            buf
+        };
+        let (i_spec, o_spec) = (spectrum(target), spectrum(measured));
+        for k in 1..=n / 2 {
+            let f = k as f64 * fs_hz / n as f64;
+            let pi = i_spec[k].norm_sqr();
+            sums.p += pi;
+            sums.pf += pi * f;
+            sums.cross += o_spec[k] * i_spec[k].conj();
+        }
+        sums
+    }
+
+    /// The sums of two stretches together.
+    pub fn add(&mut self, other: &SpectralSums) {
+        self.p += other.p;
+        self.pf += other.pf;
+        self.cross += other.cross;
+    }
+
+    /// The frequency evaluation these sums give.
+    pub fn evaluation(&self) -> FrequencyEvaluation {
+        let fei = self.cross / self.p;
+        let f_eq_hz = self.pf / self.p;
+        let phase_rad = fei.im.atan2(fei.re);
+        FrequencyEvaluation {
+            f_eq_hz,
+            amplitude: fei.norm(),
+            phase_rad,
+            delay_s: -phase_rad / (2.0 * std::f64::consts::PI * f_eq_hz),
+        }
+    }
+}
+
 /// FEI = Σ (O/I)|I|² / Σ|I|² = Σ O·conj(I) / Σ|I|² over the one-sided spectra, and the delay it implies.
 pub fn frequency_evaluation(target: &[f64], measured: &[f64], fs_hz: f64) -> FrequencyEvaluation {
-    let n = target.len().min(measured.len());
-    let fft = FftPlanner::<f64>::new().plan_fft_forward(n);
-    let spectrum = |x: &[f64]| {
-        let mut buf: Vec<Complex<f64>> = x[..n].iter().map(|&v| Complex::new(v, 0.0)).collect();
-        fft.process(&mut buf);
-        buf
-    };
-    let (i_spec, o_spec) = (spectrum(target), spectrum(measured));
-    let (mut p, mut pf, mut cross) = (0.0, 0.0, Complex::new(0.0, 0.0));
-    for k in 1..=n / 2 {
-        let f = k as f64 * fs_hz / n as f64;
-        let pi = i_spec[k].norm_sqr();
-        p += pi;
-        pf += pi * f;
-        cross += o_spec[k] * i_spec[k].conj();
+    SpectralSums::of(target, measured, fs_hz).evaluation()
+}
+
+/// Ticks of one stretch of the frequency evaluation in a running test: a test up to this long (64 s
+/// at 4096 Hz) is evaluated over its whole signal; a longer one stretch by stretch, whose spectral sums
+/// add up, so that the memory it takes does not grow with the test (16 bytes a tick of the stretch).
+pub const FEI_STRETCH_TICKS: usize = 1 << 18;
+
+/// The criteria of a test accumulated tick by tick, in memory that does not grow with its length.
+#[derive(Debug, Clone)]
+pub struct Accumulator {
+    fs_hz: f64,
+    ticks: usize,
+    err_x: f64,
+    norm_x: f64,
+    err_f: f64,
+    norm_f: f64,
+    err_j4: f64,
+    norm_j4: f64,
+    signal: f64,
+    noise: f64,
+    peak_f_t: f64,
+    peak_x_p: f64,
+    stretch_t: Vec<f64>,
+    stretch_p: Vec<f64>,
+    spectral: SpectralSums,
+}
+
+/// One tick's signals as the criteria read them.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TickSignals {
+    /// Target displacement, mm.
+    pub x_t: f64,
+    /// Measured piston displacement, mm.
+    pub x_p: f64,
+    /// Target force, kN.
+    pub f_t: f64,
+    /// Measured force, kN.
+    pub f_m: f64,
+    /// True spring force, kN (NaN where unknown).
+    pub f_true: f64,
+    /// Measured specimen displacement, mm.
+    pub x_e: f64,
+    /// The reference structure's floor-1 displacement, mm.
+    pub x1_ref: f64,
+}
+
+/// The criteria of a finished test, with its length and peaks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evaluation {
+    /// Ticks evaluated.
+    pub ticks: usize,
+    /// The criteria.
+    pub metrics: Metrics,
+    /// Peak |f_t|, kN.
+    pub peak_f_t_kn: f64,
+    /// Peak |x_p|, mm.
+    pub peak_x_p_mm: f64,
+}
+
+impl Accumulator {
+    /// An empty accumulator for a test at `fs_hz`; all its memory is allocated here.
+    pub fn new(fs_hz: f64) -> Self {
+        Accumulator {
+            fs_hz,
+            ticks: 0,
+            err_x: 0.0,
+            norm_x: 0.0,
+            err_f: 0.0,
+            norm_f: 0.0,
+            err_j4: 0.0,
+            norm_j4: 0.0,
+            signal: 0.0,
+            noise: 0.0,
+            peak_f_t: 0.0,
+            peak_x_p: 0.0,
+            stretch_t: Vec::with_capacity(FEI_STRETCH_TICKS),
+            stretch_p: Vec::with_capacity(FEI_STRETCH_TICKS),
+            spectral: SpectralSums::default(),
+        }
     }
-    let fei = cross / p;
-    let f_eq_hz = pf / p;
-    let phase_rad = fei.im.atan2(fei.re);
-    FrequencyEvaluation {
-        f_eq_hz,
-        amplitude: fei.norm(),
-        phase_rad,
-        delay_s: -phase_rad / (2.0 * std::f64::consts::PI * f_eq_hz),
+
+    /// Adds one tick (in tick order). Every FEI_STRETCH_TICKS ticks this takes one FFT of the stretch:
+    /// keep it off a real-time loop's thread.
+    pub fn add(&mut self, s: &TickSignals) {
+        self.ticks += 1;
+        self.err_x += (s.x_p - s.x_t) * (s.x_p - s.x_t);
+        self.norm_x += s.x_t * s.x_t;
+        self.err_f += (s.f_m - s.f_t) * (s.f_m - s.f_t);
+        self.norm_f += s.f_t * s.f_t;
+        self.err_j4 += (s.x_e - s.x1_ref) * (s.x_e - s.x1_ref);
+        self.norm_j4 += s.x1_ref * s.x1_ref;
+        let n = s.f_m - s.f_true;
+        self.signal += s.f_true * s.f_true;
+        self.noise += n * n;
+        self.peak_f_t = self.peak_f_t.max(s.f_t.abs());
+        self.peak_x_p = self.peak_x_p.max(s.x_p.abs());
+        self.stretch_t.push(s.x_t);
+        self.stretch_p.push(s.x_p);
+        if self.stretch_t.len() == FEI_STRETCH_TICKS {
+            self.close_stretch();
+        }
+    }
+
+    fn close_stretch(&mut self) {
+        if !self.stretch_t.is_empty() {
+            let sums = SpectralSums::of(&self.stretch_t, &self.stretch_p, self.fs_hz);
+            self.spectral.add(&sums);
+            self.stretch_t.clear();
+            self.stretch_p.clear();
+        }
+    }
+
+    /// Ticks added so far.
+    pub fn ticks(&self) -> usize {
+        self.ticks
+    }
+
+    /// The criteria of every tick added.
+    pub fn finish(mut self) -> Evaluation {
+        self.close_stretch();
+        let fe = self.spectral.evaluation();
+        let pct = |err: f64, norm: f64| 100.0 * (err / norm).sqrt();
+        Evaluation {
+            ticks: self.ticks,
+            metrics: Metrics {
+                j2_pct: pct(self.err_x, self.norm_x),
+                a2_pct: pct(self.err_f, self.norm_f),
+                tau_d_ms: 1e3 * fe.delay_s,
+                fei_amplitude: fe.amplitude,
+                snr_db: 10.0 * (self.signal / self.noise).log10(),
+                j4_pct: pct(self.err_j4, self.norm_j4),
+            },
+            peak_f_t_kn: self.peak_f_t,
+            peak_x_p_mm: self.peak_x_p,
+        }
     }
 }
 

@@ -41,6 +41,9 @@ pub struct Config {
     /// Deliberate faults, for tests of the real-time behaviour; none by default.
     #[serde(default)]
     pub faults: FaultsSection,
+    /// What the summary's realizability verdict is measured against.
+    #[serde(default)]
+    pub realizability: crate::realizability::RealizabilitySection,
 }
 
 /// The daemon a fault is injected into.
@@ -171,6 +174,9 @@ pub struct GroundMotionSection {
     /// Acceleration unit of a CSV record (`.AT2` files are always in g).
     #[serde(default)]
     pub csv_units: AccelUnit,
+    /// Interpolation onto the tick grid and the taper at the start.
+    #[serde(default)]
+    pub reading: crate::record_reading::RecordReadingSection,
 }
 
 /// The reference structure: three lumped masses, story stiffnesses and modal damping.
@@ -206,6 +212,8 @@ pub struct CouplingSection {
     pub enabled: bool,
     /// Ticks ahead: f_t + lead·(f_t[k] - f_t[k-1]).
     pub lead_ticks: f64,
+    /// Low-pass of the change f_t[k] - f_t[k-1] before it is extrapolated, Hz (0: raw).
+    pub lowpass_hz: f64,
 }
 
 impl Default for CouplingSection {
@@ -213,6 +221,7 @@ impl Default for CouplingSection {
         CouplingSection {
             enabled: false,
             lead_ticks: 0.5,
+            lowpass_hz: 0.0,
         }
     }
 }
@@ -462,6 +471,9 @@ pub struct CompensatorSection {
     /// Slow outer loop on the measured force.
     #[serde(default)]
     pub force_loop: ForceLoopSection,
+    /// How the target's derivatives are taken (raw or low-passed backward differences).
+    #[serde(default)]
+    pub derivatives: crate::compensator::DerivativesSection,
 }
 
 /// Recursive least squares with forgetting on f_m = kc·(x_p - x_e), for every compensator.
@@ -693,6 +705,7 @@ impl Config {
             "ground_motion.pga_fraction",
             self.ground_motion.pga_fraction,
         )?;
+        self.ground_motion.reading.validate()?;
         let s = &self.structure;
         for i in 0..3 {
             positive(
@@ -782,6 +795,9 @@ impl Config {
             ));
         }
         self.validate_force_tracking()?;
+        self.compensator.derivatives.validate(t.fs_hz)?;
+        crate::coupling_lead::validate_lowpass(self.substructure.coupling.lowpass_hz, t.fs_hz)?;
+        self.realizability.validate()?;
         let u = &self.rig.udp;
         for (key, addr) in [("rig.udp.target", &u.target), ("rig.udp.bind", &u.bind)] {
             if addr.parse::<std::net::SocketAddr>().is_err() {

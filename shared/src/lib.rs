@@ -5,16 +5,19 @@
 //! The physics, in the order a tick uses it:
 //! - [`config`]: the test configuration, validated before anything runs; [`error`]: input errors;
 //!   [`cli`]: the command-line overrides every binary shares.
-//! - [`record`]: ground-motion records (CSV, PEER `.AT2`) on the tick grid.
+//! - [`record`]: ground-motion records (CSV, PEER `.AT2`) on the tick grid; [`record_reading`]: linear
+//!   or spline interpolation, the taper and the at-rest check.
 //! - [`lti`]: fixed-step discretisation (RK4 with held inputs, exact ZOH); [`transfer`]: transfer functions.
 //! - [`structure`]: the reference structure (M, K, modal C) and its simulation, the ground truth.
-//! - [`substructure`]: the numerical substructure (Eq 7) and the target-force rule.
+//! - [`substructure`]: the numerical substructure (Eq 7) and the target-force rule; [`coupling_lead`]:
+//!   the target force's extrapolation against the coupling delay.
 //! - [`rig`]: the rig contract and its rigs: the virtual servo-hydraulic rig with spring and specimen,
 //!   the ideal force source, the UDP bridge; [`sensors`]: noise and D/A.
 //! - [`compensator`]: none, IFF and AMBC; [`filters`]: backward differences and Butterworth.
 //! - [`force_tracking`]: the spring-stiffness estimate and the outer force loop, for every compensator.
 //! - [`safety`]: the test's state machine, the rig envelope, health checks, the ramp to a safe hold.
-//! - [`simulation`]: the whole virtual test tick by tick; [`metrics`]: J2, A2, τ_d, SNR, J4.
+//! - [`simulation`]: the whole virtual test tick by tick; [`metrics`]: J2, A2, τ_d, SNR, J4;
+//!   [`realizability`]: whether the commands fit a real converter and actuator.
 //! - [`output`]: `samples.csv`, `summary.json`, the samples writer; [`model_check`]: MODEL.md's checks.
 //!
 //! Real time, for the daemons:
@@ -29,6 +32,7 @@
 pub mod cli;
 pub mod compensator;
 pub mod config;
+pub mod coupling_lead;
 pub mod daemon;
 pub mod error;
 pub mod filters;
@@ -42,8 +46,10 @@ pub mod monitor;
 pub mod montecarlo;
 pub mod output;
 pub mod plots;
+pub mod realizability;
 pub mod realtime;
 pub mod record;
+pub mod record_reading;
 pub mod rig;
 pub mod safety;
 pub mod sensors;

@@ -146,6 +146,10 @@ pub struct RunRecord {
     pub seed: u64,
     /// The tick at which the run diverged and was stopped, if it did.
     pub diverged_at_tick: Option<usize>,
+    /// Whether its commands fit the converter's range and the actuator's capacity.
+    pub realizable: bool,
+    /// Peak |x_c|, mm.
+    pub peak_x_c_mm: f64,
     /// Criteria (over the ticks that ran).
     pub metrics: Metrics,
 }
@@ -204,6 +208,8 @@ pub struct TableRow {
     pub completed: usize,
     /// Runs that diverged and were stopped (not in the statistics).
     pub diverged: usize,
+    /// Runs whose commands were realizable (of all runs, diverged or not).
+    pub realizable: usize,
     /// A2, %.
     pub a2_pct: Stat,
     /// J2, %.
@@ -278,6 +284,11 @@ pub fn run_study(
                 let scale = c.ground_motion.pga_fraction / base.ground_motion.pga_fraction;
                 let ag: Vec<f64> = ag_base.iter().map(|a| a * scale).collect();
                 let r = run(&c, &ag);
+                let mut check = crate::realizability::Realizability::of(&c);
+                for (k, s) in r.samples.iter().enumerate() {
+                    check.push(k as u64, s.x_c, s.x_t, s.f_m);
+                }
+                let verdict = check.report();
                 progress();
                 RunRecord {
                     level_pct: level,
@@ -290,6 +301,8 @@ pub fn run_study(
                         Outcome::Tripped(t) => Some(t.tick as usize),
                         Outcome::Completed => None,
                     },
+                    realizable: verdict.realizable,
+                    peak_x_c_mm: verdict.peak_x_c_mm,
                     metrics: r.metrics,
                 }
             })
@@ -314,6 +327,7 @@ pub fn run_study(
                 compensator: kind.name(),
                 completed: ok.len(),
                 diverged: row.len() - ok.len(),
+                realizable: row.iter().filter(|r| r.realizable).count(),
                 a2_pct: col(|m| m.a2_pct),
                 j2_pct: col(|m| m.j2_pct),
                 tau_d_ms: col(|m| m.tau_d_ms),
@@ -361,9 +375,9 @@ impl StudyResult {
         let _ = writeln!(s, "Cells: mean ± std (median) over the completed runs.\n");
         let _ = writeln!(
             s,
-            "| level | case | runs ok / diverged | A2 [%] | J2 [%] | τ_d [ms] | SNR [dB] | J4 [%] |"
+            "| level | case | runs ok / diverged | realizable | A2 [%] | J2 [%] | τ_d [ms] | SNR [dB] | J4 [%] |"
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
         let cell = |st: &Stat, digits: usize| {
             format!(
                 "{:.d$} ± {:.d$} ({:.d$})",
@@ -376,11 +390,12 @@ impl StudyResult {
         for r in &self.table {
             let _ = writeln!(
                 s,
-                "| {} % | {} | {} / {} | {} | {} | {} | {} | {} |",
+                "| {} % | {} | {} / {} | {} | {} | {} | {} | {} | {} |",
                 r.level_pct,
                 r.compensator,
                 r.completed,
                 r.diverged,
+                r.realizable,
                 cell(&r.a2_pct, 2),
                 cell(&r.j2_pct, 3),
                 cell(&r.tau_d_ms, 3),
@@ -392,7 +407,7 @@ impl StudyResult {
             {
                 let _ = writeln!(
                     s,
-                    "| 30 % | {} (paper) | | {} | {} | {} | {} | |",
+                    "| 30 % | {} (paper) | | | {} | {} | {} | {} | |",
                     r.compensator, p[0], p[1], p[2], p[3]
                 );
             }
@@ -425,7 +440,7 @@ impl StudyResult {
     /// Every run as CSV: level, sample, compensator, factors, seed, status, criteria.
     pub fn runs_csv(&self) -> String {
         let mut s = format!(
-            "level_pct,sample,compensator,{},seed,diverged_at_tick,j2_pct,a2_pct,tau_d_ms,snr_db,j4_pct\n",
+            "level_pct,sample,compensator,{},seed,diverged_at_tick,realizable,peak_x_c_mm,j2_pct,a2_pct,tau_d_ms,snr_db,j4_pct\n",
             FACTORS.join(",")
         );
         for r in &self.runs {
@@ -433,13 +448,15 @@ impl StudyResult {
             let m = &r.metrics;
             let _ = writeln!(
                 s,
-                "{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 r.level_pct,
                 r.sample,
                 r.compensator,
                 f.join(","),
                 r.seed,
                 r.diverged_at_tick.map_or(String::new(), |t| t.to_string()),
+                r.realizable,
+                r.peak_x_c_mm,
                 m.j2_pct,
                 m.a2_pct,
                 m.tau_d_ms,

@@ -88,6 +88,10 @@ pub struct Summary {
     pub peak_f_t_kn: f64,
     /// Peak piston displacement, mm.
     pub peak_x_p_mm: f64,
+    /// How the record was put onto the tick grid (interpolation, taper at the start).
+    pub record_reading: crate::record_reading::RecordReadingSection,
+    /// Whether the commands could drive a real rig: D/A range, activity, force capacity.
+    pub realizability: crate::realizability::RealizabilityReport,
     /// Wall time of the simulation, s.
     pub wall_time_s: f64,
 }
@@ -112,6 +116,10 @@ impl Summary {
             Outcome::Tripped(t) => Some(t.to_string()),
             _ => None,
         };
+        let mut check = crate::realizability::Realizability::of(config);
+        for (k, s) in result.samples.iter().enumerate() {
+            check.push(k as u64, s.x_c, s.x_t, s.f_m);
+        }
         Summary {
             test: config.test.name.clone(),
             compensator: config.compensator.kind.name(),
@@ -130,6 +138,8 @@ impl Summary {
             metrics: result.metrics,
             peak_f_t_kn: peak(|s| s.f_t),
             peak_x_p_mm: peak(|s| s.x_p),
+            record_reading: config.ground_motion.reading.clone(),
+            realizability: check.report(),
             wall_time_s,
         }
     }

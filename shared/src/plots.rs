@@ -482,15 +482,37 @@ pub fn run_figures(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
         })
         .collect();
     lines(&params, &t, "time [s]", &panels)?;
+    // What the converter must put out: the command against the target it compensates.
+    let x_c = col(|s| s.x_c);
+    let activity: Vec<f64> = x_c.iter().zip(&x_t).map(|(c, t)| c - t).collect();
+    let command = out.join("command");
+    lines(
+        &command,
+        &t,
+        "time [s]",
+        &[
+            Panel {
+                title: "Command x_c against the target x_t".into(),
+                y_label: "mm".into(),
+                lines: vec![("x_t", &x_t), ("x_c", &x_c)],
+            },
+            Panel {
+                title: "Command activity x_c - x_t".into(),
+                y_label: "mm".into(),
+                lines: vec![("x_c - x_t", &activity)],
+            },
+        ],
+    )?;
     let ssp = out.join("subspace");
     subspace(
         &ssp,
         &[
             ("force [kN]", &f_t, &f_m),
             ("displacement [mm]", &x_t, &x_p),
+            ("command x_c [mm]", &x_t, &x_c),
         ],
     )?;
-    Ok([history, params, ssp]
+    Ok([history, params, command, ssp]
         .iter()
         .flat_map(|p| [p.with_extension("png"), p.with_extension("svg")])
         .collect())

@@ -201,11 +201,13 @@ pub struct RunResult {
 /// Loads the config's ground motion onto the tick grid.
 pub fn ground_motion(c: &Config) -> Result<Vec<f64>, InputError> {
     let r = Record::load(&c.ground_motion.record, c.ground_motion.csv_units)?;
-    Ok(r.on_tick_grid(
+    crate::record_reading::tick_grid(
+        &r,
         c.test.fs_hz,
         c.ground_motion.pga_fraction,
         c.test.duration_s,
-    ))
+        &c.ground_motion.reading,
+    )
 }
 
 /// Every stage of a virtual test, ready to tick.

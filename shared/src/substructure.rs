@@ -62,8 +62,7 @@ pub struct NumericalSubstructure {
     pub rule: TargetForceRule,
     step: Discrete<4, 3>,
     state: SVector<f64, 4>,
-    lead_ticks: f64,
-    last_force: f64,
+    lead: crate::coupling_lead::CouplingLead,
 }
 
 impl NumericalSubstructure {
@@ -79,7 +78,11 @@ impl NumericalSubstructure {
         );
         let coupling = &config.substructure.coupling;
         if coupling.enabled {
-            ns.lead_ticks = coupling.lead_ticks;
+            ns.lead = crate::coupling_lead::CouplingLead::new(
+                coupling.lead_ticks,
+                coupling.lowpass_hz,
+                config.test.fs_hz,
+            );
         }
         ns
     }
@@ -119,8 +122,7 @@ impl NumericalSubstructure {
             rule,
             step: Discrete::new(&a, &b, dt, method),
             state: SVector::zeros(),
-            lead_ticks: 0.0,
-            last_force: 0.0,
+            lead: crate::coupling_lead::CouplingLead::none(),
         }
     }
 
@@ -135,11 +137,10 @@ impl NumericalSubstructure {
         let v_n = [self.state[2], self.state[3]];
         let f = self.rule.force(ag, x_e, v_e, x_n, v_n);
         let target = Target {
-            f_t: f + self.lead_ticks * (f - self.last_force),
+            f_t: self.lead.step(f),
             x_n,
             v_n,
         };
-        self.last_force = f;
         self.step
             .step(&mut self.state, &SVector::<f64, 3>::new(ag, x_e, v_e));
         target

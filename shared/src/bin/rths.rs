@@ -862,6 +862,27 @@ fn simulate(args: &SimulateArgs) -> Result<ExitCode, ExitCode> {
             summary.metrics.j4_pct,
             summary.wall_time_s
         );
+        let r = &summary.realizability;
+        println!(
+            "commands: peak |x_c| {:.3} mm (x_t {:.3} mm), {} ticks beyond ±{} mm, activity {:.4} mm rms{}, \
+             chatter {:.2e} mm rms{}, peak force {:.3} of {} kN; realizable: {} ({})",
+            r.peak_x_c_mm,
+            r.peak_x_t_mm,
+            r.clipped_ticks,
+            r.converter_range_mm,
+            r.activity_rms_mm,
+            r.quiet_tail_activity_rms_mm
+                .map_or(String::new(), |a| format!(" ({a:.4} mm in the quiet tail)")),
+            r.chatter_rms_mm,
+            r.quiet_tail_chatter_rms_mm
+                .map_or(String::new(), |a| format!(
+                    " ({a:.2e} mm in the quiet tail)"
+                )),
+            r.peak_force_kn,
+            r.actuator_capacity_kn,
+            r.realizable,
+            r.reason
+        );
     }
     match result.outcome {
         Outcome::Completed => Ok(ExitCode::SUCCESS),

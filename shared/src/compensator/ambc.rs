@@ -1,6 +1,7 @@
 //! Adaptive model-based compensation (Eqs 17-20): x_c = A·X_t with A adapted online by a normalised
 //! gradient law on low-passed command and measurement (MODEL.md §4).
 
+use super::derivatives::TargetDerivatives;
 use crate::config::RobustSection;
 use crate::filters::{BackwardDifferences, Butterworth4};
 
@@ -21,7 +22,7 @@ pub struct Ambc {
     dt: f64,
     integrator: [f64; 4],
     a: [f64; 4],
-    target: BackwardDifferences,
+    target: TargetDerivatives,
     measured: BackwardDifferences,
     command_filter: Butterworth4,
     measured_filter: Butterworth4,
@@ -43,7 +44,7 @@ impl Ambc {
             dt,
             integrator: a_ini,
             a: a_ini.map(|v| v.max(0.0)),
-            target: BackwardDifferences::new(dt),
+            target: TargetDerivatives::raw(dt),
             measured: BackwardDifferences::new(dt),
             command_filter: Butterworth4::new(fc_hz, fs_hz),
             measured_filter: Butterworth4::new(fc_hz, fs_hz),
@@ -62,6 +63,12 @@ impl Ambc {
             leakage_dt: r.leakage_per_s * self.dt,
             dead_zone: r.dead_zone_mm,
         });
+        self
+    }
+
+    /// The same law with the target's derivatives taken by `d` (low-passed) instead of raw differences.
+    pub fn with_derivatives(mut self, d: TargetDerivatives) -> Self {
+        self.target = d;
         self
     }
 

@@ -1,14 +1,17 @@
 //! Inverse feedforward (Eqs 12-16): the inverse of a third-order plant model as a 4-tap FIR.
 
+use super::derivatives::TargetDerivatives;
 use crate::filters::difference_weights;
 use crate::transfer::TransferFunction;
 
-/// x_c[k] = Σᵢ kᵢ x_t[k-i], the taps from a model's inverse with backward differences.
+/// x_c[k] = Σᵢ kᵢ x_t[k-i], the taps from a model's inverse with backward differences; or, with
+/// low-passed derivatives, x_c = A·[x_t, ẋ_t, ẍ_t, x⃛_t] with the derivatives so taken.
 #[derive(Debug, Clone)]
 pub struct Iff {
     taps: [f64; 4],
     coefficients: [f64; 4],
     past: [f64; 3],
+    derivatives: Option<TargetDerivatives>,
 }
 
 impl Iff {
@@ -21,7 +24,14 @@ impl Iff {
             taps,
             coefficients: a,
             past: [0.0; 3],
+            derivatives: None,
         }
+    }
+
+    /// The same inverse applied to the given (low-passed) derivatives instead of the 4-tap FIR.
+    pub fn with_derivatives(mut self, d: TargetDerivatives) -> Self {
+        self.derivatives = Some(d);
+        self
     }
 
     /// The FIR taps k0..k3.
@@ -37,6 +47,11 @@ impl Iff {
     /// Filters the next target sample.
     #[inline]
     pub fn step(&mut self, x_t: f64) -> f64 {
+        if let Some(d) = &mut self.derivatives {
+            let x = d.push(x_t);
+            let a = self.coefficients;
+            return a[0] * x[0] + a[1] * x[1] + a[2] * x[2] + a[3] * x[3];
+        }
         let [x1, x2, x3] = self.past;
         self.past = [x_t, x1, x2];
         let k = self.taps;

@@ -5,9 +5,11 @@
 //! for none, the inverse of a fixed model for IFF, and adapted online for AMBC.
 
 mod ambc;
+pub mod derivatives;
 mod iff;
 
 pub use ambc::Ambc;
+pub use derivatives::{DerivativesSection, TargetDerivatives};
 pub use iff::Iff;
 
 use crate::config::{CompensatorKind, Config};
@@ -36,7 +38,7 @@ pub enum Compensator {
     /// x_c = x_t.
     None,
     /// Fixed 4-tap inverse feedforward.
-    Iff(Iff),
+    Iff(Box<Iff>),
     /// Adaptive model-based compensation.
     Ambc(Box<Ambc>),
 }
@@ -48,16 +50,26 @@ impl Compensator {
             CompensatorKind::None => Compensator::None,
             CompensatorKind::Iff => {
                 let i = &c.compensator.iff;
-                Compensator::Iff(Iff::new(
+                let iff = Iff::new(
                     &TransferFunction::new(vec![i.model_gain], i.model_denominator.to_vec()),
                     c.dt(),
-                ))
+                );
+                let d = &c.compensator.derivatives;
+                Compensator::Iff(Box::new(if d.filtered() {
+                    iff.with_derivatives(TargetDerivatives::new(d, c.test.fs_hz))
+                } else {
+                    iff
+                }))
             }
             CompensatorKind::Ambc => {
                 let a = &c.compensator.ambc;
                 let a_ini = a_ini(&c.actuator);
                 let gamma = a.log10_gamma.map(|g| 10f64.powf(g));
-                let ambc = Ambc::new(a_ini, gamma, a.filter_cutoff_hz, c.test.fs_hz);
+                let mut ambc = Ambc::new(a_ini, gamma, a.filter_cutoff_hz, c.test.fs_hz);
+                let d = &c.compensator.derivatives;
+                if d.filtered() {
+                    ambc = ambc.with_derivatives(TargetDerivatives::new(d, c.test.fs_hz));
+                }
                 Compensator::Ambc(Box::new(if a.robust.enabled {
                     ambc.robust(&a.robust)
                 } else {

@@ -1,0 +1,277 @@
+//! How a ground-motion record is put onto the tick grid: the interpolation between its samples, a
+//! taper at its start, and the check that a test starts at rest.
+//!
+//! Linear interpolation (what Simulink's From Workspace does, the paper's reading) leaves a kink at
+//! every record sample; the compensators' second and third differences turn each kink into a spike of
+//! the command. A natural cubic spline through the same samples is twice continuously differentiable,
+//! so its differences stay bounded. A record that does not start at rest is a step of the target force
+//! at tick 0; it is either tapered in or refused.
+
+use crate::error::InputError;
+use crate::record::Record;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Interpolation between the record's samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Interpolation {
+    /// Straight lines between samples (the paper's reading).
+    #[default]
+    Linear,
+    /// A natural cubic spline through the samples (continuous second derivative).
+    CubicSpline,
+}
+
+impl Interpolation {
+    /// The name used in configs and summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Interpolation::Linear => "linear",
+            Interpolation::CubicSpline => "cubic-spline",
+        }
+    }
+}
+
+/// `[ground_motion.reading]`: the interpolation and the taper at the record's start.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordReadingSection {
+    /// Interpolation onto the tick grid.
+    pub interpolation: Interpolation,
+    /// Length of a cosine (Hann) taper 0.5·(1 - cos(π t / T)) over the first T seconds, s (0: none).
+    pub taper_in_s: f64,
+}
+
+impl Default for RecordReadingSection {
+    fn default() -> Self {
+        RecordReadingSection {
+            interpolation: Interpolation::Linear,
+            taper_in_s: 0.0,
+        }
+    }
+}
+
+impl RecordReadingSection {
+    /// Checks the taper length.
+    pub fn validate(&self) -> Result<(), InputError> {
+        let t = self.taper_in_s;
+        if !(t.is_finite() && t >= 0.0) {
+            return Err(InputError::invalid(
+                "ground_motion.reading.taper_in_s",
+                t,
+                "must be a finite number of seconds, 0 or more",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A record's first sample counts as at rest when it is within this fraction of the record's peak.
+pub const AT_REST_FRACTION: f64 = 1e-3;
+
+/// Second derivatives of the natural cubic spline through (t, y) (zero at both ends).
+fn spline_second_derivatives(t: &[f64], y: &[f64]) -> Vec<f64> {
+    let n = t.len();
+    let mut m = vec![0.0; n];
+    if n < 3 {
+        return m;
+    }
+    // Thomas algorithm on the interior equations
+    // h[i-1]·M[i-1] + 2(h[i-1] + h[i])·M[i] + h[i]·M[i+1] = 6·(slope[i] - slope[i-1]).
+    let h: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    let mut diag = vec![0.0; n];
+    let mut rhs = vec![0.0; n];
+    for i in 1..n - 1 {
+        diag[i] = 2.0 * (h[i - 1] + h[i]);
+        rhs[i] = 6.0 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1]);
+    }
+    for i in 2..n - 1 {
+        let w = h[i - 1] / diag[i - 1];
+        diag[i] -= w * h[i - 1];
+        rhs[i] -= w * rhs[i - 1];
+    }
+    for i in (1..n - 1).rev() {
+        m[i] = (rhs[i] - h[i] * m[i + 1]) / diag[i];
+    }
+    m
+}
+
+/// The record scaled by `scale` on the ticks t_k = k/fs (within `duration_s` when given), read by
+/// `reading`, starting at the record's first sample. With linear interpolation and no taper this is
+/// exactly [`Record::on_tick_grid`]. A record whose first value is not at rest is refused unless
+/// tapered in.
+pub fn tick_grid(
+    record: &Record,
+    fs_hz: f64,
+    scale: f64,
+    duration_s: Option<f64>,
+    reading: &RecordReadingSection,
+) -> Result<Vec<f64>, InputError> {
+    let mut ag = match reading.interpolation {
+        Interpolation::Linear => record.on_tick_grid(fs_hz, scale, duration_s),
+        Interpolation::CubicSpline => spline_grid(record, fs_hz, scale, duration_s),
+    };
+    if reading.taper_in_s > 0.0 {
+        let ticks = (reading.taper_in_s * fs_hz).ceil() as usize;
+        for (k, a) in ag.iter_mut().enumerate().take(ticks) {
+            let t = k as f64 / fs_hz;
+            *a *= 0.5 * (1.0 - (PI * t / reading.taper_in_s).cos());
+        }
+    }
+    let peak = ag.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+    let first = ag.first().copied().unwrap_or(0.0);
+    if first.abs() > AT_REST_FRACTION * peak {
+        return Err(InputError::Record {
+            path: record.source.clone(),
+            line: None,
+            message: format!(
+                "starts at {first:.4} mm/s² ({:.2} % of its peak), not at rest: tick 0 would be a \
+                 step of the target force; set ground_motion.reading.taper_in_s (e.g. 1.0) to taper it in",
+                100.0 * first.abs() / peak
+            ),
+        });
+    }
+    Ok(ag)
+}
+
+/// The natural cubic spline of the scaled record evaluated on the tick grid.
+fn spline_grid(record: &Record, fs_hz: f64, scale: f64, duration_s: Option<f64>) -> Vec<f64> {
+    let (t, y) = (&record.time_s, &record.accel_mm_s2);
+    let m = spline_second_derivatives(t, y);
+    let span = duration_s.map_or(record.duration_s(), |d| d.min(record.duration_s()));
+    // The same tick count as the linear reading.
+    let ticks = (span * fs_hz * (1.0 + 1e-12)).floor() as usize + 1;
+    let t0 = t[0];
+    let mut j = 0;
+    (0..ticks)
+        .map(|k| {
+            let tk = t0 + k as f64 / fs_hz;
+            while j + 2 < t.len() && t[j + 1] <= tk {
+                j += 1;
+            }
+            let h = t[j + 1] - t[j];
+            let a = ((t[j + 1] - tk) / h).clamp(0.0, 1.0);
+            let b = 1.0 - a;
+            let v = a * y[j]
+                + b * y[j + 1]
+                + ((a * a * a - a) * m[j] + (b * b * b - b) * m[j + 1]) * h * h / 6.0;
+            scale * v
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn record(t: Vec<f64>, a: Vec<f64>) -> Record {
+        Record {
+            source: PathBuf::from("r.csv"),
+            time_s: t,
+            accel_mm_s2: a,
+        }
+    }
+
+    fn spline() -> RecordReadingSection {
+        RecordReadingSection {
+            interpolation: Interpolation::CubicSpline,
+            taper_in_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn linear_reading_without_taper_is_the_papers() {
+        let r = record(vec![0.0, 0.02, 0.04], vec![0.0, 1.0, -1.0]);
+        let got = tick_grid(&r, 100.0, 0.5, None, &RecordReadingSection::default()).unwrap();
+        assert_eq!(got, r.on_tick_grid(100.0, 0.5, None));
+    }
+
+    #[test]
+    fn spline_passes_through_the_samples_and_reproduces_a_cubic_inside() {
+        // A natural spline is exact for a straight line, and passes through every sample.
+        let t: Vec<f64> = (0..21).map(|i| i as f64 * 0.02).collect();
+        let line: Vec<f64> = t.iter().map(|t| 3.0 * t).collect();
+        let g = tick_grid(&record(t.clone(), line), 1000.0, 1.0, None, &spline()).unwrap();
+        for (k, v) in g.iter().enumerate() {
+            assert!((v - 3.0 * k as f64 / 1000.0).abs() < 1e-12, "{k}: {v}");
+        }
+        let y: Vec<f64> = t.iter().map(|t| (7.0 * t).sin()).collect();
+        let g = tick_grid(&record(t.clone(), y.clone()), 1000.0, 2.0, None, &spline()).unwrap();
+        for (i, yi) in y.iter().enumerate() {
+            assert!((g[i * 20] - 2.0 * yi).abs() < 1e-12);
+        }
+        // Between samples it follows a smooth signal far closer than the chord does.
+        let mid = |k: usize| (7.0 * k as f64 / 1000.0).sin();
+        let lin = tick_grid(
+            &record(t, y),
+            1000.0,
+            1.0,
+            None,
+            &RecordReadingSection::default(),
+        )
+        .unwrap();
+        let (k, s) = (190, g[190] / 2.0);
+        assert!(
+            (s - mid(k)).abs() < 0.05 * (lin[k] - mid(k)).abs(),
+            "{s} {}",
+            lin[k]
+        );
+    }
+
+    #[test]
+    fn spline_has_no_kinks_where_linear_has() {
+        // A triangle: the line's slope jumps at the apex (a second difference concentrated on one
+        // tick); the spline's second difference is continuous across it.
+        let r = record(
+            vec![0.0, 0.02, 0.04, 0.06, 0.08],
+            vec![0.0, 0.0, 1.0, 0.0, 0.0],
+        );
+        let d2 = |g: &[f64], k: usize| g[k + 1] - 2.0 * g[k] + g[k - 1];
+        let lin = tick_grid(&r, 1000.0, 1.0, None, &RecordReadingSection::default()).unwrap();
+        let spl = tick_grid(&r, 1000.0, 1.0, None, &spline()).unwrap();
+        // At the apex (tick 40) the linear slope turns by 2·(1/20) in one tick, and not at all beside it.
+        assert!((d2(&lin, 40) + 0.1).abs() < 1e-9 && d2(&lin, 39).abs() < 1e-12);
+        let (before, at, after) = (d2(&spl, 39), d2(&spl, 40), d2(&spl, 41));
+        assert!(
+            (after - before).abs() < 0.01 * 0.1 && (at - before).abs() < 0.01 * 0.1,
+            "{before} {at} {after}"
+        );
+    }
+
+    #[test]
+    fn a_record_not_at_rest_is_refused_or_tapered_in() {
+        let t: Vec<f64> = (0..200).map(|i| i as f64 * 0.01).collect();
+        let a: Vec<f64> = t.iter().map(|t| 190.0 + 1000.0 * (9.0 * t).sin()).collect();
+        let r = record(t, a);
+        let e = tick_grid(&r, 1000.0, 1.0, None, &RecordReadingSection::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("not at rest") && e.contains("taper_in_s") && !e.contains('\n'),
+            "{e}"
+        );
+        let taper = RecordReadingSection {
+            interpolation: Interpolation::Linear,
+            taper_in_s: 0.5,
+        };
+        let g = tick_grid(&r, 1000.0, 1.0, None, &taper).unwrap();
+        let plain = r.on_tick_grid(1000.0, 1.0, None);
+        assert_eq!(g[0], 0.0);
+        // Half way through the taper the weight is one half; after it, the record is untouched.
+        assert!((g[250] - 0.5 * plain[250]).abs() < 1e-9);
+        assert_eq!(&g[500..], &plain[500..]);
+        // The taper's weight rises monotonically and smoothly (no step at tick 0).
+        assert!((g[1] - g[0]).abs() < 1e-3 * plain[1].abs());
+    }
+
+    #[test]
+    fn negative_taper_is_rejected_naming_the_key() {
+        let s = RecordReadingSection {
+            interpolation: Interpolation::Linear,
+            taper_in_s: -1.0,
+        };
+        assert!(s.validate().unwrap_err().to_string().contains("taper_in_s"));
+    }
+}

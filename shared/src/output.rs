@@ -139,7 +139,10 @@ impl Summary {
             peak_f_t_kn: peak(|s| s.f_t),
             peak_x_p_mm: peak(|s| s.x_p),
             record_reading: config.ground_motion.reading.clone(),
-            realizability: check.report(),
+            realizability: match result.outcome {
+                Outcome::Completed => check.report(),
+                _ => check.report().stopped(status),
+            },
             wall_time_s,
         }
     }

@@ -88,6 +88,17 @@ pub struct RealizabilityReport {
     pub actuator_capacity_kn: f64,
 }
 
+impl RealizabilityReport {
+    /// The verdict of a run that stopped before its end: not realizable whatever its commands so far.
+    pub fn stopped(mut self, status: &str) -> Self {
+        if self.realizable {
+            self.realizable = false;
+            self.reason = format!("the run stopped before its end ({status})");
+        }
+        self
+    }
+}
+
 /// The realizability check, fed one tick at a time.
 #[derive(Debug, Clone)]
 pub struct Realizability {
@@ -274,6 +285,21 @@ mod tests {
         }
         let c = r.report().quiet_tail_chatter_rms_mm.unwrap();
         assert!((c / (0.1 * 6f64.sqrt()) - 1.0).abs() < 0.01, "{c}");
+    }
+
+    #[test]
+    fn a_run_that_stopped_is_not_realizable_whatever_its_commands() {
+        let mut r = check(None);
+        r.push(0, 1.0, 1.0, 0.0);
+        let rep = r.report().stopped("envelope-trip");
+        assert!(
+            !rep.realizable && rep.reason.contains("envelope-trip"),
+            "{rep:?}"
+        );
+        // A verdict that was already negative keeps its own reason.
+        r.push(1, 5.0, 0.0, 0.0);
+        let rep = r.report().stopped("envelope-trip");
+        assert!(rep.reason.contains("beyond the converter"), "{rep:?}");
     }
 
     #[test]

@@ -139,7 +139,12 @@ fn plot_draws_every_figure_of_a_run_directory_and_rejects_a_missing_one() {
         .lines()
         .map(String::from)
         .collect();
-    assert_eq!(files.len(), 6, "{files:?}");
+    // Time histories, parameters, the command against its target, subspace: PNG and SVG each.
+    assert_eq!(files.len(), 8, "{files:?}");
+    assert!(
+        files.iter().any(|f| f.ends_with("command.png")),
+        "{files:?}"
+    );
     for f in &files {
         let bytes = std::fs::read(f).unwrap();
         assert!(bytes.len() > 5_000, "{f} is nearly empty");

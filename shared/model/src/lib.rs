@@ -5,10 +5,12 @@
 //!
 //! In the order a tick uses them:
 //! - [`config`]: the test configuration, each section checked beside its struct; [`error`]: input errors.
-//! - [`record`]: ground-motion records (CSV, PEER `.AT2`) on the tick grid.
+//! - [`record`]: ground-motion records (CSV, PEER `.AT2`); [`record_reading`]: linear or spline
+//!   interpolation onto the tick grid, the taper and the at-rest check.
 //! - [`lti`]: fixed-step discretisation (RK4 with held inputs, exact ZOH); [`transfer`]: transfer functions.
 //! - [`structure`]: the reference structure (M, K, modal C) and its simulation, the ground truth.
-//! - [`substructure`]: the numerical substructure (Eq 7) and the target-force rule.
+//! - [`substructure`]: the numerical substructure (Eq 7) and the target-force rule; [`coupling_lead`]:
+//!   the target force's extrapolation against the coupling delay.
 //! - [`rig`]: the rig contract, the virtual servo-hydraulic rig with spring and specimen, the ideal force
 //!   source; [`sensors`]: noise and D/A.
 //! - [`compensator`]: none, IFF and AMBC; [`filters`]: backward differences and Butterworth.
@@ -16,13 +18,15 @@
 //! - [`safety`]: the test's state machine, the rig envelope, health checks, the ramp to a safe hold.
 //! - [`stages`]: the three stages of a tick (plant, numerical substructure, controller), each a struct
 //!   with a `tick`, stepped by the daemons and by [`simulation`], the whole virtual test in one process.
-//! - [`metrics`]: J2, A2, τ_d, SNR, J4; [`output`]: `samples.csv` rows and the run's summary;
+//! - [`metrics`]: J2, A2, τ_d, SNR, J4; [`realizability`]: whether the commands fit a real converter
+//!   and actuator; [`output`]: `samples.csv` rows and the run's summary;
 //!   [`percentiles`]: timing percentiles as reports give them.
 //! - [`model_check`]: the numerical checks of `docs/model.md`.
 
 pub mod compensator;
 pub mod config;
 pub mod controller;
+pub mod coupling_lead;
 pub mod error;
 pub mod filters;
 pub mod force_tracking;
@@ -31,7 +35,9 @@ pub mod metrics;
 pub mod model_check;
 pub mod output;
 pub mod percentiles;
+pub mod realizability;
 pub mod record;
+pub mod record_reading;
 pub mod rig;
 pub mod safety;
 pub mod sensors;

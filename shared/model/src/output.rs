@@ -118,6 +118,10 @@ pub struct Summary {
     /// Peak piston displacement, mm.
     #[serde(deserialize_with = "f64_or_nan")]
     pub peak_x_p_mm: f64,
+    /// How the record was put onto the tick grid (interpolation, taper at the start).
+    pub record_reading: crate::record_reading::RecordReadingSection,
+    /// Whether the commands could drive a real rig: D/A range, activity, force capacity.
+    pub realizability: crate::realizability::RealizabilityReport,
     /// Wall time of the simulation, s.
     #[serde(deserialize_with = "f64_or_nan")]
     pub wall_time_s: f64,
@@ -143,6 +147,10 @@ impl Summary {
             Outcome::Tripped(t) => Some(t.to_string()),
             _ => None,
         };
+        let mut check = crate::realizability::Realizability::of(config);
+        for (k, s) in result.samples.iter().enumerate() {
+            check.push(k as u64, s.x_c, s.x_t, s.f_m);
+        }
         Summary {
             test: config.test.name.clone(),
             compensator: config.compensator.kind,
@@ -161,6 +169,11 @@ impl Summary {
             metrics: result.metrics,
             peak_f_t_kn: peak(|s| s.f_t),
             peak_x_p_mm: peak(|s| s.x_p),
+            record_reading: config.ground_motion.reading.clone(),
+            realizability: match result.outcome {
+                Outcome::Completed => check.report(),
+                _ => check.report().stopped(status.into()),
+            },
             wall_time_s,
         }
     }

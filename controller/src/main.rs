@@ -7,7 +7,7 @@
 use clap::Parser;
 use rths_model::controller::Control;
 use rths_model::output::Summary;
-use rths_model::simulation::{Outcome, RunResult, Sample, evaluate};
+use rths_model::simulation::{Outcome, Sample};
 use rths_model::stages::{ControllerStage, Stop};
 use rths_runtime::daemon::{Daemon, DaemonArgs, Follower, main_of, run_follower, write_json};
 use rths_runtime::error::DaemonError;
@@ -104,7 +104,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let c = &d.config;
     let samples_path = d.out.as_ref().map(|dir| dir.join("samples.csv"));
     // Started before the loop raises its priority, so that the writer stays an ordinary thread.
-    let recorder = SampleRecorder::start(samples_path.as_deref(), d.ticks(), c.test.fs_hz)
+    let recorder = SampleRecorder::start(samples_path.as_deref(), c)
         .map_err(DaemonError::io("start the samples writer"))?;
     let mut stage = Controlling {
         stage: ControllerStage::new(c),
@@ -115,10 +115,14 @@ fn run(args: Args) -> Result<(), DaemonError> {
     tracing::info!(compensator = c.compensator.kind.name(), "controller");
     let end = run_follower(&d, &mut stage)?;
 
-    let samples = stage
+    let dropped = stage.recorder.dropped();
+    let recorded = stage
         .recorder
         .finish()
         .map_err(DaemonError::io("write samples.csv"))?;
+    if dropped > 0 {
+        tracing::error!(dropped, "the samples writer fell behind: samples lost");
+    }
     let outcome = match &end.own_stop {
         Some((tick, Stop::Diverged)) => Outcome::Diverged {
             tick: *tick as usize,
@@ -127,14 +131,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
         // A rig fault is plant-sim's to report; it reaches here as a stop reason.
         Some((_, Stop::Rig(_))) | None => Outcome::Completed,
     };
-    let result = RunResult {
-        metrics: evaluate(&samples, c.test.fs_hz),
-        samples,
-        outcome,
-        fs_hz: c.test.fs_hz,
-        fault: None,
-    };
-    let summary = Summary::new(c, &result, end.wall_s);
+    let summary = Summary::of(c, &recorded, outcome, None, end.wall_s);
     println!("{}", summary.one_line(d.ticks()));
     if let Some(dir) = &d.out {
         // On a stop signal every daemon stops on its own, and plant-sim ramps the rig before it writes
@@ -158,7 +155,8 @@ fn run(args: Args) -> Result<(), DaemonError> {
             d.ticks(),
             &git_commit(),
             &kernel(),
-        );
+        )
+        .with_lost_samples(dropped);
         write_json(&dir.join("summary.json"), &full)?;
     }
     end.result(&d)

@@ -5,6 +5,7 @@
 //! [`run_follower`]; the tick is the model's [`SubstructureStage`].
 
 use clap::Parser;
+use rths_model::record_reading::GroundMotion;
 use rths_model::stages::{Stop, SubstructureStage};
 use rths_runtime::daemon::{Daemon, DaemonArgs, Follower, main_of, run_follower};
 use rths_runtime::error::DaemonError;
@@ -27,19 +28,19 @@ struct Args {
 }
 
 /// The substructure stage and the ground motion it is driven by.
-struct Substructure<'a> {
+struct Substructure {
     stage: SubstructureStage,
-    ground: &'a [f64],
+    ground: GroundMotion,
 }
 
-impl Follower for Substructure<'_> {
+impl Follower for Substructure {
     type In = MeasurementMsg;
     type Out = TargetMsg;
 
     #[inline]
     fn tick(&mut self, k: u64, m: &MeasurementMsg) -> Result<TargetMsg, Stop> {
         // The skeleton only hands over ticks of the record (a later one is a lost-tick error).
-        let t = self.stage.tick(self.ground[k as usize], &m.reading());
+        let t = self.stage.tick(self.ground.at(k), &m.reading());
         Ok(TargetMsg::of(*m.header(), &t))
     }
 }
@@ -48,7 +49,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let d = Daemon::load(Role::NumericalSubstructure, &args.daemon)?;
     let mut stage = Substructure {
         stage: SubstructureStage::new(&d.config),
-        ground: &d.ground,
+        ground: d.ground.clone(),
     };
     run_follower(&d, &mut stage)?.result(&d)
 }

@@ -6,6 +6,9 @@
 use crate::config::Config;
 use crate::config::{CompensatorKind, Integrator, RigKind};
 use crate::metrics::Metrics;
+use crate::metrics::{Accumulator, Evaluation};
+use crate::realizability::{Realizability, RealizabilityReport};
+use crate::rig::RigFault;
 use crate::simulation::{Outcome, RunResult, Sample};
 use serde::{Deserialize, Deserializer, Serialize};
 use std::fs::File;
@@ -46,6 +49,83 @@ pub fn write_samples(path: &Path, samples: &[Sample], fs_hz: f64) -> io::Result<
         write_sample_row(&mut w, k, fs_hz, s)?;
     }
     w.flush()
+}
+
+/// What a run's samples make as they come, in memory that does not grow with the test: their rows
+/// of `samples.csv` (when written), the criteria and the realizability verdict.
+pub struct SampleSink<W: Write> {
+    rows: Option<W>,
+    fs_hz: f64,
+    criteria: Accumulator,
+    check: Realizability,
+}
+
+/// What a run's samples made: the criteria and the realizability verdict.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recorded {
+    /// The criteria, the ticks and the peaks.
+    pub evaluation: Evaluation,
+    /// Whether the commands could drive a real rig.
+    pub realizability: RealizabilityReport,
+}
+
+impl<W: Write> SampleSink<W> {
+    /// A sink for the samples of a run of `config`, writing rows to `rows` if given (its header first,
+    /// when the rows are written).
+    pub fn new(config: &Config, rows: Option<W>) -> Self {
+        SampleSink {
+            rows,
+            fs_hz: config.test.fs_hz,
+            criteria: Accumulator::new(config.test.fs_hz),
+            check: Realizability::of(config),
+        }
+    }
+
+    /// Writes the header of `samples.csv`.
+    pub fn write_header(&mut self) -> io::Result<()> {
+        match self.rows.as_mut() {
+            Some(w) => writeln!(w, "{SAMPLES_HEADER}"),
+            None => Ok(()),
+        }
+    }
+
+    /// The next tick's sample.
+    pub fn push(&mut self, s: &Sample) -> io::Result<()> {
+        let k = self.criteria.ticks();
+        self.criteria.add(&s.signals());
+        self.check.push(k as u64, s.x_c, s.x_t, s.f_m);
+        match self.rows.as_mut() {
+            Some(w) => write_sample_row(w, k, self.fs_hz, s),
+            None => Ok(()),
+        }
+    }
+
+    /// Ticks pushed so far.
+    pub fn ticks(&self) -> usize {
+        self.criteria.ticks()
+    }
+
+    /// Flushes the rows written so far.
+    pub fn flush(&mut self) -> io::Result<()> {
+        match self.rows.as_mut() {
+            Some(w) => w.flush(),
+            None => Ok(()),
+        }
+    }
+
+    /// Flushes the rows and returns what the samples made.
+    pub fn finish(mut self) -> io::Result<Recorded> {
+        self.flush()?;
+        Ok(self.finish_unwritten())
+    }
+
+    /// What the samples made, without flushing (for a sink that wrote no rows).
+    pub fn finish_unwritten(self) -> Recorded {
+        Recorded {
+            realizability: self.check.report(),
+            evaluation: self.criteria.finish(),
+        }
+    }
 }
 
 /// A number of a summary: JSON has no NaN or infinity, so they are written as null and read back
@@ -128,29 +208,48 @@ pub struct Summary {
 }
 
 impl Summary {
-    /// The summary of a run of `config`.
+    /// The summary of a run of `config` whose samples are all in memory.
     pub fn new(config: &Config, result: &RunResult, wall_time_s: f64) -> Self {
-        let peak =
-            |f: fn(&Sample) -> f64| result.samples.iter().fold(0.0f64, |m, s| m.max(f(s).abs()));
-        let (status, diverged_at_tick) = match result.outcome {
+        let mut sink = SampleSink::<io::Sink>::new(config, None);
+        for s in &result.samples {
+            // Writing to no file cannot fail.
+            let _ = sink.push(s);
+        }
+        let recorded = sink.finish_unwritten();
+        Summary::of(
+            config,
+            &recorded,
+            result.outcome,
+            result.fault.as_ref(),
+            wall_time_s,
+        )
+    }
+
+    /// The summary of a run of `config` from what its samples made as they came, how it ended, and
+    /// the rig's fault if that ended it.
+    pub fn of(
+        config: &Config,
+        recorded: &Recorded,
+        outcome: Outcome,
+        fault: Option<&RigFault>,
+        wall_time_s: f64,
+    ) -> Self {
+        let (status, diverged_at_tick) = match outcome {
             Outcome::Completed => (Status::Completed, None),
             Outcome::Diverged { tick } => (Status::Diverged, Some(tick)),
             Outcome::RigFault { .. } => (Status::RigFault, None),
             Outcome::Tripped(t) if t.limit.is_envelope() => (Status::EnvelopeTrip, None),
             Outcome::Tripped(_) => (Status::HealthTrip, None),
         };
-        let rig_fault = match (result.outcome, &result.fault) {
+        let rig_fault = match (outcome, fault) {
             (Outcome::RigFault { tick }, Some(f)) => Some(format!("tick {tick}: {f}")),
             _ => None,
         };
-        let trip = match result.outcome {
+        let trip = match outcome {
             Outcome::Tripped(t) => Some(t.to_string()),
             _ => None,
         };
-        let mut check = crate::realizability::Realizability::of(config);
-        for (k, s) in result.samples.iter().enumerate() {
-            check.push(k as u64, s.x_c, s.x_t, s.f_m);
-        }
+        let e = &recorded.evaluation;
         Summary {
             test: config.test.name.clone(),
             compensator: config.compensator.kind,
@@ -159,20 +258,20 @@ impl Summary {
             diverged_at_tick,
             rig_fault,
             trip,
-            ticks: result.samples.len(),
+            ticks: e.ticks,
             fs_hz: config.test.fs_hz,
             seed: config.test.seed,
             noise: config.sensors.noisy(),
             integrator: config.test.integrator,
             record: config.ground_motion.record.display().to_string(),
             pga_fraction: config.ground_motion.pga_fraction,
-            metrics: result.metrics,
-            peak_f_t_kn: peak(|s| s.f_t),
-            peak_x_p_mm: peak(|s| s.x_p),
+            metrics: e.metrics,
+            peak_f_t_kn: e.peak_f_t_kn,
+            peak_x_p_mm: e.peak_x_p_mm,
             record_reading: config.ground_motion.reading.clone(),
-            realizability: match result.outcome {
-                Outcome::Completed => check.report(),
-                _ => check.report().stopped(status.into()),
+            realizability: match outcome {
+                Outcome::Completed => recorded.realizability.clone(),
+                _ => recorded.realizability.clone().stopped(status.into()),
             },
             wall_time_s,
         }
@@ -217,22 +316,44 @@ pub fn write_run_dir(
 /// Reads a `samples.csv` back: the time of each row and its sample (the noise-free force, not
 /// written, reads as NaN).
 pub fn read_samples(path: &Path) -> Result<(Vec<f64>, Vec<Sample>), String> {
-    let text = std::fs::read_to_string(path)
+    let (mut t, mut s) = (Vec::new(), Vec::new());
+    for_each_row(path, |time, sample| {
+        t.push(time);
+        s.push(*sample);
+    })?;
+    Ok((t, s))
+}
+
+/// Reads a `samples.csv` row by row, in the memory of one row, handing each sample to `f`.
+pub fn for_each_sample(path: &Path, mut f: impl FnMut(&Sample)) -> Result<(), String> {
+    for_each_row(path, |_, s| f(s))
+}
+
+/// Reads a `samples.csv` row by row: the time of each row and its sample.
+fn for_each_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), String> {
+    use std::io::BufRead;
+    let file = File::open(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let mut lines = io::BufReader::new(file).lines();
+    let header = lines
+        .next()
+        .transpose()
         .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let mut lines = text.lines();
-    if lines.next() != Some(SAMPLES_HEADER) {
+    if header.as_deref() != Some(SAMPLES_HEADER) {
         return Err(format!(
             "{}: not a samples.csv (its header differs)",
             path.display()
         ));
     }
-    let (mut t, mut s) = (Vec::new(), Vec::new());
+    let mut v = Vec::with_capacity(15);
     for (i, line) in lines.enumerate() {
-        let v: Vec<f64> = line
-            .split(',')
-            .map(|x| x.parse::<f64>())
-            .collect::<Result<_, _>>()
-            .map_err(|e| format!("{} line {}: {e}", path.display(), i + 2))?;
+        let line = line.map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        v.clear();
+        for x in line.split(',') {
+            v.push(
+                x.parse::<f64>()
+                    .map_err(|e| format!("{} line {}: {e}", path.display(), i + 2))?,
+            );
+        }
         if v.len() != 15 {
             return Err(format!(
                 "{} line {}: {} columns, expected 15",
@@ -241,21 +362,23 @@ pub fn read_samples(path: &Path) -> Result<(Vec<f64>, Vec<Sample>), String> {
                 v.len()
             ));
         }
-        t.push(v[0]);
-        s.push(Sample {
-            ag: v[1],
-            f_t: v[2],
-            f_m: v[3],
-            x_t: v[4],
-            x_c: v[5],
-            x_p: v[6],
-            x_e: v[7],
-            a: [v[8], v[9], v[10], v[11]],
-            x1_ref: v[12],
-            kc: v[13],
-            force_correction: v[14],
-            f_true: f64::NAN,
-        });
+        f(
+            v[0],
+            &Sample {
+                ag: v[1],
+                f_t: v[2],
+                f_m: v[3],
+                x_t: v[4],
+                x_c: v[5],
+                x_p: v[6],
+                x_e: v[7],
+                a: [v[8], v[9], v[10], v[11]],
+                x1_ref: v[12],
+                kc: v[13],
+                force_correction: v[14],
+                f_true: f64::NAN,
+            },
+        );
     }
-    Ok((t, s))
+    Ok(())
 }

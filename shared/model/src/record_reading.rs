@@ -97,10 +97,125 @@ fn spline_second_derivatives(t: &[f64], y: &[f64]) -> Vec<f64> {
     m
 }
 
-/// The record scaled by `scale` on the ticks t_k = k/fs (within `duration_s` when given), read by
-/// `reading`, starting at the record's first sample. With linear interpolation and no taper this is
-/// exactly [`Record::on_tick_grid`]. A record whose first value is not at rest is refused unless
-/// tapered in.
+/// A record read onto the tick grid one tick at a time: the value of tick k is computed when asked,
+/// so a test of any length takes the memory of its record, not of its ticks.
+#[derive(Debug, Clone)]
+pub struct GroundMotion {
+    time_s: Vec<f64>,
+    accel_mm_s2: Vec<f64>,
+    /// The spline's second derivatives (empty under linear interpolation).
+    spline: Vec<f64>,
+    scale: f64,
+    fs_hz: f64,
+    ticks: usize,
+    taper_ticks: usize,
+    taper_in_s: f64,
+    /// The record interval of the last tick asked for: ticks are asked in order, so it only advances.
+    j: usize,
+}
+
+impl GroundMotion {
+    /// The record scaled by `scale` on the ticks t_k = k/fs (within `duration_s` when given), read by
+    /// `reading`, starting at the record's first sample. A record whose first value is not at rest is
+    /// refused unless tapered in.
+    pub fn new(
+        record: &Record,
+        fs_hz: f64,
+        scale: f64,
+        duration_s: Option<f64>,
+        reading: &RecordReadingSection,
+    ) -> Result<Self, InputError> {
+        let span = duration_s.map_or(record.duration_s(), |d| d.min(record.duration_s()));
+        // A tiny tolerance keeps the last sample when span·fs is an integer up to rounding.
+        let ticks = (span * fs_hz * (1.0 + 1e-12)).floor() as usize + 1;
+        let spline = match reading.interpolation {
+            Interpolation::Linear => Vec::new(),
+            Interpolation::CubicSpline => {
+                spline_second_derivatives(&record.time_s, &record.accel_mm_s2)
+            }
+        };
+        let taper_ticks = if reading.taper_in_s > 0.0 {
+            (reading.taper_in_s * fs_hz).ceil() as usize
+        } else {
+            0
+        };
+        let mut g = GroundMotion {
+            time_s: record.time_s.clone(),
+            accel_mm_s2: record.accel_mm_s2.clone(),
+            spline,
+            scale,
+            fs_hz,
+            ticks,
+            taper_ticks,
+            taper_in_s: reading.taper_in_s,
+            j: 0,
+        };
+        // One pass over the whole grid for the at-rest check, then back to the start.
+        let first = g.at(0);
+        let peak = (0..ticks).fold(0.0f64, |m, k| m.max(g.at(k as u64).abs()));
+        g.j = 0;
+        if first.abs() > AT_REST_FRACTION * peak {
+            return Err(InputError::Record {
+                path: record.source.clone(),
+                line: None,
+                message: format!(
+                    "starts at {first:.4} mm/s² ({:.2} % of its peak), not at rest: tick 0 would be a \
+                     step of the target force; set ground_motion.reading.taper_in_s (e.g. 1.0) to taper it in",
+                    100.0 * first.abs() / peak
+                ),
+            });
+        }
+        Ok(g)
+    }
+
+    /// Ticks of the test.
+    pub fn ticks(&self) -> usize {
+        self.ticks
+    }
+
+    /// Ground acceleration at tick `k`, mm/s²; quickest when asked in tick order (an earlier tick
+    /// than the last one asked for starts the search over).
+    #[inline]
+    pub fn at(&mut self, k: u64) -> f64 {
+        let (t, y) = (&self.time_s, &self.accel_mm_s2);
+        let tk = t[0] + k as f64 / self.fs_hz;
+        if tk < t[self.j] {
+            self.j = 0;
+        }
+        while self.j + 2 < t.len() && t[self.j + 1] <= tk {
+            self.j += 1;
+        }
+        let j = self.j;
+        let v = if self.spline.is_empty() {
+            let (ta, tb) = (t[j], t[j + 1]);
+            let w = ((tk - ta) / (tb - ta)).clamp(0.0, 1.0);
+            self.scale * (y[j] + w * (y[j + 1] - y[j]))
+        } else {
+            let m = &self.spline;
+            let h = t[j + 1] - t[j];
+            let a = ((t[j + 1] - tk) / h).clamp(0.0, 1.0);
+            let b = 1.0 - a;
+            let v = a * y[j]
+                + b * y[j + 1]
+                + ((a * a * a - a) * m[j] + (b * b * b - b) * m[j + 1]) * h * h / 6.0;
+            self.scale * v
+        };
+        if (k as usize) < self.taper_ticks {
+            let ts = k as f64 / self.fs_hz;
+            v * (0.5 * (1.0 - (PI * ts / self.taper_in_s).cos()))
+        } else {
+            v
+        }
+    }
+
+    /// Every tick's value, in order (a test's whole ground motion in memory: for studies).
+    pub fn collect(mut self) -> Vec<f64> {
+        (0..self.ticks as u64).map(|k| self.at(k)).collect()
+    }
+}
+
+/// The record scaled by `scale` on the tick grid, read by `reading`: [`GroundMotion`] for every tick.
+/// With linear interpolation and no taper this is exactly [`Record::on_tick_grid`].
 pub fn tick_grid(
     record: &Record,
     fs_hz: f64,
@@ -108,57 +223,7 @@ pub fn tick_grid(
     duration_s: Option<f64>,
     reading: &RecordReadingSection,
 ) -> Result<Vec<f64>, InputError> {
-    let mut ag = match reading.interpolation {
-        Interpolation::Linear => record.on_tick_grid(fs_hz, scale, duration_s),
-        Interpolation::CubicSpline => spline_grid(record, fs_hz, scale, duration_s),
-    };
-    if reading.taper_in_s > 0.0 {
-        let ticks = (reading.taper_in_s * fs_hz).ceil() as usize;
-        for (k, a) in ag.iter_mut().enumerate().take(ticks) {
-            let t = k as f64 / fs_hz;
-            *a *= 0.5 * (1.0 - (PI * t / reading.taper_in_s).cos());
-        }
-    }
-    let peak = ag.iter().fold(0.0f64, |m, a| m.max(a.abs()));
-    let first = ag.first().copied().unwrap_or(0.0);
-    if first.abs() > AT_REST_FRACTION * peak {
-        return Err(InputError::Record {
-            path: record.source.clone(),
-            line: None,
-            message: format!(
-                "starts at {first:.4} mm/s² ({:.2} % of its peak), not at rest: tick 0 would be a \
-                 step of the target force; set ground_motion.reading.taper_in_s (e.g. 1.0) to taper it in",
-                100.0 * first.abs() / peak
-            ),
-        });
-    }
-    Ok(ag)
-}
-
-/// The natural cubic spline of the scaled record evaluated on the tick grid.
-fn spline_grid(record: &Record, fs_hz: f64, scale: f64, duration_s: Option<f64>) -> Vec<f64> {
-    let (t, y) = (&record.time_s, &record.accel_mm_s2);
-    let m = spline_second_derivatives(t, y);
-    let span = duration_s.map_or(record.duration_s(), |d| d.min(record.duration_s()));
-    // The same tick count as the linear reading.
-    let ticks = (span * fs_hz * (1.0 + 1e-12)).floor() as usize + 1;
-    let t0 = t[0];
-    let mut j = 0;
-    (0..ticks)
-        .map(|k| {
-            let tk = t0 + k as f64 / fs_hz;
-            while j + 2 < t.len() && t[j + 1] <= tk {
-                j += 1;
-            }
-            let h = t[j + 1] - t[j];
-            let a = ((t[j + 1] - tk) / h).clamp(0.0, 1.0);
-            let b = 1.0 - a;
-            let v = a * y[j]
-                + b * y[j + 1]
-                + ((a * a * a - a) * m[j] + (b * b * b - b) * m[j + 1]) * h * h / 6.0;
-            scale * v
-        })
-        .collect()
+    Ok(GroundMotion::new(record, fs_hz, scale, duration_s, reading)?.collect())
 }
 
 #[cfg(test)]

@@ -4,8 +4,9 @@
 use crate::config::Config;
 use crate::controller::Control;
 use crate::error::InputError;
-use crate::metrics::{Metrics, frequency_evaluation, nrmse_pct, snr_db};
+use crate::metrics::{Accumulator, Metrics, TickSignals};
 use crate::record::Record;
+use crate::record_reading::GroundMotion;
 use crate::rig::{Command, Rig, RigFault, VirtualRig};
 use crate::safety::Trip;
 use crate::stages::{ControllerStage, PlantStage, SubstructureStage, TargetTick};
@@ -40,6 +41,20 @@ pub struct Sample {
 }
 
 impl Sample {
+    /// The signals the criteria read.
+    #[inline]
+    pub fn signals(&self) -> TickSignals {
+        TickSignals {
+            x_t: self.x_t,
+            x_p: self.x_p,
+            f_t: self.f_t,
+            f_m: self.f_m,
+            f_true: self.f_true,
+            x_e: self.x_e,
+            x1_ref: self.x1_ref,
+        }
+    }
+
     /// The row of one tick from what its stages produced.
     #[inline]
     pub fn of(t: &TargetTick, cmd: &Control) -> Self {
@@ -103,10 +118,15 @@ pub struct RunResult {
     pub fault: Option<RigFault>,
 }
 
-/// Loads the config's ground motion onto the tick grid.
+/// Loads the config's ground motion onto the tick grid, every tick in memory (for studies).
 pub fn ground_motion(c: &Config) -> Result<Vec<f64>, InputError> {
+    Ok(ground_reader(c)?.collect())
+}
+
+/// The config's ground motion, read tick by tick as a test asks for it.
+pub fn ground_reader(c: &Config) -> Result<GroundMotion, InputError> {
     let r = Record::load(&c.ground_motion.record, c.ground_motion.csv_units)?;
-    crate::record_reading::tick_grid(
+    GroundMotion::new(
         &r,
         c.test.fs_hz,
         c.ground_motion.pga_fraction,
@@ -162,17 +182,51 @@ pub fn run(c: &Config, ag: &[f64]) -> RunResult {
 
 /// Runs a whole test on `rig`: armed first, disarmed at the end, stopped at a divergence or a fault.
 pub fn run_on(c: &Config, ag: &[f64], rig: Box<dyn Rig>) -> RunResult {
-    let mut test = VirtualTest::with_rig(c, rig);
     let mut samples = Vec::with_capacity(ag.len());
+    let (outcome, fault) = run_each(
+        c,
+        rig,
+        ag.len(),
+        |k| ag[k as usize],
+        |s| {
+            samples.push(*s);
+            true
+        },
+    );
+    let metrics = evaluate(&samples, c.test.fs_hz);
+    RunResult {
+        samples,
+        metrics,
+        outcome,
+        fs_hz: c.test.fs_hz,
+        fault,
+    }
+}
+
+/// Runs a whole test of `ticks` on `rig`, the ground acceleration of tick k from `ag(k)`, handing each
+/// tick's sample to `each` as it comes (which keeps nothing unless it wants to, and returns false to
+/// stop the test there); armed first, disarmed at the end, stopped at a divergence or a fault.
+pub fn run_each(
+    c: &Config,
+    rig: Box<dyn Rig>,
+    ticks: usize,
+    mut ag: impl FnMut(u64) -> f64,
+    mut each: impl FnMut(&Sample) -> bool,
+) -> (Outcome, Option<RigFault>) {
+    let mut test = VirtualTest::with_rig(c, rig);
     let mut outcome = Outcome::Completed;
     let mut fault = test.plant.rig_mut().arm().err();
     if fault.is_some() {
         outcome = Outcome::RigFault { tick: 0 };
     }
     if fault.is_none() {
-        for (k, &a) in ag.iter().enumerate() {
-            match test.tick(k as u64, a) {
-                Ok(s) => samples.push(s),
+        for k in 0..ticks {
+            match test.tick(k as u64, ag(k as u64)) {
+                Ok(s) => {
+                    if !each(&s) {
+                        break;
+                    }
+                }
                 Err(stop) => {
                     outcome = match stop {
                         Stop::Diverged => Outcome::Diverged { tick: k },
@@ -188,36 +242,16 @@ pub fn run_on(c: &Config, ag: &[f64], rig: Box<dyn Rig>) -> RunResult {
         }
     }
     test.plant.rig_mut().disarm();
-    let metrics = evaluate(&samples, c.test.fs_hz);
-    RunResult {
-        samples,
-        metrics,
-        outcome,
-        fs_hz: c.test.fs_hz,
-        fault,
-    }
+    (outcome, fault)
 }
 
 /// The criteria of a run's samples.
 pub fn evaluate(samples: &[Sample], fs_hz: f64) -> Metrics {
-    let col = |f: fn(&Sample) -> f64| samples.iter().map(f).collect::<Vec<f64>>();
-    let (x_t, x_p, f_t, f_m) = (
-        col(|s| s.x_t),
-        col(|s| s.x_p),
-        col(|s| s.f_t),
-        col(|s| s.f_m),
-    );
-    let (f_true, x_e, x1) = (col(|s| s.f_true), col(|s| s.x_e), col(|s| s.x1_ref));
-    let noise: Vec<f64> = f_m.iter().zip(&f_true).map(|(m, t)| m - t).collect();
-    let fe = frequency_evaluation(&x_t, &x_p, fs_hz);
-    Metrics {
-        j2_pct: nrmse_pct(&x_p, &x_t),
-        a2_pct: nrmse_pct(&f_m, &f_t),
-        tau_d_ms: 1e3 * fe.delay_s,
-        fei_amplitude: fe.amplitude,
-        snr_db: snr_db(&f_true, &noise),
-        j4_pct: nrmse_pct(&x_e, &x1),
+    let mut criteria = Accumulator::new(fs_hz);
+    for s in samples {
+        criteria.add(&s.signals());
     }
+    criteria.finish().metrics
 }
 
 #[cfg(test)]

@@ -15,8 +15,9 @@ use crate::realtime::{RealtimeSetup, now_ns};
 use crate::timing::{Latency, Percentiles};
 use iceoryx2::prelude::{Node, ZeroCopySend, ipc};
 use rths_model::config::{Config, FaultStage};
+use rths_model::record_reading::GroundMotion;
 use rths_model::safety::TestState;
-use rths_model::simulation::ground_motion;
+use rths_model::simulation::ground_reader;
 use rths_model::stages::Stop;
 use serde::{Deserialize, Serialize};
 use std::fmt::Debug;
@@ -49,8 +50,8 @@ pub struct Daemon {
     pub role: Role,
     /// The config with every override applied.
     pub config: Config,
-    /// Ground acceleration per tick, mm/s².
-    pub ground: Vec<f64>,
+    /// The ground motion, read tick by tick (the memory of the record, not of the test).
+    pub ground: GroundMotion,
     /// [`Config::hash`] of `config`.
     pub hash: u64,
     /// The run directory, if any.
@@ -69,7 +70,7 @@ impl Daemon {
         let mut config = args.config.load()?;
         args.realtime.apply(&mut config);
         config.validate()?;
-        let ground = ground_motion(&config)?;
+        let ground = ground_reader(&config)?;
         let interrupted = Arc::new(AtomicBool::new(false));
         let flag = interrupted.clone();
         // The handler only sets a flag; the loop turns it into a stop that travels round the ring.
@@ -95,7 +96,7 @@ impl Daemon {
 
     /// Ticks of the whole test.
     pub fn ticks(&self) -> usize {
-        self.ground.len()
+        self.ground.ticks()
     }
 
     /// Whether SIGINT or SIGTERM arrived.
@@ -545,6 +546,17 @@ pub struct StageReport {
     /// The ramp to a safe hold (plant-sim only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub safe_hold: Option<SafeHold>,
+    /// The process's peak resident memory when it stopped, MiB (`VmHWM`).
+    #[serde(default)]
+    pub peak_rss_mib: Option<f64>,
+}
+
+/// The calling process's peak resident memory so far, MiB, from `/proc/self/status`.
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
 }
 
 /// How the rig was brought to a safe hold at the end of a test.
@@ -651,6 +663,7 @@ impl LoopStats {
                 TestState::Done
             },
             safe_hold: None,
+            peak_rss_mib: peak_rss_mib(),
         }
     }
 }

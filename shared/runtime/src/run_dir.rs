@@ -4,10 +4,10 @@ use crate::daemon::{ClockReport, SafeHold, StageReport, write_json};
 use crate::error::DaemonError;
 use crate::ipc::{Role, StopReason};
 use rths_model::config::{Config, RealtimeSection};
-use rths_model::output::{Status, Summary, read_samples};
+use rths_model::output::{SampleSink, Status, Summary, for_each_sample};
 use rths_model::percentiles::Percentiles;
 use rths_model::safety::TestState;
-use rths_model::simulation::{Outcome, RunResult, evaluate, ground_motion};
+use rths_model::simulation::{Outcome, ground_reader};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -95,6 +95,22 @@ impl From<ClockReport> for ClockSummary {
     }
 }
 
+impl RealtimeSummary {
+    /// The same summary of a run whose samples writer lost `n` samples (it fell seconds behind):
+    /// incomplete whenever any was lost.
+    pub fn with_lost_samples(mut self, n: u64) -> Self {
+        if n > 0 {
+            self.complete = false;
+            let before = self.incomplete_reason.take();
+            self.incomplete_reason = Some(match before {
+                Some(r) => format!("{r}; {n} samples lost by the writer"),
+                None => format!("{n} samples lost by the writer"),
+            });
+        }
+        self
+    }
+}
+
 /// Reads the report of daemon `role` from a run directory, if it is there and readable.
 pub fn read_report(dir: &Path, role: Role) -> Option<StageReport> {
     let text = std::fs::read_to_string(dir.join(format!("{}.json", role.name()))).ok()?;
@@ -160,19 +176,18 @@ pub fn realtime_summary(
 /// samples that reached `samples.csv`, the reports that exist, marked incomplete with `reason`.
 /// Returns the number of samples recovered.
 pub fn recover_summary(dir: &Path, config: &Config, reason: &str) -> Result<usize, DaemonError> {
-    let (_, samples) = read_samples(&dir.join("samples.csv")).map_err(|e| DaemonError::Io {
+    let mut sink = SampleSink::<std::io::Sink>::new(config, None);
+    for_each_sample(&dir.join("samples.csv"), |s| {
+        let _ = sink.push(s); // writing to no file cannot fail
+    })
+    .map_err(|e| DaemonError::Io {
         what: "recover the run".into(),
         source: std::io::Error::other(e),
     })?;
-    let result = RunResult {
-        metrics: evaluate(&samples, config.test.fs_hz),
-        samples,
-        outcome: Outcome::Completed,
-        fs_hz: config.test.fs_hz,
-        fault: None,
-    };
-    let total = ground_motion(config)?.len();
-    let base = Summary::new(config, &result, f64::NAN);
+    let recorded = sink.finish_unwritten();
+    let n = recorded.evaluation.ticks;
+    let total = ground_reader(config)?.ticks();
+    let base = Summary::of(config, &recorded, Outcome::Completed, None, f64::NAN);
     let git = std::env::var("RTHS_GIT_COMMIT").unwrap_or_else(|_| "unknown".into());
     let mut s = realtime_summary(
         &base,
@@ -185,15 +200,12 @@ pub fn recover_summary(dir: &Path, config: &Config, reason: &str) -> Result<usiz
     );
     s.run.status = Status::Incomplete;
     s.complete = false;
-    s.incomplete_reason = Some(format!(
-        "{reason}; {} of {total} ticks recorded",
-        result.samples.len()
-    ));
+    s.incomplete_reason = Some(format!("{reason}; {n} of {total} ticks recorded"));
     s.recovered = true;
     if !dir.join("config.toml").exists() {
         std::fs::write(dir.join("config.toml"), config.to_toml())
             .map_err(DaemonError::io("write config.toml"))?;
     }
     write_json(&dir.join("summary.json"), &s)?;
-    Ok(result.samples.len())
+    Ok(n)
 }

@@ -3,8 +3,8 @@
 use clap::{Parser, Subcommand};
 use rths_model::config::Config;
 use rths_model::model_check::ModelCheck;
-use rths_model::output::{Summary, write_run_dir};
-use rths_model::simulation::{Outcome, ground_motion, run_on};
+use rths_model::output::{SampleSink, Summary};
+use rths_model::simulation::{Outcome, ground_reader, run_each};
 use rths_runtime::cli::ConfigArgs;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -826,34 +826,73 @@ fn simulate(args: &SimulateArgs) -> Result<ExitCode, ExitCode> {
         .config
         .load()
         .map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
-    let ag = ground_motion(&config).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    // Tick by tick: the ground motion read as the test asks for it, the samples streamed to disk, the
+    // criteria accumulated; a test of any length takes the same memory.
+    let mut ground = ground_reader(&config).map_err(|e| fail(EXIT_INPUT, e.to_string()))?;
+    let ticks = ground.ticks();
     tracing::info!(
-        ticks = ag.len(),
+        ticks,
         compensator = config.compensator.kind.name(),
         "simulating"
     );
     let rig = rths_runtime::rigs::build(&config)
         .map_err(|e| fail(EXIT_RIG, format!("rig {}: {e}", config.rig.kind.name())))?;
+    let io_fail = |dir: &std::path::Path, e: std::io::Error| {
+        fail(
+            EXIT_IO,
+            format!("cannot write results to {}: {e}", dir.display()),
+        )
+    };
+    let rows = match &args.out {
+        Some(dir) => {
+            std::fs::create_dir_all(dir).map_err(|e| io_fail(dir, e))?;
+            std::fs::write(dir.join("config.toml"), config.to_toml())
+                .map_err(|e| io_fail(dir, e))?;
+            let file =
+                std::fs::File::create(dir.join("samples.csv")).map_err(|e| io_fail(dir, e))?;
+            Some(std::io::BufWriter::new(file))
+        }
+        None => None,
+    };
+    let mut sink = SampleSink::new(&config, rows);
+    let header = sink.write_header();
+    let mut write_error = header.err();
     let start = Instant::now();
-    let result = run_on(&config, &ag, rig);
-    let summary = Summary::new(&config, &result, start.elapsed().as_secs_f64());
+    let (outcome, fault) = run_each(
+        &config,
+        rig,
+        if write_error.is_some() { 0 } else { ticks },
+        |k| ground.at(k),
+        |s| match sink.push(s) {
+            Ok(()) => true,
+            Err(e) => {
+                write_error = Some(e);
+                false
+            }
+        },
+    );
+    let recorded = match (sink.finish(), write_error, &args.out) {
+        (Ok(r), None, _) => r,
+        (Err(e), _, Some(dir)) | (_, Some(e), Some(dir)) => return Err(io_fail(dir, e)),
+        (Err(e), _, None) | (_, Some(e), None) => return Err(fail(EXIT_IO, e.to_string())),
+    };
+    let summary = Summary::of(
+        &config,
+        &recorded,
+        outcome,
+        fault.as_ref(),
+        start.elapsed().as_secs_f64(),
+    );
     if let Some(dir) = &args.out {
-        write_run_dir(dir, &config, &result, &summary).map_err(|e| {
-            fail(
-                EXIT_IO,
-                format!("cannot write results to {}: {e}", dir.display()),
-            )
-        })?;
-        tracing::info!(dir = %dir.display(), "results written");
+        let json =
+            serde_json::to_string_pretty(&summary).map_err(|e| fail(EXIT_IO, e.to_string()))?;
+        std::fs::write(dir.join("summary.json"), json + "\n").map_err(|e| io_fail(dir, e))?;
+        tracing::info!(dir = %dir.display(), peak_rss_mib = ?rths_runtime::daemon::peak_rss_mib(), "results written");
     }
     if args.json {
         println!("{}", summary.to_json());
     } else {
-        println!(
-            "{} ({:.3} s)",
-            summary.one_line(ag.len()),
-            summary.wall_time_s
-        );
+        println!("{} ({:.3} s)", summary.one_line(ticks), summary.wall_time_s);
         let r = &summary.realizability;
         println!(
             "commands: peak |x_c| {:.3} mm (x_t {:.3} mm), {} ticks beyond ±{} mm, activity {:.4} mm rms{}, \
@@ -876,7 +915,7 @@ fn simulate(args: &SimulateArgs) -> Result<ExitCode, ExitCode> {
             r.reason
         );
     }
-    match result.outcome {
+    match outcome {
         Outcome::Completed => Ok(ExitCode::SUCCESS),
         Outcome::Tripped(t) => Err(fail(
             if t.limit.is_envelope() {
@@ -891,7 +930,7 @@ fn simulate(args: &SimulateArgs) -> Result<ExitCode, ExitCode> {
             format!(
                 "rig {} failed at tick {tick}: {}; the samples up to it are kept",
                 config.rig.kind.name(),
-                result.fault.as_ref().map_or("?".into(), |f| f.to_string())
+                fault.as_ref().map_or("?".into(), |f| f.to_string())
             ),
         )),
         Outcome::Diverged { tick } => Err(fail(

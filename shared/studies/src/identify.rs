@@ -163,6 +163,29 @@ pub fn identify(config: &Config, chirp: &Chirp) -> Identified {
     }
 }
 
+/// The `[compensator.iff]` section of an identification, as TOML with its fit and IFF taps in a
+/// comment, ready to paste into a config.
+pub fn identified_toml(found: &Identified, chirp: &Chirp, config: &Config) -> String {
+    let m = found.model.monic();
+    let taps = rths_model::compensator::Iff::new(&m, config.dt()).taps();
+    format!(
+        "# Identified by rths identify: chirp 0.1-20 Hz, {} s, {} mm; fit {:.3} % (paper: 99.97 %)\n\
+         # IFF taps at {} Hz: 1e4*[{:.4}, {:.4}, {:.4}, {:.4}]\n[compensator.iff]\nmodel_gain = {:.6e}\nmodel_denominator = [1.0, {:.6e}, {:.6e}, {:.6e}]\n",
+        chirp.duration_s,
+        chirp.amplitude_mm,
+        found.fit_pct,
+        config.test.fs_hz,
+        taps[0] / 1e4,
+        taps[1] / 1e4,
+        taps[2] / 1e4,
+        taps[3] / 1e4,
+        m.num[0],
+        m.den[1],
+        m.den[2],
+        m.den[3]
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -260,6 +260,36 @@ impl SwarmState {
     }
 }
 
+impl SwarmState {
+    /// Whether a run with `settings` may resume from this state: only the number of generations
+    /// may differ.
+    pub fn resumable_with(&self, settings: &Swarm) -> bool {
+        Swarm {
+            generations: self.settings.generations,
+            ..settings.clone()
+        } == self.settings
+    }
+
+    /// The convergence history as CSV: `generation,best_r2_pct,mean_r2_pct`.
+    pub fn history_csv(&self) -> String {
+        let mut history = String::from("generation,best_r2_pct,mean_r2_pct\n");
+        for (g, (best, mean)) in self.history.iter().enumerate() {
+            history += &format!("{},{best},{mean}\n", g + 1);
+        }
+        history
+    }
+
+    /// The best gains as a `[compensator.ambc]` section of a config, with how they were found.
+    pub fn best_toml(&self) -> String {
+        let (g, r) = self.global;
+        let s = &self.settings;
+        format!(
+            "# Best gains of rths tune ({} particles x {} generations x {} samples, seed {}): R2 = {r:.4} %\n[compensator.ambc]\nlog10_gamma = [{:.3}, {:.3}, {:.3}, {:.3}]\n",
+            s.particles, s.generations, s.samples, s.seed, g[0], g[1], g[2], g[3]
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -488,7 +488,11 @@ mod tests {
             assert_eq!(Case::parse(case.name()), Ok(case));
         }
         assert!(Case::parse("ambc++").unwrap_err().contains("ambc+"));
-        let mut c = rths_model::config::tests_support::paper();
+        let mut c = Config::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/paper.toml"
+        )))
+        .unwrap();
         Case::plus(CompensatorKind::Iff).apply(&mut c);
         assert!(c.compensator.spring_estimate.enabled && !c.compensator.force_loop.enabled);
         assert!(c.substructure.coupling.enabled && c.compensator.ambc.robust.enabled);

@@ -149,3 +149,42 @@ impl ToolError {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_diverged_run_reads_and_exits_as_it_does_through_the_daemons() {
+        let offline = ToolError::Diverged {
+            tick: 4096,
+            t_s: 1.0,
+            bound_mm: 50.0,
+        };
+        let daemons = DaemonError::Diverged {
+            tick: 4096,
+            t_s: 1.0,
+            bound_mm: 50.0,
+        };
+        assert_eq!(offline.to_string(), daemons.to_string());
+        assert_eq!(offline.exit(), daemons.exit());
+    }
+
+    #[test]
+    fn a_runtime_error_keeps_the_runtimes_exit_code() {
+        let e = ToolError::from(DaemonError::Interrupted);
+        assert_eq!(e.exit(), Exit::Interrupted);
+        assert_eq!(e.to_string(), DaemonError::Interrupted.to_string());
+    }
+
+    #[test]
+    fn reading_is_bad_input_and_writing_is_a_failure() {
+        let os = || std::io::Error::from(std::io::ErrorKind::NotFound);
+        let read = ToolError::Read {
+            what: "resume from x".into(),
+            source: os(),
+        };
+        assert_eq!(read.exit(), Exit::BadInput);
+        assert_eq!(ToolError::io("write y")(os()).exit(), Exit::Failure);
+    }
+}

@@ -1,0 +1,135 @@
+//! `rths simulate`: the whole virtual test in one process, tick by tick in the daemons' order.
+
+use crate::error::ToolError;
+use rths_model::output::{SampleSink, Summary};
+use rths_model::simulation::{Outcome, ground_reader, run_each};
+use rths_runtime::cli::ConfigArgs;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// The options of `rths simulate`.
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// Write summary.json, samples.csv and the config used into this directory.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the summary as one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs the test, writes the run directory if asked, prints the summary; a run that ended early
+/// (diverged, rig fault, trip) is an error after its samples are written.
+pub fn run(args: &Args) -> Result<(), ToolError> {
+    let config = args.config.load()?;
+    // Tick by tick: the ground motion read as the test asks for it, the samples streamed to disk, the
+    // criteria accumulated; a test of any length takes the same memory.
+    let mut ground = ground_reader(&config)?;
+    let ticks = ground.ticks();
+    tracing::info!(
+        ticks,
+        compensator = config.compensator.kind.name(),
+        "simulating"
+    );
+    let rig_name = config.rig.kind.name();
+    let rig = rths_runtime::rigs::build(&config).map_err(|fault| ToolError::Rig {
+        rig: rig_name,
+        fault,
+    })?;
+    let rows = match &args.out {
+        Some(dir) => {
+            let what = || format!("write results to {}", dir.display());
+            std::fs::create_dir_all(dir).map_err(ToolError::io(what()))?;
+            std::fs::write(dir.join("config.toml"), config.to_toml())
+                .map_err(ToolError::io(what()))?;
+            let file = File::create(dir.join("samples.csv")).map_err(ToolError::io(what()))?;
+            Some(BufWriter::new(file))
+        }
+        None => None,
+    };
+    let mut sink = SampleSink::new(&config, rows);
+    let mut write_error = sink.write_header().err();
+    let start = Instant::now();
+    let (outcome, fault) = run_each(
+        &config,
+        rig,
+        if write_error.is_some() { 0 } else { ticks },
+        |k| ground.at(k),
+        |s| match sink.push(s) {
+            Ok(()) => true,
+            Err(e) => {
+                write_error = Some(e);
+                false
+            }
+        },
+    );
+    let what = || match &args.out {
+        Some(dir) => format!("write results to {}", dir.display()),
+        None => "evaluate the run".into(),
+    };
+    let recorded = sink.finish().map_err(ToolError::io(what()))?;
+    if let Some(e) = write_error {
+        return Err(ToolError::io(what())(e));
+    }
+    let summary = Summary::of(
+        &config,
+        &recorded,
+        outcome,
+        fault.as_ref(),
+        start.elapsed().as_secs_f64(),
+    );
+    if let Some(dir) = &args.out {
+        let json =
+            serde_json::to_string_pretty(&summary).map_err(|e| ToolError::io(what())(e.into()))?;
+        std::fs::write(dir.join("summary.json"), json + "\n").map_err(ToolError::io(what()))?;
+        tracing::info!(
+            dir = %dir.display(),
+            peak_rss_mib = ?rths_runtime::daemon::peak_rss_mib(),
+            "results written"
+        );
+    }
+    if args.json {
+        println!("{}", summary.to_json());
+    } else {
+        println!("{} ({:.3} s)", summary.one_line(ticks), summary.wall_time_s);
+        let r = &summary.realizability;
+        println!(
+            "commands: peak |x_c| {:.3} mm (x_t {:.3} mm), {} ticks beyond ±{} mm, activity {:.4} mm rms{}, \
+             chatter {:.2e} mm rms{}, peak force {:.3} of {} kN; realizable: {} ({})",
+            r.peak_x_c_mm,
+            r.peak_x_t_mm,
+            r.clipped_ticks,
+            r.converter_range_mm,
+            r.activity_rms_mm,
+            r.quiet_tail_activity_rms_mm
+                .map_or(String::new(), |a| format!(" ({a:.4} mm in the quiet tail)")),
+            r.chatter_rms_mm,
+            r.quiet_tail_chatter_rms_mm
+                .map_or(String::new(), |a| format!(
+                    " ({a:.2e} mm in the quiet tail)"
+                )),
+            r.peak_force_kn,
+            r.actuator_capacity_kn,
+            r.realizable,
+            r.reason
+        );
+    }
+    match outcome {
+        Outcome::Completed => Ok(()),
+        Outcome::Tripped(t) => Err(ToolError::Tripped(t)),
+        Outcome::RigFault { tick } => Err(ToolError::RigFault {
+            rig: rig_name,
+            tick,
+            fault,
+        }),
+        Outcome::Diverged { tick } => Err(ToolError::Diverged {
+            tick,
+            t_s: tick as f64 / config.test.fs_hz,
+            bound_mm: config.test.divergence_bound_mm,
+        }),
+    }
+}

@@ -51,6 +51,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
             ticks_total: ticks,
             fs_hz: c.test.fs_hz,
             compute_us: [s.last_compute_ns as f64 / 1e3, s.compute.max_us()],
+            compute_hist: s.compute.buckets(),
             ..Default::default()
         });
     };

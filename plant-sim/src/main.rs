@@ -163,6 +163,9 @@ fn tick_loop(stage: &Stage, ports: &Ports, rig: &mut dyn Rig) -> Result<(), Daem
                 ring_us: [g.p50, g.p99, g.p999, g.max],
                 compute_us: [s.last_compute_ns as f64 / 1e3, s.compute.max_us()],
                 running_pct: [f64::NAN; 2],
+                compute_hist: s.compute.buckets(),
+                wake_hist: wake.buckets(),
+                ring_hist: ring.buckets(),
             });
         };
     telemetry(TestState::RampIn, 0, &misses, &wake, &ring, &stats);

@@ -539,4 +539,10 @@ pub struct TelemetryMsg {
     pub compute_us: [f64; 2],
     /// Running J2 and A2, % (controller).
     pub running_pct: [f64; 2],
+    /// This stage's compute times so far, in coarse buckets.
+    pub compute_hist: crate::buckets::Buckets,
+    /// Wake-up lateness so far, in coarse buckets (plant-sim).
+    pub wake_hist: crate::buckets::Buckets,
+    /// Ring closure so far, in coarse buckets (plant-sim).
+    pub ring_hist: crate::buckets::Buckets,
 }

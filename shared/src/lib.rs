@@ -19,13 +19,15 @@
 //!
 //! Real time, for the daemons:
 //! - [`ipc`]: the ring's messages and every iceoryx2 service; [`daemon`]: start-up, inputs, reports.
-//! - [`realtime`]: clock, sleeps, scheduling, locked memory, allocation counting; [`timing`]: histograms.
+//! - [`realtime`]: clock, sleeps, scheduling, locked memory, allocation counting; [`timing`]: histograms;
+//!   [`buckets`]: their coarse copies in telemetry.
 //! - [`monitor`]: the terminal view of a running test.
 //!
 //! Studies:
 //! - [`identify`]: chirp identification; [`montecarlo`]: Table 4; [`tuning`]: open-loop R2 and the swarm.
 //! - [`plots`]: every figure, PNG and SVG.
 
+pub mod buckets;
 pub mod cli;
 pub mod compensator;
 pub mod config;

@@ -7,6 +7,8 @@ use serde::Serialize;
 #[derive(Debug, Clone)]
 pub struct Latency {
     hist: Histogram<u64>,
+    /// The same values in coarse buckets, for telemetry.
+    buckets: crate::buckets::Buckets,
 }
 
 /// Percentiles of a latency histogram, µs.
@@ -36,13 +38,23 @@ impl Latency {
         let mut hist =
             Histogram::new_with_bounds(100, 100_000_000_000, 2).expect("valid histogram bounds");
         hist.auto(false);
-        Latency { hist }
+        Latency {
+            hist,
+            buckets: crate::buckets::Buckets::default(),
+        }
     }
 
     /// Records one value in ns (clamped into range; never allocates).
     #[inline]
     pub fn record_ns(&mut self, ns: u64) {
         self.hist.saturating_record(ns.max(100));
+        self.buckets.record_ns(ns);
+    }
+
+    /// The values in coarse buckets (for telemetry: a copy of 256 bytes, no walk of the histogram).
+    #[inline]
+    pub fn buckets(&self) -> crate::buckets::Buckets {
+        self.buckets
     }
 
     /// Number of values recorded.

@@ -21,7 +21,7 @@
 //! - [`ipc`]: the ring's messages and every iceoryx2 service; [`daemon`]: start-up, inputs, reports.
 //! - [`realtime`]: clock, sleeps, scheduling, locked memory, allocation counting; [`timing`]: histograms;
 //!   [`buckets`]: their coarse copies in telemetry.
-//! - [`monitor`]: the terminal view of a running test.
+//! - [`monitor`]: the terminal view of a running test; [`scope`]: the live scope in the browser.
 //!
 //! Studies:
 //! - [`identify`]: chirp identification; [`montecarlo`]: Table 4; [`tuning`]: open-loop R2 and the swarm.
@@ -48,6 +48,7 @@ pub mod realtime;
 pub mod record;
 pub mod rig;
 pub mod safety;
+pub mod scope;
 pub mod sensors;
 pub mod simulation;
 pub mod structure;

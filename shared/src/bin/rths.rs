@@ -68,6 +68,20 @@ enum Command {
         #[arg(long, default_value_t = 200)]
         interval_ms: u64,
     },
+    /// Serve a live scope of the running test (or of RUN_DIR) in the browser, on 127.0.0.1.
+    Scope {
+        /// A run directory to show, finished or growing (default: the bench's running test).
+        dir: Option<PathBuf>,
+        /// Prefix of the bench's iceoryx2 resources.
+        #[arg(long, default_value = "rths_")]
+        ipc_prefix: String,
+        /// Where run directories are, for the running test's.
+        #[arg(long, default_value = "runs")]
+        runs: PathBuf,
+        /// Address to listen on, host:port (another host than 127.0.0.1 is reachable from the network).
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        listen: String,
+    },
     /// Remove the iceoryx2 resources that dead daemons of an earlier crashed run left behind.
     Clean {
         /// Prefix of the bench's iceoryx2 resources.
@@ -972,6 +986,22 @@ fn main() -> ExitCode {
         .map_err(|e| {
             eprintln!("error: {e}");
             ExitCode::from(EXIT_IO)
+        }),
+        Command::Scope {
+            dir,
+            ipc_prefix,
+            runs,
+            listen,
+        } => rths::scope::run(&rths::scope::ScopeArgs {
+            run: dir.clone(),
+            runs: runs.clone(),
+            ipc_prefix: ipc_prefix.clone(),
+            listen: listen.clone(),
+        })
+        .map(|()| ExitCode::SUCCESS)
+        .map_err(|e| match e {
+            rths::scope::ScopeError::Input(m) => fail(EXIT_INPUT, m),
+            rths::scope::ScopeError::Other(m) => fail(EXIT_IO, m),
         }),
         Command::Clean { ipc_prefix } => match rths::ipc::clean_dead_nodes(ipc_prefix) {
             Ok(n) => {

@@ -1,0 +1,374 @@
+//! `rths scope`: a live scope in the browser, a process outside the real-time ring.
+//!
+//! It reads what the daemons already publish (their telemetry over iceoryx2, about ten messages a
+//! second each) and the `samples.csv` the controller's writer already writes, and serves a read-only
+//! page on 127.0.0.1 (by default): strip charts, the synchronisation subspace plots, each daemon's
+//! state and latency histograms, the test's state and its stop reason. The page has no controls; a
+//! slow, absent or killed scope changes nothing in the test.
+//!
+//! - [`source`]: the telemetry and the run directory followed as it grows.
+//! - [`server`]: the HTTP server, the page and its server-sent events.
+
+pub mod server;
+pub mod source;
+
+use crate::buckets::{BUCKETS, Buckets};
+use crate::ipc::{Receiver, Role, TELEMETRY, TelemetryMsg, node};
+use crate::safety::TestState;
+use serde_json::{Value, json};
+use source::{CHANNELS, Daemons, Run, Series, check_run_dir, newest_run};
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime};
+
+/// What the scope watches and where it listens.
+#[derive(Debug, Clone)]
+pub struct ScopeArgs {
+    /// A run directory to show (finished or growing); none: follow the bench's next test.
+    pub run: Option<PathBuf>,
+    /// Where run.sh puts run directories, for finding the running test's.
+    pub runs: PathBuf,
+    /// Prefix of the bench's iceoryx2 resources.
+    pub ipc_prefix: String,
+    /// Address to listen on, host:port.
+    pub listen: String,
+}
+
+/// Why the scope could not start: bad input (exit 2) or anything else (exit 1).
+#[derive(Debug, Clone, PartialEq)]
+pub enum ScopeError {
+    /// A bad argument: the run directory, the address.
+    Input(String),
+    /// iceoryx2 or the system refused.
+    Other(String),
+}
+
+/// How often the scope reads its sources.
+const POLL: Duration = Duration::from_millis(100);
+/// A samples.csv changed this recently belongs to the test that is running.
+const FRESH: Duration = Duration::from_secs(5);
+/// Seconds of the last-seconds charts.
+const RECENT_S: f64 = 10.0;
+
+/// Everything the page shows, shared between the reader and the server's threads.
+#[derive(Debug)]
+pub struct Scope {
+    /// The bench's prefix, named on the page.
+    pub prefix: String,
+    /// Whether the run directory was given (then it is never swapped for another).
+    pub fixed: bool,
+    /// The run directory followed, if any.
+    pub run: Option<Run>,
+    /// Bumped whenever another run directory is followed, so that pages start afresh.
+    pub generation: u64,
+    /// The daemons' telemetry.
+    pub daemons: Daemons,
+    /// A problem reading the run directory, shown on the page.
+    pub error: Option<String>,
+}
+
+/// Where a page is in the streams: generation, fine, coarse and sync points it has.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Cursor {
+    /// The generation the page's points belong to.
+    pub generation: u64,
+    /// Points of the last-seconds charts it has.
+    pub fine: usize,
+    /// Points of the whole-test charts it has.
+    pub coarse: usize,
+    /// Points of the subspace plots it has.
+    pub sync: usize,
+}
+
+impl Cursor {
+    /// Reads an SSE `Last-Event-ID` ("generation.fine.coarse.sync").
+    pub fn parse(s: &str) -> Option<Self> {
+        let v: Vec<usize> = s
+            .split('.')
+            .map(|x| x.parse().ok())
+            .collect::<Option<_>>()?;
+        match v[..] {
+            [g, fine, coarse, sync] => Some(Cursor {
+                generation: g as u64,
+                fine,
+                coarse,
+                sync,
+            }),
+            _ => None,
+        }
+    }
+
+    /// The SSE event id of this cursor.
+    pub fn id(&self) -> String {
+        format!(
+            "{}.{}.{}.{}",
+            self.generation, self.fine, self.coarse, self.sync
+        )
+    }
+}
+
+fn slice(s: &Series, from: usize) -> Value {
+    let from = from.min(s.len());
+    json!({
+        "t": &s.t[from..],
+        "cols": s.cols.iter().map(|c| &c[from..]).collect::<Vec<_>>(),
+    })
+}
+
+fn role_entry(role: Role, latest: &Option<(TelemetryMsg, Instant)>, now: Instant) -> Value {
+    let Some((m, at)) = latest else {
+        return json!({ "name": role.name(), "seen": false });
+    };
+    let mut v = json!({
+        "name": role.name(),
+        "seen": true,
+        "state": TestState::from_code(m.state).name(),
+        "tick": m.tick,
+        "ticks_total": m.ticks_total,
+        "age_s": now.duration_since(*at).as_secs_f64(),
+        "compute_us": m.compute_us,
+    });
+    if role == Role::PlantSim {
+        v["late_ticks"] = json!(m.late_ticks);
+        v["skipped_ticks"] = json!(m.skipped_ticks);
+        v["max_consecutive_misses"] = json!(m.max_consecutive_misses);
+        v["wake_us"] = json!(m.wake_us);
+        v["ring_us"] = json!(m.ring_us);
+    }
+    if role == Role::Controller {
+        v["running_pct"] = json!(m.running_pct.map(|x| if x.is_finite() { x } else { -1.0 }));
+    }
+    v
+}
+
+impl Scope {
+    /// Whether the page should show telemetry: not for a finished run given on the command line
+    /// (whatever runs on the bench now is another test).
+    fn telemetry_applies(&self) -> bool {
+        !(self.fixed && self.run.as_ref().is_some_and(|r| r.summary.is_some()))
+    }
+
+    /// One update for a page at `cursor` (none: a new page), and the cursor after it.
+    pub fn event(&self, cursor: Option<Cursor>, now: Instant) -> (Value, Cursor) {
+        let fresh = cursor.is_none_or(|c| c.generation != self.generation);
+        let c = cursor.filter(|_| !fresh).unwrap_or_default();
+        let use_telemetry = self.telemetry_applies();
+        let live = use_telemetry && self.daemons.live(now);
+        let plant = self.daemons.plant().filter(|_| use_telemetry).copied();
+        let mut out = json!({
+            "generation": self.generation,
+            "reset": fresh,
+            "prefix": self.prefix,
+            "live": live,
+            "channels": CHANNELS,
+        });
+        let summary = self.run.as_ref().and_then(|r| r.summary.as_ref());
+        let status = match (&self.run, live, summary) {
+            (_, true, _) => "test running".to_string(),
+            (Some(_), false, Some(s)) => format!(
+                "finished: {}",
+                s["stop_reason"]
+                    .as_str()
+                    .or(s["status"].as_str())
+                    .unwrap_or("?")
+            ),
+            (Some(_), false, None) if self.fixed => "no test writing to this run directory".into(),
+            (Some(_), false, None) => "the test has stopped".into(),
+            (None, _, _) => format!("no test running on bench {}; waiting for one", self.prefix),
+        };
+        out["status"] = json!(status);
+        out["error"] = json!(self.error);
+        let mut next = Cursor {
+            generation: self.generation,
+            ..c
+        };
+        if let Some(run) = &self.run {
+            // A new page gets the last seconds of the fine points (an even index: pairs stay whole).
+            let fine_from = if fresh {
+                let cut = run.last_t - RECENT_S;
+                run.fine.t.partition_point(|&t| t < cut) & !1
+            } else {
+                c.fine
+            };
+            out["run"] = json!(run.dir.display().to_string());
+            out["rows"] = json!(run.rows);
+            out["last_t"] = json!(run.last_t);
+            out["fine"] = slice(&run.fine, fine_from);
+            out["coarse"] = slice(&run.coarse, c.coarse);
+            out["sync"] = slice(&run.sync, c.sync);
+            next.fine = run.fine.len();
+            next.coarse = run.coarse.len();
+            next.sync = run.sync.len();
+            if let Some(s) = summary {
+                out["summary"] = json!({
+                    "stop_reason": s["stop_reason"],
+                    "status": s["status"],
+                    "test_state": s["test_state"],
+                    "complete": s["complete"],
+                    "incomplete_reason": s["incomplete_reason"],
+                    "errors": s["errors"],
+                    "trip": s["trip"],
+                    "ticks": s["ticks"],
+                    "fs_hz": s["fs_hz"],
+                    "late_ticks": s["late_ticks"],
+                    "skipped_ticks": s["skipped_ticks"],
+                    "max_consecutive_misses": s["max_consecutive_misses"],
+                    "ring_us": s["ring_us"],
+                    "wake_us": s["wake_us"],
+                    "compute_us": s["compute_us"],
+                    "j2_pct": s["j2_pct"],
+                    "a2_pct": s["a2_pct"],
+                    "compensator": s["compensator"],
+                    "test": s["test"],
+                });
+            }
+        }
+        // The tick shown: the clock's while it runs, else the last row read.
+        let tick = match (plant, &self.run) {
+            (Some(p), _) if live => Some(p.tick),
+            (_, Some(r)) if r.rows > 0 => Some(r.rows - 1),
+            (Some(p), None) => Some(p.tick),
+            _ => None,
+        };
+        out["tick"] = json!(tick);
+        let state = if live || (use_telemetry && summary.is_none()) {
+            self.daemons.latest.iter().flatten().next().map(|_| {
+                let m = self.daemons.latest[Role::PlantSim as usize]
+                    .or(self.daemons.latest[Role::Controller as usize])
+                    .or(self.daemons.latest[Role::NumericalSubstructure as usize]);
+                TestState::from_code(m.map_or(0, |(m, _)| m.state)).name()
+            })
+        } else {
+            summary.and_then(|s| s["test_state"].as_str())
+        };
+        out["state"] = json!(state);
+        if use_telemetry {
+            out["daemons"] = Value::Array(
+                Role::ALL
+                    .iter()
+                    .map(|&r| role_entry(r, &self.daemons.latest[r as usize], now))
+                    .collect(),
+            );
+            out["misses"] = json!(self.daemons.misses);
+            let hist = |f: fn(&TelemetryMsg) -> &Buckets, r: Role| {
+                self.daemons.latest[r as usize]
+                    .as_ref()
+                    .map(|(m, _)| f(m).counts.to_vec())
+            };
+            out["hist"] = json!({
+                "edges_us": (0..=BUCKETS).map(|i| Buckets::lower_edge_ns(i) / 1e3).collect::<Vec<_>>(),
+                "ring": hist(|m| &m.ring_hist, Role::PlantSim),
+                "wake": hist(|m| &m.wake_hist, Role::PlantSim),
+                "compute": Role::ALL.iter().map(|&r| (r.name().to_string(), json!(hist(|m| &m.compute_hist, r)))).collect::<serde_json::Map<_, _>>(),
+            });
+            if let Some(p) = plant {
+                out["fs_hz"] = json!(p.fs_hz);
+                out["ticks_total"] = json!(p.ticks_total);
+            }
+        }
+        (out, next)
+    }
+
+    /// Reads the sources once: the telemetry that came (`msgs`) and what the run directory grew by.
+    pub fn poll(&mut self, msgs: &[TelemetryMsg], runs: &std::path::Path, now: Instant) {
+        for m in msgs {
+            self.daemons.update(*m, now);
+        }
+        if !self.fixed && self.daemons.live(now) {
+            let since = SystemTime::now() - FRESH;
+            if let Some(dir) = newest_run(runs, since)
+                && self.run.as_ref().is_none_or(|r| r.dir != dir)
+            {
+                self.run = Some(Run::new(dir));
+                self.generation += 1;
+                self.error = None;
+            }
+        }
+        if let Some(run) = self.run.as_mut() {
+            match run.poll() {
+                Ok(_) => {}
+                Err(e) => self.error = Some(e),
+            }
+        }
+    }
+}
+
+/// Runs the scope until killed: checks the arguments, listens, then reads its sources ten times a
+/// second.
+pub fn run(args: &ScopeArgs) -> Result<(), ScopeError> {
+    if let Some(dir) = &args.run {
+        check_run_dir(dir).map_err(ScopeError::Input)?;
+    }
+    let addr: std::net::SocketAddr = args.listen.parse().map_err(|e| {
+        ScopeError::Input(format!(
+            "--listen {}: not an address host:port ({e})",
+            args.listen
+        ))
+    })?;
+    let scope = Arc::new(Mutex::new(Scope {
+        prefix: args.ipc_prefix.clone(),
+        fixed: args.run.is_some(),
+        run: args.run.clone().map(Run::new),
+        generation: 1,
+        daemons: Daemons::default(),
+        error: None,
+    }));
+    let _server = server::serve(addr, scope.clone()).map_err(ScopeError::Input)?;
+    let node = node("scope", &args.ipc_prefix).map_err(|e| ScopeError::Other(e.to_string()))?;
+    let rx: Receiver<TelemetryMsg> =
+        Receiver::open(&node, TELEMETRY).map_err(|e| ScopeError::Other(e.to_string()))?;
+    if !addr.ip().is_loopback() {
+        eprintln!(
+            "warning: the scope listens on {addr}, reachable from other hosts; it is read-only but \
+             shows the test to anyone who can connect"
+        );
+    }
+    eprintln!("rths scope: http://{addr}/ (Ctrl-C to quit)");
+    let mut msgs = Vec::with_capacity(64);
+    loop {
+        msgs.clear();
+        while let Ok(Some(m)) = rx.try_recv() {
+            msgs.push(m);
+        }
+        let now = Instant::now();
+        scope
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .poll(&msgs, &args.runs, now);
+        std::thread::sleep(POLL);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cursors_round_trip_and_reject_junk() {
+        let c = Cursor {
+            generation: 3,
+            fine: 10,
+            coarse: 2,
+            sync: 7,
+        };
+        assert_eq!(Cursor::parse(&c.id()), Some(c));
+        assert_eq!(Cursor::parse("1.2.3"), None);
+        assert_eq!(Cursor::parse("a.b.c.d"), None);
+    }
+
+    #[test]
+    fn with_nothing_running_the_page_says_it_waits() {
+        let s = Scope {
+            prefix: "bench_".into(),
+            fixed: false,
+            run: None,
+            generation: 1,
+            daemons: Daemons::default(),
+            error: None,
+        };
+        let (v, _) = s.event(None, Instant::now());
+        assert_eq!(v["live"], false);
+        assert!(v["status"].as_str().unwrap().contains("no test running"));
+        assert!(v["tick"].is_null());
+    }
+}

@@ -1,0 +1,334 @@
+// rths scope: draws what /events sends (uPlot charts), keeps no state on the server.
+"use strict";
+
+const RECENT_S = 10;
+const STATES = ["idle", "armed", "ramp-in", "running", "ramp-out", "done", "abort", "latched"];
+const FAULT_STATES = ["abort", "latched"];
+const COLORS = { target: "#1f77b4", measured: "#d62728", command: "#2ca02c", ex: "#9467bd", ef: "#ff7f0e",
+  a: ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd"] };
+
+let channels = [];          // names, from the server
+const recent = { t: [], cols: [] };
+const whole = { t: [], cols: [] };
+const sync = { t: [], cols: [[], [], [], []] };
+let misses = [];            // [t, late, skipped]
+let lastHistDraw = 0;
+let events = 0;
+
+const statusEl = document.getElementById("status");
+
+function ch(name) { return channels.indexOf(name); }
+
+function width(el) { return Math.max(300, Math.floor(el.clientWidth || 600)); }
+
+// Red vertical lines where plant-sim counted late or skipped ticks.
+function drawMisses(u) {
+  if (!misses.length) return;
+  const ctx = u.ctx, [x0, x1] = [u.scales.x.min, u.scales.x.max];
+  ctx.save();
+  ctx.strokeStyle = "rgba(207,34,46,0.75)";
+  ctx.lineWidth = 1;
+  for (const [t] of misses) {
+    if (t < x0 || t > x1) continue;
+    const x = Math.round(u.valToPos(t, "x", true)) + 0.5;
+    ctx.beginPath();
+    ctx.moveTo(x, u.bbox.top);
+    ctx.lineTo(x, u.bbox.top + u.bbox.height);
+    ctx.stroke();
+  }
+  ctx.restore();
+}
+
+const STRIPS = [
+  { title: "Displacement (mm): target x_t, measured x_p", series: [["x_t", COLORS.target, [5, 3]], ["x_p", COLORS.measured]] },
+  { title: "Force (kN): target f_t, measured f_m", series: [["f_t", COLORS.target, [5, 3]], ["f_m", COLORS.measured]] },
+  { title: "Command x_c (mm)", series: [["x_c", COLORS.command]] },
+  { title: "Tracking error: x_t − x_p (mm, left), f_t − f_m (kN, right)", series: [["e_x", COLORS.ex, null, "mm"], ["e_f", COLORS.ef, null, "kN"]] },
+  { title: "Compensator parameters a0 … a3", series: [["a0", COLORS.a[0]], ["a1", COLORS.a[1]], ["a2", COLORS.a[2]], ["a3", COLORS.a[3]]] },
+];
+
+const strips = [];
+const AXIS = "#333";   // {def, recent: uPlot, whole: uPlot}
+
+function stripOpts(def, title, el, isRecent) {
+  const scales = { x: { time: false } };
+  if (isRecent) scales.x.range = (u, min, max) => [Math.max(0, max - RECENT_S), Math.max(max, RECENT_S)];
+  const axes = [{ label: "test time (s)", size: 36, stroke: AXIS }];
+  const seenScales = [];
+  const series = [{ label: "t (s)" }];
+  for (const [name, stroke, dash, scale] of def.series) {
+    const s = { label: name, stroke, width: 1.2, scale: scale || "y", points: { show: false } };
+    if (dash) s.dash = dash;
+    series.push(s);
+    if (!seenScales.includes(s.scale)) {
+      seenScales.push(s.scale);
+      scales[s.scale] = { auto: true };
+      axes.push({ scale: s.scale, side: seenScales.length === 1 ? 3 : 1, size: 56,
+        grid: { show: seenScales.length === 1 }, stroke: scale ? stroke : AXIS });
+    }
+  }
+  return { title, width: width(el), height: 170, scales, series, axes, legend: { live: false },
+    cursor: { drag: { x: false, y: false } }, hooks: { draw: [drawMisses] } };
+}
+
+function buildStrips() {
+  const box = document.getElementById("strips");
+  for (const def of STRIPS) {
+    const a = document.createElement("div"), b = document.createElement("div");
+    a.className = b.className = "chart";
+    box.append(a, b);
+    const empty = [[], ...def.series.map(() => [])];
+    strips.push({
+      def,
+      recent: new uPlot(stripOpts(def, def.title + " — last 10 s", a, true), empty, a),
+      whole: new uPlot(stripOpts(def, def.title + " — whole test", b, false), empty, b),
+    });
+  }
+}
+
+function diagonal(u) {
+  const ctx = u.ctx, lo = Math.max(u.scales.x.min, u.scales.y.min), hi = Math.min(u.scales.x.max, u.scales.y.max);
+  if (!(hi > lo)) return;
+  ctx.save();
+  ctx.strokeStyle = "#999";
+  ctx.setLineDash([4, 4]);
+  ctx.beginPath();
+  ctx.moveTo(u.valToPos(lo, "x", true), u.valToPos(lo, "y", true));
+  ctx.lineTo(u.valToPos(hi, "x", true), u.valToPos(hi, "y", true));
+  ctx.stroke();
+  ctx.restore();
+}
+
+// The measured-against-target trajectory in data order (uPlot's own line paths assume ascending x).
+function trajectory(u, si) {
+  const [xs, ys] = u.data[si];
+  const p = new Path2D();
+  for (let i = 0; i < xs.length; i++) {
+    if (xs[i] === null || ys[i] === null) continue;
+    const x = u.valToPos(xs[i], "x", true), y = u.valToPos(ys[i], "y", true);
+    if (i === 0) p.moveTo(x, y); else p.lineTo(x, y);
+  }
+  return { stroke: p, fill: null, clip: null, band: null, gaps: null, flags: 0 };
+}
+
+const SYNCS = [
+  { title: "x_p against x_t (mm)", x: 0, y: 1, xl: "target x_t (mm)", yl: "measured x_p (mm)" },
+  { title: "f_m against f_t (kN)", x: 2, y: 3, xl: "target f_t (kN)", yl: "measured f_m (kN)" },
+];
+const syncCharts = [];
+
+function buildSync() {
+  const box = document.getElementById("sync");
+  for (const def of SYNCS) {
+    const el = document.createElement("div");
+    el.className = "chart";
+    box.append(el);
+    syncCharts.push({ def, u: new uPlot({
+      mode: 2, title: def.title, width: 380, height: 340,
+      scales: { x: { time: false, auto: true }, y: { auto: true } },
+      series: [{}, { label: def.title, stroke: COLORS.measured, width: 1, points: { show: false }, paths: trajectory,
+        facets: [{ scale: "x", auto: true }, { scale: "y", auto: true }] }],
+      axes: [{ label: def.xl, size: 40, stroke: AXIS }, { label: def.yl, size: 56, stroke: AXIS }],
+      legend: { show: false }, cursor: { show: false }, hooks: { draw: [diagonal] },
+    }, [null, [[], []]], el) });
+  }
+}
+
+const HISTS = [
+  { key: "ring", title: "Ring closure after the slot (plant-sim)" },
+  { key: "wake", title: "Wake-up lateness (plant-sim)" },
+  { key: "compute:plant-sim", title: "Compute: plant-sim" },
+  { key: "compute:numerical-substructure", title: "Compute: numerical substructure" },
+  { key: "compute:controller", title: "Compute: controller" },
+];
+const histCharts = [];
+let edges = [];
+
+function fmtUs(us) {
+  if (us >= 1000) return (us / 1000).toPrecision(2) + " ms";
+  if (us >= 1) return us.toPrecision(2).replace(/\.0$/, "") + " µs";
+  return Math.round(us * 1000) + " ns";
+}
+
+function buildHists() {
+  const box = document.getElementById("hists");
+  for (const def of HISTS) {
+    const el = document.createElement("div");
+    el.className = "chart";
+    box.append(el);
+    histCharts.push({ def, u: new uPlot({
+      title: def.title, width: 300, height: 200,
+      scales: { x: { time: false }, y: { distr: 3, log: 10 } },
+      series: [{ label: "from" }, { label: "ticks", stroke: "#1f6feb", fill: "rgba(31,111,235,0.35)",
+        paths: uPlot.paths.bars({ size: [1, 100], align: 1 }), points: { show: false } }],
+      axes: [
+        { size: 36, stroke: AXIS, values: (u, splits) => splits.map(i => edges[Math.round(i)] !== undefined ? fmtUs(edges[Math.round(i)]) : "") ,
+          splits: (u, axisIdx, min, max) => { const s = []; for (let i = Math.ceil(min); i <= max; i++) if (i % 4 === 0) s.push(i); return s; } },
+        { size: 48, stroke: AXIS },
+      ],
+      legend: { show: false }, cursor: { show: false },
+    }, [[], []], el) });
+  }
+}
+
+function histCounts(hist, key) {
+  if (!hist) return null;
+  if (key.startsWith("compute:")) return hist.compute ? hist.compute[key.slice(8)] : null;
+  return hist[key];
+}
+
+function drawHists(hist) {
+  document.getElementById("hists").style.display = hist ? "" : "none";
+  document.getElementById("hists-none").style.display = hist ? "none" : "";
+  if (!hist) return;
+  edges = hist.edges_us;
+  let ringTotal = 0;
+  for (const { def, u } of histCharts) {
+    const c = histCounts(hist, def.key);
+    if (!c) { u.setData([[], []]); continue; }
+    let lo = c.findIndex(v => v > 0), hi = c.length - 1 - [...c].reverse().findIndex(v => v > 0);
+    if (lo < 0) { u.setData([[], []]); continue; }
+    lo = Math.max(0, lo - 2); hi = Math.min(c.length - 1, hi + 2);
+    const xs = [], ys = [];
+    for (let i = lo; i <= hi; i++) { xs.push(i); ys.push(c[i] > 0 ? c[i] : null); }
+    u.setData([xs, ys]);
+    if (def.key === "ring") ringTotal = c.reduce((a, b) => a + b, 0);
+  }
+  statusEl.dataset.histRing = String(ringTotal);
+}
+
+function append(dst, src, n) {
+  if (!src) return;
+  dst.t.push(...src.t);
+  while (dst.cols.length < src.cols.length) dst.cols.push([]);
+  src.cols.forEach((c, i) => dst.cols[i].push(...c));
+}
+
+function trimRecent() {
+  const last = recent.t.length ? recent.t[recent.t.length - 1] : 0;
+  let k = 0;
+  while (k < recent.t.length && recent.t[k] < last - RECENT_S - 0.5) k++;
+  if (k > 0) { recent.t.splice(0, k); recent.cols.forEach(c => c.splice(0, k)); }
+}
+
+function drawStrips() {
+  for (const s of strips) {
+    const idx = s.def.series.map(([name]) => ch(name));
+    s.recent.setData([recent.t, ...idx.map(i => recent.cols[i] || [])]);
+    s.whole.setData([whole.t, ...idx.map(i => whole.cols[i] || [])]);
+  }
+  for (const { def, u } of syncCharts) u.setData([null, [sync.cols[def.x], sync.cols[def.y]]]);
+  statusEl.dataset.pointsRecent = String(recent.t.length);
+  statusEl.dataset.pointsWhole = String(whole.t.length);
+  statusEl.dataset.pointsSync = String(sync.t.length);
+}
+
+function fmt(x, d = 1) { return (x === null || x === undefined || !isFinite(x)) ? "–" : Number(x).toFixed(d); }
+
+function drawStates(state, summary) {
+  const el = document.getElementById("states");
+  const main = ["idle", "armed", "ramp-in", "running", "ramp-out", "done"];
+  const fault = ["abort", "latched"];
+  const pill = s => `<span class="state${FAULT_STATES.includes(s) ? " fault" : ""}${s === state ? " on" : ""}">${s}</span>`;
+  el.innerHTML = main.map(pill).join('<span class="arrow">→</span>') +
+    '<span class="arrow" style="margin-left:12px">|</span>' + fault.map(pill).join('<span class="arrow">→</span>');
+  el.dataset.state = state || "";
+  const stop = document.getElementById("stop");
+  if (summary) {
+    const faulty = summary.complete === false || FAULT_STATES.includes(summary.test_state);
+    let text = `stop reason: ${summary.stop_reason || summary.status}`;
+    if (summary.incomplete_reason) text += ` — ${summary.incomplete_reason}`;
+    if (summary.trip) text += ` — tripped: ${summary.trip}`;
+    if (summary.errors) text += " — " + Object.entries(summary.errors).map(([r, e]) => `${r}: ${e}`).join("; ");
+    text += `; ${summary.ticks} ticks, late ${summary.late_ticks ?? "–"}, skipped ${summary.skipped_ticks ?? "–"}` +
+      `, J2 ${fmt(summary.j2_pct, 3)} %, A2 ${fmt(summary.a2_pct, 3)} %`;
+    stop.textContent = text;
+    stop.className = faulty ? "fault" : "";
+  } else {
+    stop.textContent = "";
+  }
+}
+
+function drawDaemons(ev) {
+  const t = document.getElementById("daemons");
+  const head = "<tr><th>daemon</th><th>state</th><th>tick</th><th>compute last / max (µs)</th>" +
+    "<th>late</th><th>skipped</th><th>longest run</th><th>wake-up p50 / p99 / max (µs)</th>" +
+    "<th>ring p50 / p99 / max (µs)</th><th>running J2 / A2 (%)</th></tr>";
+  let rows = "";
+  if (ev.daemons) {
+    for (const d of ev.daemons) {
+      if (!d.seen) { rows += `<tr><td>${d.name}</td><td colspan="9" style="text-align:left;color:#999">not seen</td></tr>`; continue; }
+      const stale = d.age_s > 2 ? ` <span style="color:#cf222e">(silent ${d.age_s.toFixed(0)} s)</span>` : "";
+      const p = d.wake_us ? `${fmt(d.wake_us[0])} / ${fmt(d.wake_us[1])} / ${fmt(d.wake_us[3])}` : "";
+      const r = d.ring_us ? `${fmt(d.ring_us[0])} / ${fmt(d.ring_us[1])} / ${fmt(d.ring_us[3])}` : "";
+      const j = d.running_pct ? `${fmt(d.running_pct[0], 3)} / ${fmt(d.running_pct[1], 3)}` : "";
+      rows += `<tr data-role="${d.name}" data-tick="${d.tick}"><td>${d.name}${stale}</td><td>${d.state}</td><td>${d.tick} / ${d.ticks_total}</td>` +
+        `<td>${fmt(d.compute_us[0], 2)} / ${fmt(d.compute_us[1], 2)}</td><td>${d.late_ticks ?? ""}</td><td>${d.skipped_ticks ?? ""}</td>` +
+        `<td>${d.max_consecutive_misses ?? ""}</td><td>${p}</td><td>${r}</td><td>${j}</td></tr>`;
+    }
+  } else if (ev.summary) {
+    const s = ev.summary, pc = v => v ? `${fmt(v.p50)} / ${fmt(v.p99)} / ${fmt(v.max)}` : "–";
+    for (const name of ["plant-sim", "numerical-substructure", "controller"]) {
+      const c = s.compute_us && s.compute_us[name];
+      const clock = name === "plant-sim";
+      rows += `<tr data-role="${name}"><td>${name}</td><td>${s.test_state ?? "–"}</td><td>${s.ticks}</td>` +
+        `<td>p50 ${c ? fmt(c.p50, 2) : "–"} / max ${c ? fmt(c.max, 2) : "–"}</td><td>${clock ? s.late_ticks ?? "–" : ""}</td>` +
+        `<td>${clock ? s.skipped_ticks ?? "–" : ""}</td><td>${clock ? s.max_consecutive_misses ?? "–" : ""}</td>` +
+        `<td>${clock ? pc(s.wake_us) : ""}</td><td>${clock ? pc(s.ring_us) : ""}</td><td>${name === "controller" ? fmt(s.j2_pct, 3) + " / " + fmt(s.a2_pct, 3) : ""}</td></tr>`;
+    }
+    rows += `<tr><td colspan="10" style="text-align:left;color:#777">from summary.json (the test has ended; per-tick histograms come from live telemetry)</td></tr>`;
+  }
+  t.innerHTML = head + rows;
+}
+
+function onEvent(ev) {
+  events++;
+  channels = ev.channels || channels;
+  if (ev.reset) {
+    for (const s of [recent, whole]) { s.t.length = 0; s.cols = []; }
+    sync.t.length = 0; sync.cols = [[], [], [], []];
+  }
+  append(recent, ev.fine);
+  append(whole, ev.coarse);
+  append(sync, ev.sync);
+  trimRecent();
+  misses = ev.misses || misses;
+  drawStrips();
+  const now = Date.now();
+  if (now - lastHistDraw >= 1000 || ev.reset) {
+    lastHistDraw = now;
+    drawHists(ev.hist);
+    drawDaemons(ev);
+  }
+  drawStates(ev.state, ev.summary);
+  let text = ev.status;
+  if (ev.tick !== null && ev.tick !== undefined) {
+    const fs = ev.fs_hz || (ev.summary && ev.summary.fs_hz) || 4096;
+    text += ` — tick ${ev.tick}` + (ev.ticks_total ? ` of ${ev.ticks_total}` : "") + ` (${(ev.tick / fs).toFixed(2)} s)`;
+  }
+  const lateTotal = misses.reduce((a, m) => a + m[1], 0), skippedTotal = misses.reduce((a, m) => a + m[2], 0);
+  if (ev.daemons) text += ` — misses marked: ${lateTotal} late, ${skippedTotal} skipped`;
+  if (ev.error) text += ` — ${ev.error}`;
+  statusEl.textContent = text;
+  statusEl.dataset.live = String(!!ev.live);
+  statusEl.dataset.tick = ev.tick === null || ev.tick === undefined ? "" : String(ev.tick);
+  statusEl.dataset.state = ev.state || "";
+  statusEl.dataset.events = String(events);
+  document.getElementById("run").textContent = ev.run ? ev.run : "";
+}
+
+function resize() {
+  for (const s of strips) {
+    for (const u of [s.recent, s.whole]) u.setSize({ width: width(u.root.parentElement), height: 170 });
+  }
+}
+
+buildStrips();
+buildSync();
+buildHists();
+window.addEventListener("resize", resize);
+// ?life_ms=N on the page's address is passed on: shorter streams, one event each at 0.
+const life = new URLSearchParams(location.search).get("life_ms");
+const source = new EventSource("/events" + (life !== null ? "?life_ms=" + encodeURIComponent(life) : ""));
+source.onmessage = m => { try { onEvent(JSON.parse(m.data)); } catch (e) { statusEl.textContent = "page error: " + e; } };
+source.onerror = () => { if (source.readyState === EventSource.CLOSED) statusEl.textContent = "scope not reachable"; };

@@ -347,7 +347,7 @@ impl Daemons {
             .any(|(_, t)| now.duration_since(*t) < STALE)
     }
 
-    /// When a daemon spoke first in this sitting of the bench (for finding its run directory).
+    /// plant-sim's last message, if it spoke.
     pub fn plant(&self) -> Option<&TelemetryMsg> {
         self.latest[Role::PlantSim as usize]
             .as_ref()

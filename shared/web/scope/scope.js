@@ -21,21 +21,23 @@ function ch(name) { return channels.indexOf(name); }
 
 function width(el) { return Math.max(300, Math.floor(el.clientWidth || 600)); }
 
-// Red vertical lines where plant-sim counted late or skipped ticks.
+// Red marks on the time axis where plant-sim counted late or skipped ticks (a rug along the bottom
+// of the plot, so that many misses do not hide the traces).
 function drawMisses(u) {
   if (!misses.length) return;
   const ctx = u.ctx, [x0, x1] = [u.scales.x.min, u.scales.x.max];
+  const bottom = u.bbox.top + u.bbox.height, h = Math.round(10 * devicePixelRatio);
   ctx.save();
-  ctx.strokeStyle = "rgba(207,34,46,0.75)";
+  ctx.strokeStyle = "rgba(207,34,46,0.9)";
   ctx.lineWidth = 1;
+  ctx.beginPath();
   for (const [t] of misses) {
     if (t < x0 || t > x1) continue;
     const x = Math.round(u.valToPos(t, "x", true)) + 0.5;
-    ctx.beginPath();
-    ctx.moveTo(x, u.bbox.top);
-    ctx.lineTo(x, u.bbox.top + u.bbox.height);
-    ctx.stroke();
+    ctx.moveTo(x, bottom);
+    ctx.lineTo(x, bottom - h);
   }
+  ctx.stroke();
   ctx.restore();
 }
 
@@ -146,6 +148,7 @@ let edges = [];
 
 function fmtUs(us) {
   if (us >= 1000) return (us / 1000).toPrecision(2) + " ms";
+  if (us >= 100) return Math.round(us) + " µs";
   if (us >= 1) return us.toPrecision(2).replace(/\.0$/, "") + " µs";
   return Math.round(us * 1000) + " ns";
 }
@@ -157,14 +160,19 @@ function buildHists() {
     el.className = "chart";
     box.append(el);
     histCharts.push({ def, u: new uPlot({
-      title: def.title, width: 300, height: 200,
+      title: def.title, width: 262, height: 200,
       scales: { x: { time: false }, y: { distr: 3, log: 10 } },
       series: [{ label: "from" }, { label: "ticks", stroke: "#1f6feb", fill: "rgba(31,111,235,0.35)",
         paths: uPlot.paths.bars({ size: [1, 100], align: 1 }), points: { show: false } }],
       axes: [
         { size: 36, stroke: AXIS, values: (u, splits) => splits.map(i => edges[Math.round(i)] !== undefined ? fmtUs(edges[Math.round(i)]) : "") ,
-          splits: (u, axisIdx, min, max) => { const s = []; for (let i = Math.ceil(min); i <= max; i++) if (i % 4 === 0) s.push(i); return s; } },
-        { size: 48, stroke: AXIS },
+          splits: (u, axisIdx, min, max) => {
+            // One label per octave, or per two or four when the range is wide.
+            const step = max - min > 40 ? 16 : max - min > 20 ? 8 : 4, s = [];
+            for (let i = Math.ceil(min); i <= max; i++) if (i % step === 0) s.push(i);
+            return s;
+          } },
+        { size: 44, stroke: AXIS, values: (u, vals) => vals.map(v => v >= 1e6 ? v / 1e6 + "M" : v >= 1e3 ? v / 1e3 + "k" : v) },
       ],
       legend: { show: false }, cursor: { show: false },
     }, [[], []], el) });

@@ -164,6 +164,8 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
                 t.max_consecutive_misses = m.max_consecutive_misses;
                 t.wake_us = [w.p50, w.p99, w.p999, w.max];
                 t.ring_us = [g.p50, g.p99, g.p999, g.max];
+                t.wake_hist = wake.buckets();
+                t.ring_hist = ring.buckets();
             });
         };
     telemetry(TestState::RampIn, 0, &misses, &wake, &ring, &stats);

@@ -322,6 +322,7 @@ impl Telemetry {
             ticks_total: self.ticks_total,
             fs_hz: self.fs_hz,
             compute_us: [stats.last_compute_ns as f64 / 1e3, stats.compute.max_us()],
+            compute_hist: stats.compute.buckets(),
             running_pct: [f64::NAN; 2],
             ..Default::default()
         };

@@ -2,11 +2,13 @@
 //!
 //! - [`ipc`]: the ring's messages and every iceoryx2 service; [`daemon`]: the stage skeleton every
 //!   daemon runs (start-up, inputs, probes, stops, telemetry, loop statistics, the report).
-//! - [`realtime`]: clock, sleeps, scheduling, locked memory, allocation counting; [`timing`]: histograms.
+//! - [`realtime`]: clock, sleeps, scheduling, locked memory, allocation counting; [`timing`]: histograms;
+//!   [`buckets`]: their coarse copies in telemetry.
 //! - [`recorder`]: the samples writer off the loop's thread; [`run_dir`]: the merged summary of a run.
 //! - [`rigs`]: the rig a config names; [`udp`]: the bridge to an outside real-time target.
 //! - [`cli`]: the command line every binary shares; [`error`]: the daemons' errors and the exit codes.
 
+pub mod buckets;
 pub mod cli;
 pub mod daemon;
 pub mod error;

@@ -3,7 +3,8 @@
 //! - [`montecarlo`]: the robustness study of Table 4; [`tuning`]: open-loop R2 and the particle swarm.
 //! - [`neighbourhood`]: the R2 maps of Fig 9 around a point of the gains.
 //! - [`bode`]: the responses of Fig 6; [`reproduce`]: the report against the paper's Table 4.
-//! - [`plots`]: every figure, PNG and SVG; [`monitor`]: the terminal view of a running test.
+//! - [`plots`]: every figure, PNG and SVG; [`monitor`]: the terminal view of a running test;
+//!   [`scope`]: the live scope in the browser.
 
 pub mod bode;
 pub mod identify;
@@ -12,4 +13,5 @@ pub mod montecarlo;
 pub mod neighbourhood;
 pub mod plots;
 pub mod reproduce;
+pub mod scope;
 pub mod tuning;

@@ -14,6 +14,7 @@ mod plot;
 mod recover;
 mod reproduce;
 mod rig_server;
+mod scope;
 mod simulate;
 mod summary;
 mod timer;
@@ -66,6 +67,8 @@ enum Action {
     Recover(recover::Args),
     /// Serve a rig over UDP (the stand-in for an external real-time target, docs/hil.md).
     RigServer(rig_server::Args),
+    /// Serve a live scope of the running test (or of RUN_DIR) in the browser, on 127.0.0.1.
+    Scope(scope::Args),
 }
 
 /// The worker threads to use: `--jobs`, or every core.
@@ -94,6 +97,7 @@ fn main() -> ExitCode {
         Action::Plot(a) => plot::run(a),
         Action::Summary(a) => summary::run(a),
         Action::Recover(a) => recover::run(a),
+        Action::Scope(a) => scope::run(a),
         Action::RigServer(a) => rig_server::run(a),
     };
     match outcome {

@@ -1,0 +1,309 @@
+//! The test configuration: one TOML file per test, every physical key named with its unit.
+//!
+//! Units are kN, mm and s throughout. Loading validates everything before anything runs; a bad value
+//! is an [`InputError`] naming the key and the value.
+//!
+//! One file per section (or group of related sections), each with its checks beside its struct.
+
+mod actuator;
+mod checks;
+mod compensator;
+mod faults;
+mod ground_motion;
+mod health;
+mod realtime;
+mod rig;
+mod sensors;
+mod structure;
+mod test;
+
+pub use actuator::{ActuatorSection, SpringSection};
+pub use compensator::{
+    AmbcSection, CompensatorKind, CompensatorSection, ForceLoopSection, IffSection, RobustSection,
+    SpringEstimateSection,
+};
+pub use faults::{FaultStage, FaultsSection};
+pub use ground_motion::{AccelUnit, GroundMotionSection};
+pub use health::HealthSection;
+pub use realtime::{Overrun, Pacing, RealtimeSection};
+pub use rig::{EnvelopeSection, RigKind, RigSection, UdpSection};
+pub use sensors::{DacSection, SensorsSection};
+pub use structure::{CouplingSection, SpecimenSection, StructureSection, SubstructureSection};
+pub use test::{Integrator, TestSection};
+
+use crate::error::InputError;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A whole test: loading, structure, specimen, rig, sensors and compensation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Sampling, integration, seed and run bounds.
+    pub test: TestSection,
+    /// The ground-motion record and its scaling.
+    pub ground_motion: GroundMotionSection,
+    /// The reference structure (Table 1 of the paper).
+    pub structure: StructureSection,
+    /// The numerical substructure's nominal model of the specimen.
+    pub substructure: SubstructureSection,
+    /// The physical specimen in the rig (its true properties).
+    pub specimen: SpecimenSection,
+    /// Servo-valve, actuator and piston (Table 2).
+    pub actuator: ActuatorSection,
+    /// The compliance spring between piston and specimen.
+    pub spring: SpringSection,
+    /// Sensor noise and the command's D/A stage.
+    pub sensors: SensorsSection,
+    /// Which rig the plant host drives: the virtual rig, an ideal force source, or a UDP target.
+    #[serde(default)]
+    pub rig: RigSection,
+    /// The compensator and its settings.
+    pub compensator: CompensatorSection,
+    /// How the three daemons keep time and use the operating system.
+    #[serde(default)]
+    pub realtime: RealtimeSection,
+    /// Online health checks of the running test.
+    #[serde(default)]
+    pub health: HealthSection,
+    /// Deliberate faults, for tests of the real-time behaviour; none by default.
+    #[serde(default)]
+    pub faults: FaultsSection,
+}
+
+fn parse_error(path: &Path, text: &str, err: toml::de::Error) -> InputError {
+    let mut message = err.message().replace('\n', " ");
+    let line = err.span().map(|span| {
+        let start = span.start.min(text.len());
+        let number = text[..start].matches('\n').count() + 1;
+        // Quote the offending line so that a type error names its key too.
+        let source = text.lines().nth(number - 1).unwrap_or("").trim();
+        if !source.is_empty() {
+            message = format!("`{source}`: {message}");
+        }
+        number
+    });
+    InputError::Parse {
+        path: path.to_path_buf(),
+        line,
+        message,
+    }
+}
+
+impl Config {
+    /// Reads, parses and validates a config file; the record path, relative to the file, becomes absolute.
+    pub fn load(path: &Path) -> Result<Config, InputError> {
+        let text = std::fs::read_to_string(path).map_err(|e| InputError::Io {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let mut config = Config::parse(path, &text)?;
+        let base = path.parent().unwrap_or(Path::new(""));
+        config.ground_motion.record = absolute(&base.join(&config.ground_motion.record));
+        Ok(config)
+    }
+
+    /// Parses and validates config text; `path` only names the source in errors.
+    pub fn parse(path: &Path, text: &str) -> Result<Config, InputError> {
+        let config: Config = toml::from_str(text).map_err(|e| parse_error(path, text, e))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The config as TOML text, as written next to a run's results.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a validated config always serialises")
+    }
+
+    /// Checks every value's range; the first bad one is returned.
+    ///
+    /// Each section checks its own keys, beside its struct; the order here decides which of several
+    /// bad values is reported, and the tick rate is checked first because later checks divide by it.
+    pub fn validate(&self) -> Result<(), InputError> {
+        let fs_hz = self.test.fs_hz;
+        let c = &self.compensator;
+        self.test.validate()?;
+        self.ground_motion.validate()?;
+        self.structure.validate()?;
+        self.substructure.validate()?;
+        self.specimen.validate()?;
+        self.actuator.validate()?;
+        self.spring.validate()?;
+        self.sensors.validate()?;
+        c.iff.validate()?;
+        c.ambc.validate(fs_hz)?;
+        self.substructure.coupling.validate()?;
+        c.spring_estimate.validate()?;
+        c.force_loop.validate(fs_hz)?;
+        c.ambc.robust.validate()?;
+        self.rig.udp.validate()?;
+        self.faults.validate()?;
+        self.rig.envelope.validate()?;
+        self.health.validate(fs_hz)?;
+        self.rig.udp.validate_arm_timeout()?;
+        self.realtime.validate()
+    }
+
+    /// A hash of the whole config as run (FNV-1a over its TOML form), compared by the daemons at start.
+    pub fn hash(&self) -> u64 {
+        self.to_toml()
+            .bytes()
+            .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+                (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+            })
+    }
+
+    /// Switches the extensions beyond the paper on or off together: the spring-stiffness estimate,
+    /// the coupling lead and the robust AMBC law (their settings stay). The outer force loop is not
+    /// among them: at the 30 % level it removes nothing the estimate leaves (A2 0.82 % without it,
+    /// 0.86 % with it); it stays a setting of its own, and off for the paper's cases.
+    pub fn enable_force_tracking(&mut self, on: bool) {
+        self.compensator.spring_estimate.enabled = on;
+        if !on {
+            self.compensator.force_loop.enabled = false;
+        }
+        self.substructure.coupling.enabled = on;
+        self.compensator.ambc.robust.enabled = on;
+    }
+
+    /// The tick period 1/fs.
+    pub fn dt(&self) -> f64 {
+        1.0 / self.test.fs_hz
+    }
+}
+
+/// `p` made absolute against the current directory (without resolving links or requiring it to exist).
+pub fn absolute(p: &Path) -> PathBuf {
+    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
+}
+
+/// Shared fixtures for unit tests.
+#[cfg(test)]
+pub(crate) mod tests_support {
+    use super::*;
+
+    /// The shipped paper config.
+    pub fn paper() -> Config {
+        Config::load(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/paper.toml"
+        )))
+        .unwrap()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::strategy::Strategy as _;
+
+    fn paper_text() -> String {
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/paper.toml"
+        ))
+        .unwrap()
+    }
+
+    #[test]
+    fn paper_config_parses_and_round_trips() {
+        let c = Config::parse(Path::new("paper.toml"), &paper_text()).unwrap();
+        let again = Config::parse(Path::new("again.toml"), &c.to_toml()).unwrap();
+        assert_eq!(c, again);
+    }
+
+    #[test]
+    fn negative_stiffness_names_the_key_and_value() {
+        let text = paper_text().replace(
+            "stiffness_kn_per_mm = 10.79",
+            "stiffness_kn_per_mm = -10.79",
+        );
+        let err = Config::parse(Path::new("x.toml"), &text)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("specimen_stiffness_kn_per_mm`"), "{err}");
+        assert!(err.contains("-10.79"), "{err}");
+    }
+
+    #[test]
+    fn unknown_key_is_reported_with_its_line() {
+        let text = paper_text().replace("[spring]", "[spring]\nkc_typo = 1.0");
+        let err = Config::parse(Path::new("x.toml"), &text).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("kc_typo") && msg.contains("line"), "{msg}");
+        assert!(!msg.contains('\n'), "one line: {msg}");
+    }
+
+    proptest::proptest! {
+        /// Any value put in place of any number of the paper config is either accepted by a
+        /// validation that still holds, or rejected with one line that names the file.
+        #[test]
+        fn config_parser_never_panics_on_any_number(index in 0usize..400, value in proptest::prop_oneof![
+            proptest::num::f64::ANY.prop_map(|v| format!("{v:?}")),
+            proptest::strategy::Just("nan".to_string()),
+            proptest::strategy::Just("-inf".to_string()),
+            proptest::strategy::Just("\"text\"".to_string()),
+            proptest::strategy::Just("[]".to_string()),
+            (-1e12f64..1e12).prop_map(|v| format!("{v:?}")),
+        ]) {
+            let text = paper_text();
+            let numbers: Vec<(usize, usize)> = number_spans(&text);
+            let (start, end) = numbers[index % numbers.len()];
+            let edited = format!("{}{}{}", &text[..start], value, &text[end..]);
+            match Config::parse(Path::new("x.toml"), &edited) {
+                Ok(c) => proptest::prop_assert!(c.validate().is_ok()),
+                Err(e) => {
+                    let m = e.to_string();
+                    proptest::prop_assert!(m.contains("x.toml") || m.contains('`'), "{}", m);
+                    proptest::prop_assert!(!m.contains('\n'), "{}", m);
+                }
+            }
+        }
+
+        /// Arbitrary text is rejected without a panic.
+        #[test]
+        fn config_parser_never_panics_on_any_text(text in "\\PC{0,300}") {
+            let _ = Config::parse(Path::new("x.toml"), &text);
+        }
+    }
+
+    /// Byte spans of the numeric literals after `=` in TOML text.
+    fn number_spans(text: &str) -> Vec<(usize, usize)> {
+        let mut spans = Vec::new();
+        let bytes = text.as_bytes();
+        let mut i = 0;
+        while i < bytes.len() {
+            let numeric = |b: u8| b.is_ascii_digit() || b"+-.eE".contains(&b);
+            if (bytes[i].is_ascii_digit() || bytes[i] == b'-')
+                && i > 0
+                && matches!(bytes[i - 1], b' ' | b'[' | b',')
+            {
+                let start = i;
+                while i < bytes.len() && numeric(bytes[i]) {
+                    i += 1;
+                }
+                spans.push((start, i));
+            } else {
+                i += 1;
+            }
+        }
+        spans
+    }
+
+    #[test]
+    fn nan_and_zero_fs_are_rejected() {
+        let text = paper_text().replace("fs_hz = 4096.0", "fs_hz = 0.0");
+        let err = Config::parse(Path::new("x.toml"), &text)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("test.fs_hz") && err.contains('0'), "{err}");
+        let text = paper_text().replace("pga_fraction = 0.8", "pga_fraction = nan");
+        let err = Config::parse(Path::new("x.toml"), &text)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("ground_motion.pga_fraction") && err.contains("NaN"),
+            "{err}"
+        );
+    }
+}

@@ -1,0 +1,148 @@
+//! `[rig]`: which rig the plant host drives, its envelope and the UDP bridge.
+
+use super::checks::positive;
+use crate::error::InputError;
+use serde::{Deserialize, Serialize};
+
+/// The kinds of rig behind the plant host.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Serialize,
+    Deserialize,
+    Default,
+    strum::EnumString,
+    strum::IntoStaticStr,
+    strum::VariantNames,
+)]
+#[serde(rename_all = "lowercase")]
+#[strum(serialize_all = "lowercase")]
+pub enum RigKind {
+    /// The simulated servo-hydraulic rig with spring, specimen and sensors.
+    #[default]
+    Virtual,
+    /// The target force applied exactly to the specimen (isolates the coupling error).
+    Ideal,
+    /// An external real-time target over UDP.
+    Udp,
+}
+
+impl RigKind {
+    /// The name used in configs and summaries.
+    pub fn name(self) -> &'static str {
+        self.into()
+    }
+}
+
+/// The rig the plant host drives.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct RigSection {
+    /// Which rig.
+    pub kind: RigKind,
+    /// Settings of the UDP bridge.
+    pub udp: UdpSection,
+    /// The limits the host checks on every measurement and command, for every rig.
+    pub envelope: EnvelopeSection,
+}
+
+/// The rig's envelope: leaving it is a latched fault (ramp to a safe hold, stop, exit code 6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvelopeSection {
+    /// Whether the limits are checked (the studies switch them off to score every run).
+    pub enabled: bool,
+    /// Piston stroke, |x_p| at most this, mm.
+    pub stroke_mm: f64,
+    /// Piston velocity from two measurements, |v_p| at most this, mm/s.
+    pub velocity_mm_per_s: f64,
+    /// Actuator force capacity on the load cell, |f_m| at most this, kN (8.9 kN: the benchmark's).
+    pub force_kn: f64,
+    /// Command range, |x_c| at most this, mm.
+    pub command_mm: f64,
+    /// Specimen displacement, |x_e| at most this, mm.
+    pub specimen_mm: f64,
+    /// Time of the ramp from the last command to the safe hold, s.
+    pub ramp_s: f64,
+}
+
+impl Default for EnvelopeSection {
+    fn default() -> Self {
+        // The paper's El Centro case peaks at |x_p| 3.4 mm, |v_p| 160 mm/s, |f_m| 1.75 kN,
+        // |x_e| 0.16 mm; IFF and AMBC commands spike to about 90 mm for single ticks at the record's
+        // kinks (their third-derivative term), which the rig filters out.
+        EnvelopeSection {
+            enabled: true,
+            stroke_mm: 10.0,
+            velocity_mm_per_s: 500.0,
+            force_kn: 8.9,
+            command_mm: 200.0,
+            specimen_mm: 1.0,
+            ramp_s: 0.25,
+        }
+    }
+}
+
+impl EnvelopeSection {
+    /// Checks every limit and the ramp time.
+    pub(super) fn validate(&self) -> Result<(), InputError> {
+        positive("rig.envelope.stroke_mm", self.stroke_mm)?;
+        positive("rig.envelope.velocity_mm_per_s", self.velocity_mm_per_s)?;
+        positive("rig.envelope.force_kn", self.force_kn)?;
+        positive("rig.envelope.command_mm", self.command_mm)?;
+        positive("rig.envelope.specimen_mm", self.specimen_mm)?;
+        positive("rig.envelope.ramp_s", self.ramp_s)
+    }
+}
+
+/// Where the UDP target is and how long to wait for it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct UdpSection {
+    /// The target's address, host:port.
+    pub target: String,
+    /// The local address to bind, host:port (port 0: any).
+    pub bind: String,
+    /// Longest wait for a tick's reading before the test stops, ms.
+    pub timeout_ms: f64,
+    /// Longest wait for the target to answer the arming, ms.
+    pub arm_timeout_ms: f64,
+}
+
+impl Default for UdpSection {
+    fn default() -> Self {
+        UdpSection {
+            target: "127.0.0.1:47100".into(),
+            bind: "0.0.0.0:0".into(),
+            timeout_ms: 100.0,
+            arm_timeout_ms: 5000.0,
+        }
+    }
+}
+
+impl UdpSection {
+    /// Checks both addresses and the reading timeout.
+    pub(super) fn validate(&self) -> Result<(), InputError> {
+        for (key, addr) in [
+            ("rig.udp.target", &self.target),
+            ("rig.udp.bind", &self.bind),
+        ] {
+            if addr.parse::<std::net::SocketAddr>().is_err() {
+                return Err(InputError::invalid(
+                    key,
+                    format!("{addr:?}"),
+                    "must be an IP address with a port, like 127.0.0.1:47100",
+                ));
+            }
+        }
+        positive("rig.udp.timeout_ms", self.timeout_ms)
+    }
+
+    /// Checks the arming timeout (apart from the rest: `Config` checks it after the health section).
+    pub(super) fn validate_arm_timeout(&self) -> Result<(), InputError> {
+        positive("rig.udp.arm_timeout_ms", self.arm_timeout_ms)
+    }
+}

@@ -1,0 +1,122 @@
+//! `[structure]`, `[substructure]` and `[specimen]`: the building, the numerical substructure's
+//! nominal specimen and the physical one.
+
+use super::checks::{finite, fraction, non_negative, positive};
+use crate::error::InputError;
+use serde::{Deserialize, Serialize};
+
+/// The reference structure: three lumped masses, story stiffnesses and modal damping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StructureSection {
+    /// Floor masses m1, m2, m3.
+    pub mass_kn_s2_per_mm: [f64; 3],
+    /// Story stiffnesses k1w (story 1 with the wall), k2, k3.
+    pub stiffness_kn_per_mm: [f64; 3],
+    /// Modal damping ratios of modes 1-3, as fractions (0.0031 = 0.31 %).
+    pub damping_ratio: [f64; 3],
+}
+
+impl StructureSection {
+    /// Checks each floor's mass, stiffness and damping ratio, floor by floor.
+    pub(super) fn validate(&self) -> Result<(), InputError> {
+        for i in 0..3 {
+            positive(
+                &format!("structure.mass_kn_s2_per_mm[{i}]"),
+                self.mass_kn_s2_per_mm[i],
+            )?;
+            positive(
+                &format!("structure.stiffness_kn_per_mm[{i}]"),
+                self.stiffness_kn_per_mm[i],
+            )?;
+            fraction(
+                &format!("structure.damping_ratio[{i}]"),
+                self.damping_ratio[i],
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// What the numerical substructure assumes the specimen provides physically.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SubstructureSection {
+    /// Nominal specimen damping, removed from row 1 of the target force.
+    pub specimen_damping_kn_s_per_mm: f64,
+    /// Nominal specimen stiffness, removed from row 1 of the target force.
+    pub specimen_stiffness_kn_per_mm: f64,
+    /// Compensation of the one-tick coupling delay between the substructure and the specimen.
+    #[serde(default)]
+    pub coupling: CouplingSection,
+}
+
+impl SubstructureSection {
+    /// Checks the nominal specimen (the coupling is checked with the other extensions, by `Config`).
+    pub(super) fn validate(&self) -> Result<(), InputError> {
+        non_negative(
+            "substructure.specimen_damping_kn_s_per_mm",
+            self.specimen_damping_kn_s_per_mm,
+        )?;
+        positive(
+            "substructure.specimen_stiffness_kn_per_mm",
+            self.specimen_stiffness_kn_per_mm,
+        )
+    }
+}
+
+/// Linear extrapolation of the target force by a fraction of a tick, against the coupling delay.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CouplingSection {
+    /// Whether the target force is extrapolated at all.
+    pub enabled: bool,
+    /// Ticks ahead: f_t + lead·(f_t[k] - f_t[k-1]).
+    pub lead_ticks: f64,
+}
+
+impl Default for CouplingSection {
+    fn default() -> Self {
+        CouplingSection {
+            enabled: false,
+            lead_ticks: 0.5,
+        }
+    }
+}
+
+impl CouplingSection {
+    /// Checks the lead.
+    pub(super) fn validate(&self) -> Result<(), InputError> {
+        let lead = self.lead_ticks;
+        finite("substructure.coupling.lead_ticks", lead)?;
+        if !(0.0..=2.0).contains(&lead) {
+            return Err(InputError::invalid(
+                "substructure.coupling.lead_ticks",
+                lead,
+                "must be between 0 and 2 ticks",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The physical specimen's true properties.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpecimenSection {
+    /// Specimen mass me.
+    pub mass_kn_s2_per_mm: f64,
+    /// Specimen damping ce.
+    pub damping_kn_s_per_mm: f64,
+    /// Specimen stiffness ke.
+    pub stiffness_kn_per_mm: f64,
+}
+
+impl SpecimenSection {
+    /// Checks mass, damping and stiffness.
+    pub(super) fn validate(&self) -> Result<(), InputError> {
+        positive("specimen.mass_kn_s2_per_mm", self.mass_kn_s2_per_mm)?;
+        non_negative("specimen.damping_kn_s_per_mm", self.damping_kn_s_per_mm)?;
+        positive("specimen.stiffness_kn_per_mm", self.stiffness_kn_per_mm)
+    }
+}

@@ -1,0 +1,69 @@
+//! `[test]`: sampling, integration, seed and run bounds.
+
+use super::checks::positive;
+use crate::error::InputError;
+use serde::{Deserialize, Serialize};
+
+/// How each subsystem's continuous model is turned into a per-tick step.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Serialize,
+    Deserialize,
+    Default,
+    strum::EnumString,
+    strum::IntoStaticStr,
+    strum::VariantNames,
+)]
+#[serde(rename_all = "lowercase")]
+#[strum(serialize_all = "lowercase")]
+pub enum Integrator {
+    /// Fixed-step fourth-order Runge-Kutta with inputs held over the step (the paper's solver).
+    #[default]
+    Rk4,
+    /// Exact zero-order-hold discretisation.
+    Zoh,
+}
+
+/// Sampling, integration, seed and run bounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TestSection {
+    /// A short name for the test, used in run directory names.
+    pub name: String,
+    /// Tick rate of the whole test.
+    pub fs_hz: f64,
+    /// Discretisation of every continuous model.
+    #[serde(default)]
+    pub integrator: Integrator,
+    /// Seed of every noise stream.
+    #[serde(default)]
+    pub seed: u64,
+    /// Run only this much of the record (the whole record when absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duration_s: Option<f64>,
+    /// The test stops as diverged when |x_t|, |x_p| or |x_e| exceeds this (or x_c is not finite).
+    pub divergence_bound_mm: f64,
+}
+
+impl TestSection {
+    /// Checks the tick rate, the run bounds and the name.
+    pub(super) fn validate(&self) -> Result<(), InputError> {
+        positive("test.fs_hz", self.fs_hz)?;
+        if let Some(d) = self.duration_s {
+            positive("test.duration_s", d)?;
+        }
+        positive("test.divergence_bound_mm", self.divergence_bound_mm)?;
+        if self.name.is_empty() || self.name.contains(['/', '\\']) {
+            return Err(InputError::invalid(
+                "test.name",
+                format!("{:?}", self.name),
+                "must be a non-empty name without slashes",
+            ));
+        }
+        Ok(())
+    }
+}

@@ -1,7 +1,8 @@
 //! Bad input gets one clear line naming the item and the value, exit code 2, and no panic.
 
 mod common;
-use common::{root, rths, stderr};
+use common::{paper, root, rths, stderr, write_config};
+use rths_model::config::Config;
 
 /// Runs `rths simulate` and checks it failed as bad input, returning the message.
 fn rejected(args: &[&str]) -> String {
@@ -18,7 +19,16 @@ fn rejected(args: &[&str]) -> String {
     err
 }
 
-fn config_with(dir: &std::path::Path, from: &str, to: &str) -> String {
+/// The paper config with `edit` applied (a bad value, typically), written as `dir/bad.toml`.
+fn config_with(dir: &std::path::Path, edit: impl FnOnce(&mut Config)) -> String {
+    let mut c = paper();
+    edit(&mut c);
+    write_config(dir, "bad.toml", &c)
+}
+
+/// The text of paper.toml with `from` replaced by `to`, for what a `Config` cannot hold (an unknown
+/// key, a missing one, a value of the wrong type), written as `dir/bad.toml`.
+fn text_with(dir: &std::path::Path, from: &str, to: &str) -> String {
     let text = std::fs::read_to_string(root().join("configs/paper.toml")).unwrap();
     assert!(
         text.contains(from),
@@ -32,6 +42,8 @@ fn config_with(dir: &std::path::Path, from: &str, to: &str) -> String {
     path.to_str().unwrap().to_string()
 }
 
+type Edit = fn(&mut Config);
+
 #[test]
 fn missing_config_file() {
     let err = rejected(&["simulate", "--config", "configs/nope.toml"]);
@@ -41,27 +53,32 @@ fn missing_config_file() {
 #[test]
 fn negative_stiffness_unknown_key_missing_key_and_bad_fs() {
     let dir = tempfile::tempdir().unwrap();
-    let cases = [
-        (
-            "kc_true_kn_per_mm = 0.5397",
-            "kc_true_kn_per_mm = -0.5",
-            "spring.kc_true_kn_per_mm` = -0.5",
-        ),
-        ("fs_hz = 4096.0", "fs_hz = -4096.0", "test.fs_hz` = -4096"),
-        ("[spring]", "[spring]\nstifness = 1.0", "stifness"),
-        ("a3_per_s = 3.3\n", "", "a3_per_s"),
-        (
-            "mass_kn_s2_per_mm = [98.3e-6, 98.3e-6, 98.3e-6]",
-            "mass_kn_s2_per_mm = [98.3e-6, 0.0, 98.3e-6]",
-            "structure.mass_kn_s2_per_mm[1]` = 0",
-        ),
-        ("seed = 0", "seed = \"zero\"", "seed"),
-    ];
-    for (from, to, needle) in cases {
-        let path = config_with(dir.path(), from, to);
+    let check = |path: String, needle: &str| {
         let err = rejected(&["simulate", "--config", &path]);
         assert!(err.contains(needle), "{needle:?} not in {err}");
         assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    };
+    let bad_values: [(Edit, &str); 3] = [
+        (
+            |c| c.spring.kc_true_kn_per_mm = -0.5,
+            "spring.kc_true_kn_per_mm` = -0.5",
+        ),
+        (|c| c.test.fs_hz = -4096.0, "test.fs_hz` = -4096"),
+        (
+            |c| c.structure.mass_kn_s2_per_mm[1] = 0.0,
+            "structure.mass_kn_s2_per_mm[1]` = 0",
+        ),
+    ];
+    for (edit, needle) in bad_values {
+        check(config_with(dir.path(), edit), needle);
+    }
+    let bad_text = [
+        ("[spring]", "[spring]\nstifness = 1.0", "stifness"),
+        ("a3_per_s = 3.3\n", "", "a3_per_s"),
+        ("seed = 0", "seed = \"zero\"", "seed"),
+    ];
+    for (from, to, needle) in bad_text {
+        check(text_with(dir.path(), from, to), needle);
     }
 }
 
@@ -109,39 +126,31 @@ fn bad_arguments() {
 #[test]
 fn force_tracking_and_rig_settings_are_checked() {
     let dir = tempfile::tempdir().unwrap();
-    for (from, to, needle) in [
+    let cases: [(Edit, &str); 6] = [
         (
-            "forgetting_factor = 0.9995",
-            "forgetting_factor = 1.5",
+            |c| c.compensator.spring_estimate.forgetting_factor = 1.5,
             "compensator.spring_estimate.forgetting_factor",
         ),
         (
-            "projection = [0.7, 1.3]",
-            "projection = [1.2, 1.3]",
+            |c| c.compensator.ambc.robust.projection = [1.2, 1.3],
             "compensator.ambc.robust.projection",
         ),
         (
-            "lead_ticks = 0.5",
-            "lead_ticks = -1.0",
+            |c| c.substructure.coupling.lead_ticks = -1.0,
             "substructure.coupling.lead_ticks",
         ),
+        (|c| c.rig.udp.target = "rig.local".into(), "rig.udp.target"),
         (
-            "target = \"127.0.0.1:47100\"",
-            "target = \"rig.local\"",
-            "rig.udp.target",
-        ),
-        (
-            "stroke_mm = 10.0",
-            "stroke_mm = -1.0",
+            |c| c.rig.envelope.stroke_mm = -1.0,
             "rig.envelope.stroke_mm",
         ),
         (
-            "tracking_indicator_min = 0.0",
-            "tracking_indicator_min = 0.5",
+            |c| c.health.tracking_indicator_min = 0.5,
             "health.tracking_indicator_min",
         ),
-    ] {
-        let cfg = config_with(dir.path(), from, to);
+    ];
+    for (edit, needle) in cases {
+        let cfg = config_with(dir.path(), edit);
         let err = rejected(&["simulate", "--config", &cfg]);
         assert!(err.contains(needle), "{needle}: {err}");
     }

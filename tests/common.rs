@@ -1,7 +1,9 @@
 //! Helpers shared by the integration tests: run the real `rths` binary from the workspace root.
 
+use rths_model::config::Config;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use std::time::{Duration, Instant};
 
 /// The workspace root, where `configs/` and `data/` live.
 #[allow(dead_code)]
@@ -41,27 +43,53 @@ pub fn bin_dir() -> PathBuf {
         .to_path_buf()
 }
 
-/// A copy of the paper config with `edits` applied; `no_rt` drops pinning and priorities, so that a
-/// free-running ring does not starve the machine the tests run on.
+/// The paper config as loaded: validated, its record path made absolute.
 #[allow(dead_code)]
-pub fn config(dir: &Path, no_rt: bool, edits: &[(&str, &str)]) -> String {
-    let mut text = std::fs::read_to_string(root().join("configs/paper.toml")).unwrap();
-    text = text.replace("../data/", &format!("{}/data/", root().display()));
-    if no_rt {
-        text = text
-            .replace("priorities = [80, 79, 78]", "priorities = [0, 0, 0]")
-            .replace("\ncpu = 0 ", "\n# cpu = 0 ");
-        text = text
-            .replace("lock_memory = true", "lock_memory = false")
-            .replace("hold_dma_latency = true", "hold_dma_latency = false");
-    }
-    for (from, to) in edits {
-        assert!(text.contains(from), "{from:?} not in paper.toml");
-        text = text.replace(from, to);
-    }
-    let path = dir.join("test.toml");
-    std::fs::write(&path, text).unwrap();
+pub fn paper() -> Config {
+    Config::load(&root().join("configs/paper.toml")).expect("configs/paper.toml loads")
+}
+
+/// Writes `config` as `dir/name` and returns the file's path; nothing is checked, so that a test of
+/// bad input can write a bad value.
+#[allow(dead_code)]
+pub fn write_config(dir: &Path, name: &str, config: &Config) -> String {
+    let path = dir.join(name);
+    std::fs::write(&path, config.to_toml()).unwrap();
     path.to_str().unwrap().to_string()
+}
+
+/// The paper config changed by `edit`, written as `dir/test.toml`; `no_rt` drops the priorities,
+/// the memory lock and the DMA latency hold, so that a free-running ring does not starve the machine
+/// the tests run on (the daemons stay pinned to CPU 0: a file without `cpu` means the default CPU 0).
+/// The file is read back to check that it holds exactly the config meant.
+#[allow(dead_code)]
+pub fn config(dir: &Path, no_rt: bool, edit: impl FnOnce(&mut Config)) -> String {
+    let mut c = paper();
+    if no_rt {
+        let r = &mut c.realtime;
+        r.priorities = [0, 0, 0];
+        r.lock_memory = false;
+        r.hold_dma_latency = false;
+    }
+    edit(&mut c);
+    let path = write_config(dir, "test.toml", &c);
+    let back = Config::load(Path::new(&path)).unwrap_or_else(|e| panic!("{path}: {e}"));
+    assert_eq!(back, c, "{path} does not read back as written");
+    path
+}
+
+/// Waits until the samples.csv in `out` holds at least `ticks` rows; fails after a minute.
+#[allow(dead_code)]
+pub fn wait_for_ticks(out: &Path, ticks: u64) {
+    let start = Instant::now();
+    while rows(out) < ticks {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the test did not reach tick {ticks}:\n{}",
+            logs(out)
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
 }
 
 /// `scripts/run.sh` with `args`, this build's binaries and the bench `prefix`, ready to run or spawn.

@@ -2,6 +2,7 @@
 
 mod common;
 use common::{bin_dir, config, json, logs, rths, run_sh, run_sh_command, send_signal, stderr};
+use rths_model::config::{Config, FaultStage, RigKind};
 use std::process::Command;
 use std::sync::Mutex;
 
@@ -12,7 +13,7 @@ static BENCH: Mutex<()> = Mutex::new(());
 fn three_processes_reproduce_the_offline_samples_byte_for_byte() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     for kind in ["none", "iff", "ambc"] {
         let out = dir.path().join(format!("rt-{kind}"));
         let o = run_sh(
@@ -77,7 +78,7 @@ fn realtime_timing_report_is_complete_and_consistent() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("rt");
-    let cfg = config(dir.path(), false, &[]);
+    let cfg = config(dir.path(), false, |_| {});
     let o = run_sh(
         &[
             &cfg,
@@ -152,7 +153,7 @@ fn steady_state_ticks_allocate_nothing_beyond_iceoryx2() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("alloc");
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     let o = run_sh(
         &[
             &cfg,
@@ -196,11 +197,7 @@ fn steady_state_ticks_allocate_nothing_beyond_iceoryx2() {
 fn a_missing_daemon_is_named_and_the_run_fails() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(
-        dir.path(),
-        true,
-        &[("start_timeout_s = 10.0", "start_timeout_s = 1.0")],
-    );
+    let cfg = config(dir.path(), true, |c| c.realtime.start_timeout_s = 1.0);
     // plant-sim alone: nobody subscribes to its measurements.
     let o = Command::new(bin_dir().join("rths-plant-sim"))
         .args(["--config", &cfg, "--ipc-prefix", "lonely_"])
@@ -218,11 +215,7 @@ fn a_missing_daemon_is_named_and_the_run_fails() {
 fn daemons_started_with_different_configs_refuse_to_run() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(
-        dir.path(),
-        true,
-        &[("start_timeout_s = 10.0", "start_timeout_s = 2.0")],
-    );
+    let cfg = config(dir.path(), true, |c| c.realtime.start_timeout_s = 2.0);
     let spawn = |bin: &str, seed: &str| {
         Command::new(bin_dir().join(bin))
             .args([
@@ -262,7 +255,7 @@ fn ctrl_c_stops_all_three_and_keeps_the_results_so_far() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sigint");
-    let cfg = config(dir.path(), false, &[]);
+    let cfg = config(dir.path(), false, |_| {});
     let child = run_sh_command(&[&cfg, "--out", out.to_str().unwrap()], "sigint_")
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
@@ -291,18 +284,19 @@ fn ctrl_c_stops_all_three_and_keeps_the_results_so_far() {
     assert_eq!(rows, ticks, "every executed tick is in samples.csv");
 }
 
-/// The faults section that makes the controller sleep 600 µs (over two periods) every 1000 ticks.
-const SLOW_CONTROLLER: (&str, &str) = (
-    "[realtime]",
-    "[faults]\nstage = \"controller\"\nevery_ticks = 1000\nsleep_us = 600\n\n[realtime]",
-);
+/// Makes the controller sleep `sleep_us` every 1000 ticks (600 µs: over two periods).
+fn slow_controller(c: &mut Config, sleep_us: u64) {
+    c.faults.stage = FaultStage::Controller;
+    c.faults.every_ticks = 1000;
+    c.faults.sleep_us = sleep_us;
+}
 
 #[test]
 fn under_wait_late_commands_are_counted_and_the_samples_stay_exact() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("wait");
-    let cfg = config(dir.path(), false, &[SLOW_CONTROLLER]);
+    let cfg = config(dir.path(), false, |c| slow_controller(c, 600));
     let o = run_sh(
         &[
             &cfg,
@@ -359,7 +353,7 @@ fn under_hold_the_test_goes_on_and_under_abort_it_stops() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let hold = dir.path().join("hold");
-    let cfg = config(dir.path(), false, &[SLOW_CONTROLLER]);
+    let cfg = config(dir.path(), false, |c| slow_controller(c, 600));
     let o = run_sh(
         &[
             &cfg,
@@ -388,15 +382,10 @@ fn under_hold_the_test_goes_on_and_under_abort_it_stops() {
 
     let abort = dir.path().join("abort");
     // 2 ms asleep: several periods, so at least two consecutive misses whatever the phase.
-    let stall = (
-        "[realtime]",
-        "[faults]\nstage = \"controller\"\nevery_ticks = 1000\nsleep_us = 2000\n\n[realtime]",
-    );
-    let cfg = config(
-        dir.path(),
-        false,
-        &[stall, ("abort_after_misses = 10", "abort_after_misses = 2")],
-    );
+    let cfg = config(dir.path(), false, |c| {
+        slow_controller(c, 2000);
+        c.realtime.abort_after_misses = 2;
+    });
     let o = run_sh(
         &[
             &cfg,
@@ -436,17 +425,12 @@ fn a_peer_that_goes_silent_mid_test_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("silent");
     // The substructure stalls for 3 s at tick 5000; the others' input timeout is 1 s.
-    let cfg = config(
-        dir.path(),
-        false,
-        &[
-            ("input_timeout_s = 2.0", "input_timeout_s = 1.0"),
-            (
-                "[realtime]",
-                "[faults]\nstage = \"numerical-substructure\"\nevery_ticks = 5001\nsleep_us = 3000000\n\n[realtime]",
-            ),
-        ],
-    );
+    let cfg = config(dir.path(), false, |c| {
+        c.realtime.input_timeout_s = 1.0;
+        c.faults.stage = FaultStage::NumericalSubstructure;
+        c.faults.every_ticks = 5001;
+        c.faults.sleep_us = 3_000_000;
+    });
     let o = run_sh(
         &[&cfg, "--duration", "3", "--out", out.to_str().unwrap()],
         "silent_",
@@ -473,7 +457,7 @@ fn the_monitor_shows_a_running_test_and_then_the_last_run() {
     let dir = tempfile::tempdir().unwrap();
     let runs = dir.path().join("runs");
     let out = runs.join("watched");
-    let cfg = config(dir.path(), false, &[]);
+    let cfg = config(dir.path(), false, |_| {});
     let monitor = |prefix: &str| {
         let o = rths(&[
             "monitor",
@@ -518,7 +502,7 @@ fn the_monitor_shows_a_running_test_and_then_the_last_run() {
 fn a_run_right_after_a_crash_needs_no_clean_up() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     let crashed = dir.path().join("crashed");
     let child = run_sh_command(&[&cfg, "--out", crashed.to_str().unwrap()], "crash_")
         .stdout(std::process::Stdio::null())
@@ -558,17 +542,13 @@ fn a_run_right_after_a_crash_needs_no_clean_up() {
     );
 }
 
-/// Points a config written by [`config`] at a UDP target on loopback `port`.
+/// Points the config file `cfg` at a UDP target on loopback `port`.
 fn with_udp_rig(cfg: &str, port: u16, arm_timeout_ms: f64) {
-    let text = std::fs::read_to_string(cfg)
-        .unwrap()
-        .replace("kind = \"virtual\"", "kind = \"udp\"")
-        .replace("127.0.0.1:47100", &format!("127.0.0.1:{port}"))
-        .replace(
-            "arm_timeout_ms = 5000.0",
-            &format!("arm_timeout_ms = {arm_timeout_ms:?}"),
-        );
-    std::fs::write(cfg, text).unwrap();
+    let mut c = Config::load(std::path::Path::new(cfg)).unwrap();
+    c.rig.kind = RigKind::Udp;
+    c.rig.udp.target = format!("127.0.0.1:{port}");
+    c.rig.udp.arm_timeout_ms = arm_timeout_ms;
+    std::fs::write(cfg, c.to_toml()).unwrap();
 }
 
 /// A free UDP port on loopback (bound and released; the tests run one at a time).
@@ -584,7 +564,7 @@ fn free_port() -> u16 {
 fn the_virtual_rig_behind_udp_gives_the_virtual_rigs_samples() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     let port = free_port();
     // The stand-in external target: the same config's virtual rig, served over loopback.
     let mut server = Command::new(env!("CARGO_BIN_EXE_rths"))
@@ -658,7 +638,7 @@ fn the_virtual_rig_behind_udp_gives_the_virtual_rigs_samples() {
 fn the_ideal_rig_runs_through_the_daemons_and_an_absent_udp_target_is_named() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     let out = dir.path().join("ideal");
     let o = run_sh(
         &[

@@ -3,7 +3,10 @@
 //! free pacing, no real-time settings (so that the machine running the tests stays usable).
 
 mod common;
-use common::{bin_dir, config, json, logs, rows, run_sh, run_sh_command, send_signal, stderr};
+use common::{
+    bin_dir, config, json, logs, rows, run_sh, run_sh_command, send_signal, stderr, wait_for_ticks,
+};
+use rths_model::config::{Config, FaultStage};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
@@ -60,29 +63,12 @@ fn wait_within(child: &mut Child, limit: Duration, what: &str) -> (Option<i32>, 
     }
 }
 
-/// Waits until samples.csv holds at least `ticks` rows.
-fn wait_for_ticks(out: &Path, ticks: u64) {
-    let start = Instant::now();
-    while rows(out) < ticks {
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "the test did not reach tick {ticks}:\n{}",
-            logs(out)
-        );
-        std::thread::sleep(Duration::from_millis(2));
-    }
-}
-
 #[test]
 fn kill_9_of_each_daemon_is_seen_dead_by_its_peers_long_before_any_timeout() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     // A 30 s input timeout: a peer found within a second was found by iceoryx2, not by the timeout.
-    let cfg = config(
-        dir.path(),
-        true,
-        &[("input_timeout_s = 2.0", "input_timeout_s = 30.0")],
-    );
+    let cfg = config(dir.path(), true, |c| c.realtime.input_timeout_s = 30.0);
     // The kill ticks, drawn once from a seeded generator and fixed here so a failure replays.
     for (role, tick) in [
         ("controller", 9_137u64),
@@ -147,7 +133,7 @@ fn kill_9_of_each_daemon_is_seen_dead_by_its_peers_long_before_any_timeout() {
 fn kill_9_under_run_sh_is_named_and_the_summary_is_rebuilt() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     for role in ROLES {
         let out = dir.path().join(format!("run-{role}"));
         let prefix = format!("rk{}_", &role[..3]);
@@ -202,7 +188,7 @@ fn kill_9_under_run_sh_is_named_and_the_summary_is_rebuilt() {
 fn sigterm_to_run_sh_ramps_out_and_keeps_the_data() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     let out = dir.path().join("term");
     let mut run = run_sh_command(
         &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
@@ -233,47 +219,42 @@ fn sigterm_to_run_sh_ramps_out_and_keeps_the_data() {
 fn each_envelope_limit_and_a_nan_measurement_latch_ramp_and_exit_6() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    for (name, from, to, limit) in [
+    type Edit = fn(&mut Config);
+    let cases: [(&str, Edit, &str); 6] = [
         (
             "stroke",
-            "stroke_mm = 10.0",
-            "stroke_mm = 1.0",
+            |c| c.rig.envelope.stroke_mm = 1.0,
             "piston stroke",
         ),
         (
             "velocity",
-            "velocity_mm_per_s = 500.0",
-            "velocity_mm_per_s = 50.0",
+            |c| c.rig.envelope.velocity_mm_per_s = 50.0,
             "piston velocity",
         ),
-        (
-            "force",
-            "force_kn = 8.9",
-            "force_kn = 0.5",
-            "actuator force",
-        ),
+        ("force", |c| c.rig.envelope.force_kn = 0.5, "actuator force"),
         (
             "command",
-            "command_mm = 200.0",
-            "command_mm = 10.0",
+            |c| c.rig.envelope.command_mm = 10.0,
             "command range",
         ),
         (
             "specimen",
-            "specimen_mm = 1.0",
-            "specimen_mm = 0.05",
+            |c| c.rig.envelope.specimen_mm = 0.05,
             "specimen displacement",
         ),
         (
             "nan",
-            "[realtime]",
-            "[faults]\nstage = \"plant-sim\"\nnan_at_tick = 7000\n\n[realtime]",
+            |c| {
+                c.faults.stage = FaultStage::PlantSim;
+                c.faults.nan_at_tick = Some(7000);
+            },
             "non-finite signal (NaN) at tick 7000",
         ),
-    ] {
+    ];
+    for (name, edit, limit) in cases {
         let sub = dir.path().join(name);
         std::fs::create_dir_all(&sub).unwrap();
-        let cfg = config(&sub, true, &[(from, to)]);
+        let cfg = config(&sub, true, edit);
         let out = sub.join("run");
         let o = run_sh(
             &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
@@ -307,14 +288,9 @@ fn each_envelope_limit_and_a_nan_measurement_latch_ramp_and_exit_6() {
 fn a_diverging_ambc_trips_the_health_check_with_exit_7() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(
-        dir.path(),
-        true,
-        &[(
-            "log10_gamma = [4.311, 5.852, 2.373, -1.726]",
-            "log10_gamma = [7.0, 7.0, 5.0, 3.0]",
-        )],
-    );
+    let cfg = config(dir.path(), true, |c| {
+        c.compensator.ambc.log10_gamma = [7.0, 7.0, 5.0, 3.0];
+    });
     let out = dir.path().join("run");
     let o = run_sh(
         &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
@@ -336,17 +312,12 @@ fn a_diverging_ambc_trips_the_health_check_with_exit_7() {
 fn a_stalled_stage_is_named_after_its_timeout() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(
-        dir.path(),
-        true,
-        &[
-            ("input_timeout_s = 2.0", "input_timeout_s = 0.5"),
-            (
-                "[realtime]",
-                "[faults]\nstage = \"numerical-substructure\"\nstall_at_tick = 6000\nstall_s = 3.0\n\n[realtime]",
-            ),
-        ],
-    );
+    let cfg = config(dir.path(), true, |c| {
+        c.realtime.input_timeout_s = 0.5;
+        c.faults.stage = FaultStage::NumericalSubstructure;
+        c.faults.stall_at_tick = Some(6000);
+        c.faults.stall_s = 3.0;
+    });
     let out = dir.path().join("run");
     let start = Instant::now();
     let o = run_sh(
@@ -371,7 +342,7 @@ fn a_stalled_stage_is_named_after_its_timeout() {
 fn sigterm_to_any_one_daemon_stops_all_three_cleanly() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     for (victim, role) in ROLES.iter().enumerate() {
         let out = dir.path().join(format!("term-{role}"));
         let mut children = spawn_all(&cfg, &out, &format!("t1{}_", &role[..3]), &[]);

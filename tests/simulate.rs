@@ -1,7 +1,7 @@
 //! The offline virtual test on the paper's case, through the real `rths` binary.
 
 mod common;
-use common::{root, rows, rths, stderr, summary};
+use common::{paper, root, rows, rths, stderr, summary, write_config};
 
 fn metric(s: &serde_json::Value, key: &str) -> f64 {
     s[key]
@@ -211,24 +211,12 @@ fn check_model_prints_the_model_md_checks() {
 
 /// The paper's config with AMBC gains far above Γ*, and the safety checks on or off.
 fn unstable_config(dir: &std::path::Path, safety: bool) -> String {
-    let text = std::fs::read_to_string(root().join("configs/paper.toml")).unwrap();
-    let mut text = text
-        .replace(
-            "log10_gamma = [4.311, 5.852, 2.373, -1.726]",
-            "log10_gamma = [9.0, 9.0, 9.0, 5.0]",
-        )
-        .replace("../data/", &format!("{}/data/", root().display()));
-    if !safety {
-        // Switch off the first `enabled = true` after each section header.
-        for section in ["[rig.envelope]", "[health]"] {
-            let at = text.find(section).unwrap();
-            let key = at + text[at..].find("enabled = true").unwrap();
-            text.replace_range(key..key + "enabled = true".len(), "enabled = false");
-        }
-    }
-    let config = dir.join(if safety { "safe.toml" } else { "unstable.toml" });
-    std::fs::write(&config, text).unwrap();
-    config.to_str().unwrap().to_string()
+    let mut c = paper();
+    c.compensator.ambc.log10_gamma = [9.0, 9.0, 9.0, 5.0];
+    c.rig.envelope.enabled = safety;
+    c.health.enabled = safety;
+    let name = if safety { "safe.toml" } else { "unstable.toml" };
+    write_config(dir, name, &c)
 }
 
 #[test]
@@ -283,20 +271,9 @@ fn the_same_test_with_the_safety_checks_on_trips_early_with_exit_7() {
 
 /// The paper's config with the spring in the rig 15 % softer than the controller believes.
 fn soft_spring_config(dir: &std::path::Path) -> String {
-    let text = std::fs::read_to_string(root().join("configs/paper.toml")).unwrap();
-    let record = root().join("data/elcentro_1940_ns.csv");
-    let text = text
-        .replace(
-            "kc_true_kn_per_mm = 0.5397",
-            &format!("kc_true_kn_per_mm = {}", 0.85 * 0.5397),
-        )
-        .replace(
-            "\"../data/elcentro_1940_ns.csv\"",
-            &format!("{:?}", record.to_str().unwrap()),
-        );
-    let path = dir.join("soft.toml");
-    std::fs::write(&path, text).unwrap();
-    path.to_str().unwrap().to_string()
+    let mut c = paper();
+    c.spring.kc_true_kn_per_mm = 0.85 * c.spring.kc_nominal_kn_per_mm;
+    write_config(dir, "soft.toml", &c)
 }
 
 #[test]

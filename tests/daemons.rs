@@ -1,7 +1,9 @@
 //! The three daemons over iceoryx2, driven through `scripts/run.sh` with the binaries of this build.
 
 mod common;
-use common::{bin_dir, config, json, logs, rths, run_sh, run_sh_command, send_signal, stderr};
+use common::{
+    bin_dir, config, json, logs, rths, run_sh, run_sh_command, send_signal, stderr, wait_for_ticks,
+};
 use rths_model::config::{Config, FaultStage, RigKind};
 use std::process::Command;
 use std::sync::Mutex;
@@ -261,8 +263,9 @@ fn ctrl_c_stops_all_three_and_keeps_the_results_so_far() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    // Let the ring run for a while, then interrupt run.sh as a terminal's Ctrl-C would.
-    std::thread::sleep(std::time::Duration::from_millis(2500));
+    // Let the ring run for a while (well past the 1000 ticks asserted below), then interrupt run.sh
+    // as a terminal's Ctrl-C would.
+    wait_for_ticks(&out, 4096);
     send_signal(child.id(), 2);
     let o = child.wait_with_output().unwrap();
     assert_eq!(
@@ -474,23 +477,32 @@ fn the_monitor_shows_a_running_test_and_then_the_last_run() {
         monitor("watch_").contains("no test running"),
         "before the run"
     );
-    let child = run_sh_command(
-        &[&cfg, "--duration", "4", "--out", out.to_str().unwrap()],
+    let mut child = run_sh_command(
+        &[&cfg, "--duration", "8", "--out", out.to_str().unwrap()],
         "watch_",
     )
     .stdout(std::process::Stdio::null())
     .spawn()
     .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(2000));
-    let during = monitor("watch_");
+    // The screen of a running test shows all three daemons; look until it does, while the test runs.
+    let needles = ["plant-sim", "running", "test time", "wake-up", "ring", "J2"];
+    let whole =
+        |screen: &str| needles.iter().all(|n| screen.contains(n)) && !screen.contains("not seen");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let mut during = monitor("watch_");
+    while !whole(&during)
+        && child.try_wait().unwrap().is_none()
+        && std::time::Instant::now() < deadline
+    {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        during = monitor("watch_");
+    }
     let o = child.wait_with_output().unwrap();
     assert!(o.status.success());
-    for needle in ["plant-sim", "running", "test time", "wake-up", "ring", "J2"] {
-        assert!(
-            during.contains(needle),
-            "{needle:?} not on the screen during the run:\n{during}"
-        );
-    }
+    assert!(
+        whole(&during),
+        "not every daemon on the screen during the run:\n{during}"
+    );
     let after = monitor("watch_");
     assert!(
         after.contains("no test running") && after.contains("watched") && after.contains("J2"),
@@ -509,8 +521,9 @@ fn a_run_right_after_a_crash_needs_no_clean_up() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
-    // kill -9 every daemon of this bench: nothing of theirs is cleaned up on the way out.
+    // Once the ring runs, kill -9 every daemon of this bench: nothing of theirs is cleaned up on the
+    // way out.
+    wait_for_ticks(&crashed, 4096);
     let killed = Command::new("pkill")
         .args(["-9", "-f", "--", "--ipc-prefix crash_"])
         .status()

@@ -1,4 +1,6 @@
 //! The three daemons over iceoryx2, driven through `scripts/run.sh` with the binaries of this build.
+// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 use common::{

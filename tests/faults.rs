@@ -1,6 +1,8 @@
 //! The fault-injection suite: one scripted scenario per fault, each asserting who stopped, how fast,
 //! the exit codes, and what the run directory holds. The daemons run with this build's binaries,
 //! free pacing, no real-time settings (so that the machine running the tests stays usable).
+// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 use common::{

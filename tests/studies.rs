@@ -1,4 +1,6 @@
 //! The studies through the real `rths` binary.
+// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 use common::{rths, stderr};

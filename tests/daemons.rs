@@ -1,8 +1,12 @@
 //! The three daemons over iceoryx2, driven through `scripts/run.sh` with the binaries of this build.
-#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
+// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
+#![allow(clippy::unwrap_used)]
 
 mod common;
-use common::{bin_dir, config, json, logs, rths, run_sh, run_sh_command, send_signal, stderr};
+use common::{
+    bin_dir, config, json, logs, rths, run_sh, run_sh_command, send_signal, stderr, wait_for_ticks,
+};
+use rths_model::config::{Config, FaultStage, RigKind};
 use std::process::Command;
 use std::sync::Mutex;
 
@@ -13,7 +17,7 @@ static BENCH: Mutex<()> = Mutex::new(());
 fn three_processes_reproduce_the_offline_samples_byte_for_byte() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     for kind in ["none", "iff", "ambc"] {
         let out = dir.path().join(format!("rt-{kind}"));
         let o = run_sh(
@@ -78,7 +82,7 @@ fn realtime_timing_report_is_complete_and_consistent() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("rt");
-    let cfg = config(dir.path(), false, &[]);
+    let cfg = config(dir.path(), false, |_| {});
     let o = run_sh(
         &[
             &cfg,
@@ -153,7 +157,7 @@ fn steady_state_ticks_allocate_nothing_beyond_iceoryx2() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("alloc");
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     let o = run_sh(
         &[
             &cfg,
@@ -197,11 +201,7 @@ fn steady_state_ticks_allocate_nothing_beyond_iceoryx2() {
 fn a_missing_daemon_is_named_and_the_run_fails() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(
-        dir.path(),
-        true,
-        &[("start_timeout_s = 10.0", "start_timeout_s = 1.0")],
-    );
+    let cfg = config(dir.path(), true, |c| c.realtime.start_timeout_s = 1.0);
     // plant-sim alone: nobody subscribes to its measurements.
     let o = Command::new(bin_dir().join("rths-plant-sim"))
         .args(["--config", &cfg, "--ipc-prefix", "lonely_"])
@@ -219,11 +219,7 @@ fn a_missing_daemon_is_named_and_the_run_fails() {
 fn daemons_started_with_different_configs_refuse_to_run() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(
-        dir.path(),
-        true,
-        &[("start_timeout_s = 10.0", "start_timeout_s = 2.0")],
-    );
+    let cfg = config(dir.path(), true, |c| c.realtime.start_timeout_s = 2.0);
     let spawn = |bin: &str, seed: &str| {
         Command::new(bin_dir().join(bin))
             .args([
@@ -263,14 +259,15 @@ fn ctrl_c_stops_all_three_and_keeps_the_results_so_far() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sigint");
-    let cfg = config(dir.path(), false, &[]);
+    let cfg = config(dir.path(), false, |_| {});
     let child = run_sh_command(&[&cfg, "--out", out.to_str().unwrap()], "sigint_")
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    // Let the ring run for a while, then interrupt run.sh as a terminal's Ctrl-C would.
-    std::thread::sleep(std::time::Duration::from_millis(2500));
+    // Let the ring run for a while (well past the 1000 ticks asserted below), then interrupt run.sh
+    // as a terminal's Ctrl-C would.
+    wait_for_ticks(&out, 4096);
     send_signal(child.id(), 2);
     let o = child.wait_with_output().unwrap();
     assert_eq!(
@@ -292,18 +289,19 @@ fn ctrl_c_stops_all_three_and_keeps_the_results_so_far() {
     assert_eq!(rows, ticks, "every executed tick is in samples.csv");
 }
 
-/// The faults section that makes the controller sleep 600 µs (over two periods) every 1000 ticks.
-const SLOW_CONTROLLER: (&str, &str) = (
-    "[realtime]",
-    "[faults]\nstage = \"controller\"\nevery_ticks = 1000\nsleep_us = 600\n\n[realtime]",
-);
+/// Makes the controller sleep `sleep_us` every 1000 ticks (600 µs: over two periods).
+fn slow_controller(c: &mut Config, sleep_us: u64) {
+    c.faults.stage = FaultStage::Controller;
+    c.faults.every_ticks = 1000;
+    c.faults.sleep_us = sleep_us;
+}
 
 #[test]
 fn under_wait_late_commands_are_counted_and_the_samples_stay_exact() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("wait");
-    let cfg = config(dir.path(), false, &[SLOW_CONTROLLER]);
+    let cfg = config(dir.path(), false, |c| slow_controller(c, 600));
     let o = run_sh(
         &[
             &cfg,
@@ -360,7 +358,7 @@ fn under_hold_the_test_goes_on_and_under_abort_it_stops() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let hold = dir.path().join("hold");
-    let cfg = config(dir.path(), false, &[SLOW_CONTROLLER]);
+    let cfg = config(dir.path(), false, |c| slow_controller(c, 600));
     let o = run_sh(
         &[
             &cfg,
@@ -389,15 +387,10 @@ fn under_hold_the_test_goes_on_and_under_abort_it_stops() {
 
     let abort = dir.path().join("abort");
     // 2 ms asleep: several periods, so at least two consecutive misses whatever the phase.
-    let stall = (
-        "[realtime]",
-        "[faults]\nstage = \"controller\"\nevery_ticks = 1000\nsleep_us = 2000\n\n[realtime]",
-    );
-    let cfg = config(
-        dir.path(),
-        false,
-        &[stall, ("abort_after_misses = 10", "abort_after_misses = 2")],
-    );
+    let cfg = config(dir.path(), false, |c| {
+        slow_controller(c, 2000);
+        c.realtime.abort_after_misses = 2;
+    });
     let o = run_sh(
         &[
             &cfg,
@@ -437,17 +430,12 @@ fn a_peer_that_goes_silent_mid_test_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("silent");
     // The substructure stalls for 3 s at tick 5000; the others' input timeout is 1 s.
-    let cfg = config(
-        dir.path(),
-        false,
-        &[
-            ("input_timeout_s = 2.0", "input_timeout_s = 1.0"),
-            (
-                "[realtime]",
-                "[faults]\nstage = \"numerical-substructure\"\nevery_ticks = 5001\nsleep_us = 3000000\n\n[realtime]",
-            ),
-        ],
-    );
+    let cfg = config(dir.path(), false, |c| {
+        c.realtime.input_timeout_s = 1.0;
+        c.faults.stage = FaultStage::NumericalSubstructure;
+        c.faults.every_ticks = 5001;
+        c.faults.sleep_us = 3_000_000;
+    });
     let o = run_sh(
         &[&cfg, "--duration", "3", "--out", out.to_str().unwrap()],
         "silent_",
@@ -474,7 +462,7 @@ fn the_monitor_shows_a_running_test_and_then_the_last_run() {
     let dir = tempfile::tempdir().unwrap();
     let runs = dir.path().join("runs");
     let out = runs.join("watched");
-    let cfg = config(dir.path(), false, &[]);
+    let cfg = config(dir.path(), false, |_| {});
     let monitor = |prefix: &str| {
         let o = rths(&[
             "monitor",
@@ -491,23 +479,32 @@ fn the_monitor_shows_a_running_test_and_then_the_last_run() {
         monitor("watch_").contains("no test running"),
         "before the run"
     );
-    let child = run_sh_command(
-        &[&cfg, "--duration", "4", "--out", out.to_str().unwrap()],
+    let mut child = run_sh_command(
+        &[&cfg, "--duration", "8", "--out", out.to_str().unwrap()],
         "watch_",
     )
     .stdout(std::process::Stdio::null())
     .spawn()
     .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(2000));
-    let during = monitor("watch_");
+    // The screen of a running test shows all three daemons; look until it does, while the test runs.
+    let needles = ["plant-sim", "running", "test time", "wake-up", "ring", "J2"];
+    let whole =
+        |screen: &str| needles.iter().all(|n| screen.contains(n)) && !screen.contains("not seen");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let mut during = monitor("watch_");
+    while !whole(&during)
+        && child.try_wait().unwrap().is_none()
+        && std::time::Instant::now() < deadline
+    {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        during = monitor("watch_");
+    }
     let o = child.wait_with_output().unwrap();
     assert!(o.status.success());
-    for needle in ["plant-sim", "running", "test time", "wake-up", "ring", "J2"] {
-        assert!(
-            during.contains(needle),
-            "{needle:?} not on the screen during the run:\n{during}"
-        );
-    }
+    assert!(
+        whole(&during),
+        "not every daemon on the screen during the run:\n{during}"
+    );
     let after = monitor("watch_");
     assert!(
         after.contains("no test running") && after.contains("watched") && after.contains("J2"),
@@ -519,15 +516,16 @@ fn the_monitor_shows_a_running_test_and_then_the_last_run() {
 fn a_run_right_after_a_crash_needs_no_clean_up() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     let crashed = dir.path().join("crashed");
     let child = run_sh_command(&[&cfg, "--out", crashed.to_str().unwrap()], "crash_")
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
-    // kill -9 every daemon of this bench: nothing of theirs is cleaned up on the way out.
+    // Once the ring runs, kill -9 every daemon of this bench: nothing of theirs is cleaned up on the
+    // way out.
+    wait_for_ticks(&crashed, 4096);
     let killed = Command::new("pkill")
         .args(["-9", "-f", "--", "--ipc-prefix crash_"])
         .status()
@@ -559,17 +557,13 @@ fn a_run_right_after_a_crash_needs_no_clean_up() {
     );
 }
 
-/// Points a config written by [`config`] at a UDP target on loopback `port`.
+/// Points the config file `cfg` at a UDP target on loopback `port`.
 fn with_udp_rig(cfg: &str, port: u16, arm_timeout_ms: f64) {
-    let text = std::fs::read_to_string(cfg)
-        .unwrap()
-        .replace("kind = \"virtual\"", "kind = \"udp\"")
-        .replace("127.0.0.1:47100", &format!("127.0.0.1:{port}"))
-        .replace(
-            "arm_timeout_ms = 5000.0",
-            &format!("arm_timeout_ms = {arm_timeout_ms:?}"),
-        );
-    std::fs::write(cfg, text).unwrap();
+    let mut c = Config::load(std::path::Path::new(cfg)).unwrap();
+    c.rig.kind = RigKind::Udp;
+    c.rig.udp.target = format!("127.0.0.1:{port}");
+    c.rig.udp.arm_timeout_ms = arm_timeout_ms;
+    std::fs::write(cfg, c.to_toml()).unwrap();
 }
 
 /// A free UDP port on loopback (bound and released; the tests run one at a time).
@@ -585,7 +579,7 @@ fn free_port() -> u16 {
 fn the_virtual_rig_behind_udp_gives_the_virtual_rigs_samples() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     let port = free_port();
     // The stand-in external target: the same config's virtual rig, served over loopback.
     let mut server = Command::new(env!("CARGO_BIN_EXE_rths"))
@@ -659,7 +653,7 @@ fn the_virtual_rig_behind_udp_gives_the_virtual_rigs_samples() {
 fn the_ideal_rig_runs_through_the_daemons_and_an_absent_udp_target_is_named() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     let out = dir.path().join("ideal");
     let o = run_sh(
         &[

@@ -166,7 +166,7 @@ fn screenshot(chromium: &Path, port: u16, path: &Path) {
 fn the_browser_sees_a_running_test_then_the_finished_run() {
     let Some(chromium) = chromium() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), true, &[]);
+    let cfg = config(dir.path(), true, |_| {});
     let runs = dir.path().join("runs");
     std::fs::create_dir(&runs).unwrap();
     let out = runs.join("live");

@@ -1,5 +1,6 @@
 //! The studies through the real `rths` binary.
-#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
+// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 use common::{rths, stderr};

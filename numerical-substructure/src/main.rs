@@ -1,4 +1,4 @@
-//! `rths-numerical-substructure`: floors 2-3 of the building, and the reference structure beside them.
+//! `rths-numerical-substructure`: the building's numerical DOFs, and the reference structure beside them.
 //!
 //! Per tick k it takes the measurement y_k, emits the target force f_t,k with the boundary kinematics,
 //! and integrates one step. It has no timer: it blocks on its input.
@@ -11,7 +11,7 @@ use rths::ipc::{
 };
 use rths::realtime::{CountingAllocator, now_ns};
 use rths::safety::TestState;
-use rths::structure::{ReferenceSimulation, Structure};
+use rths::structure::ReferenceSimulation;
 use rths::substructure::NumericalSubstructure;
 use std::process::ExitCode;
 
@@ -22,7 +22,7 @@ static ALLOCATOR: CountingAllocator = CountingAllocator;
 #[derive(Parser)]
 #[command(
     version,
-    about = "RTHS numerical substructure: stories 2-3 and the target-force rule"
+    about = "RTHS numerical substructure: every DOF but the interface, and the target-force rule"
 )]
 struct Args {
     #[command(flatten)]
@@ -37,8 +37,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let target: Sender<TargetMsg> = Sender::open(&node, TARGET)?;
     let telemetry: Sender<TelemetryMsg> = Sender::open(&node, TELEMETRY)?;
     let mut ns = NumericalSubstructure::new(c);
-    let mut reference =
-        ReferenceSimulation::new(&Structure::hybrid_truth(c), c.dt(), c.test.integrator);
+    let mut reference = ReferenceSimulation::of_config(c);
     let mut stats = LoopStats::default();
     let rt = stage.realtime_setup();
     let ticks = stage.ticks() as u64;
@@ -92,7 +91,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
         }
         let ag = stage.ground[k as usize];
         let t = ns.step(ag, m.x_e, m.v_e);
-        let x1_ref = reference.displacement(0);
+        let x1_ref = reference.interface_displacement(ag);
         reference.step(ag);
         let header = Header::new(Kind::Data, k, stage.hash);
         let t_ready = now_ns();

@@ -7,6 +7,8 @@ use crate::error::InputError;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+pub use crate::structure_config::StructureSection;
+
 /// A whole test: loading, structure, specimen, rig, sensors and compensation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -15,7 +17,7 @@ pub struct Config {
     pub test: TestSection,
     /// The ground-motion record and its scaling.
     pub ground_motion: GroundMotionSection,
-    /// The reference structure (Table 1 of the paper).
+    /// The reference structure: a shear building or matrix files, and the interface DOF.
     pub structure: StructureSection,
     /// The numerical substructure's nominal model of the specimen.
     pub substructure: SubstructureSection,
@@ -171,18 +173,6 @@ pub struct GroundMotionSection {
     /// Acceleration unit of a CSV record (`.AT2` files are always in g).
     #[serde(default)]
     pub csv_units: AccelUnit,
-}
-
-/// The reference structure: three lumped masses, story stiffnesses and modal damping.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StructureSection {
-    /// Floor masses m1, m2, m3.
-    pub mass_kn_s2_per_mm: [f64; 3],
-    /// Story stiffnesses k1w (story 1 with the wall), k2, k3.
-    pub stiffness_kn_per_mm: [f64; 3],
-    /// Modal damping ratios of modes 1-3, as fractions (0.0031 = 0.31 %).
-    pub damping_ratio: [f64; 3],
 }
 
 /// What the numerical substructure assumes the specimen provides physically.
@@ -475,6 +465,7 @@ pub struct SpringEstimateSection {
     /// No update while the measured elongation |x_p - x_e| is below this (too little excitation), mm.
     pub min_elongation_mm: f64,
     /// The estimate stays within [lower, upper]·kc_nominal.
+    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
     pub bounds: [f64; 2],
 }
 
@@ -518,6 +509,7 @@ pub struct IffSection {
     /// Numerator gain of the model.
     pub model_gain: f64,
     /// Denominator coefficients from s³ down to s⁰.
+    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
     pub model_denominator: [f64; 4],
 }
 
@@ -526,6 +518,7 @@ pub struct IffSection {
 #[serde(deny_unknown_fields)]
 pub struct AmbcSection {
     /// log10 of the diagonal adaptation gains Γ for a0..a3.
+    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
     pub log10_gamma: [f64; 4],
     /// Cut-off of the 4th-order Butterworth low-pass on command and measurement.
     pub filter_cutoff_hz: f64,
@@ -541,6 +534,7 @@ pub struct RobustSection {
     /// Whether the law is modified at all.
     pub enabled: bool,
     /// Each A_i is projected onto [lower, upper]·A_ini_i (the integrator itself, so it cannot wind up).
+    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
     pub projection: [f64; 2],
     /// σ-modification: every tick A leaks towards A_ini at this rate, 1/s (0: none).
     pub leakage_per_s: f64,
@@ -603,6 +597,7 @@ pub struct RealtimeSection {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cpu: Option<usize>,
     /// SCHED_FIFO priorities of plant-sim, numerical-substructure and controller (0: no change).
+    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
     pub priorities: [i32; 3],
     /// Lock all memory (mlockall) before the loop.
     pub lock_memory: bool,
@@ -664,7 +659,10 @@ impl Config {
 
     /// Parses and validates config text; `path` only names the source in errors.
     pub fn parse(path: &Path, text: &str) -> Result<Config, InputError> {
-        let config: Config = toml::from_str(text).map_err(|e| parse_error(path, text, e))?;
+        let mut config: Config = toml::from_str(text).map_err(|e| parse_error(path, text, e))?;
+        config
+            .structure
+            .load_files(path.parent().unwrap_or(Path::new("")))?;
         config.validate()?;
         Ok(config)
     }
@@ -693,18 +691,7 @@ impl Config {
             "ground_motion.pga_fraction",
             self.ground_motion.pga_fraction,
         )?;
-        let s = &self.structure;
-        for i in 0..3 {
-            positive(
-                &format!("structure.mass_kn_s2_per_mm[{i}]"),
-                s.mass_kn_s2_per_mm[i],
-            )?;
-            positive(
-                &format!("structure.stiffness_kn_per_mm[{i}]"),
-                s.stiffness_kn_per_mm[i],
-            )?;
-            fraction(&format!("structure.damping_ratio[{i}]"), s.damping_ratio[i])?;
-        }
+        self.structure.validate()?;
         non_negative(
             "substructure.specimen_damping_kn_s_per_mm",
             self.substructure.specimen_damping_kn_s_per_mm,
@@ -961,15 +948,6 @@ fn bounds_around_one(key: &str, b: [f64; 2]) -> Result<(), InputError> {
             format!("[{}, {}]", b[0], b[1]),
             "must be [lower, upper] with lower <= 1 <= upper",
         ))
-    }
-}
-
-fn fraction(key: &str, v: f64) -> Result<(), InputError> {
-    finite(key, v)?;
-    if (0.0..1.0).contains(&v) {
-        Ok(())
-    } else {
-        Err(InputError::invalid(key, v, "must be a fraction in [0, 1)"))
     }
 }
 

@@ -20,6 +20,12 @@ pub enum InputError {
         value: String,
         reason: String,
     },
+    /// A structural matrix file is malformed, or the model it gives is not a structure.
+    Matrix {
+        path: PathBuf,
+        line: Option<usize>,
+        message: String,
+    },
     /// A ground-motion record is malformed.
     Record {
         path: PathBuf,
@@ -64,6 +70,16 @@ impl fmt::Display for InputError {
             InputError::Invalid { key, value, reason } => {
                 write!(f, "config key `{key}` = {value}: {reason}")
             }
+            InputError::Matrix {
+                path,
+                line: Some(l),
+                message,
+            } => write!(f, "matrix file {} line {l}: {message}", path.display()),
+            InputError::Matrix {
+                path,
+                line: None,
+                message,
+            } => write!(f, "matrix file {}: {message}", path.display()),
             InputError::Record {
                 path,
                 line: Some(l),

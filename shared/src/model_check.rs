@@ -4,8 +4,10 @@ use crate::compensator::{Iff, inverse_coefficients};
 use crate::config::Config;
 use crate::rig::{RigModel, bare_actuator, paper_eq10};
 use crate::structure::Structure;
+use crate::substructure::NumericalSubstructure;
 use crate::transfer::TransferFunction;
 use nalgebra::Complex;
+use nalgebra::DMatrix;
 use std::fmt::Write;
 
 /// One frequency of the rig's x_p/x_c response against Eq 10.
@@ -22,8 +24,15 @@ pub struct ResponsePoint {
 /// Everything `check-model` reports.
 #[derive(Debug, Clone)]
 pub struct ModelCheck {
-    /// Natural frequencies of the reference structure, Hz.
-    pub natural_frequencies_hz: [f64; 3],
+    /// Natural frequencies of the reference structure, Hz, ascending (every mode).
+    pub natural_frequencies_hz: Vec<f64>,
+    /// The structure's DOFs and its interface DOF (1-based).
+    pub dofs: (usize, usize),
+    /// Largest mismatch of specimen + numerical substructure + target-force rule against the
+    /// reference M, C, K, each relative to the matrix's largest entry.
+    pub partition_mismatch: [f64; 3],
+    /// Numerical modes integrated per tick (all of them unless truncated).
+    pub modes_integrated: usize,
     /// The rig against Eq 10 from 0.1 to 20 Hz.
     pub response: Vec<ResponsePoint>,
     /// The rig's poles.
@@ -46,7 +55,9 @@ fn table_frequencies() -> Vec<f64> {
 impl ModelCheck {
     /// Computes the checks for a config.
     pub fn new(c: &Config) -> Self {
-        let f = Structure::from_section(&c.structure).natural_frequencies_hz();
+        let structure = Structure::from_section(&c.structure);
+        let f = structure.natural_frequencies_hz();
+        let ns = NumericalSubstructure::new(c);
         let rig = RigModel::from_config(c);
         let eq10 = paper_eq10();
         let response = table_frequencies()
@@ -61,7 +72,10 @@ impl ModelCheck {
         let iff = &c.compensator.iff;
         let iff_model = TransferFunction::new(vec![iff.model_gain], iff.model_denominator.to_vec());
         ModelCheck {
-            natural_frequencies_hz: [f[0], f[1], f[2]],
+            natural_frequencies_hz: f.iter().copied().collect(),
+            dofs: (structure.dofs(), c.structure.interface_dof),
+            partition_mismatch: partition_mismatch(&structure, &ns, c),
+            modes_integrated: ns.modes_integrated(),
             response,
             rig_poles: rig.poles(),
             a_ini: inverse_coefficients(&bare),
@@ -73,11 +87,40 @@ impl ModelCheck {
     /// The checks as a text report, with the paper's values beside ours.
     pub fn report(&self) -> String {
         let mut s = String::new();
-        let f = self.natural_frequencies_hz;
+        let f = &self.natural_frequencies_hz;
+        let shown: Vec<String> = f.iter().take(10).map(|v| format!("{v:.3}")).collect();
         let _ = writeln!(
             s,
-            "Reference structure natural frequencies [Hz]: {:.3} {:.3} {:.3}   (paper: 8.02 21.3 54.5)",
-            f[0], f[1], f[2]
+            "Reference structure: {} DOFs, specimen at DOF {}; natural frequencies [Hz]: {}{}{}",
+            self.dofs.0,
+            self.dofs.1,
+            shown.join(" "),
+            if f.len() > 10 {
+                format!(" ... ({} modes, highest {:.3})", f.len(), f[f.len() - 1])
+            } else {
+                String::new()
+            },
+            if f.len() == 3 {
+                "   (paper: 8.02 21.3 54.5)"
+            } else {
+                ""
+            }
+        );
+        let [dm, dc, dk] = self.partition_mismatch;
+        let _ = writeln!(
+            s,
+            "Specimen + numerical substructure + target-force rule = reference M, C, K: largest relative mismatch {dm:.1e}, {dc:.1e}, {dk:.1e} ({})",
+            if dm.max(dc).max(dk) <= 1e-12 {
+                "ok"
+            } else {
+                "MISMATCH"
+            }
+        );
+        let _ = writeln!(
+            s,
+            "Numerical substructure: {} DOFs, {} modes integrated per tick",
+            self.dofs.0 - 1,
+            self.modes_integrated
         );
         let _ = writeln!(s, "\nRig x_p/x_c against Eq 10:");
         let _ = writeln!(
@@ -137,4 +180,35 @@ impl ModelCheck {
         );
         s
     }
+}
+
+/// Reassembles M, C, K from the nominal specimen (M_ii, ce, ke), the rule's interface row and the
+/// substructure's blocks, and returns the largest mismatch against the structure, relative.
+fn partition_mismatch(s: &Structure, ns: &NumericalSubstructure, c: &Config) -> [f64; 3] {
+    let n = s.dofs();
+    let i = ns.interface;
+    let r = &ns.rule;
+    let (ce, ke) = (
+        c.substructure.specimen_damping_kn_s_per_mm,
+        c.substructure.specimen_stiffness_kn_per_mm,
+    );
+    let mut m = DMatrix::zeros(n, n);
+    let mut cc = DMatrix::zeros(n, n);
+    let mut k = DMatrix::zeros(n, n);
+    m[(i, i)] = r.m1 / (s.load[i] / s.m[(i, i)]);
+    cc[(i, i)] = r.c_e + ce;
+    k[(i, i)] = r.k_e + ke;
+    for (a, &p) in ns.dofs.iter().enumerate() {
+        cc[(i, p)] = r.c_n[a];
+        k[(i, p)] = r.k_n[a];
+        cc[(p, i)] = ns.c_b[a];
+        k[(p, i)] = ns.k_b[a];
+        for (b, &q) in ns.dofs.iter().enumerate() {
+            m[(p, q)] = ns.m_n[(a, b)];
+            cc[(p, q)] = ns.c_n[(a, b)];
+            k[(p, q)] = ns.k_n[(a, b)];
+        }
+    }
+    let rel = |a: &DMatrix<f64>, b: &DMatrix<f64>| (a - b).amax() / b.amax().max(f64::MIN_POSITIVE);
+    [rel(&m, &s.m), rel(&cc, &s.c), rel(&k, &s.k)]
 }

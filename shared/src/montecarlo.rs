@@ -45,10 +45,16 @@ pub fn perturb(base: &Config, f: &[f64; 10]) -> Config {
     c.specimen.damping_kn_s_per_mm *= f[1];
     c.specimen.stiffness_kn_per_mm *= f[2];
     c.spring.kc_true_kn_per_mm *= f[3];
-    c.structure.mass_kn_s2_per_mm[1] *= f[4];
-    c.structure.mass_kn_s2_per_mm[2] *= f[5];
-    c.structure.stiffness_kn_per_mm[1] *= f[6];
-    c.structure.stiffness_kn_per_mm[2] *= f[7];
+    // Stories 2 and 3 of a shear building (the paper's); a structure without them keeps its own.
+    let st = &mut c.structure;
+    for (j, fm, fk) in [(1, f[4], f[6]), (2, f[5], f[7])] {
+        if let Some(m) = st.mass_kn_s2_per_mm.get_mut(j) {
+            *m *= fm;
+        }
+        if let Some(k) = st.stiffness_kn_per_mm.get_mut(j) {
+            *k *= fk;
+        }
+    }
     for z in &mut c.structure.damping_ratio {
         *z *= f[8];
     }

@@ -9,7 +9,7 @@ use crate::metrics::{Metrics, frequency_evaluation, nrmse_pct, snr_db};
 use crate::record::Record;
 use crate::rig::{Measurement, Rig, RigCommand, RigFault, VirtualRig};
 use crate::safety::{Envelope, Health, Trip};
-use crate::structure::{ReferenceSimulation, Structure};
+use crate::structure::ReferenceSimulation;
 use crate::substructure::{NumericalSubstructure, Target};
 
 /// What the controller sends the rig each tick.
@@ -234,11 +234,7 @@ impl VirtualTest {
             rig,
             substructure: NumericalSubstructure::new(c),
             controller: Controller::new(c, c.compensator.kind),
-            reference: ReferenceSimulation::new(
-                &Structure::hybrid_truth(c),
-                c.dt(),
-                c.test.integrator,
-            ),
+            reference: ReferenceSimulation::of_config(c),
             envelope: c
                 .rig
                 .envelope
@@ -260,7 +256,7 @@ impl VirtualTest {
         }
         let target = self.substructure.step(ag, m.x_e, m.v_e);
         let cmd = self.controller.step(&target, &m);
-        let x1_ref = self.reference.displacement(0);
+        let x1_ref = self.reference.interface_displacement(ag);
         if !within_bound(self.bound, &cmd, &m) {
             return Err(Stop::Diverged);
         }

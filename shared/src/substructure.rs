@@ -1,36 +1,57 @@
-//! The numerical substructure (stories 2-3, Eq 7) and the target-force rule (MODEL.md §2).
+//! The numerical substructure (every DOF but the interface, Eq 7 for the paper) and the
+//! target-force rule (MODEL.md §2), for a structure of any size and any interface DOF.
 
 use crate::config::{Config, Integrator};
-use crate::lti::Discrete;
+use crate::lti_dyn::{DiscreteDyn, mat_mul};
+use crate::modal::ModalModel;
 use crate::structure::Structure;
-use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
+use nalgebra::{DMatrix, DVector};
 
-/// Row 1 of the reference equation of motion minus what the specimen provides physically.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The interface row of the reference equation of motion minus what the specimen provides:
+/// f_t = -m_i·ẍg - (C_ii - ce)·ẋ_e - (K_ii - ke)·x_e - Σ_j C_ij·ẋ_j - Σ_j K_ij·x_j (j ≠ i).
+#[derive(Debug, Clone, PartialEq)]
 pub struct TargetForceRule {
-    /// Coefficient of -ẍg (the story-1 mass m1).
+    /// Coefficient of -ẍg (the interface DOF's ground load, m_i for M·1).
     pub m1: f64,
-    /// Coefficient of -ẋ_e: C11 - ce.
+    /// Coefficient of -ẋ_e: C_ii - ce.
     pub c_e: f64,
-    /// Coefficient of -x_e: K11 - ke.
+    /// Coefficient of -x_e: K_ii - ke.
     pub k_e: f64,
-    /// Coefficients of -[ẋ2, ẋ3]: C12, C13.
-    pub c_n: [f64; 2],
-    /// Coefficients of -[x2, x3]: K12, K13.
-    pub k_n: [f64; 2],
+    /// Coefficients of -ẋ of the numerical DOFs, in their order: C_ij.
+    pub c_n: DVector<f64>,
+    /// Coefficients of -x of the numerical DOFs: K_ij.
+    pub k_n: DVector<f64>,
 }
 
 impl TargetForceRule {
-    /// f_t = -m1·ẍg - (C11-ce)·ẋ_e - (K11-ke)·x_e - C12·ẋ2 - C13·ẋ3 - K12·x2 - K13·x3.
+    /// f_t from the ground, the specimen and the numerical DOFs' displacements and velocities.
     #[inline]
-    pub fn force(&self, ag: f64, x_e: f64, v_e: f64, x_n: [f64; 2], v_n: [f64; 2]) -> f64 {
-        -self.m1 * ag
-            - self.c_e * v_e
-            - self.k_e * x_e
-            - self.c_n[0] * v_n[0]
-            - self.c_n[1] * v_n[1]
-            - self.k_n[0] * x_n[0]
-            - self.k_n[1] * x_n[1]
+    pub fn force(&self, ag: f64, x_e: f64, v_e: f64, x_n: &[f64], v_n: &[f64]) -> f64 {
+        // Term by term, in the order of MODEL.md §2 (the paper's samples keep their bits).
+        let mut f = -self.m1 * ag - self.c_e * v_e - self.k_e * x_e;
+        for (c, v) in self.c_n.iter().zip(v_n) {
+            f -= c * v;
+        }
+        for (k, x) in self.k_n.iter().zip(x_n) {
+            f -= k * x;
+        }
+        f
+    }
+
+    /// f_t on a whole structure's state [x; v] (the specimen's DOF `i` included), as the open-loop
+    /// tuning evaluates it on the reference's own response.
+    pub fn force_on_state(&self, ag: f64, state: &[f64], i: usize) -> f64 {
+        let n = state.len() / 2;
+        let (x, v) = state.split_at(n);
+        let mut f = -self.m1 * ag - self.c_e * v[i] - self.k_e * x[i];
+        let others = (0..n).filter(|&j| j != i);
+        for (c, j) in self.c_n.iter().zip(others.clone()) {
+            f -= c * v[j];
+        }
+        for (k, j) in self.k_n.iter().zip(others) {
+            f -= k * x[j];
+        }
+        f
     }
 }
 
@@ -39,43 +60,61 @@ impl TargetForceRule {
 pub struct Target {
     /// Target force on the specimen, kN.
     pub f_t: f64,
-    /// Displacements of floors 2 and 3 at this tick, mm.
+    /// Displacements of the first two numerical DOFs at this tick (floors 2-3 in the paper's
+    /// case; zero in the truncated form, which has no physical state), mm.
     pub x_n: [f64; 2],
-    /// Velocities of floors 2 and 3 at this tick, mm/s.
+    /// Their velocities, mm/s.
     pub v_n: [f64; 2],
 }
 
-/// Floors 2-3 integrated in real time, driven by the ground and the measured specimen state.
+/// How the numerical DOFs are stepped.
+#[derive(Debug, Clone)]
+enum Form {
+    /// The dense exact discretisation of all 2(N-1) states: (2N)² a tick.
+    Exact(DiscreteDyn),
+    /// The modes below the cut-off with a static correction, giving the rule's numerical part.
+    Truncated(ModalModel),
+}
+
+/// The numerical DOFs integrated in real time, driven by the ground and the measured specimen state.
 #[derive(Debug, Clone)]
 pub struct NumericalSubstructure {
-    /// Rows 2-3 of M, C, K (Eq 7): M^N, C^N, K^N and the coupling columns.
-    pub m_n: Matrix2<f64>,
-    /// Damping of the numerical DOFs.
-    pub c_n: Matrix2<f64>,
-    /// Stiffness of the numerical DOFs.
-    pub k_n: Matrix2<f64>,
-    /// Coupling column C[1:, 0].
-    pub c_b: Vector2<f64>,
-    /// Coupling column K[1:, 0].
-    pub k_b: Vector2<f64>,
+    /// The numerical DOFs (0-based DOFs of the structure, the interface left out).
+    pub dofs: Vec<usize>,
+    /// The interface DOF (0-based).
+    pub interface: usize,
+    /// M^N: the numerical DOFs' rows and columns of M.
+    pub m_n: DMatrix<f64>,
+    /// C^N.
+    pub c_n: DMatrix<f64>,
+    /// K^N.
+    pub k_n: DMatrix<f64>,
+    /// Coupling column C[N, i].
+    pub c_b: DVector<f64>,
+    /// Coupling column K[N, i].
+    pub k_b: DVector<f64>,
+    /// The numerical DOFs' ground load.
+    pub load_n: DVector<f64>,
     /// The target-force rule.
     pub rule: TargetForceRule,
-    step: Discrete<4, 3>,
-    state: SVector<f64, 4>,
+    form: Form,
     lead_ticks: f64,
     last_force: f64,
 }
 
 impl NumericalSubstructure {
-    /// Splits the configured building at DOF 1 and discretises floors 2-3 at the test's rate.
+    /// Splits the configured building at its interface DOF and discretises the rest at the test's
+    /// rate (truncated when the config names a cut-off).
     pub fn new(config: &Config) -> Self {
         let s = Structure::from_section(&config.structure);
         let mut ns = Self::split(
             &s,
+            config.structure.interface(),
             config.substructure.specimen_damping_kn_s_per_mm,
             config.substructure.specimen_stiffness_kn_per_mm,
             config.dt(),
             config.test.integrator,
+            config.structure.truncation_hz,
         );
         let coupling = &config.substructure.coupling;
         if coupling.enabled {
@@ -84,64 +123,136 @@ impl NumericalSubstructure {
         ns
     }
 
-    /// Splits `s` at DOF 1, the specimen providing mass m1, damping `ce` and stiffness `ke`.
-    pub fn split(s: &Structure, ce: f64, ke: f64, dt: f64, method: Integrator) -> Self {
-        let m_n = s.m.fixed_view::<2, 2>(1, 1).into_owned();
-        let c_n = s.c.fixed_view::<2, 2>(1, 1).into_owned();
-        let k_n = s.k.fixed_view::<2, 2>(1, 1).into_owned();
-        let c_b = s.c.fixed_view::<2, 1>(1, 0).into_owned();
-        let k_b = s.k.fixed_view::<2, 1>(1, 0).into_owned();
-        let load_n = s.load.fixed_rows::<2>(1).into_owned();
+    /// Splits `s` at DOF `i` (0-based), the specimen providing M_ii, damping `ce` and stiffness
+    /// `ke`; with `truncation_hz`, only the numerical modes below it are integrated.
+    pub fn split(
+        s: &Structure,
+        i: usize,
+        ce: f64,
+        ke: f64,
+        dt: f64,
+        method: Integrator,
+        truncation_hz: Option<f64>,
+    ) -> Self {
+        let n = s.dofs();
+        let dofs: Vec<usize> = (0..n).filter(|&j| j != i).collect();
+        let sub = |a: &DMatrix<f64>| a.select_rows(&dofs).select_columns(&dofs);
+        let col =
+            |a: &DMatrix<f64>| DVector::from_iterator(dofs.len(), dofs.iter().map(|&r| a[(r, i)]));
+        let row =
+            |a: &DMatrix<f64>| DVector::from_iterator(dofs.len(), dofs.iter().map(|&c| a[(i, c)]));
+        let (m_n, c_n, k_n) = (sub(&s.m), sub(&s.c), sub(&s.k));
+        let (c_b, k_b) = (col(&s.c), col(&s.k));
+        let load_n = DVector::from_iterator(dofs.len(), dofs.iter().map(|&r| s.load[r]));
         let rule = TargetForceRule {
-            m1: s.load[0],
-            c_e: s.c[(0, 0)] - ce,
-            k_e: s.k[(0, 0)] - ke,
-            c_n: [s.c[(0, 1)], s.c[(0, 2)]],
-            k_n: [s.k[(0, 1)], s.k[(0, 2)]],
+            m1: s.load[i],
+            c_e: s.c[(i, i)] - ce,
+            k_e: s.k[(i, i)] - ke,
+            c_n: row(&s.c),
+            k_n: row(&s.k),
         };
-        // State [x2, x3, ẋ2, ẋ3]; inputs [ẍg, x_e, ẋ_e].
-        let m_inv = m_n.try_inverse().expect("masses are validated positive");
-        let mut a = SMatrix::<f64, 4, 4>::zeros();
-        a.fixed_view_mut::<2, 2>(0, 2)
-            .copy_from(&Matrix2::identity());
-        a.fixed_view_mut::<2, 2>(2, 0).copy_from(&(-m_inv * k_n));
-        a.fixed_view_mut::<2, 2>(2, 2).copy_from(&(-m_inv * c_n));
-        let mut b = SMatrix::<f64, 4, 3>::zeros();
-        b.fixed_view_mut::<2, 1>(2, 0).copy_from(&(-m_inv * load_n));
-        b.fixed_view_mut::<2, 1>(2, 1).copy_from(&(-m_inv * k_b));
-        b.fixed_view_mut::<2, 1>(2, 2).copy_from(&(-m_inv * c_b));
+        let nn = dofs.len();
+        // Inputs [ẍg, x_e, ẋ_e] enter as the force -[load, K_b, C_b]·u.
+        let mut forcing = DMatrix::<f64>::zeros(nn, 3);
+        forcing.set_column(0, &-&load_n);
+        forcing.set_column(1, &-&k_b);
+        forcing.set_column(2, &-&c_b);
+        let form = match truncation_hz {
+            Some(hz) => Form::Truncated(ModalModel::new(
+                &m_n,
+                &c_n,
+                &k_n,
+                &forcing,
+                &rule.k_n,
+                &rule.c_n,
+                2.0 * std::f64::consts::PI * hz,
+                dt,
+                method,
+            )),
+            None => {
+                // State [x_N; ẋ_N]; the products keep the order of the paper's fixed-size code.
+                let m_inv = m_n
+                    .clone()
+                    .try_inverse()
+                    .expect("M is validated positive definite");
+                let mut a = DMatrix::<f64>::zeros(2 * nn, 2 * nn);
+                a.view_mut((0, nn), (nn, nn))
+                    .copy_from(&DMatrix::identity(nn, nn));
+                a.view_mut((nn, 0), (nn, nn))
+                    .copy_from(&mat_mul(&-&m_inv, &k_n));
+                a.view_mut((nn, nn), (nn, nn))
+                    .copy_from(&mat_mul(&-&m_inv, &c_n));
+                let mut b = DMatrix::<f64>::zeros(2 * nn, 3);
+                let as_col = |v: &DVector<f64>| DMatrix::from_column_slice(nn, 1, v.as_slice());
+                b.view_mut((nn, 0), (nn, 1))
+                    .copy_from(&mat_mul(&-&m_inv, &as_col(&load_n)));
+                b.view_mut((nn, 1), (nn, 1))
+                    .copy_from(&mat_mul(&-&m_inv, &as_col(&k_b)));
+                b.view_mut((nn, 2), (nn, 1))
+                    .copy_from(&mat_mul(&-&m_inv, &as_col(&c_b)));
+                Form::Exact(DiscreteDyn::new(&a, &b, dt, method))
+            }
+        };
         NumericalSubstructure {
+            dofs,
+            interface: i,
             m_n,
             c_n,
             k_n,
             c_b,
             k_b,
+            load_n,
             rule,
-            step: Discrete::new(&a, &b, dt, method),
-            state: SVector::zeros(),
+            form,
             lead_ticks: 0.0,
             last_force: 0.0,
         }
     }
 
+    /// Modes integrated: all 2(N-1) states' worth in the exact form, the kept ones when truncated.
+    pub fn modes_integrated(&self) -> usize {
+        match &self.form {
+            Form::Exact(_) => self.dofs.len(),
+            Form::Truncated(m) => m.kept(),
+        }
+    }
+
     /// One tick: takes the ground acceleration and the specimen measurement of this tick, emits the
-    /// target force from them and the floors' state at this tick, then integrates floors 2-3 over the
-    /// tick with the inputs held. The force applied over [k, k+1) so rests on the measurement of
+    /// target force from them and the numerical DOFs' state at this tick, then integrates them over
+    /// the tick with the inputs held. The force applied over [k, k+1) so rests on the measurement of
     /// tick k: the coupling delay a lab has too (≈ 4.4 % J4 with a perfect rig, MODEL.md §2). With a
     /// coupling lead L the force emitted is extrapolated L ticks ahead, f + L·(f[k] - f[k-1]).
     #[inline]
     pub fn step(&mut self, ag: f64, x_e: f64, v_e: f64) -> Target {
-        let x_n = [self.state[0], self.state[1]];
-        let v_n = [self.state[2], self.state[3]];
-        let f = self.rule.force(ag, x_e, v_e, x_n, v_n);
+        let u = [ag, x_e, v_e];
+        let (f, x_n, v_n) = match &mut self.form {
+            Form::Exact(d) => {
+                let nn = d.x.len() / 2;
+                let (x, v) = d.x.as_slice().split_at(nn);
+                let f = self.rule.force(ag, x_e, v_e, x, v);
+                let two = |s: &[f64]| {
+                    [
+                        s.first().copied().unwrap_or(0.0),
+                        s.get(1).copied().unwrap_or(0.0),
+                    ]
+                };
+                let kin = (two(x), two(v));
+                d.step(&u);
+                (f, kin.0, kin.1)
+            }
+            Form::Truncated(m) => {
+                let r = &self.rule;
+                let f = -r.m1 * ag - r.c_e * v_e - r.k_e * x_e - m.output(&u);
+                m.step(&u);
+                (f, [0.0; 2], [0.0; 2])
+            }
+        };
         let target = Target {
             f_t: f + self.lead_ticks * (f - self.last_force),
             x_n,
             v_n,
         };
         self.last_force = f;
-        self.step
-            .step(&mut self.state, &SVector::<f64, 3>::new(ag, x_e, v_e));
         target
     }
 }
@@ -149,61 +260,156 @@ impl NumericalSubstructure {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::StructureSection;
-    use nalgebra::Matrix3;
+    use crate::structure_config::StructureSection;
+
+    fn building(n: usize) -> Structure {
+        Structure::from_section(&StructureSection {
+            mass_kn_s2_per_mm: (0..n).map(|j| 98.3e-6 * (1.0 + 0.1 * j as f64)).collect(),
+            stiffness_kn_per_mm: (0..n).map(|j| 0.7 + 0.05 * j as f64).collect(),
+            damping_ratio: vec![0.02, 0.03],
+            interface_dof: 1,
+            ..Default::default()
+        })
+    }
+
+    /// Reassembles M, C, K from the specimen (M_ii, ce, ke), the rule (row i) and the substructure.
+    fn reassemble(
+        ns: &NumericalSubstructure,
+        s: &Structure,
+        ce: f64,
+        ke: f64,
+    ) -> [DMatrix<f64>; 3] {
+        let n = s.dofs();
+        let i = ns.interface;
+        let r = &ns.rule;
+        let mut out = [
+            DMatrix::zeros(n, n),
+            DMatrix::zeros(n, n),
+            DMatrix::zeros(n, n),
+        ];
+        out[0][(i, i)] = s.m[(i, i)];
+        out[1][(i, i)] = r.c_e + ce;
+        out[2][(i, i)] = r.k_e + ke;
+        for (a, &p) in ns.dofs.iter().enumerate() {
+            out[1][(i, p)] = r.c_n[a];
+            out[2][(i, p)] = r.k_n[a];
+            out[1][(p, i)] = ns.c_b[a];
+            out[2][(p, i)] = ns.k_b[a];
+            for (b, &q) in ns.dofs.iter().enumerate() {
+                out[0][(p, q)] = ns.m_n[(a, b)];
+                out[1][(p, q)] = ns.c_n[(a, b)];
+                out[2][(p, q)] = ns.k_n[(a, b)];
+            }
+        }
+        out
+    }
 
     #[test]
-    fn split_reassembles_the_reference_matrices() {
-        let section = StructureSection {
-            mass_kn_s2_per_mm: [98.3e-6; 3],
-            stiffness_kn_per_mm: [10.79, 0.686, 0.684],
-            damping_ratio: [0.0031, 0.0062, 0.0063],
+    fn split_reassembles_the_reference_matrices_at_any_interface() {
+        let (ce, ke) = (365.3e-6, 0.3);
+        for (n, i) in [(3, 0), (3, 1), (6, 3), (6, 5)] {
+            let s = building(n);
+            let ns =
+                NumericalSubstructure::split(&s, i, ce, ke, 1.0 / 4096.0, Integrator::Rk4, None);
+            let [m, c, k] = reassemble(&ns, &s, ce, ke);
+            assert_eq!(m, s.m);
+            assert!(
+                (c - &s.c).amax() <= 1e-15 * s.c.amax() && (k - &s.k).amax() <= 1e-15 * s.k.amax()
+            );
+        }
+    }
+
+    #[test]
+    fn paper_rule_is_eq_8() {
+        let s = Structure::from_section(&StructureSection {
+            mass_kn_s2_per_mm: vec![98.3e-6; 3],
+            stiffness_kn_per_mm: vec![10.79, 0.686, 0.684],
+            damping_ratio: vec![0.0031, 0.0062, 0.0063],
+            interface_dof: 1,
+            ..Default::default()
+        });
+        let r = NumericalSubstructure::split(
+            &s,
+            0,
+            365.3e-6,
+            10.79,
+            1.0 / 4096.0,
+            Integrator::Rk4,
+            None,
+        )
+        .rule;
+        // K11 - ke = k2, K12 = -k2, K13 = 0.
+        assert!((r.k_e - 0.686).abs() < 1e-12 && r.k_n.as_slice() == [-0.686, 0.0]);
+    }
+
+    /// With the specimen's DOF driven exactly (the rig delivering f_t with no delay), the hybrid
+    /// loop is the reference equation: an interface DOF other than 1, checked against the reference
+    /// structure integrated as one.
+    #[test]
+    fn target_force_rule_closes_the_reference_equation_at_an_inner_dof() {
+        let n = 5;
+        let s = building(n);
+        let i = 2;
+        let (ce, ke) = (4.0e-4, 0.35);
+        let h = 1.0 / 4096.0;
+        let ns = NumericalSubstructure::split(&s, i, ce, ke, h, Integrator::Zoh, None);
+        // Reference: M ẍ + C ẋ + K x = -load ẍg. Row i rearranged with f_t: m_i ẍ_i + ce ẋ_i + ke x_i = f_t.
+        let (a, b) = s.state_space();
+        let ag = |t: f64| 3000.0 * (17.0 * t).sin() * (-t).exp();
+        let mut x = DVector::<f64>::zeros(2 * n);
+        let deriv = |x: &DVector<f64>, t: f64| &a * x + &b * ag(t);
+        let mut worst: f64 = 0.0;
+        for k in 0..2000 {
+            let t = k as f64 * h;
+            // f_t from the rule on the current reference state must equal what the specimen row needs.
+            let f_t = ns.rule.force_on_state(ag(t), x.as_slice(), i);
+            let xd = deriv(&x, t);
+            let need = s.m[(i, i)] * xd[n + i] + ce * x[n + i] + ke * x[i];
+            worst = worst.max((f_t - need).abs() / (1e-12 + need.abs().max(1e-6)));
+            // Integrate the reference by RK4 (an independent integrator).
+            let k1 = xd;
+            let k2 = deriv(&(&x + &k1 * (h / 2.0)), t + h / 2.0);
+            let k3 = deriv(&(&x + &k2 * (h / 2.0)), t + h / 2.0);
+            let k4 = deriv(&(&x + &k3 * h), t + h);
+            x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+        }
+        assert!(worst < 1e-9, "relative mismatch {worst}");
+    }
+
+    #[test]
+    fn truncation_error_shrinks_as_modes_are_kept() {
+        let n = 40;
+        let s = building(n);
+        let h = 1.0 / 4096.0;
+        let run = |cut: Option<f64>| {
+            let mut ns = NumericalSubstructure::split(&s, 0, 4e-4, 0.7, h, Integrator::Zoh, cut);
+            (0..8192)
+                .map(|k| {
+                    let t = k as f64 * h;
+                    let x_e = 0.05 * (2.0 * std::f64::consts::PI * 3.0 * t).sin();
+                    let v_e = 0.05
+                        * 2.0
+                        * std::f64::consts::PI
+                        * 3.0
+                        * (2.0 * std::f64::consts::PI * 3.0 * t).cos();
+                    ns.step(2000.0 * (9.0 * t).sin(), x_e, v_e).f_t
+                })
+                .collect::<Vec<f64>>()
         };
-        let s = Structure::from_section(&section);
-        let (ce, ke) = (365.3e-6, 10.79);
-        let ns = NumericalSubstructure::split(&s, ce, ke, 1.0 / 4096.0, Integrator::Rk4);
-        let r = ns.rule;
-        // Row 1 is the specimen (m1, ce, ke) plus the rule; rows 2-3 are Eq 7's matrices.
-        let m = Matrix3::new(
-            r.m1,
-            0.0,
-            0.0,
-            0.0,
-            ns.m_n[(0, 0)],
-            ns.m_n[(0, 1)],
-            0.0,
-            ns.m_n[(1, 0)],
-            ns.m_n[(1, 1)],
-        );
-        let c = Matrix3::new(
-            r.c_e + ce,
-            r.c_n[0],
-            r.c_n[1],
-            ns.c_b[0],
-            ns.c_n[(0, 0)],
-            ns.c_n[(0, 1)],
-            ns.c_b[1],
-            ns.c_n[(1, 0)],
-            ns.c_n[(1, 1)],
-        );
-        let k = Matrix3::new(
-            r.k_e + ke,
-            r.k_n[0],
-            r.k_n[1],
-            ns.k_b[0],
-            ns.k_n[(0, 0)],
-            ns.k_n[(0, 1)],
-            ns.k_b[1],
-            ns.k_n[(1, 0)],
-            ns.k_n[(1, 1)],
-        );
-        assert_eq!(m, s.m);
-        assert!(
-            (c - s.c).amax() <= 1e-18 && (k - s.k).amax() <= 1e-15,
-            "{c} vs {}",
-            s.c
-        );
-        // The rule's story-1 coefficients are Eq 8's: K11 - ke = k2, K12 = -k2, K13 = 0.
-        assert!((r.k_e - 0.686).abs() < 1e-12 && r.k_n == [-0.686, 0.0]);
+        let exact = run(None);
+        let probe = NumericalSubstructure::split(&s, 0, 4e-4, 0.7, h, Integrator::Zoh, None);
+        let f = crate::structure::modes(&probe.m_n, &probe.k_n).0 / (2.0 * std::f64::consts::PI);
+        let mut errors = Vec::new();
+        for keep in [2usize, 5, 10, 20] {
+            let cut = 0.5 * (f[keep - 1] + f[keep]);
+            let approx = run(Some(cut));
+            errors.push(crate::metrics::nrmse_pct(&approx, &exact));
+        }
+        eprintln!("truncation error (% of f_t) keeping 2, 5, 10, 20 modes: {errors:?}");
+        assert!(errors.windows(2).all(|w| w[1] < w[0]), "{errors:?}");
+        assert!(errors[3] < 1.0, "{errors:?}");
+        // All modes kept: the modal form is the exact model (to round-off).
+        let all = run(Some(1e9));
+        assert!(crate::metrics::nrmse_pct(&all, &exact) < 1e-6);
     }
 }

@@ -65,7 +65,9 @@ pub fn apply(base: &Config, s: &CalibrationSample) -> Config {
     for k in &mut c.structure.stiffness_kn_per_mm {
         *k *= s.stiffness_factor;
     }
-    c.structure.damping_ratio = [s.zeta; 3];
+    if !c.structure.damping_ratio.is_empty() {
+        c.structure.damping_ratio = vec![s.zeta; c.structure.damping_ratio.len()];
+    }
     c.spring.kc_true_kn_per_mm *= s.kc_factor;
     c.ground_motion.pga_fraction = s.pga_fraction;
     c.specimen.mass_kn_s2_per_mm = s.me;
@@ -81,6 +83,8 @@ pub fn apply(base: &Config, s: &CalibrationSample) -> Config {
 pub fn open_loop_j2(c: &Config, ag: &[f64], window: (usize, usize)) -> f64 {
     let reference_structure = Structure::hybrid_truth(c);
     let mut reference = ReferenceSimulation::new(&reference_structure, c.dt(), c.test.integrator);
+    let i = c.structure.interface();
+    let kin = |s: &[f64], j: usize| if j < s.len() { s[j] } else { 0.0 };
     // The rule of row 1 evaluated on the reference's own states.
     let rule = NumericalSubstructure::new(c).rule;
     let mut rig = VirtualRig::new(c);
@@ -94,14 +98,18 @@ pub fn open_loop_j2(c: &Config, ag: &[f64], window: (usize, usize)) -> f64 {
         Vec::with_capacity(end - start),
     );
     for &a in &ag[start..end] {
-        let s = reference.state();
-        let f_t = rule.force(a, s[0], s[3], [s[1], s[2]], [s[4], s[5]]);
+        let s = reference
+            .state()
+            .expect("the exact reference keeps its state")
+            .as_slice();
+        let f_t = rule.force_on_state(a, s, i);
+        let n = s.len() / 2;
         let m = rig.measure();
         let cmd = controller.step(
             &Target {
                 f_t,
-                x_n: [s[1], s[2]],
-                v_n: [s[4], s[5]],
+                x_n: [kin(s, 1), kin(s, 2)],
+                v_n: [kin(s, n + 1), kin(s, n + 2)],
             },
             &m,
         );

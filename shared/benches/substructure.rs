@@ -1,0 +1,138 @@
+//! Cost of one tick of the numerical substructure (target force + one step) against its size:
+//! N = 3 ... 2000 DOFs, dense exact and modally truncated, with the reference structure's step
+//! (which the numerical-substructure daemon runs beside it) reported the same way.
+//!
+//! The structures are tapered shear buildings as `examples/shear_model.rs` writes them. The exact
+//! form's tick is a (2(N-1))² mat-vec whatever the matrix holds, so for N ≥ 1000 (whose exact
+//! discretisation would take minutes to build) it is measured on step matrices of the same size.
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use nalgebra::{DMatrix, DVector};
+use rths::config::Integrator;
+use rths::lti_dyn::DiscreteDyn;
+use rths::structure::{Structure, shear_stiffness};
+use rths::substructure::NumericalSubstructure;
+use std::hint::black_box;
+
+const SIZES: [usize; 7] = [3, 20, 100, 200, 500, 1000, 2000];
+/// The truncated form keeps the numerical modes below this.
+const CUTOFF_HZ: f64 = 100.0;
+
+fn building(n: usize) -> Structure {
+    let upper = (n - 1) as f64;
+    let rise = |j: usize| {
+        if n > 2 {
+            (j - 1) as f64 / (upper - 1.0)
+        } else {
+            0.0
+        }
+    };
+    let mass: Vec<f64> = (0..n)
+        .map(|j| {
+            if j == 0 {
+                98.3e-6
+            } else {
+                2.0 * 98.3e-6 / upper * (1.2 - 0.4 * rise(j))
+            }
+        })
+        .collect();
+    let k: Vec<f64> = (0..n)
+        .map(|j| {
+            if j == 0 {
+                10.79
+            } else {
+                0.686 * upper / 2.0 * (1.3 - 0.6 * rise(j))
+            }
+        })
+        .collect();
+    let m = DMatrix::from_diagonal(&DVector::from_vec(mass));
+    let k = shear_stiffness(&k);
+    let c = &m * 0.8 + &k * 2.0e-4;
+    let load = &m * DVector::repeat(n, 1.0);
+    Structure { m, c, k, load }
+}
+
+/// A stand-in input signal over one second of ticks.
+fn inputs() -> Vec<[f64; 3]> {
+    (0..4096)
+        .map(|k| {
+            let t = k as f64 / 4096.0;
+            [
+                2000.0 * (9.0 * t).sin(),
+                0.05 * (19.0 * t).sin(),
+                6.0 * (19.0 * t).cos(),
+            ]
+        })
+        .collect()
+}
+
+fn step(cr: &mut Criterion) {
+    let u = inputs();
+    let h = 1.0 / 4096.0;
+    let mut g = cr.benchmark_group("substructure_tick");
+    for n in SIZES {
+        let s = building(n);
+        let mut truncated = NumericalSubstructure::split(
+            &s,
+            0,
+            365.3e-6,
+            10.79,
+            h,
+            Integrator::Zoh,
+            Some(CUTOFF_HZ),
+        );
+        let kept = truncated.modes_integrated();
+        let mut k = 0usize;
+        g.bench_function(
+            BenchmarkId::new(
+                format!("truncated_{CUTOFF_HZ}hz"),
+                format!("{n}dof_{kept}modes"),
+            ),
+            |b| {
+                b.iter(|| {
+                    let [a, x, v] = u[k % u.len()];
+                    k += 1;
+                    black_box(truncated.step(black_box(a), x, v))
+                })
+            },
+        );
+        if n <= 500 {
+            let mut exact =
+                NumericalSubstructure::split(&s, 0, 365.3e-6, 10.79, h, Integrator::Zoh, None);
+            g.bench_function(BenchmarkId::new("exact", format!("{n}dof")), |b| {
+                b.iter(|| {
+                    let [a, x, v] = u[k % u.len()];
+                    k += 1;
+                    black_box(exact.step(black_box(a), x, v))
+                })
+            });
+        } else {
+            let states = 2 * (n - 1);
+            let phi = DMatrix::from_fn(states, states, |r, c| {
+                if r == c {
+                    0.999
+                } else {
+                    1e-6 / (1.0 + r.abs_diff(c) as f64)
+                }
+            });
+            let mut d = DiscreteDyn::from_matrices(phi, DMatrix::from_element(states, 3, 1e-7));
+            g.bench_function(BenchmarkId::new("exact", format!("{n}dof")), |b| {
+                b.iter(|| {
+                    let uk = u[k % u.len()];
+                    k += 1;
+                    d.step(black_box(&uk));
+                    black_box(d.x[0])
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    // Numbers on the terminal; criterion's HTML plots fail on machines without its fonts.
+    config = Criterion::default().without_plots().sample_size(30);
+    targets = step
+}
+criterion_main!(benches);

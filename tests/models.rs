@@ -1,0 +1,242 @@
+//! The lab's own structure: story arrays of any length, matrix files, an interface DOF, and bad
+//! models refused before anything runs (exit 2, one line naming the file or key, the entry and value).
+
+mod common;
+use common::{config, rths, stderr, summary};
+use std::path::Path;
+
+/// The paper config with its `[structure]` section replaced by `structure`.
+fn with_structure(dir: &Path, structure: &str) -> String {
+    let path = config(dir, true, &[]);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let (a, b) = (
+        text.find("[structure]").unwrap(),
+        text.find("[substructure]").unwrap(),
+    );
+    let text = format!("{}{structure}\n\n{}", &text[..a], &text[b..]);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn write(dir: &Path, name: &str, text: &str) {
+    std::fs::write(dir.join(name), text).unwrap();
+}
+
+/// `rths check-model` on a config: the exit code and stderr.
+fn check(path: &str) -> (Option<i32>, String) {
+    let o = rths(&["check-model", "--config", path]);
+    (o.status.code(), stderr(&o))
+}
+
+fn refused(path: &str, needles: &[&str]) {
+    let (code, err) = check(path);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{n:?} not in {err}");
+    }
+}
+
+#[test]
+fn every_array_is_checked_for_its_length_both_ways() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            "log10_gamma = [4.311, 5.852, 2.373, -1.726]",
+            "log10_gamma = [4.311, 5.852, 2.373, -1.726, 1.0]",
+            "exactly 4",
+        ),
+        (
+            "log10_gamma = [4.311, 5.852, 2.373, -1.726]",
+            "log10_gamma = [4.311, 5.852, 2.373]",
+            "exactly 4",
+        ),
+        (
+            "model_denominator = [1.0, 436.7, 1.083e5, 4.875e6]",
+            "model_denominator = [1.0, 436.7, 1.083e5, 4.875e6, 0.0]",
+            "exactly 4",
+        ),
+        (
+            "bounds = [0.5, 2.0]",
+            "bounds = [0.5, 2.0, 3.0]",
+            "exactly 2",
+        ),
+        ("projection = [0.7, 1.3]", "projection = [0.7]", "exactly 2"),
+        (
+            "damping_ratio = [0.0031, 0.0062, 0.0063]",
+            "damping_ratio = [0.0031, 0.0062, 0.0063, 0.01]",
+            "more ratios than the structure's 3 modes",
+        ),
+        (
+            "stiffness_kn_per_mm = [10.79, 0.686, 0.684]",
+            "stiffness_kn_per_mm = [10.79, 0.686, 0.684, 0.5]",
+            "one per story",
+        ),
+        (
+            "mass_kn_s2_per_mm = [98.3e-6, 98.3e-6, 98.3e-6]",
+            "mass_kn_s2_per_mm = [98.3e-6]",
+            "at least 2 stories",
+        ),
+    ];
+    for (from, to, needle) in cases {
+        let path = config(dir.path(), true, &[(from, to)]);
+        refused(&path, &[needle]);
+    }
+    // Twenty masses with three stiffnesses: refused, not the 3-story building run silently.
+    let masses = vec!["98.3e-6"; 20].join(", ");
+    let path = config(
+        dir.path(),
+        true,
+        &[(
+            "mass_kn_s2_per_mm = [98.3e-6, 98.3e-6, 98.3e-6]",
+            &format!("mass_kn_s2_per_mm = [{masses}]"),
+        )],
+    );
+    refused(&path, &["structure.stiffness_kn_per_mm", "20"]);
+}
+
+#[test]
+fn bad_models_are_refused_naming_file_entry_and_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(d, "m.csv", "98.3e-6,0,0\n0,98.3e-6,0\n0,0,98.3e-6\n");
+    write(
+        d,
+        "k.csv",
+        "11.476,-0.686,0\n-0.686,1.37,-0.684\n0,-0.684,0.684\n",
+    );
+    let structure = |m: &str, k: &str, extra: &str| {
+        format!(
+            "[structure]\nmass_matrix_kn_s2_per_mm = \"{m}\"\nstiffness_matrix_kn_per_mm = \"{k}\"\ndamping_ratio = [0.0031, 0.0062, 0.0063]\n{extra}"
+        )
+    };
+    let cfg = |name: &str, m: &str, k: &str, extra: &str| {
+        let p = with_structure(d, &structure(m, k, extra));
+        let named = d.join(name);
+        std::fs::rename(&p, &named).unwrap();
+        named.to_str().unwrap().to_string()
+    };
+    // The good one first: it runs.
+    let (code, err) = check(&cfg("good.toml", "m.csv", "k.csv", ""));
+    assert_eq!(code, Some(0), "{err}");
+    write(d, "rect.csv", "1,0\n0,1\n0,0\n");
+    refused(
+        &cfg("a.toml", "rect.csv", "k.csv", ""),
+        &["rect.csv", "3 x 2, not square"],
+    );
+    write(d, "k2.csv", "1,0\n0,1\n");
+    refused(
+        &cfg("b.toml", "m.csv", "k2.csv", ""),
+        &["k2.csv", "2 x 2, the mass matrix is 3 x 3"],
+    );
+    write(
+        d,
+        "kasym.csv",
+        "11.476,-0.686,0\n-0.7,1.37,-0.684\n0,-0.684,0.684\n",
+    );
+    refused(
+        &cfg("c.toml", "m.csv", "kasym.csv", ""),
+        &[
+            "kasym.csv",
+            "not symmetric",
+            "(1, 2) = -0.686",
+            "(2, 1) = -0.7",
+        ],
+    );
+    write(d, "mneg.csv", "98.3e-6,0,0\n0,-98.3e-6,0\n0,0,98.3e-6\n");
+    refused(
+        &cfg("e.toml", "mneg.csv", "k.csv", ""),
+        &["mneg.csv", "not positive definite", "DOF 2"],
+    );
+    // Free-free: every row sums to zero, a rigid-body (zero-frequency) mode.
+    write(
+        d,
+        "kfree.csv",
+        "0.686,-0.686,0\n-0.686,1.37,-0.684\n0,-0.684,0.684\n",
+    );
+    refused(
+        &cfg("f.toml", "m.csv", "kfree.csv", ""),
+        &["kfree.csv", "unrestrained"],
+    );
+    write(
+        d,
+        "knan.csv",
+        "11.476,-0.686,0\n-0.686,nan,-0.684\n0,-0.684,0.684\n",
+    );
+    refused(
+        &cfg("g.toml", "m.csv", "knan.csv", ""),
+        &["knan.csv", "line 2", "not a finite number"],
+    );
+    refused(
+        &cfg("h.toml", "m.csv", "k.csv", "interface_dof = 4"),
+        &["structure.interface_dof", "4", "1 to 3"],
+    );
+    refused(
+        &cfg("i.toml", "m.csv", "k.csv", "interface_dof = 0"),
+        &["structure.interface_dof", "0"],
+    );
+    refused(&cfg("j.toml", "m.csv", "missing.csv", ""), &["missing.csv"]);
+    write(
+        d,
+        "mcons.csv",
+        "98.3e-6,1e-6,0\n1e-6,98.3e-6,0\n0,0,98.3e-6\n",
+    );
+    refused(
+        &cfg("k.toml", "mcons.csv", "k.csv", ""),
+        &["mcons.csv", "(1, 2)", "lumped"],
+    );
+    let text = structure("m.csv", "k.csv", "").replace(
+        "damping_ratio = [0.0031, 0.0062, 0.0063]",
+        "damping_ratio = [0.0031, 0.0062, 0.0063, 0.01]",
+    );
+    let p = with_structure(d, &text);
+    refused(&p, &["structure.damping_ratio", "4 values", "3 modes"]);
+}
+
+/// The same 3-story building as story arrays and as matrix files (CSV and `.mtx`) gives the same run.
+#[test]
+fn story_arrays_and_matrix_files_give_the_same_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let k = format!("{}", 10.79 + 0.686);
+    write(
+        d,
+        "m.mtx",
+        "%%MatrixMarket matrix coordinate real symmetric\n3 3 3\n1 1 98.3e-6\n2 2 98.3e-6\n3 3 98.3e-6\n",
+    );
+    write(
+        d,
+        "k.csv",
+        &format!(
+            "{k}, -0.686, 0\n-0.686, {}, -0.684\n0, -0.684, 0.684\n",
+            0.686 + 0.684
+        ),
+    );
+    let arrays = config(d, true, &[]);
+    let files = with_structure(
+        d,
+        "[structure]\nmass_matrix_kn_s2_per_mm = \"m.mtx\"\nstiffness_matrix_kn_per_mm = \"k.csv\"\ndamping_ratio = [0.0031, 0.0062, 0.0063]\ninterface_dof = 1\n",
+    );
+    let files_path = d.join("files.toml");
+    std::fs::rename(&files, &files_path).unwrap();
+    for comp in ["iff", "ambc"] {
+        let run = |p: &str| {
+            summary(&rths(&[
+                "simulate",
+                "--config",
+                p,
+                "--compensator",
+                comp,
+                "--duration",
+                "12",
+                "--json",
+            ]))
+        };
+        let (a, b) = (run(&arrays), run(files_path.to_str().unwrap()));
+        for key in ["j2_pct", "a2_pct", "tau_d_ms", "j4_pct"] {
+            let (x, y) = (a[key].as_f64().unwrap(), b[key].as_f64().unwrap());
+            assert!((x - y).abs() <= 1e-9 * x.abs(), "{comp} {key}: {x} vs {y}");
+        }
+    }
+}

@@ -213,7 +213,9 @@ fn story_arrays_and_matrix_files_give_the_same_run() {
             0.686 + 0.684
         ),
     );
-    let arrays = config(d, true, &[]);
+    let arrays_path = d.join("arrays.toml");
+    std::fs::rename(config(d, true, &[]), &arrays_path).unwrap();
+    let arrays = arrays_path.to_str().unwrap().to_string();
     let files = with_structure(
         d,
         "[structure]\nmass_matrix_kn_s2_per_mm = \"m.mtx\"\nstiffness_matrix_kn_per_mm = \"k.csv\"\ndamping_ratio = [0.0031, 0.0062, 0.0063]\ninterface_dof = 1\n",

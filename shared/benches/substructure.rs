@@ -1,10 +1,11 @@
 //! Cost of one tick of the numerical substructure (target force + one step) against its size:
-//! N = 3 ... 2000 DOFs, dense exact and modally truncated, with the reference structure's step
+//! N = 3 ... 2000 DOFs: dense exact, every mode kept (block-diagonal: exact for Rayleigh damping),
+//! and truncated at 100 Hz, with the reference structure's step
 //! (which the numerical-substructure daemon runs beside it) reported the same way.
 //!
 //! The structures are tapered shear buildings as `examples/shear_model.rs` writes them. The exact
-//! form's tick is a (2(N-1))² mat-vec whatever the matrix holds, so for N ≥ 1000 (whose exact
-//! discretisation would take minutes to build) it is measured on step matrices of the same size.
+//! form's tick is a (2(N-1))² mat-vec whatever the matrix holds, so for N ≥ 500 (whose exact
+//! discretisation takes minutes to build here) it is measured on step matrices of the same size.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
@@ -96,7 +97,19 @@ fn step(cr: &mut Criterion) {
                 })
             },
         );
-        if n <= 500 {
+        let mut all =
+            NumericalSubstructure::split(&s, 0, 365.3e-6, 10.79, h, Integrator::Zoh, Some(1e12));
+        g.bench_function(
+            BenchmarkId::new("modal_all_modes", format!("{n}dof")),
+            |b| {
+                b.iter(|| {
+                    let [a, x, v] = u[k % u.len()];
+                    k += 1;
+                    black_box(all.step(black_box(a), x, v))
+                })
+            },
+        );
+        if n <= 200 {
             let mut exact =
                 NumericalSubstructure::split(&s, 0, 365.3e-6, 10.79, h, Integrator::Zoh, None);
             g.bench_function(BenchmarkId::new("exact", format!("{n}dof")), |b| {

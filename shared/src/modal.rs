@@ -4,17 +4,34 @@
 //! M ẍ + C ẋ + K x = F u (u: inputs held over the tick), one output y = k_yᵀ x + c_yᵀ ẋ. The kept
 //! modes (ω below the cut-off) are integrated exactly as the full model would be, their damping
 //! coupling Φᵣᵀ C Φᵣ kept whole (exact for non-proportional damping among them); the truncated modes
-//! answer quasi-statically, x_rest = Φₜ Ωₜ⁻² Φₜᵀ F u. A tick costs (2r)² + O(r), whatever N.
+//! answer quasi-statically, x_rest = Φₜ Ωₜ⁻² Φₜᵀ F u. A tick costs (2r)² + O(r), whatever N; when
+//! the damping is diagonal in the modes (Rayleigh or modal damping) each mode is its own 2×2 block
+//! and a tick is O(r): with every mode kept, the exact model in O(N).
 
 use crate::config::Integrator;
 use crate::lti_dyn::DiscreteDyn;
 use crate::structure::modes;
 use nalgebra::{DMatrix, DVector};
 
+/// How the kept modes are stepped.
+#[derive(Debug, Clone)]
+enum Steps {
+    /// Damping couples the kept modes: one dense block of 2r states.
+    Coupled(DiscreteDyn),
+    /// Damping is diagonal in the modes (Rayleigh, modal): a 2×2 block a mode, O(r) a tick.
+    /// Per mode: [Φ11, Φ12, Φ21, Φ22] and Γ row-major (2 × inputs); state [η, η̇].
+    Decoupled {
+        phi: Vec<[f64; 4]>,
+        gamma: Vec<f64>,
+        z: Vec<[f64; 2]>,
+        inputs: usize,
+    },
+}
+
 /// A truncated modal model stepping one scalar output.
 #[derive(Debug, Clone)]
 pub struct ModalModel {
-    step: DiscreteDyn,
+    step: Steps,
     out_z: DVector<f64>,
     out_u: DVector<f64>,
     kept: usize,
@@ -63,7 +80,7 @@ impl ModalModel {
         for i in 0..r {
             a[(r + i, i)] = -omega[i] * omega[i];
         }
-        a.view_mut((r, r), (r, r)).copy_from(&(-damping));
+        a.view_mut((r, r), (r, r)).copy_from(&(-&damping));
         let mut b = DMatrix::<f64>::zeros(2 * r, inputs);
         b.view_mut((r, 0), (r, inputs)).copy_from(&forcing);
         let mut out_z = DVector::<f64>::zeros(2 * r);
@@ -79,8 +96,41 @@ impl ModalModel {
                 .map(|j| y_rest[j] * stiff_rest[j] * f_rest[(j, q)])
                 .sum()
         });
+        let scale = (0..r).map(|i| damping[(i, i)].abs()).fold(0.0, f64::max);
+        let decoupled = (0..r).all(|i| {
+            (0..r).all(|j| i == j || damping[(i, j)].abs() <= 1e-12 * scale.max(f64::MIN_POSITIVE))
+        });
+        let step = if decoupled {
+            let mut phis = Vec::with_capacity(r);
+            let mut gammas = Vec::with_capacity(r * 2 * inputs);
+            for i in 0..r {
+                let a_i = DMatrix::from_row_slice(
+                    2,
+                    2,
+                    &[0.0, 1.0, -omega[i] * omega[i], -damping[(i, i)]],
+                );
+                let mut b_i = DMatrix::<f64>::zeros(2, inputs);
+                b_i.set_row(1, &forcing.row(i));
+                let d = DiscreteDyn::new(&a_i, &b_i, dt, method);
+                phis.push([d.phi[(0, 0)], d.phi[(0, 1)], d.phi[(1, 0)], d.phi[(1, 1)]]);
+                for row in 0..2 {
+                    for q in 0..inputs {
+                        gammas.push(d.gamma[(row, q)]);
+                    }
+                }
+            }
+            // Outputs in the same per-mode order: [k_y·φ_i, c_y·φ_i] pairs.
+            Steps::Decoupled {
+                phi: phis,
+                gamma: gammas,
+                z: vec![[0.0; 2]; r],
+                inputs,
+            }
+        } else {
+            Steps::Coupled(DiscreteDyn::new(&a, &b, dt, method))
+        };
         ModalModel {
-            step: DiscreteDyn::new(&a, &b, dt, method),
+            step,
             out_z,
             out_u,
             kept: r,
@@ -98,19 +148,53 @@ impl ModalModel {
         self.dofs
     }
 
+    /// Whether the kept modes step as independent 2×2 blocks (damping diagonal in the modes).
+    pub fn decoupled(&self) -> bool {
+        matches!(self.step, Steps::Decoupled { .. })
+    }
+
     /// The output now, with this tick's inputs `u` (for the static part).
     #[inline]
     pub fn output(&self, u: &[f64]) -> f64 {
-        let mut y = self.out_z.dot(&self.step.x);
+        let r = self.kept;
+        let mut y = match &self.step {
+            Steps::Coupled(d) => self.out_z.dot(&d.x),
+            Steps::Decoupled { z, .. } => z
+                .iter()
+                .enumerate()
+                .map(|(i, zi)| self.out_z[i] * zi[0] + self.out_z[r + i] * zi[1])
+                .sum(),
+        };
         for (d, v) in self.out_u.iter().zip(u) {
             y += d * v;
         }
         y
     }
 
-    /// Advances one tick with the inputs held.
+    /// Advances one tick with the inputs held; no allocation.
     #[inline]
     pub fn step(&mut self, u: &[f64]) {
-        self.step.step(u);
+        match &mut self.step {
+            Steps::Coupled(d) => d.step(u),
+            Steps::Decoupled {
+                phi,
+                gamma,
+                z,
+                inputs,
+            } => {
+                let m = *inputs;
+                for ((p, zi), g) in phi.iter().zip(z.iter_mut()).zip(gamma.chunks_exact(2 * m)) {
+                    let (mut f0, mut f1) = (0.0, 0.0);
+                    for q in 0..m {
+                        f0 += g[q] * u[q];
+                        f1 += g[m + q] * u[q];
+                    }
+                    *zi = [
+                        p[0] * zi[0] + p[1] * zi[1] + f0,
+                        p[2] * zi[0] + p[3] * zi[1] + f1,
+                    ];
+                }
+            }
+        }
     }
 }

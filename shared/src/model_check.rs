@@ -33,6 +33,8 @@ pub struct ModelCheck {
     pub partition_mismatch: [f64; 3],
     /// Numerical modes integrated per tick (all of them unless truncated).
     pub modes_integrated: usize,
+    /// Whether they step as independent modal blocks.
+    pub decoupled: bool,
     /// The rig against Eq 10 from 0.1 to 20 Hz.
     pub response: Vec<ResponsePoint>,
     /// The rig's poles.
@@ -76,6 +78,7 @@ impl ModelCheck {
             dofs: (structure.dofs(), c.structure.interface_dof),
             partition_mismatch: partition_mismatch(&structure, &ns, c),
             modes_integrated: ns.modes_integrated(),
+            decoupled: ns.decoupled(),
             response,
             rig_poles: rig.poles(),
             a_ini: inverse_coefficients(&bare),
@@ -118,9 +121,14 @@ impl ModelCheck {
         );
         let _ = writeln!(
             s,
-            "Numerical substructure: {} DOFs, {} modes integrated per tick",
+            "Numerical substructure: {} DOFs, {} modes integrated per tick{}",
             self.dofs.0 - 1,
-            self.modes_integrated
+            self.modes_integrated,
+            if self.decoupled {
+                " (modal, one 2x2 block a mode)"
+            } else {
+                ""
+            }
         );
         let _ = writeln!(s, "\nRig x_p/x_c against Eq 10:");
         let _ = writeln!(

@@ -209,6 +209,11 @@ impl NumericalSubstructure {
         }
     }
 
+    /// Whether the numerical DOFs step as independent modal 2×2 blocks.
+    pub fn decoupled(&self) -> bool {
+        matches!(&self.form, Form::Truncated(m) if m.decoupled())
+    }
+
     /// Modes integrated: all 2(N-1) states' worth in the exact form, the kept ones when truncated.
     pub fn modes_integrated(&self) -> usize {
         match &self.form {
@@ -411,5 +416,29 @@ mod tests {
         // All modes kept: the modal form is the exact model (to round-off).
         let all = run(Some(1e9));
         assert!(crate::metrics::nrmse_pct(&all, &exact) < 1e-6);
+    }
+
+    #[test]
+    fn with_rayleigh_damping_every_mode_kept_is_the_exact_model_in_blocks() {
+        let mut s = building(30);
+        s.c = &s.m * 0.8 + &s.k * 2.0e-4;
+        let h = 1.0 / 4096.0;
+        let mut dense = NumericalSubstructure::split(&s, 0, 4e-4, 0.7, h, Integrator::Zoh, None);
+        let mut modal =
+            NumericalSubstructure::split(&s, 0, 4e-4, 0.7, h, Integrator::Zoh, Some(1e12));
+        assert!(modal.decoupled() && modal.modes_integrated() == 29);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for k in 0..4096 {
+            let t = k as f64 * h;
+            let (ag, x_e, v_e) = (
+                2000.0 * (9.0 * t).sin(),
+                0.05 * (19.0 * t).sin(),
+                0.95 * (19.0 * t).cos(),
+            );
+            a.push(dense.step(ag, x_e, v_e).f_t);
+            b.push(modal.step(ag, x_e, v_e).f_t);
+        }
+        let err = crate::metrics::nrmse_pct(&b, &a);
+        assert!(err < 1e-8, "{err} %");
     }
 }

@@ -31,6 +31,15 @@ pub enum InputError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A structural matrix file is malformed, or the model it gives is not a structure.
+    Matrix {
+        /// The matrix file.
+        path: PathBuf,
+        /// Its line, when known.
+        line: Option<usize>,
+        /// What is wrong.
+        message: String,
+    },
     /// A ground-motion record is malformed.
     Record {
         /// The record file.
@@ -78,6 +87,16 @@ impl fmt::Display for InputError {
             InputError::Invalid { key, value, reason } => {
                 write!(f, "config key `{key}` = {value}: {reason}")
             }
+            InputError::Matrix {
+                path,
+                line: Some(l),
+                message,
+            } => write!(f, "matrix file {} line {l}: {message}", path.display()),
+            InputError::Matrix {
+                path,
+                line: None,
+                message,
+            } => write!(f, "matrix file {}: {message}", path.display()),
             InputError::Record {
                 path,
                 line: Some(l),

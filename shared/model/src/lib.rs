@@ -4,10 +4,13 @@
 //! throughout; the physics is derived in `docs/model.md`.
 //!
 //! In the order a tick uses them:
-//! - [`config`]: the test configuration, each section checked beside its struct; [`error`]: input errors.
+//! - [`config`]: the test configuration, each section checked beside its struct; [`structure_config`]:
+//!   `[structure]`, a shear building of any size or matrix files ([`matrix_file`]: CSV, Matrix Market);
+//!   [`fixed_len`]: arrays checked for their length both ways; [`error`]: input errors.
 //! - [`record`]: ground-motion records (CSV, PEER `.AT2`); [`record_reading`]: linear or spline
 //!   interpolation onto the tick grid, the taper and the at-rest check.
-//! - [`lti`]: fixed-step discretisation (RK4 with held inputs, exact ZOH); [`transfer`]: transfer functions.
+//! - [`lti`]: fixed-step discretisation (RK4 with held inputs, exact ZOH); [`lti_dyn`]: the same for
+//!   systems of any size; [`modal`]: modal form and truncation; [`transfer`]: transfer functions.
 //! - [`structure`]: the reference structure (M, K, modal C) and its simulation, the ground truth.
 //! - [`substructure`]: the numerical substructure (Eq 7) and the target-force rule; [`coupling_lead`]:
 //!   the target force's extrapolation against the coupling delay.
@@ -29,9 +32,13 @@ pub mod controller;
 pub mod coupling_lead;
 pub mod error;
 pub mod filters;
+pub mod fixed_len;
 pub mod force_tracking;
 pub mod lti;
+pub mod lti_dyn;
+pub mod matrix_file;
 pub mod metrics;
+pub mod modal;
 pub mod model_check;
 pub mod output;
 pub mod percentiles;
@@ -44,5 +51,6 @@ pub mod sensors;
 pub mod simulation;
 pub mod stages;
 pub mod structure;
+pub mod structure_config;
 pub mod substructure;
 pub mod transfer;

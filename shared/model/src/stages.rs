@@ -14,7 +14,7 @@ use crate::config::Config;
 use crate::controller::{Control, Controller, within_bound};
 use crate::rig::{Command, Measurement, Reading, Rig, RigFault};
 use crate::safety::{Envelope, Trip};
-use crate::structure::{ReferenceSimulation, Structure};
+use crate::structure::ReferenceSimulation;
 use crate::substructure::{NumericalSubstructure, Target};
 
 /// Why a stage could not complete its tick.
@@ -115,11 +115,7 @@ impl SubstructureStage {
     pub fn new(c: &Config) -> Self {
         SubstructureStage {
             substructure: NumericalSubstructure::new(c),
-            reference: ReferenceSimulation::new(
-                &Structure::hybrid_truth(c),
-                c.dt(),
-                c.test.integrator,
-            ),
+            reference: ReferenceSimulation::of_config(c),
         }
     }
 
@@ -129,7 +125,7 @@ impl SubstructureStage {
     pub fn tick(&mut self, ag: f64, reading: &Reading) -> TargetTick {
         let m = &reading.measurement;
         let target = self.substructure.step(ag, m.x_e, m.v_e);
-        let x1_ref = self.reference.displacement(0);
+        let x1_ref = self.reference.interface_displacement(ag);
         self.reference.step(ag);
         TargetTick {
             ag,

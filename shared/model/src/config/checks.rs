@@ -45,13 +45,3 @@ pub(super) fn bounds_around_one(key: &str, b: [f64; 2]) -> Result<(), InputError
         ))
     }
 }
-
-/// `v` is finite and in [0, 1).
-pub(super) fn fraction(key: &str, v: f64) -> Result<(), InputError> {
-    finite(key, v)?;
-    if (0.0..1.0).contains(&v) {
-        Ok(())
-    } else {
-        Err(InputError::invalid(key, v, "must be a fraction in [0, 1)"))
-    }
-}

@@ -70,6 +70,7 @@ pub struct SpringEstimateSection {
     /// No update while the measured elongation |x_p - x_e| is below this (too little excitation), mm.
     pub min_elongation_mm: f64,
     /// The estimate stays within [lower, upper]·kc_nominal.
+    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
     pub bounds: [f64; 2],
 }
 
@@ -151,6 +152,7 @@ pub struct IffSection {
     /// Numerator gain of the model.
     pub model_gain: f64,
     /// Denominator coefficients from s³ down to s⁰.
+    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
     pub model_denominator: [f64; 4],
 }
 
@@ -174,6 +176,7 @@ impl IffSection {
 #[serde(deny_unknown_fields)]
 pub struct AmbcSection {
     /// log10 of the diagonal adaptation gains Γ for a0..a3.
+    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
     pub log10_gamma: [f64; 4],
     /// Cut-off of the 4th-order Butterworth low-pass on command and measurement.
     pub filter_cutoff_hz: f64,
@@ -211,6 +214,7 @@ pub struct RobustSection {
     /// Whether the law is modified at all.
     pub enabled: bool,
     /// Each A_i is projected onto [lower, upper]·A_ini_i (the integrator itself, so it cannot wind up).
+    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
     pub projection: [f64; 2],
     /// σ-modification: every tick A leaks towards A_ini at this rate, 1/s (0: none).
     pub leakage_per_s: f64,

@@ -17,6 +17,7 @@ mod sensors;
 mod structure;
 mod test;
 
+pub use crate::structure_config::StructureSection;
 pub use actuator::{ActuatorSection, SpringSection};
 pub use compensator::{
     AmbcSection, CompensatorKind, CompensatorSection, ForceLoopSection, IffSection, RobustSection,
@@ -28,7 +29,7 @@ pub use health::HealthSection;
 pub use realtime::{Overrun, Pacing, RealtimeSection};
 pub use rig::{EnvelopeSection, RigKind, RigSection, UdpSection};
 pub use sensors::{DacSection, SensorsSection};
-pub use structure::{CouplingSection, SpecimenSection, StructureSection, SubstructureSection};
+pub use structure::{CouplingSection, SpecimenSection, SubstructureSection};
 pub use test::{Integrator, TestSection};
 
 use crate::error::InputError;
@@ -43,7 +44,7 @@ pub struct Config {
     pub test: TestSection,
     /// The ground-motion record and its scaling.
     pub ground_motion: GroundMotionSection,
-    /// The reference structure (Table 1 of the paper).
+    /// The reference structure: a shear building or matrix files, and the interface DOF.
     pub structure: StructureSection,
     /// The numerical substructure's nominal model of the specimen.
     pub substructure: SubstructureSection,
@@ -108,7 +109,10 @@ impl Config {
 
     /// Parses and validates config text; `path` only names the source in errors.
     pub fn parse(path: &Path, text: &str) -> Result<Config, InputError> {
-        let config: Config = toml::from_str(text).map_err(|e| parse_error(path, text, e))?;
+        let mut config: Config = toml::from_str(text).map_err(|e| parse_error(path, text, e))?;
+        config
+            .structure
+            .load_files(path.parent().unwrap_or(Path::new("")))?;
         config.validate()?;
         Ok(config)
     }

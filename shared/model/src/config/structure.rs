@@ -1,42 +1,9 @@
-//! `[structure]`, `[substructure]` and `[specimen]`: the building, the numerical substructure's
-//! nominal specimen and the physical one.
+//! `[substructure]` and `[specimen]`: the numerical substructure's nominal specimen and the physical
+//! one (`[structure]`, the building of any size, is `crate::structure_config`).
 
-use super::checks::{finite, fraction, non_negative, positive};
+use super::checks::{finite, non_negative, positive};
 use crate::error::InputError;
 use serde::{Deserialize, Serialize};
-
-/// The reference structure: three lumped masses, story stiffnesses and modal damping.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StructureSection {
-    /// Floor masses m1, m2, m3.
-    pub mass_kn_s2_per_mm: [f64; 3],
-    /// Story stiffnesses k1w (story 1 with the wall), k2, k3.
-    pub stiffness_kn_per_mm: [f64; 3],
-    /// Modal damping ratios of modes 1-3, as fractions (0.0031 = 0.31 %).
-    pub damping_ratio: [f64; 3],
-}
-
-impl StructureSection {
-    /// Checks each floor's mass, stiffness and damping ratio, floor by floor.
-    pub(super) fn validate(&self) -> Result<(), InputError> {
-        for i in 0..3 {
-            positive(
-                &format!("structure.mass_kn_s2_per_mm[{i}]"),
-                self.mass_kn_s2_per_mm[i],
-            )?;
-            positive(
-                &format!("structure.stiffness_kn_per_mm[{i}]"),
-                self.stiffness_kn_per_mm[i],
-            )?;
-            fraction(
-                &format!("structure.damping_ratio[{i}]"),
-                self.damping_ratio[i],
-            )?;
-        }
-        Ok(())
-    }
-}
 
 /// What the numerical substructure assumes the specimen provides physically.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

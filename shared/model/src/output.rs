@@ -55,6 +55,9 @@ pub fn write_samples(path: &Path, samples: &[Sample], fs_hz: f64) -> io::Result<
 /// of `samples.csv` (when written), the criteria and the realizability verdict.
 pub struct SampleSink<W: Write> {
     rows: Option<W>,
+    /// One row, formatted whole before it is written, so that the file always ends on a whole row
+    /// whenever its buffer is flushed (or the process is killed).
+    line: Vec<u8>,
     fs_hz: f64,
     criteria: Accumulator,
     check: Realizability,
@@ -75,6 +78,7 @@ impl<W: Write> SampleSink<W> {
     pub fn new(config: &Config, rows: Option<W>) -> Self {
         SampleSink {
             rows,
+            line: Vec::with_capacity(512),
             fs_hz: config.test.fs_hz,
             criteria: Accumulator::new(config.test.fs_hz),
             check: Realizability::of(config),
@@ -95,7 +99,11 @@ impl<W: Write> SampleSink<W> {
         self.criteria.add(&s.signals());
         self.check.push(k as u64, s.x_c, s.x_t, s.f_m);
         match self.rows.as_mut() {
-            Some(w) => write_sample_row(w, k, self.fs_hz, s),
+            Some(w) => {
+                self.line.clear();
+                write_sample_row(&mut self.line, k, self.fs_hz, s)?;
+                w.write_all(&self.line)
+            }
             None => Ok(()),
         }
     }

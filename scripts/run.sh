@@ -3,7 +3,7 @@
 #
 #   scripts/run.sh [CONFIG] [--compensator none|iff|ambc] [--force-tracking] [--rig virtual|ideal|udp]
 #                  [--pacing realtime|free] [--overrun wait|hold|abort] [--duration SECONDS]
-#                  [--seed N] [--out DIR] [--ipc-prefix NAME]
+#                  [--record FILE] [--scale X] [--no-noise] [--seed N] [--out DIR] [--ipc-prefix NAME]
 #
 # Builds in release if needed, removes what a crashed earlier run left in iceoryx2, starts
 # controller, numerical-substructure and plant-sim (the clock last), waits, stops all three on
@@ -22,10 +22,10 @@ overrides=()
 while [ $# -gt 0 ]; do
   case "$1" in
     -h|--help) usage; exit 0 ;;
-    --compensator|--rig|--pacing|--overrun|--duration|--seed)
+    --compensator|--rig|--pacing|--overrun|--duration|--seed|--record|--scale)
       [ $# -ge 2 ] || { echo "run.sh: $1 needs a value" >&2; exit 2; }
       overrides+=("$1" "$2"); shift 2 ;;
-    --force-tracking) overrides+=("$1"); shift ;;
+    --force-tracking|--no-noise) overrides+=("$1"); shift ;;
     --out) [ $# -ge 2 ] || { echo "run.sh: --out needs a value" >&2; exit 2; }; out="$2"; shift 2 ;;
     --ipc-prefix) [ $# -ge 2 ] || { echo "run.sh: --ipc-prefix needs a value" >&2; exit 2; }; prefix="$2"; shift 2 ;;
     -*) echo "run.sh: unknown option $1 (see --help)" >&2; exit 2 ;;

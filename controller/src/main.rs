@@ -8,7 +8,7 @@ use clap::Parser;
 use rths_model::controller::Control;
 use rths_model::output::Summary;
 use rths_model::simulation::{Outcome, Sample};
-use rths_model::stages::{ControllerStage, Stop};
+use rths_model::stages::{ControllerStage, Stop, TargetTick};
 use rths_runtime::daemon::{Daemon, DaemonArgs, Follower, main_of, run_follower, write_json};
 use rths_runtime::error::DaemonError;
 use rths_runtime::ipc::{CommandMsg, RingMessage, Role, StopReason, TargetMsg, TelemetryMsg};
@@ -59,6 +59,8 @@ impl Running {
 /// The controller stage, the samples writer and the running criteria.
 struct Controlling {
     stage: ControllerStage,
+    /// This tick's input and output, kept from `tick` for `after`.
+    tick: TargetTick,
     last: Control,
     recorder: SampleRecorder,
     running: Running,
@@ -70,14 +72,14 @@ impl Follower for Controlling {
 
     #[inline]
     fn tick(&mut self, k: u64, t: &TargetMsg) -> Result<CommandMsg, Stop> {
-        let tick = t.tick();
-        self.last = self.stage.tick(k, &tick)?;
-        Ok(CommandMsg::of(*t.header(), &tick, &self.last))
+        self.tick = t.tick();
+        self.last = self.stage.tick(k, &self.tick)?;
+        Ok(CommandMsg::of(*t.header(), &self.tick, &self.last))
     }
 
     #[inline]
-    fn after(&mut self, _k: u64, t: &TargetMsg, _c: &CommandMsg) {
-        let sample = Sample::of(&t.tick(), &self.last);
+    fn after(&mut self, _k: u64, _t: &TargetMsg, _c: &CommandMsg) {
+        let sample = Sample::of(&self.tick, &self.last);
         self.recorder.push(sample);
         self.running.add(&sample);
     }
@@ -108,6 +110,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
         .map_err(DaemonError::io("start the samples writer"))?;
     let mut stage = Controlling {
         stage: ControllerStage::new(c),
+        tick: TargetTick::default(),
         last: Control::default(),
         recorder,
         running: Running::default(),

@@ -12,7 +12,7 @@ use crate::rig::RigFault;
 use crate::simulation::{Outcome, RunResult, Sample};
 use serde::{Deserialize, Deserializer, Serialize};
 use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, Write};
 use std::path::Path;
 
 /// Header of `samples.csv`; units in the names.
@@ -39,16 +39,6 @@ pub fn write_sample_row(w: &mut impl Write, k: usize, fs_hz: f64, s: &Sample) ->
         s.kc,
         s.force_correction
     )
-}
-
-/// Writes a whole `samples.csv`.
-pub fn write_samples(path: &Path, samples: &[Sample], fs_hz: f64) -> io::Result<()> {
-    let mut w = BufWriter::new(File::create(path)?);
-    writeln!(w, "{SAMPLES_HEADER}")?;
-    for (k, s) in samples.iter().enumerate() {
-        write_sample_row(&mut w, k, fs_hz, s)?;
-    }
-    w.flush()
 }
 
 /// What a run's samples make as they come, in memory that does not grow with the test: their rows
@@ -305,20 +295,6 @@ impl Summary {
             m.j4_pct,
         )
     }
-}
-
-/// Writes a run directory: `config.toml` (the config as run), `samples.csv`, then `summary.json`.
-pub fn write_run_dir(
-    dir: &Path,
-    config: &Config,
-    result: &RunResult,
-    summary: &Summary,
-) -> io::Result<()> {
-    std::fs::create_dir_all(dir)?;
-    std::fs::write(dir.join("config.toml"), config.to_toml())?;
-    write_samples(&dir.join("samples.csv"), &result.samples, result.fs_hz)?;
-    let json = serde_json::to_string_pretty(summary).map_err(io::Error::other)?;
-    std::fs::write(dir.join("summary.json"), json + "\n")
 }
 
 /// Reads a `samples.csv` back: the time of each row and its sample (the noise-free force, not

@@ -255,15 +255,16 @@ impl MeasurementMsg {
 
     /// The reading it carries.
     pub fn reading(&self) -> Reading {
-        Reading {
-            measurement: Measurement {
-                x_p: self.x_p,
-                x_e: self.x_e,
-                v_e: self.v_e,
-                f_m: self.f_m,
-            },
-            f_true: self.f_true,
-        }
+        reading(self.x_p, self.x_e, self.v_e, self.f_m, self.f_true)
+    }
+}
+
+/// The reading a message's fields carry.
+#[inline]
+fn reading(x_p: f64, x_e: f64, v_e: f64, f_m: f64, f_true: f64) -> Reading {
+    Reading {
+        measurement: Measurement { x_p, x_e, v_e, f_m },
+        f_true,
     }
 }
 
@@ -296,15 +297,7 @@ impl TargetMsg {
                 v_n: self.v_n,
             },
             x1_ref: self.x1_ref,
-            reading: Reading {
-                measurement: Measurement {
-                    x_p: self.x_p,
-                    x_e: self.x_e,
-                    v_e: self.v_e,
-                    f_m: self.f_m,
-                },
-                f_true: self.f_true,
-            },
+            reading: reading(self.x_p, self.x_e, self.v_e, self.f_m, self.f_true),
         }
     }
 }

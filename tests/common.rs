@@ -60,7 +60,7 @@ pub fn write_config(dir: &Path, name: &str, config: &Config) -> String {
 
 /// The paper config changed by `edit`, written as `dir/test.toml`; `no_rt` drops the priorities,
 /// the memory lock and the DMA latency hold, so that a free-running ring does not starve the machine
-/// the tests run on (the daemons stay pinned to CPU 0: a file without `cpu` means the default CPU 0).
+/// the tests run on (the daemons stay pinned to CPU 0, as paper.toml says).
 /// The file is read back to check that it holds exactly the config meant.
 #[allow(dead_code)]
 pub fn config(dir: &Path, no_rt: bool, edit: impl FnOnce(&mut Config)) -> String {

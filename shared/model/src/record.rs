@@ -7,6 +7,13 @@ use std::path::{Path, PathBuf};
 /// Standard gravity in mm/s².
 pub const G_MM_S2: f64 = 9806.65;
 
+/// The longest record a test reads, s: a day, far beyond any earthquake's or any test's length, and
+/// a bound on the ticks a test can ask for.
+pub const MAX_RECORD_S: f64 = 86_400.0;
+
+/// The largest record file read: ground-motion records are kilobytes to a few MB.
+const MAX_RECORD_BYTES: u64 = 256 << 20;
+
 /// A ground-acceleration record in mm/s² at its own (strictly increasing) times in s.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Record {
@@ -21,25 +28,7 @@ pub struct Record {
 impl Record {
     /// Reads a record; `.AT2` (any case) is read as PEER NGA, anything else as two-column CSV.
     pub fn load(path: &Path, csv_units: AccelUnit) -> Result<Record, InputError> {
-        // A ground-motion record is kilobytes to a few MB; refuse what is surely something else.
-        const MAX_BYTES: u64 = 256 << 20;
-        if let Ok(meta) = std::fs::metadata(path)
-            && meta.len() > MAX_BYTES
-        {
-            return Err(InputError::Record {
-                path: path.to_path_buf(),
-                line: None,
-                message: format!(
-                    "{} MiB is too large for a ground-motion record (at most {} MiB)",
-                    meta.len() >> 20,
-                    MAX_BYTES >> 20
-                ),
-            });
-        }
-        let text = std::fs::read_to_string(path).map_err(|e| InputError::Io {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let text = read_bounded(path)?;
         let is_at2 = path
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("at2"));
@@ -73,7 +62,7 @@ impl Record {
                 if time_s.is_empty() && i == 0 {
                     continue; // a header line
                 }
-                return Err(err(i + 1, format!("not a number in `{line}`")));
+                return Err(err(i + 1, format!("not a number in `{}`", quoted(line))));
             };
             if values.len() != 2 {
                 return Err(err(
@@ -119,18 +108,19 @@ impl Record {
         let (npts, dt) = parse_at2_header(lines[3]).ok_or_else(|| {
             err(
                 Some(4),
-                format!("cannot find NPTS and DT in `{}`", lines[3].trim()),
+                format!("cannot find NPTS and DT in `{}`", quoted(lines[3].trim())),
             )
         })?;
         if !(dt.is_finite() && dt > 0.0) {
             return Err(err(Some(4), format!("DT = {dt} must be positive")));
         }
-        let mut accel = Vec::with_capacity(npts);
+        // The header's count is only a claim: reserve no more than the text can hold.
+        let mut accel = Vec::with_capacity(npts.min(text.len() / 2));
         for (i, line) in lines.iter().enumerate().skip(4) {
             for tok in line.split_whitespace() {
                 let a: f64 = tok
                     .parse()
-                    .map_err(|_| err(Some(i + 1), format!("not a number: `{tok}`")))?;
+                    .map_err(|_| err(Some(i + 1), format!("not a number: `{}`", quoted(tok))))?;
                 if !a.is_finite() {
                     return Err(err(Some(i + 1), format!("acceleration is {a}")));
                 }
@@ -151,18 +141,34 @@ impl Record {
     }
 
     fn finish(path: &Path, time_s: Vec<f64>, accel_mm_s2: Vec<f64>) -> Result<Record, InputError> {
+        let err = |message: String| InputError::Record {
+            path: path.to_path_buf(),
+            line: None,
+            message,
+        };
         if time_s.len() < 2 {
-            return Err(InputError::Record {
-                path: path.to_path_buf(),
-                line: None,
-                message: format!("needs at least 2 samples, found {}", time_s.len()),
-            });
+            return Err(err(format!(
+                "needs at least 2 samples, found {}",
+                time_s.len()
+            )));
         }
-        Ok(Record {
+        let r = Record {
             source: path.to_path_buf(),
             time_s,
             accel_mm_s2,
-        })
+        };
+        if r.duration_s() > MAX_RECORD_S {
+            return Err(err(format!(
+                "spans {} s, longer than a test may last ({MAX_RECORD_S} s)",
+                r.duration_s()
+            )));
+        }
+        if r.pga_mm_s2() == 0.0 {
+            return Err(err(
+                "every acceleration is zero: there is no motion to test with".into(),
+            ));
+        }
+        Ok(r)
     }
 
     /// Peak ground acceleration, mm/s².
@@ -222,6 +228,52 @@ fn parse_at2_header(line: &str) -> Option<(usize, f64)> {
         return Some((numbers[0].parse().ok()?, numbers[1].parse().ok()?));
     }
     None
+}
+
+/// Reads a record file: a regular file (not a device or a FIFO, which could block or never end) of at
+/// most [`MAX_RECORD_BYTES`].
+fn read_bounded(path: &Path) -> Result<String, InputError> {
+    use std::io::Read;
+    let io = |message: String| InputError::Io {
+        path: path.to_path_buf(),
+        message,
+    };
+    let too_large = |bytes: u64| InputError::Record {
+        path: path.to_path_buf(),
+        line: None,
+        message: format!(
+            "{} MiB is too large for a ground-motion record (at most {} MiB)",
+            bytes >> 20,
+            MAX_RECORD_BYTES >> 20
+        ),
+    };
+    let meta = std::fs::metadata(path).map_err(|e| io(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(io("is not a regular file".into()));
+    }
+    if meta.len() > MAX_RECORD_BYTES {
+        return Err(too_large(meta.len()));
+    }
+    let file = std::fs::File::open(path).map_err(|e| io(e.to_string()))?;
+    let mut bytes = Vec::new();
+    // The file may grow between the check and the read: read at most one byte past the bound.
+    file.take(MAX_RECORD_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| io(e.to_string()))?;
+    if bytes.len() as u64 > MAX_RECORD_BYTES {
+        return Err(too_large(bytes.len() as u64));
+    }
+    String::from_utf8(bytes).map_err(|e| io(format!("is not text: {e}")))
+}
+
+/// A piece of a record quoted in an error: its first 40 characters, so that a bad line of a
+/// megabyte does not become a megabyte of message.
+fn quoted(s: &str) -> String {
+    const KEEP: usize = 40;
+    match s.char_indices().nth(KEEP) {
+        Some((end, _)) => format!("{}…", &s[..end]),
+        None => s.to_string(),
+    }
 }
 
 #[cfg(test)]

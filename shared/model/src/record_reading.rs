@@ -150,9 +150,10 @@ impl GroundMotion {
             taper_in_s: reading.taper_in_s,
             j: 0,
         };
-        // One pass over the whole grid for the at-rest check, then back to the start.
+        // The at-rest check against the record's own peak: one pass over the record, not over
+        // every tick of a test that may last a day.
         let first = g.at(0);
-        let peak = (0..ticks).fold(0.0f64, |m, k| m.max(g.at(k as u64).abs()));
+        let peak = scale.abs() * record.pga_mm_s2();
         g.j = 0;
         if first.abs() > AT_REST_FRACTION * peak {
             return Err(InputError::Record {

@@ -107,12 +107,12 @@ impl Daemon {
 
     /// The input timeout of the config.
     pub fn input_timeout(&self) -> Duration {
-        Duration::from_secs_f64(self.config.realtime.input_timeout_s)
+        self.config.realtime.input_timeout()
     }
 
     /// The start timeout of the config.
     pub fn start_timeout(&self) -> Duration {
-        Duration::from_secs_f64(self.config.realtime.start_timeout_s)
+        self.config.realtime.start_timeout()
     }
 
     /// Applies this daemon's real-time settings to the calling thread.
@@ -179,10 +179,10 @@ impl Daemon {
                 | (FaultStage::Controller, Role::Controller)
         );
         if mine && f.every_ticks > 0 && k % f.every_ticks == f.every_ticks - 1 {
-            std::thread::sleep(Duration::from_micros(f.sleep_us));
+            std::thread::sleep(f.sleep());
         }
         if mine && f.stall_at_tick == Some(k) {
-            std::thread::sleep(Duration::from_secs_f64(f.stall_s));
+            std::thread::sleep(f.stall());
         }
     }
 

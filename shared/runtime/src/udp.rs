@@ -251,8 +251,8 @@ impl UdpRig {
         Ok(UdpRig {
             socket,
             target,
-            timeout: Duration::from_secs_f64(u.timeout_ms / 1e3),
-            arm_timeout: Duration::from_secs_f64(u.arm_timeout_ms / 1e3),
+            timeout: u.timeout(),
+            arm_timeout: u.arm_timeout(),
             pending: None,
             round_trip: Latency::new(),
         })

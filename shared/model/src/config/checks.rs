@@ -45,3 +45,22 @@ pub(super) fn bounds_around_one(key: &str, b: [f64; 2]) -> Result<(), InputError
         ))
     }
 }
+
+/// `v` is finite, above zero and at most `max` (a bound a lab would recognise, named in the message).
+pub(super) fn positive_at_most(key: &str, v: f64, max: f64) -> Result<(), InputError> {
+    positive(key, v)?;
+    at_most(key, v, max)
+}
+
+/// `v` is at most `max`.
+pub(super) fn at_most(key: &str, v: f64, max: f64) -> Result<(), InputError> {
+    if v <= max {
+        Ok(())
+    } else {
+        Err(InputError::invalid(
+            key,
+            v,
+            format!("must be at most {max}"),
+        ))
+    }
+}

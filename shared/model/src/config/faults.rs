@@ -1,8 +1,13 @@
 //! `[faults]`: deliberate faults, for tests of the real-time behaviour.
 
-use super::checks::non_negative;
+use super::checks::{at_most, non_negative};
+use super::realtime::MAX_WAIT_S;
 use crate::error::InputError;
 use serde::{Deserialize, Serialize};
+use std::time::Duration;
+
+/// The longest sleep a fault may inject per tick, µs: a second, beyond every timeout worth testing.
+pub const MAX_SLEEP_US: u64 = 1_000_000;
 
 /// The daemon a fault is injected into.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -40,8 +45,26 @@ pub struct FaultsSection {
 }
 
 impl FaultsSection {
-    /// Checks the stall's length.
+    /// Checks the sleep's and the stall's length.
     pub(super) fn validate(&self) -> Result<(), InputError> {
-        non_negative("faults.stall_s", self.stall_s)
+        if self.sleep_us > MAX_SLEEP_US {
+            return Err(InputError::invalid(
+                "faults.sleep_us",
+                self.sleep_us,
+                format!("must be at most {MAX_SLEEP_US}"),
+            ));
+        }
+        non_negative("faults.stall_s", self.stall_s)?;
+        at_most("faults.stall_s", self.stall_s, MAX_WAIT_S)
+    }
+
+    /// The sleep of a faulty tick.
+    pub fn sleep(&self) -> Duration {
+        Duration::from_micros(self.sleep_us.min(MAX_SLEEP_US))
+    }
+
+    /// The stall's length.
+    pub fn stall(&self) -> Duration {
+        Duration::from_secs_f64(self.stall_s.clamp(0.0, MAX_WAIT_S))
     }
 }

@@ -23,10 +23,10 @@ pub use compensator::{
     AmbcSection, CompensatorKind, CompensatorSection, ForceLoopSection, IffSection, RobustSection,
     SpringEstimateSection,
 };
-pub use faults::{FaultStage, FaultsSection};
+pub use faults::{FaultStage, FaultsSection, MAX_SLEEP_US};
 pub use ground_motion::{AccelUnit, GroundMotionSection};
 pub use health::HealthSection;
-pub use realtime::{Overrun, Pacing, RealtimeSection};
+pub use realtime::{MAX_WAIT_S, Overrun, Pacing, RealtimeSection};
 pub use rig::{EnvelopeSection, RigKind, RigSection, UdpSection};
 pub use sensors::{DacSection, SensorsSection};
 pub use structure::{CouplingSection, SpecimenSection, SubstructureSection};
@@ -233,6 +233,16 @@ mod tests {
             .to_string();
         assert!(err.contains("specimen_stiffness_kn_per_mm`"), "{err}");
         assert!(err.contains("-10.79"), "{err}");
+    }
+
+    #[test]
+    fn a_config_without_the_cpu_key_pins_nothing_and_with_it_pins_that_cpu() {
+        let text = paper_text();
+        let pinned = Config::parse(Path::new("x.toml"), &text).unwrap();
+        assert_eq!(pinned.realtime.cpu, Some(0));
+        let line = text.lines().find(|l| l.starts_with("cpu =")).unwrap();
+        let free = Config::parse(Path::new("x.toml"), &text.replace(line, "")).unwrap();
+        assert_eq!(free.realtime.cpu, None);
     }
 
     #[test]

@@ -1,8 +1,12 @@
 //! `[realtime]`: how the three daemons keep time and use the operating system.
 
-use super::checks::positive;
+use super::checks::positive_at_most;
 use crate::error::InputError;
 use serde::{Deserialize, Serialize};
+use std::time::Duration;
+
+/// The longest wait a daemon is allowed to be told to make, s: an hour.
+pub const MAX_WAIT_S: f64 = 3600.0;
 
 /// How ticks follow each other.
 #[derive(
@@ -93,7 +97,8 @@ impl Default for RealtimeSection {
             input_timeout_s: 2.0,
             start_timeout_s: 10.0,
             warmup_rounds: 256,
-            cpu: Some(0),
+            // A config without the key pins nothing, as its comment in the configs says.
+            cpu: None,
             priorities: [80, 79, 78],
             lock_memory: true,
             hold_dma_latency: true,
@@ -112,9 +117,16 @@ impl RealtimeSection {
                 "must be at least 1",
             ));
         }
-        positive("realtime.input_timeout_s", self.input_timeout_s)?;
-        positive("realtime.start_timeout_s", self.start_timeout_s)?;
-        positive("realtime.telemetry_hz", self.telemetry_hz)?;
+        positive_at_most("realtime.input_timeout_s", self.input_timeout_s, MAX_WAIT_S)?;
+        positive_at_most("realtime.start_timeout_s", self.start_timeout_s, MAX_WAIT_S)?;
+        positive_at_most("realtime.telemetry_hz", self.telemetry_hz, 1000.0)?;
+        if self.warmup_rounds > 100_000 {
+            return Err(InputError::invalid(
+                "realtime.warmup_rounds",
+                self.warmup_rounds,
+                "must be at most 100000",
+            ));
+        }
         for (i, p) in self.priorities.iter().enumerate() {
             if !(0..=99).contains(p) {
                 return Err(InputError::invalid(
@@ -125,5 +137,15 @@ impl RealtimeSection {
             }
         }
         Ok(())
+    }
+
+    /// How long a daemon waits for its input before it names the silent peer.
+    pub fn input_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.input_timeout_s.clamp(0.0, MAX_WAIT_S))
+    }
+
+    /// How long the clock waits for the whole ring at start.
+    pub fn start_timeout(&self) -> Duration {
+        Duration::from_secs_f64(self.start_timeout_s.clamp(0.0, MAX_WAIT_S))
     }
 }

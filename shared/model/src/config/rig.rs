@@ -1,8 +1,10 @@
 //! `[rig]`: which rig the plant host drives, its envelope and the UDP bridge.
 
-use super::checks::positive;
+use super::checks::{positive, positive_at_most};
+use super::realtime::MAX_WAIT_S;
 use crate::error::InputError;
 use serde::{Deserialize, Serialize};
+use std::time::Duration;
 
 /// The kinds of rig behind the plant host.
 #[derive(
@@ -94,7 +96,8 @@ impl EnvelopeSection {
         positive("rig.envelope.force_kn", self.force_kn)?;
         positive("rig.envelope.command_mm", self.command_mm)?;
         positive("rig.envelope.specimen_mm", self.specimen_mm)?;
-        positive("rig.envelope.ramp_s", self.ramp_s)
+        // The ramp is what a stop waits for: seconds, not hours.
+        positive_at_most("rig.envelope.ramp_s", self.ramp_s, 60.0)
     }
 }
 
@@ -138,11 +141,25 @@ impl UdpSection {
                 ));
             }
         }
-        positive("rig.udp.timeout_ms", self.timeout_ms)
+        positive_at_most("rig.udp.timeout_ms", self.timeout_ms, 60_000.0)
+    }
+
+    /// The longest wait for one tick's reading.
+    pub fn timeout(&self) -> Duration {
+        Duration::from_secs_f64((self.timeout_ms / 1e3).clamp(0.0, MAX_WAIT_S))
+    }
+
+    /// The longest wait for the target to answer the arming.
+    pub fn arm_timeout(&self) -> Duration {
+        Duration::from_secs_f64((self.arm_timeout_ms / 1e3).clamp(0.0, MAX_WAIT_S))
     }
 
     /// Checks the arming timeout (apart from the rest: `Config` checks it after the health section).
     pub(super) fn validate_arm_timeout(&self) -> Result<(), InputError> {
-        positive("rig.udp.arm_timeout_ms", self.arm_timeout_ms)
+        positive_at_most(
+            "rig.udp.arm_timeout_ms",
+            self.arm_timeout_ms,
+            1e3 * MAX_WAIT_S,
+        )
     }
 }

@@ -1,6 +1,10 @@
 //! `[test]`: sampling, integration, seed and run bounds.
 
-use super::checks::positive;
+use super::checks::positive_at_most;
+use crate::record::MAX_RECORD_S;
+
+/// The highest tick rate, Hz: sixteen times the paper's 4096 Hz.
+pub const MAX_FS_HZ: f64 = 65_536.0;
 use crate::error::InputError;
 use serde::{Deserialize, Serialize};
 
@@ -52,11 +56,11 @@ pub struct TestSection {
 impl TestSection {
     /// Checks the tick rate, the run bounds and the name.
     pub(super) fn validate(&self) -> Result<(), InputError> {
-        positive("test.fs_hz", self.fs_hz)?;
+        positive_at_most("test.fs_hz", self.fs_hz, MAX_FS_HZ)?;
         if let Some(d) = self.duration_s {
-            positive("test.duration_s", d)?;
+            positive_at_most("test.duration_s", d, MAX_RECORD_S)?;
         }
-        positive("test.divergence_bound_mm", self.divergence_bound_mm)?;
+        positive_at_most("test.divergence_bound_mm", self.divergence_bound_mm, 1e4)?;
         if self.name.is_empty() || self.name.contains(['/', '\\']) {
             return Err(InputError::invalid(
                 "test.name",

@@ -11,7 +11,7 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
 use rths_model::config::Integrator;
 use rths_model::lti_dyn::DiscreteDyn;
-use rths_model::structure::{Structure, shear_stiffness};
+use rths_model::structure::{Structure, shear_stiffness, tapered_shear_building};
 use rths_model::substructure::NumericalSubstructure;
 use std::hint::black_box;
 
@@ -20,32 +20,7 @@ const SIZES: [usize; 7] = [3, 20, 100, 200, 500, 1000, 2000];
 const CUTOFF_HZ: f64 = 100.0;
 
 fn building(n: usize) -> Structure {
-    let upper = (n - 1) as f64;
-    let rise = |j: usize| {
-        if n > 2 {
-            (j - 1) as f64 / (upper - 1.0)
-        } else {
-            0.0
-        }
-    };
-    let mass: Vec<f64> = (0..n)
-        .map(|j| {
-            if j == 0 {
-                98.3e-6
-            } else {
-                2.0 * 98.3e-6 / upper * (1.2 - 0.4 * rise(j))
-            }
-        })
-        .collect();
-    let k: Vec<f64> = (0..n)
-        .map(|j| {
-            if j == 0 {
-                10.79
-            } else {
-                0.686 * upper / 2.0 * (1.3 - 0.6 * rise(j))
-            }
-        })
-        .collect();
+    let (mass, k) = tapered_shear_building(n);
     let m = DMatrix::from_diagonal(&DVector::from_vec(mass));
     let k = shear_stiffness(&k);
     let c = &m * 0.8 + &k * 2.0e-4;

@@ -7,7 +7,7 @@
 
 use nalgebra::DMatrix;
 use rths_model::matrix_file::to_mtx;
-use rths_model::structure::shear_stiffness;
+use rths_model::structure::{shear_stiffness, tapered_shear_building};
 use std::path::PathBuf;
 
 fn main() {
@@ -23,36 +23,7 @@ fn main() {
         eprintln!("shear_model: STORIES must be at least 2, not {n}");
         std::process::exit(2);
     }
-    // Story 1: the paper's wall (k1w = 10.79 kN/mm, m1 = 98.3e-6 kN·s²/mm). Above it n = N - 1
-    // stories carrying the paper's two upper floors' mass between them (2 × 98.3e-6), with story
-    // stiffness 0.686·n/2 kN/mm so the fundamental mode stays near the paper's; mass tapers from
-    // 1.2 to 0.8 and stiffness from 1.3 to 0.7 times the mean up the height (a non-uniform model).
-    let upper = (n - 1) as f64;
-    let rise = |j: usize| {
-        if n > 2 {
-            (j - 1) as f64 / (upper - 1.0)
-        } else {
-            0.0
-        }
-    };
-    let mass: Vec<f64> = (0..n)
-        .map(|j| {
-            if j == 0 {
-                98.3e-6
-            } else {
-                2.0 * 98.3e-6 / upper * (1.2 - 0.4 * rise(j))
-            }
-        })
-        .collect();
-    let stiffness: Vec<f64> = (0..n)
-        .map(|j| {
-            if j == 0 {
-                10.79
-            } else {
-                0.686 * upper / 2.0 * (1.3 - 0.6 * rise(j))
-            }
-        })
-        .collect();
+    let (mass, stiffness) = tapered_shear_building(n);
     let m = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(mass));
     let k = shear_stiffness(&stiffness);
     let note = format!(

@@ -20,6 +20,43 @@ pub struct Structure {
     pub load: DVector<f64>,
 }
 
+/// The story masses (kN·s²/mm) and stiffnesses (kN/mm) of a tapered shear building of `n` ≥ 2
+/// stories, the large model the benchmarks and the shipped `configs/models/` use.
+///
+/// Story 1 is the paper's wall (k1w = 10.79 kN/mm, m1 = 98.3e-6 kN·s²/mm). Above it n - 1 stories
+/// carry the paper's two upper floors' mass between them (2 × 98.3e-6), with story stiffness
+/// 0.686·(n - 1)/2 kN/mm so that the fundamental mode stays near the paper's; mass tapers from 1.2
+/// to 0.8 and stiffness from 1.3 to 0.7 times the mean up the height (a non-uniform model).
+pub fn tapered_shear_building(n: usize) -> (Vec<f64>, Vec<f64>) {
+    let upper = n.saturating_sub(1).max(1) as f64;
+    let rise = |j: usize| {
+        if n > 2 {
+            (j - 1) as f64 / (upper - 1.0)
+        } else {
+            0.0
+        }
+    };
+    let mass = (0..n)
+        .map(|j| {
+            if j == 0 {
+                98.3e-6
+            } else {
+                2.0 * 98.3e-6 / upper * (1.2 - 0.4 * rise(j))
+            }
+        })
+        .collect();
+    let stiffness = (0..n)
+        .map(|j| {
+            if j == 0 {
+                10.79
+            } else {
+                0.686 * upper / 2.0 * (1.3 - 0.6 * rise(j))
+            }
+        })
+        .collect();
+    (mass, stiffness)
+}
+
 /// Shear-building stiffness matrix from story stiffnesses [k1, k2, ..., kN].
 pub fn shear_stiffness(k: &[f64]) -> DMatrix<f64> {
     let n = k.len();

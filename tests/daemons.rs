@@ -153,47 +153,52 @@ fn realtime_timing_report_is_complete_and_consistent() {
 }
 
 #[test]
-fn steady_state_ticks_allocate_nothing_beyond_iceoryx2() {
+fn steady_state_ticks_allocate_nothing_beyond_iceoryx2_free_or_in_real_time() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("alloc");
     let cfg = config(dir.path(), true, |_| {});
-    let o = run_sh(
-        &[
-            &cfg,
-            "--pacing",
-            "free",
-            "--duration",
-            "3",
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        "alloc_",
-    );
-    assert!(
-        o.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&o.stderr),
-        logs(&out)
-    );
-    for role in ["plant-sim", "numerical-substructure", "controller"] {
-        let r = json(&out.join(format!("{role}.json")));
-        let (total, ipc) = (
-            r["loop_allocations"].as_u64().unwrap(),
-            r["loop_allocations_iceoryx2"].as_u64().unwrap(),
-        );
-        let steady_ticks = r["ticks"].as_u64().unwrap() - 1024;
-        // iceoryx2 0.10 allocates once per send (its loan); everything else in the loop is preallocated.
-        assert_eq!(
-            total - ipc,
-            0,
-            "{role}: {} allocations of our own in {steady_ticks} steady-state ticks",
-            total - ipc
+    // Real-time pacing waits for every input (the path where a peer's death is looked for), free
+    // pacing hardly ever does: both must allocate nothing of their own.
+    for pacing in ["free", "realtime"] {
+        let out = dir.path().join(format!("alloc-{pacing}"));
+        let o = run_sh(
+            &[
+                &cfg,
+                "--pacing",
+                pacing,
+                "--duration",
+                "3",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            "alloc_",
         );
         assert!(
-            ipc >= steady_ticks,
-            "{role}: the counter saw {ipc} iceoryx2 allocations in {steady_ticks} ticks"
+            o.status.success(),
+            "{pacing}: {}\n{}",
+            String::from_utf8_lossy(&o.stderr),
+            logs(&out)
         );
+        for role in ["plant-sim", "numerical-substructure", "controller"] {
+            let r = json(&out.join(format!("{role}.json")));
+            let (total, ipc) = (
+                r["loop_allocations"].as_u64().unwrap(),
+                r["loop_allocations_iceoryx2"].as_u64().unwrap(),
+            );
+            let steady_ticks = r["ticks"].as_u64().unwrap() - 1024;
+            // iceoryx2 0.10 allocates once per send (its loan); everything else in the loop is
+            // preallocated.
+            assert_eq!(
+                total - ipc,
+                0,
+                "{pacing}, {role}: {} allocations of our own in {steady_ticks} steady-state ticks",
+                total - ipc
+            );
+            assert!(
+                ipc >= steady_ticks,
+                "{pacing}, {role}: the counter saw {ipc} iceoryx2 allocations in {steady_ticks} ticks"
+            );
+        }
     }
 }
 

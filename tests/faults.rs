@@ -66,19 +66,26 @@ fn wait_within(child: &mut Child, limit: Duration, what: &str) -> (Option<i32>, 
 }
 
 #[test]
-fn kill_9_of_each_daemon_is_seen_dead_by_its_peers_long_before_any_timeout() {
+fn kill_9_of_each_daemon_at_three_ticks_is_seen_dead_by_its_peers_long_before_any_timeout() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     // A 30 s input timeout: a peer found within a second was found by iceoryx2, not by the timeout.
     let cfg = config(dir.path(), true, |c| c.realtime.input_timeout_s = 30.0);
-    // The kill ticks, drawn once from a seeded generator and fixed here so a failure replays.
+    // The kill ticks, three a daemon (early, middle, late in the record), drawn once from a seeded
+    // generator and fixed here so that a failure replays.
     for (role, tick) in [
-        ("controller", 9_137u64),
+        ("controller", 1_531u64),
+        ("controller", 9_137),
+        ("controller", 30_870),
+        ("numerical-substructure", 4_402),
         ("numerical-substructure", 21_602),
+        ("numerical-substructure", 38_115),
+        ("plant-sim", 2_760),
         ("plant-sim", 14_455),
+        ("plant-sim", 27_391),
     ] {
-        let out = dir.path().join(format!("kill-{role}"));
-        let mut children = spawn_all(&cfg, &out, &format!("k9{}_", &role[..3]), &[]);
+        let out = dir.path().join(format!("kill-{role}-{tick}"));
+        let mut children = spawn_all(&cfg, &out, &format!("k9{}{tick}_", &role[..3]), &[]);
         wait_for_ticks(&out, tick);
         let victim = ROLES.iter().position(|r| *r == role).unwrap();
         send_signal(children[victim].id(), 9);

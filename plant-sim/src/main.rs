@@ -25,7 +25,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 /// Longest single wait for a command, so that a stop signal is seen while a peer is slow.
-const SLICE_NS: u64 = 50_000_000;
+const SLICE_NS: u64 = 10_000_000;
 
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;

@@ -11,6 +11,7 @@ use crate::error::{DaemonError, PeerCause};
 use crate::ipc::{
     Header, Kind, Receiver, RingMessage, Role, Sender, StopReason, TELEMETRY, TelemetryMsg, node,
 };
+use crate::peer_watch::PeerWatch;
 use crate::realtime::{RealtimeSetup, now_ns};
 use crate::timing::{Latency, Percentiles};
 use iceoryx2::prelude::{Node, ZeroCopySend, ipc};
@@ -62,6 +63,8 @@ pub struct Daemon {
     pub ipc_prefix: String,
     /// The daemon's iceoryx2 node.
     pub node: Node<ipc::Service>,
+    /// Which peers iceoryx2 sees dead, scanned off the loop's thread.
+    pub peers: PeerWatch,
 }
 
 impl Daemon {
@@ -91,6 +94,8 @@ impl Daemon {
             interrupted,
             ipc_prefix: args.ipc_prefix.clone(),
             node: node(role.name(), &args.ipc_prefix)?,
+            peers: PeerWatch::start(&args.ipc_prefix, role)
+                .map_err(DaemonError::io("start the peer watch"))?,
         })
     }
 
@@ -137,7 +142,8 @@ impl Daemon {
         timeout: Duration,
         interruptible: bool,
     ) -> Result<Received<T>, DaemonError> {
-        const SLICE: Duration = Duration::from_millis(50);
+        // Short slices: a dead peer is named within a slice and a scan (`peer_watch::SCAN_EVERY`).
+        const SLICE: Duration = Duration::from_millis(10);
         let start = std::time::Instant::now();
         loop {
             let waited = start.elapsed();
@@ -157,12 +163,10 @@ impl Daemon {
         }
     }
 
-    /// A peer of this bench that iceoryx2 sees dead, if any.
+    /// A peer of this bench that iceoryx2 sees dead, if any; never allocates.
+    #[inline]
     pub fn dead_peer(&self) -> Option<Role> {
-        crate::ipc::dead_daemons(&self.ipc_prefix)
-            .ok()?
-            .into_iter()
-            .find(|d| *d != self.role)
+        self.peers.dead_peer()
     }
 
     /// Sleeps if the config injects a fault into this daemon at tick `k` (a test facility).

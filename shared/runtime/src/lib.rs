@@ -4,6 +4,7 @@
 //!   daemon runs (start-up, inputs, probes, stops, telemetry, loop statistics, the report).
 //! - [`realtime`]: clock, sleeps, scheduling, locked memory, allocation counting; [`timing`]: histograms;
 //!   [`buckets`]: their coarse copies in telemetry.
+//! - [`peer_watch`]: which peers iceoryx2 sees dead, scanned off the loop's thread.
 //! - [`recorder`]: the samples writer off the loop's thread; [`run_dir`]: the merged summary of a run.
 //! - [`rigs`]: the rig a config names; [`udp`]: the bridge to an outside real-time target.
 //! - [`cli`]: the command line every binary shares; [`error`]: the daemons' errors and the exit codes.
@@ -13,6 +14,7 @@ pub mod cli;
 pub mod daemon;
 pub mod error;
 pub mod ipc;
+pub mod peer_watch;
 pub mod realtime;
 pub mod recorder;
 pub mod rigs;

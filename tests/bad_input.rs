@@ -122,6 +122,12 @@ fn bad_arguments() {
     assert!(rejected(&["simulate", "--compensator", "pid"]).contains("pid"));
     assert!(rejected(&["simulate", "--scale=-1"]).contains("ground_motion.pga_fraction"));
     assert!(rejected(&["simulate", "--duration", "0"]).contains("test.duration_s"));
+    // El Centro lasts 41.18 s: a test of 100 s would quietly end early.
+    let longer = rejected(&["simulate", "--duration", "100"]);
+    assert!(
+        longer.contains("test.duration_s") && longer.contains("41.18"),
+        "{longer}"
+    );
     rejected(&["simulate", "--seed=-3"]);
 }
 

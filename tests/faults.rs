@@ -119,6 +119,12 @@ fn kill_9_of_each_daemon_at_three_ticks_is_seen_dead_by_its_peers_long_before_an
                 ROLES[i]
             );
         }
+        // At least one survivor saw the process gone (not a silence, not only a stop that came round).
+        let said_died = ROLES.iter().filter(|r| **r != role).any(|r| {
+            let log = std::fs::read_to_string(out.join(format!("{r}.log"))).unwrap();
+            log.contains(&format!("{role} died"))
+        });
+        assert!(said_died, "nobody says {role} died:\n{}", logs(&out));
         assert!(samples_are_whole(&out), "{role}: a half-written row");
         if role != "controller" {
             // The controller survived: it wrote the summary, marked incomplete.

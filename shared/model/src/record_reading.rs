@@ -125,6 +125,21 @@ impl GroundMotion {
         duration_s: Option<f64>,
         reading: &RecordReadingSection,
     ) -> Result<Self, InputError> {
+        // A test longer than its record would quietly end early: say so instead. Half a tick of
+        // slack lets `duration_s` name the record's own length up to rounding.
+        if let Some(d) = duration_s
+            && d > record.duration_s() + 0.5 / fs_hz
+        {
+            return Err(InputError::invalid(
+                "test.duration_s",
+                d,
+                format!(
+                    "is longer than the record {} ({} s)",
+                    record.source.display(),
+                    record.duration_s()
+                ),
+            ));
+        }
         let span = duration_s.map_or(record.duration_s(), |d| d.min(record.duration_s()));
         // A tiny tolerance keeps the last sample when span·fs is an integer up to rounding.
         let ticks = (span * fs_hz * (1.0 + 1e-12)).floor() as usize + 1;

@@ -122,6 +122,7 @@ fn kill_9_of_each_daemon_at_three_ticks_is_seen_dead_by_its_peers_long_before_an
         // At least one survivor saw the process gone (not a silence, not only a stop that came round).
         let said_died = ROLES.iter().filter(|r| **r != role).any(|r| {
             let log = std::fs::read_to_string(out.join(format!("{r}.log"))).unwrap();
+            assert!(!log.contains('\u{1b}'), "escape codes in {r}.log: {log}");
             log.contains(&format!("{role} died"))
         });
         assert!(said_died, "nobody says {role} died:\n{}", logs(&out));

@@ -26,6 +26,14 @@ fn montecarlo_is_the_same_whatever_the_number_of_jobs() {
             out.to_str().unwrap(),
         ]);
         assert!(o.status.success(), "{}", stderr(&o));
+        // stderr is a pipe here, as in a log: the progress comes as plain lines, the last one whole.
+        let log = stderr(&o);
+        assert!(log.contains("progress: 0/24 runs"), "{log}");
+        assert!(
+            log.contains("progress: 24/24 runs") && log.contains("done"),
+            "{log}"
+        );
+        assert!(!log.contains('\u{1b}'), "escape codes in a log: {log}");
         (
             std::fs::read_to_string(out.join("runs.csv")).unwrap(),
             String::from_utf8(o.stdout).unwrap(),

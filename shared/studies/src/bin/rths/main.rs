@@ -11,6 +11,7 @@ mod monitor;
 mod montecarlo;
 mod neighbourhood;
 mod plot;
+mod progress;
 mod recover;
 mod reproduce;
 mod rig_server;
@@ -79,6 +80,8 @@ fn worker_threads(jobs: Option<usize>) -> usize {
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        // Colour for a terminal only: a log file gets plain text.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
         )

@@ -85,15 +85,10 @@ pub fn study(a: &Args) -> Result<(String, serde_json::Value), ToolError> {
     };
     let jobs = crate::worker_threads(a.jobs);
     let total = (a.n * a.levels.len() * a.compensators.len()) as u64;
-    let bar = indicatif::ProgressBar::new(total).with_style(
-        indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} runs, eta {eta}",
-        )
-        .expect("valid template"),
-    );
+    let bar = crate::progress::Progress::new(total, "runs");
     let start = Instant::now();
-    let result = run_study(&config, &ag, &study, jobs, &|| bar.inc(1)).map_err(ToolError::Study)?;
-    bar.finish_and_clear();
+    let result = run_study(&config, &ag, &study, jobs, &|| bar.inc()).map_err(ToolError::Study)?;
+    bar.finish();
     let wall = start.elapsed().as_secs_f64();
     let ticks: usize = ag.len() * total as usize;
     let md = result.markdown()

@@ -63,9 +63,9 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         .num_threads(crate::worker_threads(a.jobs))
         .build()?;
     let points = pairs().len() * a.grid * a.grid;
-    let bar = indicatif::ProgressBar::new(points as u64);
-    let (csv, maps) = pool.install(|| maps(&config, &ag, &draws, win, grid, &|| bar.inc(1)));
-    bar.finish_and_clear();
+    let bar = crate::progress::Progress::new(points as u64, "grid points");
+    let (csv, maps) = pool.install(|| maps(&config, &ag, &draws, win, grid, &|| bar.inc()));
+    bar.finish();
     let out = &a.out;
     std::fs::create_dir_all(out).map_err(ToolError::io(format!("create {}", out.display())))?;
     std::fs::write(out.join("maps.csv"), csv).map_err(ToolError::io("write maps.csv"))?;

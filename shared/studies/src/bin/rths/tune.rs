@@ -143,29 +143,24 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     let jobs = crate::worker_threads(a.jobs);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
     let left = (a.generations.saturating_sub(state.generation) * a.particles) as u64;
-    let bar = indicatif::ProgressBar::new(left).with_style(
-        indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} particles, eta {eta} {msg}",
-        )
-        .expect("valid template"),
-    );
+    let bar = crate::progress::Progress::new(left, "particles");
     let start = Instant::now();
     let mut evaluated = 0u64;
     while state.generation < a.generations {
         pool.install(|| {
             state.step(&mut |p| {
                 let v = r2(&config, &ag, &samples, window, *p);
-                bar.inc(1);
+                bar.inc();
                 evaluated += 1;
                 v
             })
         });
-        bar.set_message(format!("best R2 {:.3} %", state.global.1));
+        bar.note(format!("best R2 {:.3} %", state.global.1));
         let json = serde_json::to_string_pretty(&state).expect("state serialises");
         std::fs::write(&checkpoint, json)
             .map_err(ToolError::io(format!("write {}", checkpoint.display())))?;
     }
-    bar.finish_and_clear();
+    bar.finish();
     let wall = start.elapsed().as_secs_f64();
     let best = state.best_toml();
     for (name, text) in [("history.csv", &state.history_csv()), ("best.toml", &best)] {

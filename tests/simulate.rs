@@ -339,3 +339,48 @@ fn the_ideal_rig_leaves_only_the_coupling_error() {
     ]));
     assert!(metric(&lead, "j4_pct") < 0.7 * j4, "{lead}");
 }
+
+#[test]
+fn a_record_in_g_read_as_m_s2_is_warned_about_and_the_applied_peak_is_printed() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(root().join("data/elcentro_1940_ns.csv")).unwrap();
+    let mut in_g = String::new();
+    let mut peak_g = 0.0f64;
+    for line in text.lines() {
+        let cols: Vec<&str> = line.split(',').collect();
+        match cols[1].parse::<f64>() {
+            Ok(a) => {
+                let g = a * 1000.0 / 9806.65;
+                peak_g = peak_g.max(g.abs());
+                in_g.push_str(&format!("{},{g}\n", cols[0]));
+            }
+            Err(_) => in_g.push_str("time_s,accel_g\n"),
+        }
+    }
+    // Read as m/s², a peak of `peak_g` g looks like peak_g m/s², about a tenth of itself in g.
+    let as_m_s2 = peak_g * 1000.0 / 9806.65;
+    let path = dir.path().join("elcentro_g.csv");
+    std::fs::write(&path, in_g).unwrap();
+    let run = |c: &rths_model::config::Config| {
+        let cfg = write_config(dir.path(), "g.toml", c);
+        let o = rths(&["simulate", "--config", &cfg, "--duration", "2"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        (stderr(&o), String::from_utf8(o.stdout).unwrap())
+    };
+    let mut c = paper();
+    c.ground_motion.record = path.clone();
+    let (warned, printed) = run(&c);
+    let said = format!("peaks at {as_m_s2:.4} g");
+    assert!(
+        warned.contains(&said) && warned.contains("csv_units"),
+        "{said}: {warned}"
+    );
+    // 80 % of it applied: what the test really shook the structure with.
+    let applied = format!("peak {:.4} g", 0.8 * as_m_s2);
+    assert!(printed.contains(&applied), "{applied}: {printed}");
+    c.ground_motion.csv_units = rths_model::config::AccelUnit::G;
+    let (quiet, printed) = run(&c);
+    assert!(!quiet.contains("peaks at"), "{quiet}");
+    let applied = format!("peak {:.4} g", 0.8 * peak_g);
+    assert!(printed.contains(&applied), "{applied}: {printed}");
+}

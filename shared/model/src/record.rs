@@ -11,6 +11,11 @@ pub const G_MM_S2: f64 = 9806.65;
 /// a bound on the ticks a test can ask for.
 pub const MAX_RECORD_S: f64 = 86_400.0;
 
+/// The range of peak ground accelerations, g, of the strong motions tests are run with; a peak
+/// outside it is warned about, not refused: a record in g read as m/s² peaks 9.8 times too low
+/// (El Centro's 0.348 g becomes 0.035 g), one in m/s² read as g 9.8 times too high (3.4 g).
+pub const PLAUSIBLE_PGA_G: (f64, f64) = (0.05, 3.0);
+
 /// The largest record file read: ground-motion records are kilobytes to a few MB.
 const MAX_RECORD_BYTES: u64 = 256 << 20;
 
@@ -174,6 +179,35 @@ impl Record {
     /// Peak ground acceleration, mm/s².
     pub fn pga_mm_s2(&self) -> f64 {
         self.accel_mm_s2.iter().fold(0.0, |m, a| m.max(a.abs()))
+    }
+
+    /// A warning when the record's peak is outside [`PLAUSIBLE_PGA_G`], the sign of a record read in
+    /// the wrong units; `units` is how a CSV was read.
+    pub fn implausible_pga(&self, units: AccelUnit) -> Option<String> {
+        let g = self.pga_mm_s2() / G_MM_S2;
+        if (PLAUSIBLE_PGA_G.0..=PLAUSIBLE_PGA_G.1).contains(&g) {
+            return None;
+        }
+        let is_at2 = self
+            .source
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("at2"));
+        let read_as = if is_at2 {
+            "g, as .AT2 files are".to_string()
+        } else {
+            format!(
+                "{} (ground_motion.csv_units); check that this is the file's unit",
+                units.name()
+            )
+        };
+        Some(format!(
+            "record {} peaks at {g:.4} g ({:.1} mm/s²), outside the {}-{} g of strong motions: \
+             its values were read in {read_as}",
+            self.source.display(),
+            self.pga_mm_s2(),
+            PLAUSIBLE_PGA_G.0,
+            PLAUSIBLE_PGA_G.1,
+        ))
     }
 
     /// Length of the record in s, from its first to its last sample.

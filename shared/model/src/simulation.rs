@@ -125,14 +125,21 @@ pub fn ground_motion(c: &Config) -> Result<Vec<f64>, InputError> {
 
 /// The config's ground motion, read tick by tick as a test asks for it.
 pub fn ground_reader(c: &Config) -> Result<GroundMotion, InputError> {
+    Ok(ground_reader_checked(c)?.0)
+}
+
+/// [`ground_reader`], with the warning a record of implausible peak deserves (to be shown).
+pub fn ground_reader_checked(c: &Config) -> Result<(GroundMotion, Option<String>), InputError> {
     let r = Record::load(&c.ground_motion.record, c.ground_motion.csv_units)?;
-    GroundMotion::new(
+    let warning = r.implausible_pga(c.ground_motion.csv_units);
+    let ground = GroundMotion::new(
         &r,
         c.test.fs_hz,
         c.ground_motion.pga_fraction,
         c.test.duration_s,
         &c.ground_motion.reading,
-    )
+    )?;
+    Ok((ground, warning))
 }
 
 /// Every stage of a virtual test, ready to tick: the daemons' three stages in one process.

@@ -18,7 +18,7 @@ use iceoryx2::prelude::{Node, ZeroCopySend, ipc};
 use rths_model::config::{Config, FaultStage};
 use rths_model::record_reading::GroundMotion;
 use rths_model::safety::TestState;
-use rths_model::simulation::ground_reader;
+use rths_model::simulation::ground_reader_checked;
 use rths_model::stages::Stop;
 use serde::{Deserialize, Serialize};
 use std::fmt::Debug;
@@ -73,7 +73,10 @@ impl Daemon {
         let mut config = args.config.load()?;
         args.realtime.apply(&mut config);
         config.validate()?;
-        let ground = ground_reader(&config)?;
+        let (ground, warning) = ground_reader_checked(&config)?;
+        if let Some(w) = &warning {
+            tracing::warn!("{w}");
+        }
         let interrupted = Arc::new(AtomicBool::new(false));
         let flag = interrupted.clone();
         // The handler only sets a flag; the loop turns it into a stop that travels round the ring.

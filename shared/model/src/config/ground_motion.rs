@@ -21,6 +21,15 @@ pub enum AccelUnit {
 }
 
 impl AccelUnit {
+    /// The unit as configs spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            AccelUnit::MPerS2 => "m/s2",
+            AccelUnit::MmPerS2 => "mm/s2",
+            AccelUnit::G => "g",
+        }
+    }
+
     /// Factor that turns a value in this unit into mm/s².
     pub fn to_mm_s2(self) -> f64 {
         match self {

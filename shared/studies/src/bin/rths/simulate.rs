@@ -2,7 +2,8 @@
 
 use crate::error::ToolError;
 use rths_model::output::{SampleSink, Summary};
-use rths_model::simulation::{Outcome, ground_reader, run_each};
+use rths_model::record::G_MM_S2;
+use rths_model::simulation::{Outcome, ground_reader_checked, run_each};
 use rths_runtime::cli::ConfigArgs;
 use std::fs::File;
 use std::io::BufWriter;
@@ -28,7 +29,10 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
     let config = args.config.load()?;
     // Tick by tick: the ground motion read as the test asks for it, the samples streamed to disk, the
     // criteria accumulated; a test of any length takes the same memory.
-    let mut ground = ground_reader(&config)?;
+    let (mut ground, warning) = ground_reader_checked(&config)?;
+    if let Some(w) = &warning {
+        tracing::warn!("{w}");
+    }
     let ticks = ground.ticks();
     tracing::info!(
         ticks,
@@ -96,6 +100,12 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         println!("{}", summary.to_json());
     } else {
         println!("{} ({:.3} s)", summary.one_line(ticks), summary.wall_time_s);
+        let pga = ground.applied_pga_mm_s2();
+        println!(
+            "ground motion: peak {:.4} g ({pga:.1} mm/s²) applied ({} × the record's)",
+            pga / G_MM_S2,
+            config.ground_motion.pga_fraction
+        );
         let r = &summary.realizability;
         println!(
             "commands: peak |x_c| {:.3} mm (x_t {:.3} mm), {} ticks beyond ±{} mm, activity {:.4} mm rms{}, \

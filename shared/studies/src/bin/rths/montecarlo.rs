@@ -50,7 +50,7 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
 }
 
 /// [`run`], giving back the table as written: table.md's text and table.json's value.
-pub fn study(a: &Args) -> Result<(String, serde_json::Value), ToolError> {
+pub fn study(a: &Args) -> Result<(String, rths_studies::montecarlo::StudyResult), ToolError> {
     if a.n == 0 {
         return Err(ToolError::Usage("--n must be at least 1".into()));
     }
@@ -114,5 +114,5 @@ pub fn study(a: &Args) -> Result<(String, serde_json::Value), ToolError> {
         &(serde_json::to_string_pretty(&json).expect("serialises") + "\n"),
     )?;
     print!("{md}");
-    Ok((md, json))
+    Ok((md, result))
 }

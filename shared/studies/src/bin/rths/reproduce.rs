@@ -26,7 +26,7 @@ pub struct Args {
 
 /// Runs the paper's Monte Carlo study and the model checks, writes the figures and report.md.
 pub fn run(a: &Args) -> Result<(), ToolError> {
-    let (md, table) = crate::montecarlo::study(&crate::montecarlo::Args {
+    let (md, result) = crate::montecarlo::study(&crate::montecarlo::Args {
         config: a.config.clone(),
         n: a.n,
         levels: vec![10.0, 20.0, 30.0],
@@ -41,7 +41,7 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         config: a.config.clone(),
         out: Some(a.out.clone()),
     })?;
-    let report = rths_studies::reproduce::report(&md, &table);
+    let report = rths_studies::reproduce::report(&md, &result.table);
     std::fs::write(a.out.join("report.md"), report).map_err(ToolError::io("write report.md"))?;
     println!("report: {}", a.out.join("report.md").display());
     Ok(())

@@ -87,6 +87,11 @@ impl Follower for Controlling {
     fn telemetry(&self, m: &mut TelemetryMsg) {
         m.running_pct = self.running.pct();
     }
+
+    #[inline]
+    fn results_failed(&self) -> bool {
+        self.recorder.failed()
+    }
 }
 
 fn kernel() -> String {
@@ -119,10 +124,23 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let end = run_follower(&d, &mut stage)?;
 
     let dropped = stage.recorder.dropped();
-    let recorded = stage
+    let written = stage
         .recorder
         .finish()
         .map_err(DaemonError::io("write samples.csv"))?;
+    let recorded = written.recorded;
+    // A write that failed stopped the test: the samples kept end on a whole row, the summary says
+    // why, and the controller fails with the OS's words for it.
+    let write_error = written.error.map(|source| DaemonError::Io {
+        what: format!(
+            "write {} (results could not be written; the test was stopped and the rig ramped to a safe hold{})",
+            samples_path.as_deref().unwrap_or(std::path::Path::new("samples.csv")).display(),
+            written.rows_kept.map_or(String::new(), |n| format!("; {n} whole rows kept"))
+        ),
+        source,
+    });
+    // Samples that found the ring full after the writer stopped are not lost by a slow writer.
+    let dropped = if write_error.is_some() { 0 } else { dropped };
     if dropped > 0 {
         tracing::error!(dropped, "the samples writer fell behind: samples lost");
     }
@@ -159,8 +177,12 @@ fn run(args: Args) -> Result<(), DaemonError> {
             &git_commit(),
             &kernel(),
         )
-        .with_lost_samples(dropped);
+        .with_lost_samples(dropped)
+        .with_write_error(write_error.as_ref().map(ToString::to_string));
         write_json(&dir.join("summary.json"), &full)?;
+    }
+    if let Some(e) = write_error {
+        return Err(e);
     }
     end.result(&d)
 }

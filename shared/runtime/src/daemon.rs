@@ -349,6 +349,11 @@ pub trait Follower {
     fn after(&mut self, _k: u64, _input: &Self::In, _output: &Self::Out) {}
     /// The stage's own fields of a telemetry message.
     fn telemetry(&self, _m: &mut TelemetryMsg) {}
+    /// Whether the stage's results can no longer be written (polled every tick: one atomic load);
+    /// the test then stops as on any other fault, the rig ramping to a safe hold.
+    fn results_failed(&self) -> bool {
+        false
+    }
 }
 
 /// How a follower's loop ended.
@@ -441,6 +446,12 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
         if d.interrupted() {
             // Replace this tick's output by a stop; it comes back round the ring.
             tx.send(stop_msg(k, StopReason::Interrupted, None))?;
+            stop_sent = true;
+            continue;
+        }
+        if stage.results_failed() {
+            tx.send(stop_msg(k, StopReason::WriteFailed, None))?;
+            tracing::error!(tick = k, "the results cannot be written: stopping the test");
             stop_sent = true;
             continue;
         }

@@ -64,6 +64,8 @@ pub enum StopReason {
     EnvelopeTrip = 5,
     /// An online health check tripped (found by the controller).
     HealthTrip = 6,
+    /// The results could not be written (found by the controller's samples writer).
+    WriteFailed = 7,
 }
 
 impl StopReason {
@@ -76,6 +78,7 @@ impl StopReason {
             3 => StopReason::Overrun,
             5 => StopReason::EnvelopeTrip,
             6 => StopReason::HealthTrip,
+            7 => StopReason::WriteFailed,
             _ => StopReason::PeerFailed,
         }
     }

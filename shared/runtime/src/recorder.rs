@@ -6,7 +6,7 @@ use rths_model::output::{Recorded, SampleSink};
 use rths_model::simulation::Sample;
 use std::fs::File;
 use std::io::{self, BufWriter};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -23,8 +23,21 @@ const DRAIN_EVERY: Duration = Duration::from_millis(20);
 pub struct SampleRecorder {
     producer: rtrb::Producer<Sample>,
     done: Arc<AtomicBool>,
+    /// Set by the writer when a write failed; the loop polls it every tick to stop the test.
+    failed: Arc<AtomicBool>,
     dropped: u64,
-    writer: std::thread::JoinHandle<io::Result<Recorded>>,
+    writer: std::thread::JoinHandle<Written>,
+}
+
+/// What the writer made of the samples: their criteria, and the write that failed, if one did.
+#[derive(Debug)]
+pub struct Written {
+    /// The criteria of the samples the writer took (up to the failure, if any).
+    pub recorded: Recorded,
+    /// The OS error of the write that failed; the writer stopped there.
+    pub error: Option<io::Error>,
+    /// Whole rows the file kept after a failure, when it is a regular file.
+    pub rows_kept: Option<u64>,
 }
 
 impl SampleRecorder {
@@ -33,17 +46,19 @@ impl SampleRecorder {
     pub fn start(path: Option<&Path>, config: &Config) -> io::Result<Self> {
         let (producer, mut consumer) = rtrb::RingBuffer::<Sample>::new(RING_SAMPLES);
         let done = Arc::new(AtomicBool::new(false));
+        let failed = Arc::new(AtomicBool::new(false));
         let file = match path {
             Some(p) => Some(BufWriter::new(File::create(p)?)),
             None => None,
         };
         let mut sink = SampleSink::new(config, file);
         sink.write_header()?;
-        let finished = done.clone();
+        let (finished, failure) = (done.clone(), failed.clone());
+        let path: Option<PathBuf> = path.map(Path::to_path_buf);
         let writer = std::thread::Builder::new()
             .name("samples-writer".into())
             .spawn(move || {
-                loop {
+                let drained = (|| loop {
                     // Read the flag before draining, so that nothing pushed before it is left behind.
                     let last = finished.load(Ordering::Acquire);
                     let mut wrote = false;
@@ -51,18 +66,35 @@ impl SampleRecorder {
                         sink.push(&s)?;
                         wrote = true;
                     }
-                    if wrote {
+                    if wrote || last {
                         sink.flush()?;
                     }
                     if last {
-                        return sink.finish();
+                        return Ok(());
                     }
                     std::thread::sleep(DRAIN_EVERY);
+                })();
+                let error = drained.err();
+                if error.is_some() {
+                    // Published at once: the loop stops the test on it.
+                    failure.store(true, Ordering::Release);
+                }
+                // The file is closed (a last flush may be tried and fail) before it is cut back.
+                let recorded = sink.finish_unwritten();
+                let rows_kept = match (&error, &path) {
+                    (Some(_), Some(p)) => truncate_to_whole_rows(p).ok().flatten(),
+                    _ => None,
+                };
+                Written {
+                    recorded,
+                    error,
+                    rows_kept,
                 }
             })?;
         Ok(SampleRecorder {
             producer,
             done,
+            failed,
             dropped: 0,
             writer,
         })
@@ -77,16 +109,67 @@ impl SampleRecorder {
         ok
     }
 
+    /// Whether a write failed (the disk is full, the file cannot grow): the test must stop.
+    #[inline]
+    pub fn failed(&self) -> bool {
+        self.failed.load(Ordering::Relaxed)
+    }
+
     /// Samples lost so far.
     pub fn dropped(&self) -> u64 {
         self.dropped
     }
 
-    /// Waits for the writer to write everything; returns what the samples made.
-    pub fn finish(self) -> io::Result<Recorded> {
+    /// Waits for the writer to write everything; returns what the samples made and the write that
+    /// failed, if one did.
+    pub fn finish(self) -> io::Result<Written> {
         self.done.store(true, Ordering::Release);
         self.writer
             .join()
-            .map_err(|_| io::Error::other("the samples writer panicked"))?
+            .map_err(|_| io::Error::other("the samples writer panicked"))
     }
+}
+
+/// Cuts the rows file at `path` back to its last whole row (just after its last newline), so that a
+/// write that failed part-way leaves no torn row; returns the rows it keeps after the header, or
+/// none for what is not a regular file (a device is left as it is).
+pub fn truncate_to_whole_rows(path: &Path) -> io::Result<Option<u64>> {
+    use std::io::Read;
+    use std::os::unix::fs::FileExt;
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)?;
+    let len = file.metadata()?.len();
+    if !file.metadata()?.is_file() {
+        return Ok(None);
+    }
+    let mut end = len;
+    let mut buf = [0u8; 4096];
+    let keep = loop {
+        if end == 0 {
+            break 0;
+        }
+        let start = end.saturating_sub(buf.len() as u64);
+        let chunk = &mut buf[..(end - start) as usize];
+        file.read_exact_at(chunk, start)?;
+        if let Some(i) = chunk.iter().rposition(|&b| b == b'\n') {
+            break start + i as u64 + 1;
+        }
+        end = start;
+    };
+    if keep < len {
+        file.set_len(keep)?;
+    }
+    let mut lines = 0u64;
+    let mut reader = io::BufReader::new(file);
+    let mut block = [0u8; 1 << 16];
+    loop {
+        let n = reader.read(&mut block)?;
+        if n == 0 {
+            break;
+        }
+        lines += block[..n].iter().filter(|&&b| b == b'\n').count() as u64;
+    }
+    Ok(Some(lines.saturating_sub(1)))
 }

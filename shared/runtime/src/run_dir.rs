@@ -111,6 +111,19 @@ impl RealtimeSummary {
     }
 }
 
+impl RealtimeSummary {
+    /// The same summary of a run whose results could not all be written (`error`, the controller's
+    /// error in words): incomplete, for that reason.
+    pub fn with_write_error(mut self, error: Option<String>) -> Self {
+        if let Some(e) = error {
+            self.complete = false;
+            self.incomplete_reason = Some(e.clone());
+            self.errors.insert(Role::Controller, e);
+        }
+        self
+    }
+}
+
 /// Reads the report of daemon `role` from a run directory, if it is there and readable.
 pub fn read_report(dir: &Path, role: Role) -> Option<StageReport> {
     let text = std::fs::read_to_string(dir.join(format!("{}.json", role.name()))).ok()?;

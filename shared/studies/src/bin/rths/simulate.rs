@@ -4,6 +4,7 @@ use crate::error::ToolError;
 use rths_model::output::{SampleSink, Summary};
 use rths_model::simulation::{Outcome, ground_reader, run_each};
 use rths_runtime::cli::ConfigArgs;
+use rths_runtime::recorder::truncate_to_whole_rows;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::PathBuf;
@@ -71,10 +72,16 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         Some(dir) => format!("write results to {}", dir.display()),
         None => "evaluate the run".into(),
     };
-    let recorded = sink.finish().map_err(ToolError::io(what()))?;
-    if let Some(e) = write_error {
-        return Err(ToolError::io(what())(e));
-    }
+    let recorded = match (sink.finish(), write_error) {
+        (Ok(recorded), None) => recorded,
+        (Err(e), None) | (_, Some(e)) => {
+            // The test stopped at the failed write; what reached the disk ends on a whole row.
+            if let Some(dir) = &args.out {
+                let _ = truncate_to_whole_rows(&dir.join("samples.csv"));
+            }
+            return Err(ToolError::io(what())(e));
+        }
+    };
     let summary = Summary::of(
         &config,
         &recorded,

@@ -1,0 +1,228 @@
+//! Faults of the results rather than of the ring: a disk that fills up, a run directory that holds
+//! an earlier run, and summaries that must say one thing about how a test ended. The daemons run
+//! with this build's binaries, free pacing and no real-time settings.
+// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
+#![allow(clippy::unwrap_used)]
+
+mod common;
+use common::{bin_dir, config, json, logs, rows, rths, stderr};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// One bench at a time: the scenarios share the CPUs.
+static BENCH: Mutex<()> = Mutex::new(());
+
+const ROLES: [&str; 3] = ["controller", "numerical-substructure", "plant-sim"];
+
+/// Samples the controller's ring holds (4 s at 4096 Hz): a stop later than that would have lost some.
+const RING_SAMPLES: u64 = 1 << 14;
+
+/// `program args…` under a file-size limit of `kib` KiB, with SIGXFSZ ignored, so that a write
+/// past the limit is cut short and the next one fails with EFBIG (a disk that fills mid-row).
+fn limited(program: &Path, kib: u64) -> Command {
+    let mut c = Command::new("bash");
+    c.args([
+        "-c",
+        &format!("trap '' XFSZ; ulimit -f {kib}; exec \"$0\" \"$@\""),
+        program.to_str().unwrap(),
+    ]);
+    c
+}
+
+/// Starts the three daemons directly, controller first; `controller_kib` puts the controller under
+/// a file-size limit.
+fn spawn_all(
+    cfg: &str,
+    out: &Path,
+    prefix: &str,
+    extra: &[&str],
+    controller_kib: Option<u64>,
+) -> Vec<Child> {
+    let clean = Command::new(bin_dir().join("rths"))
+        .args(["clean", "--ipc-prefix", prefix])
+        .status()
+        .unwrap();
+    assert!(clean.success());
+    std::fs::create_dir_all(out).unwrap();
+    ROLES
+        .iter()
+        .map(|role| {
+            let log = std::fs::File::create(out.join(format!("{role}.log"))).unwrap();
+            let program = bin_dir().join(format!("rths-{role}"));
+            let mut c = match controller_kib {
+                Some(kib) if *role == "controller" => limited(&program, kib),
+                _ => Command::new(&program),
+            };
+            c.args(["--config", cfg, "--ipc-prefix", prefix, "--pacing", "free"])
+                .args(["--out", out.to_str().unwrap()])
+                .args(extra)
+                .stderr(Stdio::from(log))
+                .spawn()
+                .unwrap()
+        })
+        .collect()
+}
+
+/// Waits for every child up to `limit` and returns their exit codes; kills them if they hang.
+fn wait_all(children: &mut [Child], limit: Duration) -> Vec<Option<i32>> {
+    let start = Instant::now();
+    children
+        .iter_mut()
+        .enumerate()
+        .map(|(i, child)| {
+            loop {
+                if let Some(status) = child.try_wait().unwrap() {
+                    break status.code();
+                }
+                if start.elapsed() > limit {
+                    let _ = child.kill();
+                    panic!("{} did not stop within {limit:?}", ROLES[i]);
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        })
+        .collect()
+}
+
+/// Every line of samples.csv has all its columns and the file ends on a newline.
+fn ends_on_a_whole_row(path: &Path) -> bool {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let mut lines = text.lines();
+    let header = lines.next().map_or(0, |h| h.split(',').count());
+    header > 0 && text.ends_with('\n') && lines.all(|l| l.split(',').count() == header)
+}
+
+/// A run of `seconds` of the paper's test (bounded, so that a failure of the code under test ends).
+fn short_config(dir: &Path, seconds: f64) -> String {
+    config(dir, true, |c| c.test.duration_s = Some(seconds))
+}
+
+#[test]
+fn a_full_disk_stops_the_test_at_once_names_the_cause_and_writes_an_incomplete_summary() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_config(dir.path(), 30.0);
+    let out = dir.path().join("full");
+    std::fs::create_dir_all(&out).unwrap();
+    // Every write to /dev/full fails with ENOSPC, as on a full disk.
+    std::os::unix::fs::symlink("/dev/full", out.join("samples.csv")).unwrap();
+    let started = Instant::now();
+    let mut children = spawn_all(&cfg, &out, "h1_full_", &[], None);
+    let codes = wait_all(&mut children, Duration::from_secs(120));
+    let took = started.elapsed();
+    let log = logs(&out);
+    assert_eq!(codes, [Some(1), Some(0), Some(0)], "{log}");
+    let controller = std::fs::read_to_string(out.join("controller.log")).unwrap();
+    assert!(
+        controller.contains("results could not be written")
+            && controller.contains("No space left on device"),
+        "{controller}"
+    );
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["complete"], false, "{s}");
+    assert_eq!(s["stop_reason"], "write-failed", "{s}");
+    assert_eq!(s["test_state"], "latched", "{s}");
+    let reason = s["incomplete_reason"].as_str().unwrap();
+    assert!(reason.contains("No space left on device"), "{reason}");
+    // The first flush fails (20 ms in): the loop stopped long before the ring could overflow, and
+    // the rig ramped to its hold.
+    let hold = &s["safe_hold"];
+    let from = hold["from_tick"].as_u64().unwrap();
+    eprintln!(
+        "full disk: stopped at tick {from} of {}, hold after {} s, all three ended {took:?} after start",
+        30 * 4096,
+        hold["seconds"]
+    );
+    assert!(from < RING_SAMPLES, "stopped at tick {from}");
+    assert_eq!(hold["ramp_ticks"], 1024, "{s}");
+    assert!(hold["seconds"].as_f64().unwrap() < 1.0, "{hold}");
+}
+
+#[test]
+fn a_write_that_fails_part_way_leaves_samples_ending_on_a_whole_row() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_config(dir.path(), 30.0);
+    let out = dir.path().join("fsize");
+    // 200 KiB: about a thousand rows, the limit falling inside one.
+    let mut children = spawn_all(&cfg, &out, "h1_fsize_", &[], Some(200));
+    let codes = wait_all(&mut children, Duration::from_secs(120));
+    let log = logs(&out);
+    assert_eq!(codes, [Some(1), Some(0), Some(0)], "{log}");
+    assert!(log.contains("File too large"), "{log}");
+    let samples = out.join("samples.csv");
+    let kept = rows(&out);
+    let len = std::fs::metadata(&samples).unwrap().len();
+    eprintln!("file-size limit: {kept} whole rows kept, {len} bytes of 204800");
+    assert!(kept > 500, "{kept} rows");
+    assert!(len < 200 * 1024, "cut back from the limit: {len} bytes");
+    assert!(ends_on_a_whole_row(&samples), "a torn last row");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["complete"], false, "{s}");
+    assert!(
+        s["incomplete_reason"]
+            .as_str()
+            .unwrap()
+            .contains(&format!("{kept} whole rows kept")),
+        "{s}"
+    );
+    // The file reads back: a summary can be rebuilt from it.
+    let o = rths(&[
+        "recover",
+        out.to_str().unwrap(),
+        "--config",
+        &cfg,
+        "--reason",
+        "disk full",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        json(&out.join("summary.json"))["ticks"].as_u64(),
+        Some(kept)
+    );
+}
+
+#[test]
+fn rths_simulate_fails_on_a_full_disk_and_leaves_whole_rows() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_config(dir.path(), 4.0);
+    let full = dir.path().join("full");
+    std::fs::create_dir_all(&full).unwrap();
+    std::os::unix::fs::symlink("/dev/full", full.join("samples.csv")).unwrap();
+    let o = rths(&[
+        "simulate",
+        "--config",
+        &cfg,
+        "--out",
+        full.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("No space left on device"),
+        "{}",
+        stderr(&o)
+    );
+
+    let part = dir.path().join("part");
+    let o = limited(&bin_dir().join("rths"), 200)
+        .args([
+            "simulate",
+            "--config",
+            &cfg,
+            "--out",
+            part.to_str().unwrap(),
+        ])
+        .current_dir(common::root())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("File too large"), "{}", stderr(&o));
+    assert!(
+        ends_on_a_whole_row(&part.join("samples.csv")),
+        "a torn last row"
+    );
+    assert!(rows(&part) > 500);
+}

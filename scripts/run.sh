@@ -3,21 +3,24 @@
 #
 #   scripts/run.sh [CONFIG] [--compensator none|iff|ambc] [--force-tracking] [--rig virtual|ideal|udp]
 #                  [--pacing realtime|free] [--overrun wait|hold|abort] [--duration SECONDS]
-#                  [--record FILE] [--scale X] [--no-noise] [--seed N] [--out DIR] [--ipc-prefix NAME]
+#                  [--record FILE] [--scale X] [--no-noise] [--seed N] [--out DIR] [--replace]
+#                  [--ipc-prefix NAME]
 #
 # Builds in release if needed, removes what a crashed earlier run left in iceoryx2, starts
 # controller, numerical-substructure and plant-sim (the clock last), waits, stops all three on
 # Ctrl-C, prints the summary, and exits non-zero if any daemon failed. Results go to
-# runs/<UTC timestamp>-<config name>/ unless --out says otherwise.
+# runs/<UTC timestamp>-<config name>/ unless --out says otherwise; a directory holding an earlier
+# run is refused (exit 2) unless --replace, which removes that run's files first.
 set -uo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
 
-usage() { sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; }
 
 config=configs/paper.toml
 out=""
 prefix="rths_"
+replace=()
 overrides=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -26,6 +29,7 @@ while [ $# -gt 0 ]; do
       [ $# -ge 2 ] || { echo "run.sh: $1 needs a value" >&2; exit 2; }
       overrides+=("$1" "$2"); shift 2 ;;
     --force-tracking|--no-noise) overrides+=("$1"); shift ;;
+    --replace) replace=(--replace); shift ;;
     --out) [ $# -ge 2 ] || { echo "run.sh: --out needs a value" >&2; exit 2; }; out="$2"; shift 2 ;;
     --ipc-prefix) [ $# -ge 2 ] || { echo "run.sh: --ipc-prefix needs a value" >&2; exit 2; }; prefix="$2"; shift 2 ;;
     -*) echo "run.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
@@ -35,6 +39,23 @@ done
 [ -f "$config" ] || { echo "run.sh: config $config not found" >&2; exit 2; }
 name="$(basename "$config" .toml)"
 [ -n "$out" ] || out="runs/$(date -u +%Y%m%dT%H%M%SZ)-$name"
+
+# Checked once, up front, before the daemons' logs are opened there: an earlier run's files are
+# refused, or removed with --replace, so that nothing old is left beside the new results.
+if [ -d "$out" ]; then
+  earlier=()
+  for f in summary.json samples.csv config.toml "$out"/*.json "$out"/*.log; do
+    f="$(basename "$f")"
+    [ -f "$out/$f" ] && [ ! -L "$out/$f" ] && earlier+=("$f")
+  done
+  if [ "${#earlier[@]}" -gt 0 ]; then
+    if [ "${#replace[@]}" -eq 0 ]; then
+      echo "run.sh: $out holds ${earlier[0]} from an earlier run; pass --replace to overwrite" >&2
+      exit 2
+    fi
+    for f in "${earlier[@]}"; do rm -f "$out/$f" || exit 1; done
+  fi
+fi
 
 # RTHS_BIN_DIR runs binaries built elsewhere (the tests use the debug build); else build release.
 if [ -n "${RTHS_BIN_DIR:-}" ]; then
@@ -47,7 +68,7 @@ mkdir -p "$out" || exit 1
 "$bin/rths" clean --ipc-prefix "$prefix" || exit 1
 
 export RTHS_GIT_COMMIT="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
-args=(--config "$config" "${overrides[@]}" --out "$out" --ipc-prefix "$prefix")
+args=(--config "$config" "${overrides[@]}" "${replace[@]}" --out "$out" --ipc-prefix "$prefix")
 roles=(controller numerical-substructure plant-sim)
 pids=()
 for role in "${roles[@]}"; do

@@ -5,7 +5,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
-use common::{bin_dir, config, json, logs, rows, rths, stderr};
+use common::{bin_dir, config, json, logs, rows, rths, run_sh, stderr};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
@@ -225,4 +225,78 @@ fn rths_simulate_fails_on_a_full_disk_and_leaves_whole_rows() {
         "a torn last row"
     );
     assert!(rows(&part) > 500);
+}
+
+#[test]
+fn an_earlier_run_is_refused_unless_replace_is_given_and_replace_leaves_nothing_old() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_config(dir.path(), 1.0);
+    let out = dir.path().join("run");
+    let out_s = out.to_str().unwrap();
+    let first = rths(&["simulate", "--config", &cfg, "--out", out_s]);
+    assert!(first.status.success(), "{}", stderr(&first));
+    let before = std::fs::read(out.join("summary.json")).unwrap();
+
+    // rths simulate, run.sh and the controller each refuse it, with a line naming what it holds.
+    let again = rths(&["simulate", "--config", &cfg, "--out", out_s]);
+    assert_eq!(again.status.code(), Some(2), "{}", stderr(&again));
+    let said =
+        format!("{out_s} holds summary.json from an earlier run; pass --replace to overwrite");
+    assert!(stderr(&again).contains(&said), "{}", stderr(&again));
+    let run = run_sh(&[&cfg, "--pacing", "free", "--out", out_s], "h1_refuse_");
+    assert_eq!(run.status.code(), Some(2), "{}", stderr(&run));
+    assert!(stderr(&run).contains(&said), "{}", stderr(&run));
+    assert!(
+        !out.join("controller.log").exists(),
+        "refused before any daemon started"
+    );
+    let controller = Command::new(bin_dir().join("rths-controller"))
+        .args([
+            "--config",
+            &cfg,
+            "--ipc-prefix",
+            "h1_refuse_",
+            "--out",
+            out_s,
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(controller.status.code(), Some(2), "{}", stderr(&controller));
+    assert!(
+        stderr(&controller).contains(&said),
+        "{}",
+        stderr(&controller)
+    );
+    assert_eq!(
+        std::fs::read(out.join("summary.json")).unwrap(),
+        before,
+        "the earlier run is untouched"
+    );
+
+    // With --replace the earlier run's files go first: a stale report does not survive.
+    std::fs::write(out.join("old-stage.json"), "{}").unwrap();
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    let run = run_sh(
+        &[&cfg, "--pacing", "free", "--out", out_s, "--replace"],
+        "h1_replace_",
+    );
+    assert!(run.status.success(), "{}\n{}", stderr(&run), logs(&out));
+    assert!(
+        !out.join("old-stage.json").exists(),
+        "a stale report was left"
+    );
+    assert!(out.join("notes.txt").exists(), "only run files are removed");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["complete"], true, "{s}");
+    assert!(
+        s.get("ring_us").is_some(),
+        "the daemons' summary, not the offline one: {s}"
+    );
+    let again = rths(&["simulate", "--config", &cfg, "--out", out_s, "--replace"]);
+    assert!(again.status.success(), "{}", stderr(&again));
+    assert!(
+        !out.join("controller.log").exists(),
+        "the daemons' files are gone"
+    );
 }

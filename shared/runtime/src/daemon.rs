@@ -42,6 +42,9 @@ pub struct DaemonArgs {
     /// Prefix of every iceoryx2 resource, so that two benches on one host stay apart.
     #[arg(long, default_value = "rths_")]
     pub ipc_prefix: String,
+    /// Overwrite an earlier run in `--out` (the controller refuses one otherwise).
+    #[arg(long)]
+    pub replace: bool,
 }
 
 /// A daemon's loaded test: the config as run, its ground motion, its iceoryx2 node and stop flag.
@@ -81,6 +84,17 @@ impl Daemon {
                 "create run directory {}",
                 dir.display()
             )))?;
+            // The controller writes the results: it refuses an earlier run's, or with --replace
+            // removes its summary and reports (the logs are open already, run.sh checked them).
+            if role == Role::Controller {
+                use crate::run_dir::claim_run_dir;
+                if args.replace {
+                    // samples.csv is truncated when the writer creates it.
+                    claim_run_dir(dir, true, |n| n.ends_with(".json"))?;
+                } else {
+                    claim_run_dir(dir, false, |n| n == "samples.csv" || n == "summary.json")?;
+                }
+            }
         }
         Ok(Daemon {
             role,

@@ -150,6 +150,14 @@ pub enum DaemonError {
         /// The OS error.
         source: std::io::Error,
     },
+    /// The run directory holds an earlier run's results.
+    #[error("{} holds {file} from an earlier run; pass --replace to overwrite", dir.display())]
+    RunDirInUse {
+        /// The run directory.
+        dir: std::path::PathBuf,
+        /// The earlier run's file found there.
+        file: String,
+    },
     /// SIGINT or SIGTERM before the test started.
     #[error("interrupted before the test started")]
     Interrupted,
@@ -185,7 +193,9 @@ impl DaemonError {
     /// The process exit code of this error.
     pub fn exit(&self) -> Exit {
         match self {
-            DaemonError::Input(_) | DaemonError::ConfigMismatch { .. } => Exit::BadInput,
+            DaemonError::Input(_)
+            | DaemonError::ConfigMismatch { .. }
+            | DaemonError::RunDirInUse { .. } => Exit::BadInput,
             DaemonError::Diverged { .. } => Exit::Diverged,
             DaemonError::Peer { .. } | DaemonError::Rig { .. } => Exit::PeerOrRig,
             DaemonError::Overrun { .. } => Exit::Overrun,

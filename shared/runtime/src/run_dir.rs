@@ -124,6 +124,52 @@ impl RealtimeSummary {
     }
 }
 
+/// Whether `name` is a file a run writes into its directory: samples, summary, config, each
+/// daemon's report (`*.json`) and log (`*.log`).
+fn is_run_file(name: &str) -> bool {
+    name == "samples.csv"
+        || name == "config.toml"
+        || name.ends_with(".json")
+        || name.ends_with(".log")
+}
+
+/// The earlier run's files in `dir` that `keep` selects, the summary first: regular files only,
+/// so that a link the user put there on purpose (samples.csv onto another disk) is written through,
+/// never taken for results or removed.
+pub fn earlier_run_files(dir: &Path, keep: impl Fn(&str) -> bool) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+        .filter_map(|e| e.file_name().into_string().ok())
+        .filter(|n| is_run_file(n) && keep(n))
+        .collect();
+    names.sort_by_key(|n| (n != "summary.json", n != "samples.csv", n.clone()));
+    names
+}
+
+/// Makes `dir` ready for a new run: refused (exit 2) when it holds an earlier run's files selected
+/// by `keep`, unless `replace`, which removes them so that nothing old is left beside new results.
+pub fn claim_run_dir(
+    dir: &Path,
+    replace: bool,
+    keep: impl Fn(&str) -> bool,
+) -> Result<(), DaemonError> {
+    let earlier = earlier_run_files(dir, keep);
+    match earlier.first() {
+        None => Ok(()),
+        Some(file) if !replace => Err(DaemonError::RunDirInUse {
+            dir: dir.to_path_buf(),
+            file: file.clone(),
+        }),
+        Some(_) => earlier.iter().try_for_each(|f| {
+            std::fs::remove_file(dir.join(f))
+                .map_err(DaemonError::io(format!("remove {}", dir.join(f).display())))
+        }),
+    }
+}
+
 /// Reads the report of daemon `role` from a run directory, if it is there and readable.
 pub fn read_report(dir: &Path, role: Role) -> Option<StageReport> {
     let text = std::fs::read_to_string(dir.join(format!("{}.json", role.name()))).ok()?;

@@ -21,6 +21,9 @@ pub struct Args {
     /// Print the summary as one JSON object on stdout.
     #[arg(long)]
     json: bool,
+    /// Overwrite an earlier run in `--out` (refused otherwise): its files are removed first.
+    #[arg(long)]
+    replace: bool,
 }
 
 /// Runs the test, writes the run directory if asked, prints the summary; a run that ended early
@@ -45,6 +48,7 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         Some(dir) => {
             let what = || format!("write results to {}", dir.display());
             std::fs::create_dir_all(dir).map_err(ToolError::io(what()))?;
+            rths_runtime::run_dir::claim_run_dir(dir, args.replace, |_| true)?;
             std::fs::write(dir.join("config.toml"), config.to_toml())
                 .map_err(ToolError::io(what()))?;
             let file = File::create(dir.join("samples.csv")).map_err(ToolError::io(what()))?;

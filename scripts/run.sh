@@ -120,7 +120,9 @@ done
 
 # A controller that died wrote no summary: rebuild one from the samples kept, marked incomplete.
 if [ ! -f "$out/summary.json" ] && [ -f "$out/samples.csv" ] && [ -n "$first_failed" ]; then
-  "$bin/rths" recover "$out" --config "$config" --reason "$first_failed failed first (exit $first_code)" || true
+  # The config as run (with the command line's overrides) when the controller got to write it.
+  as_run=(--config "$config"); [ -f "$out/config.toml" ] && as_run=()
+  "$bin/rths" recover "$out" "${as_run[@]}" --reason "$first_failed failed first (exit $first_code)" || true
 fi
 if [ -f "$out/summary.json" ]; then
   "$bin/rths" summary "$out"

@@ -117,12 +117,9 @@ fn kill_9_of_each_daemon_is_seen_dead_by_its_peers_long_before_any_timeout() {
             // The controller survived: it wrote the summary, marked incomplete.
             let s = json(&out.join("summary.json"));
             assert_eq!(s["complete"], false, "{s}");
-            let state = if role == "plant-sim" {
-                serde_json::Value::Null // it died: no report
-            } else {
-                "latched".into()
-            };
-            assert_eq!(s["test_state"], state, "{role}");
+            // Latched whoever died, plant-sim too (it wrote no report): the outcome says it.
+            assert_eq!(s["test_state"], "latched", "{role}");
+            assert_eq!(s["status"], "peer-failed", "{role}");
             assert!(
                 rows(&out) >= tick - 2,
                 "{role}: samples up to the kill are kept"

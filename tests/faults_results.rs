@@ -300,3 +300,117 @@ fn an_earlier_run_is_refused_unless_replace_is_given_and_replace_leaves_nothing_
         "the daemons' files are gone"
     );
 }
+
+/// The summary's status, completeness and final state agree (one outcome says all three).
+fn agrees(s: &serde_json::Value) {
+    let status = s["status"].as_str().unwrap();
+    assert_eq!(s["complete"] == true, status == "completed", "{s}");
+    let done = matches!(status, "completed" | "interrupted");
+    let state = if done { "done" } else { "latched" };
+    assert_eq!(s["test_state"], state, "{s}");
+}
+
+#[test]
+fn a_summary_says_one_thing_about_how_the_test_ended() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_config(dir.path(), 12.0);
+    let planned = 12 * 4096 + 1;
+
+    // A stop signal to plant-sim: a ramp-out, interrupted.
+    let out = dir.path().join("term");
+    let mut children = spawn_all(&cfg, &out, "h1_term_", &[], None);
+    common::wait_for_ticks(&out, 6_000);
+    common::send_signal(children[2].id(), 15);
+    let codes = wait_all(&mut children, Duration::from_secs(60));
+    assert_eq!(codes, [Some(0), Some(0), Some(0)], "{}", logs(&out));
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["status"], "interrupted", "{s}");
+    assert_eq!(s["exit_code"], 130, "{s}");
+    assert_eq!(s["ticks_planned"], planned, "{s}");
+    agrees(&s);
+
+    // plant-sim killed: the others stop, the summary blames it and says the test latched.
+    let out = dir.path().join("kill-plant");
+    let mut children = spawn_all(&cfg, &out, "h1_kplant_", &[], None);
+    common::wait_for_ticks(&out, 6_000);
+    common::send_signal(children[2].id(), 9);
+    let codes = wait_all(&mut children, Duration::from_secs(60));
+    assert_eq!(codes, [Some(4), Some(4), None], "{}", logs(&out));
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["status"], "peer-failed", "{s}");
+    assert_eq!(s["culprit"], "plant-sim", "{s}");
+    assert_eq!(s["exit_code"], 4, "{s}");
+    agrees(&s);
+
+    // The controller killed: the summary is rebuilt from the config as run (12 s, not the
+    // record's 41 s) and says how many ticks it holds.
+    let out = dir.path().join("kill-controller");
+    let mut children = spawn_all(&cfg, &out, "h1_kctl_", &[], None);
+    common::wait_for_ticks(&out, 6_000);
+    common::send_signal(children[0].id(), 9);
+    let codes = wait_all(&mut children, Duration::from_secs(60));
+    assert_eq!(codes, [None, Some(4), Some(4)], "{}", logs(&out));
+    let o = rths(&[
+        "recover",
+        out.to_str().unwrap(),
+        "--reason",
+        "controller died",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = json(&out.join("summary.json"));
+    let kept = rows(&out);
+    assert_eq!(s["ticks"].as_u64(), Some(kept), "{s}");
+    assert_eq!(s["ticks_planned"], planned, "{s}");
+    let reason = s["incomplete_reason"].as_str().unwrap();
+    assert!(
+        reason.contains(&format!("{kept} of {planned} ticks recorded")),
+        "{reason}"
+    );
+    assert_eq!(s["status"], "incomplete", "{s}");
+    agrees(&s);
+    let said = rths(&["summary", out.to_str().unwrap()]);
+    assert!(
+        String::from_utf8_lossy(&said.stdout).contains(&format!("{kept} of {planned} ticks")),
+        "{}",
+        String::from_utf8_lossy(&said.stdout)
+    );
+}
+
+#[test]
+fn recover_refuses_a_completed_run_and_never_drops_what_its_summary_said() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_config(dir.path(), 1.0);
+    let out = dir.path().join("done");
+    let o = common::run_sh_command(
+        &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
+        "h1_rec_",
+    )
+    .env("RTHS_GIT_COMMIT", "")
+    .output()
+    .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let before = json(&out.join("summary.json"));
+    assert_eq!(before["complete"], true, "{before}");
+    agrees(&before);
+    let dir_s = out.to_str().unwrap();
+    let o = rths(&["recover", dir_s, "--reason", "by mistake"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
+    assert_eq!(json(&out.join("summary.json")), before, "untouched");
+
+    let o = rths(&["recover", dir_s, "--reason", "rebuilt", "--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let after = json(&out.join("summary.json"));
+    for key in before.as_object().unwrap().keys() {
+        assert!(
+            !after[key].is_null() || before[key].is_null(),
+            "{key} dropped: {after}"
+        );
+    }
+    assert!(before["snr_db"].is_number(), "{before}");
+    assert_eq!(after["snr_db"], before["snr_db"]);
+    assert_eq!(after["git_commit"], before["git_commit"]);
+    agrees(&after);
+}

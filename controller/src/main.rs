@@ -110,6 +110,11 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let d = Daemon::load(Role::Controller, &args.daemon)?;
     let c = &d.config;
     let samples_path = d.out.as_ref().map(|dir| dir.join("samples.csv"));
+    if let Some(dir) = &d.out {
+        // Written first, so that a run whose controller dies is recovered with the config as run.
+        std::fs::write(dir.join("config.toml"), c.to_toml())
+            .map_err(DaemonError::io("write config.toml"))?;
+    }
     // Started before the loop raises its priority, so that the writer stays an ordinary thread.
     let recorder = SampleRecorder::start(samples_path.as_deref(), c)
         .map_err(DaemonError::io("start the samples writer"))?;
@@ -166,13 +171,11 @@ fn run(args: Args) -> Result<(), DaemonError> {
         {
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
-        std::fs::write(dir.join("config.toml"), c.to_toml())
-            .map_err(DaemonError::io("write config.toml"))?;
         let full = realtime_summary(
             &summary,
             c,
             dir,
-            end.reason,
+            (end.reason, end.culprit),
             d.ticks(),
             &git_commit(),
             &kernel(),

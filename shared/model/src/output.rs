@@ -147,8 +147,16 @@ pub enum Status {
     EnvelopeTrip,
     /// A health check tripped.
     HealthTrip,
-    /// Rebuilt after a crash from the samples that reached the disk.
+    /// Rebuilt after a crash from the samples that reached the disk, or samples were lost.
     Incomplete,
+    /// Stopped by SIGINT or SIGTERM (through the daemons): ramped out.
+    Interrupted,
+    /// Too many consecutive late commands under `overrun = "abort"`.
+    Overrun,
+    /// A daemon failed (died, went silent) and the others stopped.
+    PeerFailed,
+    /// The results could not be written.
+    WriteFailed,
 }
 
 /// The summary of one run, as `rths simulate --json` prints it and `summary.json` holds it.

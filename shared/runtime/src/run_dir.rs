@@ -1,7 +1,7 @@
 //! A run directory of the three daemons: the merged `summary.json`, and its recovery after a crash.
 
 use crate::daemon::{ClockReport, SafeHold, StageReport, write_json};
-use crate::error::DaemonError;
+use crate::error::{DaemonError, Exit};
 use crate::ipc::{Role, StopReason};
 use rths_model::config::{Config, RealtimeSection};
 use rths_model::output::{SampleSink, Status, Summary, for_each_sample};
@@ -27,11 +27,20 @@ pub struct RealtimeSummary {
     pub safe_hold: Option<SafeHold>,
     /// Why the test stopped.
     pub stop_reason: StopReason,
-    /// The state the test ended in, as plant-sim saw it.
+    /// The daemon that failed, when one did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub culprit: Option<Role>,
+    /// The exit code of the run (run.sh's, the first daemon to fail).
+    #[serde(default)]
+    pub exit_code: Option<u8>,
+    /// The state the test ended in: done after a ramp-out, latched after a fault.
     #[serde(default)]
     pub test_state: Option<TestState>,
     /// Whether every tick of the record ran and was recorded.
     pub complete: bool,
+    /// The ticks the test was to run (its record and duration at the config's rate).
+    #[serde(default)]
+    pub ticks_planned: Option<usize>,
     /// Why not, when it is not.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub incomplete_reason: Option<String>,
@@ -95,11 +104,110 @@ impl From<ClockReport> for ClockSummary {
     }
 }
 
+/// How a test through the daemons ended: the one value a summary's status, completeness, final
+/// state and exit code derive from, so that they cannot disagree.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunOutcome {
+    /// Every tick of the record ran and was recorded.
+    Completed,
+    /// SIGINT or SIGTERM: the rig ramped out, the results so far are kept.
+    StoppedBySignal,
+    /// A fault stopped it (latched): why, and the daemon that failed when one did.
+    Failed {
+        /// The stop reason that went round the ring.
+        reason: StopReason,
+        /// The daemon that failed, if known.
+        culprit: Option<Role>,
+    },
+    /// Rebuilt by `rths recover` after the controller died.
+    Recovered,
+}
+
+impl RunOutcome {
+    /// The outcome of a test that stopped for `reason` after recording `ticks` of `total`.
+    pub fn of(reason: StopReason, culprit: Option<Role>, ticks: usize, total: usize) -> Self {
+        match reason {
+            StopReason::Completed if ticks == total => RunOutcome::Completed,
+            StopReason::Interrupted => RunOutcome::StoppedBySignal,
+            _ => RunOutcome::Failed { reason, culprit },
+        }
+    }
+
+    /// The status a summary says.
+    pub fn status(&self) -> Status {
+        match self {
+            RunOutcome::Completed => Status::Completed,
+            RunOutcome::StoppedBySignal => Status::Interrupted,
+            RunOutcome::Recovered => Status::Incomplete,
+            RunOutcome::Failed { reason, .. } => match reason {
+                StopReason::Diverged => Status::Diverged,
+                StopReason::Overrun => Status::Overrun,
+                StopReason::EnvelopeTrip => Status::EnvelopeTrip,
+                StopReason::HealthTrip => Status::HealthTrip,
+                StopReason::WriteFailed => Status::WriteFailed,
+                // A record that ended short of its ticks lost some on the way.
+                StopReason::Completed => Status::Incomplete,
+                StopReason::PeerFailed | StopReason::Interrupted => Status::PeerFailed,
+            },
+        }
+    }
+
+    /// The state the test ended in.
+    pub fn test_state(&self) -> TestState {
+        match self {
+            RunOutcome::Completed | RunOutcome::StoppedBySignal => TestState::Done,
+            RunOutcome::Failed { .. } | RunOutcome::Recovered => TestState::Latched,
+        }
+    }
+
+    /// The run's exit code, from the one table.
+    pub fn exit(&self) -> Exit {
+        match self {
+            RunOutcome::Completed => Exit::Success,
+            RunOutcome::StoppedBySignal => Exit::Interrupted,
+            RunOutcome::Recovered => Exit::PeerOrRig,
+            RunOutcome::Failed { reason, .. } => match reason {
+                StopReason::Diverged => Exit::Diverged,
+                StopReason::Overrun => Exit::Overrun,
+                StopReason::EnvelopeTrip => Exit::Envelope,
+                StopReason::HealthTrip => Exit::Health,
+                StopReason::WriteFailed | StopReason::Completed => Exit::Failure,
+                StopReason::PeerFailed | StopReason::Interrupted => Exit::PeerOrRig,
+            },
+        }
+    }
+
+    /// The daemon to blame, if one failed.
+    pub fn culprit(&self) -> Option<Role> {
+        match self {
+            RunOutcome::Failed { culprit, .. } => *culprit,
+            _ => None,
+        }
+    }
+}
+
 impl RealtimeSummary {
+    /// Sets everything that says how the test ended from `outcome`.
+    pub fn with_outcome(mut self, outcome: &RunOutcome) -> Self {
+        self.run.status = outcome.status();
+        self.complete = *outcome == RunOutcome::Completed;
+        self.test_state = Some(outcome.test_state());
+        self.exit_code = Some(outcome.exit().code());
+        self.culprit = outcome.culprit();
+        self.recovered = *outcome == RunOutcome::Recovered;
+        self
+    }
+
     /// The same summary of a run whose samples writer lost `n` samples (it fell seconds behind):
     /// incomplete whenever any was lost.
     pub fn with_lost_samples(mut self, n: u64) -> Self {
         if n > 0 {
+            if self.complete {
+                self = self.with_outcome(&RunOutcome::Failed {
+                    reason: StopReason::Completed,
+                    culprit: None,
+                });
+            }
             self.complete = false;
             let before = self.incomplete_reason.take();
             self.incomplete_reason = Some(match before {
@@ -116,7 +224,10 @@ impl RealtimeSummary {
     /// error in words): incomplete, for that reason.
     pub fn with_write_error(mut self, error: Option<String>) -> Self {
         if let Some(e) = error {
-            self.complete = false;
+            self = self.with_outcome(&RunOutcome::Failed {
+                reason: StopReason::WriteFailed,
+                culprit: Some(Role::Controller),
+            });
             self.incomplete_reason = Some(e.clone());
             self.errors.insert(Role::Controller, e);
         }
@@ -181,18 +292,22 @@ pub fn realtime_summary(
     base: &Summary,
     config: &Config,
     dir: &Path,
-    reason: StopReason,
+    (reason, culprit): (StopReason, Option<Role>),
     total_ticks: usize,
     git_commit: &str,
     kernel: &str,
 ) -> RealtimeSummary {
+    let outcome = RunOutcome::of(reason, culprit, base.ticks, total_ticks);
     let mut s = RealtimeSummary {
         run: base.clone(),
         clock: None,
         safe_hold: None,
         stop_reason: reason,
+        culprit: None,
+        exit_code: None,
         test_state: None,
-        complete: reason == StopReason::Completed && base.ticks == total_ticks,
+        complete: false,
+        ticks_planned: Some(total_ticks),
         incomplete_reason: None,
         errors: BTreeMap::new(),
         compute_us: BTreeMap::new(),
@@ -216,11 +331,11 @@ pub fn realtime_summary(
             s.errors.insert(role, e);
         }
         if role == Role::PlantSim {
-            s.test_state = Some(report.final_state);
             s.safe_hold = report.safe_hold;
             s.clock = report.clock.map(ClockSummary::from);
         }
     }
+    let mut s = s.with_outcome(&outcome);
     if !s.complete {
         s.incomplete_reason = Some(format!(
             "{}: {} of {total_ticks} ticks recorded",
@@ -233,7 +348,8 @@ pub fn realtime_summary(
 
 /// Rebuilds `summary.json` for a run whose controller died before writing it: the criteria over the
 /// samples that reached `samples.csv`, the reports that exist, marked incomplete with `reason`.
-/// Returns the number of samples recovered.
+/// What an earlier summary of the run said and the samples cannot (the SNR needs the noise-free
+/// force, the commit the binaries were built from) is kept. Returns the number of samples recovered.
 pub fn recover_summary(dir: &Path, config: &Config, reason: &str) -> Result<usize, DaemonError> {
     let mut sink = SampleSink::<std::io::Sink>::new(config, None);
     for_each_sample(&dir.join("samples.csv"), |s| {
@@ -252,19 +368,39 @@ pub fn recover_summary(dir: &Path, config: &Config, reason: &str) -> Result<usiz
         &base,
         config,
         dir,
-        StopReason::PeerFailed,
+        (StopReason::PeerFailed, None),
         total,
         &git,
         "unknown",
-    );
-    s.run.status = Status::Incomplete;
-    s.complete = false;
+    )
+    .with_outcome(&RunOutcome::Recovered);
     s.incomplete_reason = Some(format!("{reason}; {n} of {total} ticks recorded"));
-    s.recovered = true;
     if !dir.join("config.toml").exists() {
         std::fs::write(dir.join("config.toml"), config.to_toml())
             .map_err(DaemonError::io("write config.toml"))?;
     }
-    write_json(&dir.join("summary.json"), &s)?;
+    let path = dir.join("summary.json");
+    let mut value = serde_json::to_value(&s).map_err(|e| DaemonError::Io {
+        what: "serialise summary.json".into(),
+        source: e.into(),
+    })?;
+    let earlier = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    if let (Some(serde_json::Value::Object(old)), serde_json::Value::Object(new)) =
+        (earlier, &mut value)
+    {
+        for (key, v) in old {
+            let unknown = match new.get(&key) {
+                None | Some(serde_json::Value::Null) => true,
+                Some(serde_json::Value::String(s)) => s == "unknown",
+                Some(_) => false,
+            };
+            if unknown {
+                new.insert(key, v);
+            }
+        }
+    }
+    write_json(&path, &value)?;
     Ok(n)
 }

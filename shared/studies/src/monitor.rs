@@ -127,7 +127,7 @@ pub fn describe_run(dir: &Path) -> Result<String, String> {
             .map_or("-".to_string(), |x| format!("{x:.1}"))
     };
     let mut s = format!(
-        "{}\n  {} ({}), {}: {} ticks, J2 {} %, A2 {} %, tau_d {} ms, SNR {} dB, J4 {} %\n",
+        "{}\n  {} ({}), {}: {}{} ticks, J2 {} %, A2 {} %, tau_d {} ms, SNR {} dB, J4 {} %\n",
         dir.display(),
         v["test"].as_str().unwrap_or("?"),
         v["compensator"].as_str().unwrap_or("?"),
@@ -136,6 +136,9 @@ pub fn describe_run(dir: &Path) -> Result<String, String> {
             .or(v["status"].as_str())
             .unwrap_or("?"),
         v["ticks"],
+        v["ticks_planned"]
+            .as_u64()
+            .map_or(String::new(), |n| format!(" of {n}")),
         f("j2_pct"),
         f("a2_pct"),
         f("tau_d_ms"),

@@ -305,7 +305,8 @@ fn an_earlier_run_is_refused_unless_replace_is_given_and_replace_leaves_nothing_
 fn agrees(s: &serde_json::Value) {
     let status = s["status"].as_str().unwrap();
     assert_eq!(s["complete"] == true, status == "completed", "{s}");
-    let done = matches!(status, "completed" | "interrupted");
+    let done = matches!(status, "completed" | "interrupted")
+        || (status == "incomplete" && s["stop_reason"] == "completed");
     let state = if done { "done" } else { "latched" };
     assert_eq!(s["test_state"], state, "{s}");
 }

@@ -156,6 +156,8 @@ impl RunOutcome {
     pub fn test_state(&self) -> TestState {
         match self {
             RunOutcome::Completed | RunOutcome::StoppedBySignal => TestState::Done,
+            // Samples lost by a slow writer are no fault of the rig's: it ramped out.
+            RunOutcome::Failed { reason, .. } if !reason.is_fault() => TestState::Done,
             RunOutcome::Failed { .. } | RunOutcome::Recovered => TestState::Latched,
         }
     }
@@ -403,4 +405,45 @@ pub fn recover_summary(dir: &Path, config: &Config, reason: &str) -> Result<usiz
     }
     write_json(&path, &value)?;
     Ok(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_ending_gives_one_status_one_state_and_one_exit_code_that_agree() {
+        use StopReason::*;
+        let reasons = [
+            Completed,
+            Diverged,
+            Interrupted,
+            Overrun,
+            PeerFailed,
+            EnvelopeTrip,
+            HealthTrip,
+            WriteFailed,
+        ];
+        for reason in reasons {
+            for (ticks, total) in [(10, 10), (7, 10)] {
+                let o = RunOutcome::of(reason, None, ticks, total);
+                let complete = o == RunOutcome::Completed;
+                assert_eq!(
+                    complete,
+                    reason == Completed && ticks == total,
+                    "{reason:?}"
+                );
+                assert_eq!(o.status() == Status::Completed, complete, "{reason:?}");
+                assert_eq!(o.exit() == Exit::Success, complete, "{reason:?}");
+                assert_eq!(
+                    o.test_state() == TestState::Latched,
+                    reason.is_fault(),
+                    "{reason:?}: latched exactly after a fault"
+                );
+            }
+        }
+        let recovered = RunOutcome::Recovered;
+        assert_eq!(recovered.status(), Status::Incomplete);
+        assert_eq!(recovered.test_state(), TestState::Latched);
+    }
 }

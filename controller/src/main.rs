@@ -182,7 +182,12 @@ fn run(args: Args) -> Result<(), DaemonError> {
         )
         .with_lost_samples(dropped)
         .with_write_error(write_error.as_ref().map(ToString::to_string));
-        write_json(&dir.join("summary.json"), &full)?;
+        // After a failed write the samples' error is the one to name; the summary's is logged.
+        match (write_json(&dir.join("summary.json"), &full), &write_error) {
+            (Err(e), None) => return Err(e),
+            (Err(e), Some(_)) => tracing::error!(%e, "summary not written"),
+            (Ok(()), _) => {}
+        }
     }
     if let Some(e) = write_error {
         return Err(e);

@@ -380,8 +380,9 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
         rig_round_trip_us: plant.rig().round_trip_us(),
         wall_time_s: wall,
     });
-    // The report is on disk before the stop goes round, so the controller can merge it.
-    d.write_report(&report)?;
+    // The report is on disk before the stop goes round, so the controller can merge it; one that
+    // cannot be written (a full disk) fails plant-sim after the stop went round.
+    let report_error = d.write_report(&report).err();
     let final_state = if reason.is_fault() {
         TestState::Latched
     } else {
@@ -398,7 +399,7 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
         skipped = misses.skipped_ticks,
         "stopped"
     );
-    match (failure, reason) {
+    match (failure.or(report_error), reason) {
         (Some(e), _) => Err(e),
         (None, StopReason::Overrun) => Err(DaemonError::Overrun {
             misses: misses.consecutive,

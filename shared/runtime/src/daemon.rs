@@ -511,8 +511,9 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
             report.error = Some(t.to_string());
         }
     }
-    // The report is on disk before the stop goes on, so the controller can merge it.
-    d.write_report(&report)?;
+    // The report is on disk before the stop goes on, so the controller can merge it; one that
+    // cannot be written (a full disk) fails the daemon after the stop went on, not before.
+    let report_error = d.write_report(&report).err();
     if failure.is_none() {
         let _ = tx.send(stop_msg(k, reason, culprit));
     }
@@ -528,7 +529,7 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
         reason,
         culprit,
         own_stop,
-        failure,
+        failure: failure.or(report_error),
         wall_s,
     })
 }
@@ -539,7 +540,11 @@ pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), DaemonErro
         what: format!("serialise {}", path.display()),
         source: e.into(),
     })? + "\n";
-    std::fs::write(path, text).map_err(DaemonError::io(format!("write {}", path.display())))
+    std::fs::write(path, text).map_err(|e| {
+        // No empty or torn file is left to be read as a report or summary.
+        let _ = std::fs::remove_file(path);
+        DaemonError::io(format!("write {}", path.display()))(e)
+    })
 }
 
 /// What one daemon reports when it stops.

@@ -137,7 +137,7 @@ pub fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
 #[serde(rename_all = "kebab-case")]
 #[strum(serialize_all = "kebab-case")]
 pub enum Status {
-    /// Every tick ran (or, through the daemons, the test stopped without a fault of the rig's).
+    /// Every tick ran (and, through the daemons, was recorded).
     Completed,
     /// A signal left the divergence bound.
     Diverged,

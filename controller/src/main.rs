@@ -87,6 +87,11 @@ impl Follower for Controlling {
     fn telemetry(&self, m: &mut TelemetryMsg) {
         m.running_pct = self.running.pct();
     }
+
+    #[inline]
+    fn results_failed(&self) -> bool {
+        self.recorder.failed()
+    }
 }
 
 fn kernel() -> String {
@@ -105,6 +110,11 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let d = Daemon::load(Role::Controller, &args.daemon)?;
     let c = &d.config;
     let samples_path = d.out.as_ref().map(|dir| dir.join("samples.csv"));
+    if let Some(dir) = &d.out {
+        // Written first, so that a run whose controller dies is recovered with the config as run.
+        std::fs::write(dir.join("config.toml"), c.to_toml())
+            .map_err(DaemonError::io("write config.toml"))?;
+    }
     // Started before the loop raises its priority, so that the writer stays an ordinary thread.
     let recorder = SampleRecorder::start(samples_path.as_deref(), c)
         .map_err(DaemonError::io("start the samples writer"))?;
@@ -119,10 +129,23 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let end = run_follower(&d, &mut stage)?;
 
     let dropped = stage.recorder.dropped();
-    let recorded = stage
+    let written = stage
         .recorder
         .finish()
         .map_err(DaemonError::io("write samples.csv"))?;
+    let recorded = written.recorded;
+    // A write that failed stopped the test: the samples kept end on a whole row, the summary says
+    // why, and the controller fails with the OS's words for it.
+    let write_error = written.error.map(|source| DaemonError::Io {
+        what: format!(
+            "write {} (results could not be written; the test was stopped and the rig ramped to a safe hold{})",
+            samples_path.as_deref().unwrap_or(std::path::Path::new("samples.csv")).display(),
+            written.rows_kept.map_or(String::new(), |n| format!("; {n} whole rows kept"))
+        ),
+        source,
+    });
+    // Samples that found the ring full after the writer stopped are not lost by a slow writer.
+    let dropped = if write_error.is_some() { 0 } else { dropped };
     if dropped > 0 {
         tracing::error!(dropped, "the samples writer fell behind: samples lost");
     }
@@ -148,19 +171,26 @@ fn run(args: Args) -> Result<(), DaemonError> {
         {
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
-        std::fs::write(dir.join("config.toml"), c.to_toml())
-            .map_err(DaemonError::io("write config.toml"))?;
         let full = realtime_summary(
             &summary,
             c,
             dir,
-            end.reason,
+            (end.reason, end.culprit),
             d.ticks(),
             &git_commit(),
             &kernel(),
         )
-        .with_lost_samples(dropped);
-        write_json(&dir.join("summary.json"), &full)?;
+        .with_lost_samples(dropped)
+        .with_write_error(write_error.as_ref().map(ToString::to_string));
+        // After a failed write the samples' error is the one to name; the summary's is logged.
+        match (write_json(&dir.join("summary.json"), &full), &write_error) {
+            (Err(e), None) => return Err(e),
+            (Err(e), Some(_)) => tracing::error!(%e, "summary not written"),
+            (Ok(()), _) => {}
+        }
+    }
+    if let Some(e) = write_error {
+        return Err(e);
     }
     end.result(&d)
 }

@@ -43,6 +43,9 @@ pub struct DaemonArgs {
     /// Prefix of every iceoryx2 resource, so that two benches on one host stay apart.
     #[arg(long, default_value = "rths_")]
     pub ipc_prefix: String,
+    /// Overwrite an earlier run in `--out` (the controller refuses one otherwise).
+    #[arg(long)]
+    pub replace: bool,
 }
 
 /// A daemon's loaded test: the config as run, its ground motion, its iceoryx2 node and stop flag.
@@ -87,6 +90,17 @@ impl Daemon {
                 "create run directory {}",
                 dir.display()
             )))?;
+            // The controller writes the results: it refuses an earlier run's, or with --replace
+            // removes its summary and reports (the logs are open already, run.sh checked them).
+            if role == Role::Controller {
+                use crate::run_dir::claim_run_dir;
+                if args.replace {
+                    // samples.csv is truncated when the writer creates it.
+                    claim_run_dir(dir, true, |n| n.ends_with(".json"))?;
+                } else {
+                    claim_run_dir(dir, false, |n| n == "samples.csv" || n == "summary.json")?;
+                }
+            }
         }
         Ok(Daemon {
             role,
@@ -356,6 +370,11 @@ pub trait Follower {
     fn after(&mut self, _k: u64, _input: &Self::In, _output: &Self::Out) {}
     /// The stage's own fields of a telemetry message.
     fn telemetry(&self, _m: &mut TelemetryMsg) {}
+    /// Whether the stage's results can no longer be written (polled every tick: one atomic load);
+    /// the test then stops as on any other fault, the rig ramping to a safe hold.
+    fn results_failed(&self) -> bool {
+        false
+    }
 }
 
 /// How a follower's loop ended.
@@ -451,6 +470,12 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
             stop_sent = true;
             continue;
         }
+        if stage.results_failed() {
+            tx.send(stop_msg(k, StopReason::WriteFailed, None))?;
+            tracing::error!(tick = k, "the results cannot be written: stopping the test");
+            stop_sent = true;
+            continue;
+        }
         let mut out = match stage.tick(k, &input) {
             Ok(out) => out,
             Err(stop) => {
@@ -493,8 +518,9 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
             report.error = Some(t.to_string());
         }
     }
-    // The report is on disk before the stop goes on, so the controller can merge it.
-    d.write_report(&report)?;
+    // The report is on disk before the stop goes on, so the controller can merge it; one that
+    // cannot be written (a full disk) fails the daemon after the stop went on, not before.
+    let report_error = d.write_report(&report).err();
     if failure.is_none() {
         let _ = tx.send(stop_msg(k, reason, culprit));
     }
@@ -510,7 +536,7 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
         reason,
         culprit,
         own_stop,
-        failure,
+        failure: failure.or(report_error),
         wall_s,
     })
 }
@@ -521,7 +547,11 @@ pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), DaemonErro
         what: format!("serialise {}", path.display()),
         source: e.into(),
     })? + "\n";
-    std::fs::write(path, text).map_err(DaemonError::io(format!("write {}", path.display())))
+    std::fs::write(path, text).map_err(|e| {
+        // No empty or torn file is left to be read as a report or summary.
+        let _ = std::fs::remove_file(path);
+        DaemonError::io(format!("write {}", path.display()))(e)
+    })
 }
 
 /// What one daemon reports when it stops.

@@ -5,6 +5,7 @@ use rths_model::output::{SampleSink, Summary};
 use rths_model::record::G_MM_S2;
 use rths_model::simulation::{Outcome, ground_reader_checked, run_each};
 use rths_runtime::cli::ConfigArgs;
+use rths_runtime::recorder::truncate_to_whole_rows;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::PathBuf;
@@ -21,6 +22,9 @@ pub struct Args {
     /// Print the summary as one JSON object on stdout.
     #[arg(long)]
     json: bool,
+    /// Overwrite an earlier run in `--out` (refused otherwise): its files are removed first.
+    #[arg(long)]
+    replace: bool,
 }
 
 /// Runs the test, writes the run directory if asked, prints the summary; a run that ended early
@@ -48,6 +52,7 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         Some(dir) => {
             let what = || format!("write results to {}", dir.display());
             std::fs::create_dir_all(dir).map_err(ToolError::io(what()))?;
+            rths_runtime::run_dir::claim_run_dir(dir, args.replace, |_| true)?;
             std::fs::write(dir.join("config.toml"), config.to_toml())
                 .map_err(ToolError::io(what()))?;
             let file = File::create(dir.join("samples.csv")).map_err(ToolError::io(what()))?;
@@ -75,10 +80,16 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         Some(dir) => format!("write results to {}", dir.display()),
         None => "evaluate the run".into(),
     };
-    let recorded = sink.finish().map_err(ToolError::io(what()))?;
-    if let Some(e) = write_error {
-        return Err(ToolError::io(what())(e));
-    }
+    let recorded = match (sink.finish(), write_error) {
+        (Ok(recorded), None) => recorded,
+        (Err(e), None) | (_, Some(e)) => {
+            // The test stopped at the failed write; what reached the disk ends on a whole row.
+            if let Some(dir) = &args.out {
+                let _ = truncate_to_whole_rows(&dir.join("samples.csv"));
+            }
+            return Err(ToolError::io(what())(e));
+        }
+    };
     let summary = Summary::of(
         &config,
         &recorded,

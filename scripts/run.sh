@@ -85,16 +85,18 @@ while [ "${#ended[@]}" -lt "${#pids[@]}" ]; do
   code=$?
   if [ -n "${done_pid:-}" ]; then
     ended_with "$done_pid" "$code"
-  elif [ "$code" -eq 127 ]; then
-    # No child left to wait for: bash reaped them already (daemons that fail together at start-up
-    # can end inside a trap). `wait PID` still knows each one's status, so the loop always ends.
+  else
+    # No pid: a trapped signal interrupted the wait (wait again), or bash has already reaped some
+    # daemons (those that fail together at start-up can end inside a trap; wait -n then answers 127,
+    # or another code, with no pid). `wait PID` still knows the status of each one that is gone, so
+    # the loop always ends.
     for pid in "${pids[@]}"; do
       [ -n "${ended[$pid]:-}" ] && continue
+      kill -0 "$pid" 2>/dev/null && continue
       wait "$pid"
       ended_with "$pid" "$?"
     done
   fi
-  # Otherwise a trapped signal interrupted the wait: wait again.
 done
 
 # A controller that died wrote no summary: rebuild one from the samples kept, marked incomplete.

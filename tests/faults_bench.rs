@@ -1,0 +1,71 @@
+//! Faults of the bench around the test: the launcher, the iceoryx2 prefix, the start-up, the culprit.
+//! Each scenario runs this build's binaries with free pacing and no real-time settings, on its own
+//! iceoryx2 prefix.
+// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
+#![allow(clippy::unwrap_used)]
+
+mod common;
+use common::{config, logs, run_sh_command};
+use std::process::{Child, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// One bench at a time: the scenarios share the CPUs.
+static BENCH: Mutex<()> = Mutex::new(());
+
+/// Waits for a child up to `limit`; kills it and fails the test if it hangs.
+fn wait_within(child: &mut Child, limit: Duration, what: &str) -> (Option<i32>, Duration) {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return (status.code(), start.elapsed());
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            panic!("{what} did not end within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// A child's stderr, read to the end.
+fn child_stderr(child: &mut Child) -> String {
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    err
+}
+
+#[test]
+fn run_sh_ends_every_time_the_three_daemons_fail_together_at_start_up() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    // A one-row record: every daemon refuses it within milliseconds of the others.
+    let record = dir.path().join("one-row.csv");
+    std::fs::write(&record, "0.0,0.0\n").unwrap();
+    let cfg = config(dir.path(), true, |c| {
+        c.ground_motion.record = record.clone()
+    });
+    let mut slowest = Duration::ZERO;
+    for i in 0..30 {
+        let out = dir.path().join(format!("run{i}"));
+        let mut run = run_sh_command(
+            &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
+            "h2_spin_",
+        )
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+        // A spinning run.sh never ends by itself; 30 s is far beyond a start-up on a loaded machine.
+        let (code, took) = wait_within(&mut run, Duration::from_secs(30), "run.sh");
+        let err = child_stderr(&mut run);
+        assert_eq!(code, Some(2), "repeat {i}: {err}\n{}", logs(&out));
+        assert!(err.contains("failed first (exit 2)"), "repeat {i}: {err}");
+        assert!(
+            err.contains("needs at least 2 samples"),
+            "repeat {i}: {err}"
+        );
+        slowest = slowest.max(took);
+    }
+    eprintln!("slowest of 30 start-up failures: {slowest:?}");
+}

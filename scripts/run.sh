@@ -47,6 +47,8 @@ mkdir -p "$out" || exit 1
 "$bin/rths" clean --ipc-prefix "$prefix" || exit 1
 
 export RTHS_GIT_COMMIT="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
+# The daemons stop (SIGTERM from the kernel, the normal ramp-out) if this script dies, even by kill -9.
+export RTHS_SUPERVISOR_PID=$$
 args=(--config "$config" "${overrides[@]}" --out "$out" --ipc-prefix "$prefix")
 roles=(controller numerical-substructure plant-sim)
 pids=()

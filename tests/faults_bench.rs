@@ -5,7 +5,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
-use common::{config, logs, run_sh_command};
+use common::{config, json, logs, run_sh_command, send_signal, wait_for_ticks};
 use std::process::{Child, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -68,4 +68,73 @@ fn run_sh_ends_every_time_the_three_daemons_fail_together_at_start_up() {
         slowest = slowest.max(took);
     }
     eprintln!("slowest of 30 start-up failures: {slowest:?}");
+}
+
+/// The pids of the daemons of bench `prefix`, found by their command lines.
+fn daemon_pids(prefix: &str) -> Vec<u32> {
+    let o = std::process::Command::new("pgrep")
+        .args(["-f", &format!("rths-[a-z-]+ .*--ipc-prefix {prefix}$")])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| l.trim().parse().unwrap())
+        .collect()
+}
+
+/// Whether process `pid` still runs (a zombie waiting for its reaper has ended).
+fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| {
+            s.rsplit_once(')')
+                .map(|(_, rest)| rest.trim_start().to_string())
+        })
+        .is_some_and(|rest| !rest.starts_with('Z') && !rest.starts_with('X'))
+}
+
+#[test]
+fn kill_9_of_run_sh_stops_all_three_daemons_with_a_ramp_out_and_an_incomplete_summary() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, |_| {});
+    let out = dir.path().join("orphan");
+    let prefix = "h2_orphan_";
+    let mut run = run_sh_command(
+        &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
+        prefix,
+    )
+    .stdout(Stdio::null())
+    .stderr(Stdio::null())
+    .spawn()
+    .unwrap();
+    wait_for_ticks(&out, 10_000);
+    let pids = daemon_pids(prefix);
+    assert_eq!(pids.len(), 3, "the three daemons of {prefix}: {pids:?}");
+    send_signal(run.id(), 9);
+    let killed = Instant::now();
+    let _ = run.wait();
+    while pids.iter().any(|p| alive(*p)) {
+        assert!(
+            killed.elapsed() < Duration::from_secs(20),
+            "daemons still running 20 s after run.sh died: {:?}\n{}",
+            pids.iter().filter(|p| alive(**p)).collect::<Vec<_>>(),
+            logs(&out)
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    eprintln!(
+        "all three daemons ended {:?} after kill -9 of run.sh",
+        killed.elapsed()
+    );
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["complete"], false, "{s}");
+    assert_eq!(s["stop_reason"], "interrupted", "{s}");
+    assert_eq!(s["test_state"], "done", "a ramp-out, not a fault: {s}");
+    assert_eq!(s["safe_hold"]["ramp_ticks"], 1024, "{s}");
+    assert!(s["ticks"].as_u64().unwrap() >= 10_000, "{s}");
+    for role in ["plant-sim", "numerical-substructure", "controller"] {
+        let e = s["errors"][role].as_str().unwrap_or_default();
+        assert!(e.contains("launcher") && e.contains("died"), "{role}: {s}");
+    }
 }

@@ -62,7 +62,12 @@ pub struct Daemon {
     pub ipc_prefix: String,
     /// The daemon's iceoryx2 node.
     pub node: Node<ipc::Service>,
+    /// The launcher that supervises this daemon (`RTHS_SUPERVISOR_PID`, set by run.sh), if any.
+    pub supervisor: Option<u32>,
 }
+
+/// The environment variable a launcher sets to its pid, so that its daemons stop when it dies.
+pub const SUPERVISOR_ENV: &str = "RTHS_SUPERVISOR_PID";
 
 impl Daemon {
     /// Loads the config and record, installs the stop-signal handler and creates the node.
@@ -76,6 +81,16 @@ impl Daemon {
         // The handler only sets a flag; the loop turns it into a stop that travels round the ring.
         ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
             .map_err(|e| DaemonError::io("install the signal handler")(std::io::Error::other(e)))?;
+        // Under a launcher, its death is a stop signal (SIGTERM from the kernel): a daemon never
+        // runs the rig unsupervised. Started by hand (no launcher pid), a daemon keeps running.
+        let supervisor = std::env::var(SUPERVISOR_ENV)
+            .ok()
+            .and_then(|p| p.parse::<u32>().ok());
+        if let Some(pid) = supervisor
+            && !crate::realtime::stop_with_parent(pid)
+        {
+            interrupted.store(true, Ordering::Relaxed);
+        }
         if let Some(dir) = &args.out {
             std::fs::create_dir_all(dir).map_err(DaemonError::io(format!(
                 "create run directory {}",
@@ -91,6 +106,7 @@ impl Daemon {
             interrupted,
             ipc_prefix: args.ipc_prefix.clone(),
             node: node(role.name(), &args.ipc_prefix)?,
+            supervisor,
         })
     }
 
@@ -248,10 +264,24 @@ impl Daemon {
         }
     }
 
-    /// Writes this daemon's report into the run directory (if any).
+    /// Whether this daemon's launcher has died (its parent is no longer the launcher).
+    pub fn orphaned(&self) -> bool {
+        self.supervisor
+            .is_some_and(|pid| crate::realtime::parent_pid() != pid)
+    }
+
+    /// Writes this daemon's report into the run directory (if any); a stop because the launcher
+    /// died says so in the report's error, so that the summary does too.
     pub fn write_report(&self, report: &StageReport) -> Result<(), DaemonError> {
         let Some(dir) = &self.out else { return Ok(()) };
-        write_json(&dir.join(format!("{}.json", self.role.name())), report)
+        let mut report = report.clone();
+        if report.error.is_none() && self.orphaned() {
+            let pid = self.supervisor.unwrap_or_default();
+            let e = format!("the launcher (pid {pid}) died: stopped and ramped out unsupervised");
+            tracing::error!("{e}");
+            report.error = Some(e);
+        }
+        write_json(&dir.join(format!("{}.json", self.role.name())), &report)
     }
 }
 

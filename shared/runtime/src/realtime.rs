@@ -39,6 +39,20 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     {}
 }
 
+/// Asks the kernel to send SIGTERM to this process when its parent ends, and says whether the parent
+/// is still `supervisor` (false: it ended before the request took hold, and no signal will come).
+pub fn stop_with_parent(supervisor: u32) -> bool {
+    // SAFETY: PR_SET_PDEATHSIG takes a signal number and touches no memory of ours.
+    unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong) };
+    parent_pid() == supervisor
+}
+
+/// The pid of this process's parent now (1 or a subreaper once the parent is gone).
+pub fn parent_pid() -> u32 {
+    // SAFETY: getppid has no preconditions and cannot fail.
+    unsafe { libc::getppid() as u32 }
+}
+
 /// What a bare timer loop saw: the platform's own wake-up latency, without any of the stack.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct TimerReport {

@@ -43,6 +43,26 @@ else
   cargo build --release --locked --quiet --bins || { echo "run.sh: build failed" >&2; exit 1; }
   bin="$root/target/release"
 fi
+# One test per iceoryx2 prefix: a second one would mix its messages into the running ring. The lock
+# (fd 9, inherited by the daemons) is held until the last of them ends; the kernel drops it even
+# after kill -9, so it is never stale. Its directory is this user's alone.
+lockdir="${XDG_RUNTIME_DIR:+$XDG_RUNTIME_DIR/rths}"
+[ -n "$lockdir" ] || lockdir="/tmp/rths-$(id -u)"
+mkdir -p -m 0700 "$lockdir" || exit 1
+if [ ! -O "$lockdir" ] || [ -n "$(find "$lockdir" -maxdepth 0 -perm /022)" ]; then
+  echo "run.sh: $lockdir (the bench locks) is not this user's alone: remove it, or set XDG_RUNTIME_DIR" >&2
+  exit 2
+fi
+lockfile="$lockdir/$prefix.lock"
+exec 9<>"$lockfile" || exit 1
+if ! flock -n 9; then
+  holder="$(sed -n 's/^out=//p' "$lockfile")"
+  holder_pid="$(sed -n 's/^pid=//p' "$lockfile")"
+  echo "run.sh: the iceoryx2 prefix $prefix is in use by the test in ${holder:-an unknown run directory} (run.sh pid ${holder_pid:-unknown}): wait for it to end, or choose another --ipc-prefix" >&2
+  exit 2
+fi
+printf 'pid=%s\nout=%s\n' "$$" "$out" >"$lockfile"
+
 mkdir -p "$out" || exit 1
 "$bin/rths" clean --ipc-prefix "$prefix" || exit 1
 

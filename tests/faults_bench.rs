@@ -5,7 +5,10 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
-use common::{config, json, logs, run_sh_command, send_signal, wait_for_ticks};
+use common::{
+    bin_dir, config, json, logs, rths, run_sh, run_sh_command, send_signal, stderr, wait_for_ticks,
+};
+use rths_model::config::FaultStage;
 use std::process::{Child, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -137,4 +140,94 @@ fn kill_9_of_run_sh_stops_all_three_daemons_with_a_ramp_out_and_an_incomplete_su
         let e = s["errors"][role].as_str().unwrap_or_default();
         assert!(e.contains("launcher") && e.contains("died"), "{role}: {s}");
     }
+}
+
+#[test]
+fn a_second_bench_on_a_prefix_in_use_is_refused_and_the_first_completes_byte_identical() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    // A 3 s stall at tick 12,500 keeps the first test running while the second is tried, however
+    // fast the machine (the samples do not depend on time under free pacing).
+    let cfg = config(dir.path(), true, |c| {
+        c.realtime.input_timeout_s = 10.0;
+        c.faults.stage = FaultStage::NumericalSubstructure;
+        c.faults.stall_at_tick = Some(12_500);
+        c.faults.stall_s = 3.0;
+    });
+    let prefix = "h2_twice_";
+    let first_out = dir.path().join("first");
+    let mut first = run_sh_command(
+        &[
+            &cfg,
+            "--pacing",
+            "free",
+            "--out",
+            first_out.to_str().unwrap(),
+        ],
+        prefix,
+    )
+    .stdout(Stdio::null())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    wait_for_ticks(&first_out, 12_153);
+    let holder = format!("in use by the test in {}", first_out.display());
+
+    let second_out = dir.path().join("second");
+    let o = run_sh(
+        &[
+            &cfg,
+            "--pacing",
+            "free",
+            "--out",
+            second_out.to_str().unwrap(),
+        ],
+        prefix,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains(&holder), "{}", stderr(&o));
+    assert!(
+        !second_out.join("samples.csv").exists(),
+        "nothing of the second ran"
+    );
+
+    let o = rths(&["clean", "--ipc-prefix", prefix]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(&holder),
+        "clean refuses: {}",
+        stderr(&o)
+    );
+
+    for role in ["controller", "numerical-substructure", "plant-sim"] {
+        let o = std::process::Command::new(bin_dir().join(format!("rths-{role}")))
+            .args(["--config", &cfg, "--ipc-prefix", prefix, "--pacing", "free"])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{role}: {}", stderr(&o));
+        assert!(stderr(&o).contains(&holder), "{role}: {}", stderr(&o));
+    }
+    assert!(
+        first.try_wait().unwrap().is_none(),
+        "the first test was still running while the others were refused"
+    );
+    let (code, _) = wait_within(&mut first, Duration::from_secs(120), "the first run.sh");
+    let err = child_stderr(&mut first);
+    assert_eq!(code, Some(0), "{err}\n{}", logs(&first_out));
+
+    let alone = dir.path().join("alone");
+    let o = run_sh(
+        &[&cfg, "--pacing", "free", "--out", alone.to_str().unwrap()],
+        "h2_alone_",
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (a, b) = (
+        std::fs::read(first_out.join("samples.csv")).unwrap(),
+        std::fs::read(alone.join("samples.csv")).unwrap(),
+    );
+    assert!(
+        a == b,
+        "the first test's samples differ from an undisturbed run's"
+    );
+    assert_eq!(json(&first_out.join("summary.json"))["complete"], true);
 }

@@ -97,6 +97,7 @@ impl Daemon {
                 dir.display()
             )))?;
         }
+        refuse_a_second_bench(role, &args.ipc_prefix, supervisor)?;
         Ok(Daemon {
             role,
             hash: config.hash(),
@@ -283,6 +284,33 @@ impl Daemon {
         }
         write_json(&dir.join(format!("{}.json", self.role.name())), &report)
     }
+}
+
+/// Refuses to join the bench `prefix` when another test holds it: a daemon of the same role runs
+/// on it, or a launcher other than this daemon's own holds its lock. A second bench on a prefix
+/// would mix its messages into the first one's ring.
+fn refuse_a_second_bench(
+    role: Role,
+    prefix: &str,
+    supervisor: Option<u32>,
+) -> Result<(), DaemonError> {
+    let holder = crate::bench_lock::holder(prefix);
+    let foreign = holder
+        .as_ref()
+        .filter(|h| h.pid.is_none() || h.pid != supervisor);
+    let twin = crate::ipc::alive_daemons(prefix)?.contains(&role);
+    if foreign.is_some() || twin {
+        let holder = holder.map_or_else(
+            || format!("a running {} (started without run.sh)", role.name()),
+            |h| h.describe(),
+        );
+        return Err(DaemonError::PrefixInUse {
+            role,
+            prefix: prefix.to_string(),
+            holder,
+        });
+    }
+    Ok(())
 }
 
 /// The next input of a stage that has no clock.

@@ -102,6 +102,20 @@ pub enum DaemonError {
     /// iceoryx2 failed.
     #[error(transparent)]
     Ipc(#[from] IpcError),
+    /// Another test holds this bench's iceoryx2 prefix (a daemon of this role runs on it, or a
+    /// launcher holds its lock).
+    #[error(
+        "the iceoryx2 prefix {prefix} is in use by {holder}: {} not started (wait for that test to end, or choose another --ipc-prefix)",
+        role.name()
+    )]
+    PrefixInUse {
+        /// The daemon refused.
+        role: Role,
+        /// The prefix.
+        prefix: String,
+        /// The test that holds it, in words.
+        holder: String,
+    },
     /// A peer failed, or was never there; `culprit` is the daemon to blame when it is known.
     #[error("{}", peer_message(*reporter, *culprit, cause))]
     Peer {
@@ -185,7 +199,9 @@ impl DaemonError {
     /// The process exit code of this error.
     pub fn exit(&self) -> Exit {
         match self {
-            DaemonError::Input(_) | DaemonError::ConfigMismatch { .. } => Exit::BadInput,
+            DaemonError::Input(_)
+            | DaemonError::ConfigMismatch { .. }
+            | DaemonError::PrefixInUse { .. } => Exit::BadInput,
             DaemonError::Diverged { .. } => Exit::Diverged,
             DaemonError::Peer { .. } | DaemonError::Rig { .. } => Exit::PeerOrRig,
             DaemonError::Overrun { .. } => Exit::Overrun,

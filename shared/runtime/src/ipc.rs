@@ -399,6 +399,23 @@ pub fn clean_dead_nodes(prefix: &str) -> Result<usize, IpcError> {
     Ok(cleaned)
 }
 
+/// The daemons of the bench `prefix` whose processes iceoryx2 sees alive.
+pub fn alive_daemons(prefix: &str) -> Result<Vec<Role>, IpcError> {
+    let config = ipc_config(prefix)?;
+    let mut alive = Vec::new();
+    Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Alive(view) = state
+            && let Some(details) = view.details()
+            && let Ok(role) = details.name().as_str().parse::<Role>()
+        {
+            alive.push(role);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(ipc_err("cannot list nodes"))?;
+    Ok(alive)
+}
+
 /// The daemons of the bench `prefix` that iceoryx2 sees dead. A directory scan: for when a peer is
 /// already late, not for every tick.
 pub fn dead_daemons(prefix: &str) -> Result<Vec<Role>, IpcError> {

@@ -7,7 +7,9 @@
 //! - [`recorder`]: the samples writer off the loop's thread; [`run_dir`]: the merged summary of a run.
 //! - [`rigs`]: the rig a config names; [`udp`]: the bridge to an outside real-time target.
 //! - [`cli`]: the command line every binary shares; [`error`]: the daemons' errors and the exit codes.
+//! - [`bench_lock`]: which test holds a bench's iceoryx2 prefix.
 
+pub mod bench_lock;
 pub mod buckets;
 pub mod cli;
 pub mod daemon;

@@ -10,8 +10,26 @@ pub struct Args {
     ipc_prefix: String,
 }
 
-/// Removes the resources of dead daemons and says how many there were.
+/// Removes the resources of dead daemons and says how many there were; refuses a prefix that a
+/// running test holds (except for the launcher that holds it, which cleans before it starts).
 pub fn run(a: &Args) -> Result<(), ToolError> {
+    let prefix = &a.ipc_prefix;
+    let holder = rths_runtime::bench_lock::holder(prefix);
+    let parent = rths_runtime::realtime::parent_pid();
+    if let Some(h) = holder.filter(|h| h.pid != Some(parent)) {
+        return Err(ToolError::Usage(format!(
+            "the iceoryx2 prefix {prefix} is in use by {}: not cleaned (a running bench's resources are not stale)",
+            h.describe()
+        )));
+    }
+    let alive = rths_runtime::ipc::alive_daemons(prefix)?;
+    if !alive.is_empty() {
+        let names: Vec<&str> = alive.iter().map(|r| r.name()).collect();
+        return Err(ToolError::Usage(format!(
+            "the iceoryx2 prefix {prefix} is in use by running daemons ({}): not cleaned",
+            names.join(", ")
+        )));
+    }
     let n = rths_runtime::ipc::clean_dead_nodes(&a.ipc_prefix)?;
     if n > 0 {
         eprintln!("removed the resources of {n} dead daemon(s)");

@@ -86,7 +86,8 @@ trap stop_all INT TERM
 
 first_failed=""
 first_code=0
-declare -A ended=()
+declare -A ended=() codes=()
+order=()
 # One daemon has ended with `code`: the first to fail decides run.sh's exit code and stops the others.
 ended_with() {
   local pid=$1 code=$2 i
@@ -94,6 +95,8 @@ ended_with() {
   ended[$pid]=$code
   for i in "${!pids[@]}"; do
     [ "${pids[$i]}" = "$pid" ] || continue
+    codes[${roles[$i]}]=$code
+    order+=("${roles[$i]}")
     # After a stop signal, 130 (stopped before the test started) is a clean exit too.
     if [ "$code" -ne 0 ] && [ -z "$first_failed" ] && ! { [ $stopping -eq 1 ] && [ "$code" -eq 130 ]; }; then
       first_failed=${roles[$i]}; first_code=$code
@@ -120,6 +123,39 @@ while [ "${#ended[@]}" -lt "${#pids[@]}" ]; do
     done
   fi
 done
+
+# Name the daemon that failed, not the first to exit (a stopped peer often exits before the one that
+# failed has ramped out): one that failed on its own (its log names no culprit), else the one the
+# others name ("<role>: culprit: <peer>" in their logs), plant-sim's word first on a tie (the clock
+# sees both the targets and the commands).
+if [ -n "$first_failed" ]; then
+  culprit=""
+  declare -A votes=()
+  for role in "${order[@]}"; do
+    code=${codes[$role]}
+    [ "$code" -ne 0 ] || continue
+    [ $stopping -eq 1 ] && [ "$code" -eq 130 ] && continue
+    named="$(sed -n "s/^$role: culprit: //p" "$out/$role.log" | tail -n 1)"
+    if [ -z "$named" ]; then
+      [ -n "$culprit" ] || culprit=$role
+    elif [ "$named" != unknown ]; then
+      weight=2
+      [ "$role" = plant-sim ] && weight=3
+      votes[$named]=$((${votes[$named]:-0} + weight))
+    fi
+  done
+  if [ -z "$culprit" ]; then
+    best=0
+    for role in "${roles[@]}"; do
+      if [ "${votes[$role]:-0}" -gt "$best" ]; then best=${votes[$role]}; culprit=$role; fi
+    done
+  fi
+  if [ -n "$culprit" ] && [ "${codes[$culprit]:-0}" -ne 0 ]; then
+    first_failed=$culprit; first_code=${codes[$culprit]}
+  elif [ -n "$culprit" ]; then
+    first_failed=$culprit
+  fi
+fi
 
 # A controller that died wrote no summary: rebuild one from the samples kept, marked incomplete.
 if [ ! -f "$out/summary.json" ] && [ -f "$out/samples.csv" ] && [ -n "$first_failed" ]; then

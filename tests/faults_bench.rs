@@ -231,3 +231,73 @@ fn a_second_bench_on_a_prefix_in_use_is_refused_and_the_first_completes_byte_ide
     );
     assert_eq!(json(&first_out.join("summary.json"))["complete"], true);
 }
+
+#[test]
+fn a_daemon_stopped_for_5_s_is_named_the_culprit_by_run_sh_and_the_summary() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, |c| c.realtime.input_timeout_s = 1.0);
+    for (i, victim) in [
+        "controller",
+        "controller",
+        "numerical-substructure",
+        "plant-sim",
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let out = dir.path().join(format!("stop-{i}-{victim}"));
+        let prefix = format!("h2_sigstop{i}_");
+        let mut run = run_sh_command(
+            &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
+            &prefix,
+        )
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+        wait_for_ticks(&out, 8_000);
+        let pid = daemon_pids(&prefix)
+            .into_iter()
+            .find(|p| {
+                std::fs::read_to_string(format!("/proc/{p}/cmdline"))
+                    .is_ok_and(|c| c.contains(&format!("rths-{victim}\0")))
+            })
+            .unwrap();
+        send_signal(pid, libc_sig::SIGSTOP);
+        // The scenario of the report: the stage frozen well past the 1 s input timeout.
+        std::thread::sleep(Duration::from_secs(5));
+        send_signal(pid, libc_sig::SIGCONT);
+        let (code, _) = wait_within(&mut run, Duration::from_secs(60), "run.sh");
+        let err = child_stderr(&mut run);
+        assert_eq!(code, Some(4), "{victim}: {err}\n{}", logs(&out));
+        assert!(
+            err.contains(&format!("run.sh: {victim} failed first (exit 4)")),
+            "{victim}: {err}\n{}",
+            logs(&out)
+        );
+        let s = json(&out.join("summary.json"));
+        assert_eq!(s["complete"], false, "{s}");
+        let errors = s["errors"].as_object().unwrap();
+        assert!(!errors.is_empty(), "{s}");
+        for (role, e) in errors {
+            let e = e.as_str().unwrap();
+            assert!(e.contains(victim), "{victim}: {role} blames another: {e}");
+            for other in ["controller", "numerical-substructure", "plant-sim"] {
+                if other != victim {
+                    assert!(
+                        !e.contains(&format!("{other} failed"))
+                            && !e.contains(&format!("{other} is silent")),
+                        "{victim}: {role} blames {other}: {e}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// The signal numbers of Linux the tests send.
+mod libc_sig {
+    pub const SIGSTOP: i32 = 19;
+    pub const SIGCONT: i32 = 18;
+}

@@ -230,9 +230,12 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
 
         // Wait for command k: until the next slot under hold/abort, else until the input timeout.
         let deadline = t_slot + period;
+        // The timeout is judged after a look at the input: a clock that was itself stopped a while
+        // finds the command waiting rather than blaming a peer.
+        let mut looked = false;
         let command = loop {
             let now = now_ns();
-            if now - last_command_ns > input_timeout {
+            if looked && now - last_command_ns > input_timeout {
                 let culprit = silent_peer(ports, k);
                 failure = Some(DaemonError::Peer {
                     reporter: Role::PlantSim,
@@ -261,6 +264,7 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
                 }
                 Some(_) => continue, // a stale command of an earlier tick, or a leftover probe
                 None => {
+                    looked = true;
                     let now = now_ns();
                     // No command for a whole slice: a peer that died is named now, not at the timeout.
                     if now - last_command_ns > SLICE_NS && now >= next_dead_check {

@@ -174,6 +174,24 @@ impl Daemon {
         }
     }
 
+    /// After this daemon's input went silent: waits a little longer for the stop that names the
+    /// stage that holds the tick. A stalled stage silences every input round the ring, so an
+    /// upstream that is silent may itself be waiting; the clock (plant-sim) sees both the targets
+    /// and the commands and names the right one, and each follower waits for the verdict of the
+    /// daemons before it (the clock ramps the rig out before its stop goes round).
+    fn wait_for_verdict<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        rx: &Receiver<T>,
+    ) -> Result<Received<T>, DaemonError> {
+        let hops = match self.role {
+            Role::PlantSim => return Ok(Received::Silent),
+            Role::NumericalSubstructure => 1.0,
+            Role::Controller => 2.0,
+        };
+        let grace = self.config.rig.envelope.ramp_s + 0.25 * hops;
+        self.receive(rx, Duration::from_secs_f64(grace), false)
+    }
+
     /// A peer of this bench that iceoryx2 sees dead, if any.
     pub fn dead_peer(&self) -> Option<Role> {
         crate::ipc::dead_daemons(&self.ipc_prefix)
@@ -228,10 +246,14 @@ impl Daemon {
                 Received::Message(m) => m,
                 Received::Interrupted => return Err(DaemonError::Interrupted),
                 Received::Dead(dead) => return Err(failed(dead, PeerCause::Died { tick: k })),
-                Received::Silent => {
-                    let seconds = timeout.as_secs_f64();
-                    return Err(failed(peer, PeerCause::Silent { seconds, tick: k }));
-                }
+                Received::Silent => match self.wait_for_verdict(rx)? {
+                    Received::Message(m) => m,
+                    Received::Dead(dead) => return Err(failed(dead, PeerCause::Died { tick: k })),
+                    _ => {
+                        let seconds = timeout.as_secs_f64();
+                        return Err(failed(peer, PeerCause::Silent { seconds, tick: k }));
+                    }
+                },
             };
             let h = *m.header();
             if h.is(Kind::Probe) {
@@ -739,6 +761,11 @@ pub fn main_of(role: Role, body: impl FnOnce() -> Result<(), DaemonError>) -> Ex
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("{}: error: {e}", role.name());
+            if let DaemonError::Peer { culprit, .. } = &e {
+                // For the launcher: this daemon stopped for a peer's failure, not its own.
+                let who = culprit.map_or("unknown", Role::name);
+                eprintln!("{}: culprit: {who}", role.name());
+            }
             e.exit_code()
         }
     }

@@ -64,7 +64,7 @@ fi
 printf 'pid=%s\nout=%s\n' "$$" "$out" >"$lockfile"
 
 mkdir -p "$out" || exit 1
-"$bin/rths" clean --ipc-prefix "$prefix" || exit 1
+"$bin/rths" clean --ipc-prefix "$prefix" || exit $?   # 2: the prefix's shared memory is not usable
 
 export RTHS_GIT_COMMIT="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
 # The daemons stop (SIGTERM from the kernel, the normal ramp-out) if this script dies, even by kill -9.

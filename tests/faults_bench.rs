@@ -301,3 +301,108 @@ mod libc_sig {
     pub const SIGSTOP: i32 = 19;
     pub const SIGCONT: i32 = 18;
 }
+
+/// The shared-memory files of the bench `prefix` in /dev/shm.
+fn shm_files(prefix: &str) -> Vec<std::path::PathBuf> {
+    std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|e| {
+            e.file_name()
+                .to_str()
+                .and_then(|n| n.strip_prefix(prefix))
+                .is_some_and(|r| r.bytes().take(20).all(|b| b.is_ascii_hexdigit()))
+        })
+        .map(|e| e.path())
+        .collect()
+}
+
+#[test]
+fn a_shared_memory_file_of_the_prefix_another_user_owns_is_named_with_the_fix() {
+    use std::os::unix::fs::PermissionsExt;
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, |_| {});
+    let prefix = "h2_foreign_";
+    let short = |name: &str| {
+        let out = dir.path().join(name);
+        let args = ["--pacing", "free", "--duration", "0.5", "--out"];
+        let mut a: Vec<&str> = vec![&cfg];
+        a.extend(args);
+        a.push(out.to_str().unwrap());
+        run_sh(&a, prefix)
+    };
+    let o = short("first");
+    assert!(o.status.success(), "{}", stderr(&o));
+    // iceoryx2's node counter of the prefix, left behind by every run.
+    let files = shm_files(prefix);
+    let mgmt = files
+        .iter()
+        .find(|p| p.to_str().unwrap().ends_with(".global_mgmt"))
+        .unwrap_or_else(|| panic!("no global_mgmt among {files:?}"))
+        .clone();
+    let as_root = effective_uid() == 0;
+    if as_root {
+        // Root can make the file another user's, as that user could have created it first.
+        let ok = std::process::Command::new("chown")
+            .args(["65534", mgmt.to_str().unwrap()])
+            .status()
+            .unwrap();
+        assert!(ok.success());
+    } else {
+        std::fs::set_permissions(&mgmt, std::fs::Permissions::from_mode(0o000)).unwrap();
+    }
+    let expected = if as_root {
+        "belongs to"
+    } else {
+        "cannot be opened for reading and writing"
+    };
+    let o = short("blocked");
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(mgmt.to_str().unwrap()) && err.contains(expected),
+        "{err}"
+    );
+    let o = std::process::Command::new(bin_dir().join("rths-plant-sim"))
+        .args(["--config", &cfg, "--ipc-prefix", prefix, "--pacing", "free"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains(expected), "{}", stderr(&o));
+
+    let o = rths(&["clean", "--ipc-prefix", prefix]);
+    if as_root {
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "another user's file stays: {}",
+            stderr(&o)
+        );
+        assert!(
+            stderr(&o).contains(&format!("rm {}", mgmt.display())),
+            "{}",
+            stderr(&o)
+        );
+        std::fs::remove_file(&mgmt).unwrap(); // the fix the message gives
+    } else {
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let o = short("after");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = rths(&["clean", "--ipc-prefix", prefix]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let left = shm_files(prefix);
+    assert!(
+        !left
+            .iter()
+            .any(|p| p.to_str().unwrap().ends_with(".global_mgmt")),
+        "rths clean leaves the node counter: {left:?}"
+    );
+}
+
+/// The effective uid of this test process.
+fn effective_uid() -> u32 {
+    let o = std::process::Command::new("id").arg("-u").output().unwrap();
+    String::from_utf8_lossy(&o.stdout).trim().parse().unwrap()
+}

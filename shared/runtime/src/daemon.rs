@@ -98,6 +98,7 @@ impl Daemon {
             )))?;
         }
         refuse_a_second_bench(role, &args.ipc_prefix, supervisor)?;
+        crate::ipc::check_shm_files(&args.ipc_prefix).map_err(DaemonError::ForeignResource)?;
         Ok(Daemon {
             role,
             hash: config.hash(),

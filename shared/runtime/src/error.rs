@@ -102,6 +102,10 @@ pub enum DaemonError {
     /// iceoryx2 failed.
     #[error(transparent)]
     Ipc(#[from] IpcError),
+    /// A shared-memory file of the bench's prefix is another user's, or unusable: in words, with the
+    /// file, its owner and the fix.
+    #[error("{0}")]
+    ForeignResource(String),
     /// Another test holds this bench's iceoryx2 prefix (a daemon of this role runs on it, or a
     /// launcher holds its lock).
     #[error(
@@ -201,7 +205,8 @@ impl DaemonError {
         match self {
             DaemonError::Input(_)
             | DaemonError::ConfigMismatch { .. }
-            | DaemonError::PrefixInUse { .. } => Exit::BadInput,
+            | DaemonError::PrefixInUse { .. }
+            | DaemonError::ForeignResource(_) => Exit::BadInput,
             DaemonError::Diverged { .. } => Exit::Diverged,
             DaemonError::Peer { .. } | DaemonError::Rig { .. } => Exit::PeerOrRig,
             DaemonError::Overrun { .. } => Exit::Overrun,

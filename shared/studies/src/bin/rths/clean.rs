@@ -30,9 +30,15 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
             names.join(", ")
         )));
     }
-    let n = rths_runtime::ipc::clean_dead_nodes(&a.ipc_prefix)?;
+    let n = rths_runtime::ipc::clean_dead_nodes(prefix)?;
     if n > 0 {
         eprintln!("removed the resources of {n} dead daemon(s)");
     }
+    // Nothing runs on the prefix: this user's leftovers go; another user's are named, with the fix.
+    let removed = rths_runtime::ipc::remove_shm_leftovers(prefix);
+    if removed > 0 {
+        eprintln!("removed {removed} leftover shared-memory file(s) of the prefix {prefix}");
+    }
+    rths_runtime::ipc::check_shm_files(prefix).map_err(ToolError::Usage)?;
     Ok(())
 }

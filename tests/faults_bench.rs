@@ -406,3 +406,54 @@ fn effective_uid() -> u32 {
     let o = std::process::Command::new("id").arg("-u").output().unwrap();
     String::from_utf8_lossy(&o.stdout).trim().parse().unwrap()
 }
+
+#[test]
+fn a_killed_rig_server_is_blamed_on_plant_sim_by_every_daemon_and_by_run_sh() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, |_| {});
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut server = std::process::Command::new(bin_dir().join("rths"))
+        .args(["rig-server", "--config", &cfg])
+        .args(["--listen", &format!("127.0.0.1:{port}")])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let udp_dir = dir.path().join("udp-config");
+    std::fs::create_dir_all(&udp_dir).unwrap();
+    let udp_cfg = config(&udp_dir, true, |c| {
+        c.rig.kind = rths_model::config::RigKind::Udp;
+        c.rig.udp.target = format!("127.0.0.1:{port}");
+        c.rig.udp.arm_timeout_ms = 5000.0;
+    });
+    let out = dir.path().join("udp");
+    let mut run = run_sh_command(
+        &[&udp_cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
+        "h2_rigkill_",
+    )
+    .stdout(Stdio::null())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    wait_for_ticks(&out, 6_000);
+    server.kill().unwrap();
+    let _ = server.wait();
+    let (code, _) = wait_within(&mut run, Duration::from_secs(60), "run.sh");
+    let err = child_stderr(&mut run);
+    assert_eq!(code, Some(4), "{err}\n{}", logs(&out));
+    assert!(
+        err.contains("run.sh: plant-sim failed first (exit 4)"),
+        "{err}"
+    );
+    for role in ["numerical-substructure", "controller"] {
+        let log = std::fs::read_to_string(out.join(format!("{role}.log"))).unwrap();
+        assert!(
+            log.contains(&format!("{role}: culprit: plant-sim")),
+            "{role} names plant-sim: {log}"
+        );
+    }
+}

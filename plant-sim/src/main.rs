@@ -341,7 +341,9 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
     }
     if let Some(f) = &failure {
         reason = StopReason::PeerFailed;
-        stop_culprit = stop_culprit.or(f.culprit());
+        // A failure of plant-sim's own (its rig) blames plant-sim, so the others name it too.
+        let own = (!matches!(f, DaemonError::Peer { .. })).then_some(Role::PlantSim);
+        stop_culprit = stop_culprit.or(f.culprit()).or(own);
     }
     if let Some(t) = trip {
         reason = StopReason::EnvelopeTrip;

@@ -278,6 +278,11 @@ fn a_daemon_stopped_for_5_s_is_named_the_culprit_by_run_sh_and_the_summary() {
         );
         let s = json(&out.join("summary.json"));
         assert_eq!(s["complete"], false, "{s}");
+        eprintln!(
+            "{victim} stopped 5 s: {} rows kept, safe hold {}",
+            common::rows(&out),
+            s["safe_hold"]
+        );
         let errors = s["errors"].as_object().unwrap();
         assert!(!errors.is_empty(), "{s}");
         for (role, e) in errors {

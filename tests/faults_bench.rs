@@ -339,6 +339,10 @@ fn a_shared_memory_file_of_the_prefix_another_user_owns_is_named_with_the_fix() 
     };
     let o = short("first");
     assert!(o.status.success(), "{}", stderr(&o));
+    // iceoryx2's nodes, services and sockets are in a directory only this user can enter.
+    let root = rths_runtime::ipc::root_dir();
+    let mode = std::fs::metadata(&root).unwrap().permissions().mode();
+    assert_eq!(mode & 0o077, 0, "{}: mode {mode:o}", root.display());
     // iceoryx2's node counter of the prefix, left behind by every run.
     let files = shm_files(prefix);
     let mgmt = files

@@ -97,8 +97,8 @@ impl Daemon {
                 dir.display()
             )))?;
         }
-        refuse_a_second_bench(role, &args.ipc_prefix, supervisor)?;
         crate::ipc::check_shm_files(&args.ipc_prefix).map_err(DaemonError::ForeignResource)?;
+        refuse_a_second_bench(role, &args.ipc_prefix, supervisor)?;
         Ok(Daemon {
             role,
             hash: config.hash(),

@@ -19,6 +19,7 @@ use rths_model::stages::TargetTick;
 use rths_model::substructure::Target;
 use std::cell::Cell;
 use std::fmt::Debug;
+use std::os::unix::fs::DirBuilderExt;
 use std::time::{Duration, Instant};
 
 /// The kind of a ring message.
@@ -353,12 +354,30 @@ fn ipc_err<E: Debug>(what: &str) -> impl FnOnce(E) -> IpcError + '_ {
     move |e| IpcError(format!("{what}: {e:?}"))
 }
 
-/// The iceoryx2 configuration of a test bench: `prefix` keeps two benches on one host apart.
+/// The iceoryx2 configuration of a test bench: `prefix` keeps two benches on one host apart, and
+/// the root path (iceoryx2's nodes, services and sockets) is this user's own directory
+/// ([`root_dir`]), so that another user can neither block nor read it.
 pub fn ipc_config(prefix: &str) -> Result<Config, IpcError> {
     let mut config = Config::default();
     config.global.prefix =
         FileName::new(prefix.as_bytes()).map_err(ipc_err("invalid ipc prefix"))?;
+    let root = root_dir();
+    // Made 0700 if missing; one that is not this user's alone is refused by `check_shm_files`.
+    for dir in [crate::bench_lock::lock_dir(), root.clone()] {
+        if !dir.exists() {
+            let _ = std::fs::DirBuilder::new().mode(0o700).create(&dir);
+        }
+    }
+    let bytes = format!("{}/", root.display());
+    let path = Path::new(bytes.as_bytes()).map_err(ipc_err("invalid iceoryx2 root path"))?;
+    config.global.set_root_path(&path);
     Ok(config)
+}
+
+/// iceoryx2's root path for this user's benches: `iceoryx2/` in the lock directory
+/// (`$XDG_RUNTIME_DIR/rths/`, else `/tmp/rths-<uid>/`).
+pub fn root_dir() -> std::path::PathBuf {
+    crate::bench_lock::lock_dir().join("iceoryx2")
 }
 
 /// Where iceoryx2 keeps the shared memory of every bench (its node counter `…global_mgmt`, the
@@ -397,6 +416,19 @@ pub fn check_shm_files(prefix: &str) -> Result<(), String> {
     use std::os::unix::fs::MetadataExt;
     // SAFETY: geteuid has no preconditions and cannot fail.
     let me = unsafe { libc::geteuid() };
+    for dir in [crate::bench_lock::lock_dir(), root_dir()] {
+        let Ok(meta) = std::fs::symlink_metadata(&dir) else {
+            continue; // iceoryx2 makes it
+        };
+        if meta.uid() != me || meta.mode() & 0o022 != 0 || !meta.is_dir() {
+            return Err(format!(
+                "{} (this user's iceoryx2 directory) belongs to {} with mode {:03o}: it must be this user's alone; remove it, or set XDG_RUNTIME_DIR to a directory of this user's",
+                dir.display(),
+                user_name(meta.uid()),
+                meta.mode() & 0o777
+            ));
+        }
+    }
     for path in shm_files(prefix) {
         let Ok(meta) = std::fs::symlink_metadata(&path) else {
             continue; // gone meanwhile
@@ -404,7 +436,7 @@ pub fn check_shm_files(prefix: &str) -> Result<(), String> {
         let shown = path.display();
         if meta.uid() != me {
             return Err(format!(
-                "{shown} (iceoryx2 shared memory of the prefix {prefix}) belongs to {}, not to this user {}:                  no test can start on this prefix; remove it as root or as its owner (rm {shown}), or choose another --ipc-prefix",
+                "{shown} (iceoryx2 shared memory of the prefix {prefix}) belongs to {}, not to this user {}: no test can start on this prefix; remove it as root or as its owner (rm {shown}), or choose another --ipc-prefix",
                 user_name(meta.uid()),
                 user_name(me)
             ));
@@ -414,7 +446,7 @@ pub fn check_shm_files(prefix: &str) -> Result<(), String> {
         // SAFETY: a NUL-terminated path that lives across the call.
         if unsafe { libc::access(c_path.as_ptr(), libc::R_OK | libc::W_OK) } != 0 {
             return Err(format!(
-                "{shown} (iceoryx2 shared memory of the prefix {prefix}) cannot be opened for reading and writing (mode {:03o}):                  no test can start on this prefix; `rths clean --ipc-prefix {prefix}` removes it",
+                "{shown} (iceoryx2 shared memory of the prefix {prefix}) cannot be opened for reading and writing (mode {:03o}): no test can start on this prefix; `rths clean --ipc-prefix {prefix}` removes it",
                 meta.mode() & 0o777
             ));
         }

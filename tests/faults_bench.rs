@@ -466,3 +466,63 @@ fn a_killed_rig_server_is_blamed_on_plant_sim_by_every_daemon_and_by_run_sh() {
         );
     }
 }
+
+#[test]
+fn daemons_started_by_hand_hold_their_prefix_against_run_sh_and_a_second_daemon() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    // A stall keeps the test running while the others are tried.
+    let cfg = config(dir.path(), true, |c| {
+        c.realtime.input_timeout_s = 10.0;
+        c.faults.stage = FaultStage::NumericalSubstructure;
+        c.faults.stall_at_tick = Some(5_000);
+        c.faults.stall_s = 3.0;
+    });
+    let prefix = "h2_byhand_";
+    let out = dir.path().join("byhand");
+    std::fs::create_dir_all(&out).unwrap();
+    let mut children: Vec<Child> = ["controller", "numerical-substructure", "plant-sim"]
+        .iter()
+        .map(|role| {
+            let log = std::fs::File::create(out.join(format!("{role}.log"))).unwrap();
+            std::process::Command::new(bin_dir().join(format!("rths-{role}")))
+                .args(["--config", &cfg, "--ipc-prefix", prefix, "--pacing", "free"])
+                .args(["--out", out.to_str().unwrap()])
+                .stdout(Stdio::null())
+                .stderr(Stdio::from(log))
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    wait_for_ticks(&out, 4_000);
+    let other = dir.path().join("other");
+    let o = run_sh(
+        &[&cfg, "--pacing", "free", "--out", other.to_str().unwrap()],
+        prefix,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("in use by running daemons"),
+        "{}",
+        stderr(&o)
+    );
+    let o = std::process::Command::new(bin_dir().join("rths-controller"))
+        .args(["--config", &cfg, "--ipc-prefix", prefix, "--pacing", "free"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("a running controller"),
+        "{}",
+        stderr(&o)
+    );
+    for (child, role) in
+        children
+            .iter_mut()
+            .zip(["controller", "numerical-substructure", "plant-sim"])
+    {
+        let (code, _) = wait_within(child, Duration::from_secs(120), role);
+        assert_eq!(code, Some(0), "{role}:\n{}", logs(&out));
+    }
+    assert_eq!(json(&out.join("summary.json"))["complete"], true);
+}

@@ -112,6 +112,8 @@ pub struct GroundMotion {
     taper_in_s: f64,
     /// The record interval of the last tick asked for: ticks are asked in order, so it only advances.
     j: usize,
+    /// The record's peak scaled, mm/s².
+    applied_pga_mm_s2: f64,
 }
 
 impl GroundMotion {
@@ -125,6 +127,21 @@ impl GroundMotion {
         duration_s: Option<f64>,
         reading: &RecordReadingSection,
     ) -> Result<Self, InputError> {
+        // A test longer than its record would quietly end early: say so instead. Half a tick of
+        // slack lets `duration_s` name the record's own length up to rounding.
+        if let Some(d) = duration_s
+            && d > record.duration_s() + 0.5 / fs_hz
+        {
+            return Err(InputError::invalid(
+                "test.duration_s",
+                d,
+                format!(
+                    "is longer than the record {} ({} s)",
+                    record.source.display(),
+                    record.duration_s()
+                ),
+            ));
+        }
         let span = duration_s.map_or(record.duration_s(), |d| d.min(record.duration_s()));
         // A tiny tolerance keeps the last sample when span·fs is an integer up to rounding.
         let ticks = (span * fs_hz * (1.0 + 1e-12)).floor() as usize + 1;
@@ -149,10 +166,12 @@ impl GroundMotion {
             taper_ticks,
             taper_in_s: reading.taper_in_s,
             j: 0,
+            applied_pga_mm_s2: scale.abs() * record.pga_mm_s2(),
         };
-        // One pass over the whole grid for the at-rest check, then back to the start.
+        // The at-rest check against the record's own peak: one pass over the record, not over
+        // every tick of a test that may last a day.
         let first = g.at(0);
-        let peak = (0..ticks).fold(0.0f64, |m, k| m.max(g.at(k as u64).abs()));
+        let peak = scale.abs() * record.pga_mm_s2();
         g.j = 0;
         if first.abs() > AT_REST_FRACTION * peak {
             return Err(InputError::Record {
@@ -166,6 +185,11 @@ impl GroundMotion {
             });
         }
         Ok(g)
+    }
+
+    /// The peak ground acceleration the test applies (the record's, scaled), mm/s².
+    pub fn applied_pga_mm_s2(&self) -> f64 {
+        self.applied_pga_mm_s2
     }
 
     /// Ticks of the test.

@@ -11,13 +11,14 @@ use crate::error::{DaemonError, PeerCause};
 use crate::ipc::{
     Header, Kind, Receiver, RingMessage, Role, Sender, StopReason, TELEMETRY, TelemetryMsg, node,
 };
+use crate::peer_watch::PeerWatch;
 use crate::realtime::{RealtimeSetup, now_ns};
 use crate::timing::{Latency, Percentiles};
 use iceoryx2::prelude::{Node, ZeroCopySend, ipc};
 use rths_model::config::{Config, FaultStage};
 use rths_model::record_reading::GroundMotion;
 use rths_model::safety::TestState;
-use rths_model::simulation::ground_reader;
+use rths_model::simulation::ground_reader_checked;
 use rths_model::stages::Stop;
 use serde::{Deserialize, Serialize};
 use std::fmt::Debug;
@@ -62,6 +63,8 @@ pub struct Daemon {
     pub ipc_prefix: String,
     /// The daemon's iceoryx2 node.
     pub node: Node<ipc::Service>,
+    /// Which peers iceoryx2 sees dead, scanned off the loop's thread.
+    pub peers: PeerWatch,
     /// The launcher that supervises this daemon (`RTHS_SUPERVISOR_PID`, set by run.sh), if any.
     pub supervisor: Option<u32>,
 }
@@ -75,7 +78,10 @@ impl Daemon {
         let mut config = args.config.load()?;
         args.realtime.apply(&mut config);
         config.validate()?;
-        let ground = ground_reader(&config)?;
+        let (ground, warning) = ground_reader_checked(&config)?;
+        if let Some(w) = &warning {
+            tracing::warn!("{w}");
+        }
         let interrupted = Arc::new(AtomicBool::new(false));
         let flag = interrupted.clone();
         // The handler only sets a flag; the loop turns it into a stop that travels round the ring.
@@ -108,6 +114,8 @@ impl Daemon {
             interrupted,
             ipc_prefix: args.ipc_prefix.clone(),
             node: node(role.name(), &args.ipc_prefix)?,
+            peers: PeerWatch::start(&args.ipc_prefix, role)
+                .map_err(DaemonError::io("start the peer watch"))?,
             supervisor,
         })
     }
@@ -125,12 +133,12 @@ impl Daemon {
 
     /// The input timeout of the config.
     pub fn input_timeout(&self) -> Duration {
-        Duration::from_secs_f64(self.config.realtime.input_timeout_s)
+        self.config.realtime.input_timeout()
     }
 
     /// The start timeout of the config.
     pub fn start_timeout(&self) -> Duration {
-        Duration::from_secs_f64(self.config.realtime.start_timeout_s)
+        self.config.realtime.start_timeout()
     }
 
     /// Applies this daemon's real-time settings to the calling thread.
@@ -155,7 +163,8 @@ impl Daemon {
         timeout: Duration,
         interruptible: bool,
     ) -> Result<Received<T>, DaemonError> {
-        const SLICE: Duration = Duration::from_millis(50);
+        // Short slices: a dead peer is named within a slice and a scan (`peer_watch::SCAN_EVERY`).
+        const SLICE: Duration = Duration::from_millis(10);
         let start = std::time::Instant::now();
         loop {
             let waited = start.elapsed();
@@ -193,12 +202,10 @@ impl Daemon {
         self.receive(rx, Duration::from_secs_f64(grace), false)
     }
 
-    /// A peer of this bench that iceoryx2 sees dead, if any.
+    /// A peer of this bench that iceoryx2 sees dead, if any; never allocates.
+    #[inline]
     pub fn dead_peer(&self) -> Option<Role> {
-        crate::ipc::dead_daemons(&self.ipc_prefix)
-            .ok()?
-            .into_iter()
-            .find(|d| *d != self.role)
+        self.peers.dead_peer()
     }
 
     /// Sleeps if the config injects a fault into this daemon at tick `k` (a test facility).
@@ -215,10 +222,10 @@ impl Daemon {
                 | (FaultStage::Controller, Role::Controller)
         );
         if mine && f.every_ticks > 0 && k % f.every_ticks == f.every_ticks - 1 {
-            std::thread::sleep(Duration::from_micros(f.sleep_us));
+            std::thread::sleep(f.sleep());
         }
         if mine && f.stall_at_tick == Some(k) {
-            std::thread::sleep(Duration::from_secs_f64(f.stall_s));
+            std::thread::sleep(f.stall());
         }
     }
 
@@ -754,6 +761,8 @@ impl LoopStats {
 pub fn main_of(role: Role, body: impl FnOnce() -> Result<(), DaemonError>) -> ExitCode {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        // Colour for a terminal only: a log file gets plain text.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
         )

@@ -50,7 +50,7 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
 }
 
 /// [`run`], giving back the table as written: table.md's text and table.json's value.
-pub fn study(a: &Args) -> Result<(String, serde_json::Value), ToolError> {
+pub fn study(a: &Args) -> Result<(String, rths_studies::montecarlo::StudyResult), ToolError> {
     if a.n == 0 {
         return Err(ToolError::Usage("--n must be at least 1".into()));
     }
@@ -85,15 +85,10 @@ pub fn study(a: &Args) -> Result<(String, serde_json::Value), ToolError> {
     };
     let jobs = crate::worker_threads(a.jobs);
     let total = (a.n * a.levels.len() * a.compensators.len()) as u64;
-    let bar = indicatif::ProgressBar::new(total).with_style(
-        indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} runs, eta {eta}",
-        )
-        .expect("valid template"),
-    );
+    let bar = crate::progress::Progress::new(total, "runs");
     let start = Instant::now();
-    let result = run_study(&config, &ag, &study, jobs, &|| bar.inc(1)).map_err(ToolError::Study)?;
-    bar.finish_and_clear();
+    let result = run_study(&config, &ag, &study, jobs, &|| bar.inc()).map_err(ToolError::Study)?;
+    bar.finish();
     let wall = start.elapsed().as_secs_f64();
     let ticks: usize = ag.len() * total as usize;
     let md = result.markdown()
@@ -119,5 +114,5 @@ pub fn study(a: &Args) -> Result<(String, serde_json::Value), ToolError> {
         &(serde_json::to_string_pretty(&json).expect("serialises") + "\n"),
     )?;
     print!("{md}");
-    Ok((md, json))
+    Ok((md, result))
 }

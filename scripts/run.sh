@@ -64,10 +64,32 @@ else
   cargo build --release --locked --quiet --bins || { echo "run.sh: build failed" >&2; exit 1; }
   bin="$root/target/release"
 fi
+# One test per iceoryx2 prefix: a second one would mix its messages into the running ring. The lock
+# (fd 9, inherited by the daemons) is held until the last of them ends; the kernel drops it even
+# after kill -9, so it is never stale. Its directory is this user's alone.
+lockdir="${XDG_RUNTIME_DIR:+$XDG_RUNTIME_DIR/rths}"
+[ -n "$lockdir" ] || lockdir="/tmp/rths-$(id -u)"
+mkdir -p -m 0700 "$lockdir" || exit 1
+if [ ! -O "$lockdir" ] || [ -n "$(find "$lockdir" -maxdepth 0 -perm /022)" ]; then
+  echo "run.sh: $lockdir (the bench locks) is not this user's alone: remove it, or set XDG_RUNTIME_DIR" >&2
+  exit 2
+fi
+lockfile="$lockdir/$prefix.lock"
+exec 9<>"$lockfile" || exit 1
+if ! flock -n 9; then
+  holder="$(sed -n 's/^out=//p' "$lockfile")"
+  holder_pid="$(sed -n 's/^pid=//p' "$lockfile")"
+  echo "run.sh: the iceoryx2 prefix $prefix is in use by the test in ${holder:-an unknown run directory} (run.sh pid ${holder_pid:-unknown}): wait for it to end, or choose another --ipc-prefix" >&2
+  exit 2
+fi
+printf 'pid=%s\nout=%s\n' "$$" "$out" >"$lockfile"
+
 mkdir -p "$out" || exit 1
-"$bin/rths" clean --ipc-prefix "$prefix" || exit 1
+"$bin/rths" clean --ipc-prefix "$prefix" || exit $?   # 2: the prefix's shared memory is not usable
 
 export RTHS_GIT_COMMIT="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
+# The daemons stop (SIGTERM from the kernel, the normal ramp-out) if this script dies, even by kill -9.
+export RTHS_SUPERVISOR_PID=$$
 args=(--config "$config" "${overrides[@]}" "${replace[@]}" --out "$out" --ipc-prefix "$prefix")
 roles=(controller numerical-substructure plant-sim)
 pids=()
@@ -85,7 +107,8 @@ trap stop_all INT TERM
 
 first_failed=""
 first_code=0
-declare -A ended=()
+declare -A ended=() codes=()
+order=()
 # One daemon has ended with `code`: the first to fail decides run.sh's exit code and stops the others.
 ended_with() {
   local pid=$1 code=$2 i
@@ -93,6 +116,8 @@ ended_with() {
   ended[$pid]=$code
   for i in "${!pids[@]}"; do
     [ "${pids[$i]}" = "$pid" ] || continue
+    codes[${roles[$i]}]=$code
+    order+=("${roles[$i]}")
     # After a stop signal, 130 (stopped before the test started) is a clean exit too.
     if [ "$code" -ne 0 ] && [ -z "$first_failed" ] && ! { [ $stopping -eq 1 ] && [ "$code" -eq 130 ]; }; then
       first_failed=${roles[$i]}; first_code=$code
@@ -106,17 +131,52 @@ while [ "${#ended[@]}" -lt "${#pids[@]}" ]; do
   code=$?
   if [ -n "${done_pid:-}" ]; then
     ended_with "$done_pid" "$code"
-  elif [ "$code" -eq 127 ]; then
-    # No child left to wait for: bash reaped them already (daemons that fail together at start-up
-    # can end inside a trap). `wait PID` still knows each one's status, so the loop always ends.
+  else
+    # No pid: a trapped signal interrupted the wait (wait again), or bash has already reaped some
+    # daemons (those that fail together at start-up can end inside a trap; wait -n then answers 127,
+    # or another code, with no pid). `wait PID` still knows the status of each one that is gone, so
+    # the loop always ends.
     for pid in "${pids[@]}"; do
       [ -n "${ended[$pid]:-}" ] && continue
+      kill -0 "$pid" 2>/dev/null && continue
       wait "$pid"
       ended_with "$pid" "$?"
     done
   fi
-  # Otherwise a trapped signal interrupted the wait: wait again.
 done
+
+# Name the daemon that failed, not the first to exit (a stopped peer often exits before the one that
+# failed has ramped out): one that failed on its own (its log names no culprit), else the one the
+# others name ("<role>: culprit: <peer>" in their logs), plant-sim's word first on a tie (the clock
+# sees both the targets and the commands).
+if [ -n "$first_failed" ]; then
+  culprit=""
+  declare -A votes=()
+  for role in "${order[@]}"; do
+    code=${codes[$role]}
+    [ "$code" -ne 0 ] || continue
+    [ $stopping -eq 1 ] && [ "$code" -eq 130 ] && continue
+    named="$(sed -n "s/^$role: culprit: //p" "$out/$role.log" | tail -n 1)"
+    if [ -z "$named" ]; then
+      [ -n "$culprit" ] || culprit=$role
+    elif [ "$named" != unknown ]; then
+      weight=2
+      [ "$role" = plant-sim ] && weight=3
+      votes[$named]=$((${votes[$named]:-0} + weight))
+    fi
+  done
+  if [ -z "$culprit" ]; then
+    best=0
+    for role in "${roles[@]}"; do
+      if [ "${votes[$role]:-0}" -gt "$best" ]; then best=${votes[$role]}; culprit=$role; fi
+    done
+  fi
+  if [ -n "$culprit" ] && [ "${codes[$culprit]:-0}" -ne 0 ]; then
+    first_failed=$culprit; first_code=${codes[$culprit]}
+  elif [ -n "$culprit" ]; then
+    first_failed=$culprit
+  fi
+fi
 
 # A controller that died wrote no summary: rebuild one from the samples kept, marked incomplete.
 if [ ! -f "$out/summary.json" ] && [ -f "$out/samples.csv" ] && [ -n "$first_failed" ]; then

@@ -438,8 +438,8 @@ fn a_peer_that_goes_silent_mid_test_is_named() {
     let cfg = config(dir.path(), false, |c| {
         c.realtime.input_timeout_s = 1.0;
         c.faults.stage = FaultStage::NumericalSubstructure;
-        c.faults.every_ticks = 5001;
-        c.faults.sleep_us = 3_000_000;
+        c.faults.stall_at_tick = Some(5000);
+        c.faults.stall_s = 3.0;
     });
     let o = run_sh(
         &[&cfg, "--duration", "3", "--out", out.to_str().unwrap()],

@@ -230,9 +230,12 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
 
         // Wait for command k: until the next slot under hold/abort, else until the input timeout.
         let deadline = t_slot + period;
+        // The timeout is judged after a look at the input: a clock that was itself stopped a while
+        // finds the command waiting rather than blaming a peer.
+        let mut looked = false;
         let command = loop {
             let now = now_ns();
-            if now - last_command_ns > input_timeout {
+            if looked && now - last_command_ns > input_timeout {
                 let culprit = silent_peer(ports, k);
                 failure = Some(DaemonError::Peer {
                     reporter: Role::PlantSim,
@@ -261,6 +264,7 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
                 }
                 Some(_) => continue, // a stale command of an earlier tick, or a leftover probe
                 None => {
+                    looked = true;
                     let now = now_ns();
                     // No command for a whole slice: a peer that died is named now, not at the timeout.
                     if now - last_command_ns > SLICE_NS && now >= next_dead_check {
@@ -337,7 +341,9 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
     }
     if let Some(f) = &failure {
         reason = StopReason::PeerFailed;
-        stop_culprit = stop_culprit.or(f.culprit());
+        // A failure of plant-sim's own (its rig) blames plant-sim, so the others name it too.
+        let own = (!matches!(f, DaemonError::Peer { .. })).then_some(Role::PlantSim);
+        stop_culprit = stop_culprit.or(f.culprit()).or(own);
     }
     if let Some(t) = trip {
         reason = StopReason::EnvelopeTrip;

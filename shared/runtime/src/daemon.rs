@@ -68,7 +68,12 @@ pub struct Daemon {
     pub node: Node<ipc::Service>,
     /// Which peers iceoryx2 sees dead, scanned off the loop's thread.
     pub peers: PeerWatch,
+    /// The launcher that supervises this daemon (`RTHS_SUPERVISOR_PID`, set by run.sh), if any.
+    pub supervisor: Option<u32>,
 }
+
+/// The environment variable a launcher sets to its pid, so that its daemons stop when it dies.
+pub const SUPERVISOR_ENV: &str = "RTHS_SUPERVISOR_PID";
 
 impl Daemon {
     /// Loads the config and record, installs the stop-signal handler and creates the node.
@@ -85,6 +90,16 @@ impl Daemon {
         // The handler only sets a flag; the loop turns it into a stop that travels round the ring.
         ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
             .map_err(|e| DaemonError::io("install the signal handler")(std::io::Error::other(e)))?;
+        // Under a launcher, its death is a stop signal (SIGTERM from the kernel): a daemon never
+        // runs the rig unsupervised. Started by hand (no launcher pid), a daemon keeps running.
+        let supervisor = std::env::var(SUPERVISOR_ENV)
+            .ok()
+            .and_then(|p| p.parse::<u32>().ok());
+        if let Some(pid) = supervisor
+            && !crate::realtime::stop_with_parent(pid)
+        {
+            interrupted.store(true, Ordering::Relaxed);
+        }
         if let Some(dir) = &args.out {
             std::fs::create_dir_all(dir).map_err(DaemonError::io(format!(
                 "create run directory {}",
@@ -102,6 +117,8 @@ impl Daemon {
                 }
             }
         }
+        crate::ipc::check_shm_files(&args.ipc_prefix).map_err(DaemonError::ForeignResource)?;
+        refuse_a_second_bench(role, &args.ipc_prefix, supervisor)?;
         Ok(Daemon {
             role,
             hash: config.hash(),
@@ -113,6 +130,7 @@ impl Daemon {
             node: node(role.name(), &args.ipc_prefix)?,
             peers: PeerWatch::start(&args.ipc_prefix, role)
                 .map_err(DaemonError::io("start the peer watch"))?,
+            supervisor,
         })
     }
 
@@ -180,6 +198,24 @@ impl Daemon {
         }
     }
 
+    /// After this daemon's input went silent: waits a little longer for the stop that names the
+    /// stage that holds the tick. A stalled stage silences every input round the ring, so an
+    /// upstream that is silent may itself be waiting; the clock (plant-sim) sees both the targets
+    /// and the commands and names the right one, and each follower waits for the verdict of the
+    /// daemons before it (the clock ramps the rig out before its stop goes round).
+    fn wait_for_verdict<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        rx: &Receiver<T>,
+    ) -> Result<Received<T>, DaemonError> {
+        let hops = match self.role {
+            Role::PlantSim => return Ok(Received::Silent),
+            Role::NumericalSubstructure => 1.0,
+            Role::Controller => 2.0,
+        };
+        let grace = self.config.rig.envelope.ramp_s + 0.25 * hops;
+        self.receive(rx, Duration::from_secs_f64(grace), false)
+    }
+
     /// A peer of this bench that iceoryx2 sees dead, if any; never allocates.
     #[inline]
     pub fn dead_peer(&self) -> Option<Role> {
@@ -232,10 +268,14 @@ impl Daemon {
                 Received::Message(m) => m,
                 Received::Interrupted => return Err(DaemonError::Interrupted),
                 Received::Dead(dead) => return Err(failed(dead, PeerCause::Died { tick: k })),
-                Received::Silent => {
-                    let seconds = timeout.as_secs_f64();
-                    return Err(failed(peer, PeerCause::Silent { seconds, tick: k }));
-                }
+                Received::Silent => match self.wait_for_verdict(rx)? {
+                    Received::Message(m) => m,
+                    Received::Dead(dead) => return Err(failed(dead, PeerCause::Died { tick: k })),
+                    _ => {
+                        let seconds = timeout.as_secs_f64();
+                        return Err(failed(peer, PeerCause::Silent { seconds, tick: k }));
+                    }
+                },
             };
             let h = *m.header();
             if h.is(Kind::Probe) {
@@ -269,11 +309,52 @@ impl Daemon {
         }
     }
 
-    /// Writes this daemon's report into the run directory (if any).
+    /// Whether this daemon's launcher has died (its parent is no longer the launcher).
+    pub fn orphaned(&self) -> bool {
+        self.supervisor
+            .is_some_and(|pid| crate::realtime::parent_pid() != pid)
+    }
+
+    /// Writes this daemon's report into the run directory (if any); a stop because the launcher
+    /// died says so in the report's error, so that the summary does too.
     pub fn write_report(&self, report: &StageReport) -> Result<(), DaemonError> {
         let Some(dir) = &self.out else { return Ok(()) };
-        write_json(&dir.join(format!("{}.json", self.role.name())), report)
+        let mut report = report.clone();
+        if report.error.is_none() && self.orphaned() {
+            let pid = self.supervisor.unwrap_or_default();
+            let e = format!("the launcher (pid {pid}) died: stopped and ramped out unsupervised");
+            tracing::error!("{e}");
+            report.error = Some(e);
+        }
+        write_json(&dir.join(format!("{}.json", self.role.name())), &report)
     }
+}
+
+/// Refuses to join the bench `prefix` when another test holds it: a daemon of the same role runs
+/// on it, or a launcher other than this daemon's own holds its lock. A second bench on a prefix
+/// would mix its messages into the first one's ring.
+fn refuse_a_second_bench(
+    role: Role,
+    prefix: &str,
+    supervisor: Option<u32>,
+) -> Result<(), DaemonError> {
+    let holder = crate::bench_lock::holder(prefix);
+    let foreign = holder
+        .as_ref()
+        .filter(|h| h.pid.is_none() || h.pid != supervisor);
+    let twin = crate::ipc::alive_daemons(prefix)?.contains(&role);
+    if foreign.is_some() || twin {
+        let holder = holder.map_or_else(
+            || format!("a running {} (started without run.sh)", role.name()),
+            |h| h.describe(),
+        );
+        return Err(DaemonError::PrefixInUse {
+            role,
+            prefix: prefix.to_string(),
+            holder,
+        });
+    }
+    Ok(())
 }
 
 /// The next input of a stage that has no clock.
@@ -720,6 +801,11 @@ pub fn main_of(role: Role, body: impl FnOnce() -> Result<(), DaemonError>) -> Ex
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("{}: error: {e}", role.name());
+            if let DaemonError::Peer { culprit, .. } = &e {
+                // For the launcher: this daemon stopped for a peer's failure, not its own.
+                let who = culprit.map_or("unknown", Role::name);
+                eprintln!("{}: culprit: {who}", role.name());
+            }
             e.exit_code()
         }
     }

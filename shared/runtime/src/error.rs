@@ -102,6 +102,24 @@ pub enum DaemonError {
     /// iceoryx2 failed.
     #[error(transparent)]
     Ipc(#[from] IpcError),
+    /// A shared-memory file of the bench's prefix is another user's, or unusable: in words, with the
+    /// file, its owner and the fix.
+    #[error("{0}")]
+    ForeignResource(String),
+    /// Another test holds this bench's iceoryx2 prefix (a daemon of this role runs on it, or a
+    /// launcher holds its lock).
+    #[error(
+        "the iceoryx2 prefix {prefix} is in use by {holder}: {} not started (wait for that test to end, or choose another --ipc-prefix)",
+        role.name()
+    )]
+    PrefixInUse {
+        /// The daemon refused.
+        role: Role,
+        /// The prefix.
+        prefix: String,
+        /// The test that holds it, in words.
+        holder: String,
+    },
     /// A peer failed, or was never there; `culprit` is the daemon to blame when it is known.
     #[error("{}", peer_message(*reporter, *culprit, cause))]
     Peer {
@@ -195,7 +213,9 @@ impl DaemonError {
         match self {
             DaemonError::Input(_)
             | DaemonError::ConfigMismatch { .. }
-            | DaemonError::RunDirInUse { .. } => Exit::BadInput,
+            | DaemonError::RunDirInUse { .. }
+            | DaemonError::PrefixInUse { .. }
+            | DaemonError::ForeignResource(_) => Exit::BadInput,
             DaemonError::Diverged { .. } => Exit::Diverged,
             DaemonError::Peer { .. } | DaemonError::Rig { .. } => Exit::PeerOrRig,
             DaemonError::Overrun { .. } => Exit::Overrun,

@@ -19,6 +19,7 @@ use rths_model::stages::TargetTick;
 use rths_model::substructure::Target;
 use std::cell::Cell;
 use std::fmt::Debug;
+use std::os::unix::fs::DirBuilderExt;
 use std::time::{Duration, Instant};
 
 /// The kind of a ring message.
@@ -356,12 +357,133 @@ fn ipc_err<E: Debug>(what: &str) -> impl FnOnce(E) -> IpcError + '_ {
     move |e| IpcError(format!("{what}: {e:?}"))
 }
 
-/// The iceoryx2 configuration of a test bench: `prefix` keeps two benches on one host apart.
+/// The iceoryx2 configuration of a test bench: `prefix` keeps two benches on one host apart, and
+/// the root path (iceoryx2's nodes, services and sockets) is this user's own directory
+/// ([`root_dir`]), so that another user can neither block nor read it.
 pub fn ipc_config(prefix: &str) -> Result<Config, IpcError> {
     let mut config = Config::default();
     config.global.prefix =
         FileName::new(prefix.as_bytes()).map_err(ipc_err("invalid ipc prefix"))?;
+    let root = root_dir();
+    // Made 0700 if missing; one that is not this user's alone is refused by `check_shm_files`.
+    for dir in [crate::bench_lock::lock_dir(), root.clone()] {
+        if !dir.exists() {
+            let _ = std::fs::DirBuilder::new().mode(0o700).create(&dir);
+        }
+    }
+    let bytes = format!("{}/", root.display());
+    let path = Path::new(bytes.as_bytes()).map_err(ipc_err("invalid iceoryx2 root path"))?;
+    config.global.set_root_path(&path);
     Ok(config)
+}
+
+/// iceoryx2's root path for this user's benches: `iceoryx2/` in the lock directory
+/// (`$XDG_RUNTIME_DIR/rths/`, else `/tmp/rths-<uid>/`).
+pub fn root_dir() -> std::path::PathBuf {
+    crate::bench_lock::lock_dir().join("iceoryx2")
+}
+
+/// Where iceoryx2 keeps the shared memory of every bench (its node counter `…global_mgmt`, the
+/// services' segments), world-writable and shared by all users.
+pub const SHM_DIR: &str = "/dev/shm";
+
+/// The files of the bench `prefix` in [`SHM_DIR`]: iceoryx2 names them `<prefix><hash>_…`.
+fn shm_files(prefix: &str) -> Vec<std::path::PathBuf> {
+    let Ok(dir) = std::fs::read_dir(SHM_DIR) else {
+        return Vec::new();
+    };
+    dir.filter_map(Result::ok)
+        .filter(|e| {
+            let name = e.file_name();
+            let rest = name.to_str().and_then(|n| n.strip_prefix(prefix));
+            rest.is_some_and(|r| r.len() > 21 && r.bytes().take(20).all(|b| b.is_ascii_hexdigit()))
+        })
+        .map(|e| e.path())
+        .collect()
+}
+
+/// A user's name from /etc/passwd, else its uid.
+fn user_name(uid: u32) -> String {
+    let passwd = std::fs::read_to_string("/etc/passwd").unwrap_or_default();
+    passwd
+        .lines()
+        .map(|l| l.split(':').collect::<Vec<_>>())
+        .find(|f| f.len() > 2 && f[2] == uid.to_string())
+        .map_or_else(|| format!("uid {uid}"), |f| format!("{} (uid {uid})", f[0]))
+}
+
+/// Checks that every shared-memory file of the bench `prefix` is this user's and usable: another
+/// user's file (or one this user cannot open) makes every node creation on the prefix fail
+/// ("UnableToGenerateUniqueNodeId"). The error names the file, its owner and the fix.
+pub fn check_shm_files(prefix: &str) -> Result<(), String> {
+    use std::os::unix::fs::MetadataExt;
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
+    for dir in [crate::bench_lock::lock_dir(), root_dir()] {
+        let Ok(meta) = std::fs::symlink_metadata(&dir) else {
+            continue; // iceoryx2 makes it
+        };
+        if meta.uid() != me || meta.mode() & 0o022 != 0 || !meta.is_dir() {
+            return Err(format!(
+                "{} (this user's iceoryx2 directory) belongs to {} with mode {:03o}: it must be this user's alone; remove it, or set XDG_RUNTIME_DIR to a directory of this user's",
+                dir.display(),
+                user_name(meta.uid()),
+                meta.mode() & 0o777
+            ));
+        }
+    }
+    for path in shm_files(prefix) {
+        let Ok(meta) = std::fs::symlink_metadata(&path) else {
+            continue; // gone meanwhile
+        };
+        let shown = path.display();
+        if meta.uid() != me {
+            return Err(format!(
+                "{shown} (iceoryx2 shared memory of the prefix {prefix}) belongs to {}, not to this user {}: no test can start on this prefix; remove it as root or as its owner (rm {shown}), or choose another --ipc-prefix",
+                user_name(meta.uid()),
+                user_name(me)
+            ));
+        }
+        let c_path =
+            std::ffi::CString::new(path.as_os_str().as_encoded_bytes()).unwrap_or_default();
+        // SAFETY: a NUL-terminated path that lives across the call.
+        if unsafe { libc::access(c_path.as_ptr(), libc::R_OK | libc::W_OK) } != 0 {
+            return Err(format!(
+                "{shown} (iceoryx2 shared memory of the prefix {prefix}) cannot be opened for reading and writing (mode {:03o}): no test can start on this prefix; `rths clean --ipc-prefix {prefix}` removes it",
+                meta.mode() & 0o777
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Removes this user's leftovers of the bench `prefix` in [`SHM_DIR`] that no dead-node clean-up
+/// removes: the node counter (`…global_mgmt`) and files this user cannot open. Only for a prefix
+/// no daemon runs on. Returns how many were removed.
+pub fn remove_shm_leftovers(prefix: &str) -> usize {
+    use std::os::unix::fs::MetadataExt;
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
+    let mut removed = 0;
+    for path in shm_files(prefix) {
+        let mine = std::fs::symlink_metadata(&path).is_ok_and(|m| m.uid() == me);
+        let name = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default();
+        let unusable = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&path)
+            .is_err();
+        if mine
+            && (name.ends_with(".global_mgmt") || unusable)
+            && std::fs::remove_file(&path).is_ok()
+        {
+            removed += 1;
+        }
+    }
+    removed
 }
 
 /// One daemon's iceoryx2 node (signals are the daemon's own business).
@@ -400,6 +522,23 @@ pub fn clean_dead_nodes(prefix: &str) -> Result<usize, IpcError> {
         }
     })?;
     Ok(cleaned)
+}
+
+/// The daemons of the bench `prefix` whose processes iceoryx2 sees alive.
+pub fn alive_daemons(prefix: &str) -> Result<Vec<Role>, IpcError> {
+    let config = ipc_config(prefix)?;
+    let mut alive = Vec::new();
+    Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Alive(view) = state
+            && let Some(details) = view.details()
+            && let Ok(role) = details.name().as_str().parse::<Role>()
+        {
+            alive.push(role);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(ipc_err("cannot list nodes"))?;
+    Ok(alive)
 }
 
 /// The daemons of the bench `prefix` that iceoryx2 sees dead. A directory scan: for when a peer is

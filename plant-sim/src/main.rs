@@ -378,6 +378,7 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
         round_trip_us: round_trip.percentiles(),
         rig: plant.rig().name().into(),
         rig_round_trip_us: plant.rig().round_trip_us(),
+        rig_refused_datagrams: plant.rig().refused_datagrams(),
         wall_time_s: wall,
     });
     // The report is on disk before the stop goes round, so the controller can merge it.
@@ -391,6 +392,9 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
     ports.measurement.send(MeasurementMsg::only(
         Header::stop(k, reason, d.hash).blaming(stop_culprit),
     ))?;
+    if let Some(n) = plant.rig().refused_datagrams() {
+        tracing::info!(refused = n, "rig datagrams refused as not this test's own");
+    }
     tracing::info!(
         ticks = k,
         reason = reason.name(),

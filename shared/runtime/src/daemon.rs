@@ -598,6 +598,9 @@ pub struct ClockReport {
     /// the next tick slot, so this sits near one period unless the target is late.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rig_round_trip_us: Option<Percentiles>,
+    /// UDP rig: datagrams dropped as not this test's own (forged, replayed, another session).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig_refused_datagrams: Option<u64>,
     /// Wall time from the first tick to the last, s.
     pub wall_time_s: f64,
 }

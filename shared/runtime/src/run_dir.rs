@@ -78,6 +78,9 @@ pub struct ClockSummary {
     /// UDP rig: command sent → its reading taken, µs.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rig_round_trip_us: Option<Percentiles>,
+    /// UDP rig: datagrams dropped as not this test's own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig_refused_datagrams: Option<u64>,
 }
 
 impl From<ClockReport> for ClockSummary {
@@ -91,6 +94,7 @@ impl From<ClockReport> for ClockSummary {
             ring_us: c.ring_us,
             round_trip_us: c.round_trip_us,
             rig_round_trip_us: c.rig_round_trip_us,
+            rig_refused_datagrams: c.rig_refused_datagrams,
         }
     }
 }

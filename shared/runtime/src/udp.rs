@@ -4,44 +4,162 @@
 //! The host keeps the clock; the target is stepped by commands (lockstep). Per tick k the host sends
 //! `Step(k, x_c, f_t)` in [`Rig::apply`], the target applies it over [k, k+1) and answers with the
 //! reading of tick k+1, which [`Rig::measure`]`(k+1)` waits for at the next tick. `Arm` is answered
-//! with the reading of tick 0; `Disarm` is not answered. Datagram layout, version 1, little-endian:
+//! with the reading of tick 0; `Disarm` is not answered. Datagram layout, version 2, little-endian:
 //!
 //! ```text
-//! command (host -> target), 48 bytes      reading (target -> host), 72 bytes
+//! command (host -> target), 72 bytes      reading (target -> host), 104 bytes
 //!   0  u32  magic "RTHS"                    0  u32  magic "RTHS"
-//!   4  u16  version = 1                     4  u16  version = 1
+//!   4  u16  version = 2                     4  u16  version = 2
 //!   6  u16  kind: 1 arm, 2 step, 3 disarm   6  u16  kind: 16 reading, 17 fault
-//!   8  u64  tick k                          8  u64  tick the reading is of
-//!  16  f64  x_c, mm                        16  f64  x_p, mm
-//!  24  f64  f_t, kN                        24  f64  x_e, mm
-//!  32  u64  host clock, ns (echoed)        32  f64  v_e, mm/s
-//!  40  u32  reserved, 0                    40  f64  f_m, kN
-//!  44  u32  CRC-32 of bytes 0..44          48  f64  f_true, kN (NaN if unknown)
-//!                                          56  u64  host clock of the command answered, ns
-//!                                          64  u32  status: 0 ok, else the target's fault code
-//!                                          68  u32  CRC-32 of bytes 0..68
+//!   8  u64  session id                      8  u64  session id (the command's)
+//!  16  u64  sequence number                16  u64  sequence number of the command answered
+//!  24  u64  tick k                         24  u64  tick the reading is of
+//!  32  f64  x_c, mm                        32  f64  x_p, mm
+//!  40  f64  f_t, kN                        40  f64  x_e, mm
+//!  48  u64  host clock, ns (echoed)        48  f64  v_e, mm/s
+//!  56  [16] tag: HMAC-SHA256 of 0..56      56  f64  f_m, kN
+//!                                          64  f64  f_true, kN (NaN if unknown)
+//!                                          72  u64  host clock of the command answered, ns
+//!                                          80  u32  status: 0 ok, else the target's fault code
+//!                                          84  u32  reserved, 0
+//!                                          88  [16] tag: HMAC-SHA256 of 0..88
 //! ```
 //!
-//! A datagram with a wrong magic, version, length or checksum is a protocol fault; a reading older
-//! than the one awaited is dropped (it answers a command the host already gave up on); no reading
-//! within `timeout_ms` is a timeout fault. Either stops the test.
+//! The tag is HMAC-SHA256 under the link's shared key (the empty key when there is none: then it
+//! only checks integrity), truncated to its first 16 bytes. The host draws a random session id at
+//! every arming and numbers its datagrams 1, 2, 3, ...; the target, once armed, accepts only its
+//! peer's address, that session and a sequence number beyond the last it accepted, and refuses an
+//! `Arm` of a session it has served before; the host accepts only readings of its session answering a
+//! command it sent and not answered yet. Anything else is dropped and counted, never answered, so a
+//! forged or replayed datagram neither moves the rig nor stops the test. The target keeps its own
+//! envelope besides the host's.
 
 use crate::realtime::{now_ns, wait_readable};
 use crate::timing::{Latency, Percentiles};
-use rths_model::config::Config;
+use hmac::{Hmac, KeyInit, Mac};
+use rths_model::config::{Config, EnvelopeSection};
 use rths_model::rig::{Command, Measurement, Reading, Rig, RigFault};
+use rths_model::safety::{Envelope, Ramp};
+use sha2::Sha256;
+use std::collections::HashSet;
+use std::fmt;
 use std::net::{SocketAddr, UdpSocket};
 use std::os::fd::AsRawFd;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// Protocol version carried by every datagram.
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
 const MAGIC: [u8; 4] = *b"RTHS";
+/// Length of the tag that ends every datagram, bytes.
+pub const TAG_LEN: usize = 16;
 /// Length of a command datagram.
-pub const COMMAND_LEN: usize = 48;
+pub const COMMAND_LEN: usize = 72;
 /// Length of a reading datagram.
-pub const READING_LEN: usize = 72;
+pub const READING_LEN: usize = 104;
+
+/// The MAC of a link: HMAC-SHA256 under its shared key, or under the empty key when it has none.
+#[derive(Clone)]
+pub struct Authenticator {
+    /// The keyed state, set up once; each datagram clones it (a copy on the stack, no allocation).
+    mac: Hmac<Sha256>,
+    keyed: bool,
+}
+
+impl fmt::Debug for Authenticator {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Authenticator {{ keyed: {} }}", self.keyed)
+    }
+}
+
+impl Authenticator {
+    /// The MAC under `key`, or under the empty key (an integrity check only) without one.
+    pub fn new(key: Option<&[u8]>) -> Self {
+        let mac = <Hmac<Sha256> as KeyInit>::new_from_slice(key.unwrap_or(&[]))
+            .expect("HMAC takes a key of any length");
+        Authenticator {
+            mac,
+            keyed: key.is_some(),
+        }
+    }
+
+    /// The MAC of a config's link: its key file's key, if it names one.
+    pub fn of(c: &Config) -> Result<Self, RigFault> {
+        let key = c
+            .rig
+            .udp
+            .read_key()
+            .map_err(|e| RigFault::Io(e.to_string()))?;
+        Ok(Authenticator::new(key.as_deref()))
+    }
+
+    /// Whether a shared key is in use.
+    pub fn keyed(&self) -> bool {
+        self.keyed
+    }
+
+    /// Writes the tag of `b[..len - TAG_LEN]` into its last `TAG_LEN` bytes.
+    fn seal(&self, b: &mut [u8]) {
+        let n = b.len() - TAG_LEN;
+        let mut m = self.mac.clone();
+        m.update(&b[..n]);
+        let tag = m.finalize().into_bytes();
+        b[n..].copy_from_slice(&tag[..TAG_LEN]);
+    }
+
+    /// Whether the last `TAG_LEN` bytes of `b` are the tag of the rest (compared in constant time).
+    fn verify(&self, b: &[u8]) -> bool {
+        let n = b.len() - TAG_LEN;
+        let mut m = self.mac.clone();
+        m.update(&b[..n]);
+        m.verify_truncated_left(&b[n..]).is_ok()
+    }
+}
+
+/// Why a datagram was refused (kept without allocating: refusals are counted in the loop).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reject {
+    /// Of the wrong length.
+    Length(usize),
+    /// Without the RTHS magic.
+    Magic,
+    /// Of another protocol version.
+    Version(u16),
+    /// Its tag does not match (forged, corrupted, or under another key).
+    Tag,
+    /// Of an unknown kind.
+    Kind(u16),
+    /// A reading whose kind and status disagree.
+    Status,
+    /// Of another session, or an arming of a session already served.
+    Session,
+    /// Not beyond the last one accepted (a replay), or answering a command never sent.
+    Sequence,
+    /// From an address other than the armed peer's.
+    Peer,
+    /// Not an arming, to a target that is not armed.
+    NotArmed,
+}
+
+impl fmt::Display for Reject {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Reject::Length(n) => write!(f, "a datagram of {n} bytes"),
+            Reject::Magic => write!(f, "a datagram without the RTHS magic"),
+            Reject::Version(v) => write!(f, "protocol version {v}, expected {VERSION}"),
+            Reject::Tag => write!(
+                f,
+                "a datagram whose tag does not match (forged, or another key)"
+            ),
+            Reject::Kind(k) => write!(f, "a datagram of unknown kind {k}"),
+            Reject::Status => write!(f, "a reading whose kind and status disagree"),
+            Reject::Session => write!(f, "a datagram of another session"),
+            Reject::Sequence => write!(f, "a datagram out of sequence (replayed)"),
+            Reject::Peer => write!(f, "a datagram from another address than the armed peer"),
+            Reject::NotArmed => write!(f, "a command other than an arming to an idle target"),
+        }
+    }
+}
 
 /// What a command asks of the target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,6 +178,10 @@ pub enum CommandKind {
 pub struct CommandDatagram {
     /// What is asked.
     pub kind: CommandKind,
+    /// The session the host drew at arming.
+    pub session: u64,
+    /// The host's datagram number in this session, from 1.
+    pub seq: u64,
     /// The tick the command is for.
     pub tick: u64,
     /// Actuator command, mm.
@@ -73,6 +195,10 @@ pub struct CommandDatagram {
 /// A decoded reading datagram.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReadingDatagram {
+    /// The session of the command answered.
+    pub session: u64,
+    /// The sequence number of the command answered.
+    pub seq: u64,
     /// The tick the reading is of.
     pub tick: u64,
     /// The sensors and the true force.
@@ -103,60 +229,57 @@ fn f64_at(b: &[u8], at: usize) -> f64 {
     f64::from_bits(u64_at(b, at))
 }
 
-/// Checks length, magic, version and checksum; returns the kind field.
-fn check(b: &[u8], len: usize, what: &str) -> Result<u16, RigFault> {
+/// Checks length, magic, version and tag; returns the kind field.
+fn check(b: &[u8], len: usize, auth: &Authenticator) -> Result<u16, Reject> {
     if b.len() != len {
-        return Err(RigFault::Protocol(format!(
-            "{what} of {} bytes, expected {len}",
-            b.len()
-        )));
+        return Err(Reject::Length(b.len()));
     }
     if b[0..4] != MAGIC {
-        return Err(RigFault::Protocol(format!("{what} without the RTHS magic")));
+        return Err(Reject::Magic);
     }
     let version = u16_at(b, 4);
     if version != VERSION {
-        return Err(RigFault::Protocol(format!(
-            "{what} of protocol version {version}, expected {VERSION}"
-        )));
+        return Err(Reject::Version(version));
     }
-    let crc = crc32fast::hash(&b[..len - 4]);
-    if crc != u32_at(b, len - 4) {
-        return Err(RigFault::Protocol(format!("{what} with a bad checksum")));
+    if !auth.verify(b) {
+        return Err(Reject::Tag);
     }
     Ok(u16_at(b, 6))
 }
 
 impl CommandDatagram {
-    /// The datagram's bytes.
-    pub fn encode(&self) -> [u8; COMMAND_LEN] {
+    /// The datagram's bytes, tagged under `auth`.
+    pub fn encode(&self, auth: &Authenticator) -> [u8; COMMAND_LEN] {
         let mut b = [0u8; COMMAND_LEN];
         put(&mut b, 0, &MAGIC);
         put(&mut b, 4, &VERSION.to_le_bytes());
         put(&mut b, 6, &(self.kind as u16).to_le_bytes());
-        put(&mut b, 8, &self.tick.to_le_bytes());
-        put(&mut b, 16, &self.x_c.to_le_bytes());
-        put(&mut b, 24, &self.f_t.to_le_bytes());
-        put(&mut b, 32, &self.host_ns.to_le_bytes());
-        let crc = crc32fast::hash(&b[..COMMAND_LEN - 4]);
-        put(&mut b, COMMAND_LEN - 4, &crc.to_le_bytes());
+        put(&mut b, 8, &self.session.to_le_bytes());
+        put(&mut b, 16, &self.seq.to_le_bytes());
+        put(&mut b, 24, &self.tick.to_le_bytes());
+        put(&mut b, 32, &self.x_c.to_le_bytes());
+        put(&mut b, 40, &self.f_t.to_le_bytes());
+        put(&mut b, 48, &self.host_ns.to_le_bytes());
+        auth.seal(&mut b);
         b
     }
 
-    /// Decodes and checks a command datagram.
-    pub fn decode(b: &[u8]) -> Result<Self, RigFault> {
-        let kind = match check(b, COMMAND_LEN, "command")? {
+    /// Decodes a command datagram and checks its layout and tag under `auth`.
+    pub fn decode(b: &[u8], auth: &Authenticator) -> Result<Self, Reject> {
+        let kind = match check(b, COMMAND_LEN, auth)? {
             1 => CommandKind::Arm,
             2 => CommandKind::Step,
             3 => CommandKind::Disarm,
-            k => return Err(RigFault::Protocol(format!("command of unknown kind {k}"))),
+            k => return Err(Reject::Kind(k)),
         };
         Ok(CommandDatagram {
             kind,
-            tick: u64_at(b, 8),
-            x_c: f64_at(b, 16),
-            f_t: f64_at(b, 24),
-            host_ns: u64_at(b, 32),
+            session: u64_at(b, 8),
+            seq: u64_at(b, 16),
+            tick: u64_at(b, 24),
+            x_c: f64_at(b, 32),
+            f_t: f64_at(b, 40),
+            host_ns: u64_at(b, 48),
         })
     }
 }
@@ -165,56 +288,65 @@ const READING: u16 = 16;
 const FAULT: u16 = 17;
 
 impl ReadingDatagram {
-    /// The datagram's bytes.
-    pub fn encode(&self) -> [u8; READING_LEN] {
+    /// The datagram's bytes, tagged under `auth`.
+    pub fn encode(&self, auth: &Authenticator) -> [u8; READING_LEN] {
         let mut b = [0u8; READING_LEN];
         let m = &self.reading.measurement;
         let kind = if self.status == 0 { READING } else { FAULT };
         put(&mut b, 0, &MAGIC);
         put(&mut b, 4, &VERSION.to_le_bytes());
         put(&mut b, 6, &kind.to_le_bytes());
-        put(&mut b, 8, &self.tick.to_le_bytes());
+        put(&mut b, 8, &self.session.to_le_bytes());
+        put(&mut b, 16, &self.seq.to_le_bytes());
+        put(&mut b, 24, &self.tick.to_le_bytes());
         for (i, v) in [m.x_p, m.x_e, m.v_e, m.f_m, self.reading.f_true]
             .iter()
             .enumerate()
         {
-            put(&mut b, 16 + 8 * i, &v.to_le_bytes());
+            put(&mut b, 32 + 8 * i, &v.to_le_bytes());
         }
-        put(&mut b, 56, &self.host_ns.to_le_bytes());
-        put(&mut b, 64, &self.status.to_le_bytes());
-        let crc = crc32fast::hash(&b[..READING_LEN - 4]);
-        put(&mut b, READING_LEN - 4, &crc.to_le_bytes());
+        put(&mut b, 72, &self.host_ns.to_le_bytes());
+        put(&mut b, 80, &self.status.to_le_bytes());
+        auth.seal(&mut b);
         b
     }
 
-    /// Decodes and checks a reading datagram.
-    pub fn decode(b: &[u8]) -> Result<Self, RigFault> {
-        let kind = check(b, READING_LEN, "reading")?;
+    /// Decodes a reading datagram and checks its layout and tag under `auth`.
+    pub fn decode(b: &[u8], auth: &Authenticator) -> Result<Self, Reject> {
+        let kind = check(b, READING_LEN, auth)?;
         if kind != READING && kind != FAULT {
-            return Err(RigFault::Protocol(format!(
-                "reading of unknown kind {kind}"
-            )));
+            return Err(Reject::Kind(kind));
         }
-        let status = u32_at(b, 64);
+        let status = u32_at(b, 80);
         if (kind == FAULT) != (status != 0) {
-            return Err(RigFault::Protocol(format!(
-                "reading of kind {kind} with status {status}"
-            )));
+            return Err(Reject::Status);
         }
         Ok(ReadingDatagram {
-            tick: u64_at(b, 8),
+            session: u64_at(b, 8),
+            seq: u64_at(b, 16),
+            tick: u64_at(b, 24),
             reading: Reading {
                 measurement: Measurement {
-                    x_p: f64_at(b, 16),
-                    x_e: f64_at(b, 24),
-                    v_e: f64_at(b, 32),
-                    f_m: f64_at(b, 40),
+                    x_p: f64_at(b, 32),
+                    x_e: f64_at(b, 40),
+                    v_e: f64_at(b, 48),
+                    f_m: f64_at(b, 56),
                 },
-                f_true: f64_at(b, 48),
+                f_true: f64_at(b, 64),
             },
-            host_ns: u64_at(b, 56),
+            host_ns: u64_at(b, 72),
             status,
         })
+    }
+}
+
+/// A fresh session id from the operating system's random source (never 0, which no session uses).
+pub fn new_session() -> Result<u64, RigFault> {
+    loop {
+        let id = getrandom::u64().map_err(|e| RigFault::Io(format!("random session id: {e}")))?;
+        if id != 0 {
+            return Ok(id);
+        }
     }
 }
 
@@ -225,13 +357,24 @@ pub struct UdpRig {
     target: SocketAddr,
     timeout: Duration,
     arm_timeout: Duration,
+    auth: Authenticator,
+    /// This test's session, drawn at arming.
+    session: u64,
+    /// The sequence number of the last command sent.
+    sent: u64,
+    /// The sequence number of the last command whose answer was taken.
+    answered: u64,
     /// The reading received for the tick [`Rig::measure`] asks for next.
     pending: Option<ReadingDatagram>,
     round_trip: Latency,
+    /// Datagrams dropped as not this session's own (forged, replayed, corrupt).
+    refused: u64,
+    last_refusal: Option<Reject>,
 }
 
 impl UdpRig {
-    /// Binds the config's local address and aims at its target (no traffic until [`Rig::arm`]).
+    /// Binds the config's local address, aims at its target and reads the link's key (no traffic
+    /// until [`Rig::arm`]).
     pub fn connect(c: &Config) -> Result<Self, RigFault> {
         let u = &c.rig.udp;
         let io = |what: &str, e: std::io::Error| RigFault::Io(format!("{what}: {e}"));
@@ -241,7 +384,9 @@ impl UdpRig {
                 u.target
             ))
         })?;
+        let auth = Authenticator::of(c)?;
         let socket = UdpSocket::bind(&u.bind).map_err(|e| io(&format!("bind {}", u.bind), e))?;
+        // Connected: the kernel itself drops datagrams from any other address.
         socket
             .connect(target)
             .map_err(|e| io(&format!("connect {target}"), e))?;
@@ -253,8 +398,14 @@ impl UdpRig {
             target,
             timeout: Duration::from_secs_f64(u.timeout_ms / 1e3),
             arm_timeout: Duration::from_secs_f64(u.arm_timeout_ms / 1e3),
+            auth,
+            session: 0,
+            sent: 0,
+            answered: 0,
             pending: None,
             round_trip: Latency::new(),
+            refused: 0,
+            last_refusal: None,
         })
     }
 
@@ -263,46 +414,68 @@ impl UdpRig {
         self.round_trip.percentiles()
     }
 
-    fn send(&self, kind: CommandKind, tick: u64, x_c: f64, f_t: f64) -> Result<(), RigFault> {
+    /// Datagrams dropped so far as not this session's own, and why the last one was.
+    pub fn refused(&self) -> (u64, Option<Reject>) {
+        (self.refused, self.last_refusal)
+    }
+
+    fn send(&mut self, kind: CommandKind, tick: u64, x_c: f64, f_t: f64) -> Result<(), RigFault> {
+        self.sent += 1;
         let d = CommandDatagram {
             kind,
+            session: self.session,
+            seq: self.sent,
             tick,
             x_c,
             f_t,
             host_ns: now_ns(),
         };
         self.socket
-            .send(&d.encode())
+            .send(&d.encode(&self.auth))
             .map(|_| ())
             .map_err(|e| RigFault::Io(format!("send to {}: {e}", self.target)))
     }
 
-    /// Waits up to `timeout` for the reading of `tick`, dropping older ones.
+    fn refuse(&mut self, why: Reject) {
+        self.refused += 1;
+        self.last_refusal = Some(why);
+    }
+
+    /// Waits up to `timeout` for the reading of `tick`, dropping older ones and any that are not
+    /// this session's answer to a command sent.
     fn receive(&mut self, tick: u64, timeout: Duration) -> Result<ReadingDatagram, RigFault> {
         let start = Instant::now();
         let mut buf = [0u8; READING_LEN + 1];
         loop {
             match self.socket.recv(&mut buf) {
-                Ok(n) => {
-                    let d = ReadingDatagram::decode(&buf[..n])?;
-                    if d.status != 0 {
-                        return Err(RigFault::Tripped(format!(
-                            "the target reports fault code {} at tick {}",
-                            d.status, d.tick
-                        )));
+                Ok(n) => match ReadingDatagram::decode(&buf[..n], &self.auth) {
+                    Err(why) => self.refuse(why),
+                    Ok(d) if d.session != self.session => self.refuse(Reject::Session),
+                    Ok(d) if d.seq <= self.answered || d.seq > self.sent => {
+                        self.refuse(Reject::Sequence)
                     }
-                    if d.tick == tick {
-                        self.round_trip
-                            .record_ns(now_ns().saturating_sub(d.host_ns));
-                        return Ok(d);
+                    Ok(d) => {
+                        self.answered = d.seq;
+                        if d.status != 0 {
+                            return Err(RigFault::Tripped(format!(
+                                "the target reports fault code {} at tick {}",
+                                d.status, d.tick
+                            )));
+                        }
+                        if d.tick == tick {
+                            self.round_trip
+                                .record_ns(now_ns().saturating_sub(d.host_ns));
+                            return Ok(d);
+                        }
+                        if d.tick > tick {
+                            return Err(RigFault::Protocol(format!(
+                                "reading of tick {} while waiting for tick {tick}",
+                                d.tick
+                            )));
+                        }
+                        // Older: it answers a command the host already gave up on.
                     }
-                    if d.tick > tick {
-                        return Err(RigFault::Protocol(format!(
-                            "reading of tick {} while waiting for tick {tick}",
-                            d.tick
-                        )));
-                    }
-                }
+                },
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
                 // A refused port (nobody listening yet) reads as ECONNREFUSED on a connected socket.
                 Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
@@ -328,8 +501,10 @@ impl Rig for UdpRig {
         "udp"
     }
 
-    /// Sends `Arm` until the reading of tick 0 comes back (the target may start after the host).
+    /// Draws this test's session and sends `Arm` until the reading of tick 0 comes back (the
+    /// target may start after the host).
     fn arm(&mut self) -> Result<(), RigFault> {
+        self.session = new_session()?;
         let start = Instant::now();
         loop {
             self.send(CommandKind::Arm, 0, 0.0, 0.0)?;
@@ -340,9 +515,15 @@ impl Rig for UdpRig {
                 }
                 Err(RigFault::Timeout { .. }) if start.elapsed() < self.arm_timeout => continue,
                 Err(RigFault::Timeout { .. }) => {
-                    return Err(RigFault::Timeout {
-                        tick: 0,
-                        waited_ms: start.elapsed().as_secs_f64() * 1e3,
+                    let waited_ms = start.elapsed().as_secs_f64() * 1e3;
+                    // Answers that were all refused say more than silence: another version or key.
+                    return Err(match self.last_refusal {
+                        Some(why) => RigFault::Protocol(format!(
+                            "no valid answer to the arming within {waited_ms:.0} ms; {} datagrams \
+                             refused, the last: {why}",
+                            self.refused
+                        )),
+                        None => RigFault::Timeout { tick: 0, waited_ms },
                     });
                 }
                 Err(e) => return Err(e),
@@ -371,6 +552,10 @@ impl Rig for UdpRig {
     fn round_trip_us(&self) -> Option<Percentiles> {
         Some(self.round_trip())
     }
+
+    fn refused_datagrams(&self) -> Option<u64> {
+        Some(self.refused)
+    }
 }
 
 /// What [`serve`] did.
@@ -380,85 +565,273 @@ pub struct ServeStats {
     pub tests: u64,
     /// Steps applied.
     pub steps: u64,
-    /// Datagrams refused (bad layout or out of sequence).
+    /// Datagrams refused (bad layout or tag, another peer or session, replayed, out of sequence),
+    /// and steps refused after an envelope trip.
     pub refused: u64,
+    /// Tests the server's own envelope stopped.
+    pub trips: u64,
+    /// Tests given up because the armed peer fell silent.
+    pub lapsed: u64,
 }
 
 /// Fault code of a step out of sequence.
 pub const FAULT_SEQUENCE: u32 = 1;
 /// Fault code of a rig that failed its step.
 pub const FAULT_RIG: u32 = 2;
+/// Fault code of a target that left (or was commanded out of) its own envelope: it has ramped to
+/// a hold and applies no further step of this session.
+pub const FAULT_ENVELOPE: u32 = 3;
+
+/// An armed server that hears nothing valid from its peer this long holds and disarms.
+pub const PEER_SILENCE: Duration = Duration::from_secs(10);
+
+/// How [`serve`] guards its rig.
+#[derive(Debug, Clone)]
+pub struct ServeOptions {
+    /// The link's MAC (keyed or not).
+    pub auth: Authenticator,
+    /// The served rig's own envelope and the tick rate its velocity is taken at; `None`: unchecked.
+    pub envelope: Option<(EnvelopeSection, f64)>,
+    /// Exit after the first test is disarmed (or lapses).
+    pub once: bool,
+}
+
+impl ServeOptions {
+    /// The options a config gives: its key, its `[rig.envelope]` when enabled.
+    pub fn of(c: &Config, once: bool) -> Result<Self, RigFault> {
+        Ok(ServeOptions {
+            auth: Authenticator::of(c)?,
+            envelope: c
+                .rig
+                .envelope
+                .enabled
+                .then(|| (c.rig.envelope.clone(), c.test.fs_hz)),
+            once,
+        })
+    }
+}
+
+/// One armed test on the server.
+struct Session {
+    peer: SocketAddr,
+    id: u64,
+    /// The last sequence number accepted.
+    seq: u64,
+    /// The tick the next step must be for.
+    next: u64,
+    rig: Box<dyn Rig>,
+    envelope: Option<Envelope>,
+    ramp_ticks: u64,
+    /// The last command applied and the last reading taken.
+    last_x_c: f64,
+    last_f_t: f64,
+    last: Reading,
+    /// The rig's own tick count (it goes on through a ramp-out).
+    rig_tick: u64,
+    tripped: bool,
+    heard: Instant,
+}
+
+impl Session {
+    /// Ramps the command from the last one to the piston's measured position, and the force to
+    /// zero, over the envelope's ramp time (the target's own clock), then holds.
+    fn ramp_out(&mut self) {
+        let n = self.ramp_ticks;
+        let (mut x, mut f) = (
+            Ramp::new(self.last_x_c, self.last.measurement.x_p, n),
+            Ramp::new(self.last_f_t, 0.0, n),
+        );
+        for _ in 0..n {
+            let command = Command {
+                tick: self.rig_tick,
+                x_c: x.step().0,
+                f_t: f.step().0,
+            };
+            if self.rig.apply(&command).is_err() {
+                break;
+            }
+            self.rig_tick += 1;
+            match self.rig.measure(self.rig_tick) {
+                Ok(r) => self.last = r,
+                Err(_) => break,
+            }
+        }
+        self.tripped = true;
+    }
+
+    /// Applies an authentic step and returns its answer (reading and status).
+    fn step(&mut self, c: &CommandDatagram, stats: &mut ServeStats) -> (u64, Reading, u32) {
+        if self.tripped {
+            stats.refused += 1;
+            return (c.tick + 1, self.last, FAULT_ENVELOPE);
+        }
+        if c.tick != self.next {
+            stats.refused += 1;
+            return (c.tick, Reading::default(), FAULT_SEQUENCE);
+        }
+        self.next += 1;
+        if let Some(e) = &self.envelope
+            && e.check_command(c.tick, c.x_c).is_err()
+        {
+            // Never applied: the target refuses a command beyond its range, whoever sent it.
+            stats.trips += 1;
+            self.ramp_out();
+            return (c.tick + 1, self.last, FAULT_ENVELOPE);
+        }
+        let command = Command {
+            tick: c.tick,
+            x_c: c.x_c,
+            f_t: c.f_t,
+        };
+        if self.rig.apply(&command).is_err() {
+            return (c.tick + 1, Reading::default(), FAULT_RIG);
+        }
+        self.rig_tick = c.tick + 1;
+        let reading = match self.rig.measure(c.tick + 1) {
+            Ok(r) => r,
+            Err(_) => return (c.tick + 1, Reading::default(), FAULT_RIG),
+        };
+        (self.last_x_c, self.last_f_t, self.last) = (c.x_c, c.f_t, reading);
+        stats.steps += 1;
+        if let Some(e) = &mut self.envelope
+            && e.check_measurement(c.tick + 1, &reading.measurement)
+                .is_err()
+        {
+            stats.trips += 1;
+            self.ramp_out();
+            return (c.tick + 1, reading, FAULT_ENVELOPE);
+        }
+        (c.tick + 1, reading, 0)
+    }
+}
 
 /// Serves a rig behind `socket` until `stop` is set, or after the first test when `once`: a fresh
-/// rig from `make` for every `Arm`, one reading per `Step`.
+/// rig from `make` for every accepted `Arm`, one reading per `Step`. Once armed it answers its peer
+/// only (address, session, a sequence number beyond the last), refuses an `Arm` of any session it
+/// served before, and enforces its own envelope whatever the host commands.
 pub fn serve(
     socket: &UdpSocket,
     make: &mut dyn FnMut() -> Box<dyn Rig>,
     stop: &AtomicBool,
-    once: bool,
+    options: &ServeOptions,
 ) -> Result<ServeStats, RigFault> {
     let io = |e: std::io::Error| RigFault::Io(e.to_string());
     socket.set_nonblocking(true).map_err(io)?;
+    let auth = &options.auth;
     let mut stats = ServeStats::default();
-    let mut rig: Option<Box<dyn Rig>> = None;
-    let mut next = 0u64;
+    let mut armed: Option<Session> = None;
+    let mut served: HashSet<u64> = HashSet::new();
     let mut buf = [0u8; COMMAND_LEN + 1];
     while !stop.load(Ordering::Relaxed) {
         let (n, from) = match socket.recv_from(&mut buf) {
             Ok(x) => x,
             Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                if armed
+                    .as_ref()
+                    .is_some_and(|s| s.heard.elapsed() > PEER_SILENCE)
+                {
+                    // The host died or was cut off: hold, and be ready for the next test.
+                    if let Some(mut s) = armed.take() {
+                        s.rig.disarm();
+                    }
+                    stats.lapsed += 1;
+                    if options.once {
+                        break;
+                    }
+                }
                 wait_readable(socket.as_raw_fd(), Duration::from_millis(100));
                 continue;
             }
             Err(e) => return Err(io(e)),
         };
-        let Ok(c) = CommandDatagram::decode(&buf[..n]) else {
-            stats.refused += 1;
-            continue;
+        let c = match CommandDatagram::decode(&buf[..n], auth) {
+            Ok(c) => c,
+            Err(_) => {
+                stats.refused += 1;
+                continue;
+            }
         };
         let reply = |tick: u64, reading: Reading, status: u32| {
             let d = ReadingDatagram {
+                session: c.session,
+                seq: c.seq,
                 tick,
                 reading,
                 host_ns: c.host_ns,
                 status,
             };
-            socket.send_to(&d.encode(), from).map(|_| ()).map_err(io)
+            socket
+                .send_to(&d.encode(auth), from)
+                .map(|_| ())
+                .map_err(io)
         };
-        match c.kind {
-            CommandKind::Arm => {
-                let mut r = make();
-                r.arm()?;
-                let reading = r.measure(0)?;
-                rig = Some(r);
-                next = 0;
-                stats.tests += 1;
-                reply(0, reading, 0)?;
+        let Some(s) = armed.as_mut() else {
+            if c.kind != CommandKind::Arm || c.session == 0 || !served.insert(c.session) {
+                stats.refused += 1;
+                continue;
             }
+            let mut rig = make();
+            rig.arm()?;
+            let reading = rig.measure(0)?;
+            let envelope = options
+                .envelope
+                .as_ref()
+                .map(|(e, fs)| Envelope::new(e, *fs));
+            let ramp_ticks = options
+                .envelope
+                .as_ref()
+                .map_or(1, |(e, fs)| (e.ramp_s * fs).round().max(1.0) as u64);
+            let mut s = Session {
+                peer: from,
+                id: c.session,
+                seq: c.seq,
+                next: 0,
+                rig,
+                envelope,
+                ramp_ticks,
+                last_x_c: 0.0,
+                last_f_t: 0.0,
+                last: reading,
+                rig_tick: 0,
+                tripped: false,
+                heard: Instant::now(),
+            };
+            let outside = s
+                .envelope
+                .as_mut()
+                .is_some_and(|e| e.check_measurement(0, &reading.measurement).is_err());
+            let status = if outside {
+                stats.trips += 1;
+                s.tripped = true;
+                FAULT_ENVELOPE
+            } else {
+                0
+            };
+            stats.tests += 1;
+            armed = Some(s);
+            reply(0, reading, status)?;
+            continue;
+        };
+        if from != s.peer || c.session != s.id || c.seq <= s.seq {
+            stats.refused += 1;
+            continue;
+        }
+        s.seq = c.seq;
+        s.heard = Instant::now();
+        match c.kind {
+            // The host repeats its arming until answered: answer again until the first step.
+            CommandKind::Arm if s.next == 0 && !s.tripped => reply(0, s.last, 0)?,
+            CommandKind::Arm => stats.refused += 1,
             CommandKind::Step => {
-                let Some(r) = rig.as_mut().filter(|_| c.tick == next) else {
-                    stats.refused += 1;
-                    reply(c.tick, Reading::default(), FAULT_SEQUENCE)?;
-                    continue;
-                };
-                let command = Command {
-                    tick: c.tick,
-                    x_c: c.x_c,
-                    f_t: c.f_t,
-                };
-                match r.apply(&command).and_then(|_| r.measure(c.tick + 1)) {
-                    Ok(reading) => reply(c.tick + 1, reading, 0)?,
-                    Err(_) => reply(c.tick + 1, Reading::default(), FAULT_RIG)?,
-                }
-                next += 1;
-                stats.steps += 1;
+                let (tick, reading, status) = s.step(&c, &mut stats);
+                reply(tick, reading, status)?;
             }
             CommandKind::Disarm => {
-                if let Some(mut r) = rig.take() {
-                    r.disarm();
-                    if once {
-                        break;
-                    }
+                if let Some(mut s) = armed.take() {
+                    s.rig.disarm();
+                }
+                if options.once {
+                    break;
                 }
             }
         }
@@ -470,17 +843,26 @@ pub fn serve(
 mod tests {
     use super::*;
 
-    #[test]
-    fn datagrams_round_trip_bit_for_bit() {
-        let c = CommandDatagram {
+    fn step(session: u64, seq: u64, tick: u64, x_c: f64) -> CommandDatagram {
+        CommandDatagram {
             kind: CommandKind::Step,
-            tick: 123_456,
-            x_c: -1.234_567_890_123,
+            session,
+            seq,
+            tick,
+            x_c,
             f_t: 0.1 + 0.2,
             host_ns: 42,
-        };
-        assert_eq!(CommandDatagram::decode(&c.encode()), Ok(c));
+        }
+    }
+
+    #[test]
+    fn datagrams_round_trip_bit_for_bit() {
+        let auth = Authenticator::new(Some(b"0123456789abcdef"));
+        let c = step(0xdead_beef, 7, 123_456, -1.234_567_890_123);
+        assert_eq!(CommandDatagram::decode(&c.encode(&auth), &auth), Ok(c));
         let r = ReadingDatagram {
+            session: 0xdead_beef,
+            seq: 7,
             tick: 7,
             reading: Reading {
                 measurement: Measurement {
@@ -494,28 +876,147 @@ mod tests {
             host_ns: 9,
             status: 0,
         };
-        let back = ReadingDatagram::decode(&r.encode()).unwrap();
+        let back = ReadingDatagram::decode(&r.encode(&auth), &auth).unwrap();
         assert_eq!(back.reading.measurement, r.reading.measurement);
         assert!(back.reading.f_true.is_nan() && back.tick == 7 && back.host_ns == 9);
+        assert_eq!((back.session, back.seq), (0xdead_beef, 7));
     }
 
     #[test]
-    fn corrupt_datagrams_are_protocol_faults() {
-        let c = CommandDatagram {
-            kind: CommandKind::Arm,
-            tick: 0,
-            x_c: 0.0,
-            f_t: 0.0,
-            host_ns: 0,
-        }
-        .encode();
-        for (i, why) in [(0, "magic"), (4, "version"), (20, "checksum")] {
+    fn corrupt_datagrams_and_datagrams_under_another_key_are_refused() {
+        let auth = Authenticator::new(None);
+        let c = step(1, 1, 0, 0.0).encode(&auth);
+        for (i, why) in [
+            (0, Reject::Magic),
+            (4, Reject::Version(VERSION ^ 1)),
+            (33, Reject::Tag),
+            (70, Reject::Tag),
+        ] {
             let mut b = c;
             b[i] ^= 1;
-            let e = CommandDatagram::decode(&b).unwrap_err().to_string();
-            assert!(e.contains(why), "{why}: {e}");
+            assert_eq!(CommandDatagram::decode(&b, &auth), Err(why), "byte {i}");
         }
-        let e = CommandDatagram::decode(&c[..40]).unwrap_err().to_string();
-        assert!(e.contains("40 bytes"), "{e}");
+        assert_eq!(
+            CommandDatagram::decode(&c[..40], &auth),
+            Err(Reject::Length(40))
+        );
+        let keyed = Authenticator::new(Some(b"0123456789abcdef"));
+        let other = Authenticator::new(Some(b"0123456789abcdeF"));
+        let k = step(1, 1, 0, 0.0).encode(&keyed);
+        assert!(CommandDatagram::decode(&k, &keyed).is_ok());
+        assert_eq!(CommandDatagram::decode(&k, &other), Err(Reject::Tag));
+        assert_eq!(CommandDatagram::decode(&k, &auth), Err(Reject::Tag));
+        assert_eq!(CommandDatagram::decode(&c, &keyed), Err(Reject::Tag));
+    }
+
+    /// A server on loopback with the paper's virtual rig and its envelope, and a client socket.
+    fn server(key: Option<&'static [u8]>) -> (SocketAddr, UdpSocket, Arc<AtomicBool>) {
+        let c = rths_model::config::Config::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/paper.toml"
+        )))
+        .unwrap();
+        let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let addr = socket.local_addr().unwrap();
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let mut options = ServeOptions::of(&c, false).unwrap();
+        options.auth = Authenticator::new(key);
+        std::thread::spawn(move || {
+            let mut make = || -> Box<dyn Rig> { Box::new(rths_model::rig::VirtualRig::new(&c)) };
+            serve(&socket, &mut make, &flag, &options)
+        });
+        let client = UdpSocket::bind("127.0.0.1:0").unwrap();
+        client
+            .set_read_timeout(Some(Duration::from_millis(300)))
+            .unwrap();
+        (addr, client, stop)
+    }
+
+    fn answer(client: &UdpSocket, auth: &Authenticator) -> Option<ReadingDatagram> {
+        let mut buf = [0u8; READING_LEN];
+        let n = client.recv(&mut buf).ok()?;
+        Some(ReadingDatagram::decode(&buf[..n], auth).unwrap())
+    }
+
+    use std::sync::Arc;
+
+    #[test]
+    fn an_armed_server_answers_its_session_only_and_never_a_replay() {
+        let auth = Authenticator::new(None);
+        let (addr, host, stop) = server(None);
+        let send = |s: &UdpSocket, d: CommandDatagram| {
+            s.send_to(&d.encode(&auth), addr).unwrap();
+        };
+        let arm = CommandDatagram {
+            kind: CommandKind::Arm,
+            ..step(77, 1, 0, 0.0)
+        };
+        send(&host, arm);
+        assert_eq!(answer(&host, &auth).unwrap().tick, 0);
+        send(&host, step(77, 2, 0, 0.1));
+        let first = answer(&host, &auth).unwrap();
+        assert_eq!((first.tick, first.seq, first.status), (1, 2, 0));
+        // The same step again (a replay), another session, another peer, an arming: no answer.
+        send(&host, step(77, 2, 1, 0.1));
+        send(&host, step(78, 3, 1, 5.0));
+        send(
+            &host,
+            CommandDatagram {
+                kind: CommandKind::Arm,
+                ..step(79, 1, 0, 0.0)
+            },
+        );
+        let forger = UdpSocket::bind("127.0.0.1:0").unwrap();
+        send(&forger, step(77, 9, 1, 5.0));
+        send(
+            &forger,
+            CommandDatagram {
+                kind: CommandKind::Disarm,
+                ..step(77, 10, 0, 0.0)
+            },
+        );
+        assert!(answer(&host, &auth).is_none());
+        send(&host, step(77, 3, 1, 0.1));
+        let second = answer(&host, &auth).unwrap();
+        assert_eq!((second.tick, second.seq, second.status), (2, 3, 0));
+        stop.store(true, Ordering::Relaxed);
+    }
+
+    #[test]
+    fn a_server_commanded_beyond_its_envelope_ramps_out_and_refuses_further_steps() {
+        let auth = Authenticator::new(None);
+        let (addr, host, stop) = server(None);
+        let send = |d: CommandDatagram| {
+            host.send_to(&d.encode(&auth), addr).unwrap();
+        };
+        send(CommandDatagram {
+            kind: CommandKind::Arm,
+            ..step(5, 1, 0, 0.0)
+        });
+        answer(&host, &auth).unwrap();
+        let mut peak = 0.0f64;
+        let mut tripped_at = None;
+        for k in 0..4096u64 {
+            // A ramp of the command to 60 mm over 0.5 s: far past the 10 mm stroke.
+            send(step(5, k + 2, k, (k as f64 / 2048.0).min(1.0) * 60.0));
+            let a = answer(&host, &auth).unwrap();
+            if a.status == 0 {
+                assert!(
+                    tripped_at.is_none(),
+                    "a step applied after the trip at tick {k}"
+                );
+                peak = peak.max(a.reading.measurement.x_p.abs());
+            } else {
+                assert_eq!(a.status, FAULT_ENVELOPE);
+                tripped_at.get_or_insert(k);
+            }
+        }
+        assert!(tripped_at.is_some(), "never tripped; peak x_p {peak}");
+        assert!(
+            peak <= 10.0,
+            "x_p {peak} mm reported as within the envelope"
+        );
+        stop.store(true, Ordering::Relaxed);
     }
 }

@@ -95,7 +95,8 @@ fn parse_error(path: &Path, text: &str, err: toml::de::Error) -> InputError {
 }
 
 impl Config {
-    /// Reads, parses and validates a config file; the record path, relative to the file, becomes absolute.
+    /// Reads, parses and validates a config file; the record path and the UDP key file, relative to the
+    /// file, become absolute (and the key file's permissions are checked).
     pub fn load(path: &Path) -> Result<Config, InputError> {
         let text = std::fs::read_to_string(path).map_err(|e| InputError::Io {
             path: path.to_path_buf(),
@@ -104,6 +105,11 @@ impl Config {
         let mut config = Config::parse(path, &text)?;
         let base = path.parent().unwrap_or(Path::new(""));
         config.ground_motion.record = absolute(&base.join(&config.ground_motion.record));
+        if let Some(key) = &mut config.rig.udp.key_file {
+            *key = absolute(&base.join(&*key));
+            // Refused at load, before anything is armed: every process that reads the config checks it.
+            config.rig.udp.read_key()?;
+        }
         Ok(config)
     }
 

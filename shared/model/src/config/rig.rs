@@ -3,6 +3,7 @@
 use super::checks::positive;
 use crate::error::InputError;
 use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
 
 /// The kinds of rig behind the plant host.
 #[derive(
@@ -110,6 +111,10 @@ pub struct UdpSection {
     pub timeout_ms: f64,
     /// Longest wait for the target to answer the arming, ms.
     pub arm_timeout_ms: f64,
+    /// The link's shared key (the file's bytes, at least 16), relative to the config; without it
+    /// datagrams carry the session id but no keyed MAC. The file must be readable by its owner only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub key_file: Option<PathBuf>,
 }
 
 impl Default for UdpSection {
@@ -119,6 +124,7 @@ impl Default for UdpSection {
             bind: "0.0.0.0:0".into(),
             timeout_ms: 100.0,
             arm_timeout_ms: 5000.0,
+            key_file: None,
         }
     }
 }
@@ -145,4 +151,45 @@ impl UdpSection {
     pub(super) fn validate_arm_timeout(&self) -> Result<(), InputError> {
         positive("rig.udp.arm_timeout_ms", self.arm_timeout_ms)
     }
+}
+
+/// Shortest shared key accepted, bytes.
+pub const MIN_KEY_LEN: usize = 16;
+
+impl UdpSection {
+    /// The shared key of the link, read from `key_file`: refused when the file is readable or
+    /// writable by group or others (a key others can read authenticates nobody) or shorter than
+    /// [`MIN_KEY_LEN`] bytes. `None` without a key file.
+    pub fn read_key(&self) -> Result<Option<Vec<u8>>, InputError> {
+        let Some(path) = &self.key_file else {
+            return Ok(None);
+        };
+        read_key_file(path).map(Some)
+    }
+}
+
+/// The bytes of a key file, refused unless only its owner can read it.
+pub fn read_key_file(path: &Path) -> Result<Vec<u8>, InputError> {
+    use std::os::unix::fs::PermissionsExt;
+    let io = |e: std::io::Error| InputError::Io {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let mode = std::fs::metadata(path).map_err(io)?.permissions().mode() & 0o777;
+    if mode & 0o077 != 0 {
+        return Err(InputError::invalid(
+            "rig.udp.key_file",
+            format!("{} (mode {mode:o})", path.display()),
+            "must be readable by its owner only (chmod 600)",
+        ));
+    }
+    let key = std::fs::read(path).map_err(io)?;
+    if key.len() < MIN_KEY_LEN {
+        return Err(InputError::invalid(
+            "rig.udp.key_file",
+            format!("{} ({} bytes)", path.display(), key.len()),
+            format!("must hold at least {MIN_KEY_LEN} bytes (head -c 32 /dev/urandom > FILE)"),
+        ));
+    }
+    Ok(key)
 }

@@ -109,4 +109,9 @@ pub trait Rig: Send {
     fn round_trip_us(&self) -> Option<Percentiles> {
         None
     }
+    /// Datagrams (or frames) from the rig's link that were refused as not its own: forged,
+    /// replayed, of another session; for rigs behind a link.
+    fn refused_datagrams(&self) -> Option<u64> {
+        None
+    }
 }

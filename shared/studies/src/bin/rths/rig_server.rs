@@ -3,6 +3,7 @@
 use crate::error::ToolError;
 use rths_model::config::{Config, RigKind};
 use rths_model::rig::{IdealRig, Rig, VirtualRig};
+use rths_runtime::udp::ServeOptions;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -42,12 +43,27 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
             RigKind::Virtual | RigKind::Udp => Box::new(VirtualRig::new(&config)),
         }
     };
-    eprintln!("serving the {} rig on {}", kind.name(), a.listen);
-    let stats =
-        rths_runtime::udp::serve(&socket, &mut make, &stop, a.once).map_err(ToolError::Serve)?;
+    let options = ServeOptions::of(&config, a.once).map_err(ToolError::Serve)?;
     eprintln!(
-        "served {} test(s), {} steps, {} datagrams refused",
-        stats.tests, stats.steps, stats.refused
+        "serving the {} rig on {} ({}, envelope {})",
+        kind.name(),
+        a.listen,
+        if options.auth.keyed() {
+            "keyed"
+        } else {
+            "no key"
+        },
+        if options.envelope.is_some() {
+            "on"
+        } else {
+            "off"
+        }
+    );
+    let stats =
+        rths_runtime::udp::serve(&socket, &mut make, &stop, &options).map_err(ToolError::Serve)?;
+    eprintln!(
+        "served {} test(s), {} steps, {} datagrams refused, {} envelope trips, {} lapsed",
+        stats.tests, stats.steps, stats.refused, stats.trips, stats.lapsed
     );
     Ok(())
 }

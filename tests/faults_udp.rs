@@ -1,0 +1,610 @@
+//! Forged and replayed datagrams on the UDP rig's link: a forging process on loopback sends Arm,
+//! Disarm and Step datagrams to the rig-server and readings to the host during a test, blind
+//! (without the session) and replayed from an earlier test, and the test's samples stay those of an
+//! undisturbed run; an idle server moves for no forger with a key, and never past its own envelope
+//! without one. No traffic leaves the machine.
+// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
+#![allow(clippy::unwrap_used)]
+
+mod common;
+use common::{config, json, logs, rows, run_sh, send_signal, stderr};
+use rths_model::config::{Config, RigKind};
+use rths_model::rig::{Measurement, Reading};
+use rths_runtime::udp::{
+    Authenticator, CommandDatagram, CommandKind, FAULT_ENVELOPE, READING_LEN, ReadingDatagram,
+};
+use std::io::{BufRead, BufReader, Read};
+use std::net::{SocketAddr, UdpSocket};
+use std::os::unix::fs::PermissionsExt;
+use std::path::Path;
+use std::process::{Child, ChildStderr, Command, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// One bench at a time: the tests share the CPUs with the daemons they start.
+static BENCH: Mutex<()> = Mutex::new(());
+
+/// A free UDP port on loopback (bound and released).
+fn free_port() -> u16 {
+    UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A random u64 from the test's own source (what a blind forger guesses).
+fn guess() -> u64 {
+    let mut b = [0u8; 8];
+    std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut b))
+        .unwrap();
+    u64::from_le_bytes(b)
+}
+
+/// Writes a 32-byte key readable by its owner only and returns its path.
+fn key_file(dir: &Path) -> String {
+    let path = dir.join("rig.key");
+    std::fs::write(&path, guess().to_le_bytes().repeat(4)).unwrap();
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+/// `rths rig-server` serving the virtual rig of `cfg` on `port`, until interrupted.
+struct Server {
+    child: Child,
+    err: BufReader<ChildStderr>,
+}
+
+impl Drop for Server {
+    /// A test that failed half-way leaves no server behind.
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Starts the server and waits for its first line, which it prints once it listens.
+fn rig_server(cfg: &str, port: u16) -> Server {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_rths"))
+        .args(["rig-server", "--config", cfg])
+        .args(["--listen", &format!("127.0.0.1:{port}")])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut line = String::new();
+    err.read_line(&mut line).unwrap();
+    assert!(line.starts_with("serving"), "{line}");
+    Server { child, err }
+}
+
+/// Interrupts the server and returns what it said after its first line.
+fn stop_server(mut server: Server) -> String {
+    send_signal(server.child.id(), 2);
+    let mut text = String::new();
+    server.err.read_to_string(&mut text).unwrap();
+    assert!(server.child.wait().unwrap().success(), "{text}");
+    text
+}
+
+/// The numbers of the server's last line, "served T test(s), S steps, R datagrams refused, ...".
+fn served(text: &str) -> [u64; 5] {
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("served "))
+        .unwrap_or_else(|| panic!("no summary line: {text}"));
+    let n: Vec<u64> = line
+        .split(|c: char| !c.is_ascii_digit())
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse().unwrap())
+        .collect();
+    n.try_into()
+        .unwrap_or_else(|_| panic!("not five numbers: {line}"))
+}
+
+/// The datagrams of one test seen by the relay: commands (host to server) and readings.
+#[derive(Default, Clone)]
+struct Capture {
+    commands: Vec<Vec<u8>>,
+    readings: Vec<Vec<u8>>,
+}
+
+/// What the relay injects, as the forger between host and server (on the path, so its datagrams come
+/// from the addresses each side expects): blind forgeries and replays of an earlier test.
+struct Injection {
+    /// What the forger tags with: the link's own MAC without a key, a guessed key with one.
+    forged: Authenticator,
+    earlier: Capture,
+}
+
+/// Counts of what was forged.
+#[derive(Default)]
+struct Forged {
+    to_host: AtomicU64,
+    to_server: AtomicU64,
+    direct: AtomicU64,
+}
+
+/// A relay on loopback between the host (bound at `host`) and the server: forwards every datagram,
+/// records them, and with an `Injection` slips forgeries in ahead of real ones.
+struct Relay {
+    port: u16,
+    stop: Arc<AtomicBool>,
+    armed: Arc<AtomicBool>,
+    forged: Arc<Forged>,
+    thread: JoinHandle<Capture>,
+}
+
+/// Every this many real datagrams the relay forges one round.
+const EVERY: u64 = 64;
+/// Readings of ticks below this are all taken by the host in a 4 s test: forgeries ahead of them
+/// are all read (and must all be refused).
+const INJECT_BELOW_TICK: u64 = 12_000;
+
+impl Relay {
+    fn start(
+        host: SocketAddr,
+        server: SocketAddr,
+        link: Authenticator,
+        inject: Option<Injection>,
+    ) -> Self {
+        let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+        socket
+            .set_read_timeout(Some(Duration::from_millis(20)))
+            .unwrap();
+        let port = socket.local_addr().unwrap().port();
+        let stop = Arc::new(AtomicBool::new(false));
+        let armed = Arc::new(AtomicBool::new(false));
+        let forged = Arc::new(Forged::default());
+        let (s, a, f) = (stop.clone(), armed.clone(), forged.clone());
+        let thread = std::thread::spawn(move || {
+            let mut capture = Capture::default();
+            let mut buf = [0u8; 256];
+            let (mut readings, mut commands) = (0u64, 0u64);
+            while !s.load(Ordering::Relaxed) {
+                let Ok((n, from)) = socket.recv_from(&mut buf) else {
+                    continue;
+                };
+                let d = &buf[..n];
+                if from == server {
+                    capture.readings.push(d.to_vec());
+                    readings += 1;
+                    let real = ReadingDatagram::decode(d, &link).unwrap();
+                    if let Some(i) = &inject
+                        && readings % EVERY == 0
+                        && real.tick < INJECT_BELOW_TICK
+                    {
+                        // Blind: the right tick and a likely sequence number, wild values, a guess
+                        // of the session. Replayed: the earlier test's reading of a later tick.
+                        let blind = ReadingDatagram {
+                            session: guess(),
+                            reading: Reading {
+                                measurement: Measurement {
+                                    x_p: 49.6,
+                                    x_e: 0.9,
+                                    v_e: 0.0,
+                                    f_m: 25.5,
+                                },
+                                f_true: 25.5,
+                            },
+                            ..real
+                        };
+                        socket.send_to(&blind.encode(&i.forged), host).unwrap();
+                        let later = i.earlier.readings.iter().find(|b| {
+                            ReadingDatagram::decode(b, &link).unwrap().tick == real.tick + 7
+                        });
+                        if let Some(old) = later {
+                            socket.send_to(old, host).unwrap();
+                            f.to_host.fetch_add(1, Ordering::Relaxed);
+                        }
+                        f.to_host.fetch_add(1, Ordering::Relaxed);
+                    }
+                    a.store(true, Ordering::Relaxed);
+                    socket.send_to(d, host).unwrap();
+                } else if from == host {
+                    capture.commands.push(d.to_vec());
+                    commands += 1;
+                    let real = CommandDatagram::decode(d, &link).unwrap();
+                    if let Some(i) = &inject
+                        && commands % EVERY == 0
+                        && real.kind == CommandKind::Step
+                    {
+                        // From the host's own address: blind Arm, Step and Disarm of a guessed
+                        // session, then the earlier test's Arm, a Step of a later tick and Disarm.
+                        for kind in [CommandKind::Arm, CommandKind::Step, CommandKind::Disarm] {
+                            let blind = CommandDatagram {
+                                kind,
+                                session: guess(),
+                                seq: real.seq + 1,
+                                x_c: 49.6,
+                                ..real
+                            };
+                            socket.send_to(&blind.encode(&i.forged), server).unwrap();
+                        }
+                        let old = &i.earlier.commands;
+                        let later = old.iter().find(|b| {
+                            let c = CommandDatagram::decode(b, &link).unwrap();
+                            c.kind == CommandKind::Step && c.tick == real.tick + 3
+                        });
+                        for b in [old.first(), later, old.last()].into_iter().flatten() {
+                            socket.send_to(b, server).unwrap();
+                            f.to_server.fetch_add(1, Ordering::Relaxed);
+                        }
+                        f.to_server.fetch_add(3, Ordering::Relaxed);
+                    }
+                    socket.send_to(d, server).unwrap();
+                }
+            }
+            capture
+        });
+        Relay {
+            port,
+            stop,
+            armed,
+            forged,
+            thread,
+        }
+    }
+
+    fn finish(self) -> (Capture, Arc<Forged>) {
+        self.stop.store(true, Ordering::Relaxed);
+        (self.thread.join().unwrap(), self.forged)
+    }
+}
+
+/// A forging process's socket of its own (another port than either side's): once the test is armed
+/// it sprays the server with blind Steps and Disarms and the earlier test's datagrams, and the host
+/// with blind and replayed readings, until `stop`.
+fn spray(
+    host: SocketAddr,
+    server: SocketAddr,
+    forged: Authenticator,
+    earlier: Capture,
+    armed: Arc<AtomicBool>,
+    stop: Arc<AtomicBool>,
+    count: Arc<Forged>,
+) -> JoinHandle<()> {
+    std::thread::spawn(move || {
+        let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+        while !armed.load(Ordering::Relaxed) && !stop.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let mut k = 0u64;
+        while !stop.load(Ordering::Relaxed) {
+            let kind = if k % 16 == 15 {
+                CommandKind::Disarm
+            } else {
+                CommandKind::Step
+            };
+            let blind = CommandDatagram {
+                kind,
+                session: guess(),
+                seq: k + 2,
+                tick: k,
+                x_c: 49.6,
+                f_t: 25.5,
+                host_ns: 0,
+            };
+            let old = |v: &Vec<Vec<u8>>| v[(k as usize * 97) % v.len()].clone();
+            for (to, b) in [
+                (server, blind.encode(&forged).to_vec()),
+                (server, old(&earlier.commands)),
+                (host, old(&earlier.readings)),
+            ] {
+                let _ = socket.send_to(&b, to);
+                count.direct.fetch_add(1, Ordering::Relaxed);
+            }
+            k += 1;
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    })
+}
+
+/// The host's config: the UDP rig aimed at `target`, bound at `bind`, with the key if given.
+fn udp_config(dir: &Path, cfg: &str, target: u16, bind: u16) -> String {
+    let mut c = Config::load(Path::new(cfg)).unwrap();
+    c.rig.kind = RigKind::Udp;
+    c.rig.udp.target = format!("127.0.0.1:{target}");
+    c.rig.udp.bind = format!("127.0.0.1:{bind}");
+    let path = dir.join("udp.toml");
+    std::fs::write(&path, c.to_toml()).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+/// Runs one test through the relay; returns its samples, the host's refused count and the capture.
+#[allow(clippy::too_many_arguments)]
+fn one_test(
+    dir: &Path,
+    cfg: &str,
+    server: SocketAddr,
+    link: &Authenticator,
+    inject: Option<Injection>,
+    name: &str,
+) -> (Vec<u8>, u64, Capture, Arc<Forged>) {
+    let bind = free_port();
+    let host: SocketAddr = format!("127.0.0.1:{bind}").parse().unwrap();
+    let spraying = inject
+        .as_ref()
+        .map(|i| (i.forged.clone(), i.earlier.clone()));
+    let relay = Relay::start(host, server, link.clone(), inject);
+    let udp_cfg = udp_config(dir, cfg, relay.port, bind);
+    let stop = Arc::new(AtomicBool::new(false));
+    let sprayer = spraying.map(|(forged, earlier)| {
+        spray(
+            host,
+            server,
+            forged,
+            earlier,
+            relay.armed.clone(),
+            stop.clone(),
+            relay.forged.clone(),
+        )
+    });
+    let out = dir.join(name);
+    let o = run_sh(
+        &[
+            &udp_cfg,
+            "--pacing",
+            "free",
+            "--duration",
+            "4",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &format!("h3_{name}_"),
+    );
+    stop.store(true, Ordering::Relaxed);
+    if let Some(t) = sprayer {
+        t.join().unwrap();
+    }
+    let (capture, forged) = relay.finish();
+    assert!(
+        o.status.success(),
+        "{name}: run.sh failed: {}\n{}",
+        stderr(&o),
+        logs(&out)
+    );
+    let summary = json(&out.join("summary.json"));
+    assert_eq!(summary["stop_reason"], "completed", "{name}: {summary}");
+    let report = json(&out.join("plant-sim.json"));
+    let refused = report["clock"]["rig_refused_datagrams"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{name}: no refused count in {report}"));
+    assert_eq!(rows(&out), 16_385, "{name}: 4 s at 4096 Hz");
+    (
+        std::fs::read(out.join("samples.csv")).unwrap(),
+        refused,
+        capture,
+        forged,
+    )
+}
+
+/// An undisturbed test, then the same test under forgery on the same server; the samples must agree.
+fn forgery_leaves_the_test_as_it_was(keyed: bool, name: &str) {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let key = keyed.then(|| key_file(dir.path()));
+    let cfg = config(dir.path(), true, |c| {
+        c.rig.udp.key_file = key.as_ref().map(Into::into);
+    });
+    let link = Authenticator::of(&Config::load(Path::new(&cfg)).unwrap()).unwrap();
+    assert_eq!(link.keyed(), keyed);
+    let port = free_port();
+    let server_addr: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    let server = rig_server(&cfg, port);
+
+    let (undisturbed, refused_before, earlier, _) = one_test(
+        dir.path(),
+        &cfg,
+        server_addr,
+        &link,
+        None,
+        &format!("{name}1"),
+    );
+    assert_eq!(refused_before, 0, "an undisturbed test refuses nothing");
+    // Without the key the forger tags correctly (the MAC is public) and only the session stops it;
+    // with it, the forger's guessed key fails the tag first.
+    let forged = if keyed {
+        Authenticator::new(Some(&guess().to_le_bytes().repeat(4)))
+    } else {
+        link.clone()
+    };
+    let injection = Injection { forged, earlier };
+    let (disturbed, refused, _, count) = one_test(
+        dir.path(),
+        &cfg,
+        server_addr,
+        &link,
+        Some(injection),
+        &format!("{name}2"),
+    );
+    let text = stop_server(server);
+    let [tests, steps, server_refused, trips, lapsed] = served(&text);
+    let (to_host, to_server, direct) = (
+        count.to_host.load(Ordering::Relaxed),
+        count.to_server.load(Ordering::Relaxed),
+        count.direct.load(Ordering::Relaxed),
+    );
+    eprintln!(
+        "{name}: forged {to_host} readings to the host through the path, {to_server} commands to \
+         the server through the path, {direct} from a socket of its own; host refused {refused}; \
+         {text}"
+    );
+    assert!(
+        to_host > 100 && to_server > 100 && direct > 100,
+        "too little forged"
+    );
+    assert!(
+        undisturbed == disturbed,
+        "the samples under forgery differ from the undisturbed test's"
+    );
+    // Every forged reading ahead of a real one was read by the host and refused; the forger's own
+    // socket is not the target's address, and the connected socket never delivers it.
+    assert_eq!(refused, to_host, "the host refused exactly what was forged");
+    // Two tests, each its 16,385 ticks and the 1024-tick ramp to the hold; nothing forged applied.
+    assert_eq!(
+        (tests, steps, trips, lapsed),
+        (2, 2 * (16_385 + 1024), 0, 0),
+        "{text}"
+    );
+    assert!(
+        server_refused >= to_server && server_refused <= to_server + direct,
+        "{text}"
+    );
+}
+
+#[test]
+fn forged_and_replayed_datagrams_leave_a_keyed_test_byte_identical() {
+    forgery_leaves_the_test_as_it_was(true, "key");
+}
+
+#[test]
+fn without_a_key_the_session_alone_turns_away_blind_and_replayed_datagrams() {
+    forgery_leaves_the_test_as_it_was(false, "nokey");
+}
+
+/// Sends `d` under `auth` and returns the answer, if one comes within 200 ms.
+fn ask(socket: &UdpSocket, d: CommandDatagram, auth: &Authenticator) -> Option<ReadingDatagram> {
+    socket.send(&d.encode(auth)).unwrap();
+    let mut buf = [0u8; READING_LEN];
+    let n = socket.recv(&mut buf).ok()?;
+    Some(ReadingDatagram::decode(&buf[..n], auth).unwrap())
+}
+
+#[test]
+fn an_idle_server_moves_for_no_forger_with_a_key_and_never_past_its_envelope_without() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    for keyed in [true, false] {
+        let key = keyed.then(|| key_file(dir.path()));
+        let cfg = config(dir.path(), true, |c| {
+            c.rig.udp.key_file = key.as_ref().map(Into::into);
+        });
+        let port = free_port();
+        let server = rig_server(&cfg, port);
+        let forger = UdpSocket::bind("127.0.0.1:0").unwrap();
+        forger.connect(("127.0.0.1", port)).unwrap();
+        forger
+            .set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
+        // The forger does not have the key: it tags with the empty one (the keyless MAC).
+        let auth = Authenticator::new(None);
+        let session = guess() | 1;
+        let command = |kind, seq: u64, tick, x_c| CommandDatagram {
+            kind,
+            session,
+            seq,
+            tick,
+            x_c,
+            f_t: 25.5,
+            host_ns: 0,
+        };
+        let (mut peak_x_p, mut peak_f_m, mut applied, mut refused_steps) = (0.0f64, 0.0f64, 0, 0);
+        let mut tripped = false;
+        let armed = ask(&forger, command(CommandKind::Arm, 1, 0, 0.0), &auth);
+        // The command of the issue's forger: to 49.6 mm over 0.25 s, then held.
+        let x_c = |k: u64| (k as f64 / 1024.0).min(1.0) * 49.6;
+        if keyed {
+            for k in 0..4096u64 {
+                forger
+                    .send(&command(CommandKind::Step, k + 2, k, x_c(k)).encode(&auth))
+                    .unwrap();
+            }
+            // The genuine host's arming, after all of it: answered, so the server was listening.
+            let link = Authenticator::of(&Config::load(Path::new(&cfg)).unwrap()).unwrap();
+            let host = UdpSocket::bind("127.0.0.1:0").unwrap();
+            host.connect(("127.0.0.1", port)).unwrap();
+            host.set_read_timeout(Some(Duration::from_millis(100)))
+                .unwrap();
+            let genuine = CommandDatagram {
+                session: guess() | 1,
+                ..command(CommandKind::Arm, 1, 0, 0.0)
+            };
+            // Repeated as a host does: the spray may have filled the server's socket buffer.
+            let a = (1..=50)
+                .find_map(|seq| ask(&host, CommandDatagram { seq, ..genuine }, &link))
+                .expect("the genuine arming is answered");
+            // At rest (the sensor noise aside): nothing forged moved it.
+            assert_eq!((a.tick, a.status), (0, 0));
+            assert!(a.reading.measurement.x_p.abs() < 0.01, "{:?}", a.reading);
+            let mut buf = [0u8; READING_LEN];
+            assert!(forger.recv(&mut buf).is_err(), "the forger was answered");
+        } else {
+            for k in 0..4096u64 {
+                let Some(a) = ask(&forger, command(CommandKind::Step, k + 2, k, x_c(k)), &auth)
+                else {
+                    panic!("no answer to the armed peer's step {k}");
+                };
+                if a.status == 0 {
+                    assert!(
+                        !tripped,
+                        "a step applied after the envelope trip, at tick {k}"
+                    );
+                    applied += 1;
+                    peak_x_p = peak_x_p.max(a.reading.measurement.x_p.abs());
+                    peak_f_m = peak_f_m.max(a.reading.measurement.f_m.abs());
+                } else {
+                    assert_eq!(a.status, FAULT_ENVELOPE, "tick {k}");
+                    tripped = true;
+                    refused_steps += 1;
+                    // What the rig holds after its ramp-out, reported with every refusal.
+                    assert!(a.reading.measurement.x_p.abs() <= 10.5, "{:?}", a.reading);
+                }
+            }
+        }
+        let text = stop_server(server);
+        let [tests, steps, refused, trips, _] = served(&text);
+        eprintln!(
+            "keyed {keyed}: armed {}, {applied} steps answered, {refused_steps} refused after a \
+             trip, peak |x_p| {peak_x_p:.3} mm, |f_m| {peak_f_m:.3} kN; {text}",
+            armed.is_some()
+        );
+        if keyed {
+            assert!(armed.is_none(), "a keyed server answered a forged arming");
+            // One test: the genuine arming; the forged datagrams (the arming, 4096 steps) refused,
+            // those the kernel kept (a full socket buffer drops the rest).
+            assert_eq!((tests, steps, trips), (1, 0, 0), "{text}");
+            assert!(refused > 100 && refused <= 4097, "{text}");
+        } else {
+            // Without a key anyone may arm an idle target; its own envelope still holds.
+            assert!(armed.is_some(), "{text}");
+            assert!(
+                tripped && trips == 1 && tests == 1 && applied > 100,
+                "{text}"
+            );
+            assert!(
+                peak_x_p <= 10.0 && peak_f_m <= 8.9,
+                "{peak_x_p} mm, {peak_f_m} kN answered as within the envelope"
+            );
+            // The step that tripped was applied (its reading is what tripped); none after it.
+            assert_eq!(steps, applied + 1, "{text}");
+            assert_eq!(refused_steps, 4096 - applied, "{text}");
+            assert_eq!(refused, refused_steps - 1, "{text}");
+        }
+    }
+}
+
+#[test]
+fn a_key_file_others_can_read_is_refused_naming_the_file_and_its_mode() {
+    let dir = tempfile::tempdir().unwrap();
+    let key = key_file(dir.path());
+    let cfg = config(dir.path(), true, |c| {
+        c.rig.udp.key_file = Some(key.clone().into())
+    });
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_rths"))
+        .args(["rig-server", "--config", &cfg, "--once"])
+        .args(["--listen", &format!("127.0.0.1:{}", free_port())])
+        .output()
+        .unwrap();
+    let text = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{text}");
+    assert!(
+        text.contains(&key) && text.contains("mode 644") && text.contains("rig.udp.key_file"),
+        "{text}"
+    );
+    assert_eq!(text.trim().lines().count(), 1, "one line: {text}");
+}

@@ -193,3 +193,36 @@ pub fn read_key_file(path: &Path) -> Result<Vec<u8>, InputError> {
     }
     Ok(key)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    #[test]
+    fn a_key_file_is_refused_unless_its_owner_alone_can_read_it_and_it_is_long_enough() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rig.key");
+        std::fs::write(&path, [7u8; 32]).unwrap();
+        let mode = |m| std::fs::set_permissions(&path, std::fs::Permissions::from_mode(m)).unwrap();
+        mode(0o600);
+        assert_eq!(read_key_file(&path).unwrap(), vec![7u8; 32]);
+        for (m, shown) in [
+            (0o640, "mode 640"),
+            (0o604, "mode 604"),
+            (0o620, "mode 620"),
+        ] {
+            mode(m);
+            let e = read_key_file(&path).unwrap_err().to_string();
+            assert!(e.contains(shown) && e.contains("rig.key"), "{e}");
+        }
+        mode(0o600);
+        std::fs::write(&path, [7u8; 15]).unwrap();
+        let e = read_key_file(&path).unwrap_err().to_string();
+        assert!(e.contains("15 bytes"), "{e}");
+        let e = read_key_file(&dir.path().join("absent.key"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("absent.key"), "{e}");
+    }
+}

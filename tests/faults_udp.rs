@@ -298,7 +298,8 @@ fn spray(
                 count.direct.fetch_add(1, Ordering::Relaxed);
             }
             k += 1;
-            std::thread::sleep(Duration::from_micros(200));
+            // About 3,000 datagrams a second: the issue's forger applied 5,392 Steps in one test.
+            std::thread::sleep(Duration::from_millis(1));
         }
     })
 }
@@ -309,6 +310,10 @@ fn udp_config(dir: &Path, cfg: &str, target: u16, bind: u16) -> String {
     c.rig.kind = RigKind::Udp;
     c.rig.udp.target = format!("127.0.0.1:{target}");
     c.rig.udp.bind = format!("127.0.0.1:{bind}");
+    // A loaded machine may stall a process for more than the default 100 ms; the samples do not
+    // depend on it.
+    c.rig.udp.timeout_ms = 5000.0;
+    c.realtime.input_timeout_s = 10.0;
     let path = dir.join("udp.toml");
     std::fs::write(&path, c.to_toml()).unwrap();
     path.to_str().unwrap().to_string()
@@ -434,7 +439,7 @@ fn forgery_leaves_the_test_as_it_was(keyed: bool, name: &str) {
          {text}"
     );
     assert!(
-        to_host > 100 && to_server > 100 && direct > 100,
+        to_host > 100 && to_server > 100 && direct > 300,
         "too little forged"
     );
     assert!(

@@ -340,6 +340,26 @@ impl ReadingDatagram {
     }
 }
 
+/// Receive buffer asked for on both ends, bytes: a burst of datagrams (a forger's spray, a stall of
+/// the receiving thread) should not push out the peer's own.
+const RECEIVE_BUFFER: libc::c_int = 4 << 20;
+
+/// Asks for a receive buffer of [`RECEIVE_BUFFER`] bytes; best effort, the kernel caps it at
+/// `net.core.rmem_max`.
+fn enlarge_receive_buffer(socket: &UdpSocket) {
+    let v = RECEIVE_BUFFER;
+    // SAFETY: a valid socket descriptor, and a pointer to a c_int with its size.
+    unsafe {
+        libc::setsockopt(
+            socket.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_RCVBUF,
+            (&v as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        );
+    }
+}
+
 /// A fresh session id from the operating system's random source (never 0, which no session uses).
 pub fn new_session() -> Result<u64, RigFault> {
     loop {
@@ -393,6 +413,7 @@ impl UdpRig {
         socket
             .set_nonblocking(true)
             .map_err(|e| io("non-blocking socket", e))?;
+        enlarge_receive_buffer(&socket);
         Ok(UdpRig {
             socket,
             target,
@@ -717,6 +738,7 @@ pub fn serve(
 ) -> Result<ServeStats, RigFault> {
     let io = |e: std::io::Error| RigFault::Io(e.to_string());
     socket.set_nonblocking(true).map_err(io)?;
+    enlarge_receive_buffer(socket);
     let auth = &options.auth;
     let mut stats = ServeStats::default();
     let mut armed: Option<Session> = None;
@@ -760,10 +782,11 @@ pub fn serve(
                 host_ns: c.host_ns,
                 status,
             };
-            socket
-                .send_to(&d.encode(auth), from)
-                .map(|_| ())
-                .map_err(io)
+            match socket.send_to(&d.encode(auth), from) {
+                // A full send buffer loses this answer as the network would; the host times out.
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Ok(()),
+                r => r.map(|_| ()).map_err(io),
+            }
         };
         let Some(s) = armed.as_mut() else {
             if c.kind != CommandKind::Arm || c.session == 0 || !served.insert(c.session) {

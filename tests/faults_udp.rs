@@ -417,7 +417,10 @@ fn forgery_leaves_the_test_as_it_was(keyed: bool, name: &str) {
     } else {
         link.clone()
     };
-    let injection = Injection { forged, earlier };
+    let injection = Injection {
+        forged,
+        earlier: earlier.clone(),
+    };
     let (disturbed, refused, _, count) = one_test(
         dir.path(),
         &cfg,
@@ -459,6 +462,54 @@ fn forgery_leaves_the_test_as_it_was(keyed: bool, name: &str) {
         server_refused >= to_server && server_refused <= to_server + direct,
         "{text}"
     );
+    replay_to_a_fresh_server(&cfg, &link, &earlier);
+}
+
+/// The whole earlier test replayed, in order, to a freshly started (idle) server that has no memory
+/// of it: the replayed `Arm` arms it, but under a session of the server's drawing, which none of
+/// the replayed steps carries; the rig is still at tick 0 afterwards.
+fn replay_to_a_fresh_server(cfg: &str, link: &Authenticator, earlier: &Capture) {
+    let port = free_port();
+    let server = rig_server(cfg, port);
+    let forger = UdpSocket::bind("127.0.0.1:0").unwrap();
+    forger.connect(("127.0.0.1", port)).unwrap();
+    forger
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .unwrap();
+    let mut buf = [0u8; READING_LEN];
+    forger.send(&earlier.commands[0]).unwrap();
+    let n = forger.recv(&mut buf).unwrap();
+    let armed = ReadingDatagram::decode(&buf[..n], link).unwrap();
+    for b in &earlier.commands[1..] {
+        forger.send(b).unwrap();
+    }
+    // Checked with the key and the server's half (which the verifier, not a forger, has): the next
+    // step the server takes is still the one for tick 0, so none of the replayed steps was taken.
+    let arm = CommandDatagram::decode(&earlier.commands[0], link).unwrap();
+    let check = CommandDatagram {
+        kind: CommandKind::Step,
+        session: arm.session ^ armed.target_half,
+        seq: u64::MAX,
+        tick: 0,
+        x_c: 0.0,
+        f_t: 0.0,
+        host_ns: 0,
+    };
+    forger.send(&check.encode(link)).unwrap();
+    let n = forger.recv(&mut buf).unwrap();
+    let answer = ReadingDatagram::decode(&buf[..n], link).unwrap();
+    let text = stop_server(server);
+    let [tests, steps, refused, _, _] = served(&text);
+    eprintln!(
+        "replayed {} datagrams of the earlier test to a fresh server: {text}",
+        earlier.commands.len()
+    );
+    assert_eq!((answer.tick, answer.status), (1, 0), "{answer:?}");
+    assert_eq!((tests, steps), (1, 1), "{text}");
+    assert!(
+        refused > 0 && refused < earlier.commands.len() as u64,
+        "{text}"
+    );
 }
 
 #[test]
@@ -497,10 +548,11 @@ fn an_idle_server_moves_for_no_forger_with_a_key_and_never_past_its_envelope_wit
             .unwrap();
         // The forger does not have the key: it tags with the empty one (the keyless MAC).
         let auth = Authenticator::new(None);
-        let session = guess() | 1;
+        let half = guess() | 1;
+        let session = std::cell::Cell::new(half);
         let command = |kind, seq: u64, tick, x_c| CommandDatagram {
             kind,
-            session,
+            session: session.get(),
             seq,
             tick,
             x_c,
@@ -510,6 +562,10 @@ fn an_idle_server_moves_for_no_forger_with_a_key_and_never_past_its_envelope_wit
         let (mut peak_x_p, mut peak_f_m, mut applied, mut refused_steps) = (0.0f64, 0.0f64, 0, 0);
         let mut tripped = false;
         let armed = ask(&forger, command(CommandKind::Arm, 1, 0, 0.0), &auth);
+        if let Some(a) = &armed {
+            // The session the forger agreed with an idle keyless target.
+            session.set(half ^ a.target_half);
+        }
         // The command of the forger: to 49.6 mm over 0.25 s, then held.
         let x_c = |k: u64| (k as f64 / 1024.0).min(1.0) * 49.6;
         if keyed {

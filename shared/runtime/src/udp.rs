@@ -7,11 +7,11 @@
 //! with the reading of tick 0; `Disarm` is not answered. Datagram layout, version 2, little-endian:
 //!
 //! ```text
-//! command (host -> target), 72 bytes      reading (target -> host), 104 bytes
+//! command (host -> target), 72 bytes      reading (target -> host), 112 bytes
 //!   0  u32  magic "RTHS"                    0  u32  magic "RTHS"
 //!   4  u16  version = 2                     4  u16  version = 2
 //!   6  u16  kind: 1 arm, 2 step, 3 disarm   6  u16  kind: 16 reading, 17 fault
-//!   8  u64  session id                      8  u64  session id (the command's)
+//!   8  u64  session                         8  u64  session (the command's)
 //!  16  u64  sequence number                16  u64  sequence number of the command answered
 //!  24  u64  tick k                         24  u64  tick the reading is of
 //!  32  f64  x_c, mm                        32  f64  x_p, mm
@@ -22,15 +22,19 @@
 //!                                          72  u64  host clock of the command answered, ns
 //!                                          80  u32  status: 0 ok, else the target's fault code
 //!                                          84  u32  reserved, 0
-//!                                          88  [16] tag: HMAC-SHA256 of 0..88
+//!                                          88  u64  target's half of the session (answer to
+//!                                               an Arm; 0 in the others)
+//!                                          96  [16] tag: HMAC-SHA256 of 0..96
 //! ```
 //!
 //! The tag is HMAC-SHA256 under the link's shared key (the empty key when there is none: then it
-//! only checks integrity), truncated to its first 16 bytes. The host draws a random session id at
-//! every arming and numbers its datagrams 1, 2, 3, ...; the target, once armed, accepts only its
-//! peer's address, that session and a sequence number beyond the last it accepted, and refuses an
-//! `Arm` of a session it has served before; the host accepts only readings of its session answering a
-//! command it sent and not answered yet. Anything else is dropped and counted, never answered, so a
+//! only checks integrity), truncated to its first 16 bytes. The session is agreed at arming: the
+//! host draws a random half H and sends it in its `Arm`s; the target draws its own half T and sends
+//! it in the answer; every later datagram of the test carries H ^ T. The host numbers its datagrams
+//! 1, 2, 3, ...; the target, once armed, accepts only its peer's address, that session and a
+//! sequence number beyond the last it accepted, and refuses an `Arm` of a half it has served
+//! before; the host accepts only readings of its session answering a command it sent and not
+//! answered yet. Anything else is dropped and counted, never answered, so a
 //! forged or replayed datagram neither moves the rig nor stops the test. The target keeps its own
 //! envelope besides the host's.
 
@@ -56,7 +60,7 @@ pub const TAG_LEN: usize = 16;
 /// Length of a command datagram.
 pub const COMMAND_LEN: usize = 72;
 /// Length of a reading datagram.
-pub const READING_LEN: usize = 104;
+pub const READING_LEN: usize = 112;
 
 /// The MAC of a link: HMAC-SHA256 under its shared key, or under the empty key when it has none.
 #[derive(Clone)]
@@ -207,6 +211,8 @@ pub struct ReadingDatagram {
     pub host_ns: u64,
     /// 0, or the target's fault code (the datagram's kind is then "fault").
     pub status: u32,
+    /// In the answer to an `Arm`, the target's half of the session; 0 in the others.
+    pub target_half: u64,
 }
 
 fn put(buf: &mut [u8], at: usize, bytes: &[u8]) {
@@ -307,6 +313,7 @@ impl ReadingDatagram {
         }
         put(&mut b, 72, &self.host_ns.to_le_bytes());
         put(&mut b, 80, &self.status.to_le_bytes());
+        put(&mut b, 88, &self.target_half.to_le_bytes());
         auth.seal(&mut b);
         b
     }
@@ -336,6 +343,7 @@ impl ReadingDatagram {
             },
             host_ns: u64_at(b, 72),
             status,
+            target_half: u64_at(b, 88),
         })
     }
 }
@@ -378,7 +386,9 @@ pub struct UdpRig {
     timeout: Duration,
     arm_timeout: Duration,
     auth: Authenticator,
-    /// This test's session, drawn at arming.
+    /// The host's half of this test's session, drawn at arming.
+    half: u64,
+    /// This test's session: the host's half while arming, then both halves combined.
     session: u64,
     /// The sequence number of the last command sent.
     sent: u64,
@@ -420,6 +430,7 @@ impl UdpRig {
             timeout: Duration::from_secs_f64(u.timeout_ms / 1e3),
             arm_timeout: Duration::from_secs_f64(u.arm_timeout_ms / 1e3),
             auth,
+            half: 0,
             session: 0,
             sent: 0,
             answered: 0,
@@ -471,6 +482,8 @@ impl UdpRig {
             match self.socket.recv(&mut buf) {
                 Ok(n) => match ReadingDatagram::decode(&buf[..n], &self.auth) {
                     Err(why) => self.refuse(why),
+                    // The answer to an arming retried after its first answer: already taken.
+                    Ok(d) if d.session == self.half && self.session != self.half => {}
                     Ok(d) if d.session != self.session => self.refuse(Reject::Session),
                     Ok(d) if d.seq <= self.answered || d.seq > self.sent => {
                         self.refuse(Reject::Sequence)
@@ -525,12 +538,20 @@ impl Rig for UdpRig {
     /// Draws this test's session and sends `Arm` until the reading of tick 0 comes back (the
     /// target may start after the host).
     fn arm(&mut self) -> Result<(), RigFault> {
-        self.session = new_session()?;
+        self.half = new_session()?;
+        self.session = self.half;
         let start = Instant::now();
         loop {
             self.send(CommandKind::Arm, 0, 0.0, 0.0)?;
             match self.receive(0, Duration::from_millis(100)) {
+                Ok(d) if d.target_half == 0 || d.target_half == self.half => {
+                    return Err(RigFault::Protocol(
+                        "the target's answer to the arming has no half of the session".into(),
+                    ));
+                }
                 Ok(d) => {
+                    // From here on every datagram carries the session both sides agreed.
+                    self.session = self.half ^ d.target_half;
                     self.pending = Some(d);
                     return Ok(());
                 }
@@ -635,6 +656,10 @@ impl ServeOptions {
 /// One armed test on the server.
 struct Session {
     peer: SocketAddr,
+    /// The host's half, which its `Arm`s carry, and the target's.
+    host_half: u64,
+    target_half: u64,
+    /// Both halves combined: what every later datagram carries.
     id: u64,
     /// The last sequence number accepted.
     seq: u64,
@@ -773,7 +798,7 @@ pub fn serve(
                 continue;
             }
         };
-        let reply = |tick: u64, reading: Reading, status: u32| {
+        let reply = |tick: u64, reading: Reading, status: u32, target_half: u64| {
             let d = ReadingDatagram {
                 session: c.session,
                 seq: c.seq,
@@ -781,6 +806,7 @@ pub fn serve(
                 reading,
                 host_ns: c.host_ns,
                 status,
+                target_half,
             };
             match socket.send_to(&d.encode(auth), from) {
                 // A full send buffer loses this answer as the network would; the host times out.
@@ -804,9 +830,19 @@ pub fn serve(
                 .envelope
                 .as_ref()
                 .map_or(1, |(e, fs)| (e.ramp_s * fs).round().max(1.0) as u64);
+            // The target's half: a replayed arming of an earlier test gets a session that none of
+            // that test's datagrams carries.
+            let target_half = loop {
+                let t = new_session()?;
+                if t != c.session {
+                    break t;
+                }
+            };
             let mut s = Session {
                 peer: from,
-                id: c.session,
+                host_half: c.session,
+                target_half,
+                id: c.session ^ target_half,
                 seq: c.seq,
                 next: 0,
                 rig,
@@ -832,10 +868,11 @@ pub fn serve(
             };
             stats.tests += 1;
             armed = Some(s);
-            reply(0, reading, status)?;
+            reply(0, reading, status, target_half)?;
             continue;
         };
-        if from != s.peer || c.session != s.id || c.seq <= s.seq {
+        let retried_arm = c.kind == CommandKind::Arm && c.session == s.host_half;
+        if from != s.peer || (c.session != s.id && !retried_arm) || c.seq <= s.seq {
             stats.refused += 1;
             continue;
         }
@@ -843,11 +880,13 @@ pub fn serve(
         s.heard = Instant::now();
         match c.kind {
             // The host repeats its arming until answered: answer again until the first step.
-            CommandKind::Arm if s.next == 0 && !s.tripped => reply(0, s.last, 0)?,
+            CommandKind::Arm if retried_arm && s.next == 0 && !s.tripped => {
+                reply(0, s.last, 0, s.target_half)?
+            }
             CommandKind::Arm => stats.refused += 1,
             CommandKind::Step => {
                 let (tick, reading, status) = s.step(&c, &mut stats);
-                reply(tick, reading, status)?;
+                reply(tick, reading, status, 0)?;
             }
             CommandKind::Disarm => {
                 if let Some(mut s) = armed.take() {
@@ -898,11 +937,15 @@ mod tests {
             },
             host_ns: 9,
             status: 0,
+            target_half: 3,
         };
         let back = ReadingDatagram::decode(&r.encode(&auth), &auth).unwrap();
         assert_eq!(back.reading.measurement, r.reading.measurement);
         assert!(back.reading.f_true.is_nan() && back.tick == 7 && back.host_ns == 9);
-        assert_eq!((back.session, back.seq), (0xdead_beef, 7));
+        assert_eq!(
+            (back.session, back.seq, back.target_half),
+            (0xdead_beef, 7, 3)
+        );
     }
 
     #[test]
@@ -976,13 +1019,18 @@ mod tests {
             ..step(77, 1, 0, 0.0)
         };
         send(&host, arm);
-        assert_eq!(answer(&host, &auth).unwrap().tick, 0);
-        send(&host, step(77, 2, 0, 0.1));
+        let armed = answer(&host, &auth).unwrap();
+        assert_eq!((armed.tick, armed.session), (0, 77));
+        assert!(armed.target_half != 0);
+        // The session both halves make; the host's half alone no longer moves the rig.
+        let id = 77 ^ armed.target_half;
+        send(&host, step(77, 2, 0, 5.0));
+        send(&host, step(id, 3, 0, 0.1));
         let first = answer(&host, &auth).unwrap();
-        assert_eq!((first.tick, first.seq, first.status), (1, 2, 0));
+        assert_eq!((first.tick, first.seq, first.status), (1, 3, 0));
         // The same step again (a replay), another session, another peer, an arming: no answer.
-        send(&host, step(77, 2, 1, 0.1));
-        send(&host, step(78, 3, 1, 5.0));
+        send(&host, step(id, 3, 1, 0.1));
+        send(&host, step(id ^ 1, 4, 1, 5.0));
         send(
             &host,
             CommandDatagram {
@@ -991,18 +1039,18 @@ mod tests {
             },
         );
         let forger = UdpSocket::bind("127.0.0.1:0").unwrap();
-        send(&forger, step(77, 9, 1, 5.0));
+        send(&forger, step(id, 9, 1, 5.0));
         send(
             &forger,
             CommandDatagram {
                 kind: CommandKind::Disarm,
-                ..step(77, 10, 0, 0.0)
+                ..step(id, 10, 0, 0.0)
             },
         );
         assert!(answer(&host, &auth).is_none());
-        send(&host, step(77, 3, 1, 0.1));
+        send(&host, step(id, 4, 1, 0.1));
         let second = answer(&host, &auth).unwrap();
-        assert_eq!((second.tick, second.seq, second.status), (2, 3, 0));
+        assert_eq!((second.tick, second.seq, second.status), (2, 4, 0));
         stop.store(true, Ordering::Relaxed);
     }
 
@@ -1017,12 +1065,12 @@ mod tests {
             kind: CommandKind::Arm,
             ..step(5, 1, 0, 0.0)
         });
-        answer(&host, &auth).unwrap();
+        let id = 5 ^ answer(&host, &auth).unwrap().target_half;
         let mut peak = 0.0f64;
         let mut tripped_at = None;
         for k in 0..4096u64 {
             // A ramp of the command to 60 mm over 0.5 s: far past the 10 mm stroke.
-            send(step(5, k + 2, k, (k as f64 / 2048.0).min(1.0) * 60.0));
+            send(step(id, k + 2, k, (k as f64 / 2048.0).min(1.0) * 60.0));
             let a = answer(&host, &auth).unwrap();
             if a.status == 0 {
                 assert!(

@@ -4,6 +4,7 @@ use super::checks::{positive, positive_at_most};
 use super::realtime::MAX_WAIT_S;
 use crate::error::InputError;
 use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// The kinds of rig behind the plant host.
@@ -113,6 +114,10 @@ pub struct UdpSection {
     pub timeout_ms: f64,
     /// Longest wait for the target to answer the arming, ms.
     pub arm_timeout_ms: f64,
+    /// The link's shared key (the file's bytes, at least 16), relative to the config; without it
+    /// datagrams carry the session id but no keyed MAC. The file must be readable by its owner only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub key_file: Option<PathBuf>,
 }
 
 impl Default for UdpSection {
@@ -122,6 +127,7 @@ impl Default for UdpSection {
             bind: "0.0.0.0:0".into(),
             timeout_ms: 100.0,
             arm_timeout_ms: 5000.0,
+            key_file: None,
         }
     }
 }
@@ -161,5 +167,79 @@ impl UdpSection {
             self.arm_timeout_ms,
             1e3 * MAX_WAIT_S,
         )
+    }
+}
+
+/// Shortest shared key accepted, bytes.
+pub const MIN_KEY_LEN: usize = 16;
+
+impl UdpSection {
+    /// The shared key of the link, read from `key_file`: refused when the file is readable or
+    /// writable by group or others (a key others can read authenticates nobody) or shorter than
+    /// [`MIN_KEY_LEN`] bytes. `None` without a key file.
+    pub fn read_key(&self) -> Result<Option<Vec<u8>>, InputError> {
+        let Some(path) = &self.key_file else {
+            return Ok(None);
+        };
+        read_key_file(path).map(Some)
+    }
+}
+
+/// The bytes of a key file, refused unless only its owner can read it.
+pub fn read_key_file(path: &Path) -> Result<Vec<u8>, InputError> {
+    use std::os::unix::fs::PermissionsExt;
+    let io = |e: std::io::Error| InputError::Io {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let mode = std::fs::metadata(path).map_err(io)?.permissions().mode() & 0o777;
+    if mode & 0o077 != 0 {
+        return Err(InputError::invalid(
+            "rig.udp.key_file",
+            format!("{} (mode {mode:o})", path.display()),
+            "must be readable by its owner only (chmod 600)",
+        ));
+    }
+    let key = std::fs::read(path).map_err(io)?;
+    if key.len() < MIN_KEY_LEN {
+        return Err(InputError::invalid(
+            "rig.udp.key_file",
+            format!("{} ({} bytes)", path.display(), key.len()),
+            format!("must hold at least {MIN_KEY_LEN} bytes (head -c 32 /dev/urandom > FILE)"),
+        ));
+    }
+    Ok(key)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    #[test]
+    fn a_key_file_is_refused_unless_its_owner_alone_can_read_it_and_it_is_long_enough() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rig.key");
+        std::fs::write(&path, [7u8; 32]).unwrap();
+        let mode = |m| std::fs::set_permissions(&path, std::fs::Permissions::from_mode(m)).unwrap();
+        mode(0o600);
+        assert_eq!(read_key_file(&path).unwrap(), vec![7u8; 32]);
+        for (m, shown) in [
+            (0o640, "mode 640"),
+            (0o604, "mode 604"),
+            (0o620, "mode 620"),
+        ] {
+            mode(m);
+            let e = read_key_file(&path).unwrap_err().to_string();
+            assert!(e.contains(shown) && e.contains("rig.key"), "{e}");
+        }
+        mode(0o600);
+        std::fs::write(&path, [7u8; 15]).unwrap();
+        let e = read_key_file(&path).unwrap_err().to_string();
+        assert!(e.contains("15 bytes"), "{e}");
+        let e = read_key_file(&dir.path().join("absent.key"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("absent.key"), "{e}");
     }
 }

@@ -1,0 +1,9 @@
+//! The displacement-based RTHS benchmark of Silva, Gomez, Ozdagli, Dyke et al. (MSSP 2020), its facts in
+//! `data/rths-benchmark/README.md`. Units kN, mm, s (the benchmark's SI converted on reading).
+//!
+//! - [`plant`]: the servo-valve, actuator with CSI, force capacity and specimen, stepped once per tick,
+//!   and its transfer-function form.
+
+pub mod plant;
+
+pub use plant::{DisplacementPlant, PlantOutput, PlantParameters, Specimen};

@@ -3,7 +3,10 @@
 //!
 //! - [`plant`]: the servo-valve, actuator with CSI, force capacity and specimen, stepped once per tick,
 //!   and its transfer-function form.
+//! - [`criteria`]: J1-J9, accumulated tick by tick in bounded memory.
 
+pub mod criteria;
 pub mod plant;
 
+pub use criteria::{BenchmarkSample, Criteria, CriteriaAccumulator};
 pub use plant::{DisplacementPlant, PlantOutput, PlantParameters, Specimen};

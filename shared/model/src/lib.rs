@@ -25,7 +25,7 @@
 //!   and actuator; [`output`]: `samples.csv` rows and the run's summary;
 //!   [`percentiles`]: timing percentiles as reports give them.
 //! - [`model_check`]: the numerical checks of `docs/model.md`.
-//! - [`benchmark`]: the displacement-based RTHS benchmark (Silva et al. 2020): its plant and J1-J9.
+//! - [`benchmark`]: the displacement-based RTHS benchmark (Silva et al. 2020): plant, building cases, J1-J9.
 
 pub mod benchmark;
 pub mod compensator;

@@ -1,5 +1,5 @@
 //! Identification of the rig (Eq 11): an open-loop chirp from 0.1 to 20 Hz, and a 3-pole, no-zero
-//! model fitted to the measured frequency response.
+//! model fitted to the measured frequency response, or refined in the time domain (output error).
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix3x1};
 use rths_model::config::Config;
@@ -186,6 +186,114 @@ pub fn identified_toml(found: &Identified, chirp: &Chirp, config: &Config) -> St
     )
 }
 
+/// Refines a 3-pole, no-zero model gain/(s³ + d2 s² + d1 s + d0) in the time domain (output error,
+/// as MATLAB's `tfest` does after its initial estimate): minimises Σ (y − ŷ)² over the record, ŷ the
+/// model's simulated response to `input` from rest ([`simulate_model`]), by Levenberg-Marquardt on
+/// the coefficients relative to `initial`'s, with forward-difference sensitivities.
+///
+/// None when `initial` is not 3-pole, no-zero, or has a zero coefficient (it sets the scale).
+pub fn refine_three_poles_output_error(
+    input: &[f64],
+    output: &[f64],
+    fs_hz: f64,
+    initial: &TransferFunction,
+) -> Option<TransferFunction> {
+    let m0 = initial.monic();
+    if m0.den.len() != 4 || m0.num.iter().rev().skip(1).any(|&c| c != 0.0) {
+        return None;
+    }
+    let theta0 = [*m0.num.last()?, m0.den[1], m0.den[2], m0.den[3]];
+    if theta0.iter().any(|&c| c == 0.0 || !c.is_finite()) {
+        return None;
+    }
+    let n = input.len().min(output.len());
+    let (input, output) = (&input[..n], &output[..n]);
+    let model = |p: &[f64; 4]| {
+        TransferFunction::new(
+            vec![p[0] * theta0[0]],
+            vec![1.0, p[1] * theta0[1], p[2] * theta0[2], p[3] * theta0[3]],
+        )
+    };
+    let response = |p: &[f64; 4]| simulate_model(&model(p), input, fs_hz);
+    let cost = |yhat: &[f64]| -> f64 {
+        let c: f64 = yhat
+            .iter()
+            .zip(output)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum();
+        if c.is_finite() { c } else { f64::INFINITY }
+    };
+    let mut p = [1.0; 4];
+    let mut yhat = response(&p);
+    let mut current = cost(&yhat);
+    let mut lambda = 1e-3;
+    const STEP: f64 = 1e-6;
+    for _ in 0..100 {
+        // Normal equations JᵀJ δ = −Jᵀr, accumulated without storing J.
+        let columns: Vec<Vec<f64>> = (0..4)
+            .map(|j| {
+                let mut q = p;
+                q[j] += STEP;
+                response(&q)
+                    .iter()
+                    .zip(&yhat)
+                    .map(|(a, b)| (a - b) / STEP)
+                    .collect()
+            })
+            .collect();
+        let mut jtj = nalgebra::Matrix4::<f64>::zeros();
+        let mut jtr = nalgebra::Vector4::<f64>::zeros();
+        for k in 0..n {
+            let r = yhat[k] - output[k];
+            for a in 0..4 {
+                jtr[a] += columns[a][k] * r;
+                for b in 0..4 {
+                    jtj[(a, b)] += columns[a][k] * columns[b][k];
+                }
+            }
+        }
+        let mut improved = false;
+        for _ in 0..12 {
+            let mut damped = jtj;
+            for a in 0..4 {
+                damped[(a, a)] += lambda * jtj[(a, a)].max(1e-300);
+            }
+            let Some(delta) = damped.lu().solve(&(-jtr)) else {
+                lambda *= 4.0;
+                continue;
+            };
+            let trial: [f64; 4] = std::array::from_fn(|j| p[j] + delta[j]);
+            let y_trial = response(&trial);
+            let c = cost(&y_trial);
+            if c < current {
+                let gain = (current - c) / current.max(1e-300);
+                (p, yhat, current) = (trial, y_trial, c);
+                lambda = (lambda / 3.0).max(1e-12);
+                improved = gain > 1e-12;
+                break;
+            }
+            lambda *= 4.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    Some(model(&p))
+}
+
+/// The time-domain 3-pole fit of a record: the frequency-domain fit between `f_lo` and `f_hi`
+/// ([`fit_three_poles`]) refined by output error ([`refine_three_poles_output_error`]).
+pub fn fit_three_poles_output_error(
+    input: &[f64],
+    output: &[f64],
+    fs_hz: f64,
+    f_lo: f64,
+    f_hi: f64,
+) -> Option<TransferFunction> {
+    let initial = fit_three_poles(input, output, fs_hz, f_lo, f_hi);
+    refine_three_poles_output_error(input, output, fs_hz, &initial)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -210,5 +318,65 @@ mod tests {
                 "{f} Hz: {a} vs {b}; fitted {fitted:?}"
             );
         }
+    }
+
+    /// Each pole of `truth` has a pole of `fitted` within `tol` of its modulus.
+    fn poles_within(fitted: &TransferFunction, truth: &TransferFunction, tol: f64) -> bool {
+        truth.poles().iter().all(|p| {
+            fitted
+                .poles()
+                .iter()
+                .any(|q| (q - p).norm() < tol * p.norm())
+        })
+    }
+
+    #[test]
+    fn the_output_error_fit_recovers_a_known_three_pole_system_from_a_noisy_record() {
+        use rand::{RngExt, SeedableRng};
+        // The bare actuator of docs/model.md (Eq 18): a real pole at −66 and a pair at −179.5 ± 210j.
+        let truth = TransferFunction::new(vec![5.035e6], vec![1.0, 425.0, 1.0e5, 5.035e6]);
+        let fs = 4096.0;
+        let input = chirp_signal(
+            &Chirp {
+                duration_s: 20.0,
+                ..Chirp::default()
+            },
+            fs,
+        );
+        // The record: the truth stepped exactly (zero-order hold, not the fit's RK4) plus 1 % noise.
+        let m = truth.monic();
+        let a = Matrix3::new(
+            0.0, 1.0, 0.0, 0.0, 0.0, 1.0, -m.den[3], -m.den[2], -m.den[1],
+        );
+        let b = Matrix3x1::new(0.0, 0.0, 1.0);
+        let step = Discrete::new(&a, &b, 1.0 / fs, rths_model::config::Integrator::Zoh);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        // Uniform on ±a has rms a/√3: 0.0122 gives 0.00707 mm, 1 % of the 0.707 mm rms chirp.
+        let a_noise = 0.0122;
+        let mut x = nalgebra::Vector3::zeros();
+        let output: Vec<f64> = input
+            .iter()
+            .map(|&u| {
+                let y = m.num[0] * x[0] + a_noise * (2.0 * rng.random::<f64>() - 1.0);
+                step.step(&mut x, &nalgebra::Vector1::new(u));
+                y
+            })
+            .collect();
+        // From a start 20-30 % off in every coefficient, the poles come back within 1 %.
+        let start = TransferFunction::new(vec![6.0e6], vec![1.0, 320.0, 1.3e5, 6.2e6]);
+        assert!(!poles_within(&start, &truth, 0.05));
+        let refined = refine_three_poles_output_error(&input, &output, fs, &start).unwrap();
+        assert!(
+            poles_within(&refined, &truth, 0.01),
+            "{:?} vs {:?}",
+            refined.poles(),
+            truth.poles()
+        );
+        // Started from the frequency-domain fit, likewise.
+        let fitted = fit_three_poles_output_error(&input, &output, fs, 0.1, 20.0).unwrap();
+        assert!(poles_within(&fitted, &truth, 0.01), "{:?}", fitted.poles());
+        // A model with a zero is not what this fits.
+        let zero = TransferFunction::new(vec![1.0, 2.0], vec![1.0, 3.0, 3.0, 1.0]);
+        assert!(refine_three_poles_output_error(&input, &output, fs, &zero).is_none());
     }
 }

@@ -2,7 +2,7 @@
 //! bounded memory so a test of any length can be scored.
 //!
 //! x is the measured DOF-1 displacement, x_t the target (the numerical substructure's DOF 1):
-//! - J1: the lag 0…49 samples maximising corr(x[k+lag], x_t[k]) (Pearson, over the overlapping
+//! - J1: the lag 0…49 samples maximising `corr(x[k+lag], x_t[k])` (Pearson, over the overlapping
 //!   samples), in ms.
 //! - J2 = 100·std(x − x_t)/std(x_t), J3 = 100·max|x − x_t|/max|x_t|.
 //! - J4, J5: the same of x against the reference structure's floor 1.

@@ -1,0 +1,16 @@
+//! The displacement-based RTHS benchmark of Silva, Gomez, Ozdagli, Dyke et al. (MSSP 2020), its facts in
+//! `data/rths-benchmark/README.md`. Units kN, mm, s (the benchmark's SI converted on reading).
+//!
+//! - [`plant`]: the servo-valve, actuator with CSI, force capacity and specimen, stepped once per tick,
+//!   and its transfer-function form.
+//! - [`cases`]: the four reference structures read from their CSVs, and their displacement-based
+//!   partition (the specimen at DOF 1, MN = M − ME and so on).
+//! - [`criteria`]: J1-J9, accumulated tick by tick in bounded memory.
+
+pub mod cases;
+pub mod criteria;
+pub mod plant;
+
+pub use cases::{BuildingCase, Partition};
+pub use criteria::{BenchmarkSample, Criteria, CriteriaAccumulator};
+pub use plant::{DisplacementPlant, PlantOutput, PlantParameters, Specimen};

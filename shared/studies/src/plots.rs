@@ -643,13 +643,14 @@ fn draw_subspace<DB: DrawingBackend>(
         chart
             .draw_series(LineSeries::new(vec![(lo, lo), (hi, hi)], BLACK))
             .map_err(err)?;
-        // One dot per 2 × 2 pixels: what overlapping dots would have drawn anyway.
-        let cells = (area.dim_in_pixel().0 / 2) as usize;
+        // One dot per 4 × 4 pixels, each as wide: what overlapping dots would have drawn anyway, and
+        // at most ~22 000 dots a panel however widely the loop spreads.
+        let cells = (area.dim_in_pixel().0 / 4) as usize;
         chart
             .draw_series(
                 thin_scatter(target, measured, lo, hi, cells)
                     .into_iter()
-                    .map(|p| Circle::new(p, 1, COLOURS[1].filled())),
+                    .map(|p| Circle::new(p, 2, COLOURS[1].filled())),
             )
             .map_err(err)?;
     }
@@ -1019,7 +1020,8 @@ pub fn run_figures(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
         "Command x_c and target x_t",
         &format!("{}, {near}", "x_c, x_t"),
         "mm",
-        &[("x_t", &x_t, black), ("x_c", &x_c, COMMAND)],
+        // x_t drawn last, over the command it is compared with.
+        &[("x_c", &x_c, COMMAND), ("x_t", &x_t, black)],
     );
     command.zoom.clip = Some(2.0 * peak_x_t_zoom.max(1e-6));
     let rows = [
@@ -1104,9 +1106,11 @@ pub fn run_figures(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
     let mut against = Panel::new(
         "Command x_c against the target x_t",
         "mm",
-        &[("x_t", &x_t), ("x_c", &x_c)],
+        &[("x_c", &x_c), ("x_t", &x_t)],
     );
-    against.lines[1].2 = COMMAND;
+    // x_t drawn last, over the command; x_c in its colour of the time histories.
+    against.lines[0].2 = COMMAND;
+    against.lines[1].2 = COLOURS[0];
     lines(
         &command,
         &title,

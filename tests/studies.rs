@@ -171,35 +171,40 @@ fn plot_draws_every_figure_of_a_run_directory_and_rejects_a_missing_one() {
 #[test]
 fn a_whole_runs_svgs_stay_small_and_its_time_histories_name_the_case_and_its_j2() {
     let dir = tempfile::tempdir().unwrap();
-    let run = dir.path().join("run");
     // The whole record (168 674 ticks): drawn point by point its time histories were 13 MB of SVG.
-    let o = rths(&[
-        "simulate",
-        "--compensator",
-        "ambc",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let o = rths(&["plot", run.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let files = String::from_utf8(o.stdout).unwrap();
-    let svgs: Vec<&str> = files.lines().filter(|f| f.ends_with(".svg")).collect();
-    assert_eq!(svgs.len(), 4, "{files}");
-    for f in &svgs {
-        let bytes = std::fs::metadata(f).unwrap().len();
-        assert!(bytes < 1_500_000, "{f} is {bytes} bytes");
+    // AMBC for the command's spikes, none for the widest subspace loops.
+    for case in ["ambc", "none"] {
+        let run = dir.path().join(case);
+        let o = rths(&[
+            "simulate",
+            "--compensator",
+            case,
+            "--out",
+            run.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let o = rths(&["plot", run.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let files = String::from_utf8(o.stdout).unwrap();
+        let svgs: Vec<&str> = files.lines().filter(|f| f.ends_with(".svg")).collect();
+        assert_eq!(svgs.len(), 4, "{files}");
+        for f in &svgs {
+            let bytes = std::fs::metadata(f).unwrap().len();
+            assert!(bytes < 1_500_000, "{f} is {bytes} bytes");
+        }
+        let j2 = common::json(&run.join("summary.json"))["j2_pct"]
+            .as_f64()
+            .unwrap();
+        let history = std::fs::read_to_string(run.join("figures/time-histories.svg")).unwrap();
+        assert!(
+            history.contains(&format!("{case} (paper): J2 {j2:.3} %")),
+            "{case}: no title with the case and J2 {j2}"
+        );
+        assert!(history.contains("Command x_c and target x_t"), "{case}");
     }
-    let j2 = common::json(&run.join("summary.json"))["j2_pct"]
-        .as_f64()
-        .unwrap();
-    let history = std::fs::read_to_string(run.join("figures/time-histories.svg")).unwrap();
-    assert!(
-        history.contains(&format!("ambc (paper): J2 {j2:.3} %")),
-        "no title with the case and J2 {j2}"
-    );
-    // The command is drawn, and its zoom says where its axis is cut for the single-tick spikes.
-    assert!(history.contains("Command x_c and target x_t"));
+    // The AMBC's command spikes past the target: its zoom says where its axis is cut.
+    let history =
+        std::fs::read_to_string(dir.path().join("ambc/figures/time-histories.svg")).unwrap();
     assert!(history.contains("axis cut at"));
 }
 

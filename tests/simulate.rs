@@ -137,6 +137,11 @@ fn no_noise_switches_every_sensor_off() {
         "no noise: SNR is infinite, printed as null: {}",
         s["snr_db"]
     );
+    // The console says what the JSON says: no number, rather than "inf dB".
+    let o = rths(&["simulate", "--compensator", "none", "--duration", "8", "--no-noise"]);
+    let printed = String::from_utf8(o.stdout).unwrap();
+    assert!(printed.contains("SNR n/a"), "{printed}");
+    assert!(!printed.contains("inf"), "{printed}");
 }
 
 #[test]

@@ -292,16 +292,26 @@ impl Summary {
     pub fn one_line(&self, total_ticks: usize) -> String {
         let m = &self.metrics;
         format!(
-            "{} ({}): {} of {total_ticks} ticks, J2 {:.3} %, A2 {:.3} %, tau_d {:.3} ms, SNR {:.2} dB, J4 {:.3} %",
+            "{} ({}): {} of {total_ticks} ticks, J2 {}, A2 {}, tau_d {}, SNR {}, J4 {}",
             self.test,
             self.compensator.name(),
             self.ticks,
-            m.j2_pct,
-            m.a2_pct,
-            m.tau_d_ms,
-            m.snr_db,
-            m.j4_pct,
+            shown(m.j2_pct, 3, "%"),
+            shown(m.a2_pct, 3, "%"),
+            shown(m.tau_d_ms, 3, "ms"),
+            shown(m.snr_db, 2, "dB"),
+            shown(m.j4_pct, 3, "%"),
         )
+    }
+}
+
+/// A criterion as the console shows it: the number with its unit, or "n/a" where the summary's JSON
+/// has none (a noise-free run's SNR, a criterion of a run too short to have one).
+fn shown(v: f64, decimals: usize, unit: &str) -> String {
+    if v.is_finite() {
+        format!("{v:.decimals$} {unit}")
+    } else {
+        "n/a".into()
     }
 }
 

@@ -94,7 +94,8 @@ args=(--config "$config" "${overrides[@]}" "${replace[@]}" --out "$out" --ipc-pr
 roles=(controller numerical-substructure plant-sim)
 pids=()
 for role in "${roles[@]}"; do
-  "$bin/rths-$role" "${args[@]}" 2>"$out/$role.log" &
+  # What a daemon prints goes to its log too: run.sh prints the summary once, at the end.
+  "$bin/rths-$role" "${args[@]}" >"$out/$role.log" 2>&1 &
   pids+=($!)
 done
 

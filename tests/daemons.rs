@@ -179,6 +179,9 @@ fn steady_state_ticks_allocate_nothing_beyond_iceoryx2_free_or_in_real_time() {
             String::from_utf8_lossy(&o.stderr),
             logs(&out)
         );
+        // The summary once: the daemons' own words go to their logs.
+        let printed = String::from_utf8_lossy(&o.stdout);
+        assert_eq!(printed.matches(" ticks, J2 ").count(), 1, "{printed}");
         for role in ["plant-sim", "numerical-substructure", "controller"] {
             let r = json(&out.join(format!("{role}.json")));
             let (total, ipc) = (

@@ -138,7 +138,14 @@ fn no_noise_switches_every_sensor_off() {
         s["snr_db"]
     );
     // The console says what the JSON says: no number, rather than "inf dB".
-    let o = rths(&["simulate", "--compensator", "none", "--duration", "8", "--no-noise"]);
+    let o = rths(&[
+        "simulate",
+        "--compensator",
+        "none",
+        "--duration",
+        "8",
+        "--no-noise",
+    ]);
     let printed = String::from_utf8(o.stdout).unwrap();
     assert!(printed.contains("SNR n/a"), "{printed}");
     assert!(!printed.contains("inf"), "{printed}");
@@ -366,9 +373,17 @@ fn a_record_in_g_read_as_m_s2_is_warned_about_and_the_applied_peak_is_printed() 
     let as_m_s2 = peak_g * 1000.0 / 9806.65;
     let path = dir.path().join("elcentro_g.csv");
     std::fs::write(&path, in_g).unwrap();
+    let out = dir.path().join("run");
     let run = |c: &rths_model::config::Config| {
         let cfg = write_config(dir.path(), "g.toml", c);
-        let o = rths(&["simulate", "--config", &cfg, "--duration", "2"]);
+        let o = rths(&[
+            "simulate",
+            "--config",
+            &cfg,
+            "--out",
+            out.to_str().unwrap(),
+            "--replace",
+        ]);
         assert!(o.status.success(), "{}", stderr(&o));
         (stderr(&o), String::from_utf8(o.stdout).unwrap())
     };
@@ -388,4 +403,12 @@ fn a_record_in_g_read_as_m_s2_is_warned_about_and_the_applied_peak_is_printed() 
     assert!(!quiet.contains("peaks at"), "{quiet}");
     let applied = format!("peak {:.4} g", 0.8 * peak_g);
     assert!(printed.contains(&applied), "{applied}: {printed}");
+    // The summary says it too, and `rths summary` shows it.
+    let s = common::json(&out.join("summary.json"));
+    let g = s["pga_applied_g"].as_f64().unwrap();
+    // The peak over the ticks run: at most the record's, and near it (a 50 Hz record's peak sample
+    // falls between two 4096 Hz ticks).
+    assert!(g <= 0.8 * peak_g && g > 0.999 * 0.8 * peak_g, "{g}");
+    let shown = rths(&["summary", out.to_str().unwrap()]);
+    assert!(String::from_utf8(shown.stdout).unwrap().contains(&applied));
 }

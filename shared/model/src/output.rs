@@ -51,6 +51,7 @@ pub struct SampleSink<W: Write> {
     fs_hz: f64,
     criteria: Accumulator,
     check: Realizability,
+    peak_ag_mm_s2: f64,
 }
 
 /// What a run's samples made: the criteria and the realizability verdict.
@@ -60,6 +61,8 @@ pub struct Recorded {
     pub evaluation: Evaluation,
     /// Whether the commands could drive a real rig.
     pub realizability: RealizabilityReport,
+    /// The peak ground acceleration the test applied, mm/s².
+    pub peak_ag_mm_s2: f64,
 }
 
 impl<W: Write> SampleSink<W> {
@@ -72,6 +75,7 @@ impl<W: Write> SampleSink<W> {
             fs_hz: config.test.fs_hz,
             criteria: Accumulator::new(config.test.fs_hz),
             check: Realizability::of(config),
+            peak_ag_mm_s2: 0.0,
         }
     }
 
@@ -88,6 +92,7 @@ impl<W: Write> SampleSink<W> {
         let k = self.criteria.ticks();
         self.criteria.add(&s.signals());
         self.check.push(k as u64, s.x_c, s.x_t, s.f_m);
+        self.peak_ag_mm_s2 = self.peak_ag_mm_s2.max(s.ag.abs());
         match self.rows.as_mut() {
             Some(w) => {
                 self.line.clear();
@@ -122,8 +127,14 @@ impl<W: Write> SampleSink<W> {
         Recorded {
             realizability: self.check.report(),
             evaluation: self.criteria.finish(),
+            peak_ag_mm_s2: self.peak_ag_mm_s2,
         }
     }
+}
+
+/// A number missing from an older summary.
+fn nan() -> f64 {
+    f64::NAN
 }
 
 /// A number of a summary: JSON has no NaN or infinity, so they are written as null and read back
@@ -195,6 +206,12 @@ pub struct Summary {
     /// Fraction of the record's PGA applied.
     #[serde(deserialize_with = "f64_or_nan")]
     pub pga_fraction: f64,
+    /// The peak ground acceleration the test applied (the record scaled, over the ticks run), mm/s².
+    #[serde(default = "nan", deserialize_with = "f64_or_nan")]
+    pub pga_applied_mm_s2: f64,
+    /// The same in g.
+    #[serde(default = "nan", deserialize_with = "f64_or_nan")]
+    pub pga_applied_g: f64,
     /// The criteria: J2, A2, τ_d, |FEI|, SNR, J4.
     #[serde(flatten)]
     pub metrics: Metrics,
@@ -271,6 +288,8 @@ impl Summary {
             integrator: config.test.integrator,
             record: config.ground_motion.record.display().to_string(),
             pga_fraction: config.ground_motion.pga_fraction,
+            pga_applied_mm_s2: recorded.peak_ag_mm_s2,
+            pga_applied_g: recorded.peak_ag_mm_s2 / crate::record::G_MM_S2,
             metrics: e.metrics,
             peak_f_t_kn: e.peak_f_t_kn,
             peak_x_p_mm: e.peak_x_p_mm,

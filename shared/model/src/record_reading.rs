@@ -112,8 +112,6 @@ pub struct GroundMotion {
     taper_in_s: f64,
     /// The record interval of the last tick asked for: ticks are asked in order, so it only advances.
     j: usize,
-    /// The record's peak scaled, mm/s².
-    applied_pga_mm_s2: f64,
 }
 
 impl GroundMotion {
@@ -166,7 +164,6 @@ impl GroundMotion {
             taper_ticks,
             taper_in_s: reading.taper_in_s,
             j: 0,
-            applied_pga_mm_s2: scale.abs() * record.pga_mm_s2(),
         };
         // The at-rest check against the record's own peak: one pass over the record, not over
         // every tick of a test that may last a day.
@@ -185,11 +182,6 @@ impl GroundMotion {
             });
         }
         Ok(g)
-    }
-
-    /// The peak ground acceleration the test applies (the record's, scaled), mm/s².
-    pub fn applied_pga_mm_s2(&self) -> f64 {
-        self.applied_pga_mm_s2
     }
 
     /// Ticks of the test.

@@ -1,8 +1,10 @@
 //! `rths monitor`: a terminal view of a running test from the daemons' telemetry, and of the last
 //! finished run when none is running.
 
+use rths_model::output::Summary;
 use rths_model::safety::TestState;
 use rths_runtime::ipc::{IpcError, Receiver, Role, TELEMETRY, TelemetryMsg, node};
+use rths_runtime::run_dir::RealtimeSummary;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -113,68 +115,89 @@ pub fn latest_run(runs: &Path) -> Option<PathBuf> {
     dirs.pop()
 }
 
-/// A run directory's summary in a few lines, or why there is none.
+/// A run directory's summary in a few lines, or why there is none: a summary of the three daemons
+/// (with the clock's timing and the test's outcome) or of `rths simulate`, read as typed, so that a
+/// renamed field is a compile error here rather than a dash on the screen.
 pub fn describe_run(dir: &Path) -> Result<String, String> {
     let path = dir.join("summary.json");
     let text = std::fs::read_to_string(&path)
         .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| format!("{} is not JSON: {e}", path.display()))?;
-    let f = |k: &str| v[k].as_f64().map_or("-".to_string(), |x| format!("{x:.3}"));
-    let pct = |k: &str, q: &str| {
-        v[k][q]
-            .as_f64()
-            .map_or("-".to_string(), |x| format!("{x:.1}"))
+    let realtime = serde_json::from_str::<RealtimeSummary>(&text);
+    let run = match &realtime {
+        Ok(r) => r.run.clone(),
+        Err(_) => serde_json::from_str::<Summary>(&text)
+            .map_err(|e| format!("{} is not a run's summary: {e}", path.display()))?,
     };
+    let f = |x: f64| {
+        if x.is_finite() {
+            format!("{x:.3}")
+        } else {
+            "-".to_string()
+        }
+    };
+    let m = &run.metrics;
+    let ending = match &realtime {
+        Ok(r) => r.stop_reason.name(),
+        Err(_) => run.status.into(),
+    };
+    let planned = realtime
+        .as_ref()
+        .ok()
+        .and_then(|r| r.ticks_planned)
+        .map_or(String::new(), |n| format!(" of {n}"));
     let mut s = format!(
-        "{}\n  {} ({}), {}: {}{} ticks, J2 {} %, A2 {} %, tau_d {} ms, SNR {} dB, J4 {} %\n",
+        "{}\n  {} ({}), {ending}: {}{planned} ticks, J2 {} %, A2 {} %, tau_d {} ms, SNR {} dB, J4 {} %\n",
         dir.display(),
-        v["test"].as_str().unwrap_or("?"),
-        v["compensator"].as_str().unwrap_or("?"),
-        v["stop_reason"]
-            .as_str()
-            .or(v["status"].as_str())
-            .unwrap_or("?"),
-        v["ticks"],
-        v["ticks_planned"]
-            .as_u64()
-            .map_or(String::new(), |n| format!(" of {n}")),
-        f("j2_pct"),
-        f("a2_pct"),
-        f("tau_d_ms"),
-        f("snr_db"),
-        f("j4_pct"),
+        run.test,
+        run.compensator.name(),
+        run.ticks,
+        f(m.j2_pct),
+        f(m.a2_pct),
+        f(m.tau_d_ms),
+        f(m.snr_db),
+        f(m.j4_pct),
     );
-    if v.get("ring_us").is_some() {
+    if run.pga_applied_mm_s2.is_finite() {
         let _ = writeln!(
             s,
-            "  late {} / skipped {} / longest run {}; ring p50 {} p99 {} p99.9 {} max {} µs; wake-up p99 {} µs",
-            v["late_ticks"],
-            v["skipped_ticks"],
-            v["max_consecutive_misses"],
-            pct("ring_us", "p50"),
-            pct("ring_us", "p99"),
-            pct("ring_us", "p999"),
-            pct("ring_us", "max"),
-            pct("wake_us", "p99"),
+            "  ground motion: peak {:.4} g ({:.1} mm/s²) applied, {} × the record's",
+            run.pga_applied_g, run.pga_applied_mm_s2, run.pga_fraction
         );
     }
-    if let Some(state) = v["test_state"].as_str() {
-        let _ = writeln!(s, "  test state: {state}");
+    let Ok(r) = realtime else {
+        if let Some(t) = &run.trip {
+            let _ = writeln!(s, "  tripped: {t}");
+        }
+        return Ok(s);
+    };
+    if let Some(c) = &r.clock {
+        let _ = writeln!(
+            s,
+            "  late {} / skipped {} / longest run {}; ring p50 {:.1} p99 {:.1} p99.9 {:.1} max {:.1} µs; wake-up p99 {:.1} µs",
+            c.late_ticks,
+            c.skipped_ticks,
+            c.max_consecutive_misses,
+            c.ring_us.p50,
+            c.ring_us.p99,
+            c.ring_us.p999,
+            c.ring_us.max,
+            c.wake_us.p99,
+        );
     }
-    if v["complete"] == serde_json::Value::Bool(false) {
+    if let Some(state) = r.test_state {
+        let _ = writeln!(s, "  test state: {}", state.name());
+    }
+    if !r.complete {
         let _ = writeln!(
             s,
             "  INCOMPLETE: {}",
-            v["incomplete_reason"].as_str().unwrap_or("?")
+            r.incomplete_reason.as_deref().unwrap_or("?")
         );
     }
-    if let Some(errors) = v["errors"].as_object() {
-        for (role, e) in errors {
-            let _ = writeln!(s, "  {role}: {}", e.as_str().unwrap_or("?"));
-        }
+    for (role, e) in &r.errors {
+        let _ = writeln!(s, "  {}: {e}", role.name());
     }
-    if let Some(t) = v["trip"].as_str() {
+    if let Some(t) = &r.run.trip {
         let _ = writeln!(s, "  tripped: {t}");
     }
     Ok(s)

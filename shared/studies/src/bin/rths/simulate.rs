@@ -2,7 +2,6 @@
 
 use crate::error::ToolError;
 use rths_model::output::{SampleSink, Summary};
-use rths_model::record::G_MM_S2;
 use rths_model::simulation::{Outcome, ground_reader_checked, run_each};
 use rths_runtime::cli::ConfigArgs;
 use rths_runtime::recorder::truncate_to_whole_rows;
@@ -111,11 +110,9 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         println!("{}", summary.to_json());
     } else {
         println!("{} ({:.3} s)", summary.one_line(ticks), summary.wall_time_s);
-        let pga = ground.applied_pga_mm_s2();
         println!(
-            "ground motion: peak {:.4} g ({pga:.1} mm/s²) applied ({} × the record's)",
-            pga / G_MM_S2,
-            config.ground_motion.pga_fraction
+            "ground motion: peak {:.4} g ({:.1} mm/s²) applied, {} × the record's",
+            summary.pga_applied_g, summary.pga_applied_mm_s2, config.ground_motion.pga_fraction
         );
         let r = &summary.realizability;
         println!(

@@ -150,3 +150,23 @@ pub fn send_signal(pid: u32, signal: i32) {
         .success();
     assert!(ok, "kill -{signal} {pid}");
 }
+
+/// Waits for a child up to `limit`; kills it and fails the test if it has not ended by then.
+#[allow(dead_code)]
+pub fn wait_within(
+    child: &mut std::process::Child,
+    limit: Duration,
+    what: &str,
+) -> (Option<i32>, Duration) {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return (status.code(), start.elapsed());
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            panic!("{what} did not end within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}

@@ -7,6 +7,7 @@
 mod common;
 use common::{
     bin_dir, config, json, logs, rows, run_sh, run_sh_command, send_signal, stderr, wait_for_ticks,
+    wait_within,
 };
 use rths_model::config::{Config, FaultStage};
 use std::path::Path;
@@ -48,21 +49,6 @@ fn spawn_all(cfg: &str, out: &Path, prefix: &str, extra: &[&str]) -> Vec<Child> 
                 .unwrap()
         })
         .collect()
-}
-
-/// Waits for a child up to `limit`; kills it and fails the test if it hangs.
-fn wait_within(child: &mut Child, limit: Duration, what: &str) -> (Option<i32>, Duration) {
-    let start = Instant::now();
-    loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            return (status.code(), start.elapsed());
-        }
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            panic!("{what} did not stop within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
 }
 
 #[test]

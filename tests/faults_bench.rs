@@ -7,6 +7,7 @@
 mod common;
 use common::{
     bin_dir, config, json, logs, rths, run_sh, run_sh_command, send_signal, stderr, wait_for_ticks,
+    wait_within,
 };
 use rths_model::config::FaultStage;
 use std::process::{Child, Stdio};
@@ -15,21 +16,6 @@ use std::time::{Duration, Instant};
 
 /// One bench at a time: the scenarios share the CPUs.
 static BENCH: Mutex<()> = Mutex::new(());
-
-/// Waits for a child up to `limit`; kills it and fails the test if it hangs.
-fn wait_within(child: &mut Child, limit: Duration, what: &str) -> (Option<i32>, Duration) {
-    let start = Instant::now();
-    loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            return (status.code(), start.elapsed());
-        }
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            panic!("{what} did not end within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
 
 /// A child's stderr, read to the end.
 fn child_stderr(child: &mut Child) -> String {

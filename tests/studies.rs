@@ -308,3 +308,50 @@ fn montecarlo_names_an_unknown_case() {
     let e = stderr(&o);
     assert!(e.contains("ambc++") && e.contains("ambc+"), "{e}");
 }
+
+#[test]
+fn identify_drives_the_rig_the_config_names_and_finds_the_same_model_through_udp() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut c = common::paper();
+    c.rig.udp.target = format!("127.0.0.1:{port}");
+    let cfg = common::write_config(dir.path(), "udp.toml", &c);
+    // The stand-in for a lab's actuator: the same config's virtual rig, served over loopback.
+    let mut server = std::process::Command::new(env!("CARGO_BIN_EXE_rths"))
+        .args(["rig-server", "--config", &cfg, "--once"])
+        .args(["--listen", &format!("127.0.0.1:{port}")])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let identified = |rig: &str| {
+        let out = dir.path().join(rig);
+        let o = rths(&[
+            "identify",
+            "--config",
+            &cfg,
+            "--rig",
+            rig,
+            "--duration",
+            "10",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        (o, out.join("identified.toml"))
+    };
+    let (o, over_udp) = identified("udp");
+    if !o.status.success() {
+        let _ = server.kill(); // it would wait for a disarm that never comes
+    }
+    assert!(o.status.success(), "--rig udp: {}", stderr(&o));
+    let over_udp = std::fs::read_to_string(over_udp).unwrap();
+    let served = server.wait_with_output().unwrap();
+    assert!(served.status.success(), "{}", stderr(&served));
+    // The same rig in process and behind the socket: the same chirp response, the same model.
+    let (o, in_process) = identified("virtual");
+    assert!(o.status.success(), "--rig virtual: {}", stderr(&o));
+    assert_eq!(over_udp, std::fs::read_to_string(in_process).unwrap());
+}

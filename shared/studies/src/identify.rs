@@ -5,7 +5,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Matrix3x1};
 use rths_model::config::Config;
 use rths_model::lti::Discrete;
 use rths_model::metrics::nrmse_pct;
-use rths_model::rig::VirtualRig;
+use rths_model::rig::{Command, Rig, RigFault, VirtualRig};
 use rths_model::transfer::TransferFunction;
 use rustfft::FftPlanner;
 use rustfft::num_complex::Complex;
@@ -55,7 +55,8 @@ pub fn chirp_signal(c: &Chirp, fs_hz: f64) -> Vec<f64> {
         .collect()
 }
 
-/// Drives the config's rig open loop with `input` and returns its measured piston displacement.
+/// Drives the config's virtual rig open loop with `input` and returns its measured piston
+/// displacement.
 pub fn drive_rig(config: &Config, input: &[f64]) -> Vec<f64> {
     let mut rig = VirtualRig::new(config);
     input
@@ -66,6 +67,28 @@ pub fn drive_rig(config: &Config, input: &[f64]) -> Vec<f64> {
             y
         })
         .collect()
+}
+
+/// Drives any rig (a lab's actuator behind the UDP bridge too) open loop with `input`: armed first,
+/// one command a tick, disarmed at the end whatever happened; its measured piston displacement.
+pub fn drive(rig: &mut dyn Rig, input: &[f64]) -> Result<Vec<f64>, RigFault> {
+    let mut each = || -> Result<Vec<f64>, RigFault> {
+        rig.arm()?;
+        let mut out = Vec::with_capacity(input.len());
+        for (k, &x_c) in input.iter().enumerate() {
+            let tick = k as u64;
+            out.push(rig.measure(tick)?.measurement.x_p);
+            rig.apply(&Command {
+                tick,
+                x_c,
+                f_t: 0.0,
+            })?;
+        }
+        Ok(out)
+    };
+    let out = each();
+    rig.disarm();
+    out
 }
 
 /// Fits gain/(s³ + d2 s² + d1 s + d0) to the response of `output` to `input` between `f_lo` and
@@ -147,13 +170,30 @@ pub fn simulate_model(model: &TransferFunction, input: &[f64], fs_hz: f64) -> Ve
         .collect()
 }
 
-/// Identifies the config's rig with a chirp: the fitted model and its time-domain fit.
+/// Identifies the config's virtual rig with a chirp: the fitted model and its time-domain fit.
 pub fn identify(config: &Config, chirp: &Chirp) -> Identified {
     let fs = config.test.fs_hz;
     let input = chirp_signal(chirp, fs);
     let output = drive_rig(config, &input);
-    let model = fit_three_poles(&input, &output, fs, chirp.f0_hz, chirp.f1_hz);
-    let predicted = simulate_model(&model, &input, fs);
+    fit(&input, &output, fs, chirp)
+}
+
+/// Identifies `rig` (whatever it is) with a chirp at the config's tick rate.
+pub fn identify_rig(
+    config: &Config,
+    chirp: &Chirp,
+    rig: &mut dyn Rig,
+) -> Result<Identified, RigFault> {
+    let fs = config.test.fs_hz;
+    let input = chirp_signal(chirp, fs);
+    let output = drive(rig, &input)?;
+    Ok(fit(&input, &output, fs, chirp))
+}
+
+/// The 3-pole model of a chirp's response and its time-domain fit.
+fn fit(input: &[f64], output: &[f64], fs: f64, chirp: &Chirp) -> Identified {
+    let model = fit_three_poles(input, output, fs, chirp.f0_hz, chirp.f1_hz);
+    let predicted = simulate_model(&model, input, fs);
     let mean = output.iter().sum::<f64>() / output.len() as f64;
     let centred: Vec<f64> = output.iter().map(|y| y - mean).collect();
     let shifted: Vec<f64> = predicted.iter().map(|y| y - mean).collect();

@@ -1,8 +1,8 @@
 //! `rths identify`: the rig identified from an open-loop chirp (Eq 11).
 
 use crate::error::ToolError;
-use rths_model::config::Config;
-use rths_studies::identify::{Chirp, identified_toml, identify};
+use rths_model::config::{Config, RigKind};
+use rths_studies::identify::{Chirp, identified_toml, identify_rig};
 use std::path::PathBuf;
 
 /// The options of `rths identify`.
@@ -20,12 +20,15 @@ pub struct Args {
     /// Seed of the sensor noise.
     #[arg(long)]
     seed: Option<u64>,
+    /// The rig to identify (default: the config's; `udp` drives the target `[rig.udp]` names).
+    #[arg(long, value_parser = rths_runtime::cli::choice::<RigKind>())]
+    rig: Option<RigKind>,
     /// Output directory for identified.toml.
     #[arg(long, default_value = "runs/identify")]
     out: PathBuf,
 }
 
-/// Identifies the config's rig, writes identified.toml and prints it.
+/// Identifies the config's rig (or `--rig`), writes identified.toml and prints it.
 pub fn run(a: &Args) -> Result<(), ToolError> {
     let (duration, amplitude) = (a.duration, a.amplitude);
     if !(duration.is_finite() && duration >= 10.0 && amplitude.is_finite() && amplitude > 0.0) {
@@ -37,12 +40,22 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     if let Some(s) = a.seed {
         config.test.seed = s;
     }
+    if let Some(r) = a.rig {
+        config.rig.kind = r;
+    }
+    let rig_name = config.rig.kind.name();
+    let rig_error = |fault| ToolError::Rig {
+        rig: rig_name,
+        fault,
+    };
+    let mut rig = rths_runtime::rigs::build(&config).map_err(rig_error)?;
     let chirp = Chirp {
         duration_s: duration,
         amplitude_mm: amplitude,
         ..Default::default()
     };
-    let text = identified_toml(&identify(&config, &chirp), &chirp, &config);
+    let found = identify_rig(&config, &chirp, rig.as_mut()).map_err(rig_error)?;
+    let text = identified_toml(&found, &chirp, &config);
     std::fs::create_dir_all(&a.out)
         .map_err(ToolError::io(format!("create {}", a.out.display())))?;
     std::fs::write(a.out.join("identified.toml"), &text)

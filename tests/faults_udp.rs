@@ -669,3 +669,31 @@ fn a_key_file_others_can_read_is_refused_naming_the_file_and_its_mode() {
     );
     assert_eq!(text.trim().lines().count(), 1, "one line: {text}");
 }
+
+#[test]
+fn a_udp_rig_with_no_target_says_what_it_waits_for_and_who_did_not_answer() {
+    let dir = tempfile::tempdir().unwrap();
+    // A port nobody listens on.
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut c = common::paper();
+    c.rig.kind = rths_model::config::RigKind::Udp;
+    c.rig.udp.target = format!("127.0.0.1:{port}");
+    c.rig.udp.arm_timeout_ms = 300.0;
+    let cfg = common::write_config(dir.path(), "nobody.toml", &c);
+    let o = common::rths(&["simulate", "--config", &cfg, "--duration", "1"]);
+    let (err, printed) = (common::stderr(&o), String::from_utf8(o.stdout).unwrap());
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    let target = format!("127.0.0.1:{port}");
+    assert!(
+        err.contains("arming the UDP target") && err.contains(&target),
+        "{err}"
+    );
+    assert!(err.contains("did not answer the arming"), "{err}");
+    for word in ["NaN", "inf"] {
+        assert!(!printed.contains(word), "{word} printed: {printed}");
+    }
+}

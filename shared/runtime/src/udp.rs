@@ -540,6 +540,11 @@ impl Rig for UdpRig {
     fn arm(&mut self) -> Result<(), RigFault> {
         self.half = new_session()?;
         self.session = self.half;
+        tracing::info!(
+            target_addr = %self.target,
+            timeout_ms = self.arm_timeout.as_millis() as u64,
+            "arming the UDP target"
+        );
         let start = Instant::now();
         loop {
             self.send(CommandKind::Arm, 0, 0.0, 0.0)?;
@@ -565,7 +570,10 @@ impl Rig for UdpRig {
                              refused, the last: {why}",
                             self.refused
                         )),
-                        None => RigFault::Timeout { tick: 0, waited_ms },
+                        None => RigFault::Unanswered {
+                            target: self.target.to_string(),
+                            waited_ms,
+                        },
                     });
                 }
                 Err(e) => return Err(e),

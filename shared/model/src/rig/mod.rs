@@ -76,6 +76,13 @@ pub enum RigFault {
     Tripped(String),
     /// The operating system refused (socket, device).
     Io(String),
+    /// The outside target never answered the arming: nothing listens where the config says.
+    Unanswered {
+        /// Where the target was looked for.
+        target: String,
+        /// How long the rig waited, ms.
+        waited_ms: f64,
+    },
 }
 
 impl fmt::Display for RigFault {
@@ -87,6 +94,11 @@ impl fmt::Display for RigFault {
             RigFault::Protocol(m) => write!(f, "protocol error: {m}"),
             RigFault::Tripped(m) => write!(f, "rig tripped: {m}"),
             RigFault::Io(m) => write!(f, "I/O error: {m}"),
+            RigFault::Unanswered { target, waited_ms } => write!(
+                f,
+                "the target {target} did not answer the arming within {waited_ms:.0} ms: is \
+                 `rths rig-server` (or the lab's real-time target) listening there?"
+            ),
         }
     }
 }

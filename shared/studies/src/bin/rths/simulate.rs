@@ -43,6 +43,14 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         "simulating"
     );
     let rig_name = config.rig.kind.name();
+    if config.rig.kind == rths_model::config::RigKind::Udp {
+        // The arming can take seconds: say what is being waited for before the wait.
+        eprintln!(
+            "rths: arming the UDP target {} (waiting up to {:.1} s)",
+            config.rig.udp.target,
+            config.rig.udp.arm_timeout_ms / 1e3
+        );
+    }
     let rig = rths_runtime::rigs::build(&config).map_err(|fault| ToolError::Rig {
         rig: rig_name,
         fault,
@@ -110,6 +118,8 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         println!("{}", summary.to_json());
     } else {
         println!("{} ({:.3} s)", summary.one_line(ticks), summary.wall_time_s);
+    }
+    if !args.json && summary.ticks > 0 {
         println!(
             "ground motion: peak {:.4} g ({:.1} mm/s²) applied, {} × the record's",
             summary.pga_applied_g, summary.pga_applied_mm_s2, config.ground_motion.pga_fraction

@@ -82,7 +82,9 @@ if ! flock -n 9; then
   echo "run.sh: the iceoryx2 prefix $prefix is in use by the test in ${holder:-an unknown run directory} (run.sh pid ${holder_pid:-unknown}): wait for it to end, or choose another --ipc-prefix" >&2
   exit 2
 fi
-printf 'pid=%s\nout=%s\n' "$$" "$out" >"$lockfile"
+# The run directory as an absolute path: `rths monitor` and `rths scope` find the last run by it.
+case "$out" in /*) out_abs="$out" ;; *) out_abs="$PWD/$out" ;; esac
+printf 'pid=%s\nout=%s\n' "$$" "$out_abs" >"$lockfile"
 
 mkdir -p "$out" || exit 1
 "$bin/rths" clean --ipc-prefix "$prefix" || exit $?   # 2: the prefix's shared memory is not usable

@@ -518,6 +518,17 @@ fn the_monitor_shows_a_running_test_and_then_the_last_run() {
         after.contains("no test running") && after.contains("watched") && after.contains("J2"),
         "after the run:\n{after}"
     );
+    // A run whose --out is not under --runs is found by its bench: the launcher named it.
+    let elsewhere = rths(&[
+        "monitor",
+        "--once",
+        "--ipc-prefix",
+        "watch_",
+        "--runs",
+        dir.path().join("no-runs-here").to_str().unwrap(),
+    ]);
+    let elsewhere = String::from_utf8(elsewhere.stdout).unwrap();
+    assert!(elsewhere.contains("watched"), "{elsewhere}");
 }
 
 #[test]

@@ -32,23 +32,43 @@ struct Args {
 }
 
 /// Running sums of J2 and A2 for telemetry.
-#[derive(Default)]
 struct Running {
     e_x: f64,
     n_x: f64,
     e_f: f64,
     n_f: f64,
+    ticks: u64,
+    /// The rms of x_t below which the running criteria mean nothing (a record's quiet start).
+    min_rms_mm: f64,
 }
 
 impl Running {
+    fn new(min_rms_mm: f64) -> Self {
+        Running {
+            e_x: 0.0,
+            n_x: 0.0,
+            e_f: 0.0,
+            n_f: 0.0,
+            ticks: 0,
+            min_rms_mm,
+        }
+    }
+
     fn add(&mut self, s: &Sample) {
         self.e_x += (s.x_p - s.x_t) * (s.x_p - s.x_t);
         self.n_x += s.x_t * s.x_t;
         self.e_f += (s.f_m - s.f_t) * (s.f_m - s.f_t);
         self.n_f += s.f_t * s.f_t;
+        self.ticks += 1;
     }
 
+    /// Running J2 and A2, %; NaN (shown as none) while the target has not moved: during a record's
+    /// quiet start they would divide noise by nothing and read thousands of percent.
     fn pct(&self) -> [f64; 2] {
+        let rms_x_t = (self.n_x / self.ticks.max(1) as f64).sqrt();
+        if self.ticks == 0 || rms_x_t < self.min_rms_mm {
+            return [f64::NAN; 2];
+        }
         [
             100.0 * (self.e_x / self.n_x).sqrt(),
             100.0 * (self.e_f / self.n_f).sqrt(),
@@ -123,7 +143,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
         tick: TargetTick::default(),
         last: Control::default(),
         recorder,
-        running: Running::default(),
+        running: Running::new(c.health.min_rms_mm),
     };
     tracing::info!(compensator = c.compensator.kind.name(), "controller");
     let end = run_follower(&d, &mut stage)?;
@@ -198,4 +218,36 @@ fn run(args: Args) -> Result<(), DaemonError> {
 fn main() -> ExitCode {
     let args = Args::parse();
     main_of(Role::Controller, || run(args))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(x_t: f64, x_p: f64) -> Sample {
+        Sample {
+            x_t,
+            x_p,
+            f_t: x_t,
+            f_m: x_p,
+            ..Sample::default()
+        }
+    }
+
+    #[test]
+    fn running_criteria_wait_for_the_target_to_move() {
+        let mut r = Running::new(0.05);
+        // A record's quiet start: noise on a target at rest.
+        for k in 0..4096 {
+            r.add(&sample(1e-4 * (k as f64).sin(), 2e-4));
+        }
+        assert!(r.pct().iter().all(|p| p.is_nan()), "{:?}", r.pct());
+        // Then the motion: x_p 10 % off a target of 1 mm amplitude.
+        for k in 0..40_960 {
+            let x = (k as f64 / 100.0).sin();
+            r.add(&sample(x, 1.1 * x));
+        }
+        let [j2, a2] = r.pct();
+        assert!((9.0..10.5).contains(&j2) && (9.0..10.5).contains(&a2), "{j2} {a2}");
+    }
 }

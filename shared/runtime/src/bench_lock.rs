@@ -37,6 +37,13 @@ pub fn holder(prefix: &str) -> Option<Holder> {
     }
 }
 
+/// The run directory of the last test run.sh started on the bench `prefix`, running or not (its lock
+/// file stays behind, unlocked, naming it).
+pub fn last_run(prefix: &str) -> Option<PathBuf> {
+    let text = std::fs::read_to_string(lock_path(prefix)).ok()?;
+    Holder::parse(&text).out.map(PathBuf::from)
+}
+
 /// The holder of a bench's lock, as it describes itself.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Holder {

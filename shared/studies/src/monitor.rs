@@ -89,11 +89,13 @@ impl View {
             let _ = writeln!(s, "{}", row("ring", p.ring_us));
         }
         if let Some(c) = controller {
-            let _ = writeln!(
-                s,
-                "running   J2 {:.3} %  A2 {:.3} %",
-                c.running_pct[0], c.running_pct[1]
-            );
+            let [j2, a2] = c.running_pct;
+            let line = if j2.is_finite() && a2.is_finite() {
+                format!("running   J2 {j2:.3} %  A2 {a2:.3} %")
+            } else {
+                "running   J2 -  A2 - (the target has not moved yet)".to_string()
+            };
+            let _ = writeln!(s, "{line}");
         }
         s
     }
@@ -113,6 +115,25 @@ pub fn latest_run(runs: &Path) -> Option<PathBuf> {
             .ok()
     });
     dirs.pop()
+}
+
+/// The last run of the bench `prefix`: the newer of the one its launcher last named (wherever its
+/// `--out` put it) and the newest under `runs`.
+pub fn last_run(prefix: &str, runs: &Path) -> Option<PathBuf> {
+    let summary_time = |d: &Path| {
+        std::fs::metadata(d.join("summary.json"))
+            .and_then(|m| m.modified())
+            .ok()
+    };
+    let named = rths_runtime::bench_lock::last_run(prefix).filter(|d| summary_time(d).is_some());
+    match (named, latest_run(runs)) {
+        (Some(a), Some(b)) => Some(if summary_time(&a) >= summary_time(&b) {
+            a
+        } else {
+            b
+        }),
+        (a, b) => a.or(b),
+    }
 }
 
 /// A run directory's summary in a few lines, or why there is none: a summary of the three daemons
@@ -228,7 +249,7 @@ pub fn run(prefix: &str, runs: &Path, once: bool, interval: Duration) -> Result<
                 screen += " (the last one has stopped)";
             }
             screen += "\n\n";
-            if let Some(dir) = latest_run(runs) {
+            if let Some(dir) = last_run(prefix, runs) {
                 screen += "last run: ";
                 screen += &describe_run(&dir).unwrap_or_else(|e| e + "\n");
             }

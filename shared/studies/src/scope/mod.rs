@@ -136,7 +136,7 @@ fn role_entry(role: Role, latest: &Option<(TelemetryMsg, Instant)>, now: Instant
         v["ring_us"] = json!(m.ring_us);
     }
     if role == Role::Controller {
-        v["running_pct"] = json!(m.running_pct.map(|x| if x.is_finite() { x } else { -1.0 }));
+        v["running_pct"] = json!(m.running_pct.map(|x| x.is_finite().then_some(x)));
     }
     v
 }

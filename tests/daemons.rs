@@ -728,3 +728,39 @@ fn the_ideal_rig_runs_through_the_daemons_and_an_absent_udp_target_is_named() {
     let text = stderr(&o) + &logs(&out);
     assert!(text.contains("rig udp failed to arm"), "{text}");
 }
+
+#[test]
+fn run_sh_passes_record_scale_and_no_noise_on_to_the_daemons() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, |_| {});
+    // The same record under another name, so that the summary shows which one was run.
+    let record = dir.path().join("another.csv");
+    std::fs::copy(common::root().join("data/elcentro_1940_ns.csv"), &record).unwrap();
+    let out = dir.path().join("flags");
+    let o = run_sh(
+        &[
+            &cfg,
+            "--pacing",
+            "free",
+            "--duration",
+            "6",
+            "--record",
+            record.to_str().unwrap(),
+            "--scale",
+            "0.5",
+            "--no-noise",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "flags_",
+    );
+    assert!(o.status.success(), "{}\n{}", stderr(&o), logs(&out));
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["noise"], false, "{s}");
+    assert_eq!(s["pga_fraction"], 0.5, "{s}");
+    assert!(
+        s["record"].as_str().unwrap().ends_with("another.csv"),
+        "{s}"
+    );
+}

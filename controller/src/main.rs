@@ -248,6 +248,9 @@ mod tests {
             r.add(&sample(x, 1.1 * x));
         }
         let [j2, a2] = r.pct();
-        assert!((9.0..10.5).contains(&j2) && (9.0..10.5).contains(&a2), "{j2} {a2}");
+        assert!(
+            (9.0..10.5).contains(&j2) && (9.0..10.5).contains(&a2),
+            "{j2} {a2}"
+        );
     }
 }

@@ -354,11 +354,62 @@ fn under_wait_late_commands_are_counted_and_the_samples_stay_exact() {
         offline.to_str().unwrap(),
     ]);
     assert!(r.status.success(), "{}", stderr(&r));
+    let (rt, off) = (
+        std::fs::read_to_string(out.join("samples.csv")).unwrap(),
+        std::fs::read_to_string(offline.join("samples.csv")).unwrap(),
+    );
     assert!(
-        std::fs::read(out.join("samples.csv")).unwrap()
-            == std::fs::read(offline.join("samples.csv")).unwrap(),
+        without_late(&rt) == without_late(&off),
         "wait keeps the numerics exact whatever the timing"
     );
+    let late = late_codes(&out);
+    assert!(
+        late_codes(&offline).iter().all(|&c| c == 0),
+        "offline, never late"
+    );
+    assert_marks_the_late_ticks(&late, &s, 1);
+    assert!(
+        late.iter().all(|&c| c <= 1),
+        "wait never holds a command: {:?}",
+        late.iter().filter(|&&c| c > 1).count()
+    );
+}
+
+/// Every row but its last column (the late code), the rest byte for byte.
+fn without_late(csv: &str) -> Vec<&str> {
+    csv.lines().map(|l| l.rsplit_once(',').unwrap().0).collect()
+}
+
+/// The late code of each row of a run's samples.csv.
+fn late_codes(out: &std::path::Path) -> Vec<u8> {
+    let csv = std::fs::read_to_string(out.join("samples.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert!(lines.next().unwrap().ends_with(",late"));
+    lines
+        .map(|l| l.rsplit_once(',').unwrap().1.parse().unwrap())
+        .collect()
+}
+
+/// The late column marks, one row later (the row whose measurement followed the late command),
+/// every command that plant-sim counted late, and the injected overruns (ticks 999, 1999, ...)
+/// with `code`.
+fn assert_marks_the_late_ticks(late: &[u8], summary: &serde_json::Value, code: u8) {
+    let marked = late.iter().filter(|&&c| c != 0).count() as u64;
+    let counted = summary["late_ticks"].as_u64().unwrap();
+    // The last tick's lateness has no next measurement to ride on.
+    assert!(
+        marked == counted || marked + 1 == counted,
+        "{marked} rows marked, {counted} ticks counted late"
+    );
+    assert_eq!(late[0], 0, "no tick before the first");
+    for k in (1000..late.len()).step_by(1000) {
+        assert_eq!(
+            late[k],
+            code,
+            "row {k}: the command of tick {} overran",
+            k - 1
+        );
+    }
 }
 
 #[test]
@@ -392,6 +443,9 @@ fn under_hold_the_test_goes_on_and_under_abort_it_stops() {
         "{}",
         s["late_ticks"]
     );
+    let late = late_codes(&hold);
+    assert_eq!(late.len(), 12_289);
+    assert_marks_the_late_ticks(&late, &s, 2);
 
     let abort = dir.path().join("abort");
     // 2 ms asleep: several periods, so at least two consecutive misses whatever the phase.

@@ -92,13 +92,21 @@ fn run_directory_holds_samples_summary_and_a_config_that_reproduces_the_run() {
     let csv = std::fs::read_to_string(d.join("samples.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(header.len(), 15);
+    assert_eq!(header.len(), 20);
     assert_eq!(header[0], "time_s");
     assert_eq!(header[12], "x1_ref_mm");
-    assert_eq!(*header.last().unwrap(), "force_correction_mm");
+    assert_eq!(header[14], "force_correction_mm");
+    assert_eq!(
+        header[15..],
+        ["x2_mm", "x3_mm", "x2_ref_mm", "x3_ref_mm", "late"]
+    );
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len() as u64, first["ticks"].as_u64().unwrap());
-    assert!(rows.iter().all(|r| r.split(',').count() == 15));
+    assert!(rows.iter().all(|r| r.split(',').count() == 20));
+    assert!(
+        rows.iter().all(|r| r.ends_with(",0")),
+        "offline, no command is ever late"
+    );
     let on_disk: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
     assert_eq!(on_disk["j2_pct"], first["j2_pct"]);
@@ -411,4 +419,80 @@ fn a_record_in_g_read_as_m_s2_is_warned_about_and_the_applied_peak_is_printed() 
     assert!(g <= 0.8 * peak_g && g > 0.999 * 0.8 * peak_g, "{g}");
     let shown = rths(&["summary", out.to_str().unwrap()]);
     assert!(String::from_utf8(shown.stdout).unwrap().contains(&applied));
+}
+
+/// Columns 15-18 of samples.csv (the numerical floors 2-3 and the reference's) and J4.
+fn floors_of(dir: &std::path::Path, extra: &[&str]) -> ([Vec<f64>; 4], f64) {
+    let s = summary(&rths(
+        &[
+            &[
+                "simulate",
+                "--duration",
+                "10",
+                "--json",
+                "--out",
+                dir.to_str().unwrap(),
+            ],
+            extra,
+        ]
+        .concat(),
+    ));
+    let (_, samples) = rths_model::output::read_samples(&dir.join("samples.csv")).unwrap();
+    let col = |f: fn(&rths_model::simulation::Sample) -> f64| samples.iter().map(f).collect();
+    (
+        [
+            col(|s| s.floors[0]),
+            col(|s| s.floors[1]),
+            col(|s| s.floors_ref[0]),
+            col(|s| s.floors_ref[1]),
+        ],
+        metric(&s, "j4_pct"),
+    )
+}
+
+#[test]
+fn with_the_ideal_rig_the_numerical_floors_2_and_3_track_the_reference_structures() {
+    use rths_model::metrics::nrmse_pct;
+    let dir = tempfile::tempdir().unwrap();
+    let ([x2, x3, x2_ref, x3_ref], j4) =
+        floors_of(&dir.path().join("ideal"), &["--rig", "ideal", "--no-noise"]);
+    let peak = |x: &[f64]| x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(
+        peak(&x2_ref) > 1.0 && peak(&x3_ref) > peak(&x2_ref),
+        "the building sways"
+    );
+    // The ideal rig applies the target force exactly, one tick late (the coupling delay): floor 1
+    // then errs by J4 (1.7 % over these 10 s), and floors 2-3, which floor 1 drives, by no more than
+    // that order (1.7 % each).
+    let (e2, e3) = (nrmse_pct(&x2, &x2_ref), nrmse_pct(&x3, &x3_ref));
+    eprintln!("ideal rig: floor 2 {e2:.3} %, floor 3 {e3:.3} %, J4 {j4:.3} %");
+    assert!(
+        e2 < 2.0 * j4 && e3 < 2.0 * j4,
+        "{e2} %, {e3} % against J4 {j4} %"
+    );
+    // The virtual rig tracks worse without compensation: the floors say so too.
+    let ([y2, _, y2_ref, _], j4_none) = floors_of(
+        &dir.path().join("none"),
+        &["--compensator", "none", "--no-noise"],
+    );
+    let e2_none = nrmse_pct(&y2, &y2_ref);
+    eprintln!("virtual rig, no compensation: floor 2 {e2_none:.3} %, J4 {j4_none:.3} %");
+    assert!(e2_none > e2, "{e2_none} % against {e2} %");
+}
+
+#[test]
+fn a_floor_that_is_the_interface_or_beyond_the_structure_is_nan() {
+    let dir = tempfile::tempdir().unwrap();
+    // The specimen at DOF 2: x2 is the specimen's (x_e), not the numerical substructure's.
+    let mut c = paper();
+    c.structure.interface_dof = 2;
+    c.rig.envelope.enabled = false; // the paper's envelope suits its specimen at floor 1
+    let cfg = write_config(dir.path(), "dof2.toml", &c);
+    let ([x2, x3, x2_ref, x3_ref], _) = floors_of(
+        &dir.path().join("dof2"),
+        &["--config", &cfg, "--rig", "ideal"],
+    );
+    assert!(x2.iter().chain(&x2_ref).all(|v| v.is_nan()));
+    assert!(x3.iter().chain(&x3_ref).all(|v| v.is_finite()));
+    assert!(x3.iter().any(|&v| v != 0.0));
 }

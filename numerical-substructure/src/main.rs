@@ -40,7 +40,8 @@ impl Follower for Substructure {
     #[inline]
     fn tick(&mut self, k: u64, m: &MeasurementMsg) -> Result<TargetMsg, Stop> {
         // The skeleton only hands over ticks of the record (a later one is a lost-tick error).
-        let t = self.stage.tick(self.ground.at(k), &m.reading());
+        let mut t = self.stage.tick(self.ground.at(k), &m.reading());
+        t.late = m.late();
         Ok(TargetMsg::of(*m.header(), &t))
     }
 }

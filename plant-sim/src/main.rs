@@ -10,7 +10,7 @@ use clap::Parser;
 use rths_model::config::{Overrun, Pacing};
 use rths_model::rig::{Command, Rig};
 use rths_model::safety::{Ramp, TestState, Trip};
-use rths_model::stages::{PlantStage, Stop};
+use rths_model::stages::{PlantStage, Stop, late};
 use rths_runtime::daemon::{
     ClockReport, Daemon, DaemonArgs, LoopStats, SafeHold, Telemetry, main_of,
 };
@@ -186,6 +186,8 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
         tick: Some(tick),
         fault,
     };
+    // How the last tick's command was applied, told with the next measurement.
+    let mut late_code = late::ON_TIME;
     let mut k: u64 = 0;
     while k < ticks {
         // Wake at this tick's slot; a wake-up later than a whole period skips slots and re-anchors.
@@ -226,7 +228,7 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
         let compute_measure = now_ns() - t_wake;
         ports
             .measurement
-            .send(MeasurementMsg::of(header, &reading))?;
+            .send(MeasurementMsg::of(header, &reading, late_code))?;
 
         // Wait for command k: until the next slot under hold/abort, else until the input timeout.
         let deadline = t_slot + period;
@@ -308,11 +310,13 @@ fn tick_loop(d: &Daemon, ports: &Ports, plant: &mut PlantStage) -> Result<(), Da
                 ring.record_ns(t_closed - t_slot);
                 round_trip.record_ns(t_closed - header.sent_ns);
                 misses.tick(late);
+                late_code = if late { late::LATE } else { late::ON_TIME };
                 applied
             }
             None if failure.is_none() && reason == StopReason::Completed && bounded_wait => {
                 // Hold: the command missed its slot; the rig keeps the last one.
                 misses.tick(true);
+                late_code = late::HELD;
                 last_command.tick = k;
                 plant.hold(&last_command)
             }

@@ -15,15 +15,35 @@ use std::fs::File;
 use std::io::{self, Write};
 use std::path::Path;
 
-/// Header of `samples.csv`; units in the names.
-pub const SAMPLES_HEADER: &str = "time_s,ag_mm_s2,f_t_kn,f_m_kn,x_t_mm,x_c_mm,x_p_mm,x_e_mm,a0,a1,a2,a3,x1_ref_mm,kc_kn_per_mm,force_correction_mm";
+/// Header of `samples.csv`; units in the names. The columns after `force_correction_mm` were added
+/// at the end, so that the earlier ones keep their bytes: the numerical substructure's and the
+/// reference structure's displacements of the structure's DOFs 2 and 3 (NaN where the numerical
+/// substructure has no such DOF), and the clock's late code of the command before the measurement.
+pub const SAMPLES_HEADER: &str = "time_s,ag_mm_s2,f_t_kn,f_m_kn,x_t_mm,x_c_mm,x_p_mm,x_e_mm,a0,a1,a2,a3,x1_ref_mm,kc_kn_per_mm,force_correction_mm,x2_mm,x3_mm,x2_ref_mm,x3_ref_mm,late";
+
+/// Header of the `samples.csv` of earlier versions (15 columns, read back with the new columns NaN
+/// and `late` 0); a prefix of [`SAMPLES_HEADER`].
+pub const SAMPLES_HEADER_15: &str = "time_s,ag_mm_s2,f_t_kn,f_m_kn,x_t_mm,x_c_mm,x_p_mm,x_e_mm,a0,a1,a2,a3,x1_ref_mm,kc_kn_per_mm,force_correction_mm";
+
+/// Columns of a row under [`SAMPLES_HEADER`].
+pub const SAMPLES_COLUMNS: usize = 20;
+
+/// Columns of a row under `header`, if it is a header of `samples.csv` (this version's or the
+/// earlier one).
+pub fn samples_columns(header: &str) -> Option<usize> {
+    match header {
+        SAMPLES_HEADER => Some(SAMPLES_COLUMNS),
+        SAMPLES_HEADER_15 => Some(15),
+        _ => None,
+    }
+}
 
 /// Writes one row of `samples.csv` for tick `k` (shortest round-trip decimal form of each value).
 pub fn write_sample_row(w: &mut impl Write, k: usize, fs_hz: f64, s: &Sample) -> io::Result<()> {
     let t = k as f64 / fs_hz;
     writeln!(
         w,
-        "{t},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        "{t},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
         s.ag,
         s.f_t,
         s.f_m,
@@ -37,7 +57,12 @@ pub fn write_sample_row(w: &mut impl Write, k: usize, fs_hz: f64, s: &Sample) ->
         s.a[3],
         s.x1_ref,
         s.kc,
-        s.force_correction
+        s.force_correction,
+        s.floors[0],
+        s.floors[1],
+        s.floors_ref[0],
+        s.floors_ref[1],
+        s.late
     )
 }
 
@@ -71,7 +96,7 @@ impl<W: Write> SampleSink<W> {
     pub fn new(config: &Config, rows: Option<W>) -> Self {
         SampleSink {
             rows,
-            line: Vec::with_capacity(512),
+            line: Vec::with_capacity(1024),
             fs_hz: config.test.fs_hz,
             criteria: Accumulator::new(config.test.fs_hz),
             check: Realizability::of(config),
@@ -359,13 +384,13 @@ fn for_each_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), Stri
         .next()
         .transpose()
         .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    if header.as_deref() != Some(SAMPLES_HEADER) {
+    let Some(columns) = header.as_deref().and_then(samples_columns) else {
         return Err(format!(
             "{}: not a samples.csv (its header differs)",
             path.display()
         ));
-    }
-    let mut v = Vec::with_capacity(15);
+    };
+    let mut v = Vec::with_capacity(SAMPLES_COLUMNS);
     for (i, line) in lines.enumerate() {
         let line = line.map_err(|e| format!("cannot read {}: {e}", path.display()))?;
         v.clear();
@@ -375,14 +400,16 @@ fn for_each_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), Stri
                     .map_err(|e| format!("{} line {}: {e}", path.display(), i + 2))?,
             );
         }
-        if v.len() != 15 {
+        if v.len() != columns {
             return Err(format!(
-                "{} line {}: {} columns, expected 15",
+                "{} line {}: {} columns, expected {columns}",
                 path.display(),
                 i + 2,
                 v.len()
             ));
         }
+        // An earlier file has no floors 2-3 and no late code.
+        let more = |j: usize| v.get(j).copied().unwrap_or(f64::NAN);
         f(
             v[0],
             &Sample {
@@ -397,6 +424,9 @@ fn for_each_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), Stri
                 x1_ref: v[12],
                 kc: v[13],
                 force_correction: v[14],
+                floors: [more(15), more(16)],
+                floors_ref: [more(17), more(18)],
+                late: v.get(19).map_or(0, |&c| c as u8),
                 f_true: f64::NAN,
             },
         );

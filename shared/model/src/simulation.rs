@@ -36,6 +36,14 @@ pub struct Sample {
     pub kc: f64,
     /// Force-loop correction in x_t, mm.
     pub force_correction: f64,
+    /// The numerical substructure's displacements of the structure's DOFs 2 and 3, mm (NaN where
+    /// it has none: see [`crate::stages::TargetTick::floors`]).
+    pub floors: [f64; 2],
+    /// The reference structure's displacements of the same DOFs, mm.
+    pub floors_ref: [f64; 2],
+    /// How the rig's command over the tick before this measurement was applied: 0 on time, 1 late
+    /// (applied when it came), 2 held (the previous command kept); 0 offline.
+    pub late: u8,
     /// True spring force (noise-free), kN; kept for SNR, not written.
     pub f_true: f64,
 }
@@ -77,6 +85,9 @@ impl Sample {
             x1_ref,
             kc: cmd.kc,
             force_correction: cmd.force_correction,
+            floors: t.floors,
+            floors_ref: t.floors_ref,
+            late: t.late,
             f_true,
         }
     }

@@ -99,8 +99,31 @@ pub struct TargetTick {
     pub target: Target,
     /// The reference structure's floor-1 displacement at the tick, mm.
     pub x1_ref: f64,
+    /// The numerical substructure's displacements of the structure's DOFs 2 and 3 (1-based) at the
+    /// tick, mm; NaN for a DOF the structure lacks, the interface DOF, or in the truncated form.
+    pub floors: [f64; 2],
+    /// The reference structure's displacements of the same DOFs at the tick, mm (NaN where
+    /// `floors` is, so that the pairs always compare).
+    pub floors_ref: [f64; 2],
+    /// How the rig's command over the tick before this measurement was applied (0 on time, 1 late,
+    /// 2 the previous command held); set by the clock, always 0 offline.
+    pub late: u8,
     /// The reading the target was computed from.
     pub reading: Reading,
+}
+
+/// The structure's DOFs (0-based) whose displacements `samples.csv` carries beside floor 1: DOFs 2
+/// and 3, floors 2-3 of the paper's building.
+pub const FLOOR_DOFS: [usize; 2] = [1, 2];
+
+/// Codes of [`TargetTick::late`].
+pub mod late {
+    /// The command arrived in its slot.
+    pub const ON_TIME: u8 = 0;
+    /// The command arrived after its slot and was applied when it came (`overrun = "wait"`).
+    pub const LATE: u8 = 1;
+    /// The command missed its slot; the rig held the previous one (`hold`, `abort`).
+    pub const HELD: u8 = 2;
 }
 
 /// The numerical substructure and the reference structure beside it.
@@ -124,6 +147,12 @@ impl SubstructureStage {
     #[inline]
     pub fn tick(&mut self, ag: f64, reading: &Reading) -> TargetTick {
         let m = &reading.measurement;
+        // Both structures' states at tick k, read before they step over [k, k+1).
+        let floors = FLOOR_DOFS.map(|j| self.substructure.displacement(j));
+        let floors_ref = FLOOR_DOFS.map(|j| match floors_shown(&self.substructure, j) {
+            true => self.reference.displacement(j),
+            false => f64::NAN,
+        });
         let target = self.substructure.step(ag, m.x_e, m.v_e);
         let x1_ref = self.reference.interface_displacement(ag);
         self.reference.step(ag);
@@ -131,9 +160,17 @@ impl SubstructureStage {
             ag,
             target,
             x1_ref,
+            floors,
+            floors_ref,
+            late: late::ON_TIME,
             reading: *reading,
         }
     }
+}
+
+/// Whether DOF `j` is one of the numerical substructure's (not the interface, within the structure).
+fn floors_shown(ns: &NumericalSubstructure, j: usize) -> bool {
+    j != ns.interface && j <= ns.dofs.len()
 }
 
 /// The controller: force to displacement, compensation, and the checks on the command.

@@ -275,6 +275,14 @@ impl ReferenceSimulation {
         }
     }
 
+    /// Displacement of DOF `j` (0-based) now, mm; NaN beyond the structure or when truncated.
+    pub fn displacement(&self, j: usize) -> f64 {
+        match &self.form {
+            Form::Exact(d) if j < self.dofs => d.x[j],
+            _ => f64::NAN,
+        }
+    }
+
     /// Advances one tick with the ground acceleration (mm/s²) held.
     #[inline]
     pub fn step(&mut self, ag_mm_s2: f64) {

@@ -224,6 +224,18 @@ impl NumericalSubstructure {
         }
     }
 
+    /// Displacement of the structure's DOF `j` (0-based) now, mm: NaN for the interface DOF, a DOF
+    /// beyond the structure, or in the truncated form (which has no physical state).
+    pub fn displacement(&self, j: usize) -> f64 {
+        let Some(a) = self.dofs.iter().position(|&d| d == j) else {
+            return f64::NAN;
+        };
+        match &self.form {
+            Form::Exact(d) => d.x[a],
+            Form::Truncated(_) => f64::NAN,
+        }
+    }
+
     /// One tick: takes the ground acceleration and the specimen measurement of this tick, emits the
     /// target force from them and the numerical DOFs' state at this tick, then integrates them over
     /// the tick with the inputs held. The force applied over [k, k+1) so rests on the measurement of

@@ -169,6 +169,9 @@ pub struct MeasurementMsg {
     pub f_m: f64,
     /// Noise-free spring force, kN, for the SNR of a virtual rig (NaN from hardware).
     pub f_true: f64,
+    /// How the command of tick k-1 was applied ([`rths_model::stages::late`]: 0 on time, 1 late,
+    /// 2 held): known only once tick k-1 closed, so it rides on the next measurement.
+    pub late: u32,
 }
 
 /// numerical-substructure → controller: the target force and the substructure's boundary kinematics,
@@ -198,6 +201,12 @@ pub struct TargetMsg {
     pub v_n: [f64; 2],
     /// The reference structure's floor-1 displacement, mm.
     pub x1_ref: f64,
+    /// The numerical substructure's displacements of the structure's DOFs 2 and 3, mm.
+    pub floors: [f64; 2],
+    /// The reference structure's displacements of the same DOFs, mm.
+    pub floors_ref: [f64; 2],
+    /// The measurement's late code, passed on (see [`MeasurementMsg::late`]).
+    pub late: u32,
 }
 
 /// controller → plant-sim: the command of tick k.
@@ -244,8 +253,8 @@ macro_rules! ring_message {
 ring_message!(MeasurementMsg, TargetMsg, CommandMsg);
 
 impl MeasurementMsg {
-    /// The message of a reading.
-    pub fn of(header: Header, r: &Reading) -> Self {
+    /// The message of a reading, with the late code of the tick before it.
+    pub fn of(header: Header, r: &Reading, late: u8) -> Self {
         let m = &r.measurement;
         MeasurementMsg {
             header,
@@ -254,7 +263,13 @@ impl MeasurementMsg {
             v_e: m.v_e,
             f_m: m.f_m,
             f_true: r.f_true,
+            late: u32::from(late),
         }
+    }
+
+    /// The late code it carries (an unknown code reads as held).
+    pub fn late(&self) -> u8 {
+        u8::try_from(self.late.min(2)).unwrap_or(2)
     }
 
     /// The reading it carries.
@@ -288,6 +303,9 @@ impl TargetMsg {
             x_n: t.target.x_n,
             v_n: t.target.v_n,
             x1_ref: t.x1_ref,
+            floors: t.floors,
+            floors_ref: t.floors_ref,
+            late: u32::from(t.late),
         }
     }
 
@@ -301,6 +319,9 @@ impl TargetMsg {
                 v_n: self.v_n,
             },
             x1_ref: self.x1_ref,
+            floors: self.floors,
+            floors_ref: self.floors_ref,
+            late: u8::try_from(self.late.min(2)).unwrap_or(2),
             reading: reading(self.x_p, self.x_e, self.v_e, self.f_m, self.f_true),
         }
     }

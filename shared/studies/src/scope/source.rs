@@ -3,7 +3,7 @@
 //! where the last read stopped. Nothing here talks to the daemons: a slow or absent scope costs them
 //! nothing.
 
-use rths_model::output::SAMPLES_HEADER;
+use rths_model::output::{SAMPLES_HEADER_15, samples_columns};
 use rths_runtime::ipc::{Role, TelemetryMsg};
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -161,11 +161,12 @@ pub fn check_run_dir(dir: &Path) -> Result<(), String> {
         return Err(format!("{}: not a directory", dir.display()));
     }
     let samples = dir.join("samples.csv");
-    let mut head = vec![0u8; SAMPLES_HEADER.len()];
+    // The earlier 15-column header is a prefix of this version's: either starts so.
+    let mut head = vec![0u8; SAMPLES_HEADER_15.len()];
     let ok = std::fs::File::open(&samples)
         .and_then(|mut f| f.read_exact(&mut head))
         .is_ok()
-        && head == SAMPLES_HEADER.as_bytes();
+        && head == SAMPLES_HEADER_15.as_bytes();
     if ok {
         return Ok(());
     }
@@ -247,7 +248,7 @@ impl Run {
 
     fn line(&mut self, line: &str) -> Result<(), String> {
         if !self.header_seen {
-            if line != SAMPLES_HEADER {
+            if samples_columns(line).is_none() {
                 return Err(format!(
                     "{}: not a samples.csv of rths (its header differs)",
                     self.dir.join("samples.csv").display()
@@ -358,6 +359,7 @@ impl Daemons {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rths_model::output::SAMPLES_HEADER;
 
     #[test]
     fn a_single_tick_spike_survives_decimation() {
@@ -375,10 +377,24 @@ mod tests {
 
     #[test]
     fn a_run_is_read_as_it_grows_even_mid_line() {
+        a_run_is_read_as_it_grows(SAMPLES_HEADER, ",NaN,NaN,0.5,0.25,2");
+    }
+
+    #[test]
+    fn a_run_of_the_earlier_15_column_layout_is_read_too() {
+        a_run_is_read_as_it_grows(SAMPLES_HEADER_15, "");
+    }
+
+    fn a_run_is_read_as_it_grows(header: &str, tail: &str) {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("samples.csv");
-        let row = |k: usize| format!("{},0,1,2,3,4,5,6,7,8,9,10,11,12,13\n", k as f64 / 4096.0);
-        let mut text = format!("{SAMPLES_HEADER}\n");
+        let row = |k: usize| {
+            format!(
+                "{},0,1,2,3,4,5,6,7,8,9,10,11,12,13{tail}\n",
+                k as f64 / 4096.0
+            )
+        };
+        let mut text = format!("{header}\n");
         for k in 0..100 {
             text += &row(k);
         }

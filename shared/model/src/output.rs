@@ -433,3 +433,68 @@ fn for_each_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), Stri
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn sample() -> Sample {
+        Sample {
+            ag: 1.5,
+            f_t: -0.25,
+            x_p: 3.0,
+            a: [1.0, 0.5, 0.25, 0.125],
+            kc: 0.5397,
+            floors: [0.75, f64::NAN],
+            floors_ref: [0.875, f64::NAN],
+            late: 2,
+            ..Sample::default()
+        }
+    }
+
+    #[test]
+    fn a_row_reads_back_as_written_with_its_floors_and_late_code() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("samples.csv");
+        let mut text = format!("{SAMPLES_HEADER}\n");
+        let mut row = Vec::new();
+        write_sample_row(&mut row, 3, 4096.0, &sample()).unwrap();
+        text += std::str::from_utf8(&row).unwrap();
+        assert!(text.ends_with(",0.75,NaN,0.875,NaN,2\n"), "{text}");
+        std::fs::write(&path, &text).unwrap();
+        let (t, s) = read_samples(&path).unwrap();
+        assert_eq!(t, [3.0 / 4096.0]);
+        let (got, want) = (s[0], sample());
+        assert_eq!((got.x_p, got.a, got.kc), (want.x_p, want.a, want.kc));
+        assert_eq!(
+            (got.floors[0], got.floors_ref[0], got.late),
+            (0.75, 0.875, 2)
+        );
+        assert!(got.floors[1].is_nan() && got.floors_ref[1].is_nan());
+    }
+
+    #[test]
+    fn an_earlier_15_column_file_reads_with_no_floors_and_never_late() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("samples.csv");
+        let mut row = Vec::new();
+        write_sample_row(&mut row, 0, 4096.0, &sample()).unwrap();
+        let row = std::str::from_utf8(&row).unwrap();
+        // The same row as an earlier version wrote it: the first 15 columns.
+        let old: Vec<&str> = row.trim_end().split(',').take(15).collect();
+        std::fs::write(&path, format!("{SAMPLES_HEADER_15}\n{}\n", old.join(","))).unwrap();
+        let (_, s) = read_samples(&path).unwrap();
+        assert_eq!((s[0].x_p, s[0].kc, s[0].late), (3.0, 0.5397, 0));
+        assert!(
+            s[0].floors
+                .iter()
+                .chain(&s[0].floors_ref)
+                .all(|v| v.is_nan())
+        );
+        // A new header over old rows is refused, naming the line.
+        std::fs::write(&path, format!("{SAMPLES_HEADER}\n{}\n", old.join(","))).unwrap();
+        let e = read_samples(&path).unwrap_err();
+        assert!(e.contains("line 2: 15 columns, expected 20"), "{e}");
+    }
+}

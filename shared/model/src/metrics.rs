@@ -1,8 +1,9 @@
 //! Evaluation criteria (Sec 2.4, docs/model.md §5): J2, A2, τ_d, SNR and J4.
 
-use rustfft::FftPlanner;
 use rustfft::num_complex::Complex;
+use rustfft::{Fft, FftPlanner};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Normalised root-mean-square error in percent: 100·sqrt(Σ(m - t)² / Σ t²).
 pub fn nrmse_pct(measured: &[f64], target: &[f64]) -> f64 {
@@ -47,25 +48,12 @@ impl SpectralSums {
     /// The sums of `target` and `measured` (the same length) sampled at `fs_hz`.
     pub fn of(target: &[f64], measured: &[f64], fs_hz: f64) -> Self {
         let n = target.len().min(measured.len());
-        let mut sums = SpectralSums::default();
-        if n == 0 {
-            return sums;
-        }
-        let fft = FftPlanner::<f64>::new().plan_fft_forward(n);
-        let spectrum = |x: &[f64]| {
-            let mut buf: Vec<Complex<f64>> = x[..n].iter().map(|&v| Complex::new(v, 0.0)).collect();
-            fft.process(&mut buf);
-            buf
+        let complex = |x: &[f64]| -> Vec<Complex<f64>> {
+            x[..n].iter().map(|&v| Complex::new(v, 0.0)).collect()
         };
-        let (i_spec, o_spec) = (spectrum(target), spectrum(measured));
-        for k in 1..=n / 2 {
-            let f = k as f64 * fs_hz / n as f64;
-            let pi = i_spec[k].norm_sqr();
-            sums.p += pi;
-            sums.pf += pi * f;
-            sums.cross += o_spec[k] * i_spec[k].conj();
-        }
-        sums
+        let (mut i_buf, mut o_buf) = (complex(target), complex(measured));
+        let mut fft = StretchFft::default();
+        fft.sums(&mut i_buf, &mut o_buf, fs_hz)
     }
 
     /// The sums of two stretches together.
@@ -89,6 +77,69 @@ impl SpectralSums {
     }
 }
 
+/// The spectral sums of stretches with one plan and one scratch buffer kept from stretch to stretch:
+/// a long test's stretches, all of one length, take no new memory each (a fresh plan and buffers for
+/// every stretch left the allocator holding more than one at a time).
+#[derive(Default)]
+struct StretchFft {
+    /// The plan of the last length asked for.
+    plan: Option<Arc<dyn Fft<f64>>>,
+    scratch: Vec<Complex<f64>>,
+}
+
+impl std::fmt::Debug for StretchFft {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StretchFft")
+            .field("len", &self.plan.as_ref().map(|p| p.len()))
+            .finish()
+    }
+}
+
+impl Clone for StretchFft {
+    fn clone(&self) -> Self {
+        StretchFft {
+            plan: self.plan.clone(),
+            scratch: Vec::new(),
+        }
+    }
+}
+
+impl StretchFft {
+    /// The sums of the stretch `i` (target) and `o` (measured), the same length, transformed in place
+    /// (the spectra are left in them). The same FFT as `Fft::process`, whose scratch is zeroed too.
+    fn sums(&mut self, i: &mut [Complex<f64>], o: &mut [Complex<f64>], fs_hz: f64) -> SpectralSums {
+        let n = i.len().min(o.len());
+        let mut sums = SpectralSums::default();
+        if n == 0 {
+            return sums;
+        }
+        let plan = match &self.plan {
+            Some(p) if p.len() == n => p.clone(),
+            _ => {
+                // The old plan goes before the new one is made: only one is held at a time.
+                self.plan = None;
+                let p = FftPlanner::<f64>::new().plan_fft_forward(n);
+                self.plan = Some(p.clone());
+                p
+            }
+        };
+        let scratch_len = plan.get_inplace_scratch_len();
+        for buf in [&mut i[..n], &mut o[..n]] {
+            self.scratch.clear();
+            self.scratch.resize(scratch_len, Complex::new(0.0, 0.0));
+            plan.process_with_scratch(buf, &mut self.scratch);
+        }
+        for k in 1..=n / 2 {
+            let f = k as f64 * fs_hz / n as f64;
+            let pi = i[k].norm_sqr();
+            sums.p += pi;
+            sums.pf += pi * f;
+            sums.cross += o[k] * i[k].conj();
+        }
+        sums
+    }
+}
+
 /// FEI = Σ (O/I)|I|² / Σ|I|² = Σ O·conj(I) / Σ|I|² over the one-sided spectra, and the delay it implies.
 pub fn frequency_evaluation(target: &[f64], measured: &[f64], fs_hz: f64) -> FrequencyEvaluation {
     SpectralSums::of(target, measured, fs_hz).evaluation()
@@ -96,7 +147,8 @@ pub fn frequency_evaluation(target: &[f64], measured: &[f64], fs_hz: f64) -> Fre
 
 /// Ticks of one stretch of the frequency evaluation in a running test: a test up to this long (64 s
 /// at 4096 Hz) is evaluated over its whole signal; a longer one stretch by stretch, whose spectral sums
-/// add up, so that the memory it takes does not grow with the test (16 bytes a tick of the stretch).
+/// add up, so that the memory it takes does not grow with the test (32 bytes a tick of the stretch, its
+/// two signals kept as the complex buffers their FFTs work in, and the FFT's plan and scratch).
 pub const FEI_STRETCH_TICKS: usize = 1 << 18;
 
 /// The criteria of a test accumulated tick by tick, in memory that does not grow with its length.
@@ -114,8 +166,9 @@ pub struct Accumulator {
     noise: f64,
     peak_f_t: f64,
     peak_x_p: f64,
-    stretch_t: Vec<f64>,
-    stretch_p: Vec<f64>,
+    stretch_t: Vec<Complex<f64>>,
+    stretch_p: Vec<Complex<f64>>,
+    fft: StretchFft,
     spectral: SpectralSums,
 }
 
@@ -169,6 +222,7 @@ impl Accumulator {
             peak_x_p: 0.0,
             stretch_t: Vec::with_capacity(FEI_STRETCH_TICKS),
             stretch_p: Vec::with_capacity(FEI_STRETCH_TICKS),
+            fft: StretchFft::default(),
             spectral: SpectralSums::default(),
         }
     }
@@ -188,8 +242,8 @@ impl Accumulator {
         self.noise += n * n;
         self.peak_f_t = self.peak_f_t.max(s.f_t.abs());
         self.peak_x_p = self.peak_x_p.max(s.x_p.abs());
-        self.stretch_t.push(s.x_t);
-        self.stretch_p.push(s.x_p);
+        self.stretch_t.push(Complex::new(s.x_t, 0.0));
+        self.stretch_p.push(Complex::new(s.x_p, 0.0));
         if self.stretch_t.len() == FEI_STRETCH_TICKS {
             self.close_stretch();
         }
@@ -197,7 +251,9 @@ impl Accumulator {
 
     fn close_stretch(&mut self) {
         if !self.stretch_t.is_empty() {
-            let sums = SpectralSums::of(&self.stretch_t, &self.stretch_p, self.fs_hz);
+            let sums = self
+                .fft
+                .sums(&mut self.stretch_t, &mut self.stretch_p, self.fs_hz);
             self.spectral.add(&sums);
             self.stretch_t.clear();
             self.stretch_p.clear();
@@ -299,6 +355,37 @@ mod tests {
         }
         let fe = frequency_evaluation(&x, &x.iter().map(|v| 0.5 * v).collect::<Vec<_>>(), fs);
         assert!((fe.amplitude - 0.5).abs() < 1e-12 && fe.delay_s.abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_test_of_several_stretches_is_evaluated_as_the_sum_of_each_stretch_on_its_own() {
+        // Two whole stretches (one plan kept between them) and a shorter last one (a new plan):
+        // the same sums, to the bit, as each stretch's FFT planned afresh.
+        let (fs, n) = (4096.0, 2 * FEI_STRETCH_TICKS + 5000);
+        let x = band_limited(n, fs);
+        let y: Vec<f64> = (0..n).map(|k| 0.9 * x[k.saturating_sub(7)]).collect();
+        let mut acc = Accumulator::new(fs);
+        for k in 0..n {
+            acc.add(&TickSignals {
+                x_t: x[k],
+                x_p: y[k],
+                ..TickSignals::default()
+            });
+        }
+        let mut sums = SpectralSums::default();
+        for (t, m) in x.chunks(FEI_STRETCH_TICKS).zip(y.chunks(FEI_STRETCH_TICKS)) {
+            sums.add(&SpectralSums::of(t, m, fs));
+        }
+        let fe = sums.evaluation();
+        let e = acc.finish();
+        assert_eq!(e.ticks, n);
+        assert_eq!(e.metrics.tau_d_ms.to_bits(), (1e3 * fe.delay_s).to_bits());
+        assert_eq!(e.metrics.fei_amplitude.to_bits(), fe.amplitude.to_bits());
+        assert!(
+            e.metrics.tau_d_ms > 1.0,
+            "a delay of 7 ticks: {}",
+            e.metrics.tau_d_ms
+        );
     }
 
     #[test]

@@ -46,10 +46,15 @@ impl Follower for Substructure {
 }
 
 fn run(args: Args) -> Result<(), DaemonError> {
-    let d = Daemon::load(Role::NumericalSubstructure, &args.daemon)?;
+    let mut d = Daemon::load(Role::NumericalSubstructure, &args.daemon)?;
+    // Taken, not cloned: the record is held once (load keeps it for this role; read again if not).
+    let ground = match d.ground.take() {
+        Some(g) => g,
+        None => rths_model::simulation::ground_reader(&d.config)?,
+    };
     let mut stage = Substructure {
         stage: SubstructureStage::new(&d.config),
-        ground: d.ground.clone(),
+        ground,
     };
     run_follower(&d, &mut stage)?.result(&d)
 }

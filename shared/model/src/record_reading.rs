@@ -125,6 +125,18 @@ impl GroundMotion {
         duration_s: Option<f64>,
         reading: &RecordReadingSection,
     ) -> Result<Self, InputError> {
+        Self::of_record(record.clone(), fs_hz, scale, duration_s, reading)
+    }
+
+    /// [`GroundMotion::new`] taking the record over: its samples are kept, not copied (a long
+    /// record is otherwise in memory twice while it is read).
+    pub fn of_record(
+        record: Record,
+        fs_hz: f64,
+        scale: f64,
+        duration_s: Option<f64>,
+        reading: &RecordReadingSection,
+    ) -> Result<Self, InputError> {
         // A test longer than its record would quietly end early: say so instead. Half a tick of
         // slack lets `duration_s` name the record's own length up to rounding.
         if let Some(d) = duration_s
@@ -154,9 +166,15 @@ impl GroundMotion {
         } else {
             0
         };
+        let peak = scale.abs() * record.pga_mm_s2();
+        let Record {
+            source,
+            time_s,
+            accel_mm_s2,
+        } = record;
         let mut g = GroundMotion {
-            time_s: record.time_s.clone(),
-            accel_mm_s2: record.accel_mm_s2.clone(),
+            time_s,
+            accel_mm_s2,
             spline,
             scale,
             fs_hz,
@@ -168,11 +186,10 @@ impl GroundMotion {
         // The at-rest check against the record's own peak: one pass over the record, not over
         // every tick of a test that may last a day.
         let first = g.at(0);
-        let peak = scale.abs() * record.pga_mm_s2();
         g.j = 0;
         if first.abs() > AT_REST_FRACTION * peak {
             return Err(InputError::Record {
-                path: record.source.clone(),
+                path: source,
                 line: None,
                 message: format!(
                     "starts at {first:.4} mm/s² ({:.2} % of its peak), not at rest: tick 0 would be a \

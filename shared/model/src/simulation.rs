@@ -132,8 +132,8 @@ pub fn ground_reader(c: &Config) -> Result<GroundMotion, InputError> {
 pub fn ground_reader_checked(c: &Config) -> Result<(GroundMotion, Option<String>), InputError> {
     let r = Record::load(&c.ground_motion.record, c.ground_motion.csv_units)?;
     let warning = r.implausible_pga(c.ground_motion.csv_units);
-    let ground = GroundMotion::new(
-        &r,
+    let ground = GroundMotion::of_record(
+        r,
         c.test.fs_hz,
         c.ground_motion.pga_fraction,
         c.test.duration_s,

@@ -54,8 +54,11 @@ pub struct Daemon {
     pub role: Role,
     /// The config with every override applied.
     pub config: Config,
-    /// The ground motion, read tick by tick (the memory of the record, not of the test).
-    pub ground: GroundMotion,
+    /// The ground motion, read tick by tick (the memory of the record, not of the test): kept by the
+    /// numerical substructure alone, which takes it; the others need only [`Daemon::ticks`].
+    pub ground: Option<GroundMotion>,
+    /// Ticks of the whole test.
+    ticks: usize,
     /// [`Config::hash`] of `config`.
     pub hash: u64,
     /// The run directory, if any.
@@ -85,6 +88,10 @@ impl Daemon {
         if let Some(w) = &warning {
             tracing::warn!("{w}");
         }
+        let ticks = ground.ticks();
+        // Only the numerical substructure reads the ground motion: the record is dropped here by
+        // the others, so a long record costs them nothing past loading.
+        let ground = (role == Role::NumericalSubstructure).then_some(ground);
         let interrupted = Arc::new(AtomicBool::new(false));
         let flag = interrupted.clone();
         // The handler only sets a flag; the loop turns it into a stop that travels round the ring.
@@ -124,6 +131,7 @@ impl Daemon {
             hash: config.hash(),
             config,
             ground,
+            ticks,
             out: args.out.clone(),
             interrupted,
             ipc_prefix: args.ipc_prefix.clone(),
@@ -136,7 +144,7 @@ impl Daemon {
 
     /// Ticks of the whole test.
     pub fn ticks(&self) -> usize {
-        self.ground.ticks()
+        self.ticks
     }
 
     /// Whether SIGINT or SIGTERM arrived.

@@ -33,70 +33,54 @@ pub struct Record {
 impl Record {
     /// Reads a record; `.AT2` (any case) is read as PEER NGA, anything else as two-column CSV.
     pub fn load(path: &Path, csv_units: AccelUnit) -> Result<Record, InputError> {
-        let text = read_bounded(path)?;
         let is_at2 = path
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("at2"));
         if is_at2 {
-            Record::parse_at2(path, &text)
+            Record::parse_at2(path, &read_bounded(path)?)
         } else {
-            Record::parse_csv(path, &text, csv_units)
+            Record::read_csv(path, csv_units)
         }
+    }
+
+    /// Reads a two-column CSV line by line: a long record's text (some 25 bytes a sample) is never
+    /// in memory whole beside its samples.
+    fn read_csv(path: &Path, units: AccelUnit) -> Result<Record, InputError> {
+        use std::io::{BufRead, Read};
+        let file = open_bounded(path)?;
+        // The file may grow between the check and the read: read at most one byte past the bound.
+        let mut reader = std::io::BufReader::new(file.take(MAX_RECORD_BYTES + 1));
+        let mut csv = CsvLines::new(path, units);
+        let (mut line, mut bytes) = (String::new(), 0u64);
+        loop {
+            line.clear();
+            let n = reader.read_line(&mut line).map_err(|e| InputError::Io {
+                path: path.to_path_buf(),
+                message: if e.kind() == std::io::ErrorKind::InvalidData {
+                    format!("is not text: {e}")
+                } else {
+                    e.to_string()
+                },
+            })?;
+            if n == 0 {
+                break;
+            }
+            bytes += n as u64;
+            if bytes > MAX_RECORD_BYTES {
+                return Err(too_large(path, bytes));
+            }
+            csv.line(&line)?;
+        }
+        csv.finish()
     }
 
     /// Parses a two-column CSV (time, acceleration) with an optional header line.
     pub fn parse_csv(path: &Path, text: &str, units: AccelUnit) -> Result<Record, InputError> {
-        let err = |line: usize, message: String| InputError::Record {
-            path: path.to_path_buf(),
-            line: Some(line),
-            message,
-        };
-        let mut time_s = Vec::new();
-        let mut accel = Vec::new();
-        for (i, raw) in text.lines().enumerate() {
-            let line = raw.trim();
-            if line.is_empty() || line.starts_with('#') {
-                continue;
-            }
-            let cols: Vec<&str> = line
-                .split([',', ';', '\t', ' '])
-                .filter(|c| !c.is_empty())
-                .collect();
-            let parsed: Option<Vec<f64>> = cols.iter().map(|c| c.parse::<f64>().ok()).collect();
-            let Some(values) = parsed else {
-                if time_s.is_empty() && i == 0 {
-                    continue; // a header line
-                }
-                return Err(err(i + 1, format!("not a number in `{}`", quoted(line))));
-            };
-            if values.len() != 2 {
-                return Err(err(
-                    i + 1,
-                    format!(
-                        "expected 2 columns (time, acceleration), found {}",
-                        values.len()
-                    ),
-                ));
-            }
-            let (t, a) = (values[0], values[1]);
-            if !t.is_finite() {
-                return Err(err(i + 1, format!("time is {t}")));
-            }
-            if !a.is_finite() {
-                return Err(err(i + 1, format!("acceleration is {a}")));
-            }
-            if let Some(&last) = time_s.last()
-                && t <= last
-            {
-                return Err(err(
-                    i + 1,
-                    format!("time {t} does not increase (previous {last})"),
-                ));
-            }
-            time_s.push(t);
-            accel.push(a * units.to_mm_s2());
+        let mut csv = CsvLines::new(path, units);
+        for raw in text.lines() {
+            csv.line(raw)?;
         }
-        Record::finish(path, time_s, accel)
+        csv.finish()
     }
 
     /// Parses a PEER NGA `.AT2`: four header lines, the fourth giving NPTS and DT, then values in g.
@@ -264,6 +248,118 @@ fn parse_at2_header(line: &str) -> Option<(usize, f64)> {
     None
 }
 
+/// A two-column CSV read one line at a time: the samples so far and where the reading is.
+struct CsvLines<'a> {
+    path: &'a Path,
+    units: AccelUnit,
+    /// Lines read so far (the 1-based number of the last one).
+    line_no: usize,
+    time_s: Vec<f64>,
+    accel: Vec<f64>,
+}
+
+impl<'a> CsvLines<'a> {
+    fn new(path: &'a Path, units: AccelUnit) -> Self {
+        CsvLines {
+            path,
+            units,
+            line_no: 0,
+            time_s: Vec::new(),
+            accel: Vec::new(),
+        }
+    }
+
+    /// Reads the next line (its line ending, if any, included or not).
+    fn line(&mut self, raw: &str) -> Result<(), InputError> {
+        let i = self.line_no;
+        self.line_no += 1;
+        let err = |line: usize, message: String| InputError::Record {
+            path: self.path.to_path_buf(),
+            line: Some(line),
+            message,
+        };
+        let line = raw.trim();
+        if line.is_empty() || line.starts_with('#') {
+            return Ok(());
+        }
+        let cols: Vec<&str> = line
+            .split([',', ';', '\t', ' '])
+            .filter(|c| !c.is_empty())
+            .collect();
+        let parsed: Option<Vec<f64>> = cols.iter().map(|c| c.parse::<f64>().ok()).collect();
+        let Some(values) = parsed else {
+            if self.time_s.is_empty() && i == 0 {
+                return Ok(()); // a header line
+            }
+            return Err(err(i + 1, format!("not a number in `{}`", quoted(line))));
+        };
+        if values.len() != 2 {
+            return Err(err(
+                i + 1,
+                format!(
+                    "expected 2 columns (time, acceleration), found {}",
+                    values.len()
+                ),
+            ));
+        }
+        let (t, a) = (values[0], values[1]);
+        if !t.is_finite() {
+            return Err(err(i + 1, format!("time is {t}")));
+        }
+        if !a.is_finite() {
+            return Err(err(i + 1, format!("acceleration is {a}")));
+        }
+        if let Some(&last) = self.time_s.last()
+            && t <= last
+        {
+            return Err(err(
+                i + 1,
+                format!("time {t} does not increase (previous {last})"),
+            ));
+        }
+        self.time_s.push(t);
+        self.accel.push(a * self.units.to_mm_s2());
+        Ok(())
+    }
+
+    /// The record of the lines read.
+    fn finish(mut self) -> Result<Record, InputError> {
+        // Grown by doubling while read: the spare capacity goes back.
+        self.time_s.shrink_to_fit();
+        self.accel.shrink_to_fit();
+        Record::finish(self.path, self.time_s, self.accel)
+    }
+}
+
+/// The error of a record file past [`MAX_RECORD_BYTES`].
+fn too_large(path: &Path, bytes: u64) -> InputError {
+    InputError::Record {
+        path: path.to_path_buf(),
+        line: None,
+        message: format!(
+            "{} MiB is too large for a ground-motion record (at most {} MiB)",
+            bytes >> 20,
+            MAX_RECORD_BYTES >> 20
+        ),
+    }
+}
+
+/// Opens a record file after checking that it is a regular file within [`MAX_RECORD_BYTES`].
+fn open_bounded(path: &Path) -> Result<std::fs::File, InputError> {
+    let io = |message: String| InputError::Io {
+        path: path.to_path_buf(),
+        message,
+    };
+    let meta = std::fs::metadata(path).map_err(|e| io(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(io("is not a regular file".into()));
+    }
+    if meta.len() > MAX_RECORD_BYTES {
+        return Err(too_large(path, meta.len()));
+    }
+    std::fs::File::open(path).map_err(|e| io(e.to_string()))
+}
+
 /// Reads a record file: a regular file (not a device or a FIFO, which could block or never end) of at
 /// most [`MAX_RECORD_BYTES`].
 fn read_bounded(path: &Path) -> Result<String, InputError> {
@@ -272,30 +368,14 @@ fn read_bounded(path: &Path) -> Result<String, InputError> {
         path: path.to_path_buf(),
         message,
     };
-    let too_large = |bytes: u64| InputError::Record {
-        path: path.to_path_buf(),
-        line: None,
-        message: format!(
-            "{} MiB is too large for a ground-motion record (at most {} MiB)",
-            bytes >> 20,
-            MAX_RECORD_BYTES >> 20
-        ),
-    };
-    let meta = std::fs::metadata(path).map_err(|e| io(e.to_string()))?;
-    if !meta.is_file() {
-        return Err(io("is not a regular file".into()));
-    }
-    if meta.len() > MAX_RECORD_BYTES {
-        return Err(too_large(meta.len()));
-    }
-    let file = std::fs::File::open(path).map_err(|e| io(e.to_string()))?;
+    let file = open_bounded(path)?;
     let mut bytes = Vec::new();
     // The file may grow between the check and the read: read at most one byte past the bound.
     file.take(MAX_RECORD_BYTES + 1)
         .read_to_end(&mut bytes)
         .map_err(|e| io(e.to_string()))?;
     if bytes.len() as u64 > MAX_RECORD_BYTES {
-        return Err(too_large(bytes.len() as u64));
+        return Err(too_large(path, bytes.len() as u64));
     }
     String::from_utf8(bytes).map_err(|e| io(format!("is not text: {e}")))
 }

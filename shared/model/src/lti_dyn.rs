@@ -10,6 +10,48 @@ use nalgebra::{DMatrix, DVector};
 /// states) get the very bits [`crate::lti::Discrete`] gives.
 const SMALL: usize = 16;
 
+/// `y = A x` for a column-major `a` of `y.len()` rows and `x.len()` columns, in the order of
+/// nalgebra's `gemv` with β = 0 (y = x₀·a₀, then y += xⱼ·aⱼ column by column), so the bits are
+/// the same; without its per-call overhead, which dominates for the paper's 4- and 6-state blocks.
+#[inline]
+pub fn mat_vec(a: &[f64], x: &[f64], y: &mut [f64]) {
+    assert_eq!(a.len(), y.len() * x.len(), "mat_vec: dimensions mismatch");
+    // One kernel; the arms only hand LLVM small row counts as constants to unroll.
+    macro_rules! rows {
+        ($($r:literal)*) => {
+            match y.len() {
+                $($r => {
+                    let y: &mut [f64; $r] = y.try_into().expect("length matched");
+                    columns(a, x, y)
+                })*
+                _ => columns(a, x, y),
+            }
+        };
+    }
+    rows!(1 2 3 4 5 6 7 8)
+}
+
+/// The body of [`mat_vec`].
+#[inline(always)]
+fn columns(a: &[f64], x: &[f64], y: &mut [f64]) {
+    let n = y.len();
+    let Some((&x0, rest)) = x.split_first() else {
+        y.fill(0.0);
+        return;
+    };
+    let mut cols = a.chunks_exact(n);
+    if let Some(c) = cols.next() {
+        for (y, a) in y.iter_mut().zip(c) {
+            *y = a * x0;
+        }
+    }
+    for (c, &xj) in cols.zip(rest) {
+        for (y, a) in y.iter_mut().zip(c) {
+            *y += a * xj;
+        }
+    }
+}
+
 /// `a · b`, in the fixed-size summation order for small operands.
 pub fn mat_mul(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
     if a.nrows().max(a.ncols()).max(b.ncols()) > SMALL {
@@ -31,7 +73,6 @@ pub struct DiscreteDyn {
     pub gamma: DMatrix<f64>,
     /// The state.
     pub x: DVector<f64>,
-    u: DVector<f64>,
     next: DVector<f64>,
     forced: DVector<f64>,
 }
@@ -48,12 +89,11 @@ impl DiscreteDyn {
 
     /// A block from its step matrices, at rest.
     pub fn from_matrices(phi: DMatrix<f64>, gamma: DMatrix<f64>) -> Self {
-        let (n, m) = (phi.nrows(), gamma.ncols());
+        let n = phi.nrows();
         DiscreteDyn {
             phi,
             gamma,
             x: DVector::zeros(n),
-            u: DVector::zeros(m),
             next: DVector::zeros(n),
             forced: DVector::zeros(n),
         }
@@ -62,11 +102,13 @@ impl DiscreteDyn {
     /// Advances the state by one step with the inputs `u` held; no allocation.
     #[inline]
     pub fn step(&mut self, u: &[f64]) {
-        self.u.as_mut_slice().copy_from_slice(u);
         // Φx and Γu apart, then summed: the order of `Discrete::step`.
-        self.next.gemv(1.0, &self.phi, &self.x, 0.0);
-        self.forced.gemv(1.0, &self.gamma, &self.u, 0.0);
-        self.next += &self.forced;
+        let next = self.next.as_mut_slice();
+        mat_vec(self.phi.as_slice(), self.x.as_slice(), next);
+        mat_vec(self.gamma.as_slice(), u, self.forced.as_mut_slice());
+        for (y, f) in next.iter_mut().zip(self.forced.as_slice()) {
+            *y += f;
+        }
         std::mem::swap(&mut self.x, &mut self.next);
     }
 }
@@ -102,6 +144,56 @@ mod tests {
     use super::*;
     use crate::lti::Discrete;
     use nalgebra::{SMatrix, SVector};
+    use proptest::prelude::*;
+
+    /// A column-major matrix of `rows` × `cols` and a vector of `cols`, entries of mixed sign and scale.
+    fn matrix_and_vector() -> impl Strategy<Value = (usize, Vec<f64>, Vec<f64>)> {
+        (1usize..=24, 0usize..=24).prop_flat_map(|(rows, cols)| {
+            let entry = prop_oneof![-1e3..1e3f64, -1e-6..1e-6f64, Just(0.0), Just(-0.0)];
+            (
+                Just(rows),
+                prop::collection::vec(entry.clone(), rows * cols),
+                prop::collection::vec(entry, cols),
+            )
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn mat_vec_gives_the_bits_of_nalgebras_gemv((rows, a, x) in matrix_and_vector()) {
+            let cols = x.len();
+            let mut want = DVector::from_element(rows, f64::NAN);
+            want.gemv(
+                1.0,
+                &DMatrix::from_column_slice(rows, cols, &a),
+                &DVector::from_column_slice(&x),
+                0.0,
+            );
+            let mut got = vec![f64::NAN; rows];
+            mat_vec(&a, &x, &mut got);
+            let bits = |v: &[f64]| v.iter().map(|e| e.to_bits()).collect::<Vec<u64>>();
+            prop_assert_eq!(bits(&got), bits(want.as_slice()));
+        }
+    }
+
+    #[test]
+    fn mat_vec_matches_gemv_on_large_blocks() {
+        for (rows, cols) in [(100, 100), (398, 3), (37, 61)] {
+            let a = DMatrix::from_fn(rows, cols, |r, c| {
+                ((r * 31 + c * 17) % 97) as f64 / 7.0 - 6.5
+            });
+            let x = DVector::from_fn(cols, |c, _| (c as f64 * 0.37).sin());
+            let mut want = DVector::zeros(rows);
+            want.gemv(1.0, &a, &x, 0.0);
+            let mut got = vec![0.0; rows];
+            mat_vec(a.as_slice(), x.as_slice(), &mut got);
+            assert!(
+                got.iter()
+                    .zip(want.iter())
+                    .all(|(g, w)| g.to_bits() == w.to_bits())
+            );
+        }
+    }
 
     #[test]
     fn small_blocks_step_to_the_same_bits_as_fixed_size_ones() {

@@ -29,10 +29,11 @@ impl TargetForceRule {
     pub fn force(&self, ag: f64, x_e: f64, v_e: f64, x_n: &[f64], v_n: &[f64]) -> f64 {
         // Term by term, in the order of docs/model.md §2 (the paper's samples keep their bits).
         let mut f = -self.m1 * ag - self.c_e * v_e - self.k_e * x_e;
-        for (c, v) in self.c_n.iter().zip(v_n) {
+        // Over slices: nalgebra's element iterator costs more than the sums on small structures.
+        for (c, v) in self.c_n.as_slice().iter().zip(v_n) {
             f -= c * v;
         }
-        for (k, x) in self.k_n.iter().zip(x_n) {
+        for (k, x) in self.k_n.as_slice().iter().zip(x_n) {
             f -= k * x;
         }
         f

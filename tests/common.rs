@@ -170,3 +170,13 @@ pub fn wait_within(
         std::thread::sleep(Duration::from_millis(5));
     }
 }
+
+/// A free UDP port on loopback (bound and released; a test's rig-server takes it next).
+#[allow(dead_code)]
+pub fn free_udp_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}

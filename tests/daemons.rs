@@ -639,21 +639,12 @@ fn with_udp_rig(cfg: &str, port: u16, arm_timeout_ms: f64) {
     std::fs::write(cfg, c.to_toml()).unwrap();
 }
 
-/// A free UDP port on loopback (bound and released; the tests run one at a time).
-fn free_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 #[test]
 fn the_virtual_rig_behind_udp_gives_the_virtual_rigs_samples() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
-    let port = free_port();
+    let port = common::free_udp_port();
     // The stand-in external target: the same config's virtual rig, served over loopback.
     let mut server = Command::new(env!("CARGO_BIN_EXE_rths"))
         .args(["rig-server", "--config", &cfg, "--once"])
@@ -763,7 +754,7 @@ fn the_ideal_rig_runs_through_the_daemons_and_an_absent_udp_target_is_named() {
     assert_eq!(json(&out.join("summary.json"))["rig"], "ideal");
 
     // Nobody at the target's address: plant-sim stops at arming and names the rig.
-    let port = free_port();
+    let port = common::free_udp_port();
     with_udp_rig(&cfg, port, 300.0);
     let out = dir.path().join("absent");
     let o = run_sh(

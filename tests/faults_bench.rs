@@ -407,11 +407,7 @@ fn a_killed_rig_server_is_blamed_on_plant_sim_by_every_daemon_and_by_run_sh() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
-    let port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = common::free_udp_port();
     let mut server = std::process::Command::new(bin_dir().join("rths"))
         .args(["rig-server", "--config", &cfg])
         .args(["--listen", &format!("127.0.0.1:{port}")])

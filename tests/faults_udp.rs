@@ -26,15 +26,6 @@ use std::time::Duration;
 /// One bench at a time: the tests share the CPUs with the daemons they start.
 static BENCH: Mutex<()> = Mutex::new(());
 
-/// A free UDP port on loopback (bound and released).
-fn free_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// A random u64 from the test's own source (what a blind forger guesses).
 fn guess() -> u64 {
     let mut b = [0u8; 8];
@@ -329,7 +320,7 @@ fn one_test(
     inject: Option<Injection>,
     name: &str,
 ) -> (Vec<u8>, u64, Capture, Arc<Forged>) {
-    let bind = free_port();
+    let bind = common::free_udp_port();
     let host: SocketAddr = format!("127.0.0.1:{bind}").parse().unwrap();
     let spraying = inject
         .as_ref()
@@ -397,7 +388,7 @@ fn forgery_leaves_the_test_as_it_was(keyed: bool, name: &str) {
     });
     let link = Authenticator::of(&Config::load(Path::new(&cfg)).unwrap()).unwrap();
     assert_eq!(link.keyed(), keyed);
-    let port = free_port();
+    let port = common::free_udp_port();
     let server_addr: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
     let server = rig_server(&cfg, port);
 
@@ -469,7 +460,7 @@ fn forgery_leaves_the_test_as_it_was(keyed: bool, name: &str) {
 /// of it: the replayed `Arm` arms it, but under a session of the server's drawing, which none of
 /// the replayed steps carries; the rig is still at tick 0 afterwards.
 fn replay_to_a_fresh_server(cfg: &str, link: &Authenticator, earlier: &Capture) {
-    let port = free_port();
+    let port = common::free_udp_port();
     let server = rig_server(cfg, port);
     let forger = UdpSocket::bind("127.0.0.1:0").unwrap();
     forger.connect(("127.0.0.1", port)).unwrap();
@@ -539,7 +530,7 @@ fn an_idle_server_moves_for_no_forger_with_a_key_and_never_past_its_envelope_wit
         let cfg = config(dir.path(), true, |c| {
             c.rig.udp.key_file = key.as_ref().map(Into::into);
         });
-        let port = free_port();
+        let port = common::free_udp_port();
         let server = rig_server(&cfg, port);
         let forger = UdpSocket::bind("127.0.0.1:0").unwrap();
         forger.connect(("127.0.0.1", port)).unwrap();
@@ -658,7 +649,10 @@ fn a_key_file_others_can_read_is_refused_naming_the_file_and_its_mode() {
     std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_rths"))
         .args(["rig-server", "--config", &cfg, "--once"])
-        .args(["--listen", &format!("127.0.0.1:{}", free_port())])
+        .args([
+            "--listen",
+            &format!("127.0.0.1:{}", common::free_udp_port()),
+        ])
         .output()
         .unwrap();
     let text = stderr(&o);
@@ -674,11 +668,7 @@ fn a_key_file_others_can_read_is_refused_naming_the_file_and_its_mode() {
 fn a_udp_rig_with_no_target_says_what_it_waits_for_and_who_did_not_answer() {
     let dir = tempfile::tempdir().unwrap();
     // A port nobody listens on.
-    let port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = common::free_udp_port();
     let mut c = common::paper();
     c.rig.kind = rths_model::config::RigKind::Udp;
     c.rig.udp.target = format!("127.0.0.1:{port}");

@@ -312,11 +312,7 @@ fn montecarlo_names_an_unknown_case() {
 #[test]
 fn identify_drives_the_rig_the_config_names_and_finds_the_same_model_through_udp() {
     let dir = tempfile::tempdir().unwrap();
-    let port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = common::free_udp_port();
     let mut c = common::paper();
     c.rig.udp.target = format!("127.0.0.1:{port}");
     let cfg = common::write_config(dir.path(), "udp.toml", &c);

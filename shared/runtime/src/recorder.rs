@@ -1,7 +1,7 @@
 //! The samples writer of a real-time loop: a wait-free ring of fixed size to a thread that writes
 //! `samples.csv` and accumulates the criteria, so that a test of any length takes the same memory.
 
-use rths_model::config::Config;
+use rths_model::config::{Config, Pacing};
 use rths_model::output::{Recorded, SampleSink};
 use rths_model::simulation::Sample;
 use std::fs::File;
@@ -26,6 +26,10 @@ pub struct SampleRecorder {
     /// Set by the writer when a write failed; the loop polls it every tick to stop the test.
     failed: Arc<AtomicBool>,
     dropped: u64,
+    /// Free pacing has no deadline to keep: a full ring waits for the writer instead of losing a
+    /// sample, so that a test paced as fast as the machine goes keeps every sample however slow the
+    /// disk or however loaded the machine.
+    wait_when_full: bool,
     writer: std::thread::JoinHandle<Written>,
 }
 
@@ -96,15 +100,23 @@ impl SampleRecorder {
             done,
             failed,
             dropped: 0,
+            wait_when_full: config.realtime.pacing == Pacing::Free,
             writer,
         })
     }
 
-    /// Hands one sample to the writer; never blocks or allocates. A sample that finds the ring full
-    /// (the writer stalled for seconds) is counted as lost.
+    /// Hands one sample to the writer; never allocates. Under realtime pacing it never blocks: a
+    /// sample that finds the ring full (the writer stalled for seconds) is counted as lost. Under
+    /// free pacing it waits for room, unless the writer has failed.
     #[inline]
     pub fn push(&mut self, s: Sample) -> bool {
-        let ok = self.producer.push(s).is_ok();
+        let mut pushed = self.producer.push(s);
+        while self.wait_when_full && pushed.is_err() && !self.failed() && !self.writer.is_finished()
+        {
+            std::thread::yield_now();
+            pushed = self.producer.push(s);
+        }
+        let ok = pushed.is_ok();
         self.dropped += u64::from(!ok);
         ok
     }
@@ -172,4 +184,43 @@ pub fn truncate_to_whole_rows(path: &Path) -> io::Result<Option<u64>> {
         lines += block[..n].iter().filter(|&&b| b == b'\n').count() as u64;
     }
     Ok(Some(lines.saturating_sub(1)))
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn paper(pacing: Pacing) -> Config {
+        let mut c = Config::load(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/paper.toml"
+        )))
+        .unwrap();
+        c.realtime.pacing = pacing;
+        c
+    }
+
+    #[test]
+    fn a_free_paced_loop_faster_than_the_writer_loses_no_sample() {
+        // Pushed in a burst far longer than the ring, while the writer sleeps between drains.
+        let n = 6 * RING_SAMPLES;
+        let dir = std::env::temp_dir().join(format!("rths-recorder-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("samples.csv");
+        let mut r = SampleRecorder::start(Some(&path), &paper(Pacing::Free)).unwrap();
+        for k in 0..n {
+            let s = Sample {
+                ag: k as f64,
+                ..Sample::default()
+            };
+            assert!(r.push(s), "sample {k} lost");
+        }
+        assert_eq!(r.dropped(), 0);
+        let written = r.finish().unwrap();
+        assert!(written.error.is_none());
+        let rows = std::fs::read_to_string(&path).unwrap().lines().count() - 1;
+        assert_eq!(rows, n);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

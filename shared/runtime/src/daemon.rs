@@ -3,13 +3,15 @@
 //! the stop that goes round the ring and the report each daemon writes when it stops.
 //!
 //! The two daemons without a clock (numerical-substructure, controller) are a [`Follower`] each and
-//! run [`run_follower`], the one loop they share; plant-sim, the clock, runs its own loop in its
-//! `main.rs` on the same pieces.
+//! run [`run_follower`], the one loop they share; plant-sim, the clock, runs
+//! [`crate::clock::run_clock`] on the same pieces ([`Outputs`], [`Telemetry`], [`LoopStats`], the
+//! report).
 
 use crate::cli::{ConfigArgs, RealtimeArgs};
 use crate::error::{DaemonError, PeerCause};
 use crate::ipc::{
-    Header, Kind, Receiver, RingMessage, Role, Sender, StopReason, TELEMETRY, TelemetryMsg, node,
+    Header, IpcError, Kind, Receiver, RingMessage, Role, Sender, StopReason, TELEMETRY,
+    TelemetryMsg, node,
 };
 use crate::peer_watch::PeerWatch;
 use crate::realtime::{RealtimeSetup, now_ns};
@@ -446,6 +448,97 @@ impl Telemetry {
     }
 }
 
+/// A loop's output side, the same in every daemon: its port downstream, its telemetry and its loop
+/// statistics, and the probes, stops and report it sends and writes.
+pub struct Outputs<T: RingMessage> {
+    /// The port downstream.
+    pub tx: Sender<T>,
+    /// The telemetry port.
+    pub telemetry: Telemetry,
+    /// The loop's compute times and allocations.
+    pub stats: LoopStats,
+}
+
+impl<T: RingMessage> Outputs<T> {
+    /// Opens daemon `d`'s port downstream, then its telemetry.
+    pub fn open(d: &Daemon) -> Result<Self, DaemonError> {
+        let tx = Sender::open(&d.node, d.role.output_service())?;
+        Ok(Outputs::of(tx, Telemetry::open(d)?))
+    }
+
+    /// The outputs around ports opened already.
+    pub fn of(tx: Sender<T>, telemetry: Telemetry) -> Self {
+        Outputs {
+            tx,
+            telemetry,
+            stats: LoopStats::default(),
+        }
+    }
+
+    /// What the senders allocated inside iceoryx2 so far.
+    #[inline]
+    pub fn ipc_allocations(&self) -> u64 {
+        self.tx.allocations() + self.telemetry.allocations()
+    }
+
+    /// Records tick `k`'s compute time (see [`LoopStats::tick`]).
+    #[inline]
+    pub fn tick(&mut self, k: u64, compute_ns: u64) {
+        let ipc = self.ipc_allocations();
+        self.stats.tick(k, compute_ns, ipc);
+    }
+
+    /// Sends telemetry of tick `k` in `state`; `fill` adds the daemon's own fields.
+    #[inline]
+    pub fn telemetry(&self, state: TestState, k: u64, fill: impl FnOnce(&mut TelemetryMsg)) {
+        self.telemetry.send(state, k, &self.stats, fill);
+    }
+
+    /// Sends start probe `seq` of daemon `d` downstream.
+    #[inline]
+    pub fn probe(&self, d: &Daemon, seq: u64) -> Result<(), IpcError> {
+        self.tx.send(T::only(Header::new(Kind::Probe, seq, d.hash)))
+    }
+
+    /// Sends the stop at tick `k` downstream, for `reason`, blaming `culprit` if a daemon failed.
+    #[inline]
+    pub fn stop(
+        &self,
+        d: &Daemon,
+        k: u64,
+        reason: StopReason,
+        culprit: Option<Role>,
+    ) -> Result<(), IpcError> {
+        self.tx
+            .send(T::only(Header::stop(k, reason, d.hash).blaming(culprit)))
+    }
+
+    /// The report of daemon `d` after `ticks` ticks, stopped for `reason` with `failure` if any;
+    /// call it on the loop's thread (see [`LoopStats::report`]).
+    pub fn report(
+        &self,
+        d: &Daemon,
+        ticks: u64,
+        reason: StopReason,
+        rt: &RealtimeSetup,
+        failure: Option<&DaemonError>,
+    ) -> StageReport {
+        let ipc = self.ipc_allocations();
+        let mut report = self.stats.report(d.role, ticks, reason, rt, ipc);
+        report.error = failure.map(|e| e.to_string());
+        report
+    }
+}
+
+/// The state a test ends in for `reason`: latched after a fault, else done.
+pub fn final_state(reason: StopReason) -> TestState {
+    if reason.is_fault() {
+        TestState::Latched
+    } else {
+        TestState::Done
+    }
+}
+
 /// A stage without a clock, as the skeleton steps it: per tick one input from upstream in, one
 /// output downstream out.
 pub trait Follower {
@@ -519,15 +612,11 @@ pub fn reason_of(stop: &Stop) -> StopReason {
 /// The loop of a daemon without a clock, from the start barrier to the stop: inputs, probes, the
 /// stage's tick, stops raised by the stage or by a signal, telemetry, statistics and the report.
 pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEnd, DaemonError> {
-    let (role, upstream) = (d.role, d.role.upstream());
+    let upstream = d.role.upstream();
     let rx: Receiver<F::In> = Receiver::open(&d.node, upstream.output_service())?;
-    let tx: Sender<F::Out> = Sender::open(&d.node, role.output_service())?;
-    let telemetry = Telemetry::open(d)?;
-    let stop_msg =
-        |k, reason, culprit| F::Out::only(Header::stop(k, reason, d.hash).blaming(culprit));
-    let mut stats = LoopStats::default();
+    let mut out: Outputs<F::Out> = Outputs::open(d)?;
     let rt = d.realtime_setup();
-    telemetry.send(TestState::RampIn, 0, &stats, |m| stage.telemetry(m));
+    out.telemetry(TestState::RampIn, 0, |m| stage.telemetry(m));
     tracing::info!(ticks = d.ticks(), "waiting for {}", upstream.name());
 
     let start = now_ns();
@@ -536,7 +625,7 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
     let mut own_stop = None;
     let mut failure = None;
     let (reason, culprit) = loop {
-        let probe = |seq| Ok(tx.send(F::Out::only(Header::new(Kind::Probe, seq, d.hash)))?);
+        let probe = |seq| Ok(out.probe(d, seq)?);
         let input = match d.next_input(&rx, upstream, k, probe) {
             Ok(Input::Data(m)) => m,
             Ok(Input::Stop(reason, culprit)) => break (reason, culprit),
@@ -544,7 +633,7 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
                 // Downstream hears of it at once (plant-sim ramps the rig to a safe hold); the
                 // report is still written below.
                 let culprit = e.culprit();
-                let _ = tx.send(stop_msg(k, StopReason::PeerFailed, culprit));
+                let _ = out.stop(d, k, StopReason::PeerFailed, culprit);
                 failure = Some(e);
                 break (StopReason::PeerFailed, culprit);
             }
@@ -555,20 +644,20 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
         }
         if d.interrupted() {
             // Replace this tick's output by a stop; it comes back round the ring.
-            tx.send(stop_msg(k, StopReason::Interrupted, None))?;
+            out.stop(d, k, StopReason::Interrupted, None)?;
             stop_sent = true;
             continue;
         }
         if stage.results_failed() {
-            tx.send(stop_msg(k, StopReason::WriteFailed, None))?;
+            out.stop(d, k, StopReason::WriteFailed, None)?;
             tracing::error!(tick = k, "the results cannot be written: stopping the test");
             stop_sent = true;
             continue;
         }
-        let mut out = match stage.tick(k, &input) {
-            Ok(out) => out,
+        let mut output = match stage.tick(k, &input) {
+            Ok(output) => output,
             Err(stop) => {
-                tx.send(stop_msg(k, reason_of(&stop), None))?;
+                out.stop(d, k, reason_of(&stop), None)?;
                 if let Stop::Tripped(t) = &stop {
                     tracing::error!(%t, "tripped");
                 }
@@ -577,30 +666,19 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
                 continue;
             }
         };
-        out = F::Out::with_header(out, Header::new(Kind::Data, k, d.hash));
+        output = F::Out::with_header(output, Header::new(Kind::Data, k, d.hash));
         let t_ready = now_ns();
         d.inject_fault(k);
-        tx.send(out)?;
-        stage.after(k, &input, &out);
-        stats.tick(
-            k,
-            t_ready - t_recv,
-            tx.allocations() + telemetry.allocations(),
-        );
-        if telemetry.due(k) {
-            telemetry.send(TestState::Running, k, &stats, |m| stage.telemetry(m));
+        out.tx.send(output)?;
+        stage.after(k, &input, &output);
+        out.tick(k, t_ready - t_recv);
+        if out.telemetry.due(k) {
+            out.telemetry(TestState::Running, k, |m| stage.telemetry(m));
         }
         k += 1;
     };
     let wall_s = (now_ns() - start) as f64 / 1e9;
-    let mut report = stats.report(
-        role,
-        k,
-        reason,
-        &rt,
-        tx.allocations() + telemetry.allocations(),
-    );
-    report.error = failure.as_ref().map(|e| e.to_string());
+    let mut report = out.report(d, k, reason, &rt, failure.as_ref());
     if let Some((_, stop)) = &own_stop {
         report.stop_reason = reason_of(stop);
         if let Stop::Tripped(t) = stop {
@@ -611,14 +689,9 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
     // cannot be written (a full disk) fails the daemon after the stop went on, not before.
     let report_error = d.write_report(&report).err();
     if failure.is_none() {
-        let _ = tx.send(stop_msg(k, reason, culprit));
+        let _ = out.stop(d, k, reason, culprit);
     }
-    let state = if reason.is_fault() {
-        TestState::Latched
-    } else {
-        TestState::Done
-    };
-    telemetry.send(state, k, &stats, |m| stage.telemetry(m));
+    out.telemetry(final_state(reason), k, |m| stage.telemetry(m));
     tracing::info!(ticks = k, reason = reason.name(), "stopped");
     Ok(FollowerEnd {
         ticks: k,
@@ -787,11 +860,7 @@ impl LoopStats {
             realtime_obtained: rt.obtained.clone(),
             realtime_refused: rt.refused.clone(),
             clock: None,
-            final_state: if reason.is_fault() {
-                TestState::Latched
-            } else {
-                TestState::Done
-            },
+            final_state: final_state(reason),
             safe_hold: None,
             peak_rss_mib: peak_rss_mib(),
         }

@@ -1,7 +1,9 @@
 //! The real-time runtime of the three RTHS daemons: what runs around the models at 4096 Hz.
 //!
 //! - [`ipc`]: the ring's messages and every iceoryx2 service; [`daemon`]: the stage skeleton every
-//!   daemon runs (start-up, inputs, probes, stops, telemetry, loop statistics, the report).
+//!   daemon runs (start-up, inputs, probes, stops, telemetry, loop statistics, the report) and the
+//!   followers' loop; [`clock`]: the clock's loop on the same pieces (pacing, late and skipped
+//!   ticks, the safe hold).
 //! - [`realtime`]: clock, sleeps, scheduling, locked memory, allocation counting; [`timing`]: histograms;
 //!   [`buckets`]: their coarse copies in telemetry.
 //! - [`peer_watch`]: which peers iceoryx2 sees dead, scanned off the loop's thread.
@@ -13,6 +15,7 @@
 pub mod bench_lock;
 pub mod buckets;
 pub mod cli;
+pub mod clock;
 pub mod daemon;
 pub mod error;
 pub mod ipc;

@@ -293,7 +293,7 @@ fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<()
     tracing::info!(ticks, pacing = ?r.pacing, overrun = ?r.overrun, "waiting for the ring");
     ports
         .out
-        .telemetry(TestState::RampIn, 0, |t| timing.fill(t));
+        .send_telemetry(TestState::RampIn, 0, |t| timing.fill(t));
     start_barrier(d, ports)?;
     tracing::info!("ring closed, ticking");
 
@@ -399,7 +399,7 @@ fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<()
         if ports.out.telemetry.due(k) {
             ports
                 .out
-                .telemetry(TestState::Running, k, |t| timing.fill(t));
+                .send_telemetry(TestState::Running, k, |t| timing.fill(t));
         }
         k += 1;
         schedule.slot += 1;
@@ -431,7 +431,7 @@ fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<()
     } else {
         TestState::RampOut
     };
-    ports.out.telemetry(state, k, |t| timing.fill(t));
+    ports.out.send_telemetry(state, k, |t| timing.fill(t));
     let hold = safe_hold(
         d,
         plant.rig_mut(),
@@ -466,7 +466,7 @@ fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<()
     let report_error = d.write_report(&report).err();
     ports
         .out
-        .telemetry(final_state(reason), k, |t| timing.fill(t));
+        .send_telemetry(final_state(reason), k, |t| timing.fill(t));
     ports.out.stop(d, k, reason, stop_culprit)?;
     if let Some(n) = plant.rig().refused_datagrams() {
         tracing::info!(refused = n, "rig datagrams refused as not this test's own");

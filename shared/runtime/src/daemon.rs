@@ -490,7 +490,7 @@ impl<T: RingMessage> Outputs<T> {
 
     /// Sends telemetry of tick `k` in `state`; `fill` adds the daemon's own fields.
     #[inline]
-    pub fn telemetry(&self, state: TestState, k: u64, fill: impl FnOnce(&mut TelemetryMsg)) {
+    pub fn send_telemetry(&self, state: TestState, k: u64, fill: impl FnOnce(&mut TelemetryMsg)) {
         self.telemetry.send(state, k, &self.stats, fill);
     }
 
@@ -616,7 +616,7 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
     let rx: Receiver<F::In> = Receiver::open(&d.node, upstream.output_service())?;
     let mut out: Outputs<F::Out> = Outputs::open(d)?;
     let rt = d.realtime_setup();
-    out.telemetry(TestState::RampIn, 0, |m| stage.telemetry(m));
+    out.send_telemetry(TestState::RampIn, 0, |m| stage.telemetry(m));
     tracing::info!(ticks = d.ticks(), "waiting for {}", upstream.name());
 
     let start = now_ns();
@@ -673,7 +673,7 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
         stage.after(k, &input, &output);
         out.tick(k, t_ready - t_recv);
         if out.telemetry.due(k) {
-            out.telemetry(TestState::Running, k, |m| stage.telemetry(m));
+            out.send_telemetry(TestState::Running, k, |m| stage.telemetry(m));
         }
         k += 1;
     };
@@ -691,7 +691,7 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
     if failure.is_none() {
         let _ = out.stop(d, k, reason, culprit);
     }
-    out.telemetry(final_state(reason), k, |m| stage.telemetry(m));
+    out.send_telemetry(final_state(reason), k, |m| stage.telemetry(m));
     tracing::info!(ticks = k, reason = reason.name(), "stopped");
     Ok(FollowerEnd {
         ticks: k,

@@ -2,7 +2,7 @@
 
 use rths_model::config::Config;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// The workspace root, where `configs/` and `data/` live.
@@ -179,4 +179,45 @@ pub fn free_udp_port() -> u16 {
         .local_addr()
         .unwrap()
         .port()
+}
+
+/// The daemons in the order run.sh starts them.
+#[allow(dead_code)]
+pub const ROLES: [&str; 3] = ["controller", "numerical-substructure", "plant-sim"];
+
+/// Starts the three daemons directly (no run.sh) on a cleaned `prefix`, controller first as run.sh
+/// does, each with free pacing, `--out out`, `extra` and its stderr in `out/<role>.log`.
+#[allow(dead_code)]
+pub fn spawn_all(cfg: &str, out: &Path, prefix: &str, extra: &[&str]) -> Vec<Child> {
+    spawn_all_with(cfg, out, prefix, extra, |_, program| Command::new(program))
+}
+
+/// [`spawn_all`], each daemon started by `command(role, program)` (under a limit, say).
+#[allow(dead_code)]
+pub fn spawn_all_with(
+    cfg: &str,
+    out: &Path,
+    prefix: &str,
+    extra: &[&str],
+    command: impl Fn(&str, &Path) -> Command,
+) -> Vec<Child> {
+    let clean = Command::new(bin_dir().join("rths"))
+        .args(["clean", "--ipc-prefix", prefix])
+        .status()
+        .expect("rths clean runs");
+    assert!(clean.success());
+    std::fs::create_dir_all(out).expect("run directory");
+    ROLES
+        .iter()
+        .map(|role| {
+            let log = std::fs::File::create(out.join(format!("{role}.log"))).expect("log file");
+            command(role, &bin_dir().join(format!("rths-{role}")))
+                .args(["--config", cfg, "--ipc-prefix", prefix, "--pacing", "free"])
+                .args(["--out", out.to_str().expect("a UTF-8 path")])
+                .args(extra)
+                .stderr(Stdio::from(log))
+                .spawn()
+                .expect("the daemon starts")
+        })
+        .collect()
 }

@@ -6,19 +6,17 @@
 
 mod common;
 use common::{
-    bin_dir, config, json, logs, rows, run_sh, run_sh_command, send_signal, stderr, wait_for_ticks,
-    wait_within,
+    ROLES, config, json, logs, rows, run_sh, run_sh_command, send_signal, spawn_all, stderr,
+    wait_for_ticks, wait_within,
 };
 use rths_model::config::{Config, FaultStage};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 /// One bench at a time: the scenarios share the iceoryx2 prefix space and the CPUs.
 static BENCH: Mutex<()> = Mutex::new(());
-
-const ROLES: [&str; 3] = ["controller", "numerical-substructure", "plant-sim"];
 
 /// Every line of samples.csv has all its columns (nothing half-written).
 fn samples_are_whole(out: &Path) -> bool {
@@ -26,29 +24,6 @@ fn samples_are_whole(out: &Path) -> bool {
     let mut lines = text.lines();
     let header = lines.next().map_or(0, |h| h.split(',').count());
     header > 0 && lines.all(|l| l.split(',').count() == header)
-}
-
-/// Starts the three daemons directly (no run.sh), controller first, as run.sh does.
-fn spawn_all(cfg: &str, out: &Path, prefix: &str, extra: &[&str]) -> Vec<Child> {
-    let clean = Command::new(bin_dir().join("rths"))
-        .args(["clean", "--ipc-prefix", prefix])
-        .status()
-        .unwrap();
-    assert!(clean.success());
-    std::fs::create_dir_all(out).unwrap();
-    ROLES
-        .iter()
-        .map(|role| {
-            let log = std::fs::File::create(out.join(format!("{role}.log"))).unwrap();
-            Command::new(bin_dir().join(format!("rths-{role}")))
-                .args(["--config", cfg, "--ipc-prefix", prefix, "--pacing", "free"])
-                .args(["--out", out.to_str().unwrap()])
-                .args(extra)
-                .stderr(Stdio::from(log))
-                .spawn()
-                .unwrap()
-        })
-        .collect()
 }
 
 #[test]

@@ -5,16 +5,16 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
-use common::{bin_dir, config, json, logs, rows, rths, run_sh, stderr};
+use common::{
+    ROLES, bin_dir, config, json, logs, rows, rths, run_sh, spawn_all, spawn_all_with, stderr,
+};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 /// One bench at a time: the scenarios share the CPUs.
 static BENCH: Mutex<()> = Mutex::new(());
-
-const ROLES: [&str; 3] = ["controller", "numerical-substructure", "plant-sim"];
 
 /// Samples the controller's ring holds (4 s at 4096 Hz): a stop later than that would have lost some.
 const RING_SAMPLES: u64 = 1 << 14;
@@ -29,40 +29,6 @@ fn limited(program: &Path, kib: u64) -> Command {
         program.to_str().unwrap(),
     ]);
     c
-}
-
-/// Starts the three daemons directly, controller first; `controller_kib` puts the controller under
-/// a file-size limit.
-fn spawn_all(
-    cfg: &str,
-    out: &Path,
-    prefix: &str,
-    extra: &[&str],
-    controller_kib: Option<u64>,
-) -> Vec<Child> {
-    let clean = Command::new(bin_dir().join("rths"))
-        .args(["clean", "--ipc-prefix", prefix])
-        .status()
-        .unwrap();
-    assert!(clean.success());
-    std::fs::create_dir_all(out).unwrap();
-    ROLES
-        .iter()
-        .map(|role| {
-            let log = std::fs::File::create(out.join(format!("{role}.log"))).unwrap();
-            let program = bin_dir().join(format!("rths-{role}"));
-            let mut c = match controller_kib {
-                Some(kib) if *role == "controller" => limited(&program, kib),
-                _ => Command::new(&program),
-            };
-            c.args(["--config", cfg, "--ipc-prefix", prefix, "--pacing", "free"])
-                .args(["--out", out.to_str().unwrap()])
-                .args(extra)
-                .stderr(Stdio::from(log))
-                .spawn()
-                .unwrap()
-        })
-        .collect()
 }
 
 /// Waits for every child up to `limit` and returns their exit codes; kills them if they hang.
@@ -109,7 +75,7 @@ fn a_full_disk_stops_the_test_at_once_names_the_cause_and_writes_an_incomplete_s
     // Every write to /dev/full fails with ENOSPC, as on a full disk.
     std::os::unix::fs::symlink("/dev/full", out.join("samples.csv")).unwrap();
     let started = Instant::now();
-    let mut children = spawn_all(&cfg, &out, "h1_full_", &[], None);
+    let mut children = spawn_all(&cfg, &out, "h1_full_", &[]);
     let codes = wait_all(&mut children, Duration::from_secs(120));
     let took = started.elapsed();
     let log = logs(&out);
@@ -147,7 +113,13 @@ fn a_write_that_fails_part_way_leaves_samples_ending_on_a_whole_row() {
     let cfg = short_config(dir.path(), 30.0);
     let out = dir.path().join("fsize");
     // 200 KiB: about a thousand rows, the limit falling inside one.
-    let mut children = spawn_all(&cfg, &out, "h1_fsize_", &[], Some(200));
+    let mut children = spawn_all_with(&cfg, &out, "h1_fsize_", &[], |role, program| {
+        if role == "controller" {
+            limited(program, 200)
+        } else {
+            Command::new(program)
+        }
+    });
     let codes = wait_all(&mut children, Duration::from_secs(120));
     let log = logs(&out);
     assert_eq!(codes, [Some(1), Some(0), Some(0)], "{log}");
@@ -320,7 +292,7 @@ fn a_summary_says_one_thing_about_how_the_test_ended() {
 
     // A stop signal to plant-sim: a ramp-out, interrupted.
     let out = dir.path().join("term");
-    let mut children = spawn_all(&cfg, &out, "h1_term_", &[], None);
+    let mut children = spawn_all(&cfg, &out, "h1_term_", &[]);
     common::wait_for_ticks(&out, 6_000);
     common::send_signal(children[2].id(), 15);
     let codes = wait_all(&mut children, Duration::from_secs(60));
@@ -333,7 +305,7 @@ fn a_summary_says_one_thing_about_how_the_test_ended() {
 
     // plant-sim killed: the others stop, the summary blames it and says the test latched.
     let out = dir.path().join("kill-plant");
-    let mut children = spawn_all(&cfg, &out, "h1_kplant_", &[], None);
+    let mut children = spawn_all(&cfg, &out, "h1_kplant_", &[]);
     common::wait_for_ticks(&out, 6_000);
     common::send_signal(children[2].id(), 9);
     let codes = wait_all(&mut children, Duration::from_secs(60));
@@ -347,7 +319,7 @@ fn a_summary_says_one_thing_about_how_the_test_ended() {
     // The controller killed: the summary is rebuilt from the config as run (12 s, not the
     // record's 41 s) and says how many ticks it holds.
     let out = dir.path().join("kill-controller");
-    let mut children = spawn_all(&cfg, &out, "h1_kctl_", &[], None);
+    let mut children = spawn_all(&cfg, &out, "h1_kctl_", &[]);
     common::wait_for_ticks(&out, 6_000);
     common::send_signal(children[0].id(), 9);
     let codes = wait_all(&mut children, Duration::from_secs(60));

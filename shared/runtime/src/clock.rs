@@ -21,6 +21,10 @@ use rths_model::safety::{Ramp, TestState, Trip};
 use rths_model::stages::{PlantStage, Stop, late};
 use std::time::Duration;
 
+/// The target of the clock's log lines: plant-sim's own, as when this loop was in its binary, so
+/// that log filters (`RUST_LOG=rths_plant_sim=...`) and readers of its log see the same lines.
+const LOG: &str = "rths_plant_sim";
+
 /// Longest single wait for a command, so that a stop signal is seen while a peer is slow.
 const SLICE_NS: u64 = 10_000_000;
 
@@ -290,12 +294,18 @@ fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<()
         input_timeout_s: r.input_timeout_s,
         bounded_wait: r.pacing == Pacing::Realtime && r.overrun != Overrun::Wait,
     };
-    tracing::info!(ticks, pacing = ?r.pacing, overrun = ?r.overrun, "waiting for the ring");
+    tracing::info!(
+        target: LOG,
+        ticks,
+        pacing = ?r.pacing,
+        overrun = ?r.overrun,
+        "waiting for the ring"
+    );
     ports
         .out
         .send_telemetry(TestState::RampIn, 0, |t| timing.fill(t));
     start_barrier(d, ports)?;
-    tracing::info!("ring closed, ticking");
+    tracing::info!(target: LOG, "ring closed, ticking");
 
     let t0 = now_ns();
     let mut schedule = Schedule {
@@ -422,7 +432,7 @@ fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<()
     }
     if let Some(t) = trip {
         reason = StopReason::EnvelopeTrip;
-        tracing::error!(%t, "envelope left: latched");
+        tracing::error!(target: LOG, %t, "envelope left: latched");
         failure = Some(DaemonError::Envelope(t));
     }
     // Whatever ended the test, the command ramps from the last one to where the piston is, and holds.
@@ -469,9 +479,10 @@ fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<()
         .send_telemetry(final_state(reason), k, |t| timing.fill(t));
     ports.out.stop(d, k, reason, stop_culprit)?;
     if let Some(n) = plant.rig().refused_datagrams() {
-        tracing::info!(refused = n, "rig datagrams refused as not this test's own");
+        tracing::info!(target: LOG, refused = n, "rig datagrams refused as not this test's own");
     }
     tracing::info!(
+        target: LOG,
         ticks = k,
         reason = reason.name(),
         late = misses.late_ticks,

@@ -27,6 +27,8 @@ pub struct Ambc {
     command_filter: Butterworth4,
     measured_filter: Butterworth4,
     robust: Option<Robust>,
+    /// dt·Γᵢ/μ_max when the step gain is limited: the normaliser is at least Σ of these times x̃ᵢ².
+    step_limit: Option<[f64; 4]>,
     last_error: f64,
 }
 
@@ -49,8 +51,19 @@ impl Ambc {
             command_filter: Butterworth4::new(fc_hz, fs_hz),
             measured_filter: Butterworth4::new(fc_hz, fs_hz),
             robust: None,
+            step_limit: None,
             last_error: 0.0,
         }
+    }
+
+    /// The same law with its step gain μ = dt·x̃ᵀΓx̃/m² kept at most `max_step_gain` (in (0, 2)) by
+    /// raising the normaliser m² above 1 + x̃ᵀx̃ where needed; 0 leaves the law as it is.
+    pub fn with_step_gain_limit(mut self, max_step_gain: f64) -> Self {
+        self.step_limit = (max_step_gain > 0.0).then(|| {
+            let (dt, gamma) = (self.dt, self.gamma);
+            std::array::from_fn(|i| dt * gamma[i] / max_step_gain)
+        });
+        self
     }
 
     /// The same law with projection onto [lower, upper]·A_ini, leakage towards A_ini and a dead zone.
@@ -84,6 +97,10 @@ impl Ambc {
 
     /// Commands x_c = A[k]·X_t[k], then adapts: ε = (x̃_c - A·X̃_m)/(1 + X̃_m·X̃_m), I += dt·Γ·ε·X̃_m,
     /// A = max(I, 0) (forward Euler on the unsaturated integrator, as Simulink's Integrator + Saturation).
+    /// That step changes A·X̃_m by μ·(x̃_c - A·X̃_m) with μ = dt·X̃_mᵀΓX̃_m/(1 + X̃_m·X̃_m), which the
+    /// gains allow up to dt·Γ₁ ≈ 170 (where the filtered jerk crosses zero at speed); from μ = 2 on
+    /// each step overshoots by more than it corrects. The step-gain limit divides by
+    /// max(1 + X̃_m·X̃_m, dt·X̃_mᵀΓX̃_m/μ_max) instead, the paper's law wherever μ ≤ μ_max.
     /// The robust law skips the gradient inside the dead zone, leaks I towards A_ini and projects I
     /// onto its box, so A = I stays bounded whatever the excitation.
     #[inline]
@@ -93,7 +110,15 @@ impl Ambc {
         let x_c = dot(&self.a, &xt);
         let xc_f = self.command_filter.step(x_c);
         let xm = self.measured.push(self.measured_filter.step(x_p_measured));
-        let eps = (xc_f - dot(&self.a, &xm)) / (1.0 + dot(&xm, &xm));
+        let mut norm = 1.0 + dot(&xm, &xm);
+        if let Some(w) = &self.step_limit {
+            let weighted = w[0] * xm[0] * xm[0]
+                + w[1] * xm[1] * xm[1]
+                + w[2] * xm[2] * xm[2]
+                + w[3] * xm[3] * xm[3];
+            norm = norm.max(weighted);
+        }
+        let eps = (xc_f - dot(&self.a, &xm)) / norm;
         self.last_error = eps;
         match self.robust {
             None => {

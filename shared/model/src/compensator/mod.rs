@@ -65,7 +65,8 @@ impl Compensator {
                 let a = &c.compensator.ambc;
                 let a_ini = a_ini(&c.actuator);
                 let gamma = a.log10_gamma.map(|g| 10f64.powf(g));
-                let mut ambc = Ambc::new(a_ini, gamma, a.filter_cutoff_hz, c.test.fs_hz);
+                let mut ambc = Ambc::new(a_ini, gamma, a.filter_cutoff_hz, c.test.fs_hz)
+                    .with_step_gain_limit(a.max_step_gain);
                 let d = &c.compensator.derivatives;
                 if d.filtered() {
                     ambc = ambc.with_derivatives(TargetDerivatives::new(d, c.test.fs_hz));

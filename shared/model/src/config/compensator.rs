@@ -180,6 +180,10 @@ pub struct AmbcSection {
     pub log10_gamma: [f64; 4],
     /// Cut-off of the 4th-order Butterworth low-pass on command and measurement.
     pub filter_cutoff_hz: f64,
+    /// Largest step gain μ = dt·x̃ᵀΓx̃/m² of one adaptation step, in (0, 2): the normaliser m² rises
+    /// above 1 + x̃ᵀx̃ when needed to keep μ at most this, so no step overshoots (0: off, the paper's law).
+    #[serde(default)]
+    pub max_step_gain: f64,
     /// Robust modifications of the adaptive law; off by default (the paper's law).
     #[serde(default)]
     pub robust: RobustSection,
@@ -201,6 +205,15 @@ impl AmbcSection {
                     "must be below the Nyquist frequency fs/2 = {} Hz",
                     fs_hz / 2.0
                 ),
+            ));
+        }
+        let mu = self.max_step_gain;
+        finite("compensator.ambc.max_step_gain", mu)?;
+        if !(0.0..2.0).contains(&mu) {
+            return Err(InputError::invalid(
+                "compensator.ambc.max_step_gain",
+                mu,
+                "must be in [0, 2): 0 is off, and a step gain of 2 or more overshoots",
             ));
         }
         Ok(())

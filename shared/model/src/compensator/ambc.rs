@@ -220,6 +220,53 @@ mod tests {
         assert_eq!(ambc.parameters(), a_ini);
     }
 
+    /// Eq 20's gains and the bare actuator's A_ini, as in configs/paper.toml.
+    fn paper_law() -> Ambc {
+        let a_ini = [1.0, 1.9861e-2, 8.4409e-5, 1.9861e-7];
+        let gamma = [4.311, 5.852, 2.373, -1.726].map(|g: f64| 10f64.powf(g));
+        Ambc::new(a_ini, gamma, 20.0, 4096.0)
+    }
+
+    #[test]
+    fn the_step_gain_limit_leaves_the_law_alone_where_its_step_gain_is_small() {
+        // At 8 Hz (the structure's mode) μ stays far below 1: both laws take the same steps.
+        let (mut plain, mut limited) = (paper_law(), paper_law().with_step_gain_limit(1.0));
+        let mut x_m = 0.0;
+        for k in 0..4096 * 5 {
+            let x_t = 0.5 * (2.0 * std::f64::consts::PI * 8.0 * k as f64 / 4096.0).sin();
+            let x_c = plain.step(x_t, x_m);
+            assert_eq!(limited.step(x_t, x_m), x_c, "tick {k}");
+            x_m = 0.75 * x_c;
+        }
+        assert_eq!(limited.parameters(), plain.parameters());
+        assert_ne!(
+            plain.parameters(),
+            paper_law().parameters(),
+            "nothing adapted"
+        );
+    }
+
+    #[test]
+    fn a_zero_step_gain_limit_is_the_paper_law_even_where_a_limit_would_act() {
+        // A slow 1 mm sine measured back unchanged: the filtered jerk is small against the speed,
+        // μ runs to about 10, and a limit of 1 changes the steps; a limit of 0 changes none.
+        let mut plain = paper_law();
+        let (mut off, mut on) = (
+            plain.clone().with_step_gain_limit(0.0),
+            plain.clone().with_step_gain_limit(1.0),
+        );
+        let mut differs = false;
+        for k in 0..4096 {
+            let x = (2.0 * std::f64::consts::PI * 0.3 * k as f64 / 4096.0).sin();
+            let x_c = plain.step(x, x);
+            assert_eq!(off.step(x, x), x_c, "tick {k}");
+            on.step(x, x);
+            differs |= on.parameters() != plain.parameters();
+        }
+        assert_eq!(off.parameters(), plain.parameters());
+        assert!(differs, "the limit never acted");
+    }
+
     #[test]
     fn parameters_never_go_negative() {
         let mut ambc = Ambc::new([1.0, 0.0, 0.0, 0.0], [1e3; 4], 20.0, 4096.0);

@@ -114,6 +114,60 @@ mod tests {
         }
     }
 
+    /// The AMBC of `c` on its virtual rig (noise on), tracking a slow 1 mm motion (0.3 Hz, from
+    /// rest) for `seconds`: the largest |A_i/A_ini_i| on the way and A/A_ini at the end.
+    fn ambc_on_slow_motion(c: &Config, seconds: u64) -> (f64, [f64; 4]) {
+        use crate::rig::{Command, Rig, VirtualRig};
+        let mut comp = Compensator::new(CompensatorKind::Ambc, c);
+        let a_ini = comp.parameters();
+        let mut rig = VirtualRig::new(c);
+        Rig::arm(&mut rig).unwrap();
+        let mut growth = 0.0f64;
+        for k in 0..4096 * seconds {
+            let x_t = 1.0 - (2.0 * std::f64::consts::PI * 0.3 * k as f64 / 4096.0).cos();
+            let m = Rig::measure(&mut rig, k).unwrap().measurement;
+            let x_c = comp.step(x_t, m.x_p);
+            Rig::apply(
+                &mut rig,
+                &Command {
+                    tick: k,
+                    x_c,
+                    f_t: 0.0,
+                },
+            )
+            .unwrap();
+            for (a, a0) in comp.parameters().iter().zip(a_ini) {
+                growth = growth.max((a / a0).abs());
+            }
+            if !(growth <= 1e3) {
+                break; // gone (NaN included): no need to run on
+            }
+        }
+        let a = comp.parameters();
+        (growth, std::array::from_fn(|i| a[i] / a_ini[i]))
+    }
+
+    #[test]
+    fn slow_motion_on_the_rig_blows_the_paper_law_up_and_the_step_gain_limit_holds_it() {
+        // Slow motion makes the gradient step's gain μ = dt·x̃ᵀΓx̃/(1 + x̃ᵀx̃) about 10 (dt·Γ₁ ≈ 170
+        // on the speed, the normaliser small): each step overshoots, as where the one-hour test
+        // tripped the growth check (the paper's law passes 10 × A_ini within a second). Limited to
+        // 1, no step overshoots and A stays within a few A_ini (a2 and a3, hardly excited at
+        // 0.3 Hz, wander below A_ini: the limit bounds the steps, not the excitation).
+        let mut c = paper();
+        let (plain, _) = ambc_on_slow_motion(&c, 10);
+        assert!(
+            plain > 10.0,
+            "the paper's law stayed within {plain} × A_ini"
+        );
+        c.compensator.ambc.max_step_gain = 1.0;
+        let (limited, a) = ambc_on_slow_motion(&c, 10);
+        assert!(
+            limited < 5.0,
+            "the limited law reached {limited} × A_ini ({a:?} at the end)"
+        );
+    }
+
     #[test]
     fn every_compensator_is_x_c_equal_a_dot_differences_of_x_t() {
         // With no adaptation (a constant target, so nothing to learn) all three apply x_c = A·X_t.

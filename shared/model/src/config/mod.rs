@@ -242,6 +242,30 @@ mod tests {
     }
 
     #[test]
+    fn a_step_gain_limit_of_two_or_more_is_refused_and_without_the_key_the_law_is_the_papers() {
+        let text = paper_text();
+        assert!(
+            text.contains("max_step_gain = 0.0"),
+            "the paper's config names the key"
+        );
+        let without = text.replace("max_step_gain = 0.0", "");
+        let c = Config::parse(Path::new("x.toml"), &without).unwrap();
+        assert_eq!(c.compensator.ambc.max_step_gain, 0.0);
+        for bad in ["2.0", "-0.5", "nan"] {
+            let text = text.replace("max_step_gain = 0.0", &format!("max_step_gain = {bad}"));
+            let err = Config::parse(Path::new("x.toml"), &text)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("compensator.ambc.max_step_gain"),
+                "{bad}: {err}"
+            );
+        }
+        let text = text.replace("max_step_gain = 0.0", "max_step_gain = 1.0");
+        assert!(Config::parse(Path::new("x.toml"), &text).is_ok());
+    }
+
+    #[test]
     fn a_config_without_the_cpu_key_pins_nothing_and_with_it_pins_that_cpu() {
         let text = paper_text();
         let pinned = Config::parse(Path::new("x.toml"), &text).unwrap();

@@ -137,10 +137,15 @@ mod tests {
             )
             .unwrap();
             for (a, a0) in comp.parameters().iter().zip(a_ini) {
-                growth = growth.max((a / a0).abs());
+                let r = (a / a0).abs();
+                growth = if r.is_finite() {
+                    growth.max(r)
+                } else {
+                    f64::INFINITY
+                };
             }
-            if !(growth <= 1e3) {
-                break; // gone (NaN included): no need to run on
+            if growth > 1e3 {
+                break; // gone: no need to run on
             }
         }
         let a = comp.parameters();

@@ -57,6 +57,45 @@ pub fn tapered_shear_building(n: usize) -> (Vec<f64>, Vec<f64>) {
     (mass, stiffness)
 }
 
+/// The story masses (kN·s²/mm) and stiffnesses (kN/mm) of a tall shear building of `n` ≥ 2 stories
+/// built from the paper's stories: the model a lab would bring for an exact hybrid test of any size.
+///
+/// Story 1 is the paper's wall (k1w = 10.79 kN/mm, m1 = 98.3e-6 kN·s²/mm). Each of the n - 1 stories
+/// above is one of the paper's upper stories, mass tapering from 1.2 to 0.8 times 98.3e-6 and
+/// stiffness from 1.3 to 0.7 times 0.686 up the height. Unlike [`tapered_shear_building`], the first
+/// numerical story (0.89 kN/mm) stays an order softer than the wall, so the delayed force loop of a
+/// hybrid test keeps the paper's small gain, and the highest mode stays below 28 Hz whatever `n`
+/// (the fundamental falls as 1/n: 0.115 Hz for n = 200).
+pub fn paper_story_shear_building(n: usize) -> (Vec<f64>, Vec<f64>) {
+    let upper = n.saturating_sub(1).max(1) as f64;
+    let rise = |j: usize| {
+        if n > 2 {
+            (j - 1) as f64 / (upper - 1.0)
+        } else {
+            0.0
+        }
+    };
+    let mass = (0..n)
+        .map(|j| {
+            if j == 0 {
+                98.3e-6
+            } else {
+                98.3e-6 * (1.2 - 0.4 * rise(j))
+            }
+        })
+        .collect();
+    let stiffness = (0..n)
+        .map(|j| {
+            if j == 0 {
+                10.79
+            } else {
+                0.686 * (1.3 - 0.6 * rise(j))
+            }
+        })
+        .collect();
+    (mass, stiffness)
+}
+
 /// Shear-building stiffness matrix from story stiffnesses [k1, k2, ..., kN].
 pub fn shear_stiffness(k: &[f64]) -> DMatrix<f64> {
     let n = k.len();
@@ -342,6 +381,33 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn the_paper_story_building_is_soft_above_the_wall_and_its_numerical_modes_stay_low() {
+        for n in [3usize, 200] {
+            let (m, k) = paper_story_shear_building(n);
+            assert_eq!((m.len(), k.len()), (n, n));
+            assert!(
+                k[1] < k[0] / 10.0,
+                "first numerical story {} vs wall {}",
+                k[1],
+                k[0]
+            );
+            // The numerical part alone (DOFs 2..N on the wall's DOF held): every mode below 28 Hz.
+            let mm = DMatrix::from_diagonal(&DVector::from_column_slice(&m[1..]));
+            let kk = shear_stiffness(&k)
+                .view((1, 1), (n - 1, n - 1))
+                .into_owned();
+            let top = modes(&mm, &kk).0.max() / (2.0 * std::f64::consts::PI);
+            assert!(
+                top > 10.0 && top < 28.0,
+                "N = {n}: highest numerical mode {top} Hz"
+            );
+        }
+        // The tapered family is the contrast: 89 kN/mm above the wall for N = 200.
+        let (_, k) = tapered_shear_building(200);
+        assert!(k[1] > 8.0 * k[0], "{}", k[1]);
     }
 
     #[test]

@@ -163,3 +163,36 @@ fn force_tracking_and_rig_settings_are_checked() {
         assert!(err.contains(needle), "{needle}: {err}");
     }
 }
+
+#[test]
+fn a_monte_carlo_factor_naming_a_story_beyond_the_structure_is_refused_before_the_study_runs() {
+    use rths_model::config::FactorSpec;
+    let dir = tempfile::tempdir().unwrap();
+    let path = config_with(dir.path(), |c| {
+        c.montecarlo.factors = Some(vec![FactorSpec {
+            parameter: "structure.stiffness[4]".into(),
+            weight: 1.0,
+        }]);
+    });
+    let out = dir.path().join("mc");
+    let o = rths(&[
+        "montecarlo",
+        "--config",
+        &path,
+        "--n",
+        "2",
+        "--levels",
+        "30",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("montecarlo.factors[0].parameter") && err.contains("structure.stiffness[4]"),
+        "{err}"
+    );
+    assert!(err.contains("story 4, beyond"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    assert!(!out.join("runs.csv").exists(), "no study ran");
+}

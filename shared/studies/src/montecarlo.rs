@@ -5,30 +5,25 @@ use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use rths_model::config::{CompensatorKind, Config};
+use rths_model::config::{CompensatorKind, Config, Factor, Parameter};
 use rths_model::metrics::Metrics;
 use rths_model::simulation::{Outcome, run};
 use serde::Serialize;
 use std::fmt::Write as _;
 
-/// The uncertain parameters, in the order of a sample's factors.
-pub const FACTORS: [&str; 10] = [
-    "me",
-    "ce",
-    "ke",
-    "kc_true",
-    "m2",
-    "m3",
-    "k2",
-    "k3",
-    "zeta",
-    "pga_scale",
-];
-
 /// Latin hypercube: `n` points in [0, 1)^D, one in each of the n strata of every dimension.
 pub fn latin_hypercube<const D: usize>(n: usize, rng: &mut ChaCha8Rng) -> Vec<[f64; D]> {
-    let mut points = vec![[0.0; D]; n];
-    for d in 0..D {
+    latin_hypercube_dims(n, D, rng)
+        .into_iter()
+        .map(|p| <[f64; D]>::try_from(p).expect("every point has D coordinates"))
+        .collect()
+}
+
+/// [`latin_hypercube`] with the dimension `dims` known at run time (the same draws for the same
+/// dimension).
+pub fn latin_hypercube_dims(n: usize, dims: usize, rng: &mut ChaCha8Rng) -> Vec<Vec<f64>> {
+    let mut points = vec![vec![0.0; dims]; n];
+    for d in 0..dims {
         let mut strata: Vec<usize> = (0..n).collect();
         strata.shuffle(rng);
         for (p, s) in points.iter_mut().zip(strata) {
@@ -38,27 +33,35 @@ pub fn latin_hypercube<const D: usize>(n: usize, rng: &mut ChaCha8Rng) -> Vec<[f
     points
 }
 
-/// The config of one sample: every factor multiplies its parameter (ζ scales all three modes).
-pub fn perturb(base: &Config, f: &[f64; 10]) -> Config {
+/// The config of one sample: each factor `f[i]` multiplies the parameter of `factors[i]` (the
+/// damping ratio factor scales every ratio). Story factors of the paper's default set leave a
+/// structure without that story as it is; named ones were checked against the structure at load.
+pub fn perturb(base: &Config, factors: &[Factor], f: &[f64]) -> Config {
     let mut c = base.clone();
-    c.specimen.mass_kn_s2_per_mm *= f[0];
-    c.specimen.damping_kn_s_per_mm *= f[1];
-    c.specimen.stiffness_kn_per_mm *= f[2];
-    c.spring.kc_true_kn_per_mm *= f[3];
-    // Stories 2 and 3 of a shear building (the paper's); a structure without them keeps its own.
-    let st = &mut c.structure;
-    for (j, fm, fk) in [(1, f[4], f[6]), (2, f[5], f[7])] {
-        if let Some(m) = st.mass_kn_s2_per_mm.get_mut(j) {
-            *m *= fm;
-        }
-        if let Some(k) = st.stiffness_kn_per_mm.get_mut(j) {
-            *k *= fk;
+    for (factor, &x) in factors.iter().zip(f) {
+        match factor.parameter {
+            Parameter::SpecimenMass => c.specimen.mass_kn_s2_per_mm *= x,
+            Parameter::SpecimenDamping => c.specimen.damping_kn_s_per_mm *= x,
+            Parameter::SpecimenStiffness => c.specimen.stiffness_kn_per_mm *= x,
+            Parameter::SpringKcTrue => c.spring.kc_true_kn_per_mm *= x,
+            Parameter::StoryMass(j) => {
+                if let Some(m) = c.structure.mass_kn_s2_per_mm.get_mut(j.wrapping_sub(1)) {
+                    *m *= x;
+                }
+            }
+            Parameter::StoryStiffness(j) => {
+                if let Some(k) = c.structure.stiffness_kn_per_mm.get_mut(j.wrapping_sub(1)) {
+                    *k *= x;
+                }
+            }
+            Parameter::DampingRatio => {
+                for z in &mut c.structure.damping_ratio {
+                    *z *= x;
+                }
+            }
+            Parameter::PgaFraction => c.ground_motion.pga_fraction *= x,
         }
     }
-    for z in &mut c.structure.damping_ratio {
-        *z *= f[8];
-    }
-    c.ground_motion.pga_fraction *= f[9];
     c
 }
 
@@ -135,6 +138,8 @@ pub struct Study {
     pub cases: Vec<Case>,
     /// Seed of the sampling and, per sample, of the noise.
     pub seed: u64,
+    /// The uncertain parameters drawn, in order (the config's `[montecarlo]`).
+    pub factors: Vec<Factor>,
 }
 
 /// One run of the study.
@@ -146,8 +151,8 @@ pub struct RunRecord {
     pub sample: usize,
     /// Case (compensator, `+` with force tracking).
     pub compensator: &'static str,
-    /// The sample's factors, in the order of [`FACTORS`].
-    pub factors: [f64; 10],
+    /// The sample's factors, in the order of the study's.
+    pub factors: Vec<f64>,
     /// Noise seed of the run.
     pub seed: u64,
     /// The tick at which the run diverged and was stopped, if it did.
@@ -237,6 +242,8 @@ pub struct StudyResult {
     pub n: usize,
     /// Seed.
     pub seed: u64,
+    /// The factors' column labels (me, ce, ke, ...), in the order of each run's factors.
+    pub factor_labels: Vec<String>,
     /// Every run, in a fixed order (level, sample, compensator).
     pub runs: Vec<RunRecord>,
     /// The table.
@@ -244,16 +251,24 @@ pub struct StudyResult {
 }
 
 /// The samples of every level, drawn in a fixed order from the seed.
-pub fn samples(study: &Study) -> Vec<(f64, usize, [f64; 10])> {
+pub fn samples(study: &Study) -> Vec<(f64, usize, Vec<f64>)> {
     let mut rng = ChaCha8Rng::seed_from_u64(study.seed);
     let mut out = Vec::new();
     for &level in &study.levels_pct {
         let hw = study.half_width * level / 100.0;
-        for (i, u) in latin_hypercube::<10>(study.n, &mut rng)
+        for (i, u) in latin_hypercube_dims(study.n, study.factors.len(), &mut rng)
             .into_iter()
             .enumerate()
         {
-            out.push((level, i, u.map(|x| 1.0 - hw + 2.0 * hw * x)));
+            let f = u
+                .iter()
+                .zip(&study.factors)
+                .map(|(x, factor)| {
+                    let h = hw * factor.weight;
+                    1.0 - h + 2.0 * h * x
+                })
+                .collect();
+            out.push((level, i, f));
         }
     }
     out
@@ -269,9 +284,14 @@ pub fn run_study(
     progress: &(dyn Fn() + Sync),
 ) -> Result<StudyResult, String> {
     let draws = samples(study);
-    let work: Vec<(f64, usize, [f64; 10], Case)> = draws
+    let work: Vec<(f64, usize, &[f64], Case)> = draws
         .iter()
-        .flat_map(|&(level, i, f)| study.cases.iter().map(move |&k| (level, i, f, k)))
+        .flat_map(|(level, i, f)| {
+            study
+                .cases
+                .iter()
+                .map(move |&k| (*level, *i, f.as_slice(), k))
+        })
         .collect();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.max(1))
@@ -280,7 +300,7 @@ pub fn run_study(
     let runs: Vec<RunRecord> = pool.install(|| {
         work.par_iter()
             .map(|&(level, sample, factors, kind)| {
-                let mut c = perturb(base, &factors);
+                let mut c = perturb(base, &study.factors, factors);
                 kind.apply(&mut c);
                 // A study scores every run to its end (or divergence); the live test's trips are off.
                 c.rig.envelope.enabled = false;
@@ -300,7 +320,7 @@ pub fn run_study(
                     level_pct: level,
                     sample,
                     compensator: kind.name(),
-                    factors,
+                    factors: factors.to_vec(),
                     seed: c.test.seed,
                     diverged_at_tick: match r.outcome {
                         Outcome::Diverged { tick } | Outcome::RigFault { tick } => Some(tick),
@@ -346,6 +366,7 @@ pub fn run_study(
         half_width: study.half_width,
         n: study.n,
         seed: study.seed,
+        factor_labels: study.factors.iter().map(|f| f.parameter.label()).collect(),
         runs,
         table,
     })
@@ -436,7 +457,10 @@ impl StudyResult {
                     r.sample,
                     r.compensator,
                     r.diverged_at_tick.unwrap_or(0),
-                    r.factors.map(|f| (f * 1e4).round() / 1e4)
+                    r.factors
+                        .iter()
+                        .map(|f| (f * 1e4).round() / 1e4)
+                        .collect::<Vec<_>>()
                 );
             }
         }
@@ -447,7 +471,7 @@ impl StudyResult {
     pub fn runs_csv(&self) -> String {
         let mut s = format!(
             "level_pct,sample,compensator,{},seed,diverged_at_tick,realizable,peak_x_c_mm,j2_pct,a2_pct,tau_d_ms,snr_db,j4_pct\n",
-            FACTORS.join(",")
+            self.factor_labels.join(",")
         );
         for r in &self.runs {
             let f: Vec<String> = r.factors.iter().map(|v| v.to_string()).collect();
@@ -497,12 +521,74 @@ mod tests {
             half_width: 0.5,
             cases: vec![],
             seed: 1,
+            factors: rths_model::config::paper_factors(),
         };
         let s = samples(&study);
         assert_eq!(s.len(), 20);
-        let all: Vec<f64> = s.iter().flat_map(|(_, _, f)| f.to_vec()).collect();
+        let all: Vec<f64> = s.iter().flat_map(|(_, _, f)| f.clone()).collect();
         assert!(all.iter().all(|&f| (0.85..1.15).contains(&f)));
         assert!(all.iter().any(|&f| f < 0.87) && all.iter().any(|&f| f > 1.13));
+    }
+
+    fn paper_config() -> Config {
+        Config::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/paper.toml"
+        )))
+        .unwrap()
+    }
+
+    #[test]
+    fn a_config_naming_only_the_spring_perturbs_only_the_spring() {
+        let mut base = paper_config();
+        base.montecarlo.factors = Some(vec![rths_model::config::FactorSpec {
+            parameter: "spring.kc_true".into(),
+            weight: 0.5,
+        }]);
+        base.validate().unwrap();
+        let study = Study {
+            n: 8,
+            levels_pct: vec![30.0],
+            half_width: 0.5,
+            cases: vec![],
+            seed: 4,
+            factors: base.montecarlo.factors(),
+        };
+        let draws = samples(&study);
+        for (_, _, f) in &draws {
+            assert_eq!(f.len(), 1);
+            // Weight 0.5: half the level's range, U[0.925, 1.075] at 30 %.
+            assert!((0.925..1.075).contains(&f[0]), "{f:?}");
+            let c = perturb(&base, &study.factors, f);
+            let mut expected = base.clone();
+            expected.spring.kc_true_kn_per_mm *= f[0];
+            assert_ne!(c.spring.kc_true_kn_per_mm, base.spring.kc_true_kn_per_mm);
+            assert_eq!(c, expected);
+        }
+    }
+
+    #[test]
+    fn the_default_factors_are_the_papers_table_3_set_applied_as_before() {
+        let base = paper_config();
+        assert!(base.montecarlo.factors.is_none());
+        let factors = base.montecarlo.factors();
+        let f = [0.91, 0.92, 0.93, 0.94, 0.95, 0.96, 0.97, 0.98, 0.99, 1.01];
+        let c = perturb(&base, &factors, &f);
+        // The paper's Table 3 set, each factor on its parameter (stories 2 and 3 of the building).
+        let mut e = base.clone();
+        e.specimen.mass_kn_s2_per_mm *= 0.91;
+        e.specimen.damping_kn_s_per_mm *= 0.92;
+        e.specimen.stiffness_kn_per_mm *= 0.93;
+        e.spring.kc_true_kn_per_mm *= 0.94;
+        e.structure.mass_kn_s2_per_mm[1] *= 0.95;
+        e.structure.mass_kn_s2_per_mm[2] *= 0.96;
+        e.structure.stiffness_kn_per_mm[1] *= 0.97;
+        e.structure.stiffness_kn_per_mm[2] *= 0.98;
+        for z in &mut e.structure.damping_ratio {
+            *z *= 0.99;
+        }
+        e.ground_motion.pga_fraction *= 1.01;
+        assert_eq!(c, e);
     }
 
     #[test]

@@ -11,6 +11,7 @@ mod compensator;
 mod faults;
 mod ground_motion;
 mod health;
+mod montecarlo;
 mod realtime;
 mod rig;
 mod sensors;
@@ -26,6 +27,7 @@ pub use compensator::{
 pub use faults::{FaultStage, FaultsSection, MAX_SLEEP_US};
 pub use ground_motion::{AccelUnit, GroundMotionSection};
 pub use health::HealthSection;
+pub use montecarlo::{Factor, FactorSpec, MonteCarloSection, Parameter, paper_factors};
 pub use realtime::{MAX_WAIT_S, Overrun, Pacing, RealtimeSection};
 pub use rig::{EnvelopeSection, RigKind, RigSection, UdpSection};
 pub use sensors::{DacSection, SensorsSection};
@@ -73,6 +75,9 @@ pub struct Config {
     /// What the summary's realizability verdict is measured against.
     #[serde(default)]
     pub realizability: crate::realizability::RealizabilitySection,
+    /// Which parameters a Monte Carlo study draws; absent, the paper's Table 3 set.
+    #[serde(default, skip_serializing_if = "MonteCarloSection::is_default")]
+    pub montecarlo: MonteCarloSection,
 }
 
 fn parse_error(path: &Path, text: &str, err: toml::de::Error) -> InputError {
@@ -156,6 +161,7 @@ impl Config {
         self.faults.validate()?;
         self.rig.envelope.validate()?;
         self.health.validate(fs_hz)?;
+        self.montecarlo.validate(&self.structure)?;
         self.rig.udp.validate_arm_timeout()?;
         self.realtime.validate()
     }

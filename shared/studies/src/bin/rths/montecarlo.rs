@@ -82,7 +82,21 @@ pub fn study(a: &Args) -> Result<(String, rths_studies::montecarlo::StudyResult)
         half_width: a.half_width,
         cases: a.compensators.clone(),
         seed: a.seed,
+        factors: config.montecarlo.factors(),
     };
+    // A factor's half-width is its weight times the level's: each range must stay positive.
+    let widest = study.factors.iter().map(|f| f.weight).fold(0.0, f64::max);
+    if let Some(l) = a
+        .levels
+        .iter()
+        .find(|l| **l * a.half_width * widest >= 100.0)
+    {
+        return Err(ToolError::Usage(format!(
+            "--levels: {l} % with --half-width {} and a factor of weight {widest} in {} leaves no positive range",
+            a.half_width,
+            a.config.display()
+        )));
+    }
     let jobs = crate::worker_threads(a.jobs);
     let total = (a.n * a.levels.len() * a.compensators.len()) as u64;
     let bar = crate::progress::Progress::new(total, "runs");

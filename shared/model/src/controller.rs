@@ -33,6 +33,8 @@ pub struct Controller {
     compensator: Compensator,
     health: Option<Health>,
     adaptive: bool,
+    /// Displacement partition: the target displacement comes from the substructure, no spring.
+    displacement: bool,
 }
 
 impl Controller {
@@ -44,14 +46,12 @@ impl Controller {
             kc_nominal,
             spring: se.enabled.then(|| SpringEstimator::new(kc_nominal, se)),
             force_loop: fl.enabled.then(|| ForceLoop::new(fl, c.dt())),
-            health: c.health.enabled.then(|| {
-                Health::new(
-                    &c.health,
-                    c.test.fs_hz,
-                    crate::compensator::a_ini(&c.actuator),
-                )
-            }),
+            health: c
+                .health
+                .enabled
+                .then(|| Health::new(&c.health, c.test.fs_hz, crate::compensator::a_ini_of(c))),
             adaptive: kind == CompensatorKind::Ambc,
+            displacement: c.partition.is_displacement(),
             compensator: Compensator::new(kind, c),
         }
     }
@@ -67,8 +67,21 @@ impl Controller {
 
     /// x_t = f_t/kc + x_e (measured) + the force loop's correction, then x_c from the compensator;
     /// kc is the nominal stiffness or, when estimated, the estimate after this tick's measurement.
+    /// In a displacement-based test x_t is the substructure's target displacement itself (no spring:
+    /// kc reads NaN) and x_p the measured specimen displacement the AMBC adapts on.
     #[inline]
     pub fn step(&mut self, target: &Target, m: &Measurement) -> Control {
+        if self.displacement {
+            let a = self.compensator.parameters();
+            let x_c = self.compensator.step(target.x_t, m.x_p);
+            return Control {
+                x_t: target.x_t,
+                x_c,
+                a,
+                kc: f64::NAN,
+                force_correction: 0.0,
+            };
+        }
         let kc = match &mut self.spring {
             Some(est) => est.update(m.f_m, m.x_p - m.x_e),
             None => self.kc_nominal,

@@ -19,6 +19,15 @@ where
     })
 }
 
+/// [`deserialize`] for an optional array (with `#[serde(default)]`: absent is None).
+pub fn deserialize_option<'de, D, T, const N: usize>(d: D) -> Result<Option<[T; N]>, D::Error>
+where
+    D: Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    deserialize(d).map(Some)
+}
+
 #[cfg(test)]
 mod tests {
     use serde::Deserialize;

@@ -3,6 +3,7 @@
 //! Every writer of samples (the offline tool, the daemons) formats rows here, so that the same
 //! samples give the same bytes.
 
+use crate::benchmark::{BenchmarkSample, Criteria, CriteriaAccumulator};
 use crate::config::Config;
 use crate::config::{CompensatorKind, Integrator, RigKind};
 use crate::metrics::Metrics;
@@ -77,6 +78,7 @@ pub struct SampleSink<W: Write> {
     criteria: Accumulator,
     check: Realizability,
     peak_ag_mm_s2: f64,
+    benchmark: Option<CriteriaAccumulator>,
 }
 
 /// What a run's samples made: the criteria and the realizability verdict.
@@ -88,6 +90,8 @@ pub struct Recorded {
     pub realizability: RealizabilityReport,
     /// The peak ground acceleration the test applied, mm/s².
     pub peak_ag_mm_s2: f64,
+    /// The benchmark's J1-J9, for a displacement-based test.
+    pub benchmark: Option<Criteria>,
 }
 
 impl<W: Write> SampleSink<W> {
@@ -101,6 +105,10 @@ impl<W: Write> SampleSink<W> {
             criteria: Accumulator::new(config.test.fs_hz),
             check: Realizability::of(config),
             peak_ag_mm_s2: 0.0,
+            benchmark: config
+                .partition
+                .is_displacement()
+                .then(|| CriteriaAccumulator::new(config.test.fs_hz)),
         }
     }
 
@@ -118,6 +126,9 @@ impl<W: Write> SampleSink<W> {
         self.criteria.add(&s.signals());
         self.check.push(k as u64, s.x_c, s.x_t, s.f_m);
         self.peak_ag_mm_s2 = self.peak_ag_mm_s2.max(s.ag.abs());
+        if let Some(b) = &mut self.benchmark {
+            b.push(&BenchmarkSample::of(s));
+        }
         match self.rows.as_mut() {
             Some(w) => {
                 self.line.clear();
@@ -153,6 +164,7 @@ impl<W: Write> SampleSink<W> {
             realizability: self.check.report(),
             evaluation: self.criteria.finish(),
             peak_ag_mm_s2: self.peak_ag_mm_s2,
+            benchmark: self.benchmark.as_ref().map(CriteriaAccumulator::criteria),
         }
     }
 }
@@ -240,6 +252,9 @@ pub struct Summary {
     /// The criteria: J2, A2, τ_d, |FEI|, SNR, J4.
     #[serde(flatten)]
     pub metrics: Metrics,
+    /// The RTHS benchmark's J1-J9 of a displacement-based test (absent in a force-based one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub benchmark: Option<Criteria>,
     /// Peak target force, kN.
     #[serde(deserialize_with = "f64_or_nan")]
     pub peak_f_t_kn: f64,
@@ -316,6 +331,7 @@ impl Summary {
             pga_applied_mm_s2: recorded.peak_ag_mm_s2,
             pga_applied_g: recorded.peak_ag_mm_s2 / crate::record::G_MM_S2,
             metrics: e.metrics,
+            benchmark: recorded.benchmark,
             peak_f_t_kn: e.peak_f_t_kn,
             peak_x_p_mm: e.peak_x_p_mm,
             record_reading: config.ground_motion.reading.clone(),
@@ -335,7 +351,7 @@ impl Summary {
     /// The summary in one line for a person, of a test of `total_ticks`.
     pub fn one_line(&self, total_ticks: usize) -> String {
         let m = &self.metrics;
-        format!(
+        let line = format!(
             "{} ({}): {} of {total_ticks} ticks, J2 {}, A2 {}, tau_d {}, SNR {}, J4 {}",
             self.test,
             self.compensator.name(),
@@ -345,7 +361,23 @@ impl Summary {
             shown(m.tau_d_ms, 3, "ms"),
             shown(m.snr_db, 2, "dB"),
             shown(m.j4_pct, 3, "%"),
-        )
+        );
+        match &self.benchmark {
+            Some(b) => format!(
+                "{line}; benchmark J1 {}, J2-J9 {} %",
+                shown(b.j1_ms, 2, "ms"),
+                b.values()[1..]
+                    .iter()
+                    .map(|v| if v.is_finite() {
+                        format!("{v:.2}")
+                    } else {
+                        "n/a".into()
+                    })
+                    .collect::<Vec<_>>()
+                    .join(" / ")
+            ),
+            None => line,
+        }
     }
 }
 

@@ -106,6 +106,19 @@ impl Dac {
         }
     }
 
+    /// A converter over ±`range` quantising to steps of `quantum`.
+    pub fn with_quantum(range: f64, quantum: f64) -> Self {
+        Dac {
+            range,
+            lsb: quantum,
+        }
+    }
+
+    /// The quantisation step.
+    pub fn quantum(&self) -> f64 {
+        self.lsb
+    }
+
     /// The value the converter puts out for `x`.
     #[inline]
     pub fn convert(&self, x: f64) -> f64 {

@@ -7,7 +7,7 @@ use crate::error::InputError;
 use crate::metrics::{Accumulator, Metrics, TickSignals};
 use crate::record::Record;
 use crate::record_reading::GroundMotion;
-use crate::rig::{Command, Rig, RigFault, VirtualRig};
+use crate::rig::{Command, Rig, RigFault, virtual_rig};
 use crate::safety::Trip;
 use crate::stages::{ControllerStage, PlantStage, SubstructureStage, TargetTick};
 
@@ -164,9 +164,9 @@ pub struct VirtualTest {
 }
 
 impl VirtualTest {
-    /// The stages of a config with the virtual rig, at rest.
+    /// The stages of a config with the virtual rig of its partition, at rest.
     pub fn new(c: &Config) -> Self {
-        Self::with_rig(c, Box::new(VirtualRig::new(c)))
+        Self::with_rig(c, virtual_rig(c))
     }
 
     /// The stages of a config around `rig`, at rest.
@@ -193,9 +193,10 @@ impl VirtualTest {
     }
 }
 
-/// Runs a whole virtual test on the virtual rig over the ground motion `ag` (one value per tick).
+/// Runs a whole virtual test on the virtual rig of its partition over the ground motion `ag` (one
+/// value per tick).
 pub fn run(c: &Config, ag: &[f64]) -> RunResult {
-    run_on(c, ag, Box::new(VirtualRig::new(c)))
+    run_on(c, ag, virtual_rig(c))
 }
 
 /// Runs a whole test on `rig`: armed first, disarmed at the end, stopped at a divergence or a fault.
@@ -276,7 +277,7 @@ pub fn evaluate(samples: &[Sample], fs_hz: f64) -> Metrics {
 mod tests {
     use super::*;
     use crate::config::CompensatorKind;
-    use crate::config::tests_support::paper;
+    use crate::config::tests_support::{benchmark, paper};
 
     /// J4 of the ideal rig (the specimen driven directly by f_t held over each tick), noise off.
     fn perfect_rig_j4(c: &Config) -> f64 {
@@ -368,5 +369,93 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A displacement-based run of building case `case` at `fs_hz`, noise and converters off, on the
+    /// perfect rig or the benchmark's plant.
+    fn quiet_displacement_run(
+        case: u8,
+        kind: CompensatorKind,
+        ideal: bool,
+        fs_hz: f64,
+    ) -> RunResult {
+        let mut c = benchmark(case);
+        c.sensors.silence();
+        c.sensors.dac.enabled = false;
+        c.compensator.kind = kind;
+        c.test.fs_hz = fs_hz;
+        let ag = ground_motion(&c).unwrap();
+        let rig = if ideal {
+            crate::rig::ideal_rig(&c)
+        } else {
+            crate::rig::virtual_rig(&c)
+        };
+        run_on(&c, &ag, rig)
+    }
+
+    fn benchmark_criteria(r: &RunResult) -> crate::benchmark::Criteria {
+        let mut acc = crate::benchmark::CriteriaAccumulator::new(r.fs_hz);
+        for s in &r.samples {
+            acc.push(&crate::benchmark::BenchmarkSample::of(s));
+        }
+        acc.criteria()
+    }
+
+    #[test]
+    fn a_perfect_displacement_rig_tracks_the_reference_structure_closely() {
+        let r = quiet_displacement_run(1, CompensatorKind::None, true, 4096.0);
+        assert_eq!(r.outcome, Outcome::Completed);
+        let j = benchmark_criteria(&r);
+        eprintln!("case 1, perfect rig at 4096 Hz: {j:?}");
+        // The rig follows the command exactly a tick late (J1 one tick, J2 the tick's lag alone).
+        assert!((j.j1_ms - 1000.0 / 4096.0).abs() < 1e-9, "{j:?}");
+        assert!(j.j2_pct < 1.0, "{j:?}");
+        // What remains is the coupling delay's negative damping (the force read ~1.5 ticks late on a
+        // 5 % damped structure): about 2 % on every floor, and it halves with the tick.
+        assert!(j.j4_pct < 2.5 && j.j6_pct < 2.5 && j.j7_pct < 2.5, "{j:?}");
+        let fine = benchmark_criteria(&quiet_displacement_run(
+            1,
+            CompensatorKind::None,
+            true,
+            8192.0,
+        ));
+        eprintln!("case 1, perfect rig at 8192 Hz: {fine:?}");
+        let ratio = fine.j4_pct / j.j4_pct;
+        assert!((0.4..0.6).contains(&ratio), "J4 ratio {ratio}");
+    }
+
+    #[test]
+    fn the_benchmark_plant_lags_the_target_and_iff_removes_most_of_the_lag() {
+        let none = quiet_displacement_run(1, CompensatorKind::Iff, false, 4096.0);
+        assert_eq!(none.outcome, Outcome::Completed);
+        let iff = benchmark_criteria(&none);
+        eprintln!("case 1, IFF, noise-free: {iff:?}");
+        assert!(iff.j2_pct < 5.0 && iff.j4_pct < 5.0, "{iff:?}");
+        // Uncompensated, the plant's ~12 ms lag (J1) is far beyond the perfect rig's tick.
+        let mut c = benchmark(1);
+        c.sensors.silence();
+        c.compensator.kind = CompensatorKind::None;
+        c.rig.envelope.enabled = false;
+        c.health.enabled = false;
+        let ag = ground_motion(&c).unwrap();
+        let r = run(&c, &ag[..4096 * 9]);
+        let j = benchmark_criteria(&r);
+        assert!(j.j1_ms > 5.0 && j.j2_pct > 5.0 * iff.j2_pct, "{j:?}");
+    }
+
+    #[test]
+    fn the_force_fed_back_is_the_measured_actuator_force_a_tick_late() {
+        // Perfect rig, noise off: the substructure's target force (what the nominal specimen needs to
+        // follow the target) and the force read a tick later agree.
+        let r = quiet_displacement_run(1, CompensatorKind::None, true, 4096.0);
+        let s = &r.samples;
+        let worst = (100..s.len() - 1)
+            .map(|k| (s[k + 1].f_m - s[k].f_t).abs())
+            .fold(0.0, f64::max);
+        let peak = s.iter().map(|s| s.f_t.abs()).fold(0.0, f64::max);
+        eprintln!("f_m a tick later against f_t: worst {worst} kN of {peak} kN");
+        // Only the rig's backward differences (velocity, acceleration) differ from the exact ones.
+        assert!(peak > 0.5 && worst < 0.01 * peak, "{worst} of {peak}");
+        assert!(s.iter().all(|s| s.x_p == s.x_e && s.kc.is_nan()));
     }
 }

@@ -15,7 +15,7 @@ use crate::controller::{Control, Controller, within_bound};
 use crate::rig::{Command, Measurement, Reading, Rig, RigFault};
 use crate::safety::{Envelope, Trip};
 use crate::structure::ReferenceSimulation;
-use crate::substructure::{NumericalSubstructure, Target};
+use crate::substructure::{DisplacementSubstructure, NumericalSubstructure, Target};
 
 /// Why a stage could not complete its tick.
 #[derive(Debug, Clone, PartialEq)]
@@ -126,10 +126,19 @@ pub mod late {
     pub const HELD: u8 = 2;
 }
 
+/// The numerical substructure of the config's partition.
+#[derive(Debug, Clone)]
+enum Numerical {
+    /// Every DOF but the interface, emitting the target force.
+    Force(NumericalSubstructure),
+    /// The structure less the specimen, emitting the target displacement.
+    Displacement(DisplacementSubstructure),
+}
+
 /// The numerical substructure and the reference structure beside it.
 #[derive(Debug, Clone)]
 pub struct SubstructureStage {
-    substructure: NumericalSubstructure,
+    substructure: Numerical,
     reference: ReferenceSimulation,
 }
 
@@ -137,34 +146,76 @@ impl SubstructureStage {
     /// The stage of a config, at rest.
     pub fn new(c: &Config) -> Self {
         SubstructureStage {
-            substructure: NumericalSubstructure::new(c),
+            substructure: if c.partition.is_displacement() {
+                Numerical::Displacement(DisplacementSubstructure::new(c))
+            } else {
+                Numerical::Force(NumericalSubstructure::new(c))
+            },
             reference: ReferenceSimulation::of_config(c),
         }
     }
 
-    /// Tick k: the target force from ground acceleration `ag` and the specimen's measured state,
-    /// then one step of both structures.
+    /// Tick k: the target (force or displacement) from ground acceleration `ag` and the specimen's
+    /// measurement, then one step of both structures.
     #[inline]
     pub fn tick(&mut self, ag: f64, reading: &Reading) -> TargetTick {
-        let m = &reading.measurement;
-        // Both structures' states at tick k, read before they step over [k, k+1).
-        let floors = FLOOR_DOFS.map(|j| self.substructure.displacement(j));
-        let floors_ref = FLOOR_DOFS.map(|j| match floors_shown(&self.substructure, j) {
-            true => self.reference.displacement(j),
-            false => f64::NAN,
-        });
-        let target = self.substructure.step(ag, m.x_e, m.v_e);
-        let x1_ref = self.reference.interface_displacement(ag);
-        self.reference.step(ag);
-        TargetTick {
-            ag,
-            target,
-            x1_ref,
-            floors,
-            floors_ref,
-            late: late::ON_TIME,
-            reading: *reading,
+        match &mut self.substructure {
+            Numerical::Force(ns) => force_tick(ns, &mut self.reference, ag, reading),
+            Numerical::Displacement(ns) => {
+                let i = ns.interface;
+                let shown = |j: usize| j != i && j < ns.dofs();
+                let floors = FLOOR_DOFS.map(|j| match shown(j) {
+                    true => ns.displacement(j),
+                    false => f64::NAN,
+                });
+                let floors_ref = FLOOR_DOFS.map(|j| match shown(j) {
+                    true => self.reference.displacement(j),
+                    false => f64::NAN,
+                });
+                let target = ns.step(ag, reading.measurement.f_m);
+                let x1_ref = self.reference.interface_displacement(ag);
+                self.reference.step(ag);
+                TargetTick {
+                    ag,
+                    target,
+                    x1_ref,
+                    floors,
+                    floors_ref,
+                    late: late::ON_TIME,
+                    reading: *reading,
+                }
+            }
         }
+    }
+}
+
+/// The force partition's tick, as before the displacement partition existed (its samples keep
+/// their bits).
+#[inline]
+fn force_tick(
+    substructure: &mut NumericalSubstructure,
+    reference: &mut ReferenceSimulation,
+    ag: f64,
+    reading: &Reading,
+) -> TargetTick {
+    let m = &reading.measurement;
+    // Both structures' states at tick k, read before they step over [k, k+1).
+    let floors = FLOOR_DOFS.map(|j| substructure.displacement(j));
+    let floors_ref = FLOOR_DOFS.map(|j| match floors_shown(substructure, j) {
+        true => reference.displacement(j),
+        false => f64::NAN,
+    });
+    let target = substructure.step(ag, m.x_e, m.v_e);
+    let x1_ref = reference.interface_displacement(ag);
+    reference.step(ag);
+    TargetTick {
+        ag,
+        target,
+        x1_ref,
+        floors,
+        floors_ref,
+        late: late::ON_TIME,
+        reading: *reading,
     }
 }
 

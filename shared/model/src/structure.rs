@@ -153,6 +153,12 @@ impl Structure {
         let mut s = Structure::from_section(&config.structure);
         let i = config.structure.interface();
         let (nominal, truth) = (&config.substructure, &config.specimen);
+        if config.partition.is_displacement() {
+            // The specimen is only part of DOF i, its mass known: M and the load stay as they are.
+            s.c[(i, i)] += truth.damping_kn_s_per_mm - nominal.specimen_damping_kn_s_per_mm;
+            s.k[(i, i)] += truth.stiffness_kn_per_mm - nominal.specimen_stiffness_kn_per_mm;
+            return s;
+        }
         // The load keeps its influence coefficient ι_i = load_i / M_ii (exactly 1 for M·1).
         s.load[i] = truth.mass_kn_s2_per_mm * (s.load[i] / s.m[(i, i)]);
         s.m[(i, i)] = truth.mass_kn_s2_per_mm;

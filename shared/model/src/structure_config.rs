@@ -29,6 +29,10 @@ pub struct StructureSection {
     /// Matrix form: the damping matrix file, kN·s/mm (else a damping rule below).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub damping_matrix_kn_s_per_mm: Option<PathBuf>,
+    /// Matrix form: the files' units, `kn-mm-s` (the keys' units, the default) or `si` (kg, N/m,
+    /// N·s/m, as FE exports and the RTHS benchmark's cases give them; scaled by 1e-6 on reading).
+    #[serde(default, skip_serializing_if = "MatrixUnits::is_default")]
+    pub matrix_units: MatrixUnits,
     /// Modal damping ratios (0.0031 = 0.31 %) of the first modes; later modes take the last one.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub damping_ratio: Vec<f64>,
@@ -52,6 +56,32 @@ pub struct StructureSection {
     /// The matrix files' contents, read once when the config is loaded.
     #[serde(skip)]
     pub matrices: Option<Arc<LoadedMatrices>>,
+}
+
+/// The units a structure's matrix files are written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum MatrixUnits {
+    /// kN·s²/mm, kN/mm, kN·s/mm: the project's units.
+    #[default]
+    KnMmS,
+    /// kg, N/m, N·s/m.
+    Si,
+}
+
+impl MatrixUnits {
+    /// Whether these are the project's own units (then the key is not written out).
+    pub fn is_default(&self) -> bool {
+        *self == MatrixUnits::KnMmS
+    }
+
+    /// The factor to kN, mm, s of mass, stiffness and damping alike (1 kg = 1e-6 kN·s²/mm).
+    pub fn factor(self) -> f64 {
+        match self {
+            MatrixUnits::KnMmS => 1.0,
+            MatrixUnits::Si => 1e-6,
+        }
+    }
 }
 
 fn one() -> usize {
@@ -150,8 +180,9 @@ impl StructureSection {
             &self.stiffness_matrix_kn_per_mm,
             "stiffness_matrix_kn_per_mm",
         )?;
+        let scale = self.matrix_units.factor();
         let c = match &self.damping_matrix_kn_s_per_mm {
-            Some(p) => Some(matrix_file::read(p)?),
+            Some(p) => Some(matrix_file::read(p)? * scale),
             None => None,
         };
         let influence = match &self.influence_vector {
@@ -169,8 +200,8 @@ impl StructureSection {
             None => None,
         };
         self.matrices = Some(Arc::new(LoadedMatrices {
-            m: matrix_file::read(&mp)?,
-            k: matrix_file::read(&kp)?,
+            m: matrix_file::read(&mp)? * scale,
+            k: matrix_file::read(&kp)? * scale,
             c,
             influence,
         }));

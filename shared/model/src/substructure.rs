@@ -66,6 +66,13 @@ pub struct Target {
     pub x_n: [f64; 2],
     /// Their velocities, mm/s.
     pub v_n: [f64; 2],
+    /// The target displacement of the interface DOF, mm (displacement partition; 0 in the force one,
+    /// whose x_t the controller makes from f_t).
+    pub x_t: f64,
+    /// Its velocity, mm/s (displacement partition).
+    pub v_t: f64,
+    /// Its acceleration relative to the ground, mm/s² (displacement partition).
+    pub a_t: f64,
 }
 
 /// How the numerical DOFs are stepped.
@@ -271,6 +278,147 @@ impl NumericalSubstructure {
             f_t: self.lead.step(f),
             x_n,
             v_n,
+            ..Target::default()
+        }
+    }
+}
+
+/// The numerical substructure of a displacement-based test (the RTHS benchmark's, docs/model.md §8):
+/// the whole structure minus the specimen at the interface DOF i,
+/// MN ẍ + CN ẋ + KN x = −M ι ẍg − f e_i with MN = M − me e_i e_iᵀ (CN, KN likewise with the nominal
+/// ce, ke), driven by the ground and the measured specimen force f. DOF i's displacement, velocity
+/// and acceleration are the target. The benchmark's Simulink model puts f through a Unit Delay because
+/// its plant is continuous; here the tick's exchange is that delay: the force read at tick k results
+/// from the commands up to k−1, and it is held over [k, k+1) like Simulink's delayed sample.
+#[derive(Debug, Clone)]
+pub struct DisplacementSubstructure {
+    /// The interface DOF (0-based).
+    pub interface: usize,
+    /// MN.
+    pub mn: DMatrix<f64>,
+    /// CN.
+    pub cn: DMatrix<f64>,
+    /// KN.
+    pub kn: DMatrix<f64>,
+    /// The nominal specimen (me, ce, ke) the target force f_t = me·a_t + ce·v_t + ke·x_t is reckoned with.
+    pub specimen: [f64; 3],
+    step: DiscreteDyn,
+    /// Row n+i of A (over the state) and of B (over [ẍg, f]): the interface's acceleration.
+    acc_state: Vec<f64>,
+    acc_input: [f64; 2],
+    /// The force held over the last tick, kN: the acceleration now answers to it.
+    held_force: f64,
+}
+
+impl DisplacementSubstructure {
+    /// The substructure of a config: its structure at the interface DOF, less the specimen's mass
+    /// (`[specimen]`, known) and the nominal damping and stiffness (`[substructure]`).
+    pub fn new(config: &Config) -> Self {
+        let s = Structure::from_section(&config.structure);
+        let sub = &config.substructure;
+        Self::split(
+            &s,
+            config.structure.interface(),
+            [
+                config.specimen.mass_kn_s2_per_mm,
+                sub.specimen_damping_kn_s_per_mm,
+                sub.specimen_stiffness_kn_per_mm,
+            ],
+            config.dt(),
+            config.test.integrator,
+        )
+    }
+
+    /// Splits `s` at DOF `i` (0-based), the specimen providing `specimen` = [me, ce, ke] there.
+    pub fn split(s: &Structure, i: usize, specimen: [f64; 3], dt: f64, method: Integrator) -> Self {
+        let n = s.dofs();
+        let at_i = |a: &DMatrix<f64>, v: f64| {
+            let mut a = a.clone();
+            a[(i, i)] -= v;
+            a
+        };
+        let (mn, cn, kn) = (
+            at_i(&s.m, specimen[0]),
+            at_i(&s.c, specimen[1]),
+            at_i(&s.k, specimen[2]),
+        );
+        // Validated: a specimen lighter than its floor leaves MN positive definite (Config checks it).
+        let mn_inv = mn
+            .clone()
+            .try_inverse()
+            .unwrap_or_else(|| DMatrix::zeros(n, n));
+        let mut a = DMatrix::<f64>::zeros(2 * n, 2 * n);
+        a.view_mut((0, n), (n, n))
+            .copy_from(&DMatrix::identity(n, n));
+        a.view_mut((n, 0), (n, n))
+            .copy_from(&mat_mul(&-&mn_inv, &kn));
+        a.view_mut((n, n), (n, n))
+            .copy_from(&mat_mul(&-&mn_inv, &cn));
+        let mut b = DMatrix::<f64>::zeros(2 * n, 2);
+        let load = DMatrix::from_column_slice(n, 1, s.load.as_slice());
+        b.view_mut((n, 0), (n, 1))
+            .copy_from(&mat_mul(&-&mn_inv, &load));
+        b.view_mut((n, 1), (n, 1)).copy_from(&(-mn_inv.column(i)));
+        let acc_state = (0..2 * n).map(|c| a[(n + i, c)]).collect();
+        let acc_input = [b[(n + i, 0)], b[(n + i, 1)]];
+        DisplacementSubstructure {
+            interface: i,
+            mn,
+            cn,
+            kn,
+            specimen,
+            step: DiscreteDyn::new(&a, &b, dt, method),
+            acc_state,
+            acc_input,
+            held_force: 0.0,
+        }
+    }
+
+    /// Number of DOFs (all of the structure's: the interface DOF keeps its remainder).
+    pub fn dofs(&self) -> usize {
+        self.mn.nrows()
+    }
+
+    /// Displacement of DOF `j` (0-based) now, mm; NaN beyond the structure.
+    pub fn displacement(&self, j: usize) -> f64 {
+        if j < self.dofs() {
+            self.step.x[j]
+        } else {
+            f64::NAN
+        }
+    }
+
+    /// One tick: emits the interface DOF's displacement, velocity and acceleration now (the
+    /// target; the acceleration under this tick's ground and the force of the last tick, as the
+    /// benchmark's D_ns output sees its delayed force), then integrates over the tick with this
+    /// tick's ground acceleration and measured force `f_m` held.
+    #[inline]
+    pub fn step(&mut self, ag: f64, f_m: f64) -> Target {
+        let n = self.dofs();
+        let i = self.interface;
+        let x = self.step.x.as_slice();
+        let u = [ag, self.held_force];
+        let mut a_t = self.acc_input[0] * u[0] + self.acc_input[1] * u[1];
+        for (c, v) in self.acc_state.iter().zip(x) {
+            a_t += c * v;
+        }
+        let (x_t, v_t) = (x[i], x[n + i]);
+        // The first two DOFs besides the interface, as the force partition's x_n, v_n.
+        let (mut x_n, mut v_n) = ([0.0; 2], [0.0; 2]);
+        for (slot, j) in (0..n).filter(|&j| j != i).take(2).enumerate() {
+            x_n[slot] = x[j];
+            v_n[slot] = x[n + j];
+        }
+        self.step.step(&[ag, f_m]);
+        self.held_force = f_m;
+        let [me, ce, ke] = self.specimen;
+        Target {
+            f_t: me * a_t + ce * v_t + ke * x_t,
+            x_n,
+            v_n,
+            x_t,
+            v_t,
+            a_t,
         }
     }
 }
@@ -453,5 +601,56 @@ mod tests {
         }
         let err = crate::metrics::nrmse_pct(&b, &a);
         assert!(err < 1e-8, "{err} %");
+    }
+
+    #[test]
+    fn the_displacement_partition_of_a_benchmark_config_reproduces_the_reference_matrices() {
+        use crate::benchmark::{BuildingCase, Partition, Specimen};
+        let dir =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/rths-benchmark");
+        for case in 1..=4 {
+            let c = crate::config::tests_support::benchmark(case);
+            let ns = DisplacementSubstructure::new(&c);
+            // The same split as the library's own, from the case files read on their own path.
+            let bc = BuildingCase::read(&dir, case).unwrap();
+            let p = Partition::new(&bc, &Specimen::nominal());
+            let rel = |a: &DMatrix<f64>, b: &DMatrix<f64>| (a - b).amax() / b.amax();
+            assert!(rel(&ns.mn, &p.mn) < 1e-12, "case {case}");
+            assert!(
+                rel(&ns.cn, &p.cn) < 1e-9,
+                "case {case}: {}",
+                rel(&ns.cn, &p.cn)
+            );
+            assert!(rel(&ns.kn, &p.kn) < 1e-12, "case {case}");
+            // And joined to the specimen it is the reference structure.
+            let s = Structure::from_section(&c.structure);
+            let [me, ce, ke] = ns.specimen;
+            assert!((ns.mn[(0, 0)] + me - s.m[(0, 0)]).abs() < 1e-15);
+            assert!((ns.cn[(0, 0)] + ce - s.c[(0, 0)]).abs() < 1e-15);
+            assert!((ns.kn[(0, 0)] + ke - s.k[(0, 0)]).abs() < 1e-12);
+            assert_eq!(ns.mn.view((0, 1), (3, 2)), s.m.view((0, 1), (3, 2)));
+            // The stepped block is the state space of F1_input_file.m.
+            let (a, b) = p.state_space().unwrap();
+            let mut d = DisplacementSubstructure::split(&s, 0, ns.specimen, 1e-4, Integrator::Rk4);
+            let mut x = DVector::<f64>::zeros(6);
+            for k in 0..50 {
+                let u = [100.0 * (k as f64 * 0.3).sin(), 0.2 * (k as f64 * 0.1).cos()];
+                // RK4 of the reference state space, one step, inputs held.
+                let f = |x: &DVector<f64>| &a * x + &b * DVector::from_row_slice(&u);
+                let h = 1e-4;
+                let k1 = f(&x);
+                let k2 = f(&(&x + &k1 * (h / 2.0)));
+                let k3 = f(&(&x + &k2 * (h / 2.0)));
+                let k4 = f(&(&x + &k3 * h));
+                x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+                d.step(u[0], u[1]);
+            }
+            let got = DVector::from_fn(3, |j, _| d.displacement(j));
+            let want = x.rows(0, 3).into_owned();
+            assert!(
+                (&got - &want).amax() < 1e-9 * want.amax(),
+                "{got} vs {want}"
+            );
+        }
     }
 }

@@ -199,6 +199,12 @@ pub struct TargetMsg {
     pub x_n: [f64; 2],
     /// Floors 2-3 velocities, mm/s.
     pub v_n: [f64; 2],
+    /// The target displacement of a displacement-based test, mm (0 in a force-based one).
+    pub x_t: f64,
+    /// Its velocity, mm/s: for controllers that need it (sliding-mode and the like).
+    pub v_t: f64,
+    /// Its acceleration relative to the ground, mm/s².
+    pub a_t: f64,
     /// The reference structure's floor-1 displacement, mm.
     pub x1_ref: f64,
     /// The numerical substructure's displacements of the structure's DOFs 2 and 3, mm.
@@ -302,6 +308,9 @@ impl TargetMsg {
             f_true: t.reading.f_true,
             x_n: t.target.x_n,
             v_n: t.target.v_n,
+            x_t: t.target.x_t,
+            v_t: t.target.v_t,
+            a_t: t.target.a_t,
             x1_ref: t.x1_ref,
             floors: t.floors,
             floors_ref: t.floors_ref,
@@ -317,6 +326,9 @@ impl TargetMsg {
                 f_t: self.f_t,
                 x_n: self.x_n,
                 v_n: self.v_n,
+                x_t: self.x_t,
+                v_t: self.v_t,
+                a_t: self.a_t,
             },
             x1_ref: self.x1_ref,
             floors: self.floors,

@@ -2,13 +2,13 @@
 
 use crate::udp::UdpRig;
 use rths_model::config::{Config, RigKind};
-use rths_model::rig::{IdealRig, Rig, RigFault, VirtualRig};
+use rths_model::rig::{Rig, RigFault, ideal_rig, virtual_rig};
 
 /// The rig a config names, connected and ready to arm.
 pub fn build(c: &Config) -> Result<Box<dyn Rig>, RigFault> {
     Ok(match c.rig.kind {
-        RigKind::Virtual => Box::new(VirtualRig::new(c)),
-        RigKind::Ideal => Box::new(IdealRig::new(c)),
+        RigKind::Virtual => virtual_rig(c),
+        RigKind::Ideal => ideal_rig(c),
         RigKind::Udp => Box::new(UdpRig::connect(c)?),
     })
 }

@@ -110,6 +110,7 @@ pub fn open_loop_j2(c: &Config, ag: &[f64], window: (usize, usize)) -> f64 {
                 f_t,
                 x_n: [kin(s, 1), kin(s, 2)],
                 v_n: [kin(s, n + 1), kin(s, n + 2)],
+                ..Target::default()
             },
             &m,
         );

@@ -26,25 +26,34 @@ pub struct BenchmarkSample {
 }
 
 /// J1-J9 of one test.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Criteria {
     /// Tracking delay, ms.
+    #[serde(deserialize_with = "crate::output::f64_or_nan")]
     pub j1_ms: f64,
     /// NRMS tracking error, %.
+    #[serde(deserialize_with = "crate::output::f64_or_nan")]
     pub j2_pct: f64,
     /// Peak tracking error, %.
+    #[serde(deserialize_with = "crate::output::f64_or_nan")]
     pub j3_pct: f64,
     /// NRMS error of floor 1 against the reference, %.
+    #[serde(deserialize_with = "crate::output::f64_or_nan")]
     pub j4_pct: f64,
     /// Peak error of floor 1 against the reference, %.
+    #[serde(deserialize_with = "crate::output::f64_or_nan")]
     pub j5_pct: f64,
     /// NRMS error of floor 2 against the reference, %.
+    #[serde(deserialize_with = "crate::output::f64_or_nan")]
     pub j6_pct: f64,
     /// NRMS error of floor 3 against the reference, %.
+    #[serde(deserialize_with = "crate::output::f64_or_nan")]
     pub j7_pct: f64,
     /// Peak error of floor 2 against the reference, %.
+    #[serde(deserialize_with = "crate::output::f64_or_nan")]
     pub j8_pct: f64,
     /// Peak error of floor 3 against the reference, %.
+    #[serde(deserialize_with = "crate::output::f64_or_nan")]
     pub j9_pct: f64,
 }
 
@@ -199,6 +208,37 @@ impl LagCorrelation {
             }
         }
         best.0
+    }
+}
+
+impl Criteria {
+    /// The nine values in order J1…J9.
+    pub fn values(&self) -> [f64; 9] {
+        [
+            self.j1_ms,
+            self.j2_pct,
+            self.j3_pct,
+            self.j4_pct,
+            self.j5_pct,
+            self.j6_pct,
+            self.j7_pct,
+            self.j8_pct,
+            self.j9_pct,
+        ]
+    }
+}
+
+impl BenchmarkSample {
+    /// The signals of one tick's sample: the measured displacement x_p against the target x_t, the
+    /// substructure's floors 2-3 and the reference's floors 1-3.
+    #[inline]
+    pub fn of(s: &crate::simulation::Sample) -> Self {
+        BenchmarkSample {
+            measured: s.x_p,
+            target: s.x_t,
+            upper: s.floors,
+            reference: [s.x1_ref, s.floors_ref[0], s.floors_ref[1]],
+        }
     }
 }
 

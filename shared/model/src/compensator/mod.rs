@@ -32,6 +32,15 @@ pub fn a_ini(act: &crate::config::ActuatorSection) -> [f64; 4] {
     inverse_coefficients(&bare_actuator(act))
 }
 
+/// The AMBC's starting point of a config: `[compensator.ambc] a_ini` when given (the inverse of a
+/// model of another plant, the benchmark's), else the bare actuator's (Eq 18).
+pub fn a_ini_of(c: &Config) -> [f64; 4] {
+    c.compensator
+        .ambc
+        .a_ini
+        .unwrap_or_else(|| a_ini(&c.actuator))
+}
+
 /// The compensator of a test, called once per tick.
 #[derive(Debug, Clone)]
 pub enum Compensator {
@@ -63,7 +72,7 @@ impl Compensator {
             }
             CompensatorKind::Ambc => {
                 let a = &c.compensator.ambc;
-                let a_ini = a_ini(&c.actuator);
+                let a_ini = a_ini_of(c);
                 let gamma = a.log10_gamma.map(|g| 10f64.powf(g));
                 let mut ambc = Ambc::new(a_ini, gamma, a.filter_cutoff_hz, c.test.fs_hz);
                 let d = &c.compensator.derivatives;

@@ -183,6 +183,14 @@ pub struct AmbcSection {
     /// Robust modifications of the adaptive law; off by default (the paper's law).
     #[serde(default)]
     pub robust: RobustSection,
+    /// The starting coefficients A_ini [a0, a1, a2, a3] when not the bare actuator's inverse (Eq 18):
+    /// the inverse of a model of another plant (the benchmark's); absent for the paper's.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "crate::fixed_len::deserialize_option"
+    )]
+    pub a_ini: Option<[f64; 4]>,
 }
 
 impl AmbcSection {
@@ -193,6 +201,12 @@ impl AmbcSection {
             finite(&format!("compensator.ambc.log10_gamma[{i}]"), *g)?;
         }
         positive("compensator.ambc.filter_cutoff_hz", self.filter_cutoff_hz)?;
+        if let Some(a) = &self.a_ini {
+            for (i, v) in a.iter().enumerate() {
+                non_negative(&format!("compensator.ambc.a_ini[{i}]"), *v)?;
+            }
+            positive("compensator.ambc.a_ini[0]", a[0])?;
+        }
         if self.filter_cutoff_hz >= fs_hz / 2.0 {
             return Err(InputError::invalid(
                 "compensator.ambc.filter_cutoff_hz",

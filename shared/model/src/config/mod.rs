@@ -11,6 +11,7 @@ mod compensator;
 mod faults;
 mod ground_motion;
 mod health;
+mod partition;
 mod realtime;
 mod rig;
 mod sensors;
@@ -26,6 +27,7 @@ pub use compensator::{
 pub use faults::{FaultStage, FaultsSection, MAX_SLEEP_US};
 pub use ground_motion::{AccelUnit, GroundMotionSection};
 pub use health::HealthSection;
+pub use partition::{PartitionKind, PartitionSection};
 pub use realtime::{MAX_WAIT_S, Overrun, Pacing, RealtimeSection};
 pub use rig::{EnvelopeSection, RigKind, RigSection, UdpSection};
 pub use sensors::{DacSection, SensorsSection};
@@ -42,6 +44,9 @@ use std::path::{Path, PathBuf};
 pub struct Config {
     /// Sampling, integration, seed and run bounds.
     pub test: TestSection,
+    /// Force- or displacement-based partition; absent means force-based (and is not written out).
+    #[serde(default, skip_serializing_if = "PartitionSection::is_force")]
+    pub partition: PartitionSection,
     /// The ground-motion record and its scaling.
     pub ground_motion: GroundMotionSection,
     /// The reference structure: a shear building or matrix files, and the interface DOF.
@@ -156,6 +161,7 @@ impl Config {
         self.faults.validate()?;
         self.rig.envelope.validate()?;
         self.health.validate(fs_hz)?;
+        self.validate_partition()?;
         self.rig.udp.validate_arm_timeout()?;
         self.realtime.validate()
     }
@@ -203,6 +209,15 @@ pub(crate) mod tests_support {
         Config::load(Path::new(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../../configs/paper.toml"
+        )))
+        .unwrap()
+    }
+
+    /// The shipped config of the RTHS benchmark's building case `case` (displacement-based).
+    pub fn benchmark(case: u8) -> Config {
+        Config::load(Path::new(&format!(
+            "{}/../../configs/benchmark-case{case}.toml",
+            env!("CARGO_MANIFEST_DIR")
         )))
         .unwrap()
     }
@@ -314,6 +329,31 @@ mod tests {
             }
         }
         spans
+    }
+
+    #[test]
+    fn a_config_without_a_partition_is_force_based_and_writes_no_partition() {
+        let c = Config::parse(Path::new("paper.toml"), &paper_text()).unwrap();
+        assert!(c.partition.is_force());
+        assert!(!c.to_toml().contains("partition"));
+        let d = tests_support::benchmark(1);
+        assert!(d.partition.is_displacement());
+        assert!(d.to_toml().contains("[partition]"));
+    }
+
+    #[test]
+    fn a_displacement_based_test_refuses_the_force_paths_extensions_in_one_line() {
+        let mut d = tests_support::benchmark(2);
+        d.compensator.force_loop.enabled = true;
+        let e = d.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("compensator.force_loop.enabled") && !e.contains('\n'),
+            "{e}"
+        );
+        let mut d = tests_support::benchmark(2);
+        d.specimen.mass_kn_s2_per_mm = 2.0e-3; // heavier than the 1100 kg floor
+        let e = d.validate().unwrap_err().to_string();
+        assert!(e.contains("specimen.mass_kn_s2_per_mm"), "{e}");
     }
 
     #[test]

@@ -70,6 +70,10 @@ pub struct DacSection {
     pub range_mm: f64,
     /// Resolution over the full range 2·range_mm.
     pub bits: u32,
+    /// The quantisation step, mm, when it is not 2·range_mm/2^bits: the benchmark's converters
+    /// quantise to 1/2^18 of their unit, not of their range (absent: from the range and bits).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quantum_mm: Option<f64>,
 }
 
 impl Default for DacSection {
@@ -78,6 +82,7 @@ impl Default for DacSection {
             enabled: false,
             range_mm: 3.8,
             bits: 18,
+            quantum_mm: None,
         }
     }
 }
@@ -93,6 +98,17 @@ impl DacSection {
                 "must be between 1 and 32",
             ));
         }
+        if let Some(q) = self.quantum_mm {
+            positive("sensors.dac.quantum_mm", q)?;
+        }
         Ok(())
+    }
+
+    /// The converter this section describes.
+    pub fn converter(&self) -> crate::sensors::Dac {
+        match self.quantum_mm {
+            Some(q) => crate::sensors::Dac::with_quantum(self.range_mm, q),
+            None => crate::sensors::Dac::new(self.range_mm, self.bits),
+        }
     }
 }

@@ -16,9 +16,11 @@
 //! [`RigFault`]; the host then stops the test, names the rig and keeps every sample up to the fault.
 //! See docs/hil.md for a driver author's obligations.
 
+mod benchmark;
 mod ideal;
 mod servo_hydraulic;
 
+pub use benchmark::{BenchmarkRig, IdealDisplacementRig};
 pub use ideal::IdealRig;
 pub use servo_hydraulic::{
     RIG_STATES, RigModel, VirtualRig, actuator_against_spring, bare_actuator, paper_eq10,
@@ -26,6 +28,26 @@ pub use servo_hydraulic::{
 
 use crate::percentiles::Percentiles;
 use std::fmt;
+
+/// The simulated rig of a config's partition: the virtual servo-hydraulic rig with its spring
+/// (force-based) or the benchmark's plant (displacement-based).
+pub fn virtual_rig(c: &crate::config::Config) -> Box<dyn Rig> {
+    if c.partition.is_displacement() {
+        Box::new(BenchmarkRig::new(c))
+    } else {
+        Box::new(VirtualRig::new(c))
+    }
+}
+
+/// The perfect rig of a config's partition: the target force applied exactly (force-based) or the
+/// specimen at the command exactly (displacement-based).
+pub fn ideal_rig(c: &crate::config::Config) -> Box<dyn Rig> {
+    if c.partition.is_displacement() {
+        Box::new(IdealDisplacementRig::new(c))
+    } else {
+        Box::new(IdealRig::new(c))
+    }
+}
 
 /// What the rig's sensors read at a tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

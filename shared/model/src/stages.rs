@@ -127,6 +127,8 @@ pub mod late {
 }
 
 /// The numerical substructure of the config's partition.
+// One per test, built once: boxing either variant would put an indirection into every tick.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 enum Numerical {
     /// Every DOF but the interface, emitting the target force.

@@ -1,11 +1,13 @@
 //! The studies of the offline `rths` tool, each over the models of `rths-model`:
 //! - [`identify`]: chirp identification of the rig (Eq 11).
+//! - [`benchmark`]: the RTHS benchmark study: cases × records × perturbed plants, J1-J9.
 //! - [`montecarlo`]: the robustness study of Table 4; [`tuning`]: open-loop R2 and the particle swarm.
 //! - [`neighbourhood`]: the R2 maps of Fig 9 around a point of the gains.
 //! - [`bode`]: the responses of Fig 6; [`reproduce`]: the report against the paper's Table 4.
 //! - [`plots`]: every figure, PNG and SVG; [`monitor`]: the terminal view of a running test;
 //!   [`scope`]: the live scope in the browser.
 
+pub mod benchmark;
 pub mod bode;
 pub mod identify;
 pub mod monitor;

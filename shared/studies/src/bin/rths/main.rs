@@ -3,6 +3,7 @@
 //! This file only parses the command line and dispatches; each subcommand is a module of its own
 //! with its options and its `run`, and every failure is a [`ToolError`] mapped to one exit code.
 
+mod benchmark;
 mod check_model;
 mod clean;
 mod error;
@@ -52,6 +53,8 @@ enum Action {
     Timer(timer::Args),
     /// Robustness by Monte Carlo: Latin hypercube samples, every compensator on the same samples (Table 4).
     Montecarlo(montecarlo::Args),
+    /// The RTHS benchmark: building cases × records, nominal and perturbed plants, J1-J9 per compensator.
+    Benchmark(benchmark::Args),
     /// Identify the rig: an open-loop chirp from 0.1 to 20 Hz and a 3-pole, no-zero model (Eq 11).
     Identify(identify::Args),
     /// Neighbourhood maps of Fig 9: two gains fixed at the config's, the other two on a grid.
@@ -93,6 +96,7 @@ fn main() -> ExitCode {
         Action::Clean(a) => clean::run(a),
         Action::Timer(a) => timer::run(a),
         Action::Montecarlo(a) => montecarlo::run(a),
+        Action::Benchmark(a) => benchmark::run(a),
         Action::Identify(a) => identify::run(a),
         Action::Neighbourhood(a) => neighbourhood::run(a),
         Action::Reproduce(a) => reproduce::run(a),

@@ -1,0 +1,543 @@
+//! The RTHS benchmark study (Silva et al. 2020; docs/model.md §8): for each building case and record,
+//! the nominal plant and N perturbed ones (β1, β2, a3, k_e drawn normal with the benchmark's σ, each
+//! from its own seed), every compensator on the same plants, scored by J1-J9, with the realizability
+//! verdict of every run; in parallel, reproducible.
+
+use rayon::prelude::*;
+use rths_model::benchmark::{Criteria, PlantParameters};
+use rths_model::config::{CompensatorKind, Config};
+use rths_model::output::SampleSink;
+use rths_model::rig::virtual_rig;
+use rths_model::simulation::{Outcome, run_each};
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::io;
+
+/// The plant of a run: the nominal one, or perturbed draw `i` (1-based).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Plant {
+    /// The benchmark's nominal transfer system.
+    Nominal,
+    /// Perturbed draw i, 1…N.
+    Perturbed(usize),
+}
+
+/// The seed of a study's perturbed plant `i` and of its sensor noise: seed·1000 + i, so that the
+/// plants of seed s are not those of seed s+1.
+pub fn plant_seed(seed: u64, i: usize) -> u64 {
+    seed.wrapping_mul(1000).wrapping_add(i as u64)
+}
+
+/// The config of `base` with the plant `p` in the rig; the specimen's k_e and c_e go into the
+/// numerical substructure too (the benchmark partitions with the drawn specimen, so the hybrid
+/// truth stays the case's reference structure).
+pub fn with_plant(base: &Config, p: &PlantParameters) -> Config {
+    let mut c = base.clone();
+    let a = &mut c.actuator;
+    a.beta1_per_s = p.beta1_per_s;
+    a.beta2_per_s2 = p.beta2_per_s2;
+    a.a3_per_s = p.a3_per_s;
+    let s = &p.specimen;
+    c.specimen.stiffness_kn_per_mm = s.stiffness_kn_per_mm;
+    c.specimen.damping_kn_s_per_mm = s.damping_kn_s_per_mm;
+    c.substructure.specimen_stiffness_kn_per_mm = s.stiffness_kn_per_mm;
+    c.substructure.specimen_damping_kn_s_per_mm = s.damping_kn_s_per_mm;
+    c
+}
+
+/// What a study runs.
+#[derive(Debug, Clone)]
+pub struct Study {
+    /// Perturbed plants per case and record.
+    pub n: usize,
+    /// The compensators, each on the same plants.
+    pub compensators: Vec<CompensatorKind>,
+    /// Seed of the plants and the noise.
+    pub seed: u64,
+}
+
+/// One (case, record) of the study: its base config (the case's, with the record) and ground motion.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// The building case, 1…4.
+    pub case: u8,
+    /// The record's name.
+    pub record: String,
+    /// The config: the case's, the record set.
+    pub config: Config,
+    /// The ground motion on the tick grid, mm/s².
+    pub ag: Vec<f64>,
+}
+
+/// One run's result.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchmarkRun {
+    /// Building case.
+    pub case: u8,
+    /// Record name.
+    pub record: String,
+    /// Compensator.
+    pub compensator: &'static str,
+    /// The plant.
+    pub plant: Plant,
+    /// The plant's β1, β2, a3 and k_e (1/s, 1/s², 1/s, kN/mm).
+    pub parameters: [f64; 4],
+    /// Noise seed.
+    pub seed: u64,
+    /// completed, diverged, rig fault.
+    pub status: &'static str,
+    /// Ticks that ran.
+    pub ticks: usize,
+    /// J1-J9 over those ticks.
+    pub criteria: Criteria,
+    /// Whether the commands and forces fit the converter and the actuator.
+    pub realizable: bool,
+    /// Why (or why not).
+    pub reason: String,
+    /// Commands beyond the converter's range.
+    pub clipped_ticks: u64,
+    /// Peak measured force, kN.
+    pub peak_force_kn: f64,
+}
+
+/// Minimum, maximum, mean and sample standard deviation of one criterion.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spread {
+    /// Mean.
+    pub mean: f64,
+    /// Minimum.
+    pub min: f64,
+    /// Maximum.
+    pub max: f64,
+    /// Sample standard deviation (0 for one value).
+    pub std: f64,
+}
+
+/// The spread of the finite values of `v` (NaN everywhere when there are none).
+pub fn spread(v: &[f64]) -> Spread {
+    let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if f.is_empty() {
+        return Spread {
+            mean: f64::NAN,
+            min: f64::NAN,
+            max: f64::NAN,
+            std: f64::NAN,
+        };
+    }
+    let n = f.len() as f64;
+    let mean = f.iter().sum::<f64>() / n;
+    let var = if f.len() > 1 {
+        f.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    Spread {
+        mean,
+        min: f.iter().copied().fold(f64::INFINITY, f64::min),
+        max: f.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        std: var.sqrt(),
+    }
+}
+
+/// One row of the table: a compensator on a case and record.
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    /// Building case.
+    pub case: u8,
+    /// Record name.
+    pub record: String,
+    /// Compensator.
+    pub compensator: &'static str,
+    /// J1-J9 of the nominal plant (None when it did not complete).
+    pub nominal: Option<[f64; 9]>,
+    /// Whether the nominal run was realizable.
+    pub nominal_realizable: bool,
+    /// J1-J9 over the completed perturbed runs.
+    pub perturbed: [Spread; 9],
+    /// Perturbed runs that completed.
+    pub completed: usize,
+    /// Perturbed runs in all.
+    pub runs: usize,
+    /// Perturbed runs whose commands and forces were realizable.
+    pub realizable: usize,
+}
+
+/// A finished study.
+#[derive(Debug, Clone, Serialize)]
+pub struct StudyResult {
+    /// Perturbed plants per case and record.
+    pub n: usize,
+    /// Seed.
+    pub seed: u64,
+    /// The table.
+    pub table: Vec<Row>,
+    /// Every run.
+    pub runs: Vec<BenchmarkRun>,
+}
+
+/// Runs one plant of one scenario with one compensator, scored to its end or its stop.
+pub fn run_one(
+    sc: &Scenario,
+    plant: Plant,
+    p: &PlantParameters,
+    kind: CompensatorKind,
+    seed: u64,
+) -> BenchmarkRun {
+    let mut c = with_plant(&sc.config, p);
+    c.compensator.kind = kind;
+    // A study scores every run to its end (or divergence); the live test's trips are off.
+    c.rig.envelope.enabled = false;
+    c.health.enabled = false;
+    c.test.seed = seed;
+    let mut sink = SampleSink::<io::Sink>::new(&c, None);
+    let ag = &sc.ag;
+    let (outcome, _) = run_each(
+        &c,
+        virtual_rig(&c),
+        ag.len(),
+        |k| ag[k as usize],
+        |s| sink.push(s).is_ok(),
+    );
+    let ticks = sink.ticks();
+    let recorded = sink.finish_unwritten();
+    let status = match outcome {
+        Outcome::Completed => "completed",
+        Outcome::Diverged { .. } => "diverged",
+        Outcome::RigFault { .. } => "rig fault",
+        Outcome::Tripped(_) => "tripped",
+    };
+    let mut verdict = recorded.realizability;
+    if status != "completed" {
+        verdict = verdict.stopped(status);
+    }
+    let nan = Criteria {
+        j1_ms: f64::NAN,
+        j2_pct: f64::NAN,
+        j3_pct: f64::NAN,
+        j4_pct: f64::NAN,
+        j5_pct: f64::NAN,
+        j6_pct: f64::NAN,
+        j7_pct: f64::NAN,
+        j8_pct: f64::NAN,
+        j9_pct: f64::NAN,
+    };
+    BenchmarkRun {
+        case: sc.case,
+        record: sc.record.clone(),
+        compensator: kind.name(),
+        plant,
+        parameters: [
+            p.beta1_per_s,
+            p.beta2_per_s2,
+            p.a3_per_s,
+            p.specimen.stiffness_kn_per_mm,
+        ],
+        seed,
+        status,
+        ticks,
+        criteria: recorded.benchmark.unwrap_or(nan),
+        realizable: verdict.realizable,
+        reason: verdict.reason,
+        clipped_ticks: verdict.clipped_ticks,
+        peak_force_kn: verdict.peak_force_kn,
+    }
+}
+
+/// Runs a study over `scenarios` on `jobs` threads; `progress` is called once per finished run. The
+/// result does not depend on `jobs`: every run has its own seed and the runs keep a fixed order.
+pub fn run_study(
+    scenarios: &[Scenario],
+    study: &Study,
+    jobs: usize,
+    progress: &(dyn Fn() + Sync),
+) -> Result<StudyResult, String> {
+    let mut work = Vec::new();
+    for (si, _) in scenarios.iter().enumerate() {
+        for &kind in &study.compensators {
+            for i in 0..=study.n {
+                let (plant, p) = match i {
+                    0 => (Plant::Nominal, PlantParameters::nominal()),
+                    i => {
+                        let s = plant_seed(study.seed, i);
+                        (Plant::Perturbed(i), PlantParameters::perturbed(s))
+                    }
+                };
+                work.push((si, kind, plant, p, plant_seed(study.seed, i)));
+            }
+        }
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| e.to_string())?;
+    let runs: Vec<BenchmarkRun> = pool.install(|| {
+        work.par_iter()
+            .map(|(si, kind, plant, p, seed)| {
+                let r = run_one(&scenarios[*si], *plant, p, *kind, *seed);
+                progress();
+                r
+            })
+            .collect()
+    });
+    let mut table = Vec::new();
+    for sc in scenarios {
+        for &kind in &study.compensators {
+            let of = |r: &&BenchmarkRun| {
+                r.case == sc.case && r.record == sc.record && r.compensator == kind.name()
+            };
+            let nominal = runs.iter().filter(of).find(|r| r.plant == Plant::Nominal);
+            let perturbed: Vec<&BenchmarkRun> = runs
+                .iter()
+                .filter(of)
+                .filter(|r| r.plant != Plant::Nominal)
+                .collect();
+            let done: Vec<&&BenchmarkRun> = perturbed
+                .iter()
+                .filter(|r| r.status == "completed")
+                .collect();
+            let per = std::array::from_fn(|j| {
+                spread(
+                    &done
+                        .iter()
+                        .map(|r| r.criteria.values()[j])
+                        .collect::<Vec<_>>(),
+                )
+            });
+            table.push(Row {
+                case: sc.case,
+                record: sc.record.clone(),
+                compensator: kind.name(),
+                nominal: nominal
+                    .filter(|r| r.status == "completed")
+                    .map(|r| r.criteria.values()),
+                nominal_realizable: nominal.is_some_and(|r| r.realizable),
+                perturbed: per,
+                completed: done.len(),
+                runs: perturbed.len(),
+                realizable: perturbed.iter().filter(|r| r.realizable).count(),
+            });
+        }
+    }
+    Ok(StudyResult {
+        n: study.n,
+        seed: study.seed,
+        table,
+        runs,
+    })
+}
+
+/// One statistic of a [`Spread`].
+type SpreadField = fn(&Spread) -> f64;
+
+/// A criterion in a table cell, to the benchmark's rounding (0.1 ms, 0.01 %).
+fn cell(v: f64, j: usize) -> String {
+    match (v.is_finite(), j) {
+        (false, _) => "–".into(),
+        (true, 0) => format!("{v:.1}"),
+        (true, _) => format!("{v:.2}"),
+    }
+}
+
+impl StudyResult {
+    /// The table as Markdown: per case and record, each compensator's nominal run and the mean,
+    /// std, min and max over the completed perturbed runs.
+    pub fn markdown(&self) -> String {
+        let mut md = String::new();
+        let _ = writeln!(
+            md,
+            "J1 in ms, J2-J9 in %; the nominal plant and {} perturbed plants (seed {}), each with its \
+             realizability verdict (converter range, 8.9 kN actuator capacity).\n",
+            self.n, self.seed
+        );
+        let mut last = None;
+        for r in &self.table {
+            if last != Some((r.case, &r.record)) {
+                let _ = writeln!(md, "\n### Case {}, {}\n", r.case, r.record);
+                let _ = writeln!(
+                    md,
+                    "| compensator | plant | J1 | J2 | J3 | J4 | J5 | J6 | J7 | J8 | J9 | realizable |"
+                );
+                let _ = writeln!(md, "|---|---|{}", "---:|".repeat(9) + "---|");
+                last = Some((r.case, &r.record));
+            }
+            let nominal = match &r.nominal {
+                Some(v) => (0..9)
+                    .map(|j| cell(v[j], j))
+                    .collect::<Vec<_>>()
+                    .join(" | "),
+                None => ["diverged"; 9].join(" | "),
+            };
+            let _ = writeln!(
+                md,
+                "| {} | nominal | {nominal} | {} |",
+                r.compensator,
+                if r.nominal_realizable { "yes" } else { "no" }
+            );
+            let rows: [(&str, SpreadField); 4] = [
+                ("mean", |s| s.mean),
+                ("std", |s| s.std),
+                ("min", |s| s.min),
+                ("max", |s| s.max),
+            ];
+            for (name, f) in rows {
+                let vals = (0..9)
+                    .map(|j| cell(f(&r.perturbed[j]), j))
+                    .collect::<Vec<_>>()
+                    .join(" | ");
+                let tail = if name == "mean" {
+                    format!("{} of {} ({} completed)", r.realizable, r.runs, r.completed)
+                } else {
+                    String::new()
+                };
+                let _ = writeln!(
+                    md,
+                    "| {} | {name} of {} | {vals} | {tail} |",
+                    r.compensator, r.completed
+                );
+            }
+        }
+        md
+    }
+
+    /// Every run as CSV, one line each.
+    pub fn runs_csv(&self) -> String {
+        let mut s = String::from(
+            "case,record,compensator,plant,beta1_per_s,beta2_per_s2,a3_per_s,ke_kn_per_mm,seed,status,ticks,j1_ms,j2_pct,j3_pct,j4_pct,j5_pct,j6_pct,j7_pct,j8_pct,j9_pct,realizable,clipped_ticks,peak_force_kn\n",
+        );
+        for r in &self.runs {
+            let plant = match r.plant {
+                Plant::Nominal => "nominal".to_string(),
+                Plant::Perturbed(i) => i.to_string(),
+            };
+            let p = r.parameters;
+            let j = r.criteria.values();
+            let _ = writeln!(
+                s,
+                "{},{},{},{plant},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                r.case,
+                r.record,
+                r.compensator,
+                p[0],
+                p[1],
+                p[2],
+                p[3],
+                r.seed,
+                r.status,
+                r.ticks,
+                j[0],
+                j[1],
+                j[2],
+                j[3],
+                j[4],
+                j[5],
+                j[6],
+                j[7],
+                j[8],
+                r.realizable,
+                r.clipped_ticks,
+                r.peak_force_kn
+            );
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn spread_of_a_small_set_ignores_what_is_not_finite() {
+        let s = spread(&[1.0, 2.0, 3.0, 10.0, f64::NAN]);
+        assert_eq!((s.mean, s.min, s.max), (4.0, 1.0, 10.0));
+        assert!((s.std - ((9.0f64 + 4.0 + 1.0 + 36.0) / 3.0).sqrt()).abs() < 1e-12);
+        assert!(spread(&[f64::NAN]).mean.is_nan());
+    }
+
+    fn case1() -> Config {
+        Config::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/benchmark-case1.toml"
+        )))
+        .unwrap()
+    }
+
+    #[test]
+    fn a_study_gives_the_same_table_on_any_number_of_threads_and_scores_every_plant() {
+        let mut c = case1();
+        c.test.duration_s = Some(7.0);
+        let ag = rths_model::simulation::ground_motion(&c).unwrap();
+        let sc = [Scenario {
+            case: 1,
+            record: "elcentro".into(),
+            config: c,
+            ag,
+        }];
+        let study = Study {
+            n: 2,
+            compensators: vec![CompensatorKind::None, CompensatorKind::Iff],
+            seed: 5,
+        };
+        let one = run_study(&sc, &study, 1, &|| ()).unwrap();
+        let two = run_study(&sc, &study, 2, &|| ()).unwrap();
+        assert_eq!(one.runs.len(), 6);
+        for (a, b) in one.runs.iter().zip(&two.runs) {
+            assert_eq!(a.criteria, b.criteria);
+        }
+        // The perturbed plants differ from the nominal one and from each other.
+        let p: Vec<[f64; 4]> = one.runs[..3].iter().map(|r| r.parameters).collect();
+        assert!(p[0] != p[1] && p[1] != p[2]);
+        // IFF tracks better than nothing on every plant.
+        for (none, iff) in one.runs[..3].iter().zip(&one.runs[3..]) {
+            assert!(
+                iff.criteria.j2_pct < none.criteria.j2_pct,
+                "{none:?} {iff:?}"
+            );
+            assert!(iff.criteria.j1_ms < none.criteria.j1_ms);
+        }
+        let md = one.markdown();
+        assert!(
+            md.contains("| iff | nominal |") && md.contains("| none | max of "),
+            "{md}"
+        );
+        assert_eq!(one.runs_csv().lines().count(), 7);
+        assert_eq!(one.table[1].runs, 2);
+    }
+
+    #[test]
+    fn a_plant_goes_into_the_rig_and_the_partition_alike() {
+        let base = case1();
+        let p = PlantParameters::perturbed(plant_seed(0, 3));
+        let c = with_plant(&base, &p);
+        let back = PlantParameters::of_config(&c);
+        assert_eq!(back.beta1_per_s, p.beta1_per_s);
+        assert_eq!(back.beta2_per_s2, p.beta2_per_s2);
+        assert_eq!(back.a3_per_s, p.a3_per_s);
+        assert_eq!(
+            back.specimen.stiffness_kn_per_mm,
+            p.specimen.stiffness_kn_per_mm
+        );
+        assert_eq!(
+            back.specimen.damping_kn_s_per_mm,
+            p.specimen.damping_kn_s_per_mm
+        );
+        assert!(
+            (back.specimen.mass_kn_s2_per_mm / p.specimen.mass_kn_s2_per_mm - 1.0).abs() < 1e-12
+        );
+        assert_eq!(
+            c.substructure.specimen_stiffness_kn_per_mm,
+            p.specimen.stiffness_kn_per_mm
+        );
+        // The nominal plant is the config's own (to the config's printed digits).
+        let nominal = PlantParameters::of_config(&base);
+        let want = PlantParameters::nominal();
+        assert!((nominal.a1_beta0 / want.a1_beta0 - 1.0).abs() < 1e-12);
+        assert!(
+            (nominal.specimen.damping_kn_s_per_mm / want.specimen.damping_kn_s_per_mm - 1.0).abs()
+                < 1e-12
+        );
+        assert_ne!(plant_seed(0, 1), plant_seed(1, 1));
+    }
+}

@@ -1,0 +1,122 @@
+//! `rths benchmark`: the RTHS benchmark study (docs/model.md §8): building cases × records, the nominal
+//! and N perturbed plants, each compensator, J1-J9 with the realizability verdict of every run.
+
+use crate::error::ToolError;
+use rths_model::config::{CompensatorKind, Config};
+use rths_studies::benchmark::{Scenario, Study, run_study};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// The options of `rths benchmark`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The directory of the case configs benchmark-case1.toml … benchmark-case4.toml.
+    #[arg(long, default_value = "configs")]
+    pub configs: PathBuf,
+    /// Building cases, 1 to 4.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3,4")]
+    pub cases: Vec<u8>,
+    /// Records (CSV or PEER .AT2), each at the configs' intensity (default: the configs' own, El
+    /// Centro 1940 NS).
+    #[arg(long, value_delimiter = ',')]
+    pub records: Vec<PathBuf>,
+    /// Compensators, run on the same plants.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_parser = rths_runtime::cli::choice::<CompensatorKind>(),
+        default_value = "none,iff,ambc"
+    )]
+    pub compensators: Vec<CompensatorKind>,
+    /// Perturbed plants per case and record (besides the nominal one).
+    #[arg(long, default_value_t = 20)]
+    pub n: usize,
+    /// Seed of the plants and the noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Run only the first SECONDS of each record.
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Output directory for runs.csv, table.md and table.json.
+    #[arg(long, default_value = "runs/benchmark")]
+    pub out: PathBuf,
+}
+
+/// The name of a record in the table: its file name without the extension.
+fn record_name(p: &std::path::Path) -> String {
+    p.file_stem()
+        .map_or_else(|| p.display().to_string(), |s| s.to_string_lossy().into())
+}
+
+/// Runs the study, writes runs.csv, table.md and table.json, prints the table.
+pub fn run(a: &Args) -> Result<(), ToolError> {
+    if let Some(c) = a.cases.iter().find(|c| !(1..=4).contains(*c)) {
+        return Err(ToolError::Usage(format!(
+            "--cases: {c} is not a building case of the benchmark (1 to 4)"
+        )));
+    }
+    let mut scenarios = Vec::new();
+    for &case in &a.cases {
+        let path = a.configs.join(format!("benchmark-case{case}.toml"));
+        let base = Config::load(&path)?;
+        if !base.partition.is_displacement() {
+            return Err(ToolError::Usage(format!(
+                "{}: not a displacement-based test ([partition] kind = \"displacement\")",
+                path.display()
+            )));
+        }
+        let records = match a.records.is_empty() {
+            true => vec![base.ground_motion.record.clone()],
+            false => a.records.clone(),
+        };
+        for record in records {
+            let mut c = base.clone();
+            c.ground_motion.record = rths_model::config::absolute(&record);
+            if let Some(d) = a.duration {
+                c.test.duration_s = Some(d);
+            }
+            c.validate()?;
+            let ag = rths_model::simulation::ground_motion(&c)?;
+            scenarios.push(Scenario {
+                case,
+                record: record_name(&record),
+                config: c,
+                ag,
+            });
+        }
+    }
+    let study = Study {
+        n: a.n,
+        compensators: a.compensators.clone(),
+        seed: a.seed,
+    };
+    let jobs = crate::worker_threads(a.jobs);
+    let total = (scenarios.len() * a.compensators.len() * (a.n + 1)) as u64;
+    let bar = crate::progress::Progress::new(total, "runs");
+    let start = Instant::now();
+    let result = run_study(&scenarios, &study, jobs, &|| bar.inc()).map_err(ToolError::Study)?;
+    bar.finish();
+    let wall = start.elapsed().as_secs_f64();
+    let md = result.markdown() + &format!("\n{total} runs in {wall:.1} s on {jobs} thread(s).\n");
+    let write = |name: &str, text: &str| {
+        let path = a.out.join(name);
+        std::fs::write(&path, text).map_err(ToolError::io(format!("write {}", path.display())))
+    };
+    std::fs::create_dir_all(&a.out)
+        .map_err(ToolError::io(format!("create {}", a.out.display())))?;
+    write("runs.csv", &result.runs_csv())?;
+    write("table.md", &md)?;
+    let json = serde_json::json!({
+        "n": result.n, "seed": result.seed, "jobs": jobs, "wall_time_s": wall,
+        "table": result.table, "runs": result.runs,
+    });
+    write(
+        "table.json",
+        &(serde_json::to_string_pretty(&json).expect("serialises") + "\n"),
+    )?;
+    print!("{md}");
+    Ok(())
+}

@@ -4,7 +4,8 @@
 
 mod common;
 use common::{
-    bin_dir, config, json, logs, rths, run_sh, run_sh_command, send_signal, stderr, wait_for_ticks,
+    bin_dir, config, json, logs, root, rths, run_sh, run_sh_command, send_signal, stderr,
+    wait_for_ticks, write_config,
 };
 use rths_model::config::{Config, FaultStage, RigKind};
 use std::process::Command;
@@ -74,6 +75,73 @@ fn three_processes_reproduce_the_offline_samples_byte_for_byte() {
             assert_eq!(rt[key], off[key], "{kind}: {key}");
         }
         assert_eq!(rt["stop_reason"], "completed");
+        // A force-based summary has no J1-J9.
+        assert!(rt.get("benchmark").is_none() && off.get("benchmark").is_none());
+    }
+}
+
+#[test]
+fn a_displacement_based_test_through_three_processes_reproduces_the_offline_samples() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let mut c = Config::load(&root().join("configs/benchmark-case1.toml")).unwrap();
+    let r = &mut c.realtime;
+    r.priorities = [0, 0, 0];
+    r.lock_memory = false;
+    r.hold_dma_latency = false;
+    let cfg = write_config(dir.path(), "case1.toml", &c);
+    for kind in ["iff", "ambc"] {
+        let out = dir.path().join(format!("rt-{kind}"));
+        let args = [
+            &cfg,
+            "--compensator",
+            kind,
+            "--duration",
+            "7",
+            "--seed",
+            "3",
+        ];
+        let o = run_sh(
+            &[
+                &args[..],
+                &["--pacing", "free", "--out", out.to_str().unwrap()],
+            ]
+            .concat(),
+            &format!("disp{kind}_"),
+        );
+        assert!(
+            o.status.success(),
+            "{kind}: run.sh failed: {}\n{}",
+            String::from_utf8_lossy(&o.stderr),
+            logs(&out)
+        );
+        let offline = dir.path().join(format!("off-{kind}"));
+        let s = rths(
+            &[
+                &["simulate", "--config"],
+                &args[..],
+                &["--out", offline.to_str().unwrap()],
+            ]
+            .concat(),
+        );
+        assert!(s.status.success(), "{}", stderr(&s));
+        let (a, b) = (
+            std::fs::read(out.join("samples.csv")).unwrap(),
+            std::fs::read(offline.join("samples.csv")).unwrap(),
+        );
+        assert!(a.len() > 28_000 * 13, "{kind}: samples.csv too short");
+        assert!(
+            a == b,
+            "{kind}: three-process samples differ from rths simulate"
+        );
+        let (rt, off) = (
+            json(&out.join("summary.json")),
+            json(&offline.join("summary.json")),
+        );
+        // J1-J9 in both summaries, the same; the target moved (El Centro starts at 5 s).
+        assert!(rt["benchmark"]["j4_pct"].as_f64().unwrap() > 0.0, "{rt}");
+        assert_eq!(rt["benchmark"], off["benchmark"], "{kind}");
+        assert_eq!(rt["j2_pct"], off["j2_pct"], "{kind}");
     }
 }
 

@@ -244,4 +244,53 @@ mod tests {
         let e = BuildingCase::read(dir.path(), 2).unwrap_err().to_string();
         assert!(e.contains("case2_M.csv"), "{e}");
     }
+
+    #[test]
+    fn uncompensated_the_continuous_benchmark_loop_is_unstable_in_every_case() {
+        // The numerical substructure driven by the actuator force, the plant by DOF 1's displacement:
+        // no compensator, no sampling. The ~12 ms lag of the plant destabilises every case.
+        let plant = super::super::plant::PlantParameters::nominal();
+        let (ap, bp) = plant.state_space(false);
+        for case in CASES {
+            let c = BuildingCase::read(&data_dir(), case).unwrap();
+            let (a, b) = Partition::new(&c, &Specimen::nominal())
+                .state_space()
+                .unwrap();
+            let (n, m) = (a.nrows(), ap.nrows());
+            let mut cl = DMatrix::<f64>::zeros(n + m, n + m);
+            cl.view_mut((0, 0), (n, n)).copy_from(&a);
+            for r in 0..n {
+                cl[(r, n + 2)] = b[(r, 1)]; // f = F, the plant's force state
+            }
+            for r in 0..m {
+                for k in 0..m {
+                    cl[(n + r, n + k)] = ap[(r, k)];
+                }
+                cl[(n + r, 0)] = bp[(r, 0)]; // u = x_1 of the substructure
+            }
+            let growth = cl
+                .complex_eigenvalues()
+                .iter()
+                .map(|l| l.re)
+                .fold(f64::NEG_INFINITY, f64::max);
+            eprintln!("case {case}: largest real part {growth:.3} 1/s");
+            assert!(growth > 0.0, "case {case}: {growth}");
+            // Without the plant's lag (x = x_t exactly, f = the specimen's ce·ẋ + ke·x) it is close to
+            // the reference structure, which is stable.
+            let sp = Specimen::nominal();
+            let (ce, ke) = (sp.damping_kn_s_per_mm, sp.stiffness_kn_per_mm);
+            let mut exact = a.clone();
+            for r in 0..n {
+                exact[(r, 0)] += b[(r, 1)] * ke;
+                exact[(r, DOFS)] += b[(r, 1)] * ce;
+            }
+            // me·ẍ1 is left out here (it would make the system implicit); its share is small.
+            let stable = exact
+                .complex_eigenvalues()
+                .iter()
+                .map(|l| l.re)
+                .fold(f64::NEG_INFINITY, f64::max);
+            assert!(stable < 0.0, "case {case}: {stable}");
+        }
+    }
 }

@@ -351,3 +351,61 @@ fn identify_drives_the_rig_the_config_names_and_finds_the_same_model_through_udp
     assert!(o.status.success(), "--rig virtual: {}", stderr(&o));
     assert_eq!(over_udp, std::fs::read_to_string(in_process).unwrap());
 }
+
+#[test]
+fn benchmark_writes_the_j1_to_j9_table_of_every_case_compensator_and_plant() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bench");
+    let o = rths(&[
+        "benchmark",
+        "--cases",
+        "1,4",
+        "--n",
+        "2",
+        "--compensators",
+        "none,iff",
+        "--duration",
+        "7",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = std::fs::read_to_string(out.join("table.md")).unwrap();
+    assert!(md.contains("### Case 1, elcentro_1940_ns") && md.contains("### Case 4"));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+    let table = json["table"].as_array().unwrap();
+    assert_eq!(table.len(), 4); // 2 cases x 2 compensators
+    for row in table {
+        assert_eq!(row["runs"], 2);
+        assert_eq!(row["nominal"].as_array().unwrap().len(), 9);
+    }
+    // One line per run (2 cases x 2 compensators x 3 plants) and a header.
+    let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 13);
+    assert!(json["runs"][0]["reason"].as_str().unwrap().contains("kN"));
+}
+
+#[test]
+fn benchmark_refuses_a_case_it_does_not_have_and_a_force_based_config_dir() {
+    let o = rths(&["benchmark", "--cases", "5"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains('5'));
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("benchmark-case1.toml"),
+        std::fs::read_to_string(common::root().join("configs/paper.toml"))
+            .unwrap()
+            .replace("../data/", &format!("{}/data/", common::root().display())),
+    )
+    .unwrap();
+    let o = rths(&[
+        "benchmark",
+        "--cases",
+        "1",
+        "--configs",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("displacement"), "{}", stderr(&o));
+}

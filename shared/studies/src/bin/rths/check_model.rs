@@ -19,6 +19,11 @@ pub struct Args {
 /// Prints the checks of the config and draws the Bode plot if asked.
 pub fn run(a: &Args) -> Result<(), ToolError> {
     let config = Config::load(&a.config)?;
+    if config.partition.is_displacement() {
+        // The force-based checks (spring, Eq 10, the target-force rule) do not apply.
+        print!("{}", displacement_report(&config));
+        return Ok(());
+    }
     print!("{}", ModelCheck::new(&config).report());
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).map_err(ToolError::io(format!("create {}", dir.display())))?;
@@ -26,4 +31,78 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         println!("\nBode plot: {}", dir.join("bode.png").display());
     }
     Ok(())
+}
+
+/// The checks of a displacement-based config (docs/model.md §8): the reference, the partition, the
+/// benchmark plant stepped against its transfer function, the compensators' model.
+fn displacement_report(c: &Config) -> String {
+    use rths_model::benchmark::{DisplacementPlant, PlantParameters};
+    use rths_model::structure::Structure;
+    use rths_model::substructure::DisplacementSubstructure;
+    use rths_model::transfer::TransferFunction;
+    use std::fmt::Write as _;
+    let mut r = String::new();
+    let s = Structure::from_section(&c.structure);
+    let f: Vec<String> = s
+        .natural_frequencies_hz()
+        .iter()
+        .map(|f| format!("{f:.3}"))
+        .collect();
+    let i = c.structure.interface();
+    let _ = writeln!(
+        r,
+        "Displacement-based test. Reference structure: {} DOFs, specimen at DOF {}; natural frequencies [Hz]: {}",
+        s.dofs(),
+        i + 1,
+        f.join(" ")
+    );
+    let ns = DisplacementSubstructure::new(c);
+    let [me, ce, ke] = ns.specimen;
+    let back = |a: &nalgebra::DMatrix<f64>, v: f64, full: &nalgebra::DMatrix<f64>| {
+        let mut a = a.clone();
+        a[(i, i)] += v;
+        (a - full).amax() / full.amax()
+    };
+    let _ = writeln!(
+        r,
+        "Numerical substructure (MN, CN, KN) + specimen (me {me:e}, ce {ce:e}, ke {ke}) = reference M, C, K: \
+         largest relative mismatch {:.1e}, {:.1e}, {:.1e}",
+        back(&ns.mn, me, &s.m),
+        back(&ns.cn, ce, &s.c),
+        back(&ns.kn, ke, &s.k)
+    );
+    let p = PlantParameters::of_config(c);
+    let plant = DisplacementPlant::new(&p, c.dt(), c.test.integrator);
+    let tf = p.transfer_function();
+    let iff = &c.compensator.iff;
+    let model = TransferFunction::new(vec![iff.model_gain], iff.model_denominator.to_vec());
+    let _ = writeln!(
+        r,
+        "\nBenchmark plant x/u (force limit {} kN): stepped at {} Hz, its transfer function, the IFF model",
+        p.force_limit_kn, c.test.fs_hz
+    );
+    let _ = writeln!(
+        r,
+        "  f [Hz]   |stepped|  phase [°]      |TF|  phase [°]   |model|  phase [°]"
+    );
+    for f in [0.1, 1.0, 2.0, 5.0, 10.0, 15.0, 20.0] {
+        let (d, g, m) = (plant.response_at_hz(f), tf.at_hz(f), model.at_hz(f));
+        let _ = writeln!(
+            r,
+            "  {f:6.2}  {:9.4}  {:9.2}  {:9.4}  {:9.2}  {:8.4}  {:9.2}",
+            d.norm(),
+            d.arg().to_degrees(),
+            g.norm(),
+            g.arg().to_degrees(),
+            m.norm(),
+            m.arg().to_degrees()
+        );
+    }
+    let a = rths_model::compensator::a_ini_of(c);
+    let _ = writeln!(
+        r,
+        "\nAMBC A_ini = [{:.6}, {:.4e}, {:.4e}, {:.4e}]",
+        a[0], a[1], a[2], a[3]
+    );
+    r
 }

@@ -190,17 +190,41 @@ pub fn identify_rig(
     Ok(fit(&input, &output, fs, chirp))
 }
 
+/// Identifies `rig` with a chirp and gives both fits: the frequency-domain one of [`identify_rig`] and
+/// its output-error refinement ([`refine_three_poles_output_error`], None when it cannot start).
+pub fn identify_rig_both(
+    config: &Config,
+    chirp: &Chirp,
+    rig: &mut dyn Rig,
+) -> Result<(Identified, Option<Identified>), RigFault> {
+    let fs = config.test.fs_hz;
+    let input = chirp_signal(chirp, fs);
+    let output = drive(rig, &input)?;
+    let first = fit(&input, &output, fs, chirp);
+    let refined =
+        refine_three_poles_output_error(&input, &output, fs, &first.model).map(|m| Identified {
+            fit_pct: fit_pct(&m, &input, &output, fs),
+            model: m,
+        });
+    Ok((first, refined))
+}
+
 /// The 3-pole model of a chirp's response and its time-domain fit.
 fn fit(input: &[f64], output: &[f64], fs: f64, chirp: &Chirp) -> Identified {
     let model = fit_three_poles(input, output, fs, chirp.f0_hz, chirp.f1_hz);
-    let predicted = simulate_model(&model, input, fs);
+    Identified {
+        fit_pct: fit_pct(&model, input, output, fs),
+        model,
+    }
+}
+
+/// The time-domain fit of `model`'s simulated response to the measured `output`, %.
+fn fit_pct(model: &TransferFunction, input: &[f64], output: &[f64], fs: f64) -> f64 {
+    let predicted = simulate_model(model, input, fs);
     let mean = output.iter().sum::<f64>() / output.len() as f64;
     let centred: Vec<f64> = output.iter().map(|y| y - mean).collect();
     let shifted: Vec<f64> = predicted.iter().map(|y| y - mean).collect();
-    Identified {
-        model,
-        fit_pct: 100.0 - nrmse_pct(&shifted, &centred),
-    }
+    100.0 - nrmse_pct(&shifted, &centred)
 }
 
 /// The `[compensator.iff]` section of an identification, as TOML with its fit and IFF taps in a
@@ -337,6 +361,33 @@ pub fn fit_three_poles_output_error(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn shipped(name: &str) -> Config {
+        Config::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/{name}")),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn the_output_error_refinement_fits_both_plants_better_than_the_frequency_fit() {
+        let chirp = Chirp {
+            duration_s: 30.0,
+            ..Chirp::default()
+        };
+        for (name, at_least) in [("paper.toml", 99.9), ("benchmark-case1.toml", 96.0)] {
+            let c = shipped(name);
+            let mut rig = rths_model::rig::virtual_rig(&c);
+            let (first, refined) = identify_rig_both(&c, &chirp, rig.as_mut()).unwrap();
+            let refined = refined.unwrap();
+            eprintln!(
+                "{name}: frequency fit {:.3} %, output error {:.3} %",
+                first.fit_pct, refined.fit_pct
+            );
+            assert!(refined.fit_pct >= first.fit_pct, "{name}");
+            assert!(refined.fit_pct > at_least, "{name}: {}", refined.fit_pct);
+        }
+    }
 
     #[test]
     fn a_known_third_order_model_is_recovered() {

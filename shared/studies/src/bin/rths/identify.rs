@@ -2,7 +2,7 @@
 
 use crate::error::ToolError;
 use rths_model::config::{Config, RigKind};
-use rths_studies::identify::{Chirp, identified_toml, identify_rig};
+use rths_studies::identify::{Chirp, identified_toml, identify_rig, identify_rig_both};
 use std::path::PathBuf;
 
 /// The options of `rths identify`.
@@ -24,6 +24,10 @@ pub struct Args {
     #[arg(long, value_parser = rths_runtime::cli::choice::<RigKind>())]
     rig: Option<RigKind>,
     /// Output directory for identified.toml.
+    /// Also refine the model in the time domain (output error, as MATLAB's `tfest`) and print both
+    /// fits; identified.toml keeps the frequency-domain model.
+    #[arg(long)]
+    output_error: bool,
     #[arg(long, default_value = "runs/identify")]
     out: PathBuf,
 }
@@ -54,12 +58,31 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         amplitude_mm: amplitude,
         ..Default::default()
     };
-    let found = identify_rig(&config, &chirp, rig.as_mut()).map_err(rig_error)?;
+    let (found, refined) = if a.output_error {
+        identify_rig_both(&config, &chirp, rig.as_mut()).map_err(rig_error)?
+    } else {
+        (
+            identify_rig(&config, &chirp, rig.as_mut()).map_err(rig_error)?,
+            None,
+        )
+    };
     let text = identified_toml(&found, &chirp, &config);
     std::fs::create_dir_all(&a.out)
         .map_err(ToolError::io(format!("create {}", a.out.display())))?;
     std::fs::write(a.out.join("identified.toml"), &text)
         .map_err(ToolError::io("write identified.toml"))?;
     print!("{text}");
+    if a.output_error {
+        match refined {
+            Some(r) => {
+                let m = r.model.monic();
+                println!(
+                    "# output-error refinement: fit {:.3} %: {:.6e} / (s^3 + {:.6e} s^2 + {:.6e} s + {:.6e})",
+                    r.fit_pct, m.num[0], m.den[1], m.den[2], m.den[3]
+                );
+            }
+            None => println!("# output-error refinement: could not start from the model above"),
+        }
+    }
     Ok(())
 }

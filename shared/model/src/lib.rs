@@ -46,6 +46,7 @@ pub mod output;
 pub mod percentiles;
 pub mod realizability;
 pub mod record;
+pub mod record_column;
 pub mod record_reading;
 pub mod rig;
 pub mod safety;

@@ -105,6 +105,17 @@ impl Clone for StretchFft {
 }
 
 impl StretchFft {
+    /// A plan of `n` points and its scratch, made and touched now rather than when the first stretch
+    /// of that length closes.
+    fn planned(n: usize) -> Self {
+        let plan = FftPlanner::<f64>::new().plan_fft_forward(n);
+        let scratch = vec![Complex::new(0.0, 0.0); plan.get_inplace_scratch_len()];
+        StretchFft {
+            plan: Some(plan),
+            scratch,
+        }
+    }
+
     /// The sums of the stretch `i` (target) and `o` (measured), the same length, transformed in place
     /// (the spectra are left in them). The same FFT as `Fft::process`, whose scratch is zeroed too.
     fn sums(&mut self, i: &mut [Complex<f64>], o: &mut [Complex<f64>], fs_hz: f64) -> SpectralSums {
@@ -166,8 +177,11 @@ pub struct Accumulator {
     noise: f64,
     peak_f_t: f64,
     peak_x_p: f64,
+    /// The stretch's two signals, as the complex buffers their FFTs work in; `filled` ticks of each
+    /// are the stretch so far.
     stretch_t: Vec<Complex<f64>>,
     stretch_p: Vec<Complex<f64>>,
+    filled: usize,
     fft: StretchFft,
     spectral: SpectralSums,
 }
@@ -205,7 +219,8 @@ pub struct Evaluation {
 }
 
 impl Accumulator {
-    /// An empty accumulator for a test at `fs_hz`; all its memory is allocated here.
+    /// An empty accumulator for a test at `fs_hz` whose stretch grows as ticks come and whose FFT is
+    /// planned when a stretch closes: for studies, whose runs are short and many.
     pub fn new(fs_hz: f64) -> Self {
         Accumulator {
             fs_hz,
@@ -220,10 +235,25 @@ impl Accumulator {
             noise: 0.0,
             peak_f_t: 0.0,
             peak_x_p: 0.0,
-            stretch_t: Vec::with_capacity(FEI_STRETCH_TICKS),
-            stretch_p: Vec::with_capacity(FEI_STRETCH_TICKS),
+            stretch_t: Vec::new(),
+            stretch_p: Vec::new(),
+            filled: 0,
             fft: StretchFft::default(),
             spectral: SpectralSums::default(),
+        }
+    }
+
+    /// An empty accumulator for a test at `fs_hz` holding, from the start, all the memory a test of
+    /// any length takes: a whole stretch of both signals (8 MiB, touched) and the FFT plan and
+    /// scratch of a whole stretch (about 8 MiB more). A 41 s test then takes what an hour takes.
+    /// Only the last stretch of a test, shorter than a whole one, is planned when it closes (after
+    /// the test), the whole stretch's plan dropped first.
+    pub fn preallocated(fs_hz: f64) -> Self {
+        Accumulator {
+            stretch_t: vec![Complex::new(0.0, 0.0); FEI_STRETCH_TICKS],
+            stretch_p: vec![Complex::new(0.0, 0.0); FEI_STRETCH_TICKS],
+            fft: StretchFft::planned(FEI_STRETCH_TICKS),
+            ..Accumulator::new(fs_hz)
         }
     }
 
@@ -242,21 +272,30 @@ impl Accumulator {
         self.noise += n * n;
         self.peak_f_t = self.peak_f_t.max(s.f_t.abs());
         self.peak_x_p = self.peak_x_p.max(s.x_p.abs());
-        self.stretch_t.push(Complex::new(s.x_t, 0.0));
-        self.stretch_p.push(Complex::new(s.x_p, 0.0));
-        if self.stretch_t.len() == FEI_STRETCH_TICKS {
+        let (t, p) = (Complex::new(s.x_t, 0.0), Complex::new(s.x_p, 0.0));
+        if self.filled < self.stretch_t.len() {
+            self.stretch_t[self.filled] = t;
+            self.stretch_p[self.filled] = p;
+        } else {
+            self.stretch_t.push(t);
+            self.stretch_p.push(p);
+        }
+        self.filled += 1;
+        if self.filled == FEI_STRETCH_TICKS {
             self.close_stretch();
         }
     }
 
     fn close_stretch(&mut self) {
-        if !self.stretch_t.is_empty() {
-            let sums = self
-                .fft
-                .sums(&mut self.stretch_t, &mut self.stretch_p, self.fs_hz);
+        let n = self.filled;
+        if n > 0 {
+            let sums = self.fft.sums(
+                &mut self.stretch_t[..n],
+                &mut self.stretch_p[..n],
+                self.fs_hz,
+            );
             self.spectral.add(&sums);
-            self.stretch_t.clear();
-            self.stretch_p.clear();
+            self.filled = 0;
         }
     }
 
@@ -364,7 +403,39 @@ mod tests {
         let (fs, n) = (4096.0, 2 * FEI_STRETCH_TICKS + 5000);
         let x = band_limited(n, fs);
         let y: Vec<f64> = (0..n).map(|k| 0.9 * x[k.saturating_sub(7)]).collect();
-        let mut acc = Accumulator::new(fs);
+        let mut sums = SpectralSums::default();
+        for (t, m) in x.chunks(FEI_STRETCH_TICKS).zip(y.chunks(FEI_STRETCH_TICKS)) {
+            sums.add(&SpectralSums::of(t, m, fs));
+        }
+        let fe = sums.evaluation();
+        // Grown as it goes or preallocated whole at the start: the same bits.
+        for mut acc in [Accumulator::new(fs), Accumulator::preallocated(fs)] {
+            for k in 0..n {
+                acc.add(&TickSignals {
+                    x_t: x[k],
+                    x_p: y[k],
+                    ..TickSignals::default()
+                });
+            }
+            let e = acc.finish();
+            assert_eq!(e.ticks, n);
+            assert_eq!(e.metrics.tau_d_ms.to_bits(), (1e3 * fe.delay_s).to_bits());
+            assert_eq!(e.metrics.fei_amplitude.to_bits(), fe.amplitude.to_bits());
+            assert!(
+                e.metrics.tau_d_ms > 1.0,
+                "a delay of 7 ticks: {}",
+                e.metrics.tau_d_ms
+            );
+        }
+    }
+
+    #[test]
+    fn a_preallocated_accumulator_evaluates_a_test_shorter_than_a_stretch_over_its_whole_signal() {
+        // El Centro's case: one stretch, never filled, planned at its own length at the end.
+        let (fs, n) = (4096.0, 40_000);
+        let x = band_limited(n, fs);
+        let y: Vec<f64> = (0..n).map(|k| 0.8 * x[k.saturating_sub(3)]).collect();
+        let mut acc = Accumulator::preallocated(fs);
         for k in 0..n {
             acc.add(&TickSignals {
                 x_t: x[k],
@@ -372,20 +443,10 @@ mod tests {
                 ..TickSignals::default()
             });
         }
-        let mut sums = SpectralSums::default();
-        for (t, m) in x.chunks(FEI_STRETCH_TICKS).zip(y.chunks(FEI_STRETCH_TICKS)) {
-            sums.add(&SpectralSums::of(t, m, fs));
-        }
-        let fe = sums.evaluation();
+        let fe = frequency_evaluation(&x, &y, fs);
         let e = acc.finish();
-        assert_eq!(e.ticks, n);
         assert_eq!(e.metrics.tau_d_ms.to_bits(), (1e3 * fe.delay_s).to_bits());
         assert_eq!(e.metrics.fei_amplitude.to_bits(), fe.amplitude.to_bits());
-        assert!(
-            e.metrics.tau_d_ms > 1.0,
-            "a delay of 7 ticks: {}",
-            e.metrics.tau_d_ms
-        );
     }
 
     #[test]

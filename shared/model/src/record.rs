@@ -2,6 +2,7 @@
 
 use crate::config::AccelUnit;
 use crate::error::InputError;
+use crate::record_column::Column;
 use std::path::{Path, PathBuf};
 
 /// Standard gravity in mm/s².
@@ -19,15 +20,17 @@ pub const PLAUSIBLE_PGA_G: (f64, f64) = (0.05, 3.0);
 /// The largest record file read: ground-motion records are kilobytes to a few MB.
 const MAX_RECORD_BYTES: u64 = 256 << 20;
 
-/// A ground-acceleration record in mm/s² at its own (strictly increasing) times in s.
+/// A ground-acceleration record in mm/s² at its own (strictly increasing) times in s, its samples
+/// held compactly (evenly spaced decimal times in no memory, decimal accelerations in 4 bytes each)
+/// and read back exactly as parsed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Record {
     /// Where it was read from.
     pub source: PathBuf,
     /// Sample times.
-    pub time_s: Vec<f64>,
+    pub time_s: Column,
     /// Ground acceleration.
-    pub accel_mm_s2: Vec<f64>,
+    pub accel_mm_s2: Column,
 }
 
 impl Record {
@@ -103,8 +106,7 @@ impl Record {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(err(Some(4), format!("DT = {dt} must be positive")));
         }
-        // The header's count is only a claim: reserve no more than the text can hold.
-        let mut accel = Vec::with_capacity(npts.min(text.len() / 2));
+        let mut accel = Column::new(G_MM_S2);
         for (i, line) in lines.iter().enumerate().skip(4) {
             for tok in line.split_whitespace() {
                 let a: f64 = tok
@@ -113,7 +115,7 @@ impl Record {
                 if !a.is_finite() {
                     return Err(err(Some(i + 1), format!("acceleration is {a}")));
                 }
-                accel.push(a * G_MM_S2);
+                accel.push(a);
             }
         }
         if accel.len() != npts {
@@ -125,11 +127,20 @@ impl Record {
                 ),
             ));
         }
-        let time_s = (0..npts).map(|k| k as f64 * dt).collect();
+        let time_s = Column::multiples(dt, npts);
         Record::finish(path, time_s, accel)
     }
 
-    fn finish(path: &Path, time_s: Vec<f64>, accel_mm_s2: Vec<f64>) -> Result<Record, InputError> {
+    /// A record of the samples given (times in s, accelerations in mm/s²), unchecked: for tests.
+    pub fn of_samples(source: &Path, time_s: &[f64], accel_mm_s2: &[f64]) -> Record {
+        Record {
+            source: source.to_path_buf(),
+            time_s: Column::of(time_s),
+            accel_mm_s2: Column::of(accel_mm_s2),
+        }
+    }
+
+    fn finish(path: &Path, time_s: Column, accel_mm_s2: Column) -> Result<Record, InputError> {
         let err = |message: String| InputError::Record {
             path: path.to_path_buf(),
             line: None,
@@ -196,7 +207,7 @@ impl Record {
 
     /// Length of the record in s, from its first to its last sample.
     pub fn duration_s(&self) -> f64 {
-        self.time_s[self.time_s.len() - 1] - self.time_s[0]
+        self.time_s.get(self.time_s.len() - 1) - self.time_s.get(0)
     }
 
     /// The record scaled by `scale`, linearly interpolated at t_k = k/fs for every tick within it
@@ -205,17 +216,18 @@ impl Record {
         let span = duration_s.map_or(self.duration_s(), |d| d.min(self.duration_s()));
         // A tiny tolerance keeps the last sample when span·fs is an integer up to rounding.
         let ticks = (span * fs_hz * (1.0 + 1e-12)).floor() as usize + 1;
-        let t0 = self.time_s[0];
+        let (time, accel) = (&self.time_s, &self.accel_mm_s2);
+        let t0 = time.get(0);
         let mut j = 0;
         (0..ticks)
             .map(|k| {
                 let t = t0 + k as f64 / fs_hz;
-                while j + 2 < self.time_s.len() && self.time_s[j + 1] <= t {
+                while j + 2 < time.len() && time.get(j + 1) <= t {
                     j += 1;
                 }
-                let (ta, tb) = (self.time_s[j], self.time_s[j + 1]);
+                let (ta, tb) = (time.get(j), time.get(j + 1));
                 let w = ((t - ta) / (tb - ta)).clamp(0.0, 1.0);
-                scale * (self.accel_mm_s2[j] + w * (self.accel_mm_s2[j + 1] - self.accel_mm_s2[j]))
+                scale * (accel.get(j) + w * (accel.get(j + 1) - accel.get(j)))
             })
             .collect()
     }
@@ -251,21 +263,19 @@ fn parse_at2_header(line: &str) -> Option<(usize, f64)> {
 /// A two-column CSV read one line at a time: the samples so far and where the reading is.
 struct CsvLines<'a> {
     path: &'a Path,
-    units: AccelUnit,
     /// Lines read so far (the 1-based number of the last one).
     line_no: usize,
-    time_s: Vec<f64>,
-    accel: Vec<f64>,
+    time_s: Column,
+    accel: Column,
 }
 
 impl<'a> CsvLines<'a> {
     fn new(path: &'a Path, units: AccelUnit) -> Self {
         CsvLines {
             path,
-            units,
             line_no: 0,
-            time_s: Vec::new(),
-            accel: Vec::new(),
+            time_s: Column::new(1.0),
+            accel: Column::new(units.to_mm_s2()),
         }
     }
 
@@ -309,7 +319,7 @@ impl<'a> CsvLines<'a> {
         if !a.is_finite() {
             return Err(err(i + 1, format!("acceleration is {a}")));
         }
-        if let Some(&last) = self.time_s.last()
+        if let Some(last) = self.time_s.last()
             && t <= last
         {
             return Err(err(
@@ -318,7 +328,8 @@ impl<'a> CsvLines<'a> {
             ));
         }
         self.time_s.push(t);
-        self.accel.push(a * self.units.to_mm_s2());
+        // Held raw, read back as a · units, as it was computed before.
+        self.accel.push(a);
         Ok(())
     }
 
@@ -401,7 +412,7 @@ mod tests {
     #[test]
     fn csv_with_header_is_read_in_mm_s2() {
         let r = csv("time_s,accel_m_s2\n0,0\n0.02,1.5\n0.04,-2\n").unwrap();
-        assert_eq!(r.accel_mm_s2, vec![0.0, 1500.0, -2000.0]);
+        assert_eq!(r.accel_mm_s2.to_vec(), vec![0.0, 1500.0, -2000.0]);
         assert_eq!(r.pga_mm_s2(), 2000.0);
     }
 
@@ -427,8 +438,8 @@ mod tests {
             "PEER\nquake\nACCELERATION TIME SERIES IN UNITS OF G\nNPTS=    4, DT=   .0100 SEC\n{body}"
         );
         let r = Record::parse_at2(Path::new("a.AT2"), &a).unwrap();
-        assert_eq!(r.time_s, vec![0.0, 0.01, 0.02, 0.03]);
-        assert!((r.accel_mm_s2[2] + 0.3 * G_MM_S2).abs() < 1e-9);
+        assert_eq!(r.time_s.to_vec(), vec![0.0, 0.01, 0.02, 0.03]);
+        assert!((r.accel_mm_s2.get(2) + 0.3 * G_MM_S2).abs() < 1e-9);
         let b = format!("PEER\nquake\nunits of g\n    4    0.0100    NPTS, DT\n{body}");
         assert_eq!(
             Record::parse_at2(Path::new("b.at2"), &b).unwrap(),
@@ -437,6 +448,29 @@ mod tests {
                 ..r
             }
         );
+    }
+
+    #[test]
+    fn the_el_centro_csv_is_held_with_no_memory_for_its_times_and_reads_back_as_parsed() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/elcentro_1940_ns.csv");
+        let r = Record::load(&path, AccelUnit::MPerS2).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let rows: Vec<(f64, f64)> = text
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let (t, a) = l.split_once(',').unwrap();
+                (t.parse().unwrap(), a.parse::<f64>().unwrap() * 1000.0)
+            })
+            .collect();
+        assert_eq!(r.time_s.len(), rows.len());
+        for (i, (t, a)) in rows.iter().enumerate() {
+            assert_eq!(r.time_s.get(i).to_bits(), t.to_bits(), "time {i}");
+            assert_eq!(r.accel_mm_s2.get(i).to_bits(), a.to_bits(), "accel {i}");
+        }
+        assert_eq!(r.time_s.heap_bytes(), 0);
+        // Its accelerations have 17 significant digits: no short decimals, 8 bytes each.
+        assert!(r.accel_mm_s2.heap_bytes() <= 8 * rows.len());
     }
 
     #[test]
@@ -455,7 +489,7 @@ mod tests {
             match csv(&text) {
                 Ok(r) => {
                     proptest::prop_assert!(r.time_s.len() >= 2);
-                    proptest::prop_assert!(r.time_s.windows(2).all(|w| w[1] > w[0]));
+                    proptest::prop_assert!(r.time_s.to_vec().windows(2).all(|w| w[1] > w[0]));
                     proptest::prop_assert!(r.accel_mm_s2.iter().all(|a| a.is_finite()));
                 }
                 Err(e) => {

@@ -9,6 +9,7 @@
 
 use crate::error::InputError;
 use crate::record::Record;
+use crate::record_column::Column;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -98,11 +99,16 @@ fn spline_second_derivatives(t: &[f64], y: &[f64]) -> Vec<f64> {
 }
 
 /// A record read onto the tick grid one tick at a time: the value of tick k is computed when asked,
-/// so a test of any length takes the memory of its record, not of its ticks.
+/// so a test of any length takes the memory of its record, not of its ticks (and the record is held
+/// compactly: 4 bytes a sample for a CSV of evenly spaced decimals, see [`Column`]).
 #[derive(Debug, Clone)]
 pub struct GroundMotion {
-    time_s: Vec<f64>,
-    accel_mm_s2: Vec<f64>,
+    time_s: Column,
+    accel_mm_s2: Column,
+    /// The record's first time, s.
+    t0: f64,
+    /// The times and values of the ends of interval `j`, read once each time it advances.
+    ends: [f64; 4],
     /// The spline's second derivatives (empty under linear interpolation).
     spline: Vec<f64>,
     scale: f64,
@@ -157,8 +163,10 @@ impl GroundMotion {
         let ticks = (span * fs_hz * (1.0 + 1e-12)).floor() as usize + 1;
         let spline = match reading.interpolation {
             Interpolation::Linear => Vec::new(),
+            // The spline's equations couple every sample: they are solved over the whole record,
+            // 8 bytes a sample kept.
             Interpolation::CubicSpline => {
-                spline_second_derivatives(&record.time_s, &record.accel_mm_s2)
+                spline_second_derivatives(&record.time_s.to_vec(), &record.accel_mm_s2.to_vec())
             }
         };
         let taper_ticks = if reading.taper_in_s > 0.0 {
@@ -173,6 +181,8 @@ impl GroundMotion {
             accel_mm_s2,
         } = record;
         let mut g = GroundMotion {
+            t0: time_s.get(0),
+            ends: [0.0; 4],
             time_s,
             accel_mm_s2,
             spline,
@@ -185,8 +195,9 @@ impl GroundMotion {
         };
         // The at-rest check against the record's own peak: one pass over the record, not over
         // every tick of a test that may last a day.
+        g.enter(0);
         let first = g.at(0);
-        g.j = 0;
+        g.enter(0);
         if first.abs() > AT_REST_FRACTION * peak {
             return Err(InputError::Record {
                 path: source,
@@ -206,30 +217,37 @@ impl GroundMotion {
         self.ticks
     }
 
+    /// Makes `j` the current interval, reading its ends.
+    #[inline]
+    fn enter(&mut self, j: usize) {
+        self.j = j;
+        let (t, y) = (&self.time_s, &self.accel_mm_s2);
+        self.ends = [t.get(j), t.get(j + 1), y.get(j), y.get(j + 1)];
+    }
+
     /// Ground acceleration at tick `k`, mm/s²; quickest when asked in tick order (an earlier tick
     /// than the last one asked for starts the search over).
     #[inline]
     pub fn at(&mut self, k: u64) -> f64 {
-        let (t, y) = (&self.time_s, &self.accel_mm_s2);
-        let tk = t[0] + k as f64 / self.fs_hz;
-        if tk < t[self.j] {
-            self.j = 0;
+        let tk = self.t0 + k as f64 / self.fs_hz;
+        if tk < self.ends[0] {
+            self.enter(0);
         }
-        while self.j + 2 < t.len() && t[self.j + 1] <= tk {
-            self.j += 1;
+        while self.j + 2 < self.time_s.len() && self.ends[1] <= tk {
+            self.enter(self.j + 1);
         }
         let j = self.j;
+        let [ta, tb, ya, yb] = self.ends;
         let v = if self.spline.is_empty() {
-            let (ta, tb) = (t[j], t[j + 1]);
             let w = ((tk - ta) / (tb - ta)).clamp(0.0, 1.0);
-            self.scale * (y[j] + w * (y[j + 1] - y[j]))
+            self.scale * (ya + w * (yb - ya))
         } else {
             let m = &self.spline;
-            let h = t[j + 1] - t[j];
-            let a = ((t[j + 1] - tk) / h).clamp(0.0, 1.0);
+            let h = tb - ta;
+            let a = ((tb - tk) / h).clamp(0.0, 1.0);
             let b = 1.0 - a;
-            let v = a * y[j]
-                + b * y[j + 1]
+            let v = a * ya
+                + b * yb
                 + ((a * a * a - a) * m[j] + (b * b * b - b) * m[j + 1]) * h * h / 6.0;
             self.scale * v
         };
@@ -265,11 +283,7 @@ mod tests {
     use std::path::PathBuf;
 
     fn record(t: Vec<f64>, a: Vec<f64>) -> Record {
-        Record {
-            source: PathBuf::from("r.csv"),
-            time_s: t,
-            accel_mm_s2: a,
-        }
+        Record::of_samples(&PathBuf::from("r.csv"), &t, &a)
     }
 
     fn spline() -> RecordReadingSection {

@@ -3,8 +3,8 @@
 #
 #   scripts/run.sh [CONFIG] [--compensator none|iff|ambc] [--force-tracking] [--rig virtual|ideal|udp]
 #                  [--pacing realtime|free] [--overrun wait|hold|abort] [--duration SECONDS]
-#                  [--record FILE] [--scale X] [--no-noise] [--seed N] [--out DIR] [--replace]
-#                  [--ipc-prefix NAME]
+#                  [--record FILE] [--scale X] [--no-noise] [--seed N] [--format csv|parquet]
+#                  [--out DIR] [--replace] [--ipc-prefix NAME]
 #
 # Builds in release if needed, removes what a crashed earlier run left in iceoryx2, starts
 # controller, numerical-substructure and plant-sim (the clock last), waits, stops all three on
@@ -15,7 +15,7 @@ set -uo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
 
-usage() { sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; }
 
 config=configs/paper.toml
 out=""
@@ -25,7 +25,7 @@ overrides=()
 while [ $# -gt 0 ]; do
   case "$1" in
     -h|--help) usage; exit 0 ;;
-    --compensator|--rig|--pacing|--overrun|--duration|--seed|--record|--scale)
+    --compensator|--rig|--pacing|--overrun|--duration|--seed|--record|--scale|--format)
       [ $# -ge 2 ] || { echo "run.sh: $1 needs a value" >&2; exit 2; }
       overrides+=("$1" "$2"); shift 2 ;;
     --force-tracking|--no-noise) overrides+=("$1"); shift ;;
@@ -44,7 +44,7 @@ name="$(basename "$config" .toml)"
 # refused, or removed with --replace, so that nothing old is left beside the new results.
 if [ -d "$out" ]; then
   earlier=()
-  for f in summary.json samples.csv config.toml "$out"/*.json "$out"/*.log; do
+  for f in summary.json samples.csv samples.parquet config.toml "$out"/*.json "$out"/*.log; do
     f="$(basename "$f")"
     [ -f "$out/$f" ] && [ ! -L "$out/$f" ] && earlier+=("$f")
   done
@@ -182,7 +182,8 @@ if [ -n "$first_failed" ]; then
 fi
 
 # A controller that died wrote no summary: rebuild one from the samples kept, marked incomplete.
-if [ ! -f "$out/summary.json" ] && [ -f "$out/samples.csv" ] && [ -n "$first_failed" ]; then
+if [ ! -f "$out/summary.json" ] && { [ -f "$out/samples.csv" ] || [ -f "$out/samples.parquet" ]; } \
+   && [ -n "$first_failed" ]; then
   # The config as run (with the command line's overrides) when the controller got to write it.
   as_run=(--config "$config"); [ -f "$out/config.toml" ] && as_run=()
   "$bin/rths" recover "$out" "${as_run[@]}" --reason "$first_failed failed first (exit $first_code)" || true

@@ -78,6 +78,82 @@ fn three_processes_reproduce_the_offline_samples_byte_for_byte() {
 }
 
 #[test]
+fn three_processes_write_the_offline_parquet_file_byte_for_byte() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    // The format from the config's [output] section through the daemons, from --format offline.
+    let cfg = config(dir.path(), true, |c| {
+        c.output.format = rths_model::config::SampleFormat::Parquet;
+    });
+    let out = dir.path().join("rt");
+    // 20 s: a whole row group of 16 s and a short last one.
+    let args = ["--pacing", "free", "--duration", "20", "--seed", "5"];
+    let o = run_sh(
+        &[
+            &[cfg.as_str()],
+            &args[..],
+            &["--out", out.to_str().unwrap()],
+        ]
+        .concat(),
+        "h11_pq_",
+    );
+    assert!(
+        o.status.success(),
+        "run.sh failed: {}\n{}",
+        String::from_utf8_lossy(&o.stderr),
+        logs(&out)
+    );
+    assert!(!out.join("samples.csv").exists());
+    let offline = dir.path().join("off");
+    let plain = common::write_config(dir.path(), "plain", &common::paper());
+    let s = rths(&[
+        "simulate",
+        "--config",
+        &plain,
+        "--format",
+        "parquet",
+        "--duration",
+        "20",
+        "--seed",
+        "5",
+        "--out",
+        offline.to_str().unwrap(),
+    ]);
+    assert!(s.status.success(), "{}", stderr(&s));
+    let (a, b) = (
+        std::fs::read(out.join("samples.parquet")).unwrap(),
+        std::fs::read(offline.join("samples.parquet")).unwrap(),
+    );
+    assert!(
+        a.len() > 1 << 20,
+        "samples.parquet too short: {} bytes",
+        a.len()
+    );
+    assert!(
+        a == b,
+        "three-process samples.parquet differs from rths simulate's"
+    );
+    let (rt, off) = (
+        json(&out.join("summary.json")),
+        json(&offline.join("summary.json")),
+    );
+    assert_eq!(rt["complete"], true, "{rt}");
+    for key in ["ticks", "j2_pct", "a2_pct", "tau_d_ms", "snr_db", "j4_pct"] {
+        assert_eq!(rt[key], off[key], "{key}");
+    }
+    // The tools that read a run back read it too.
+    let o = rths(&[
+        "recover",
+        out.to_str().unwrap(),
+        "--reason",
+        "test",
+        "--force",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(json(&out.join("summary.json"))["ticks"], rt["ticks"]);
+}
+
+#[test]
 fn realtime_timing_report_is_complete_and_consistent() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();

@@ -185,6 +185,83 @@ fn a_write_that_fails_part_way_leaves_samples_ending_on_a_whole_row() {
 }
 
 #[test]
+fn a_parquet_file_cut_short_by_a_full_disk_keeps_its_whole_row_groups_and_reads_back() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    // 30 s: a whole row group of 65,536 rows (16 s) and a second, shorter one.
+    let cfg = short_config(dir.path(), 30.0);
+    let whole = dir.path().join("whole");
+    let o = rths(
+        &["simulate", "--config", &cfg, "--format", "parquet", "--out"]
+            .into_iter()
+            .chain([whole.to_str().unwrap()])
+            .collect::<Vec<_>>(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let size = std::fs::metadata(whole.join("samples.parquet"))
+        .unwrap()
+        .len();
+    // A limit inside the second row group: the first is whole on disk, the second is not.
+    let kib = size * 3 / 4 / 1024;
+    let read = |p: &Path| {
+        let mut n = 0u64;
+        rths_model::samples_parquet::for_each_row(p, |_, _| n += 1).map(|()| n)
+    };
+
+    // Offline.
+    let part = dir.path().join("part");
+    let o = limited(&bin_dir().join("rths"), kib)
+        .args(["simulate", "--config", &cfg, "--format", "parquet", "--out"])
+        .arg(&part)
+        .current_dir(common::root())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("File too large"), "{}", stderr(&o));
+    assert_eq!(read(&part.join("samples.parquet")), Ok(65_536));
+
+    // Through the daemons: the test stops, the summary says how many rows the file kept.
+    let out = dir.path().join("fsize");
+    let mut children = spawn_all(
+        &cfg,
+        &out,
+        "h11_pqfsize_",
+        &["--format", "parquet"],
+        Some(kib),
+    );
+    let codes = wait_all(&mut children, Duration::from_secs(120));
+    let log = logs(&out);
+    assert_eq!(codes, [Some(1), Some(0), Some(0)], "{log}");
+    assert!(log.contains("File too large"), "{log}");
+    let path = out.join("samples.parquet");
+    assert!(std::fs::metadata(&path).unwrap().len() < kib * 1024);
+    assert_eq!(read(&path), Ok(65_536));
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["complete"], false, "{s}");
+    assert!(
+        s["incomplete_reason"]
+            .as_str()
+            .unwrap()
+            .contains("65536 whole rows kept"),
+        "{s}"
+    );
+    // The file reads back: a summary can be rebuilt from it.
+    let o = rths(&[
+        "recover",
+        out.to_str().unwrap(),
+        "--config",
+        &cfg,
+        "--reason",
+        "disk full",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        json(&out.join("summary.json"))["ticks"].as_u64(),
+        Some(65_536)
+    );
+}
+
+#[test]
 fn rths_simulate_fails_on_a_full_disk_and_leaves_whole_rows() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();

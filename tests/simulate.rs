@@ -496,3 +496,108 @@ fn a_floor_that_is_the_interface_or_beyond_the_structure_is_nan() {
     assert!(x3.iter().chain(&x3_ref).all(|v| v.is_finite()));
     assert!(x3.iter().any(|&v| v != 0.0));
 }
+
+/// Every column of a samples.csv, each value's bits (the row's text parsed as Rust parses it).
+fn csv_columns(path: &std::path::Path) -> Vec<Vec<u64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let n = lines.next().unwrap().split(',').count();
+    let mut cols = vec![Vec::new(); n];
+    for line in lines {
+        for (c, v) in cols.iter_mut().zip(line.split(',')) {
+            c.push(v.parse::<f64>().unwrap().to_bits());
+        }
+    }
+    cols
+}
+
+/// Every column of a samples.parquet read with the parquet crate's own row reader (not ours), the
+/// column names, and each value's bits (the integer `late` as an f64, as the CSV has it).
+fn parquet_columns(path: &std::path::Path) -> (Vec<String>, Vec<Vec<u64>>) {
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::record::Field;
+    let reader = SerializedFileReader::new(std::fs::File::open(path).unwrap()).unwrap();
+    let names: Vec<String> = reader
+        .metadata()
+        .file_metadata()
+        .schema_descr()
+        .columns()
+        .iter()
+        .map(|c| c.name().to_string())
+        .collect();
+    let mut cols = vec![Vec::new(); names.len()];
+    for row in reader.get_row_iter(None).unwrap() {
+        let row = row.unwrap();
+        for (c, (name, field)) in cols.iter_mut().zip(row.get_column_iter()) {
+            c.push(match field {
+                Field::Double(v) => v.to_bits(),
+                Field::Int(v) => f64::from(*v).to_bits(),
+                other => panic!("column {name}: {other:?}"),
+            });
+        }
+    }
+    (names, cols)
+}
+
+#[test]
+fn a_parquet_samples_file_holds_the_csv_values_to_the_bit_and_the_same_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    // 20 s: a whole row group of 65,536 rows and a short last one.
+    let run = |name: &str, format: &str| {
+        let d = dir.path().join(name);
+        let o = rths(&[
+            "simulate",
+            "--duration",
+            "20",
+            "--compensator",
+            "iff",
+            "--format",
+            format,
+            "--out",
+            d.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        d
+    };
+    let (csv, pq) = (run("csv", "csv"), run("parquet", "parquet"));
+    assert!(!pq.join("samples.csv").exists());
+    let want = csv_columns(&csv.join("samples.csv"));
+    let (names, got) = parquet_columns(&pq.join("samples.parquet"));
+    assert_eq!(
+        names.join(","),
+        rths_model::output::SAMPLES_HEADER,
+        "the CSV's columns, in order"
+    );
+    assert_eq!(want[0].len(), 81_921);
+    for (c, name) in names.iter().enumerate() {
+        assert!(got[c] == want[c], "column {name} differs");
+    }
+    // Smaller than the text, and read back by the tool's own reader into the same samples.
+    let size = |p: &std::path::Path| std::fs::metadata(p).unwrap().len();
+    assert!(size(&pq.join("samples.parquet")) * 2 < size(&csv.join("samples.csv")));
+    let (t1, s1) = rths_model::output::read_samples(&csv.join("samples.csv")).unwrap();
+    let (t2, s2) = rths_model::output::read_samples(&pq.join("samples.parquet")).unwrap();
+    assert_eq!(t1, t2);
+    assert!(s1.iter().zip(&s2).all(|(a, b)| a.x_p == b.x_p
+        && a.a == b.a
+        && a.late == b.late
+        && a.floors[0].to_bits() == b.floors[0].to_bits()));
+    let (a, b) = (
+        common::json(&csv.join("summary.json")),
+        common::json(&pq.join("summary.json")),
+    );
+    for key in ["j2_pct", "a2_pct", "tau_d_ms", "snr_db", "j4_pct", "ticks"] {
+        assert_eq!(a[key], b[key], "{key}");
+    }
+    // The config as run says the format, so that the daemons and a rerun write the same.
+    let cfg = std::fs::read_to_string(pq.join("config.toml")).unwrap();
+    assert!(
+        cfg.contains("[output]") && cfg.contains("format = \"parquet\""),
+        "{cfg}"
+    );
+    assert!(
+        !std::fs::read_to_string(csv.join("config.toml"))
+            .unwrap()
+            .contains("[output]")
+    );
+}

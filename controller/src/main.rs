@@ -129,7 +129,8 @@ fn git_commit() -> String {
 fn run(args: Args) -> Result<(), DaemonError> {
     let d = Daemon::load(Role::Controller, &args.daemon)?;
     let c = &d.config;
-    let samples_path = d.out.as_ref().map(|dir| dir.join("samples.csv"));
+    let samples_name = c.output.format.file_name();
+    let samples_path = d.out.as_ref().map(|dir| dir.join(samples_name));
     if let Some(dir) = &d.out {
         // Written first, so that a run whose controller dies is recovered with the config as run.
         std::fs::write(dir.join("config.toml"), c.to_toml())
@@ -152,14 +153,14 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let written = stage
         .recorder
         .finish()
-        .map_err(DaemonError::io("write samples.csv"))?;
+        .map_err(DaemonError::io(format!("write {samples_name}")))?;
     let recorded = written.recorded;
     // A write that failed stopped the test: the samples kept end on a whole row, the summary says
     // why, and the controller fails with the OS's words for it.
     let write_error = written.error.map(|source| DaemonError::Io {
         what: format!(
             "write {} (results could not be written; the test was stopped and the rig ramped to a safe hold{})",
-            samples_path.as_deref().unwrap_or(std::path::Path::new("samples.csv")).display(),
+            samples_path.as_deref().unwrap_or(std::path::Path::new(samples_name)).display(),
             written.rows_kept.map_or(String::new(), |n| format!("; {n} whole rows kept"))
         ),
         source,

@@ -50,6 +50,7 @@ pub mod record_column;
 pub mod record_reading;
 pub mod rig;
 pub mod safety;
+pub mod samples_parquet;
 pub mod sensors;
 pub mod simulation;
 pub mod stages;

@@ -66,10 +66,76 @@ pub fn write_sample_row(w: &mut impl Write, k: usize, fs_hz: f64, s: &Sample) ->
     )
 }
 
+/// Where a run's rows go: `samples.csv` through a writer, or `samples.parquet`.
+pub enum Rows {
+    /// Text rows, each formatted whole before it is written.
+    Csv(Box<dyn Write + Send>),
+    /// Parquet row groups.
+    Parquet(Box<crate::samples_parquet::ParquetRows>),
+}
+
+impl Rows {
+    /// Creates the samples file `path` in `format`.
+    pub fn create(path: &Path, format: crate::config::SampleFormat) -> io::Result<Rows> {
+        Ok(match format {
+            crate::config::SampleFormat::Csv => {
+                Rows::Csv(Box::new(io::BufWriter::new(File::create(path)?)))
+            }
+            crate::config::SampleFormat::Parquet => {
+                Rows::Parquet(Box::new(crate::samples_parquet::ParquetRows::create(path)?))
+            }
+        })
+    }
+}
+
+/// Cuts the CSV rows file at `path` back to its last whole row (just after its last newline), so
+/// that a write that failed part-way leaves no torn row; returns the rows it keeps after the header,
+/// or none for what is not a regular file (a device is left as it is).
+pub fn truncate_csv_to_whole_rows(path: &Path) -> io::Result<Option<u64>> {
+    use std::io::Read;
+    use std::os::unix::fs::FileExt;
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)?;
+    let len = file.metadata()?.len();
+    if !file.metadata()?.is_file() {
+        return Ok(None);
+    }
+    let mut end = len;
+    let mut buf = [0u8; 4096];
+    let keep = loop {
+        if end == 0 {
+            break 0;
+        }
+        let start = end.saturating_sub(buf.len() as u64);
+        let chunk = &mut buf[..(end - start) as usize];
+        file.read_exact_at(chunk, start)?;
+        if let Some(i) = chunk.iter().rposition(|&b| b == b'\n') {
+            break start + i as u64 + 1;
+        }
+        end = start;
+    };
+    if keep < len {
+        file.set_len(keep)?;
+    }
+    let mut lines = 0u64;
+    let mut reader = io::BufReader::new(file);
+    let mut block = [0u8; 1 << 16];
+    loop {
+        let n = reader.read(&mut block)?;
+        if n == 0 {
+            break;
+        }
+        lines += block[..n].iter().filter(|&&b| b == b'\n').count() as u64;
+    }
+    Ok(Some(lines.saturating_sub(1)))
+}
+
 /// What a run's samples make as they come, in memory that does not grow with the test: their rows
-/// of `samples.csv` (when written), the criteria and the realizability verdict.
-pub struct SampleSink<W: Write> {
-    rows: Option<W>,
+/// (when written, CSV or Parquet), the criteria and the realizability verdict.
+pub struct SampleSink {
+    rows: Option<Rows>,
     /// One row, formatted whole before it is written, so that the file always ends on a whole row
     /// whenever its buffer is flushed (or the process is killed).
     line: Vec<u8>,
@@ -90,25 +156,26 @@ pub struct Recorded {
     pub peak_ag_mm_s2: f64,
 }
 
-impl<W: Write> SampleSink<W> {
+impl SampleSink {
     /// A sink for the samples of a run of `config`, writing rows to `rows` if given (its header first,
     /// when the rows are written).
-    pub fn new(config: &Config, rows: Option<W>) -> Self {
+    pub fn new(config: &Config, rows: Option<Rows>) -> Self {
         SampleSink {
             rows,
             line: Vec::with_capacity(1024),
             fs_hz: config.test.fs_hz,
-            criteria: Accumulator::new(config.test.fs_hz),
+            // A test of any length in the memory of a long one, held from the start.
+            criteria: Accumulator::preallocated(config.test.fs_hz),
             check: Realizability::of(config),
             peak_ag_mm_s2: 0.0,
         }
     }
 
-    /// Writes the header of `samples.csv`.
+    /// Writes the header of `samples.csv` (a Parquet file's schema is written when it is created).
     pub fn write_header(&mut self) -> io::Result<()> {
         match self.rows.as_mut() {
-            Some(w) => writeln!(w, "{SAMPLES_HEADER}"),
-            None => Ok(()),
+            Some(Rows::Csv(w)) => writeln!(w, "{SAMPLES_HEADER}"),
+            _ => Ok(()),
         }
     }
 
@@ -119,11 +186,12 @@ impl<W: Write> SampleSink<W> {
         self.check.push(k as u64, s.x_c, s.x_t, s.f_m);
         self.peak_ag_mm_s2 = self.peak_ag_mm_s2.max(s.ag.abs());
         match self.rows.as_mut() {
-            Some(w) => {
+            Some(Rows::Csv(w)) => {
                 self.line.clear();
                 write_sample_row(&mut self.line, k, self.fs_hz, s)?;
                 w.write_all(&self.line)
             }
+            Some(Rows::Parquet(p)) => p.push(k, self.fs_hz, s),
             None => Ok(()),
         }
     }
@@ -133,17 +201,42 @@ impl<W: Write> SampleSink<W> {
         self.criteria.ticks()
     }
 
-    /// Flushes the rows written so far.
+    /// Flushes the rows written so far (a Parquet file's rows go a whole row group at a time).
     pub fn flush(&mut self) -> io::Result<()> {
         match self.rows.as_mut() {
-            Some(w) => w.flush(),
+            Some(Rows::Csv(w)) => w.flush(),
+            Some(Rows::Parquet(p)) => p.flush(),
             None => Ok(()),
         }
     }
 
-    /// Flushes the rows and returns what the samples made.
+    /// Writes the last rows and closes the file (a Parquet file's last row group and footer).
+    pub fn close(&mut self) -> io::Result<()> {
+        match self.rows.as_mut() {
+            Some(Rows::Csv(w)) => w.flush(),
+            Some(Rows::Parquet(p)) => p.finish(),
+            None => Ok(()),
+        }
+    }
+
+    /// After a failed write: closes the file `path` and cuts it back to what reads whole (whole rows
+    /// of a CSV, whole row groups of a Parquet file, closed with their footer); returns the rows
+    /// kept, or none for what is not a regular file. No more rows are written.
+    pub fn keep_whole_rows(&mut self, path: &Path) -> io::Result<Option<u64>> {
+        match self.rows.take() {
+            Some(Rows::Csv(w)) => {
+                // Closed first (a last flush may be tried and fail), then cut back.
+                drop(w);
+                truncate_csv_to_whole_rows(path)
+            }
+            Some(Rows::Parquet(mut p)) => p.keep_whole_row_groups(),
+            None => Ok(None),
+        }
+    }
+
+    /// Closes the rows and returns what the samples made.
     pub fn finish(mut self) -> io::Result<Recorded> {
-        self.flush()?;
+        self.close()?;
         Ok(self.finish_unwritten())
     }
 
@@ -258,7 +351,7 @@ pub struct Summary {
 impl Summary {
     /// The summary of a run of `config` whose samples are all in memory.
     pub fn new(config: &Config, result: &RunResult, wall_time_s: f64) -> Self {
-        let mut sink = SampleSink::<io::Sink>::new(config, None);
+        let mut sink = SampleSink::new(config, None);
         for s in &result.samples {
             // Writing to no file cannot fail.
             let _ = sink.push(s);
@@ -359,8 +452,8 @@ fn shown(v: f64, decimals: usize, unit: &str) -> String {
     }
 }
 
-/// Reads a `samples.csv` back: the time of each row and its sample (the noise-free force, not
-/// written, reads as NaN).
+/// Reads a samples file back (`samples.csv`, or `samples.parquet` by its extension): the time of each
+/// row and its sample (the noise-free force, not written, reads as NaN).
 pub fn read_samples(path: &Path) -> Result<(Vec<f64>, Vec<Sample>), String> {
     let (mut t, mut s) = (Vec::new(), Vec::new());
     for_each_row(path, |time, sample| {
@@ -370,13 +463,40 @@ pub fn read_samples(path: &Path) -> Result<(Vec<f64>, Vec<Sample>), String> {
     Ok((t, s))
 }
 
-/// Reads a `samples.csv` row by row, in the memory of one row, handing each sample to `f`.
+/// Reads a samples file row by row (CSV in the memory of one row, Parquet of one row group), handing
+/// each sample to `f`.
 pub fn for_each_sample(path: &Path, mut f: impl FnMut(&Sample)) -> Result<(), String> {
     for_each_row(path, |_, s| f(s))
 }
 
+/// The samples file of a run directory: `samples.csv`, else `samples.parquet` (the one there).
+pub fn samples_file(dir: &Path) -> std::path::PathBuf {
+    let csv = dir.join("samples.csv");
+    let parquet = dir.join("samples.parquet");
+    if !csv.exists() && parquet.exists() {
+        parquet
+    } else {
+        csv
+    }
+}
+
+/// Whether `path` names a Parquet samples file (by its extension).
+pub fn is_parquet(path: &Path) -> bool {
+    path.extension().is_some_and(|e| e == "parquet")
+}
+
+/// Reads a samples file row by row (`samples.csv`, or `samples.parquet` by its extension): the time
+/// of each row and its sample.
+fn for_each_row(path: &Path, f: impl FnMut(f64, &Sample)) -> Result<(), String> {
+    if is_parquet(path) {
+        crate::samples_parquet::for_each_row(path, f)
+    } else {
+        for_each_csv_row(path, f)
+    }
+}
+
 /// Reads a `samples.csv` row by row: the time of each row and its sample.
-fn for_each_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), String> {
+fn for_each_csv_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), String> {
     use std::io::BufRead;
     let file = File::open(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
     let mut lines = io::BufReader::new(file).lines();

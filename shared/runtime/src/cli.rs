@@ -48,6 +48,10 @@ pub struct ConfigArgs {
     /// Switch on force tracking: spring estimate, coupling lead and the robust AMBC law.
     #[arg(long)]
     pub force_tracking: bool,
+    /// The samples file's format, samples.csv or samples.parquet (default: the config's
+    /// `[output] format`, csv).
+    #[arg(long, value_parser = choice::<rths_model::config::SampleFormat>())]
+    pub format: Option<rths_model::config::SampleFormat>,
 }
 
 /// The real-time settings the command line can change.
@@ -91,6 +95,9 @@ impl ConfigArgs {
         }
         if self.force_tracking {
             c.enable_force_tracking(true);
+        }
+        if let Some(f) = self.format {
+            c.output.format = f;
         }
         c.validate().map_err(|e| match e {
             InputError::Invalid { key, value, reason } => InputError::Invalid {

@@ -115,12 +115,12 @@ impl Daemon {
             // The controller writes the results: it refuses an earlier run's, or with --replace
             // removes its summary and reports (the logs are open already, run.sh checked them).
             if role == Role::Controller {
-                use crate::run_dir::claim_run_dir;
+                use crate::run_dir::{claim_run_dir, is_samples_file};
                 if args.replace {
-                    // samples.csv is truncated when the writer creates it.
-                    claim_run_dir(dir, true, |n| n.ends_with(".json"))?;
+                    // Both samples files go: the writer creates the one of this run's format.
+                    claim_run_dir(dir, true, |n| n.ends_with(".json") || is_samples_file(n))?;
                 } else {
-                    claim_run_dir(dir, false, |n| n == "samples.csv" || n == "summary.json")?;
+                    claim_run_dir(dir, false, |n| is_samples_file(n) || n == "summary.json")?;
                 }
             }
         }

@@ -1,11 +1,11 @@
 //! The samples writer of a real-time loop: a wait-free ring of fixed size to a thread that writes
-//! `samples.csv` and accumulates the criteria, so that a test of any length takes the same memory.
+//! `samples.csv` (or `samples.parquet`) and accumulates the criteria, so that a test of any length
+//! takes the same memory.
 
 use rths_model::config::Config;
-use rths_model::output::{Recorded, SampleSink};
+use rths_model::output::{Recorded, Rows, SampleSink};
 use rths_model::simulation::Sample;
-use std::fs::File;
-use std::io::{self, BufWriter};
+use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -18,8 +18,9 @@ pub const RING_SAMPLES: usize = 1 << 14;
 /// How often the writer drains the ring and flushes the file.
 const DRAIN_EVERY: Duration = Duration::from_millis(20);
 
-/// Takes samples from a real-time loop without blocking it and writes them to `samples.csv` on a
-/// thread of its own, flushing as it goes, so that a crash loses at most the last moments.
+/// Takes samples from a real-time loop without blocking it and writes them to the samples file on a
+/// thread of its own (CSV flushed as it goes, so that a crash loses at most the last moments; Parquet
+/// a row group of 16 s at a time), all formatting and I/O off the loop's thread.
 pub struct SampleRecorder {
     producer: rtrb::Producer<Sample>,
     done: Arc<AtomicBool>,
@@ -41,14 +42,15 @@ pub struct Written {
 }
 
 impl SampleRecorder {
-    /// Starts the writer of a run of `config` into `path` (or into no file). Call before raising the
-    /// loop's priority, so that the writer stays an ordinary thread.
+    /// Starts the writer of a run of `config` into `path` (or into no file) in the config's
+    /// `[output] format`. Call before raising the loop's priority, so that the writer stays an
+    /// ordinary thread.
     pub fn start(path: Option<&Path>, config: &Config) -> io::Result<Self> {
         let (producer, mut consumer) = rtrb::RingBuffer::<Sample>::new(RING_SAMPLES);
         let done = Arc::new(AtomicBool::new(false));
         let failed = Arc::new(AtomicBool::new(false));
         let file = match path {
-            Some(p) => Some(BufWriter::new(File::create(p)?)),
+            Some(p) => Some(Rows::create(p, config.output.format)?),
             None => None,
         };
         let mut sink = SampleSink::new(config, file);
@@ -70,7 +72,7 @@ impl SampleRecorder {
                         sink.flush()?;
                     }
                     if last {
-                        return Ok(());
+                        return sink.close();
                     }
                     std::thread::sleep(DRAIN_EVERY);
                 })();
@@ -79,12 +81,11 @@ impl SampleRecorder {
                     // Published at once: the loop stops the test on it.
                     failure.store(true, Ordering::Release);
                 }
-                // The file is closed (a last flush may be tried and fail) before it is cut back.
-                let recorded = sink.finish_unwritten();
                 let rows_kept = match (&error, &path) {
-                    (Some(_), Some(p)) => truncate_to_whole_rows(p).ok().flatten(),
+                    (Some(_), Some(p)) => sink.keep_whole_rows(p).ok().flatten(),
                     _ => None,
                 };
+                let recorded = sink.finish_unwritten();
                 Written {
                     recorded,
                     error,
@@ -130,46 +131,8 @@ impl SampleRecorder {
     }
 }
 
-/// Cuts the rows file at `path` back to its last whole row (just after its last newline), so that a
-/// write that failed part-way leaves no torn row; returns the rows it keeps after the header, or
-/// none for what is not a regular file (a device is left as it is).
+/// Cuts the CSV rows file at `path` back to its last whole row; see
+/// [`rths_model::output::truncate_csv_to_whole_rows`].
 pub fn truncate_to_whole_rows(path: &Path) -> io::Result<Option<u64>> {
-    use std::io::Read;
-    use std::os::unix::fs::FileExt;
-    let file = std::fs::OpenOptions::new()
-        .read(true)
-        .write(true)
-        .open(path)?;
-    let len = file.metadata()?.len();
-    if !file.metadata()?.is_file() {
-        return Ok(None);
-    }
-    let mut end = len;
-    let mut buf = [0u8; 4096];
-    let keep = loop {
-        if end == 0 {
-            break 0;
-        }
-        let start = end.saturating_sub(buf.len() as u64);
-        let chunk = &mut buf[..(end - start) as usize];
-        file.read_exact_at(chunk, start)?;
-        if let Some(i) = chunk.iter().rposition(|&b| b == b'\n') {
-            break start + i as u64 + 1;
-        }
-        end = start;
-    };
-    if keep < len {
-        file.set_len(keep)?;
-    }
-    let mut lines = 0u64;
-    let mut reader = io::BufReader::new(file);
-    let mut block = [0u8; 1 << 16];
-    loop {
-        let n = reader.read(&mut block)?;
-        if n == 0 {
-            break;
-        }
-        lines += block[..n].iter().filter(|&&b| b == b'\n').count() as u64;
-    }
-    Ok(Some(lines.saturating_sub(1)))
+    rths_model::output::truncate_csv_to_whole_rows(path)
 }

@@ -4,7 +4,7 @@ use crate::daemon::{ClockReport, SafeHold, StageReport, write_json};
 use crate::error::{DaemonError, Exit};
 use crate::ipc::{Role, StopReason};
 use rths_model::config::{Config, RealtimeSection};
-use rths_model::output::{SampleSink, Status, Summary, for_each_sample};
+use rths_model::output::{SampleSink, Status, Summary, for_each_sample, samples_file};
 use rths_model::percentiles::Percentiles;
 use rths_model::safety::TestState;
 use rths_model::simulation::{Outcome, ground_reader};
@@ -244,10 +244,15 @@ impl RealtimeSummary {
 /// Whether `name` is a file a run writes into its directory: samples, summary, config, each
 /// daemon's report (`*.json`) and log (`*.log`).
 fn is_run_file(name: &str) -> bool {
-    name == "samples.csv"
+    is_samples_file(name)
         || name == "config.toml"
         || name.ends_with(".json")
         || name.ends_with(".log")
+}
+
+/// Whether `name` is a run's samples file, in either format.
+pub fn is_samples_file(name: &str) -> bool {
+    name == "samples.csv" || name == "samples.parquet"
 }
 
 /// The earlier run's files in `dir` that `keep` selects, the summary first: regular files only,
@@ -262,7 +267,7 @@ pub fn earlier_run_files(dir: &Path, keep: impl Fn(&str) -> bool) -> Vec<String>
         .filter_map(|e| e.file_name().into_string().ok())
         .filter(|n| is_run_file(n) && keep(n))
         .collect();
-    names.sort_by_key(|n| (n != "summary.json", n != "samples.csv", n.clone()));
+    names.sort_by_key(|n| (n != "summary.json", !is_samples_file(n), n.clone()));
     names
 }
 
@@ -353,12 +358,12 @@ pub fn realtime_summary(
 }
 
 /// Rebuilds `summary.json` for a run whose controller died before writing it: the criteria over the
-/// samples that reached `samples.csv`, the reports that exist, marked incomplete with `reason`.
+/// samples that reached `samples.csv` (or `samples.parquet`: its whole row groups), the reports that exist, marked incomplete with `reason`.
 /// What an earlier summary of the run said and the samples cannot (the SNR needs the noise-free
 /// force, the commit the binaries were built from) is kept. Returns the number of samples recovered.
 pub fn recover_summary(dir: &Path, config: &Config, reason: &str) -> Result<usize, DaemonError> {
-    let mut sink = SampleSink::<std::io::Sink>::new(config, None);
-    for_each_sample(&dir.join("samples.csv"), |s| {
+    let mut sink = SampleSink::new(config, None);
+    for_each_sample(&samples_file(dir), |s| {
         let _ = sink.push(s); // writing to no file cannot fail
     })
     .map_err(|e| DaemonError::Io {

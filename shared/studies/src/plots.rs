@@ -984,9 +984,10 @@ fn draw_history<DB: DrawingBackend>(
 /// command with their errors, each beside a zoom on the peak response; the adaptive parameters; the
 /// command against its target; the synchronisation subspace plots. Returns the files.
 pub fn run_figures(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
-    let (t, s) = rths_model::output::read_samples(&dir.join("samples.csv"))?;
+    let path = rths_model::output::samples_file(dir);
+    let (t, s) = rths_model::output::read_samples(&path)?;
     if s.is_empty() {
-        return Err(format!("{}: samples.csv has no rows", dir.display()));
+        return Err(format!("{}: no rows", path.display()));
     }
     let out = dir.join("figures");
     std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;

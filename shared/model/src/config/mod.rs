@@ -11,6 +11,7 @@ mod compensator;
 mod faults;
 mod ground_motion;
 mod health;
+mod output;
 mod realtime;
 mod rig;
 mod sensors;
@@ -26,6 +27,7 @@ pub use compensator::{
 pub use faults::{FaultStage, FaultsSection, MAX_SLEEP_US};
 pub use ground_motion::{AccelUnit, GroundMotionSection};
 pub use health::HealthSection;
+pub use output::{OutputSection, SampleFormat};
 pub use realtime::{MAX_WAIT_S, Overrun, Pacing, RealtimeSection};
 pub use rig::{EnvelopeSection, RigKind, RigSection, UdpSection};
 pub use sensors::{DacSection, SensorsSection};
@@ -73,6 +75,9 @@ pub struct Config {
     /// What the summary's realizability verdict is measured against.
     #[serde(default)]
     pub realizability: crate::realizability::RealizabilitySection,
+    /// How the samples are written.
+    #[serde(default, skip_serializing_if = "OutputSection::is_default")]
+    pub output: OutputSection,
 }
 
 fn parse_error(path: &Path, text: &str, err: toml::de::Error) -> InputError {

@@ -154,8 +154,9 @@ pub struct Run {
     pub summary: Option<serde_json::Value>,
 }
 
-/// Whether `dir` is a run directory: a directory with a `samples.csv` that starts with our header.
-/// The error names the directory and what is wrong.
+/// Whether `dir` is a run directory: a directory with a `samples.csv` that starts with our header
+/// (the scope follows CSV only; a Parquet run is refused, saying so). The error names the directory
+/// and what is wrong.
 pub fn check_run_dir(dir: &Path) -> Result<(), String> {
     if !dir.is_dir() {
         return Err(format!("{}: not a directory", dir.display()));
@@ -174,6 +175,14 @@ pub fn check_run_dir(dir: &Path) -> Result<(), String> {
         return Err(format!(
             "{}: not a samples.csv of rths (its header differs)",
             samples.display()
+        ));
+    }
+    if dir.join("samples.parquet").exists() {
+        // Parquet goes to disk a row group of 16 s at a time: nothing to follow live.
+        return Err(format!(
+            "{}: the scope reads samples.csv only, and this run wrote samples.parquet (run with \
+             --format csv to watch it; rths plot, summary and recover read either)",
+            dir.display()
         ));
     }
     Err(format!(

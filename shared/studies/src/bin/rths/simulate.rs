@@ -1,12 +1,9 @@
 //! `rths simulate`: the whole virtual test in one process, tick by tick in the daemons' order.
 
 use crate::error::ToolError;
-use rths_model::output::{SampleSink, Summary};
+use rths_model::output::{Rows, SampleSink, Summary};
 use rths_model::simulation::{Outcome, ground_reader_checked, run_each};
 use rths_runtime::cli::ConfigArgs;
-use rths_runtime::recorder::truncate_to_whole_rows;
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -15,9 +12,10 @@ use std::time::Instant;
 pub struct Args {
     #[command(flatten)]
     config: ConfigArgs,
-    /// Write summary.json, samples.csv and the config used into this directory.
+    /// Write summary.json, the samples and the config used into this directory.
     #[arg(long)]
     out: Option<PathBuf>,
+
     /// Print the summary as one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -30,6 +28,7 @@ pub struct Args {
 /// (diverged, rig fault, trip) is an error after its samples are written.
 pub fn run(args: &Args) -> Result<(), ToolError> {
     let config = args.config.load()?;
+    let samples_name = config.output.format.file_name();
     // Tick by tick: the ground motion read as the test asks for it, the samples streamed to disk, the
     // criteria accumulated; a test of any length takes the same memory.
     let (mut ground, warning) = ground_reader_checked(&config)?;
@@ -62,8 +61,9 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
             rths_runtime::run_dir::claim_run_dir(dir, args.replace, |_| true)?;
             std::fs::write(dir.join("config.toml"), config.to_toml())
                 .map_err(ToolError::io(what()))?;
-            let file = File::create(dir.join("samples.csv")).map_err(ToolError::io(what()))?;
-            Some(BufWriter::new(file))
+            let rows = Rows::create(&dir.join(samples_name), config.output.format)
+                .map_err(ToolError::io(what()))?;
+            Some(rows)
         }
         None => None,
     };
@@ -87,16 +87,19 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         Some(dir) => format!("write results to {}", dir.display()),
         None => "evaluate the run".into(),
     };
-    let recorded = match (sink.finish(), write_error) {
-        (Ok(recorded), None) => recorded,
-        (Err(e), None) | (_, Some(e)) => {
-            // The test stopped at the failed write; what reached the disk ends on a whole row.
-            if let Some(dir) = &args.out {
-                let _ = truncate_to_whole_rows(&dir.join("samples.csv"));
-            }
-            return Err(ToolError::io(what())(e));
-        }
+    let closed = match write_error {
+        Some(e) => Err(e),
+        None => sink.close(),
     };
+    if let Err(e) = closed {
+        // The test stopped at the failed write; what reached the disk ends on a whole row (a whole
+        // row group of a Parquet file, with its footer).
+        if let Some(dir) = &args.out {
+            let _ = sink.keep_whole_rows(&dir.join(samples_name));
+        }
+        return Err(ToolError::io(what())(e));
+    }
+    let recorded = sink.finish_unwritten();
     let summary = Summary::of(
         &config,
         &recorded,

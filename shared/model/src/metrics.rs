@@ -127,8 +127,10 @@ impl StretchFft {
         let plan = match &self.plan {
             Some(p) if p.len() == n => p.clone(),
             _ => {
-                // The old plan goes before the new one is made: only one is held at a time.
+                // The old plan and its scratch go before the new ones are made: only one is held
+                // at a time (a scratch grown in place would be held twice while it is copied).
                 self.plan = None;
+                self.scratch = Vec::new();
                 let p = FftPlanner::<f64>::new().plan_fft_forward(n);
                 self.plan = Some(p.clone());
                 p

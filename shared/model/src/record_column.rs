@@ -19,7 +19,7 @@ fn pow10(d: u32) -> f64 {
 fn mantissa(v: f64, d: u32) -> Option<i64> {
     let p = pow10(d);
     let m = (v * p).round();
-    if !(m.abs() < 2f64.powi(53)) {
+    if m.is_nan() || m.abs() >= 2f64.powi(53) {
         return None;
     }
     // Checked as it will be read: from the integer (a -0.0 rounds to the integer 0, read as +0.0).

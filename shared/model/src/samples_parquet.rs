@@ -88,9 +88,10 @@ impl ParquetRows {
         let file = File::create(path)?;
         let props = WriterProperties::builder()
             .set_compression(Compression::SNAPPY)
-            // Statistics of whole chunks only and no page index: the footer stays a few hundred
-            // bytes a row group, and nothing is kept per page.
-            .set_statistics_enabled(EnabledStatistics::Chunk)
+            // No statistics and no page index: what the writer keeps of each row group for the
+            // footer (and what the footer holds) stays small, and nothing is kept per page.
+            .set_statistics_enabled(EnabledStatistics::None)
+            .set_write_page_header_statistics(false)
             .set_offset_index_disabled(true)
             .set_max_row_group_row_count(Some(ROW_GROUP_ROWS))
             // Doubles split byte by byte (the sign-and-exponent bytes together), then Snappy: a

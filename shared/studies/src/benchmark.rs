@@ -11,7 +11,6 @@ use rths_model::rig::virtual_rig;
 use rths_model::simulation::{Outcome, run_each};
 use serde::Serialize;
 use std::fmt::Write as _;
-use std::io;
 
 /// The plant of a run: the nominal one, or perturbed draw `i` (1-based).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -190,7 +189,7 @@ pub fn run_one(
     c.rig.envelope.enabled = false;
     c.health.enabled = false;
     c.test.seed = seed;
-    let mut sink = SampleSink::<io::Sink>::new(&c, None);
+    let mut sink = SampleSink::new(&c, None);
     let ag = &sc.ag;
     let (outcome, _) = run_each(
         &c,

@@ -12,6 +12,7 @@ mod faults;
 mod ground_motion;
 mod health;
 mod montecarlo;
+mod output;
 mod partition;
 mod realtime;
 mod rig;
@@ -29,6 +30,7 @@ pub use faults::{FaultStage, FaultsSection, MAX_SLEEP_US};
 pub use ground_motion::{AccelUnit, GroundMotionSection};
 pub use health::HealthSection;
 pub use montecarlo::{Factor, FactorSpec, MonteCarloSection, Parameter, paper_factors};
+pub use output::{OutputSection, SampleFormat};
 pub use partition::{PartitionKind, PartitionSection};
 pub use realtime::{MAX_WAIT_S, Overrun, Pacing, RealtimeSection};
 pub use rig::{EnvelopeSection, RigKind, RigSection, UdpSection};
@@ -83,6 +85,9 @@ pub struct Config {
     /// Which parameters a Monte Carlo study draws; absent, the paper's Table 3 set.
     #[serde(default, skip_serializing_if = "MonteCarloSection::is_default")]
     pub montecarlo: MonteCarloSection,
+    /// How the samples are written.
+    #[serde(default, skip_serializing_if = "OutputSection::is_default")]
+    pub output: OutputSection,
 }
 
 fn parse_error(path: &Path, text: &str, err: toml::de::Error) -> InputError {

@@ -98,9 +98,9 @@ impl Follower for Controlling {
     }
 
     #[inline]
-    fn after(&mut self, _k: u64, _t: &TargetMsg, _c: &CommandMsg) {
+    fn after(&mut self, k: u64, _t: &TargetMsg, _c: &CommandMsg) {
         let sample = Sample::of(&self.tick, &self.last);
-        self.recorder.push(sample);
+        self.recorder.push(k, sample);
         self.running.add(&sample);
     }
 

@@ -189,7 +189,12 @@ impl SampleSink {
 
     /// The next tick's sample.
     pub fn push(&mut self, s: &Sample) -> io::Result<()> {
-        let k = self.criteria.ticks();
+        self.push_at(self.criteria.ticks(), s)
+    }
+
+    /// The sample of tick `k`: its row carries the tick's time even when samples before it were
+    /// lost (a writer that fell behind a real-time loop).
+    pub fn push_at(&mut self, k: usize, s: &Sample) -> io::Result<()> {
         self.criteria.add(&s.signals());
         self.check.push(k as u64, s.x_c, s.x_t, s.f_m);
         self.peak_ag_mm_s2 = self.peak_ag_mm_s2.max(s.ag.abs());

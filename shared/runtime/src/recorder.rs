@@ -22,7 +22,8 @@ const DRAIN_EVERY: Duration = Duration::from_millis(20);
 /// thread of its own (CSV flushed as it goes, so that a crash loses at most the last moments; Parquet
 /// a row group of 16 s at a time), all formatting and I/O off the loop's thread.
 pub struct SampleRecorder {
-    producer: rtrb::Producer<Sample>,
+    /// Each sample with its tick.
+    producer: rtrb::Producer<(u64, Sample)>,
     done: Arc<AtomicBool>,
     /// Set by the writer when a write failed; the loop polls it every tick to stop the test.
     failed: Arc<AtomicBool>,
@@ -50,7 +51,7 @@ impl SampleRecorder {
     /// `[output] format`. Call before raising the loop's priority, so that the writer stays an
     /// ordinary thread.
     pub fn start(path: Option<&Path>, config: &Config) -> io::Result<Self> {
-        let (producer, mut consumer) = rtrb::RingBuffer::<Sample>::new(RING_SAMPLES);
+        let (producer, mut consumer) = rtrb::RingBuffer::<(u64, Sample)>::new(RING_SAMPLES);
         let done = Arc::new(AtomicBool::new(false));
         let failed = Arc::new(AtomicBool::new(false));
         let file = match path {
@@ -68,8 +69,8 @@ impl SampleRecorder {
                     // Read the flag before draining, so that nothing pushed before it is left behind.
                     let last = finished.load(Ordering::Acquire);
                     let mut wrote = false;
-                    while let Ok(s) = consumer.pop() {
-                        sink.push(&s)?;
+                    while let Ok((k, s)) = consumer.pop() {
+                        sink.push_at(k as usize, &s)?;
                         wrote = true;
                     }
                     if wrote || last {
@@ -106,16 +107,16 @@ impl SampleRecorder {
         })
     }
 
-    /// Hands one sample to the writer; never allocates. Under realtime pacing it never blocks: a
+    /// Hands the sample of tick `k` to the writer; never allocates. Under realtime pacing it never blocks: a
     /// sample that finds the ring full (the writer stalled for seconds) is counted as lost. Under
     /// free pacing it waits for room, unless the writer has failed.
     #[inline]
-    pub fn push(&mut self, s: Sample) -> bool {
-        let mut pushed = self.producer.push(s);
+    pub fn push(&mut self, k: u64, s: Sample) -> bool {
+        let mut pushed = self.producer.push((k, s));
         while self.wait_when_full && pushed.is_err() && !self.failed() && !self.writer.is_finished()
         {
             std::thread::yield_now();
-            pushed = self.producer.push(s);
+            pushed = self.producer.push((k, s));
         }
         let ok = pushed.is_ok();
         self.dropped += u64::from(!ok);
@@ -177,13 +178,37 @@ mod tests {
                 ag: k as f64,
                 ..Sample::default()
             };
-            assert!(r.push(s), "sample {k} lost");
+            assert!(r.push(k as u64, s), "sample {k} lost");
         }
         assert_eq!(r.dropped(), 0);
         let written = r.finish().unwrap();
         assert!(written.error.is_none());
         let rows = std::fs::read_to_string(&path).unwrap().lines().count() - 1;
         assert_eq!(rows, n);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn rows_after_lost_samples_keep_their_ticks_time() {
+        let dir = std::env::temp_dir().join(format!("rths-recorder-gap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("samples.csv");
+        let c = paper(Pacing::Realtime);
+        let mut r = SampleRecorder::start(Some(&path), &c).unwrap();
+        // Ticks 10-19 never reach the writer, as when its ring was full.
+        for k in (0..10).chain(20..30) {
+            assert!(r.push(k, Sample::default()));
+        }
+        r.finish().unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let times: Vec<f64> = text
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').next().unwrap().parse().unwrap())
+            .collect();
+        assert_eq!(times.len(), 20);
+        assert_eq!(times[10], 20.0 / c.test.fs_hz);
+        assert_eq!(times[19], 29.0 / c.test.fs_hz);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

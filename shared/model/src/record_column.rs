@@ -201,7 +201,11 @@ impl Column {
                     let k = 10i64.pow(d - *decimals);
                     let scaled: Option<Vec<i32>> = m
                         .iter()
-                        .map(|&x| i32::try_from(i64::from(x) * k).ok())
+                        .map(|&x| {
+                            i64::from(x)
+                                .checked_mul(k)
+                                .and_then(|y| i32::try_from(y).ok())
+                        })
                         .chain(std::iter::once(i32::try_from(mv).ok()))
                         .collect();
                     match scaled {

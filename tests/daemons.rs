@@ -14,6 +14,29 @@ use std::sync::Mutex;
 /// The daemons of one test share the machine's CPU 0 at real-time priority: run one bench at a time.
 static BENCH: Mutex<()> = Mutex::new(());
 
+/// Asserts that the three-process run in `out` wrote the same samples as the offline run in
+/// `offline` (at least `min_bytes` of them), and returns both summaries.
+fn same_samples(
+    out: &std::path::Path,
+    offline: &std::path::Path,
+    min_bytes: usize,
+    kind: &str,
+) -> (serde_json::Value, serde_json::Value) {
+    let (a, b) = (
+        std::fs::read(out.join("samples.csv")).unwrap(),
+        std::fs::read(offline.join("samples.csv")).unwrap(),
+    );
+    assert!(a.len() > min_bytes, "{kind}: samples.csv too short");
+    assert!(
+        a == b,
+        "{kind}: three-process samples differ from rths simulate"
+    );
+    (
+        json(&out.join("summary.json")),
+        json(&offline.join("summary.json")),
+    )
+}
+
 #[test]
 fn three_processes_reproduce_the_offline_samples_byte_for_byte() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
@@ -58,19 +81,7 @@ fn three_processes_reproduce_the_offline_samples_byte_for_byte() {
             offline.to_str().unwrap(),
         ]);
         assert!(s.status.success(), "{}", stderr(&s));
-        let (a, b) = (
-            std::fs::read(out.join("samples.csv")).unwrap(),
-            std::fs::read(offline.join("samples.csv")).unwrap(),
-        );
-        assert!(a.len() > 24_000 * 13, "{kind}: samples.csv too short");
-        assert!(
-            a == b,
-            "{kind}: three-process samples differ from rths simulate"
-        );
-        let (rt, off) = (
-            json(&out.join("summary.json")),
-            json(&offline.join("summary.json")),
-        );
+        let (rt, off) = same_samples(&out, &offline, 24_000 * 13, kind);
         for key in ["ticks", "j2_pct", "a2_pct", "tau_d_ms", "snr_db", "j4_pct"] {
             assert_eq!(rt[key], off[key], "{kind}: {key}");
         }
@@ -125,19 +136,7 @@ fn a_displacement_based_test_through_three_processes_reproduces_the_offline_samp
             .concat(),
         );
         assert!(s.status.success(), "{}", stderr(&s));
-        let (a, b) = (
-            std::fs::read(out.join("samples.csv")).unwrap(),
-            std::fs::read(offline.join("samples.csv")).unwrap(),
-        );
-        assert!(a.len() > 28_000 * 13, "{kind}: samples.csv too short");
-        assert!(
-            a == b,
-            "{kind}: three-process samples differ from rths simulate"
-        );
-        let (rt, off) = (
-            json(&out.join("summary.json")),
-            json(&offline.join("summary.json")),
-        );
+        let (rt, off) = same_samples(&out, &offline, 28_000 * 13, kind);
         // J1-J9 in both summaries, the same; the target moved (El Centro starts at 5 s).
         assert!(rt["benchmark"]["j4_pct"].as_f64().unwrap() > 0.0, "{rt}");
         assert_eq!(rt["benchmark"], off["benchmark"], "{kind}");

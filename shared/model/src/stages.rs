@@ -161,69 +161,52 @@ impl SubstructureStage {
     /// measurement, then one step of both structures.
     #[inline]
     pub fn tick(&mut self, ag: f64, reading: &Reading) -> TargetTick {
-        match &mut self.substructure {
-            Numerical::Force(ns) => force_tick(ns, &mut self.reference, ag, reading),
-            Numerical::Displacement(ns) => {
-                let i = ns.interface;
-                let shown = |j: usize| j != i && j < ns.dofs();
-                let floors = FLOOR_DOFS.map(|j| match shown(j) {
-                    true => ns.displacement(j),
-                    false => f64::NAN,
-                });
-                let floors_ref = FLOOR_DOFS.map(|j| match shown(j) {
-                    true => self.reference.displacement(j),
-                    false => f64::NAN,
-                });
-                let target = ns.step(ag, reading.measurement.f_m);
-                let x1_ref = self.reference.interface_displacement(ag);
-                self.reference.step(ag);
-                TargetTick {
-                    ag,
-                    target,
-                    x1_ref,
-                    floors,
-                    floors_ref,
-                    late: late::ON_TIME,
-                    reading: *reading,
-                }
-            }
+        let m = &reading.measurement;
+        // Both structures' states at tick k, read before they step over [k, k+1).
+        let ns = &self.substructure;
+        let floors = FLOOR_DOFS.map(|j| ns.floor(j));
+        let floors_ref = FLOOR_DOFS.map(|j| match ns.shows(j) {
+            true => self.reference.displacement(j),
+            false => f64::NAN,
+        });
+        let target = match &mut self.substructure {
+            Numerical::Force(ns) => ns.step(ag, m.x_e, m.v_e),
+            Numerical::Displacement(ns) => ns.step(ag, m.f_m),
+        };
+        let x1_ref = self.reference.interface_displacement(ag);
+        self.reference.step(ag);
+        TargetTick {
+            ag,
+            target,
+            x1_ref,
+            floors,
+            floors_ref,
+            late: late::ON_TIME,
+            reading: *reading,
         }
     }
 }
 
-/// The force partition's tick, as before the displacement partition existed (its samples keep
-/// their bits).
-#[inline]
-fn force_tick(
-    substructure: &mut NumericalSubstructure,
-    reference: &mut ReferenceSimulation,
-    ag: f64,
-    reading: &Reading,
-) -> TargetTick {
-    let m = &reading.measurement;
-    // Both structures' states at tick k, read before they step over [k, k+1).
-    let floors = FLOOR_DOFS.map(|j| substructure.displacement(j));
-    let floors_ref = FLOOR_DOFS.map(|j| match floors_shown(substructure, j) {
-        true => reference.displacement(j),
-        false => f64::NAN,
-    });
-    let target = substructure.step(ag, m.x_e, m.v_e);
-    let x1_ref = reference.interface_displacement(ag);
-    reference.step(ag);
-    TargetTick {
-        ag,
-        target,
-        x1_ref,
-        floors,
-        floors_ref,
-        late: late::ON_TIME,
-        reading: *reading,
+impl Numerical {
+    /// Whether DOF `j` is one of the numerical substructure's (not the interface, within the
+    /// structure).
+    #[inline]
+    fn shows(&self, j: usize) -> bool {
+        match self {
+            Numerical::Force(ns) => j != ns.interface && j <= ns.dofs.len(),
+            Numerical::Displacement(ns) => j != ns.interface && j < ns.dofs(),
+        }
     }
-}
 
-/// Whether DOF `j` is one of the numerical substructure's (not the interface, within the structure).
-fn floors_shown(ns: &NumericalSubstructure, j: usize) -> bool {
-    j != ns.interface && j <= ns.dofs.len()
+    /// The substructure's displacement of DOF `j` at this tick, mm (NaN where it has none).
+    #[inline]
+    fn floor(&self, j: usize) -> f64 {
+        match self {
+            Numerical::Force(ns) => ns.displacement(j),
+            Numerical::Displacement(ns) if self.shows(j) => ns.displacement(j),
+            Numerical::Displacement(_) => f64::NAN,
+        }
+    }
 }
 
 /// The controller: force to displacement, compensation, and the checks on the command.

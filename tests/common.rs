@@ -95,8 +95,13 @@ pub fn wait_for_ticks(out: &Path, ticks: u64) {
 /// `scripts/run.sh` with `args`, this build's binaries and the bench `prefix`, ready to run or spawn.
 #[allow(dead_code)]
 pub fn run_sh_command(args: &[&str], prefix: &str) -> Command {
-    let mut c = Command::new(root().join("scripts/run.sh"));
-    c.args(args)
+    // Through `env --default-signal=INT`: a test runner started in the background has SIGINT
+    // ignored, which run.sh would inherit and could not trap (bash keeps signals ignored at entry),
+    // so a Ctrl-C test would pass or fail by how the suite was started.
+    let mut c = Command::new("env");
+    c.arg("--default-signal=INT")
+        .arg(root().join("scripts/run.sh"))
+        .args(args)
         .args(["--ipc-prefix", prefix])
         .env("RTHS_BIN_DIR", bin_dir())
         .current_dir(root());

@@ -53,7 +53,7 @@ impl SpectralSums {
         };
         let (mut i_buf, mut o_buf) = (complex(target), complex(measured));
         let mut fft = StretchFft::default();
-        fft.sums(&mut i_buf, &mut o_buf, fs_hz)
+        fft.sums(&mut i_buf, &mut o_buf, fs_hz, 1)
     }
 
     /// The sums of two stretches together.
@@ -117,8 +117,15 @@ impl StretchFft {
     }
 
     /// The sums of the stretch `i` (target) and `o` (measured), the same length, transformed in place
-    /// (the spectra are left in them). The same FFT as `Fft::process`, whose scratch is zeroed too.
-    fn sums(&mut self, i: &mut [Complex<f64>], o: &mut [Complex<f64>], fs_hz: f64) -> SpectralSums {
+    /// (the spectra are left in them), over bins `first_bin` to the Nyquist bin. The same FFT as
+    /// `Fft::process`, whose scratch is zeroed too.
+    fn sums(
+        &mut self,
+        i: &mut [Complex<f64>],
+        o: &mut [Complex<f64>],
+        fs_hz: f64,
+        first_bin: usize,
+    ) -> SpectralSums {
         let n = i.len().min(o.len());
         let mut sums = SpectralSums::default();
         if n == 0 {
@@ -142,7 +149,7 @@ impl StretchFft {
             self.scratch.resize(scratch_len, Complex::new(0.0, 0.0));
             plan.process_with_scratch(buf, &mut self.scratch);
         }
-        for k in 1..=n / 2 {
+        for k in first_bin.max(1)..=n / 2 {
             let f = k as f64 * fs_hz / n as f64;
             let pi = i[k].norm_sqr();
             sums.p += pi;
@@ -150,6 +157,30 @@ impl StretchFft {
             sums.cross += o[k] * i[k].conj();
         }
         sums
+    }
+}
+
+/// The sums of a stretch of `n` ticks held at the start of `i` and `o` (whole stretches), zeroed
+/// beyond `n` and transformed at the whole length. The padded spectrum samples the stretch's
+/// spectrum more finely: its sums run over the frequencies the stretch resolves (from fs/n up, as
+/// the unpadded spectrum's do: below, a stretch's mean leaks in) and are weighted by n / length, so
+/// that they count the stretch's ticks as the unpadded sums do (Parseval).
+fn padded_sums(
+    fft: &mut StretchFft,
+    i: &mut [Complex<f64>],
+    o: &mut [Complex<f64>],
+    n: usize,
+    fs_hz: f64,
+) -> SpectralSums {
+    let len = i.len().min(o.len());
+    i[n..len].fill(Complex::new(0.0, 0.0));
+    o[n..len].fill(Complex::new(0.0, 0.0));
+    let s = fft.sums(&mut i[..len], &mut o[..len], fs_hz, len.div_ceil(n));
+    let w = n as f64 / len as f64;
+    SpectralSums {
+        p: w * s.p,
+        pf: w * s.pf,
+        cross: s.cross * w,
     }
 }
 
@@ -248,8 +279,9 @@ impl Accumulator {
     /// An empty accumulator for a test at `fs_hz` holding, from the start, all the memory a test of
     /// any length takes: a whole stretch of both signals (8 MiB, touched) and the FFT plan and
     /// scratch of a whole stretch (about 8 MiB more). A 41 s test then takes what an hour takes.
-    /// Only the last stretch of a test, shorter than a whole one, is planned when it closes (after
-    /// the test), the whole stretch's plan dropped first.
+    /// A test shorter than a stretch is planned at its own length when it closes (after the test),
+    /// the whole stretch's plan dropped first; the short last stretch of a longer test is
+    /// zero-padded and needs no plan of its own.
     pub fn preallocated(fs_hz: f64) -> Self {
         Accumulator {
             stretch_t: vec![Complex::new(0.0, 0.0); FEI_STRETCH_TICKS],
@@ -290,15 +322,32 @@ impl Accumulator {
 
     fn close_stretch(&mut self) {
         let n = self.filled;
-        if n > 0 {
-            let sums = self.fft.sums(
+        if n == 0 {
+            return;
+        }
+        let sums = if n < FEI_STRETCH_TICKS && self.ticks > n {
+            // The short last stretch of a test of several: zero-padded to a whole stretch, so that
+            // the whole stretch's plan serves it and no plan of its own length (a Bluestein plan of
+            // several whole stretches' size for an awkward length) is made after the test.
+            self.stretch_t.resize(FEI_STRETCH_TICKS, Complex::new(0.0, 0.0));
+            self.stretch_p.resize(FEI_STRETCH_TICKS, Complex::new(0.0, 0.0));
+            padded_sums(
+                &mut self.fft,
+                &mut self.stretch_t,
+                &mut self.stretch_p,
+                n,
+                self.fs_hz,
+            )
+        } else {
+            self.fft.sums(
                 &mut self.stretch_t[..n],
                 &mut self.stretch_p[..n],
                 self.fs_hz,
-            );
-            self.spectral.add(&sums);
-            self.filled = 0;
-        }
+                1,
+            )
+        };
+        self.spectral.add(&sums);
+        self.filled = 0;
     }
 
     /// Ticks added so far.
@@ -400,14 +449,35 @@ mod tests {
 
     #[test]
     fn a_test_of_several_stretches_is_evaluated_as_the_sum_of_each_stretch_on_its_own() {
-        // Two whole stretches (one plan kept between them) and a shorter last one (a new plan):
-        // the same sums, to the bit, as each stretch's FFT planned afresh.
+        // Two whole stretches (one plan kept between them) and a shorter last one (zero-padded to a
+        // whole stretch): the same sums, to the bit, as each stretch's FFT planned afresh.
         let (fs, n) = (4096.0, 2 * FEI_STRETCH_TICKS + 5000);
         let x = band_limited(n, fs);
         let y: Vec<f64> = (0..n).map(|k| 0.9 * x[k.saturating_sub(7)]).collect();
         let mut sums = SpectralSums::default();
         for (t, m) in x.chunks(FEI_STRETCH_TICKS).zip(y.chunks(FEI_STRETCH_TICKS)) {
-            sums.add(&SpectralSums::of(t, m, fs));
+            if t.len() == FEI_STRETCH_TICKS {
+                sums.add(&SpectralSums::of(t, m, fs));
+            } else {
+                let whole = |v: &[f64]| {
+                    let mut c = vec![Complex::new(0.0, 0.0); FEI_STRETCH_TICKS];
+                    for (c, v) in c.iter_mut().zip(v) {
+                        *c = Complex::new(*v, 0.0);
+                    }
+                    c
+                };
+                let (mut i, mut o) = (whole(t), whole(m));
+                let mut fft = StretchFft::default();
+                let padded = padded_sums(&mut fft, &mut i, &mut o, t.len(), fs);
+                // Weighted, the padded stretch's power is the unpadded one's to 1 %, and it sees
+                // the delay of 7 ticks, more coarsely (its ends' steps to zero leak into the
+                // spectrum) in a stretch this short (1.2 s) of tones that do not fit it.
+                let plain = SpectralSums::of(t, m, fs);
+                assert!((padded.p / plain.p - 1.0).abs() < 0.01, "{padded:?} {plain:?}");
+                let (dp, du) = (padded.evaluation().delay_s, plain.evaluation().delay_s);
+                assert!((dp * fs - 7.0).abs() < 1.0 && (du * fs - 7.0).abs() < 0.1, "{dp} {du}");
+                sums.add(&padded);
+            }
         }
         let fe = sums.evaluation();
         // Grown as it goes or preallocated whole at the start: the same bits.

@@ -71,36 +71,56 @@ impl RecordReadingSection {
 /// A record's first sample counts as at rest when it is within this fraction of the record's peak.
 pub const AT_REST_FRACTION: f64 = 1e-3;
 
-/// Second derivatives of the natural cubic spline through (t, y) (zero at both ends).
-fn spline_second_derivatives(t: &[f64], y: &[f64]) -> Vec<f64> {
+/// Samples either side of a spline's second derivative that [`spline_second_derivative`] solves
+/// over. The natural spline's equations are diagonally dominant, so a sample's influence falls by at
+/// least half per sample (by 2 − √3 ≈ 0.27 on an even grid): beyond 64 it is below 2⁻⁶⁴ of the
+/// spline's curvature, under f64's rounding.
+pub const SPLINE_WINDOW: usize = 64;
+
+/// The second derivative at sample `i` of the natural cubic spline through (t, y) (zero at both
+/// ends), from the spline's equations within [`SPLINE_WINDOW`] samples of `i`, the second derivative
+/// taken as zero at the window's ends: the whole record's equations give the same to rounding (where
+/// the window reaches an end of the record it is that end's own condition). Bounded work and no
+/// memory per sample, so a record of any length is read as it goes.
+///
+/// Row r of the equations: h[r-1]·M[r-1] + 2(h[r-1] + h[r])·M[r] + h[r]·M[r+1] = 6·(slope[r] -
+/// slope[r-1]). They are eliminated from both ends of the window towards `i`.
+pub fn spline_second_derivative(t: &Column, y: &Column, i: usize) -> f64 {
     let n = t.len();
-    let mut m = vec![0.0; n];
-    if n < 3 {
-        return m;
+    if n < 3 || i == 0 || i >= n - 1 {
+        return 0.0;
     }
-    // Thomas algorithm on the interior equations
-    // h[i-1]·M[i-1] + 2(h[i-1] + h[i])·M[i] + h[i]·M[i+1] = 6·(slope[i] - slope[i-1]).
-    let h: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
-    let mut diag = vec![0.0; n];
-    let mut rhs = vec![0.0; n];
-    for i in 1..n - 1 {
-        diag[i] = 2.0 * (h[i - 1] + h[i]);
-        rhs[i] = 6.0 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1]);
+    let (lo, hi) = (i.saturating_sub(SPLINE_WINDOW), (i + SPLINE_WINDOW).min(n - 1));
+    // Row r's coefficients (a, b, c) and right-hand side d.
+    let row = |r: usize| {
+        let (t0, t1, t2) = (t.get(r - 1), t.get(r), t.get(r + 1));
+        let (y0, y1, y2) = (y.get(r - 1), y.get(r), y.get(r + 1));
+        let (h0, h1) = (t1 - t0, t2 - t1);
+        let d = 6.0 * ((y2 - y1) / h1 - (y1 - y0) / h0);
+        (h0, 2.0 * (h0 + h1), h1, d)
+    };
+    // From the left, M[r] = p·M[r+1] + q (M[lo] = 0).
+    let (mut p, mut q) = (0.0, 0.0);
+    for r in lo + 1..i {
+        let (a, b, c, d) = row(r);
+        let den = b + a * p;
+        (p, q) = (-c / den, (d - a * q) / den);
     }
-    for i in 2..n - 1 {
-        let w = h[i - 1] / diag[i - 1];
-        diag[i] -= w * h[i - 1];
-        rhs[i] -= w * rhs[i - 1];
+    // From the right, M[r] = u·M[r-1] + v (M[hi] = 0).
+    let (mut u, mut v) = (0.0, 0.0);
+    for r in (i + 1..hi).rev() {
+        let (a, b, c, d) = row(r);
+        let den = b + c * u;
+        (u, v) = (-a / den, (d - c * v) / den);
     }
-    for i in (1..n - 1).rev() {
-        m[i] = (rhs[i] - h[i] * m[i + 1]) / diag[i];
-    }
-    m
+    let (a, b, c, d) = row(i);
+    (d - a * q - c * v) / (b + a * p + c * u)
 }
 
 /// A record read onto the tick grid one tick at a time: the value of tick k is computed when asked,
 /// so a test of any length takes the memory of its record, not of its ticks (and the record is held
-/// compactly: 4 bytes a sample for a CSV of evenly spaced decimals, see [`Column`]).
+/// compactly: 4 bytes a sample for a CSV of evenly spaced decimals, see [`Column`]). The spline's
+/// second derivatives are solved for as the intervals are entered, none kept.
 #[derive(Debug, Clone)]
 pub struct GroundMotion {
     time_s: Column,
@@ -109,8 +129,10 @@ pub struct GroundMotion {
     t0: f64,
     /// The times and values of the ends of interval `j`, read once each time it advances.
     ends: [f64; 4],
-    /// The spline's second derivatives (empty under linear interpolation).
-    spline: Vec<f64>,
+    /// Whether the record is read by the cubic spline (else linearly).
+    spline: bool,
+    /// The spline's second derivatives at the ends of interval `j` (zero under linear reading).
+    curvature: [f64; 2],
     scale: f64,
     fs_hz: f64,
     ticks: usize,
@@ -161,14 +183,7 @@ impl GroundMotion {
         let span = duration_s.map_or(record.duration_s(), |d| d.min(record.duration_s()));
         // A tiny tolerance keeps the last sample when span·fs is an integer up to rounding.
         let ticks = (span * fs_hz * (1.0 + 1e-12)).floor() as usize + 1;
-        let spline = match reading.interpolation {
-            Interpolation::Linear => Vec::new(),
-            // The spline's equations couple every sample: they are solved over the whole record,
-            // 8 bytes a sample kept.
-            Interpolation::CubicSpline => {
-                spline_second_derivatives(&record.time_s.to_vec(), &record.accel_mm_s2.to_vec())
-            }
-        };
+        let spline = reading.interpolation == Interpolation::CubicSpline;
         let taper_ticks = if reading.taper_in_s > 0.0 {
             (reading.taper_in_s * fs_hz).ceil() as usize
         } else {
@@ -186,6 +201,7 @@ impl GroundMotion {
             time_s,
             accel_mm_s2,
             spline,
+            curvature: [0.0; 2],
             scale,
             fs_hz,
             ticks,
@@ -220,9 +236,19 @@ impl GroundMotion {
     /// Makes `j` the current interval, reading its ends.
     #[inline]
     fn enter(&mut self, j: usize) {
+        let next = j == self.j + 1;
         self.j = j;
         let (t, y) = (&self.time_s, &self.accel_mm_s2);
         self.ends = [t.get(j), t.get(j + 1), y.get(j), y.get(j + 1)];
+        if self.spline {
+            // Moving on by one interval, its left end's curvature is the last right end's.
+            let left = if next {
+                self.curvature[1]
+            } else {
+                spline_second_derivative(t, y, j)
+            };
+            self.curvature = [left, spline_second_derivative(t, y, j + 1)];
+        }
     }
 
     /// Ground acceleration at tick `k`, mm/s²; quickest when asked in tick order (an earlier tick
@@ -236,19 +262,18 @@ impl GroundMotion {
         while self.j + 2 < self.time_s.len() && self.ends[1] <= tk {
             self.enter(self.j + 1);
         }
-        let j = self.j;
         let [ta, tb, ya, yb] = self.ends;
-        let v = if self.spline.is_empty() {
+        let v = if !self.spline {
             let w = ((tk - ta) / (tb - ta)).clamp(0.0, 1.0);
             self.scale * (ya + w * (yb - ya))
         } else {
-            let m = &self.spline;
+            let [ma, mb] = self.curvature;
             let h = tb - ta;
             let a = ((tb - tk) / h).clamp(0.0, 1.0);
             let b = 1.0 - a;
             let v = a * ya
                 + b * yb
-                + ((a * a * a - a) * m[j] + (b * b * b - b) * m[j + 1]) * h * h / 6.0;
+                + ((a * a * a - a) * ma + (b * b * b - b) * mb) * h * h / 6.0;
             self.scale * v
         };
         if (k as usize) < self.taper_ticks {
@@ -376,6 +401,58 @@ mod tests {
         assert_eq!(&g[500..], &plain[500..]);
         // The taper's weight rises monotonically and smoothly (no step at tick 0).
         assert!((g[1] - g[0]).abs() < 1e-3 * plain[1].abs());
+    }
+
+    /// The natural spline's second derivatives from the whole record's equations (Thomas algorithm).
+    fn global_second_derivatives(t: &[f64], y: &[f64]) -> Vec<f64> {
+        let n = t.len();
+        let mut m = vec![0.0; n];
+        let h: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+        let (mut diag, mut rhs) = (vec![0.0; n], vec![0.0; n]);
+        for i in 1..n - 1 {
+            diag[i] = 2.0 * (h[i - 1] + h[i]);
+            rhs[i] = 6.0 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1]);
+        }
+        for i in 2..n - 1 {
+            let w = h[i - 1] / diag[i - 1];
+            diag[i] -= w * h[i - 1];
+            rhs[i] -= w * rhs[i - 1];
+        }
+        for i in (1..n - 1).rev() {
+            m[i] = (rhs[i] - h[i] * m[i + 1]) / diag[i];
+        }
+        m
+    }
+
+    #[test]
+    fn windowed_spline_matches_the_whole_records_equations() {
+        // An even grid and a ragged one (steps from 0.2 to 1.8 of the mean), a rough signal, long
+        // enough that most samples are far from both ends.
+        for ragged in [false, true] {
+            let n = 1000;
+            let mut t = vec![0.0];
+            for i in 1..n {
+                let step = if ragged {
+                    0.02 * (1.0 + 0.8 * (i as f64 * 2.3).sin())
+                } else {
+                    0.02
+                };
+                t.push(t[i - 1] + step);
+            }
+            let y: Vec<f64> = (0..n)
+                .map(|i| (i as f64 * 0.37).sin() * 900.0 + ((i * i) % 17) as f64 * 50.0)
+                .collect();
+            let global = global_second_derivatives(&t, &y);
+            let (tc, yc) = (Column::of(&t), Column::of(&y));
+            let peak = global.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            for (i, g) in global.iter().enumerate() {
+                let w = spline_second_derivative(&tc, &yc, i);
+                assert!(
+                    (w - g).abs() <= 1e-12 * peak,
+                    "ragged {ragged}, sample {i}: windowed {w}, whole {g}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -77,6 +77,14 @@ impl SpectralSums {
     }
 }
 
+/// `n` zeros written into memory now: `vec![0; n]` takes fresh zeroed pages that become resident
+/// only as a test first writes them, so a short test would seem to take less than a long one. The
+/// zero is opaque to the compiler, which would otherwise turn the writes back into a zeroed
+/// allocation.
+fn resident_zeros(n: usize) -> Vec<Complex<f64>> {
+    vec![std::hint::black_box(Complex::new(0.0, 0.0)); n]
+}
+
 /// The spectral sums of stretches with one plan and one scratch buffer kept from stretch to stretch:
 /// a long test's stretches, all of one length, take no new memory each (a fresh plan and buffers for
 /// every stretch left the allocator holding more than one at a time).
@@ -109,7 +117,7 @@ impl StretchFft {
     /// of that length closes.
     fn planned(n: usize) -> Self {
         let plan = FftPlanner::<f64>::new().plan_fft_forward(n);
-        let scratch = vec![Complex::new(0.0, 0.0); plan.get_inplace_scratch_len()];
+        let scratch = resident_zeros(plan.get_inplace_scratch_len());
         StretchFft {
             plan: Some(plan),
             scratch,
@@ -284,8 +292,8 @@ impl Accumulator {
     /// zero-padded and needs no plan of its own.
     pub fn preallocated(fs_hz: f64) -> Self {
         Accumulator {
-            stretch_t: vec![Complex::new(0.0, 0.0); FEI_STRETCH_TICKS],
-            stretch_p: vec![Complex::new(0.0, 0.0); FEI_STRETCH_TICKS],
+            stretch_t: resident_zeros(FEI_STRETCH_TICKS),
+            stretch_p: resident_zeros(FEI_STRETCH_TICKS),
             fft: StretchFft::planned(FEI_STRETCH_TICKS),
             ..Accumulator::new(fs_hz)
         }

@@ -91,29 +91,37 @@ pub fn spline_second_derivative(t: &Column, y: &Column, i: usize) -> f64 {
         return 0.0;
     }
     let (lo, hi) = (i.saturating_sub(SPLINE_WINDOW), (i + SPLINE_WINDOW).min(n - 1));
-    // Row r's coefficients (a, b, c) and right-hand side d.
-    let row = |r: usize| {
-        let (t0, t1, t2) = (t.get(r - 1), t.get(r), t.get(r + 1));
-        let (y0, y1, y2) = (y.get(r - 1), y.get(r), y.get(r + 1));
+    // Row r's coefficients (a, b, c) and right-hand side d from the samples r-1, r, r+1, the
+    // samples read once each as the sweeps move along.
+    let row = |[t0, t1, t2]: [f64; 3], [y0, y1, y2]: [f64; 3]| {
         let (h0, h1) = (t1 - t0, t2 - t1);
-        let d = 6.0 * ((y2 - y1) / h1 - (y1 - y0) / h0);
-        (h0, 2.0 * (h0 + h1), h1, d)
+        (h0, 2.0 * (h0 + h1), h1, 6.0 * ((y2 - y1) / h1 - (y1 - y0) / h0))
     };
-    // From the left, M[r] = p·M[r+1] + q (M[lo] = 0).
+    let at = |r: usize| (t.get(r), y.get(r));
+    // From the left, M[r] = p·M[r+1] + q (M[lo] = 0), rows lo+1 ..= i-1.
     let (mut p, mut q) = (0.0, 0.0);
+    let ((t0, y0), (t1, y1)) = (at(lo), at(lo + 1));
+    let (mut ts, mut ys) = ([t0, t1, 0.0], [y0, y1, 0.0]);
     for r in lo + 1..i {
-        let (a, b, c, d) = row(r);
+        (ts[2], ys[2]) = at(r + 1);
+        let (a, b, c, d) = row(ts, ys);
         let den = b + a * p;
         (p, q) = (-c / den, (d - a * q) / den);
+        (ts, ys) = ([ts[1], ts[2], 0.0], [ys[1], ys[2], 0.0]);
     }
-    // From the right, M[r] = u·M[r-1] + v (M[hi] = 0).
+    // From the right, M[r] = u·M[r-1] + v (M[hi] = 0), rows hi-1 down to i+1.
     let (mut u, mut v) = (0.0, 0.0);
+    let ((t2, y2), (t1, y1)) = (at(hi), at(hi - 1));
+    let (mut tr, mut yr) = ([0.0, t1, t2], [0.0, y1, y2]);
     for r in (i + 1..hi).rev() {
-        let (a, b, c, d) = row(r);
+        (tr[0], yr[0]) = at(r - 1);
+        let (a, b, c, d) = row(tr, yr);
         let den = b + c * u;
         (u, v) = (-a / den, (d - c * v) / den);
+        (tr, yr) = ([0.0, tr[0], tr[1]], [0.0, yr[0], yr[1]]);
     }
-    let (a, b, c, d) = row(i);
+    let ((ta, ya), (tb, yb), (tc, yc)) = (at(i - 1), at(i), at(i + 1));
+    let (a, b, c, d) = row([ta, tb, tc], [ya, yb, yc]);
     (d - a * q - c * v) / (b + a * p + c * u)
 }
 

@@ -337,8 +337,10 @@ impl Accumulator {
             // The short last stretch of a test of several: zero-padded to a whole stretch, so that
             // the whole stretch's plan serves it and no plan of its own length (a Bluestein plan of
             // several whole stretches' size for an awkward length) is made after the test.
-            self.stretch_t.resize(FEI_STRETCH_TICKS, Complex::new(0.0, 0.0));
-            self.stretch_p.resize(FEI_STRETCH_TICKS, Complex::new(0.0, 0.0));
+            self.stretch_t
+                .resize(FEI_STRETCH_TICKS, Complex::new(0.0, 0.0));
+            self.stretch_p
+                .resize(FEI_STRETCH_TICKS, Complex::new(0.0, 0.0));
             padded_sums(
                 &mut self.fft,
                 &mut self.stretch_t,
@@ -481,9 +483,15 @@ mod tests {
                 // the delay of 7 ticks, more coarsely (its ends' steps to zero leak into the
                 // spectrum) in a stretch this short (1.2 s) of tones that do not fit it.
                 let plain = SpectralSums::of(t, m, fs);
-                assert!((padded.p / plain.p - 1.0).abs() < 0.01, "{padded:?} {plain:?}");
+                assert!(
+                    (padded.p / plain.p - 1.0).abs() < 0.01,
+                    "{padded:?} {plain:?}"
+                );
                 let (dp, du) = (padded.evaluation().delay_s, plain.evaluation().delay_s);
-                assert!((dp * fs - 7.0).abs() < 1.0 && (du * fs - 7.0).abs() < 0.1, "{dp} {du}");
+                assert!(
+                    (dp * fs - 7.0).abs() < 1.0 && (du * fs - 7.0).abs() < 0.1,
+                    "{dp} {du}"
+                );
                 sums.add(&padded);
             }
         }

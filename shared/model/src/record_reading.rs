@@ -90,12 +90,20 @@ pub fn spline_second_derivative(t: &Column, y: &Column, i: usize) -> f64 {
     if n < 3 || i == 0 || i >= n - 1 {
         return 0.0;
     }
-    let (lo, hi) = (i.saturating_sub(SPLINE_WINDOW), (i + SPLINE_WINDOW).min(n - 1));
+    let (lo, hi) = (
+        i.saturating_sub(SPLINE_WINDOW),
+        (i + SPLINE_WINDOW).min(n - 1),
+    );
     // Row r's coefficients (a, b, c) and right-hand side d from the samples r-1, r, r+1, the
     // samples read once each as the sweeps move along.
     let row = |[t0, t1, t2]: [f64; 3], [y0, y1, y2]: [f64; 3]| {
         let (h0, h1) = (t1 - t0, t2 - t1);
-        (h0, 2.0 * (h0 + h1), h1, 6.0 * ((y2 - y1) / h1 - (y1 - y0) / h0))
+        (
+            h0,
+            2.0 * (h0 + h1),
+            h1,
+            6.0 * ((y2 - y1) / h1 - (y1 - y0) / h0),
+        )
     };
     let at = |r: usize| (t.get(r), y.get(r));
     // From the left, M[r] = p·M[r+1] + q (M[lo] = 0), rows lo+1 ..= i-1.
@@ -279,9 +287,7 @@ impl GroundMotion {
             let h = tb - ta;
             let a = ((tb - tk) / h).clamp(0.0, 1.0);
             let b = 1.0 - a;
-            let v = a * ya
-                + b * yb
-                + ((a * a * a - a) * ma + (b * b * b - b) * mb) * h * h / 6.0;
+            let v = a * ya + b * yb + ((a * a * a - a) * ma + (b * b * b - b) * mb) * h * h / 6.0;
             self.scale * v
         };
         if (k as usize) < self.taper_ticks {

@@ -50,6 +50,36 @@ fn lab_config_runs_every_case_realizable_and_quiet() {
 }
 
 #[test]
+fn in_the_quiet_tail_the_command_is_what_the_rigs_inverse_needs_to_track_the_ringing() {
+    // El Centro's tail (t >= 35 s) is not at rest: the structure rings in its first mode, lightly
+    // damped. A command that makes x_p follow x_t there must be x_t / G, so x_c - x_t is the rig's
+    // |1/G - 1| at that mode times x_t's rms, whatever the compensator. Noise off, so that what is
+    // left is that and nothing else.
+    let path = root().join("configs/lab.toml");
+    let config = rths_model::config::Config::load(&path).unwrap();
+    let f1 = rths_model::structure::Structure::from_section(&config.structure)
+        .natural_frequencies_hz()[0];
+    let g = rths_model::rig::RigModel::from_config(&config).piston_response_at_hz(f1);
+    let need = (g.inv() - 1.0).norm();
+    for name in ["iff", "ambc"] {
+        let s = run("configs/lab.toml", &["--compensator", name, "--no-noise"]);
+        let r = &s["realizability"];
+        let (activity, target) = (
+            f(r, "quiet_tail_activity_rms_mm"),
+            f(r, "quiet_tail_target_rms_mm"),
+        );
+        let floor = need * target;
+        assert!(
+            (activity / floor - 1.0).abs() < 0.15,
+            "{name}: tail activity {activity} mm against |1/G - 1| = {need:.3} at {f1:.2} Hz times \
+             x_t's {target} mm = {floor} mm"
+        );
+        // Tracking a ringing of this size takes more than 0.05 mm of command activity.
+        assert!(floor > 0.05, "{name}: {floor}");
+    }
+}
+
+#[test]
 fn the_papers_reading_spikes_the_command_beyond_any_converter() {
     let s = run("configs/paper.toml", &["--compensator", "ambc"]);
     let r = &s["realizability"];

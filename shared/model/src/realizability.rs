@@ -82,6 +82,10 @@ pub struct RealizabilityReport {
     pub quiet_tail_from_s: Option<f64>,
     /// rms of x_c - x_t over the quiet tail, mm (none without a tail or when the run ended before it).
     pub quiet_tail_activity_rms_mm: Option<f64>,
+    /// rms of x_t over the quiet tail, mm: where the structure still rings, a command that tracks
+    /// it differs from it by the rig's |1/G - 1| times this.
+    #[serde(default)]
+    pub quiet_tail_target_rms_mm: Option<f64>,
     /// rms of the command's second difference over the run, mm.
     #[serde(deserialize_with = "crate::output::f64_or_nan")]
     pub chatter_rms_mm: f64,
@@ -120,6 +124,7 @@ pub struct Realizability {
     sum_sq: f64,
     n: u64,
     tail_sum_sq: f64,
+    tail_target_sum_sq: f64,
     tail_n: u64,
     past: [f64; 2],
     chatter_sum_sq: f64,
@@ -143,6 +148,7 @@ impl Realizability {
             sum_sq: 0.0,
             n: 0,
             tail_sum_sq: 0.0,
+            tail_target_sum_sq: 0.0,
             tail_n: 0,
             past: [0.0; 2],
             chatter_sum_sq: 0.0,
@@ -180,6 +186,7 @@ impl Realizability {
         self.n += 1;
         if k >= self.tail_from_tick {
             self.tail_sum_sq += d * d;
+            self.tail_target_sum_sq += x_t * x_t;
             self.tail_chatter_sum_sq += c2 * c2;
             self.tail_n += 1;
         }
@@ -221,6 +228,8 @@ impl Realizability {
             quiet_tail_from_s: self.tail_from_s,
             quiet_tail_activity_rms_mm: (self.tail_n > 0)
                 .then(|| rms(self.tail_sum_sq, self.tail_n)),
+            quiet_tail_target_rms_mm: (self.tail_n > 0)
+                .then(|| rms(self.tail_target_sum_sq, self.tail_n)),
             chatter_rms_mm: rms(self.chatter_sum_sq, self.n),
             quiet_tail_chatter_rms_mm: (self.tail_n > 0)
                 .then(|| rms(self.tail_chatter_sum_sq, self.tail_n)),

@@ -137,7 +137,10 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
             r.converter_range_mm,
             r.activity_rms_mm,
             r.quiet_tail_activity_rms_mm
-                .map_or(String::new(), |a| format!(" ({a:.4} mm in the quiet tail)")),
+                .zip(r.quiet_tail_target_rms_mm)
+                .map_or(String::new(), |(a, t)| format!(
+                    " ({a:.4} mm in the quiet tail, where x_t rings at {t:.4} mm rms)"
+                )),
             r.chatter_rms_mm,
             r.quiet_tail_chatter_rms_mm
                 .map_or(String::new(), |a| format!(

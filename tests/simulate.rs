@@ -601,3 +601,44 @@ fn a_parquet_samples_file_holds_the_csv_values_to_the_bit_and_the_same_summary()
             .contains("[output]")
     );
 }
+
+#[test]
+fn a_reader_that_goes_away_ends_the_tool_quietly_and_a_full_stdout_is_an_error() {
+    // `rths simulate | head -0`: the pipe's reader has gone before the summary is printed.
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_rths"))
+        .args([
+            "simulate",
+            "--config",
+            "configs/paper.toml",
+            "--duration",
+            "1",
+        ])
+        .current_dir(root())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+    // A stdout that cannot take the summary (a full disk) is not a success.
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_rths"))
+        .args([
+            "simulate",
+            "--config",
+            "configs/paper.toml",
+            "--duration",
+            "1",
+        ])
+        .current_dir(root())
+        .stdout(full)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("writing to stdout"), "{}", stderr(&o));
+}

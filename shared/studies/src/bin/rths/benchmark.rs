@@ -117,6 +117,6 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         "table.json",
         &(serde_json::to_string_pretty(&json).expect("serialises") + "\n"),
     )?;
-    print!("{md}");
+    out!("{md}");
     Ok(())
 }

@@ -21,14 +21,14 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     let config = Config::load(&a.config)?;
     if config.partition.is_displacement() {
         // The force-based checks (spring, Eq 10, the target-force rule) do not apply.
-        print!("{}", displacement_report(&config));
+        out!("{}", displacement_report(&config));
         return Ok(());
     }
-    print!("{}", ModelCheck::new(&config).report());
+    out!("{}", ModelCheck::new(&config).report());
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).map_err(ToolError::io(format!("create {}", dir.display())))?;
         rths_studies::bode::draw_fig6(&config, &dir.join("bode")).map_err(ToolError::Figure)?;
-        println!("\nBode plot: {}", dir.join("bode.png").display());
+        outln!("\nBode plot: {}", dir.join("bode.png").display());
     }
     Ok(())
 }

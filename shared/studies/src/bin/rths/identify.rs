@@ -71,17 +71,21 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         .map_err(ToolError::io(format!("create {}", a.out.display())))?;
     std::fs::write(a.out.join("identified.toml"), &text)
         .map_err(ToolError::io("write identified.toml"))?;
-    print!("{text}");
+    out!("{text}");
     if a.output_error {
         match refined {
             Some(r) => {
                 let m = r.model.monic();
-                println!(
+                outln!(
                     "# output-error refinement: fit {:.3} %: {:.6e} / (s^3 + {:.6e} s^2 + {:.6e} s + {:.6e})",
-                    r.fit_pct, m.num[0], m.den[1], m.den[2], m.den[3]
+                    r.fit_pct,
+                    m.num[0],
+                    m.den[1],
+                    m.den[2],
+                    m.den[3]
                 );
             }
-            None => println!("# output-error refinement: could not start from the model above"),
+            None => outln!("# output-error refinement: could not start from the model above"),
         }
     }
     Ok(())

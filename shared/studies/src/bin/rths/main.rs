@@ -3,6 +3,21 @@
 //! This file only parses the command line and dispatches; each subcommand is a module of its own
 //! with its options and its `run`, and every failure is a [`ToolError`] mapped to one exit code.
 
+/// Prints to stdout as `print!` does, except that a reader that has gone (`rths … | head`) ends the
+/// tool quietly, as it ends any Unix filter, instead of a panic; other errors are reported.
+macro_rules! out {
+    ($($arg:tt)*) => {
+        $crate::write_stdout(format_args!($($arg)*))
+    };
+}
+
+/// [`out!`] with a newline, as `println!`.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::write_stdout(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
 mod benchmark;
 mod check_model;
 mod clean;
@@ -112,6 +127,20 @@ fn main() -> ExitCode {
         Err(e) => {
             eprintln!("error: {e}");
             e.exit().into()
+        }
+    }
+}
+
+/// Writes to stdout for [`out!`]: the results are saved before anything is printed, so a closed
+/// pipe loses nothing and the tool ends with success (as ripgrep and the coreutils' filters do).
+fn write_stdout(args: std::fmt::Arguments) {
+    use std::io::Write;
+    match std::io::stdout().lock().write_fmt(args) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(0),
+        Err(e) => {
+            eprintln!("error: writing to stdout: {e}");
+            std::process::exit(1);
         }
     }
 }

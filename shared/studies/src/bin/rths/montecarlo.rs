@@ -127,6 +127,6 @@ pub fn study(a: &Args) -> Result<(String, rths_studies::montecarlo::StudyResult)
         "table.json",
         &(serde_json::to_string_pretty(&json).expect("serialises") + "\n"),
     )?;
-    print!("{md}");
+    out!("{md}");
     Ok((md, result))
 }

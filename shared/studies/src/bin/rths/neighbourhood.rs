@@ -70,7 +70,7 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     std::fs::create_dir_all(out).map_err(ToolError::io(format!("create {}", out.display())))?;
     std::fs::write(out.join("maps.csv"), csv).map_err(ToolError::io("write maps.csv"))?;
     rths_studies::plots::maps(&out.join("neighbourhood"), &maps).map_err(ToolError::Figure)?;
-    println!(
+    outln!(
         "{points} grid points × {} samples around log10 Γ = {:?}: {}",
         a.samples,
         config.compensator.ambc.log10_gamma,

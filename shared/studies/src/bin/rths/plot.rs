@@ -13,7 +13,7 @@ pub struct Args {
 /// Draws the figures and prints their paths.
 pub fn run(a: &Args) -> Result<(), ToolError> {
     for f in rths_studies::plots::run_figures(&a.dir).map_err(ToolError::RunDir)? {
-        println!("{}", f.display());
+        outln!("{}", f.display());
     }
     Ok(())
 }

@@ -43,6 +43,6 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     })?;
     let report = rths_studies::reproduce::report(&md, &result.table);
     std::fs::write(a.out.join("report.md"), report).map_err(ToolError::io("write report.md"))?;
-    println!("report: {}", a.out.join("report.md").display());
+    outln!("report: {}", a.out.join("report.md").display());
     Ok(())
 }

@@ -118,17 +118,19 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         );
     }
     if args.json {
-        println!("{}", summary.to_json());
+        outln!("{}", summary.to_json());
     } else {
-        println!("{} ({:.3} s)", summary.one_line(ticks), summary.wall_time_s);
+        outln!("{} ({:.3} s)", summary.one_line(ticks), summary.wall_time_s);
     }
     if !args.json && summary.ticks > 0 {
-        println!(
+        outln!(
             "ground motion: peak {:.4} g ({:.1} mm/s²) applied, {} × the record's",
-            summary.pga_applied_g, summary.pga_applied_mm_s2, config.ground_motion.pga_fraction
+            summary.pga_applied_g,
+            summary.pga_applied_mm_s2,
+            config.ground_motion.pga_fraction
         );
         let r = &summary.realizability;
-        println!(
+        outln!(
             "commands: peak |x_c| {:.3} mm (x_t {:.3} mm), {} ticks beyond ±{} mm, activity {:.4} mm rms{}, \
              chatter {:.2e} mm rms{}, peak force {:.3} of {} kN; realizable: {} ({})",
             r.peak_x_c_mm,

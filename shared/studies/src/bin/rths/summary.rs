@@ -12,7 +12,7 @@ pub struct Args {
 
 /// Prints the summary of the run.
 pub fn run(a: &Args) -> Result<(), ToolError> {
-    print!(
+    out!(
         "{}",
         rths_studies::monitor::describe_run(&a.dir).map_err(ToolError::RunDir)?
     );

@@ -27,13 +27,13 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     let cpu = usize::try_from(a.cpu).ok();
     let report = rths_runtime::realtime::timer_loop(a.seconds, a.fs_hz, cpu, a.priority);
     if a.json {
-        println!(
+        outln!(
             "{}",
             serde_json::to_string(&report).expect("report serialises")
         );
     } else {
         let w = report.wake_us;
-        println!(
+        outln!(
             "bare timer loop, {} ticks at {} Hz: wake-up p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs; \
              late {} ({:.3} %), skipped slots {}",
             report.ticks,

@@ -169,8 +169,8 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     rths_studies::plots::convergence(&a.out, &state.history).map_err(ToolError::Figure)?;
     let sims = evaluated * a.samples as u64;
     let ticks = sims * (window.1 - window.0) as u64;
-    print!("{best}");
-    println!(
+    out!("{best}");
+    outln!(
         "{sims} simulations in {wall:.1} s on {jobs} thread(s) ({:.1} ns per rig tick, wall / ticks); paper: Γ* = [4.311, 5.852, 2.373, -1.726], R2 = 4.55 %",
         if ticks > 0 {
             wall * 1e9 / ticks as f64

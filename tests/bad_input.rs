@@ -196,3 +196,23 @@ fn a_monte_carlo_factor_naming_a_story_beyond_the_structure_is_refused_before_th
     assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
     assert!(!out.join("runs.csv").exists(), "no study ran");
 }
+
+#[test]
+fn force_based_studies_refuse_a_displacement_based_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("study");
+    for study in ["montecarlo", "tune", "neighbourhood"] {
+        let e = rejected(&[
+            study,
+            "--config",
+            "configs/benchmark-case1.toml",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(
+            e.contains("partition.kind") && e.contains("rths benchmark") && e.contains(study),
+            "{study}: {e}"
+        );
+        assert!(!out.exists(), "{study} made its output before refusing");
+    }
+}

@@ -123,6 +123,24 @@ impl ToolError {
         move |source| ToolError::Io { what, source }
     }
 
+    /// Refuses a study of the force-based test (the paper's uncertain factors, gains and tuning) on
+    /// a displacement-based config, whose study is `rths benchmark`.
+    pub fn force_based_only(
+        config: &rths_model::config::Config,
+        path: &std::path::Path,
+        study: &str,
+    ) -> Result<(), ToolError> {
+        if config.partition.is_displacement() {
+            return Err(ToolError::Usage(format!(
+                "{}: partition.kind = \"displacement\": rths {study} studies the force-based test \
+                 (the spring, the paper's factors and gains); run `rths benchmark` for a \
+                 displacement-based one",
+                path.display()
+            )));
+        }
+        Ok(())
+    }
+
     /// The process exit code of this error, from the project's one table.
     pub fn exit(&self) -> Exit {
         match self {

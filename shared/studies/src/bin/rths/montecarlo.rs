@@ -71,6 +71,7 @@ pub fn study(a: &Args) -> Result<(String, rths_studies::montecarlo::StudyResult)
         )));
     }
     let mut config = Config::load(&a.config)?;
+    ToolError::force_based_only(&config, &a.config, "montecarlo")?;
     if let Some(d) = a.duration {
         config.test.duration_s = Some(d);
         config.validate()?;

@@ -48,6 +48,7 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         ));
     }
     let config = Config::load(&a.config)?;
+    ToolError::force_based_only(&config, &a.config, "neighbourhood")?;
     let ag = rths_model::simulation::ground_motion(&config)?;
     let fs = config.test.fs_hz;
     let win = (

@@ -129,6 +129,7 @@ fn start(a: &Args, settings: Swarm, checkpoint: &std::path::Path) -> Result<Swar
 pub fn run(a: &Args) -> Result<(), ToolError> {
     let settings = settings(a)?;
     let config = Config::load(&a.config)?;
+    ToolError::force_based_only(&config, &a.config, "tune")?;
     let ag = rths_model::simulation::ground_motion(&config)?;
     let fs = config.test.fs_hz;
     let window = (

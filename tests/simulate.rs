@@ -604,24 +604,28 @@ fn a_parquet_samples_file_holds_the_csv_values_to_the_bit_and_the_same_summary()
 
 #[test]
 fn a_reader_that_goes_away_ends_the_tool_quietly_and_a_full_stdout_is_an_error() {
-    // `rths simulate | head -0`: the pipe's reader has gone before the summary is printed.
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_rths"))
-        .args([
-            "simulate",
-            "--config",
-            "configs/paper.toml",
-            "--duration",
-            "1",
-        ])
-        .current_dir(root())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    drop(child.stdout.take());
-    let o = child.wait_with_output().unwrap();
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+    // `rths simulate | head -0`: the pipe's reader has gone before the summary is printed. The run
+    // still ends with its own exit code (0 for a completed test, 3 for a diverged one).
+    let dir = tempfile::tempdir().unwrap();
+    let unstable = unstable_config(dir.path(), false);
+    let cases: [(&[&str], i32); 2] = [
+        (&["--config", "configs/paper.toml", "--duration", "1"], 0),
+        (&["--config", &unstable], 3),
+    ];
+    for (args, code) in cases {
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_rths"))
+            .arg("simulate")
+            .args(args)
+            .current_dir(root())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let o = child.wait_with_output().unwrap();
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+    }
     // A stdout that cannot take the summary (a full disk) is not a success.
     let full = std::fs::OpenOptions::new()
         .write(true)

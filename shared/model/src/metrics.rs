@@ -460,7 +460,9 @@ mod tests {
     #[test]
     fn a_test_of_several_stretches_is_evaluated_as_the_sum_of_each_stretch_on_its_own() {
         // Two whole stretches (one plan kept between them) and a shorter last one (zero-padded to a
-        // whole stretch): the same sums, to the bit, as each stretch's FFT planned afresh.
+        // whole stretch): the same sums, to the bit, as each stretch's FFT planned afresh (the last
+        // one's reference is the same padded sums: what is checked to the bit is that the
+        // accumulator takes each stretch the right way; the padding itself is checked below).
         let (fs, n) = (4096.0, 2 * FEI_STRETCH_TICKS + 5000);
         let x = band_limited(n, fs);
         let y: Vec<f64> = (0..n).map(|k| 0.9 * x[k.saturating_sub(7)]).collect();

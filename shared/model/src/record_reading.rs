@@ -249,7 +249,9 @@ impl GroundMotion {
         self.ticks
     }
 
-    /// Makes `j` the current interval, reading its ends.
+    /// Makes `j` the current interval, reading its ends. Only `enter(0)` (the first call, made at
+    /// construction, and restarts) and `enter(self.j + 1)` occur, so `curvature[1]` is always the
+    /// right end's of the interval left.
     #[inline]
     fn enter(&mut self, j: usize) {
         let next = j == self.j + 1;
@@ -268,7 +270,8 @@ impl GroundMotion {
     }
 
     /// Ground acceleration at tick `k`, mm/s²; quickest when asked in tick order (an earlier tick
-    /// than the last one asked for starts the search over).
+    /// than the last one asked for starts the search over from the record's start, at a spline
+    /// solve per interval passed: the loops ask in order, never back).
     #[inline]
     pub fn at(&mut self, k: u64) -> f64 {
         let tk = self.t0 + k as f64 / self.fs_hz;

@@ -5,7 +5,7 @@
 //! - [`neighbourhood`]: the R2 maps of Fig 9 around a point of the gains.
 //! - [`bode`]: the responses of Fig 6; [`reproduce`]: the report against the paper's Table 4.
 //! - [`plots`]: every figure, PNG and SVG; [`monitor`]: the terminal view of a running test;
-//!   [`scope`]: the live scope in the browser.
+//!   [`scope`]: the live scope in the browser; [`stdout`]: the tool's output, quiet on a closed pipe.
 
 pub mod benchmark;
 pub mod bode;
@@ -16,4 +16,5 @@ pub mod neighbourhood;
 pub mod plots;
 pub mod reproduce;
 pub mod scope;
+pub mod stdout;
 pub mod tuning;

@@ -260,12 +260,18 @@ pub fn run(prefix: &str, runs: &Path, once: bool, interval: Duration) -> Result<
                 std::thread::sleep(Duration::from_millis(50));
                 continue;
             }
-            print!("{screen}");
+            crate::stdout::write(format_args!("{screen}"));
             return Ok(());
         }
         // Home the cursor and clear the screen, then redraw.
-        print!("\x1b[H\x1b[2Jrths monitor: {prefix}, Ctrl-C to quit\n\n{screen}");
-        let _ = std::io::Write::flush(&mut std::io::stdout());
+        crate::stdout::write(format_args!(
+            "\x1b[H\x1b[2Jrths monitor: {prefix}, Ctrl-C to quit\n\n{screen}"
+        ));
+        crate::stdout::flush();
+        // Nobody is watching any more (`rths monitor | head`): stop.
+        if crate::stdout::closed() {
+            return Ok(());
+        }
         std::thread::sleep(interval);
     }
 }

@@ -3,18 +3,18 @@
 //! This file only parses the command line and dispatches; each subcommand is a module of its own
 //! with its options and its `run`, and every failure is a [`ToolError`] mapped to one exit code.
 
-/// Prints to stdout as `print!` does, except that a reader that has gone (`rths … | head`) ends the
-/// tool quietly, as it ends any Unix filter, instead of a panic; other errors are reported.
+/// Prints to stdout as `print!` does, except that a reader that has gone (`rths … | head`) is no
+/// panic: the rest is dropped and the tool finishes its work ([`rths_studies::stdout`]).
 macro_rules! out {
     ($($arg:tt)*) => {
-        $crate::write_stdout(format_args!($($arg)*))
+        rths_studies::stdout::write(format_args!($($arg)*))
     };
 }
 
 /// [`out!`] with a newline, as `println!`.
 macro_rules! outln {
     ($($arg:tt)*) => {
-        $crate::write_stdout(format_args!("{}\n", format_args!($($arg)*)))
+        rths_studies::stdout::write(format_args!("{}\n", format_args!($($arg)*)))
     };
 }
 
@@ -122,25 +122,14 @@ fn main() -> ExitCode {
         Action::Scope(a) => scope::run(a),
         Action::RigServer(a) => rig_server::run(a),
     };
+    rths_studies::stdout::flush();
     match outcome {
+        // A stdout that could not take the results (a full disk, not a closed pipe) is a failure.
+        Ok(()) if rths_studies::stdout::failed() => Exit::Failure.into(),
         Ok(()) => Exit::Success.into(),
         Err(e) => {
             eprintln!("error: {e}");
             e.exit().into()
-        }
-    }
-}
-
-/// Writes to stdout for [`out!`]: the results are saved before anything is printed, so a closed
-/// pipe loses nothing and the tool ends with success (as ripgrep and the coreutils' filters do).
-fn write_stdout(args: std::fmt::Arguments) {
-    use std::io::Write;
-    match std::io::stdout().lock().write_fmt(args) {
-        Ok(()) => {}
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(0),
-        Err(e) => {
-            eprintln!("error: writing to stdout: {e}");
-            std::process::exit(1);
         }
     }
 }

@@ -29,6 +29,14 @@ pub struct Structure {
 /// to 0.8 and stiffness from 1.3 to 0.7 times the mean up the height (a non-uniform model).
 pub fn tapered_shear_building(n: usize) -> (Vec<f64>, Vec<f64>) {
     let upper = n.saturating_sub(1).max(1) as f64;
+    on_the_wall(n, 2.0 * 98.3e-6 / upper, 0.686 * upper / 2.0)
+}
+
+/// Story 1 the paper's wall, the n - 1 stories above it of mean mass `m_story` and stiffness
+/// `k_story`, mass tapering from 1.2 to 0.8 and stiffness from 1.3 to 0.7 times the mean up the
+/// height.
+fn on_the_wall(n: usize, m_story: f64, k_story: f64) -> (Vec<f64>, Vec<f64>) {
+    let upper = n.saturating_sub(1).max(1) as f64;
     let rise = |j: usize| {
         if n > 2 {
             (j - 1) as f64 / (upper - 1.0)
@@ -36,24 +44,18 @@ pub fn tapered_shear_building(n: usize) -> (Vec<f64>, Vec<f64>) {
             0.0
         }
     };
+    // Story j's factor runs from `bottom` down by `fall` to the top.
+    let story = |j: usize, wall: f64, mean: f64, bottom: f64, fall: f64| {
+        if j == 0 {
+            wall
+        } else {
+            mean * (bottom - fall * rise(j))
+        }
+    };
     let mass = (0..n)
-        .map(|j| {
-            if j == 0 {
-                98.3e-6
-            } else {
-                2.0 * 98.3e-6 / upper * (1.2 - 0.4 * rise(j))
-            }
-        })
+        .map(|j| story(j, 98.3e-6, m_story, 1.2, 0.4))
         .collect();
-    let stiffness = (0..n)
-        .map(|j| {
-            if j == 0 {
-                10.79
-            } else {
-                0.686 * upper / 2.0 * (1.3 - 0.6 * rise(j))
-            }
-        })
-        .collect();
+    let stiffness = (0..n).map(|j| story(j, 10.79, k_story, 1.3, 0.6)).collect();
     (mass, stiffness)
 }
 
@@ -67,33 +69,7 @@ pub fn tapered_shear_building(n: usize) -> (Vec<f64>, Vec<f64>) {
 /// hybrid test keeps the paper's small gain, and the highest mode stays below 28 Hz whatever `n`
 /// (the fundamental falls as 1/n: 0.115 Hz for n = 200).
 pub fn paper_story_shear_building(n: usize) -> (Vec<f64>, Vec<f64>) {
-    let upper = n.saturating_sub(1).max(1) as f64;
-    let rise = |j: usize| {
-        if n > 2 {
-            (j - 1) as f64 / (upper - 1.0)
-        } else {
-            0.0
-        }
-    };
-    let mass = (0..n)
-        .map(|j| {
-            if j == 0 {
-                98.3e-6
-            } else {
-                98.3e-6 * (1.2 - 0.4 * rise(j))
-            }
-        })
-        .collect();
-    let stiffness = (0..n)
-        .map(|j| {
-            if j == 0 {
-                10.79
-            } else {
-                0.686 * (1.3 - 0.6 * rise(j))
-            }
-        })
-        .collect();
-    (mass, stiffness)
+    on_the_wall(n, 98.3e-6, 0.686)
 }
 
 /// Shear-building stiffness matrix from story stiffnesses [k1, k2, ..., kN].

@@ -1,10 +1,13 @@
-//! The benchmark's four building cases (3 DOF, condensed frame, full K and C) and their
-//! displacement-based partition: DOF 1's specimen is the physical substructure, the rest numerical.
+//! The benchmark's four building cases (3 DOF, condensed frame, full K and C). Their
+//! displacement-based partition is `substructure::DisplacementSubstructure`'s; the tests keep the
+//! benchmark's own way of writing it (ME, CE, KE and F1_input_file.m's state space) to check it.
 //!
 //! The case files are `caseN_M.csv`, `caseN_K.csv`, `caseN_C.csv` and `caseN_zetas.csv` in SI
 //! (kg, N/m, N·s/m), as in `data/rths-benchmark/`; they are converted to kN, mm, s on reading.
 
-use super::plant::{SI_TO_KN_MM, Specimen};
+use super::plant::SI_TO_KN_MM;
+#[cfg(test)]
+use super::plant::Specimen;
 use crate::error::InputError;
 use crate::matrix_file;
 use crate::structure::modes;
@@ -73,7 +76,9 @@ impl BuildingCase {
     }
 }
 
-/// A case split for a displacement-based test: the specimen at DOF 1, the numerical remainder.
+/// A case split for a displacement-based test as the benchmark writes it: the specimen at DOF 1, the
+/// numerical remainder. Test-only: the reference `DisplacementSubstructure::split` is checked on.
+#[cfg(test)]
 #[derive(Debug, Clone, PartialEq)]
 pub struct Partition {
     /// The physical substructure (ME, CE, KE are zero but for their (1, 1) entry, the specimen's).
@@ -88,6 +93,7 @@ pub struct Partition {
     pub m: DMatrix<f64>,
 }
 
+#[cfg(test)]
 impl Partition {
     /// The partition of `case` with `specimen` as the physical substructure.
     pub fn new(case: &BuildingCase, specimen: &Specimen) -> Self {
@@ -127,6 +133,7 @@ impl Partition {
 }
 
 /// ME, CE, KE of `dofs` DOFs with the specimen at DOF 1.
+#[cfg(test)]
 fn physical_matrices(s: &Specimen, dofs: usize) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
     let at_dof1 = |v: f64| {
         let mut m = DMatrix::zeros(dofs, dofs);

@@ -3,14 +3,16 @@
 //!
 //! - [`plant`]: the servo-valve, actuator with CSI, force capacity and specimen, stepped once per tick,
 //!   and its transfer-function form.
-//! - [`cases`]: the four reference structures read from their CSVs, and their displacement-based
-//!   partition (the specimen at DOF 1, MN = M − ME and so on).
+//! - [`cases`]: the four reference structures read from their CSVs (their displacement-based
+//!   partition is `substructure::DisplacementSubstructure`'s).
 //! - [`criteria`]: J1-J9, accumulated tick by tick in bounded memory.
 
 pub mod cases;
 pub mod criteria;
 pub mod plant;
 
-pub use cases::{BuildingCase, Partition};
+pub use cases::BuildingCase;
+#[cfg(test)]
+pub use cases::Partition;
 pub use criteria::{BenchmarkSample, Criteria, CriteriaAccumulator};
 pub use plant::{DisplacementPlant, PlantOutput, PlantParameters, Specimen};

@@ -144,12 +144,6 @@ impl SampleRecorder {
     }
 }
 
-/// Cuts the CSV rows file at `path` back to its last whole row; see
-/// [`rths_model::output::truncate_csv_to_whole_rows`].
-pub fn truncate_to_whole_rows(path: &Path) -> io::Result<Option<u64>> {
-    rths_model::output::truncate_csv_to_whole_rows(path)
-}
-
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]

@@ -113,29 +113,17 @@ pub struct Spread {
     pub std: f64,
 }
 
-/// The spread of the finite values of `v` (NaN everywhere when there are none).
+/// The spread of the finite values of `v` (NaN everywhere when there are none): the mean and
+/// standard deviation of [`crate::montecarlo::stat`], with the extremes.
 pub fn spread(v: &[f64]) -> Spread {
-    let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    if f.is_empty() {
-        return Spread {
-            mean: f64::NAN,
-            min: f64::NAN,
-            max: f64::NAN,
-            std: f64::NAN,
-        };
-    }
-    let n = f.len() as f64;
-    let mean = f.iter().sum::<f64>() / n;
-    let var = if f.len() > 1 {
-        f.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
-    } else {
-        0.0
-    };
+    let crate::montecarlo::Stat { mean, std, .. } = crate::montecarlo::stat(v);
+    let finite = || v.iter().copied().filter(|x| x.is_finite());
+    // Folded from NaN, which f64::min and max pass over: NaN only when there is no finite value.
     Spread {
         mean,
-        min: f.iter().copied().fold(f64::INFINITY, f64::min),
-        max: f.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-        std: var.sqrt(),
+        min: finite().fold(f64::NAN, f64::min),
+        max: finite().fold(f64::NAN, f64::max),
+        std,
     }
 }
 

@@ -65,6 +65,52 @@ impl Controller {
         }
     }
 
+    /// The controller as a linear block over [x_t, v_t, a_t, f_t] of the target and the measurement
+    /// [x_p, x_e, ẋ_e, f_m], with outputs [x_c, x_t]: the compensator frozen at its parameters now
+    /// (the AMBC's), the spring at its estimate now, the force loop without its clamp.
+    pub fn linear(&self) -> crate::stability::LinearBlock {
+        use crate::stability::{LinearBlock, pick};
+        use nalgebra::DMatrix;
+        const INPUTS: usize = 8;
+        let (f_t, x_e, f_m) = (3, 5, 7);
+        let x_t = if self.displacement {
+            LinearBlock::gain(pick(0, INPUTS))
+        } else {
+            let kc = self
+                .spring
+                .as_ref()
+                .map_or(self.kc_nominal, |s| s.stiffness());
+            let mut w = DMatrix::zeros(1, INPUTS);
+            w[(0, f_t)] = 1.0 / kc;
+            w[(0, x_e)] = 1.0;
+            let direct = LinearBlock::gain(w);
+            match &self.force_loop {
+                Some(fl) => {
+                    let mut sel = DMatrix::zeros(2, INPUTS);
+                    sel[(0, f_t)] = 1.0;
+                    sel[(1, f_m)] = 1.0;
+                    direct
+                        .beside(&fl.linear(kc).inputs_as(&sel))
+                        .outputs_as(&DMatrix::from_row_slice(1, 2, &[1.0, 1.0]))
+                }
+                None => direct,
+            }
+        };
+        x_t.then(&self.compensator.linear().beside(&LinearBlock::identity(1)))
+    }
+
+    /// The compensator's parameters A now.
+    pub fn parameters(&self) -> [f64; 4] {
+        self.compensator.parameters()
+    }
+
+    /// The same controller with the AMBC's parameters set to `a`.
+    pub fn with_parameters(&self, a: [f64; 4]) -> Self {
+        let mut out = self.clone();
+        out.compensator = self.compensator.with_parameters(a);
+        out
+    }
+
     /// x_t = f_t/kc + x_e (measured) + the force loop's correction, then x_c from the compensator;
     /// kc is the nominal stiffness or, when estimated, the estimate after this tick's measurement.
     /// In a displacement-based test x_t is the substructure's target displacement itself (no spring:

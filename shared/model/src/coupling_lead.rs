@@ -37,6 +37,20 @@ impl CouplingLead {
         }
     }
 
+    /// The lead as a linear block from this tick's force to the force emitted.
+    pub fn linear(&self) -> crate::stability::LinearBlock {
+        use crate::stability::LinearBlock;
+        use nalgebra::DMatrix;
+        let one = || DMatrix::from_element(1, 1, 1.0);
+        let mut change = LinearBlock::new(DMatrix::zeros(1, 1), one(), -one(), one());
+        if let Some(lp) = &self.smoother {
+            change = change.then(&lp.linear());
+        }
+        change
+            .beside(&LinearBlock::identity(1))
+            .outputs_as(&DMatrix::from_row_slice(1, 2, &[self.lead_ticks, 1.0]))
+    }
+
     /// The force to emit for this tick's force `f`.
     #[inline]
     pub fn step(&mut self, f: f64) -> f64 {

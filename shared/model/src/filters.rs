@@ -1,5 +1,7 @@
 //! Discrete filters of the compensators: backward differences and the Butterworth low-pass.
 
+use crate::stability::LinearBlock;
+use nalgebra::DMatrix;
 use std::f64::consts::PI;
 
 /// [x, ẋ, ẍ, x⃛] of a sampled signal by backward differences (samples before the first are zero).
@@ -33,6 +35,24 @@ impl BackwardDifferences {
     }
 }
 
+impl BackwardDifferences {
+    /// The differences as a linear block: state [x[k-1], x[k-2], x[k-3]], outputs [x, ẋ, ẍ, x⃛].
+    pub fn linear(&self) -> LinearBlock {
+        let h = self.inv_dt;
+        let phi = DMatrix::from_row_slice(3, 3, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+        let gamma = DMatrix::from_column_slice(3, 1, &[1.0, 0.0, 0.0]);
+        #[rustfmt::skip]
+        let c = DMatrix::from_row_slice(4, 3, &[
+            0.0, 0.0, 0.0,
+            -h, 0.0, 0.0,
+            -2.0 * h * h, h * h, 0.0,
+            -3.0 * h * h * h, 3.0 * h * h * h, -h * h * h,
+        ]);
+        let d = DMatrix::from_column_slice(4, 1, &[1.0, h, h * h, h * h * h]);
+        LinearBlock::new(phi, gamma, c, d)
+    }
+}
+
 /// The weights w such that [x, ẋ, ẍ, x⃛] · A = Σᵢ (Σⱼ Aⱼ w[j][i]) x[k-i] for backward differences.
 pub fn difference_weights(dt: f64) -> [[f64; 4]; 4] {
     let h = 1.0 / dt;
@@ -53,6 +73,18 @@ struct Biquad {
 }
 
 impl Biquad {
+    /// The section as a linear block: state [z0, z1].
+    fn linear(&self) -> LinearBlock {
+        let [b0, b1, b2] = self.b;
+        let [a1, a2] = self.a;
+        // y = b0 x + z0; z0⁺ = b1 x - a1 y + z1; z1⁺ = b2 x - a2 y.
+        let phi = DMatrix::from_row_slice(2, 2, &[-a1, 1.0, -a2, 0.0]);
+        let gamma = DMatrix::from_column_slice(2, 1, &[b1 - a1 * b0, b2 - a2 * b0]);
+        let c = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
+        let d = DMatrix::from_element(1, 1, b0);
+        LinearBlock::new(phi, gamma, c, d)
+    }
+
     #[inline]
     fn step(&mut self, x: f64) -> f64 {
         let y = self.b[0] * x + self.z[0];
@@ -88,6 +120,11 @@ impl Butterworth4 {
         Butterworth4 {
             sections: [section(q1), section(q2)],
         }
+    }
+
+    /// The low-pass as a linear block (four states, one input, one output).
+    pub fn linear(&self) -> LinearBlock {
+        self.sections[0].linear().then(&self.sections[1].linear())
     }
 
     /// Filters the next sample.
@@ -127,6 +164,29 @@ mod tests {
         // 4th order: −24 dB per octave well above cut-off, so 160 Hz is down by about 1/8⁴.
         let g = gain_at(20.0, 4096.0, 160.0);
         assert!(g < 1.2 / 8f64.powi(4) && g > 0.8 / 8f64.powi(4), "{g}");
+    }
+
+    #[test]
+    fn the_linear_blocks_step_as_the_filters_do() {
+        let u: Vec<f64> = (0..200)
+            .map(|k| (0.37 * k as f64).sin() + 0.01 * k as f64)
+            .collect();
+        let inputs: Vec<Vec<f64>> = u.iter().map(|&x| vec![x]).collect();
+        let mut lp = Butterworth4::new(300.0, 4096.0);
+        let lin = lp.linear().simulate(&inputs);
+        let mut d = BackwardDifferences::new(1.0 / 4096.0);
+        let dlin = d.linear().simulate(&inputs);
+        for (k, &x) in u.iter().enumerate() {
+            let y = lp.step(x);
+            assert!((y - lin[k][0]).abs() <= 1e-12 * (1.0 + y.abs()), "tick {k}");
+            let out = d.push(x);
+            for j in 0..4 {
+                assert!(
+                    (out[j] - dlin[k][j]).abs() <= 1e-9 * (1.0 + out[j].abs()),
+                    "{k} {j}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -79,6 +79,19 @@ impl ForceLoop {
         self.correction
     }
 
+    /// The loop as a linear block over inputs [f_t, f_m] at stiffness `kc` (its clamp left out):
+    /// state the correction, output the correction after this tick's step.
+    pub fn linear(&self, kc: f64) -> crate::stability::LinearBlock {
+        use nalgebra::DMatrix;
+        let g = self.gain_dt / kc;
+        crate::stability::LinearBlock::new(
+            DMatrix::from_element(1, 1, 1.0),
+            DMatrix::from_row_slice(1, 2, &[g, -g]),
+            DMatrix::from_element(1, 1, 1.0),
+            DMatrix::from_row_slice(1, 2, &[g, -g]),
+        )
+    }
+
     /// Integrates the force error (f_t - f_m) through stiffness `kc` and returns the correction, mm.
     #[inline]
     pub fn update(&mut self, f_t: f64, f_m: f64, kc: f64) -> f64 {

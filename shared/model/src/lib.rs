@@ -24,7 +24,8 @@
 //! - [`metrics`]: J2, A2, τ_d, SNR, J4; [`realizability`]: whether the commands fit a real converter
 //!   and actuator; [`output`]: `samples.csv` rows and the run's summary;
 //!   [`percentiles`]: timing percentiles as reports give them.
-//! - [`model_check`]: the numerical checks of `docs/model.md`.
+//! - [`model_check`]: the numerical checks of `docs/model.md`; [`stability`]: the hybrid loop's
+//!   stability predicted from the model before arming, with its margins.
 //! - [`benchmark`]: the displacement-based RTHS benchmark (Silva et al. 2020): plant, building cases, J1-J9.
 
 pub mod benchmark;
@@ -53,6 +54,7 @@ pub mod safety;
 pub mod samples_parquet;
 pub mod sensors;
 pub mod simulation;
+pub mod stability;
 pub mod stages;
 pub mod structure;
 pub mod structure_config;

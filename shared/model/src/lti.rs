@@ -48,6 +48,17 @@ impl<const N: usize, const M: usize> Discrete<N, M> {
         }
     }
 
+    /// The step as a linear block with the given output matrices (read before the step).
+    pub fn linear(
+        &self,
+        c: nalgebra::DMatrix<f64>,
+        d: nalgebra::DMatrix<f64>,
+    ) -> crate::stability::LinearBlock {
+        let phi = DMatrix::from_fn(N, N, |r, k| self.phi[(r, k)]);
+        let gamma = DMatrix::from_fn(N, M, |r, k| self.gamma[(r, k)]);
+        crate::stability::LinearBlock::new(phi, gamma, c, d)
+    }
+
     /// Advances `x` by one step with input `u` held.
     #[inline]
     pub fn step(&self, x: &mut SVector<f64, N>, u: &SVector<f64, M>) {

@@ -153,6 +153,42 @@ impl ModalModel {
         matches!(self.step, Steps::Decoupled { .. })
     }
 
+    /// The model as a linear block over its inputs, the state in stepping order (per mode [η, η̇]
+    /// when decoupled), its one output as [`Self::output`] gives it.
+    pub fn linear(&self) -> crate::stability::LinearBlock {
+        let r = self.kept;
+        let d = DMatrix::from_row_slice(1, self.out_u.len(), self.out_u.as_slice());
+        match &self.step {
+            Steps::Coupled(dd) => crate::stability::LinearBlock::new(
+                dd.phi.clone(),
+                dd.gamma.clone(),
+                DMatrix::from_row_slice(1, 2 * r, self.out_z.as_slice()),
+                d,
+            ),
+            Steps::Decoupled {
+                phi, gamma, inputs, ..
+            } => {
+                let m = *inputs;
+                let mut p = DMatrix::zeros(2 * r, 2 * r);
+                let mut g = DMatrix::zeros(2 * r, m);
+                let mut c = DMatrix::zeros(1, 2 * r);
+                for (i, (pi, gi)) in phi.iter().zip(gamma.chunks_exact(2 * m)).enumerate() {
+                    p[(2 * i, 2 * i)] = pi[0];
+                    p[(2 * i, 2 * i + 1)] = pi[1];
+                    p[(2 * i + 1, 2 * i)] = pi[2];
+                    p[(2 * i + 1, 2 * i + 1)] = pi[3];
+                    for q in 0..m {
+                        g[(2 * i, q)] = gi[q];
+                        g[(2 * i + 1, q)] = gi[m + q];
+                    }
+                    c[(0, 2 * i)] = self.out_z[i];
+                    c[(0, 2 * i + 1)] = self.out_z[r + i];
+                }
+                crate::stability::LinearBlock::new(p, g, c, d)
+            }
+        }
+    }
+
     /// The output now, with this tick's inputs `u` (for the static part).
     #[inline]
     pub fn output(&self, u: &[f64]) -> f64 {

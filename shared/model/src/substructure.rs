@@ -113,9 +113,13 @@ impl NumericalSubstructure {
     /// Splits the configured building at its interface DOF and discretises the rest at the test's
     /// rate (truncated when the config names a cut-off).
     pub fn new(config: &Config) -> Self {
-        let s = Structure::from_section(&config.structure);
+        Self::of_structure(config, &Structure::from_section(&config.structure))
+    }
+
+    /// The same for the structure `s` in place of the config's own.
+    pub fn of_structure(config: &Config, s: &Structure) -> Self {
         let mut ns = Self::split(
-            &s,
+            s,
             config.structure.interface(),
             config.substructure.specimen_damping_kn_s_per_mm,
             config.substructure.specimen_stiffness_kn_per_mm,
@@ -244,6 +248,31 @@ impl NumericalSubstructure {
         }
     }
 
+    /// The substructure as a linear block over inputs [ẍg, x_e, ẋ_e] with the target force (the
+    /// coupling lead's included) as its output, the state as it is stepped.
+    pub fn linear(&self) -> crate::stability::LinearBlock {
+        use crate::stability::LinearBlock;
+        let r = &self.rule;
+        let direct = DMatrix::from_row_slice(1, 3, &[-r.m1, -r.k_e, -r.c_e]);
+        let block = match &self.form {
+            Form::Exact(d) => {
+                let n = d.x.len();
+                let nn = self.dofs.len();
+                let mut c = DMatrix::zeros(1, n);
+                for j in 0..nn {
+                    c[(0, j)] = -r.k_n[j];
+                    c[(0, nn + j)] = -r.c_n[j];
+                }
+                LinearBlock::new(d.phi.clone(), d.gamma.clone(), c, direct)
+            }
+            Form::Truncated(m) => {
+                let b = m.linear();
+                LinearBlock::new(b.phi, b.gamma, -b.c, direct - b.d)
+            }
+        };
+        block.then(&self.lead.linear())
+    }
+
     /// One tick: takes the ground acceleration and the specimen measurement of this tick, emits the
     /// target force from them and the numerical DOFs' state at this tick, then integrates them over
     /// the tick with the inputs held. The force applied over [k, k+1) so rests on the measurement of
@@ -314,10 +343,14 @@ impl DisplacementSubstructure {
     /// The substructure of a config: its structure at the interface DOF, less the specimen's mass
     /// (`[specimen]`, known) and the nominal damping and stiffness (`[substructure]`).
     pub fn new(config: &Config) -> Self {
-        let s = Structure::from_section(&config.structure);
+        Self::of_structure(config, &Structure::from_section(&config.structure))
+    }
+
+    /// The same for the structure `s` in place of the config's own.
+    pub fn of_structure(config: &Config, s: &Structure) -> Self {
         let sub = &config.substructure;
         Self::split(
-            &s,
+            s,
             config.structure.interface(),
             [
                 config.specimen.mass_kn_s2_per_mm,
@@ -386,6 +419,34 @@ impl DisplacementSubstructure {
         } else {
             f64::NAN
         }
+    }
+
+    /// The substructure as a linear block over inputs [ẍg, f_m] with outputs [x_t, v_t, a_t, f_t],
+    /// the state [x; ẋ] as it is stepped followed by the force held over the last tick.
+    pub fn linear(&self) -> crate::stability::LinearBlock {
+        use crate::stability::LinearBlock;
+        let (n, i) = (self.dofs(), self.interface);
+        let s = self.step.x.len();
+        let mut phi = DMatrix::zeros(s + 1, s + 1);
+        phi.view_mut((0, 0), (s, s)).copy_from(&self.step.phi);
+        let mut gamma = DMatrix::zeros(s + 1, 2);
+        gamma.view_mut((0, 0), (s, 2)).copy_from(&self.step.gamma);
+        gamma[(s, 1)] = 1.0;
+        let mut c = DMatrix::zeros(4, s + 1);
+        let mut d = DMatrix::zeros(4, 2);
+        c[(0, i)] = 1.0;
+        c[(1, n + i)] = 1.0;
+        for (j, a) in self.acc_state.iter().enumerate() {
+            c[(2, j)] = *a;
+        }
+        c[(2, s)] = self.acc_input[1];
+        d[(2, 0)] = self.acc_input[0];
+        let [me, ce, ke] = self.specimen;
+        let f_row = c.row(0) * ke + c.row(1) * ce + c.row(2) * me;
+        c.set_row(3, &f_row);
+        let f_d = d.row(2) * me;
+        d.set_row(3, &f_d);
+        LinearBlock::new(phi, gamma, c, d)
     }
 
     /// One tick: emits the interface DOF's displacement, velocity and acceleration now (the

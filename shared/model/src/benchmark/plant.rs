@@ -270,6 +270,17 @@ impl DisplacementPlant {
         self.output()
     }
 
+    /// The unsaturated plant as a linear block from the command to [x, ẋ, force] (read before the
+    /// step).
+    pub fn linear(&self) -> crate::stability::LinearBlock {
+        let mut c = nalgebra::DMatrix::zeros(3, PLANT_STATES);
+        c[(0, X)] = 1.0;
+        c[(1, V)] = 1.0;
+        c[(2, F)] = 1.0;
+        let two = self.linear.linear(c, nalgebra::DMatrix::zeros(3, 2));
+        two.inputs_as(&nalgebra::DMatrix::from_row_slice(2, 1, &[1.0, 0.0]))
+    }
+
     /// The stepped (unsaturated) loop's x/u response to a command sampled at the tick, at `f_hz`:
     /// X(z)/U(z) of the discrete block at z = e^{jωT}.
     pub fn response_at_hz(&self, f_hz: f64) -> Complex<f64> {

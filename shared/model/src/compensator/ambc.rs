@@ -90,6 +90,21 @@ impl Ambc {
         self.last_error
     }
 
+    /// The compensator frozen at its parameters now, as a linear block from x_t to x_c
+    /// (x_c = A·X_t; the adaptation, which does not act on this tick's command, left out).
+    pub fn frozen(&self) -> crate::stability::LinearBlock {
+        let a = nalgebra::DMatrix::from_row_slice(1, 4, &self.a);
+        self.target.linear().outputs_as(&a)
+    }
+
+    /// The same compensator applying `a` from now on.
+    pub fn with_parameters(&self, a: [f64; 4]) -> Self {
+        let mut out = self.clone();
+        out.integrator = a;
+        out.a = a.map(|v| v.max(0.0));
+        out
+    }
+
     /// The parameters A applied at this tick.
     pub fn parameters(&self) -> [f64; 4] {
         self.a

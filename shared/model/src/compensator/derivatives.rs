@@ -76,6 +76,24 @@ impl TargetDerivatives {
         }
     }
 
+    /// The derivatives as a linear block: one input x, outputs [x, ẋ, ẍ, x⃛].
+    pub fn linear(&self) -> crate::stability::LinearBlock {
+        use nalgebra::DMatrix;
+        let mut block = self.raw.linear();
+        // Output rows of the stacked block that carry each order.
+        let mut rows = [0usize, 1, 2, 3];
+        for (i, f) in self.filtered.iter().enumerate() {
+            if let Some((lp, d)) = f {
+                let order = lp.linear().then(&d.linear());
+                rows[i + 1] = block.outputs() + i + 1;
+                block = block.beside(&order);
+            }
+        }
+        let p = block.outputs();
+        let select = DMatrix::from_fn(4, p, |r, c| if rows[r] == c { 1.0 } else { 0.0 });
+        block.outputs_as(&select)
+    }
+
     /// Takes the next target sample; returns it and its three derivatives.
     #[inline]
     pub fn push(&mut self, x: f64) -> [f64; 4] {

@@ -44,6 +44,23 @@ impl Iff {
         self.coefficients
     }
 
+    /// The compensator as a linear block from x_t to x_c (the FIR's three past samples, or the
+    /// filtered derivatives' states).
+    pub fn linear(&self) -> crate::stability::LinearBlock {
+        use nalgebra::DMatrix;
+        let a = DMatrix::from_row_slice(1, 4, &self.coefficients);
+        if let Some(d) = &self.derivatives {
+            return d.linear().outputs_as(&a);
+        }
+        let k = self.taps;
+        crate::stability::LinearBlock::new(
+            DMatrix::from_row_slice(3, 3, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
+            DMatrix::from_column_slice(3, 1, &[1.0, 0.0, 0.0]),
+            DMatrix::from_row_slice(1, 3, &[k[1], k[2], k[3]]),
+            DMatrix::from_element(1, 1, k[0]),
+        )
+    }
+
     /// Filters the next target sample.
     #[inline]
     pub fn step(&mut self, x_t: f64) -> f64 {

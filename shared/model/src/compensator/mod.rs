@@ -99,6 +99,24 @@ impl Compensator {
         }
     }
 
+    /// The compensator as a linear block from x_t to x_c, the AMBC frozen at its parameters now.
+    pub fn linear(&self) -> crate::stability::LinearBlock {
+        match self {
+            Compensator::None => crate::stability::LinearBlock::identity(1),
+            Compensator::Iff(iff) => iff.linear(),
+            Compensator::Ambc(ambc) => ambc.frozen(),
+        }
+    }
+
+    /// The same compensator with the AMBC's parameters set to `a` (for the frozen verdict at the
+    /// parameters a test ended with); other compensators are returned unchanged.
+    pub fn with_parameters(&self, a: [f64; 4]) -> Self {
+        match self {
+            Compensator::Ambc(ambc) => Compensator::Ambc(Box::new(ambc.with_parameters(a))),
+            other => other.clone(),
+        }
+    }
+
     /// The coefficients A the compensator applies now.
     pub fn parameters(&self) -> [f64; 4] {
         match self {

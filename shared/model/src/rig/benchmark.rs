@@ -88,6 +88,21 @@ impl BenchmarkRig {
     }
 }
 
+impl BenchmarkRig {
+    /// The rig as a linear block over inputs [x_c, f_t] (below the force limit, converters and noise
+    /// left out), outputs the measurement [x_p, x_e, ẋ_e, f_m].
+    pub fn linear(&self) -> crate::stability::LinearBlock {
+        self.plant
+            .linear()
+            .outputs_as(&nalgebra::DMatrix::from_row_slice(
+                4,
+                3,
+                &[1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            ))
+            .inputs_as(&nalgebra::DMatrix::from_row_slice(1, 2, &[1.0, 0.0]))
+    }
+}
+
 impl Rig for BenchmarkRig {
     fn name(&self) -> &'static str {
         "benchmark"
@@ -150,6 +165,31 @@ impl IdealDisplacementRig {
             dt: c.dt(),
             sensors: Sensors::new(c),
         }
+    }
+}
+
+impl IdealDisplacementRig {
+    /// The rig as a linear block over inputs [x_c, f_t]: state the last three commands, outputs the
+    /// measurement [x_p, x_e, ẋ_e, f_m] (noise left out).
+    pub fn linear(&self) -> crate::stability::LinearBlock {
+        use nalgebra::DMatrix;
+        let h = 1.0 / self.dt;
+        let [me, ce, ke] = self.specimen;
+        let phi = DMatrix::from_row_slice(3, 3, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+        let gamma = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let force = [
+            me * h * h + ce * h + ke,
+            -2.0 * me * h * h - ce * h,
+            me * h * h,
+        ];
+        #[rustfmt::skip]
+        let c = DMatrix::from_row_slice(4, 3, &[
+            1.0, 0.0, 0.0,
+            1.0, 0.0, 0.0,
+            h, -h, 0.0,
+            force[0], force[1], force[2],
+        ]);
+        crate::stability::LinearBlock::new(phi, gamma, c, DMatrix::zeros(4, 2))
     }
 }
 

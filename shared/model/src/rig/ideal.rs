@@ -39,6 +39,31 @@ impl IdealRig {
     }
 }
 
+impl IdealRig {
+    /// The rig as a linear block over inputs [x_c, f_t], state [x_e, ẋ_e, the force held], outputs
+    /// the measurement [x_p, x_e, ẋ_e, f_m] (noise left out).
+    pub fn linear(&self) -> crate::stability::LinearBlock {
+        use nalgebra::DMatrix;
+        let mut phi = DMatrix::zeros(3, 3);
+        let mut gamma = DMatrix::zeros(3, 2);
+        for r in 0..2 {
+            for k in 0..2 {
+                phi[(r, k)] = self.step.phi[(r, k)];
+            }
+            gamma[(r, 1)] = self.step.gamma[(r, 0)];
+        }
+        gamma[(2, 1)] = 1.0;
+        #[rustfmt::skip]
+        let c = DMatrix::from_row_slice(4, 3, &[
+            1.0, 0.0, 1.0 / self.kc,
+            1.0, 0.0, 0.0,
+            0.0, 1.0, 0.0,
+            0.0, 0.0, 1.0,
+        ]);
+        crate::stability::LinearBlock::new(phi, gamma, c, DMatrix::zeros(4, 2))
+    }
+}
+
 impl Rig for IdealRig {
     fn name(&self) -> &'static str {
         "ideal"

@@ -162,6 +162,20 @@ impl VirtualRig {
         self.kc_true * (self.state[XP] - self.state[XE])
     }
 
+    /// The rig as a linear block over inputs [x_c, f_t] (the D/A and the noise left out) with the
+    /// measurement [x_p, x_e, ẋ_e, f_m] as its outputs.
+    pub fn linear(&self) -> crate::stability::LinearBlock {
+        let mut c = DMatrix::zeros(4, RIG_STATES);
+        c[(0, XP)] = 1.0;
+        c[(1, XE)] = 1.0;
+        c[(2, VE)] = 1.0;
+        c[(3, XP)] = self.kc_true;
+        c[(3, XE)] = -self.kc_true;
+        let one_input = self.step.linear(c, DMatrix::zeros(4, 1));
+        // f_t reaches the virtual rig only through the command.
+        one_input.inputs_as(&DMatrix::from_row_slice(1, 2, &[1.0, 0.0]))
+    }
+
     /// The true state [q, q̇, F, x_p, ẋ_p, x_e, ẋ_e].
     pub fn state(&self) -> &SVector<f64, RIG_STATES> {
         &self.state

@@ -4,9 +4,10 @@
 #   scripts/run.sh [CONFIG] [--compensator none|iff|ambc] [--force-tracking] [--rig virtual|ideal|udp]
 #                  [--pacing realtime|free] [--overrun wait|hold|abort] [--duration SECONDS]
 #                  [--record FILE] [--scale X] [--no-noise] [--seed N] [--format csv|parquet]
-#                  [--out DIR] [--replace] [--ipc-prefix NAME]
+#                  [--out DIR] [--replace] [--ipc-prefix NAME] [--allow-unstable]
 #
-# Builds in release if needed, removes what a crashed earlier run left in iceoryx2, starts
+# Builds in release if needed, predicts the hybrid loop's stability (an unstable one is refused,
+# exit 2, unless --allow-unstable), removes what a crashed earlier run left in iceoryx2, starts
 # controller, numerical-substructure and plant-sim (the clock last), waits, stops all three on
 # Ctrl-C, prints the summary, and exits non-zero if any daemon failed. Results go to
 # runs/<UTC timestamp>-<config name>/ unless --out says otherwise; a directory holding an earlier
@@ -15,12 +16,13 @@ set -uo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
 
-usage() { sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; }
 
 config=configs/paper.toml
 out=""
 prefix="rths_"
 replace=()
+allow=()
 overrides=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -30,6 +32,7 @@ while [ $# -gt 0 ]; do
       overrides+=("$1" "$2"); shift 2 ;;
     --force-tracking|--no-noise) overrides+=("$1"); shift ;;
     --replace) replace=(--replace); shift ;;
+    --allow-unstable) allow=(--allow-unstable); shift ;;
     --out) [ $# -ge 2 ] || { echo "run.sh: --out needs a value" >&2; exit 2; }; out="$2"; shift 2 ;;
     --ipc-prefix) [ $# -ge 2 ] || { echo "run.sh: --ipc-prefix needs a value" >&2; exit 2; }; prefix="$2"; shift 2 ;;
     -*) echo "run.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
@@ -88,6 +91,10 @@ printf 'pid=%s\nout=%s\n' "$$" "$out_abs" >"$lockfile"
 
 mkdir -p "$out" || exit 1
 "$bin/rths" clean --ipc-prefix "$prefix" || exit $?   # 2: the prefix's shared memory is not usable
+
+# The hybrid loop's stability, predicted from the model before the rig is armed (docs/model.md §9):
+# an unstable loop is refused here (exit 2, naming the mode and the margins) unless --allow-unstable.
+"$bin/rths" predict --config "$config" "${overrides[@]}" --out "$out" "${allow[@]}" || exit $?
 
 export RTHS_GIT_COMMIT="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
 # The daemons stop (SIGTERM from the kernel, the normal ramp-out) if this script dies, even by kill -9.

@@ -178,7 +178,14 @@ fn run(args: Args) -> Result<(), DaemonError> {
         // A rig fault is plant-sim's to report; it reaches here as a stop reason.
         Some((_, Stop::Rig(_))) | None => Outcome::Completed,
     };
-    let summary = Summary::of(c, &recorded, outcome, None, end.wall_s);
+    let mut summary = Summary::of(c, &recorded, outcome, None, end.wall_s);
+    if c.compensator.kind == rths_model::config::CompensatorKind::Ambc {
+        // After the loop: the AMBC's verdict frozen where its adaptation took it.
+        summary.prediction_at_end = Some(rths_model::stability::verdict_at(
+            c,
+            recorded.last_parameters,
+        ));
+    }
     println!("{}", summary.one_line(d.ticks()));
     if let Some(dir) = &d.out {
         // On a stop signal every daemon stops on its own, and plant-sim ramps the rig before it writes

@@ -144,6 +144,7 @@ pub struct SampleSink {
     criteria: Accumulator,
     check: Realizability,
     peak_ag_mm_s2: f64,
+    last_parameters: [f64; 4],
     benchmark: Option<CriteriaAccumulator>,
 }
 
@@ -158,6 +159,8 @@ pub struct Recorded {
     pub peak_ag_mm_s2: f64,
     /// The benchmark's J1-J9, for a displacement-based test.
     pub benchmark: Option<Criteria>,
+    /// The compensator's parameters A at the last tick recorded.
+    pub last_parameters: [f64; 4],
 }
 
 impl SampleSink {
@@ -172,6 +175,7 @@ impl SampleSink {
             criteria: Accumulator::preallocated(config.test.fs_hz),
             check: Realizability::of(config),
             peak_ag_mm_s2: 0.0,
+            last_parameters: crate::compensator::a_ini_of(config),
             benchmark: config
                 .partition
                 .is_displacement()
@@ -198,6 +202,7 @@ impl SampleSink {
         self.criteria.add(&s.signals());
         self.check.push(k as u64, s.x_c, s.x_t, s.f_m);
         self.peak_ag_mm_s2 = self.peak_ag_mm_s2.max(s.ag.abs());
+        self.last_parameters = s.a;
         if let Some(b) = &mut self.benchmark {
             b.push(&BenchmarkSample::of(s));
         }
@@ -263,6 +268,7 @@ impl SampleSink {
             evaluation: self.criteria.finish(),
             peak_ag_mm_s2: self.peak_ag_mm_s2,
             benchmark: self.benchmark.as_ref().map(CriteriaAccumulator::criteria),
+            last_parameters: self.last_parameters,
         }
     }
 }
@@ -366,6 +372,12 @@ pub struct Summary {
     /// Wall time of the simulation, s.
     #[serde(deserialize_with = "f64_or_nan")]
     pub wall_time_s: f64,
+    /// The hybrid loop's stability as predicted before arming (docs/model.md §9).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prediction: Option<crate::stability::Prediction>,
+    /// For the AMBC: the loop's verdict frozen at the parameters the test ended with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prediction_at_end: Option<crate::stability::Prediction>,
 }
 
 impl Summary {
@@ -438,6 +450,8 @@ impl Summary {
                 _ => recorded.realizability.clone().stopped(status.into()),
             },
             wall_time_s,
+            prediction: None,
+            prediction_at_end: None,
         }
     }
 

@@ -309,8 +309,15 @@ pub fn realtime_summary(
     kernel: &str,
 ) -> RealtimeSummary {
     let outcome = RunOutcome::of(reason, culprit, base.ticks, total_ticks);
+    let mut run = base.clone();
+    // The prediction `rths predict` made before the daemons started (run.sh writes it there).
+    if run.prediction.is_none() {
+        run.prediction = std::fs::read_to_string(dir.join("prediction.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
+    }
     let mut s = RealtimeSummary {
-        run: base.clone(),
+        run,
         clock: None,
         safe_hold: None,
         stop_reason: reason,

@@ -10,7 +10,7 @@ pub mod linear;
 mod predict;
 
 pub use linear::{LinearBlock, pick};
-pub use predict::{Margins, Mode, Part, Prediction, predict, predict_with};
+pub use predict::{Margins, Mode, Part, Prediction, predict, predict_with, verdict_at};
 
 use crate::config::{Config, RigKind};
 use crate::controller::Controller;
@@ -71,7 +71,6 @@ pub fn substructure_of(c: &Config) -> LinearBlock {
 /// The same with the numerical substructure's stiffness scaled by `factor`: the structure's K less
 /// the specimen's nominal stiffness at the interface, scaled (the damping matrix kept).
 pub fn substructure_scaled(c: &Config, factor: f64) -> LinearBlock {
-    let m = 1 + MEASUREMENT;
     let mut s = Structure::from_section(&c.structure);
     if factor != 1.0 {
         let i = c.structure.interface();
@@ -80,18 +79,65 @@ pub fn substructure_scaled(c: &Config, factor: f64) -> LinearBlock {
         s.k[(i, i)] += (1.0 - factor) * ke;
     }
     if c.partition.is_displacement() {
-        let sel = select(&[0, 4], m);
-        DisplacementSubstructure::of_structure(c, &s)
-            .linear()
-            .inputs_as(&sel)
+        as_stage(c, DisplacementSubstructure::of_structure(c, &s).linear())
     } else {
-        let sel = select(&[0, 2, 3], m);
-        let to_target = DMatrix::from_column_slice(TARGET, 1, &[0.0, 0.0, 0.0, 1.0]);
-        NumericalSubstructure::of_structure(c, &s)
-            .linear()
-            .inputs_as(&sel)
-            .outputs_as(&to_target)
+        as_stage(c, NumericalSubstructure::of_structure(c, &s).linear())
     }
+}
+
+/// A substructure's own block (inputs [ẍg, x_e, ẋ_e] → f_t, or [ẍg, f_m] → target) on the loop's
+/// signals: inputs [ẍg, measurement], outputs the target.
+pub fn as_stage(c: &Config, own: LinearBlock) -> LinearBlock {
+    let m = 1 + MEASUREMENT;
+    if c.partition.is_displacement() {
+        own.inputs_as(&select(&[0, 4], m))
+    } else {
+        let to_target = DMatrix::from_column_slice(TARGET, 1, &[0.0, 0.0, 0.0, 1.0]);
+        own.inputs_as(&select(&[0, 2, 3], m)).outputs_as(&to_target)
+    }
+}
+
+/// The truncated substructure `ns` with its stiffness scaled by `f`, from the modes (ω, shapes) of
+/// its nominal (M, K): the modes of (M, f·K) are ω·√f with the same shapes. The same wiring as
+/// [`NumericalSubstructure::split`]'s truncated form, which it reproduces at f = 1.
+pub fn modal_substructure(
+    c: &Config,
+    ns: &NumericalSubstructure,
+    omega: &DVector<f64>,
+    shapes: &DMatrix<f64>,
+    f: f64,
+) -> LinearBlock {
+    let nn = ns.dofs.len();
+    let mut forcing = DMatrix::<f64>::zeros(nn, 3);
+    forcing.set_column(0, &-&ns.load_n);
+    forcing.set_column(1, &(-f * &ns.k_b));
+    forcing.set_column(2, &-&ns.c_b);
+    let modal = crate::modal::ModalModel::with_modes(
+        &(omega * f.sqrt()),
+        shapes,
+        ns.modes_integrated(),
+        &ns.c_n,
+        &forcing,
+        &(&ns.rule.k_n * f),
+        &ns.rule.c_n,
+        c.dt(),
+        c.test.integrator,
+    )
+    .linear();
+    let r = &ns.rule;
+    let direct = DMatrix::from_row_slice(1, 3, &[-r.m1, -f * r.k_e, -r.c_e]);
+    let own = LinearBlock::new(modal.phi, modal.gamma, -modal.c, direct - modal.d);
+    let coupling = &c.substructure.coupling;
+    let lead = if coupling.enabled {
+        crate::coupling_lead::CouplingLead::new(
+            coupling.lead_ticks,
+            coupling.lowpass_hz,
+            c.test.fs_hz,
+        )
+    } else {
+        crate::coupling_lead::CouplingLead::none()
+    };
+    as_stage(c, own.then(&lead.linear()))
 }
 
 /// Rows picking `cols` out of `m` signals.

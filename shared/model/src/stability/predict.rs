@@ -79,8 +79,9 @@ pub struct Prediction {
     pub spectral_radius: f64,
     /// The least stable closed-loop mode.
     pub least_stable: Mode,
-    /// The margins.
-    pub margins: Margins,
+    /// The margins (absent from a verdict alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub margins: Option<Margins>,
     /// States of the closed loop.
     pub states: usize,
     /// The compensator's parameters A the prediction froze.
@@ -95,35 +96,45 @@ impl Prediction {
             Some(x) => format!("{x:.3}{unit}"),
             None => "none found".into(),
         };
-        let g = &self.margins;
+        let margins = self.margins.as_ref().map_or(String::new(), |g| {
+            format!(
+                "; margins (to the edge): spring x{} below / x{} above, numerical stiffness x{} \
+                 below / x{} above, added delay {}",
+                fmt(g.spring_factor_below, ""),
+                fmt(g.spring_factor_above, ""),
+                fmt(g.stiffness_factor_below, ""),
+                fmt(g.stiffness_factor_above, ""),
+                fmt(g.delay_ticks, " ticks"),
+            )
+        });
+        let trend = if m.rate_per_s > 0.0 {
+            "growing"
+        } else {
+            "decaying"
+        };
         format!(
-            "{}: spectral radius {:.6}; least stable mode {:.1} Hz, {} {:.3} 1/s, in {}; margins: \
-             spring x{} / x{}, numerical stiffness x{} / x{}, added delay {}",
+            "{}: spectral radius {:.6}; least stable mode {:.1} Hz, {trend} {:.3} 1/s, in {}{margins}",
             if self.stable { "stable" } else { "UNSTABLE" },
             self.spectral_radius,
             m.frequency_hz,
-            if m.rate_per_s > 0.0 {
-                "growing"
-            } else {
-                "decaying"
-            },
             m.rate_per_s.abs(),
             m.location(),
-            fmt(g.spring_factor_below, ""),
-            fmt(g.spring_factor_above, ""),
-            fmt(g.stiffness_factor_below, ""),
-            fmt(g.stiffness_factor_above, ""),
-            fmt(g.delay_ticks, " ticks"),
         )
     }
 }
 
 /// The eigenvalues of a square matrix.
 fn eigenvalues(phi: &DMatrix<f64>) -> Vec<Complex<f64>> {
-    if phi.nrows() == 0 {
+    let n = phi.nrows();
+    if n == 0 {
         return Vec::new();
     }
-    phi.complex_eigenvalues().iter().copied().collect()
+    let m = faer::Mat::<f64>::from_fn(n, n, |r, c| phi[(r, c)]);
+    match m.eigenvalues() {
+        Ok(e) => e.iter().map(|z| Complex::new(z.re, z.im)).collect(),
+        // Not converged (it does not happen on these matrices): nalgebra's Schur instead.
+        Err(_) => phi.complex_eigenvalues().iter().copied().collect(),
+    }
 }
 
 /// The spectral radius of the one-tick map (0 for no states).
@@ -134,12 +145,13 @@ fn radius(phi: &DMatrix<f64>) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// The eigenvector of `phi` for its eigenvalue `lambda`, by inverse iteration.
-fn eigenvector(phi: &DMatrix<f64>, lambda: Complex<f64>) -> DVector<Complex<f64>> {
+/// The right eigenvector of `phi` for its eigenvalue `lambda` (of `phiᵀ` for the left one), by
+/// inverse iteration.
+fn eigenvector(phi: &DMatrix<f64>, lambda: Complex<f64>, left: bool) -> DVector<Complex<f64>> {
     let n = phi.nrows();
     let shift = lambda * (1.0 + 1e-10) + Complex::new(1e-14, 1e-14);
     let m = DMatrix::from_fn(n, n, |r, c| {
-        let v = Complex::new(phi[(r, c)], 0.0);
+        let v = Complex::new(if left { phi[(c, r)] } else { phi[(r, c)] }, 0.0);
         if r == c { v - shift } else { v }
     });
     let lu = m.lu();
@@ -160,9 +172,12 @@ fn eigenvector(phi: &DMatrix<f64>, lambda: Complex<f64>) -> DVector<Complex<f64>
     v
 }
 
-/// The shares of an eigenvector's energy in each part of the layout.
-fn shares(v: &DVector<Complex<f64>>, l: &Layout) -> [f64; 4] {
-    let part = |(at, len): (usize, usize)| (at..at + len).map(|i| v[i].norm_sqr()).sum::<f64>();
+/// The participation of each part of the layout in a mode: Σ |wᵢ vᵢ| over the part's states, w and
+/// v the left and right eigenvectors (unlike the eigenvector's own entries, independent of the
+/// states' units), as shares summing to 1.
+fn shares(v: &DVector<Complex<f64>>, w: &DVector<Complex<f64>>, l: &Layout) -> [f64; 4] {
+    let part =
+        |(at, len): (usize, usize)| (at..at + len).map(|i| (w[i] * v[i]).norm()).sum::<f64>();
     let s = [
         part(l.rig),
         part(l.substructure),
@@ -177,6 +192,11 @@ fn shares(v: &DVector<Complex<f64>>, l: &Layout) -> [f64; 4] {
     }
 }
 
+/// The diagonal block of `phi` over the states `at .. at + len`.
+fn block(phi: &DMatrix<f64>, (at, len): (usize, usize)) -> DMatrix<f64> {
+    phi.view((at, at), (len, len)).into_owned()
+}
+
 /// The least stable mode of a closed loop, located.
 fn least_stable(map: &LoopMap, substructure: &DMatrix<f64>, fs: f64) -> (f64, Mode) {
     let eig = eigenvalues(&map.phi);
@@ -189,26 +209,42 @@ fn least_stable(map: &LoopMap, substructure: &DMatrix<f64>, fs: f64) -> (f64, Mo
         })
         .unwrap_or(Complex::new(0.0, 0.0));
     let rho = top.norm();
-    let v = eigenvector(&map.phi, top);
-    let sh = shares(&v, &map.layout);
-    let part = [Part::Rig, Part::Substructure, Part::Controller, Part::Delay]
-        [(0..4).max_by(|&a, &b| sh[a].total_cmp(&sh[b])).unwrap_or(0)];
+    let v = eigenvector(&map.phi, top, false);
+    let w = eigenvector(&map.phi, top, true);
+    let sh = shares(&v, &w, &map.layout);
+    // The part whose own (open-loop) pole lies nearest in the s-plane: a closed-loop mode is the
+    // perturbation of one of them. Participation shares alone would credit the controller's
+    // delay-line states, which carry every signal's frequency.
+    let s_of = |z: Complex<f64>| Complex::new(z.norm().max(1e-300).ln(), z.arg()) * fs;
+    let target = s_of(top);
+    let own_ns = eigenvalues(substructure);
+    let nearest = |poles: &[Complex<f64>]| {
+        poles
+            .iter()
+            .map(|&p| (s_of(p) - target).norm())
+            .fold(f64::INFINITY, f64::min)
+    };
+    let distances = [
+        nearest(&eigenvalues(&block(&map.phi, map.layout.rig))),
+        nearest(&own_ns),
+        nearest(&eigenvalues(&block(&map.phi, map.layout.controller))),
+        nearest(&eigenvalues(&block(&map.phi, map.layout.delay))),
+    ];
+    let part = [Part::Rig, Part::Substructure, Part::Controller, Part::Delay][(0..4)
+        .min_by(|&a, &b| distances[a].total_cmp(&distances[b]))
+        .unwrap_or(0)];
     let frequency_hz = top.arg().abs() * fs / (2.0 * std::f64::consts::PI);
     let (mut numerical_mode, mut numerical_mode_hz) = (None, None);
     if part == Part::Substructure {
-        let mut own: Vec<f64> = eigenvalues(substructure)
-            .iter()
-            .filter(|l| l.im > 0.0)
-            .map(|l| l.arg() * fs / (2.0 * std::f64::consts::PI))
-            .collect();
-        own.sort_by(f64::total_cmp);
-        if let Some((j, f)) = own.iter().enumerate().min_by(|a, b| {
-            (a.1 - frequency_hz)
-                .abs()
-                .total_cmp(&(b.1 - frequency_hz).abs())
+        let mut own: Vec<Complex<f64>> = own_ns.iter().copied().filter(|l| l.im > 0.0).collect();
+        own.sort_by(|a, b| a.arg().total_cmp(&b.arg()));
+        if let Some((j, p)) = own.iter().enumerate().min_by(|a, b| {
+            (s_of(*a.1) - target)
+                .norm()
+                .total_cmp(&(s_of(*b.1) - target).norm())
         }) {
             numerical_mode = Some(j + 1);
-            numerical_mode_hz = Some(*f);
+            numerical_mode_hz = Some(p.arg() * fs / (2.0 * std::f64::consts::PI));
         }
     }
     (
@@ -225,38 +261,51 @@ fn least_stable(map: &LoopMap, substructure: &DMatrix<f64>, fs: f64) -> (f64, Mo
     )
 }
 
-/// The nearest parameter value from `start` towards `end` (a factor or a delay) where the loop's
-/// stability changes, by stepping then bisecting; `rho(p)` gives the spectral radius at p.
-fn edge(
-    rho: &mut dyn FnMut(f64) -> f64,
-    start: f64,
-    steps: &[f64],
-    bisections: usize,
-) -> Option<f64> {
-    let stable_at = |r: f64| r < 1.0;
-    let nominal = stable_at(rho(start));
-    let mut lo = start;
+/// The nearest parameter value from `start` along `steps` (factors or delays) where the loop's
+/// spectral radius crosses 1: the first step across brackets it, then regula falsi (Illinois) on
+/// ln ρ to a relative width of `tol`; `rho(p)` gives the spectral radius at p.
+fn edge(rho: &dyn Fn(f64) -> f64, start: f64, steps: &[f64], tol: f64) -> Option<f64> {
+    let g = |p: f64| rho(p).ln();
+    let mut a = (start, g(start));
     for &p in steps {
-        if stable_at(rho(p)) != nominal {
-            let mut hi = p;
-            for _ in 0..bisections {
-                // Geometric midpoints for factors, arithmetic for delays (which start at 0).
-                let mid = if lo > 0.0 && hi > 0.0 {
-                    (lo * hi).sqrt()
-                } else {
-                    0.5 * (lo + hi)
-                };
-                if stable_at(rho(mid)) == nominal {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            return Some(0.5 * (lo + hi));
+        let b = (p, g(p));
+        if (a.1 < 0.0) != (b.1 < 0.0) {
+            return Some(illinois(&g, a, b, tol));
         }
-        lo = p;
+        a = b;
     }
     None
+}
+
+/// Regula falsi with the Illinois modification on a bracket (a, g(a)), (b, g(b)) of a sign change.
+fn illinois(g: &dyn Fn(f64) -> f64, mut a: (f64, f64), mut b: (f64, f64), tol: f64) -> f64 {
+    let mut side = 0i8;
+    for _ in 0..30 {
+        if (b.0 - a.0).abs() <= tol * a.0.abs().max(b.0.abs()).max(1e-3) {
+            break;
+        }
+        let p = (a.0 * b.1 - b.0 * a.1) / (b.1 - a.1);
+        let gp = g(p);
+        if (gp < 0.0) == (b.1 < 0.0) {
+            b = (p, gp);
+            if side == -1 {
+                a.1 /= 2.0;
+            }
+            side = -1;
+        } else {
+            a = (p, gp);
+            if side == 1 {
+                b.1 /= 2.0;
+            }
+            side = 1;
+        }
+    }
+    let (ga, gb) = (a.1.abs(), b.1.abs());
+    if ga + gb > 0.0 {
+        (a.0 * gb + b.0 * ga) / (ga + gb)
+    } else {
+        0.5 * (a.0 + b.0)
+    }
 }
 
 /// The prediction for a config's test, the compensator frozen at its initial parameters.
@@ -264,48 +313,87 @@ pub fn predict(c: &Config) -> Prediction {
     predict_with(c, &Controller::new(c, c.compensator.kind))
 }
 
-/// The prediction with the controller given (an AMBC at the parameters a test ended with).
+/// The prediction with the controller given (an AMBC at other parameters).
 pub fn predict_with(c: &Config, controller: &Controller) -> Prediction {
-    const BISECTIONS: usize = 8;
+    prediction(c, controller, true)
+}
+
+/// The verdict alone, without the margins: the loop frozen at the AMBC parameters `a` (the ones a
+/// test ended with), its spectral radius and least stable mode.
+pub fn verdict_at(c: &Config, a: [f64; 4]) -> Prediction {
+    let controller = Controller::new(c, c.compensator.kind).with_parameters(a);
+    prediction(c, &controller, false)
+}
+
+fn prediction(c: &Config, controller: &Controller, with_margins: bool) -> Prediction {
+    const TOL: f64 = 5e-3;
     let fs = c.test.fs_hz;
-    let stages = Stages::with_controller(c, controller);
+    let scaled = if with_margins {
+        Scaled::new(c)
+    } else {
+        Scaled::Rebuild(c)
+    };
+    let stages = Stages {
+        rig: super::rig_of(c),
+        substructure: scaled.at(1.0),
+        controller: controller.linear(),
+    };
     let map = LoopMap::close(&stages, 0.0);
     let (rho, mode) = least_stable(&map, &stages.substructure.phi, fs);
-    let up = [1.25, 1.5, 2.0, 3.0, 4.0, 8.0, 16.0];
-    let down = [0.8, 0.67, 0.5, 0.33, 0.25, 0.125, 0.0625];
-    let mut margins = Margins::default();
-    let spring_matters = !c.partition.is_displacement();
-    if spring_matters {
-        let mut by_spring = |f: f64| {
-            let mut cf = c.clone();
-            cf.spring.kc_true_kn_per_mm *= f;
-            let s = Stages {
-                rig: super::rig_of(&cf),
-                ..stages.clone()
-            };
-            radius(&LoopMap::close(&s, 0.0).phi)
-        };
-        margins.spring_factor_above = edge(&mut by_spring, 1.0, &up, BISECTIONS);
-        margins.spring_factor_below = edge(&mut by_spring, 1.0, &down, BISECTIONS);
-    }
-    let mut by_stiffness = |f: f64| {
+    let up = [1.5, 3.0, 16.0];
+    let down = [0.67, 0.33, 0.0625];
+    let by_spring = |f: f64| {
+        let mut cf = c.clone();
+        cf.spring.kc_true_kn_per_mm *= f;
         let s = Stages {
-            substructure: super::substructure_scaled(c, f),
+            rig: super::rig_of(&cf),
             ..stages.clone()
         };
         radius(&LoopMap::close(&s, 0.0).phi)
     };
-    margins.stiffness_factor_above = edge(&mut by_stiffness, 1.0, &up, BISECTIONS);
-    margins.stiffness_factor_below = edge(&mut by_stiffness, 1.0, &down, BISECTIONS);
-    if rho < 1.0 {
-        let mut by_delay = |d: f64| radius(&LoopMap::close(&stages, d).phi);
-        margins.delay_ticks = edge(
-            &mut by_delay,
+    let by_stiffness = |f: f64| {
+        let s = Stages {
+            substructure: scaled.at(f),
+            ..stages.clone()
+        };
+        radius(&LoopMap::close(&s, 0.0).phi)
+    };
+    let by_delay = |d: f64| radius(&LoopMap::close(&stages, d).phi);
+    let spring_matters = with_margins
+        && !c.partition.is_displacement()
+        && c.rig.kind != crate::config::RigKind::Ideal;
+    // Five independent searches, on as many threads as the machine gives.
+    let searches: [(&(dyn Fn(f64) -> f64 + Sync), f64, &[f64], bool); 5] = [
+        (&by_spring, 1.0, &up, spring_matters),
+        (&by_spring, 1.0, &down, spring_matters),
+        (&by_stiffness, 1.0, &up, with_margins),
+        (&by_stiffness, 1.0, &down, with_margins),
+        (
+            &by_delay,
             0.0,
-            &[0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0],
-            BISECTIONS,
-        );
-    }
+            &[0.5, 1.0, 2.0, 4.0, 8.0, 16.0],
+            with_margins && rho < 1.0,
+        ),
+    ];
+    let found: Vec<Option<f64>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = searches
+            .iter()
+            .map(|&(f, start, steps, on)| {
+                scope.spawn(move || if on { edge(f, start, steps, TOL) } else { None })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or(None))
+            .collect()
+    });
+    let margins = with_margins.then_some(Margins {
+        spring_factor_above: found[0],
+        spring_factor_below: found[1],
+        stiffness_factor_above: found[2],
+        stiffness_factor_below: found[3],
+        delay_ticks: found[4],
+    });
     Prediction {
         stable: rho < 1.0,
         spectral_radius: rho,
@@ -314,4 +402,74 @@ pub fn predict_with(c: &Config, controller: &Controller) -> Prediction {
         states: map.states(),
         parameters: controller.parameters(),
     }
+}
+
+/// The numerical substructure's block with its stiffness scaled, made once per factor: rebuilt from
+/// the structure for the dense form, from the nominal modes (ω·√f, the same shapes) for the
+/// truncated one, whose decomposition would otherwise dominate on a large model.
+enum Scaled<'a> {
+    /// Built again from the scaled structure.
+    Rebuild(&'a Config),
+    /// The truncated form from the nominal modes.
+    Modal {
+        config: &'a Config,
+        ns: Box<crate::substructure::NumericalSubstructure>,
+        omega: DVector<f64>,
+        phi: DMatrix<f64>,
+    },
+}
+
+impl<'a> Scaled<'a> {
+    fn new(c: &'a Config) -> Self {
+        if c.partition.is_displacement() || c.structure.truncation_hz.is_none() {
+            return Scaled::Rebuild(c);
+        }
+        let ns = crate::substructure::NumericalSubstructure::new(c);
+        let (omega, phi) = modes(&ns.m_n, &ns.k_n);
+        Scaled::Modal {
+            config: c,
+            ns: Box::new(ns),
+            omega,
+            phi,
+        }
+    }
+
+    /// The block over [ẍg, measurement] with the target as outputs, stiffness × `f`.
+    fn at(&self, f: f64) -> super::LinearBlock {
+        match self {
+            Scaled::Rebuild(c) => super::substructure_scaled(c, f),
+            Scaled::Modal { config, ns, .. } if f == 1.0 => super::as_stage(config, ns.linear()),
+            Scaled::Modal {
+                config,
+                ns,
+                omega,
+                phi,
+            } => super::modal_substructure(config, ns, omega, phi, f),
+        }
+    }
+}
+
+/// The modes of (M, K) by faer's symmetric eigensolver, ascending: ω (rad/s) and mass-normalised
+/// shapes. For the scaled variants of the margins only (the substructure run keeps its own modes).
+fn modes(m: &DMatrix<f64>, k: &DMatrix<f64>) -> (DVector<f64>, DMatrix<f64>) {
+    let n = m.nrows();
+    // M = L Lᵀ; the symmetric problem is L⁻¹ K L⁻ᵀ y = ω² y with φ = L⁻ᵀ y.
+    let l_inv_t = match nalgebra::Cholesky::new(m.clone()) {
+        Some(ch) => ch
+            .l()
+            .solve_lower_triangular(&DMatrix::identity(n, n))
+            .map_or_else(|| DMatrix::identity(n, n), |l| l.transpose()),
+        None => DMatrix::identity(n, n),
+    };
+    let sym = l_inv_t.transpose() * k * &l_inv_t;
+    let f = faer::Mat::<f64>::from_fn(n, n, |r, c| 0.5 * (sym[(r, c)] + sym[(c, r)]));
+    let Ok(eig) = f.self_adjoint_eigen(faer::Side::Lower) else {
+        return crate::structure::modes(m, k);
+    };
+    let (vals, vecs) = (eig.S(), eig.U());
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| vals[a].total_cmp(&vals[b]));
+    let omega = DVector::from_fn(n, |i, _| vals[order[i]].max(0.0).sqrt());
+    let y = DMatrix::from_fn(n, n, |r, c| vecs[(r, order[c])]);
+    (omega, l_inv_t * y)
 }

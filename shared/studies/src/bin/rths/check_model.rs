@@ -22,9 +22,21 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     if config.partition.is_displacement() {
         // The force-based checks (spring, Eq 10, the target-force rule) do not apply.
         out!("{}", displacement_report(&config));
+    } else {
+        out!("{}", ModelCheck::new(&config).report());
+    }
+    let started = std::time::Instant::now();
+    let p = rths_model::stability::predict(&config);
+    outln!(
+        "\nThe hybrid loop, predicted before arming ({:?}, {} states, {:.2} s):\n  {}",
+        config.compensator.kind,
+        p.states,
+        started.elapsed().as_secs_f64(),
+        p.line()
+    );
+    if config.partition.is_displacement() {
         return Ok(());
     }
-    out!("{}", ModelCheck::new(&config).report());
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).map_err(ToolError::io(format!("create {}", dir.display())))?;
         rths_studies::bode::draw_fig6(&config, &dir.join("bode")).map_err(ToolError::Figure)?;

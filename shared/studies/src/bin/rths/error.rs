@@ -55,6 +55,18 @@ pub enum ToolError {
     /// A study could not run.
     #[error("{0}")]
     Study(String),
+    /// The hybrid loop is predicted unstable before arming, and the run was not forced.
+    #[error(
+        "{config}: the hybrid loop is predicted unstable before arming, so the test was not run.\n  {line}\n  \
+         Change the structure, the integrator or the compensator (README: your own structure), or pass \
+         --allow-unstable to run it anyway."
+    )]
+    Unstable {
+        /// The config.
+        config: String,
+        /// The prediction's line: the mode and the margins.
+        line: String,
+    },
     /// The worker threads could not be started.
     #[error(transparent)]
     Threads(#[from] rayon::ThreadPoolBuildError),
@@ -149,7 +161,8 @@ impl ToolError {
             | ToolError::Read { .. }
             | ToolError::Checkpoint { .. }
             | ToolError::CheckpointSettings { .. }
-            | ToolError::RunDir(_) => Exit::BadInput,
+            | ToolError::RunDir(_)
+            | ToolError::Unstable { .. } => Exit::BadInput,
             ToolError::Io { .. }
             | ToolError::Figure(_)
             | ToolError::Study(_)

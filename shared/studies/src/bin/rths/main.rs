@@ -27,6 +27,7 @@ mod monitor;
 mod montecarlo;
 mod neighbourhood;
 mod plot;
+mod predict;
 mod progress;
 mod recover;
 mod reproduce;
@@ -60,6 +61,9 @@ enum Action {
     Simulate(simulate::Args),
     /// Print the model checks: natural frequencies, the rig against Eq 10, A_ini, IFF taps.
     CheckModel(check_model::Args),
+    /// Predict the hybrid loop's stability before arming: its least stable mode and its margins
+    /// (exit 2 when unstable).
+    Predict(predict::Args),
     /// Watch a running test (tick, misses, latency percentiles, running J2/A2), or the last run.
     Monitor(monitor::Args),
     /// Remove the iceoryx2 resources that dead daemons of an earlier crashed run left behind.
@@ -107,6 +111,7 @@ fn main() -> ExitCode {
     let outcome: Result<(), ToolError> = match &Cli::parse().action {
         Action::Simulate(a) => simulate::run(a),
         Action::CheckModel(a) => check_model::run(a),
+        Action::Predict(a) => predict::run(a),
         Action::Monitor(a) => monitor::run(a),
         Action::Clean(a) => clean::run(a),
         Action::Timer(a) => timer::run(a),

@@ -22,6 +22,9 @@ pub struct Args {
     /// Overwrite an earlier run in `--out` (refused otherwise): its files are removed first.
     #[arg(long)]
     replace: bool,
+    /// Run even when the hybrid loop is predicted unstable before arming.
+    #[arg(long)]
+    allow_unstable: bool,
 }
 
 /// Runs the test, writes the run directory if asked, prints the summary; a run that ended early
@@ -41,6 +44,12 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         compensator = config.compensator.kind.name(),
         "simulating"
     );
+    // Predicted before anything moves: an unstable loop is refused unless forced.
+    let prediction = rths_model::stability::predict(&config);
+    if !args.json {
+        outln!("prediction: {}", prediction.line());
+    }
+    crate::predict::gate(&config, &prediction, args.allow_unstable)?;
     let rig_name = config.rig.kind.name();
     if config.rig.kind == rths_model::config::RigKind::Udp {
         // The arming can take seconds: say what is being waited for before the wait.
@@ -100,13 +109,20 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         return Err(ToolError::io(what())(e));
     }
     let recorded = sink.finish_unwritten();
-    let summary = Summary::of(
+    let mut summary = Summary::of(
         &config,
         &recorded,
         outcome,
         fault.as_ref(),
         start.elapsed().as_secs_f64(),
     );
+    summary.prediction = Some(prediction);
+    if config.compensator.kind == rths_model::config::CompensatorKind::Ambc {
+        summary.prediction_at_end = Some(rths_model::stability::verdict_at(
+            &config,
+            recorded.last_parameters,
+        ));
+    }
     if let Some(dir) = &args.out {
         let json =
             serde_json::to_string_pretty(&summary).map_err(|e| ToolError::io(what())(e.into()))?;
@@ -152,6 +168,12 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
             r.actuator_capacity_kn,
             r.realizable,
             r.reason
+        );
+    }
+    if let (false, Some(p)) = (args.json, &summary.prediction_at_end) {
+        outln!(
+            "prediction at the parameters the test ended with: {}",
+            p.line()
         );
     }
     match outcome {

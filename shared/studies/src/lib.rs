@@ -3,6 +3,7 @@
 //! - [`benchmark`]: the RTHS benchmark study: cases × records × perturbed plants, J1-J9.
 //! - [`montecarlo`]: the robustness study of Table 4; [`tuning`]: open-loop R2 and the particle swarm.
 //! - [`neighbourhood`]: the R2 maps of Fig 9 around a point of the gains.
+//! - [`stability_study`]: the stability prediction against the simulation, over variants.
 //! - [`bode`]: the responses of Fig 6; [`reproduce`]: the report against the paper's Table 4.
 //! - [`plots`]: every figure, PNG and SVG; [`monitor`]: the terminal view of a running test;
 //!   [`scope`]: the live scope in the browser; [`stdout`]: the tool's output, quiet on a closed pipe.
@@ -16,5 +17,6 @@ pub mod neighbourhood;
 pub mod plots;
 pub mod reproduce;
 pub mod scope;
+pub mod stability_study;
 pub mod stdout;
 pub mod tuning;

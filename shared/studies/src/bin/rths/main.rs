@@ -34,6 +34,7 @@ mod reproduce;
 mod rig_server;
 mod scope;
 mod simulate;
+mod stability_study;
 mod summary;
 mod timer;
 mod tune;
@@ -64,6 +65,9 @@ enum Action {
     /// Predict the hybrid loop's stability before arming: its least stable mode and its margins
     /// (exit 2 when unstable).
     Predict(predict::Args),
+    /// The stability prediction against the simulation over variants of the paper's building,
+    /// uniform buildings and the shipped configs: table.md.
+    StabilityStudy(stability_study::Args),
     /// Watch a running test (tick, misses, latency percentiles, running J2/A2), or the last run.
     Monitor(monitor::Args),
     /// Remove the iceoryx2 resources that dead daemons of an earlier crashed run left behind.
@@ -112,6 +116,7 @@ fn main() -> ExitCode {
         Action::Simulate(a) => simulate::run(a),
         Action::CheckModel(a) => check_model::run(a),
         Action::Predict(a) => predict::run(a),
+        Action::StabilityStudy(a) => stability_study::run(a),
         Action::Monitor(a) => monitor::run(a),
         Action::Clean(a) => clean::run(a),
         Action::Timer(a) => timer::run(a),

@@ -10,7 +10,8 @@
 //! - [`record`]: ground-motion records (CSV, PEER `.AT2`); [`record_reading`]: linear or spline
 //!   interpolation onto the tick grid, the taper and the at-rest check.
 //! - [`lti`]: fixed-step discretisation (RK4 with held inputs, exact ZOH); [`lti_dyn`]: the same for
-//!   systems of any size; [`modal`]: modal form and truncation; [`transfer`]: transfer functions.
+//!   systems of any size; [`integrators`]: the second-order explicit CR and KR-α steps of the
+//!   numerical substructure; [`modal`]: modal form and truncation; [`transfer`]: transfer functions.
 //! - [`structure`]: the reference structure (M, K, modal C) and its simulation, the ground truth.
 //! - [`substructure`]: the numerical substructure (Eq 7) and the target-force rule; [`coupling_lead`]:
 //!   the target force's extrapolation against the coupling delay.
@@ -37,6 +38,7 @@ pub mod error;
 pub mod filters;
 pub mod fixed_len;
 pub mod force_tracking;
+pub mod integrators;
 pub mod lti;
 pub mod lti_dyn;
 pub mod matrix_file;

@@ -6,26 +6,125 @@
 //! coupling Φᵣᵀ C Φᵣ kept whole (exact for non-proportional damping among them); the truncated modes
 //! answer quasi-statically, x_rest = Φₜ Ωₜ⁻² Φₜᵀ F u. A tick costs (2r)² + O(r), whatever N; when
 //! the damping is diagonal in the modes (Rayleigh or modal damping) each mode is its own 2×2 block
-//! and a tick is O(r): with every mode kept, the exact model in O(N).
+//! and a tick is O(r): with every mode kept, the exact model in O(N). KR-α (docs/model.md §2a)
+//! carries the modal accelerations too: 3r states, 3×3 blocks.
 
-use crate::config::Integrator;
+use crate::integrators::Method;
 use crate::lti_dyn::DiscreteDyn;
 use crate::structure::modes;
 use nalgebra::{DMatrix, DVector};
 
+/// Independent modes of `S` states each ([η, η̇], or [η, η̇, η̈] for KR-α), stepped in O(r).
+#[derive(Debug, Clone)]
+struct Blocks<const S: usize> {
+    /// Per mode, Φ row-major.
+    phi: Vec<[[f64; S]; S]>,
+    /// Per mode, Γ row-major (S × inputs).
+    gamma: Vec<f64>,
+    /// Per mode, the state.
+    z: Vec<[f64; S]>,
+    inputs: usize,
+}
+
+impl<const S: usize> Blocks<S> {
+    /// The blocks from each mode's (Φ, Γ), at rest.
+    fn new(steps: &[(DMatrix<f64>, DMatrix<f64>)], inputs: usize) -> Self {
+        let mut phi = Vec::with_capacity(steps.len());
+        let mut gamma = Vec::with_capacity(steps.len() * S * inputs);
+        for (p, g) in steps {
+            phi.push(std::array::from_fn(|row| {
+                std::array::from_fn(|col| p[(row, col)])
+            }));
+            for row in 0..S {
+                for q in 0..inputs {
+                    gamma.push(g[(row, q)]);
+                }
+            }
+        }
+        Blocks {
+            phi,
+            gamma,
+            z: vec![[0.0; S]; steps.len()],
+            inputs,
+        }
+    }
+
+    /// The output Σ out_z[i]·η_i + out_z[r + i]·η̇_i.
+    #[inline]
+    fn output(&self, out_z: &DVector<f64>) -> f64 {
+        let r = self.z.len();
+        self.z
+            .iter()
+            .enumerate()
+            .map(|(i, zi)| out_z[i] * zi[0] + out_z[r + i] * zi[1])
+            .sum()
+    }
+
+    /// One tick with the inputs held.
+    #[inline]
+    fn step(&mut self, u: &[f64]) {
+        let m = self.inputs;
+        for ((p, zi), g) in self
+            .phi
+            .iter()
+            .zip(self.z.iter_mut())
+            .zip(self.gamma.chunks_exact(S * m))
+        {
+            let mut f = [0.0; S];
+            for (row, fr) in f.iter_mut().enumerate() {
+                for q in 0..m {
+                    *fr += g[row * m + q] * u[q];
+                }
+            }
+            // Row by row Φ z + f, summed left to right: for S = 2, the very operations of a 2×2
+            // product written out (p00 z0 + p01 z1 + f0), so RK4 and ZOH keep their bits.
+            *zi = std::array::from_fn(|row| {
+                let pr = &p[row];
+                let mut acc = pr[0] * zi[0];
+                for col in 1..S {
+                    acc += pr[col] * zi[col];
+                }
+                acc + f[row]
+            });
+        }
+    }
+
+    /// The blocks as one block-diagonal (Φ, Γ) over the state in stepping order, and the output row.
+    fn linear(&self, out_z: &DVector<f64>) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+        let (r, m) = (self.z.len(), self.inputs);
+        let mut p = DMatrix::zeros(S * r, S * r);
+        let mut g = DMatrix::zeros(S * r, m);
+        let mut c = DMatrix::zeros(1, S * r);
+        for (i, (pi, gi)) in self
+            .phi
+            .iter()
+            .zip(self.gamma.chunks_exact(S * m))
+            .enumerate()
+        {
+            for row in 0..S {
+                for col in 0..S {
+                    p[(S * i + row, S * i + col)] = pi[row][col];
+                }
+                for q in 0..m {
+                    g[(S * i + row, q)] = gi[row * m + q];
+                }
+            }
+            c[(0, S * i)] = out_z[i];
+            c[(0, S * i + 1)] = out_z[r + i];
+        }
+        (p, g, c)
+    }
+}
+
 /// How the kept modes are stepped.
 #[derive(Debug, Clone)]
 enum Steps {
-    /// Damping couples the kept modes: one dense block of 2r states.
+    /// Damping couples the kept modes: one dense block of 2r (KR-α: 3r) states.
     Coupled(DiscreteDyn),
     /// Damping is diagonal in the modes (Rayleigh, modal): a 2×2 block a mode, O(r) a tick.
-    /// Per mode: [Φ11, Φ12, Φ21, Φ22] and Γ row-major (2 × inputs); state [η, η̇].
-    Decoupled {
-        phi: Vec<[f64; 4]>,
-        gamma: Vec<f64>,
-        z: Vec<[f64; 2]>,
-        inputs: usize,
-    },
+    Decoupled(Blocks<2>),
+    /// The same with KR-α's modal accelerations: a 3×3 block a mode.
+    Decoupled3(Blocks<3>),
 }
 
 /// A truncated modal model stepping one scalar output.
@@ -50,7 +149,7 @@ impl ModalModel {
         c_y: &DVector<f64>,
         cutoff_rad_s: f64,
         dt: f64,
-        method: Integrator,
+        method: impl Into<Method>,
     ) -> Self {
         let (omega, phi) = modes(m, k);
         let kept = omega.iter().filter(|&&w| w < cutoff_rad_s).count().max(1);
@@ -68,22 +167,15 @@ impl ModalModel {
         k_y: &DVector<f64>,
         c_y: &DVector<f64>,
         dt: f64,
-        method: Integrator,
+        method: impl Into<Method>,
     ) -> Self {
+        let method = method.into();
         let (n, r, inputs) = (phi.nrows(), kept.min(phi.ncols()), f.ncols());
         let phi_r = phi.columns(0, r).into_owned();
         let damping = phi_r.transpose() * c * &phi_r;
         let forcing = phi_r.transpose() * f;
-        let mut a = DMatrix::<f64>::zeros(2 * r, 2 * r);
-        a.view_mut((0, r), (r, r))
-            .copy_from(&DMatrix::identity(r, r));
-        for i in 0..r {
-            a[(r + i, i)] = -omega[i] * omega[i];
-        }
-        a.view_mut((r, r), (r, r)).copy_from(&(-&damping));
-        let mut b = DMatrix::<f64>::zeros(2 * r, inputs);
-        b.view_mut((r, 0), (r, inputs)).copy_from(&forcing);
-        let mut out_z = DVector::<f64>::zeros(2 * r);
+        // Outputs over the state: [k_y·Φᵣ, c_y·Φᵣ] (zeros on KR-α's accelerations).
+        let mut out_z = DVector::<f64>::zeros(method.states_per_dof() * r);
         out_z.rows_mut(0, r).copy_from(&(phi_r.transpose() * k_y));
         out_z.rows_mut(r, r).copy_from(&(phi_r.transpose() * c_y));
         // Static response of the truncated modes to the held inputs, seen through k_y.
@@ -100,34 +192,47 @@ impl ModalModel {
         let decoupled = (0..r).all(|i| {
             (0..r).all(|j| i == j || damping[(i, j)].abs() <= 1e-12 * scale.max(f64::MIN_POSITIVE))
         });
+        // The modal equations: Mᵣ = I, Cᵣ = Φᵣᵀ C Φᵣ, Kᵣ = Ωᵣ², Fᵣ = Φᵣᵀ F.
         let step = if decoupled {
-            let mut phis = Vec::with_capacity(r);
-            let mut gammas = Vec::with_capacity(r * 2 * inputs);
-            for i in 0..r {
-                let a_i = DMatrix::from_row_slice(
-                    2,
-                    2,
-                    &[0.0, 1.0, -omega[i] * omega[i], -damping[(i, i)]],
-                );
-                let mut b_i = DMatrix::<f64>::zeros(2, inputs);
-                b_i.set_row(1, &forcing.row(i));
-                let d = DiscreteDyn::new(&a_i, &b_i, dt, method);
-                phis.push([d.phi[(0, 0)], d.phi[(0, 1)], d.phi[(1, 0)], d.phi[(1, 1)]]);
-                for row in 0..2 {
-                    for q in 0..inputs {
-                        gammas.push(d.gamma[(row, q)]);
-                    }
-                }
-            }
-            // Outputs in the same per-mode order: [k_y·φ_i, c_y·φ_i] pairs.
-            Steps::Decoupled {
-                phi: phis,
-                gamma: gammas,
-                z: vec![[0.0; 2]; r],
-                inputs,
+            // Per mode [η, η̇] (KR-α: [η, η̇, η̈]); outputs in the same per-mode order.
+            let steps: Vec<(DMatrix<f64>, DMatrix<f64>)> = (0..r)
+                .map(|i| {
+                    let (w2, c_i) = (omega[i] * omega[i], damping[(i, i)]);
+                    let one = |v: f64| DMatrix::from_element(1, 1, v);
+                    let f_i = forcing.rows(i, 1).into_owned();
+                    let d = method.discretise([&one(1.0), &one(c_i), &one(w2), &f_i], dt, || {
+                        let a_i = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -w2, -c_i]);
+                        let mut b_i = DMatrix::<f64>::zeros(2, inputs);
+                        b_i.set_row(1, &forcing.row(i));
+                        (a_i, b_i)
+                    });
+                    (d.phi, d.gamma)
+                })
+                .collect();
+            match method {
+                Method::KrAlpha { .. } => Steps::Decoupled3(Blocks::new(&steps, inputs)),
+                Method::StateSpace(_) | Method::Cr => Steps::Decoupled(Blocks::new(&steps, inputs)),
             }
         } else {
-            Steps::Coupled(DiscreteDyn::new(&a, &b, dt, method))
+            let stiffness =
+                DMatrix::from_fn(r, r, |i, j| if i == j { omega[i] * omega[i] } else { 0.0 });
+            let identity = DMatrix::identity(r, r);
+            Steps::Coupled(method.discretise(
+                [&identity, &damping, &stiffness, &forcing],
+                dt,
+                || {
+                    let mut a = DMatrix::<f64>::zeros(2 * r, 2 * r);
+                    a.view_mut((0, r), (r, r))
+                        .copy_from(&DMatrix::identity(r, r));
+                    for i in 0..r {
+                        a[(r + i, i)] = -omega[i] * omega[i];
+                    }
+                    a.view_mut((r, r), (r, r)).copy_from(&(-&damping));
+                    let mut b = DMatrix::<f64>::zeros(2 * r, inputs);
+                    b.view_mut((r, 0), (r, inputs)).copy_from(&forcing);
+                    (a, b)
+                },
+            ))
         };
         ModalModel {
             step,
@@ -148,58 +253,34 @@ impl ModalModel {
         self.dofs
     }
 
-    /// Whether the kept modes step as independent 2×2 blocks (damping diagonal in the modes).
+    /// Whether the kept modes step as independent blocks (damping diagonal in the modes).
     pub fn decoupled(&self) -> bool {
-        matches!(self.step, Steps::Decoupled { .. })
+        matches!(self.step, Steps::Decoupled(_) | Steps::Decoupled3(_))
     }
 
-    /// The model as a linear block over its inputs, the state in stepping order (per mode [η, η̇]
-    /// when decoupled), its one output as [`Self::output`] gives it.
+    /// The model as a linear block over its inputs, the state in stepping order (per mode [η, η̇],
+    /// KR-α [η, η̇, η̈], when decoupled), its one output as [`Self::output`] gives it.
     pub fn linear(&self) -> crate::stability::LinearBlock {
-        let r = self.kept;
         let d = DMatrix::from_row_slice(1, self.out_u.len(), self.out_u.as_slice());
-        match &self.step {
-            Steps::Coupled(dd) => crate::stability::LinearBlock::new(
+        let (p, g, c) = match &self.step {
+            Steps::Coupled(dd) => (
                 dd.phi.clone(),
                 dd.gamma.clone(),
-                DMatrix::from_row_slice(1, 2 * r, self.out_z.as_slice()),
-                d,
+                DMatrix::from_row_slice(1, self.out_z.len(), self.out_z.as_slice()),
             ),
-            Steps::Decoupled {
-                phi, gamma, inputs, ..
-            } => {
-                let m = *inputs;
-                let mut p = DMatrix::zeros(2 * r, 2 * r);
-                let mut g = DMatrix::zeros(2 * r, m);
-                let mut c = DMatrix::zeros(1, 2 * r);
-                for (i, (pi, gi)) in phi.iter().zip(gamma.chunks_exact(2 * m)).enumerate() {
-                    p[(2 * i, 2 * i)] = pi[0];
-                    p[(2 * i, 2 * i + 1)] = pi[1];
-                    p[(2 * i + 1, 2 * i)] = pi[2];
-                    p[(2 * i + 1, 2 * i + 1)] = pi[3];
-                    for q in 0..m {
-                        g[(2 * i, q)] = gi[q];
-                        g[(2 * i + 1, q)] = gi[m + q];
-                    }
-                    c[(0, 2 * i)] = self.out_z[i];
-                    c[(0, 2 * i + 1)] = self.out_z[r + i];
-                }
-                crate::stability::LinearBlock::new(p, g, c, d)
-            }
-        }
+            Steps::Decoupled(b) => b.linear(&self.out_z),
+            Steps::Decoupled3(b) => b.linear(&self.out_z),
+        };
+        crate::stability::LinearBlock::new(p, g, c, d)
     }
 
     /// The output now, with this tick's inputs `u` (for the static part).
     #[inline]
     pub fn output(&self, u: &[f64]) -> f64 {
-        let r = self.kept;
         let mut y = match &self.step {
             Steps::Coupled(d) => self.out_z.dot(&d.x),
-            Steps::Decoupled { z, .. } => z
-                .iter()
-                .enumerate()
-                .map(|(i, zi)| self.out_z[i] * zi[0] + self.out_z[r + i] * zi[1])
-                .sum(),
+            Steps::Decoupled(b) => b.output(&self.out_z),
+            Steps::Decoupled3(b) => b.output(&self.out_z),
         };
         for (d, v) in self.out_u.iter().zip(u) {
             y += d * v;
@@ -212,25 +293,8 @@ impl ModalModel {
     pub fn step(&mut self, u: &[f64]) {
         match &mut self.step {
             Steps::Coupled(d) => d.step(u),
-            Steps::Decoupled {
-                phi,
-                gamma,
-                z,
-                inputs,
-            } => {
-                let m = *inputs;
-                for ((p, zi), g) in phi.iter().zip(z.iter_mut()).zip(gamma.chunks_exact(2 * m)) {
-                    let (mut f0, mut f1) = (0.0, 0.0);
-                    for q in 0..m {
-                        f0 += g[q] * u[q];
-                        f1 += g[m + q] * u[q];
-                    }
-                    *zi = [
-                        p[0] * zi[0] + p[1] * zi[1] + f0,
-                        p[2] * zi[0] + p[3] * zi[1] + f1,
-                    ];
-                }
-            }
+            Steps::Decoupled(b) => b.step(u),
+            Steps::Decoupled3(b) => b.step(u),
         }
     }
 }

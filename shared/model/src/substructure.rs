@@ -1,7 +1,8 @@
 //! The numerical substructure (every DOF but the interface, Eq 7 for the paper) and the
 //! target-force rule (docs/model.md §2), for a structure of any size and any interface DOF.
 
-use crate::config::{Config, Integrator};
+use crate::config::Config;
+use crate::integrators::Method;
 use crate::lti_dyn::{DiscreteDyn, mat_mul};
 use crate::modal::ModalModel;
 use crate::structure::Structure;
@@ -78,7 +79,7 @@ pub struct Target {
 /// How the numerical DOFs are stepped.
 #[derive(Debug, Clone)]
 enum Form {
-    /// The dense exact discretisation of all 2(N-1) states: (2N)² a tick.
+    /// The dense discretisation of all 2(N-1) states [x; ẋ] (KR-α: 3(N-1), [x; ẋ; ẍ]): (2N)² a tick.
     Exact(DiscreteDyn),
     /// The modes below the cut-off with a static correction, giving the rule's numerical part.
     Truncated(ModalModel),
@@ -111,7 +112,7 @@ pub struct NumericalSubstructure {
 
 impl NumericalSubstructure {
     /// Splits the configured building at its interface DOF and discretises the rest at the test's
-    /// rate (truncated when the config names a cut-off).
+    /// rate by the substructure's integrator (truncated when the config names a cut-off).
     pub fn new(config: &Config) -> Self {
         Self::of_structure(config, &Structure::from_section(&config.structure))
     }
@@ -124,7 +125,7 @@ impl NumericalSubstructure {
             config.substructure.specimen_damping_kn_s_per_mm,
             config.substructure.specimen_stiffness_kn_per_mm,
             config.dt(),
-            config.test.integrator,
+            config.substructure.method(config.test.integrator),
             config.structure.truncation_hz,
         );
         let coupling = &config.substructure.coupling;
@@ -146,9 +147,10 @@ impl NumericalSubstructure {
         ce: f64,
         ke: f64,
         dt: f64,
-        method: Integrator,
+        method: impl Into<Method>,
         truncation_hz: Option<f64>,
     ) -> Self {
+        let method = method.into();
         let n = s.dofs();
         let dofs: Vec<usize> = (0..n).filter(|&j| j != i).collect();
         let sub = |a: &DMatrix<f64>| a.select_rows(&dofs).select_columns(&dofs);
@@ -184,7 +186,7 @@ impl NumericalSubstructure {
                 dt,
                 method,
             )),
-            None => {
+            None => Form::Exact(method.discretise([&m_n, &c_n, &k_n, &forcing], dt, || {
                 // State [x_N; ẋ_N]; the products keep the order of the paper's fixed-size code.
                 let m_inv = m_n
                     .clone()
@@ -205,8 +207,8 @@ impl NumericalSubstructure {
                     .copy_from(&mat_mul(&-&m_inv, &as_col(&k_b)));
                 b.view_mut((nn, 2), (nn, 1))
                     .copy_from(&mat_mul(&-&m_inv, &as_col(&c_b)));
-                Form::Exact(DiscreteDyn::new(&a, &b, dt, method))
-            }
+                (a, b)
+            })),
         };
         NumericalSubstructure {
             dofs,
@@ -223,7 +225,7 @@ impl NumericalSubstructure {
         }
     }
 
-    /// Whether the numerical DOFs step as independent modal 2×2 blocks.
+    /// Whether the numerical DOFs step as independent modal blocks (2×2, KR-α 3×3).
     pub fn decoupled(&self) -> bool {
         matches!(&self.form, Form::Truncated(m) if m.decoupled())
     }
@@ -249,7 +251,8 @@ impl NumericalSubstructure {
     }
 
     /// The substructure as a linear block over inputs [ẍg, x_e, ẋ_e] with the target force (the
-    /// coupling lead's included) as its output, the state as it is stepped.
+    /// coupling lead's included) as its output, the state as it is stepped ([x; ẋ], KR-α [x; ẋ; ẍ],
+    /// in the exact form).
     pub fn linear(&self) -> crate::stability::LinearBlock {
         use crate::stability::LinearBlock;
         let r = &self.rule;
@@ -283,8 +286,10 @@ impl NumericalSubstructure {
         let u = [ag, x_e, v_e];
         let (f, x_n, v_n) = match &mut self.form {
             Form::Exact(d) => {
-                let nn = d.x.len() / 2;
-                let (x, v) = d.x.as_slice().split_at(nn);
+                // [x; ẋ] lead the state (KR-α's accelerations follow).
+                let nn = self.dofs.len();
+                let (x, rest) = d.x.as_slice().split_at(nn);
+                let v = &rest[..nn];
                 let f = self.rule.force(ag, x_e, v_e, x, v);
                 let two = |s: &[f64]| {
                     [
@@ -358,12 +363,18 @@ impl DisplacementSubstructure {
                 sub.specimen_stiffness_kn_per_mm,
             ],
             config.dt(),
-            config.test.integrator,
+            sub.method(config.test.integrator),
         )
     }
 
     /// Splits `s` at DOF `i` (0-based), the specimen providing `specimen` = [me, ce, ke] there.
-    pub fn split(s: &Structure, i: usize, specimen: [f64; 3], dt: f64, method: Integrator) -> Self {
+    pub fn split(
+        s: &Structure,
+        i: usize,
+        specimen: [f64; 3],
+        dt: f64,
+        method: impl Into<Method>,
+    ) -> Self {
         let n = s.dofs();
         let at_i = |a: &DMatrix<f64>, v: f64| {
             let mut a = a.clone();
@@ -392,15 +403,22 @@ impl DisplacementSubstructure {
         b.view_mut((n, 0), (n, 1))
             .copy_from(&mat_mul(&-&mn_inv, &load));
         b.view_mut((n, 1), (n, 1)).copy_from(&(-mn_inv.column(i)));
+        // The interface's acceleration from equilibrium reads [x; ẋ] whatever the integrator.
         let acc_state = (0..2 * n).map(|c| a[(n + i, c)]).collect();
         let acc_input = [b[(n + i, 0)], b[(n + i, 1)]];
+        let mut forcing = DMatrix::<f64>::zeros(n, 2);
+        forcing.set_column(0, &-&s.load);
+        forcing[(i, 1)] = -1.0;
+        let step = method
+            .into()
+            .discretise([&mn, &cn, &kn, &forcing], dt, || (a, b));
         DisplacementSubstructure {
             interface: i,
             mn,
             cn,
             kn,
             specimen,
-            step: DiscreteDyn::new(&a, &b, dt, method),
+            step,
             acc_state,
             acc_input,
             held_force: 0.0,
@@ -422,7 +440,8 @@ impl DisplacementSubstructure {
     }
 
     /// The substructure as a linear block over inputs [ẍg, f_m] with outputs [x_t, v_t, a_t, f_t],
-    /// the state [x; ẋ] as it is stepped followed by the force held over the last tick.
+    /// the state [x; ẋ] (KR-α [x; ẋ; ẍ]) as it is stepped followed by the force held over the last
+    /// tick.
     pub fn linear(&self) -> crate::stability::LinearBlock {
         use crate::stability::LinearBlock;
         let (n, i) = (self.dofs(), self.interface);
@@ -460,6 +479,7 @@ impl DisplacementSubstructure {
         let x = self.step.x.as_slice();
         let u = [ag, self.held_force];
         let mut a_t = self.acc_input[0] * u[0] + self.acc_input[1] * u[1];
+        // Over [x; ẋ] only: KR-α's accelerations, stepped after them, do not enter.
         for (c, v) in self.acc_state.iter().zip(x) {
             a_t += c * v;
         }
@@ -487,6 +507,7 @@ impl DisplacementSubstructure {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::Integrator;
     use crate::structure_config::StructureSection;
 
     fn building(n: usize) -> Structure {
@@ -662,6 +683,108 @@ mod tests {
         }
         let err = crate::metrics::nrmse_pct(&b, &a);
         assert!(err < 1e-8, "{err} %");
+    }
+
+    /// The f_t of `ns` over one second of a stand-in ground and specimen motion at tick `h`.
+    fn target_forces(ns: &mut NumericalSubstructure, h: f64) -> Vec<f64> {
+        (0..(1.0 / h).round() as usize)
+            .map(|k| {
+                let t = k as f64 * h;
+                let (ag, x_e, v_e) = (
+                    2000.0 * (9.0 * t).sin(),
+                    0.05 * (19.0 * t).sin(),
+                    0.95 * (19.0 * t).cos(),
+                );
+                ns.step(ag, x_e, v_e).f_t
+            })
+            .collect()
+    }
+
+    #[test]
+    fn kr_alpha_and_cr_step_the_dense_and_the_modal_forms_alike() {
+        let mut s = building(10);
+        s.c = &s.m * 0.8 + &s.k * 2.0e-4;
+        let h = 1.0 / 4096.0;
+        for method in [Method::KrAlpha { rho_infinity: 0.5 }, Method::Cr] {
+            let mut dense = NumericalSubstructure::split(&s, 0, 4e-4, 0.7, h, method, None);
+            let mut modal = NumericalSubstructure::split(&s, 0, 4e-4, 0.7, h, method, Some(1e12));
+            assert!(
+                modal.decoupled() && modal.modes_integrated() == 9,
+                "{method:?}"
+            );
+            let Form::Exact(d) = &dense.form else {
+                panic!("dense")
+            };
+            assert_eq!(d.x.len(), 9 * method.states_per_dof());
+            let a = target_forces(&mut dense, h);
+            let b = target_forces(&mut modal, h);
+            let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let worst = a
+                .iter()
+                .zip(&b)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            assert!(worst < 1e-8 * scale, "{method:?}: {worst:e} of {scale:e}");
+        }
+    }
+
+    /// CR and KR-α converge on the held-input model that ZOH discretises exactly, at first order:
+    /// their displacement step x + Δt ẋ + Δt² α2 ẍ has α2 → (½ + γ) I ≥ I as Δt → 0 where a Taylor
+    /// step has ½ I, an O(Δt) offset of phase that does not grow (their frequency and damping are
+    /// second-order accurate; docs/model.md §2a).
+    #[test]
+    fn kr_alpha_and_cr_converge_on_the_exact_discretisation_as_the_tick_shrinks() {
+        let mut s = building(10);
+        s.c = &s.m * 0.8 + &s.k * 2.0e-4;
+        let error = |method: Method, h: f64| {
+            let exact = target_forces(
+                &mut NumericalSubstructure::split(&s, 0, 4e-4, 0.7, h, Integrator::Zoh, None),
+                h,
+            );
+            let got = target_forces(
+                &mut NumericalSubstructure::split(&s, 0, 4e-4, 0.7, h, method, None),
+                h,
+            );
+            crate::metrics::nrmse_pct(&got, &exact)
+        };
+        for method in [Method::KrAlpha { rho_infinity: 0.5 }, Method::Cr] {
+            let (coarse, fine) = (error(method, 1.0 / 4096.0), error(method, 1.0 / 8192.0));
+            assert!(
+                coarse < 0.25 && fine < 0.6 * coarse,
+                "{method:?}: {coarse} % at 4096 Hz, {fine} % at 8192 Hz"
+            );
+        }
+        // The displacement partition's targets, likewise.
+        let s = building(6);
+        let targets = |method: Method, h: f64| {
+            let mut d = DisplacementSubstructure::split(&s, 0, [5e-5, 2e-4, 0.3], h, method);
+            (0..(1.0 / h).round() as usize)
+                .map(|k| {
+                    let t = k as f64 * h;
+                    let tg = d.step(2000.0 * (9.0 * t).sin(), 0.02 * (13.0 * t).sin());
+                    [tg.x_t, tg.v_t, tg.a_t]
+                })
+                .collect::<Vec<_>>()
+        };
+        let error = |method: Method, h: f64, j: usize| {
+            let (a, b): (Vec<f64>, Vec<f64>) = targets(method, h)
+                .iter()
+                .zip(&targets(Integrator::Zoh.into(), h))
+                .map(|(g, e)| (g[j], e[j]))
+                .unzip();
+            crate::metrics::nrmse_pct(&a, &b)
+        };
+        for method in [Method::KrAlpha { rho_infinity: 0.5 }, Method::Cr] {
+            for j in 0..3 {
+                let (coarse, fine) = (
+                    error(method, 1.0 / 4096.0, j),
+                    error(method, 1.0 / 8192.0, j),
+                );
+                assert!(
+                    coarse < 1.0 && fine < 0.6 * coarse,
+                    "{method:?}, target {j}: {coarse} % at 4096 Hz, {fine} % at 8192 Hz"
+                );
+            }
+        }
     }
 
     #[test]

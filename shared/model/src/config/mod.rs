@@ -35,7 +35,9 @@ pub use partition::{PartitionKind, PartitionSection};
 pub use realtime::{MAX_WAIT_S, Overrun, Pacing, RealtimeSection};
 pub use rig::{EnvelopeSection, RigKind, RigSection, UdpSection};
 pub use sensors::{DacSection, SensorsSection};
-pub use structure::{CouplingSection, SpecimenSection, SubstructureSection};
+pub use structure::{
+    CouplingSection, SpecimenSection, SubstructureIntegrator, SubstructureSection,
+};
 pub use test::{Integrator, TestSection};
 
 use crate::error::InputError;
@@ -364,6 +366,60 @@ mod tests {
             }
         }
         spans
+    }
+
+    #[test]
+    fn the_substructure_integrator_defaults_to_the_tests_and_kr_alpha_takes_rho_infinity_in_range()
+    {
+        use crate::integrators::Method;
+        let text = paper_text();
+        let c = Config::parse(Path::new("paper.toml"), &text).unwrap();
+        assert_eq!(c.substructure.integrator, None);
+        assert_eq!(
+            c.substructure.method(c.test.integrator),
+            Method::StateSpace(Integrator::Rk4)
+        );
+        // Absent, nothing is written: the paper's config and its hash are as before.
+        let written = c.to_toml();
+        assert!(!written.contains("rho_infinity") && written.matches("integrator").count() == 1);
+        let with = |keys: &str| text.replace("[substructure]", &format!("[substructure]\n{keys}"));
+        let parse = |keys: &str| Config::parse(Path::new("x.toml"), &with(keys));
+        let c = parse("integrator = \"kr-alpha\"\nrho_infinity = 0.5").unwrap();
+        assert_eq!(
+            c.substructure.method(c.test.integrator),
+            Method::KrAlpha { rho_infinity: 0.5 }
+        );
+        assert_eq!(
+            Config::parse(Path::new("again.toml"), &c.to_toml()).unwrap(),
+            c
+        );
+        let c = parse("integrator = \"cr\"").unwrap();
+        assert_eq!(c.substructure.method(c.test.integrator), Method::Cr);
+        let c = parse("integrator = \"zoh\"").unwrap();
+        assert_eq!(
+            c.substructure.method(c.test.integrator),
+            Method::StateSpace(Integrator::Zoh)
+        );
+        for rho in ["0.0", "1.0"] {
+            assert!(parse(&format!("integrator = \"kr-alpha\"\nrho_infinity = {rho}")).is_ok());
+        }
+        for bad in [
+            "integrator = \"kr-alpha\"\nrho_infinity = 1.5",
+            "integrator = \"kr-alpha\"\nrho_infinity = -0.1",
+            "integrator = \"kr-alpha\"\nrho_infinity = nan",
+            "integrator = \"kr-alpha\"\nrho_infinity = inf",
+            "integrator = \"kr-alpha\"",
+            "integrator = \"cr\"\nrho_infinity = 0.5",
+            "rho_infinity = 0.5",
+        ] {
+            let e = parse(bad).unwrap_err().to_string();
+            assert!(
+                e.contains("substructure.rho_infinity") && !e.contains('\n'),
+                "{bad}: {e}"
+            );
+        }
+        let e = parse("integrator = \"newmark\"").unwrap_err().to_string();
+        assert!(e.contains("newmark") && e.contains("line"), "{e}");
     }
 
     #[test]

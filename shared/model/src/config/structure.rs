@@ -2,8 +2,38 @@
 //! one (`[structure]`, the building of any size, is `crate::structure_config`).
 
 use super::checks::{finite, non_negative, positive};
+use super::test::Integrator;
 use crate::error::InputError;
+use crate::integrators::Method;
 use serde::{Deserialize, Serialize};
+
+/// How the numerical substructure alone is stepped (the rig and the reference structure keep
+/// `[test] integrator`).
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Serialize,
+    Deserialize,
+    strum::EnumString,
+    strum::IntoStaticStr,
+    strum::VariantNames,
+)]
+#[serde(rename_all = "kebab-case")]
+#[strum(serialize_all = "kebab-case")]
+pub enum SubstructureIntegrator {
+    /// Fourth-order Runge-Kutta on the state space, inputs held.
+    Rk4,
+    /// Exact zero-order-hold discretisation of the state space.
+    Zoh,
+    /// The CR algorithm (Chen & Ricles 2008): explicit, unconditionally stable, no dissipation.
+    Cr,
+    /// The KR-α algorithm (Kolay & Ricles 2014): explicit, unconditionally stable, dissipation set
+    /// by `rho_infinity`.
+    KrAlpha,
+}
 
 /// What the numerical substructure assumes the specimen provides physically.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -13,13 +43,20 @@ pub struct SubstructureSection {
     pub specimen_damping_kn_s_per_mm: f64,
     /// Nominal specimen stiffness, removed from row 1 of the target force.
     pub specimen_stiffness_kn_per_mm: f64,
+    /// How the numerical substructure is stepped; absent, as `[test] integrator` says.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub integrator: Option<SubstructureIntegrator>,
+    /// KR-α's spectral radius at infinite frequency, in [0, 1] (1: no numerical dissipation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rho_infinity: Option<f64>,
     /// Compensation of the one-tick coupling delay between the substructure and the specimen.
     #[serde(default)]
     pub coupling: CouplingSection,
 }
 
 impl SubstructureSection {
-    /// Checks the nominal specimen (the coupling is checked with the other extensions, by `Config`).
+    /// Checks the nominal specimen and the integrator's parameter (the coupling is checked with the
+    /// other extensions, by `Config`).
     pub(super) fn validate(&self) -> Result<(), InputError> {
         non_negative(
             "substructure.specimen_damping_kn_s_per_mm",
@@ -28,7 +65,43 @@ impl SubstructureSection {
         positive(
             "substructure.specimen_stiffness_kn_per_mm",
             self.specimen_stiffness_kn_per_mm,
-        )
+        )?;
+        const KEY: &str = "substructure.rho_infinity";
+        match (self.integrator, self.rho_infinity) {
+            (Some(SubstructureIntegrator::KrAlpha), None) => Err(InputError::invalid(
+                KEY,
+                "(absent)",
+                "is required with integrator = \"kr-alpha\" (0: the most dissipation, 1: none)",
+            )),
+            (Some(SubstructureIntegrator::KrAlpha), Some(r)) => {
+                finite(KEY, r)?;
+                if (0.0..=1.0).contains(&r) {
+                    Ok(())
+                } else {
+                    Err(InputError::invalid(KEY, r, "must be between 0 and 1"))
+                }
+            }
+            (_, Some(r)) => Err(InputError::invalid(
+                KEY,
+                r,
+                "applies to integrator = \"kr-alpha\" only",
+            )),
+            (_, None) => Ok(()),
+        }
+    }
+
+    /// The substructure's stepping method, `test` (`[test] integrator`) when none is given.
+    pub fn method(&self, test: Integrator) -> Method {
+        match self.integrator {
+            None => Method::StateSpace(test),
+            Some(SubstructureIntegrator::Rk4) => Method::StateSpace(Integrator::Rk4),
+            Some(SubstructureIntegrator::Zoh) => Method::StateSpace(Integrator::Zoh),
+            Some(SubstructureIntegrator::Cr) => Method::Cr,
+            Some(SubstructureIntegrator::KrAlpha) => Method::KrAlpha {
+                // Validated: present with kr-alpha.
+                rho_infinity: self.rho_infinity.unwrap_or(1.0),
+            },
+        }
     }
 }
 

@@ -226,6 +226,15 @@ pub(crate) mod tests_support {
         .unwrap()
     }
 
+    /// A shipped config by name (`configs/{name}.toml`).
+    pub fn shipped(name: &str) -> Config {
+        Config::load(Path::new(&format!(
+            "{}/../../configs/{name}.toml",
+            env!("CARGO_MANIFEST_DIR")
+        )))
+        .unwrap()
+    }
+
     /// The shipped config of the RTHS benchmark's building case `case` (displacement-based).
     pub fn benchmark(case: u8) -> Config {
         Config::load(Path::new(&format!(

@@ -223,7 +223,7 @@ impl LoopMap {
 mod tests {
     use super::*;
     use crate::config::CompensatorKind;
-    use crate::config::tests_support::{benchmark, paper};
+    use crate::config::tests_support::{benchmark, paper, shipped};
     use crate::simulation::VirtualTest;
 
     /// A config as the prediction sees it: no noise, no converter, the AMBC not adapting, no checks.
@@ -304,9 +304,66 @@ mod tests {
             ideal.compensator.kind = CompensatorKind::None;
             cases.push((format!("{}, ideal rig", ideal.test.name), ideal));
         }
+        cases.extend(integrator_cases());
         for (name, c) in cases {
             let e = mismatch(&c, 3000);
             assert!(e < 1e-9, "{name}: relative mismatch {e:e}");
         }
+    }
+
+    /// The numerical substructure stepped by CR and by KR-α (ρ∞ = 0.5): dense, truncated with the
+    /// modes coupled by damping, and as independent 2- or 3-state modal blocks; both partitions.
+    fn integrator_cases() -> Vec<(String, Config)> {
+        use crate::config::SubstructureIntegrator;
+        let with = |mut c: Config, integrator: SubstructureIntegrator| {
+            c.substructure.integrator = Some(integrator);
+            c.substructure.rho_infinity =
+                (integrator == SubstructureIntegrator::KrAlpha).then_some(0.5);
+            c.validate().expect("a valid integrator");
+            c
+        };
+        // shear20 with Rayleigh damping: the numerical modes step as independent blocks.
+        let mut rayleigh = shipped("shear20");
+        rayleigh.structure.damping_ratio.clear();
+        rayleigh.structure.rayleigh_alpha_per_s = Some(0.126);
+        rayleigh.structure.rayleigh_beta_s = Some(3.3855e-5);
+        let mut cases = Vec::new();
+        for integrator in [SubstructureIntegrator::Cr, SubstructureIntegrator::KrAlpha] {
+            let mut paper_none = paper();
+            paper_none.compensator.kind = CompensatorKind::None;
+            let mut lead = paper();
+            lead.substructure.coupling.enabled = true;
+            let mut shear20 = shipped("shear20");
+            shear20.structure.truncation_hz = Some(150.0);
+            let mut all_kept = rayleigh.clone();
+            all_kept.structure.truncation_hz = Some(1e6);
+            let mut truncated = rayleigh.clone();
+            truncated.structure.truncation_hz = Some(150.0);
+            let mut ideal = benchmark(2);
+            ideal.rig.kind = RigKind::Ideal;
+            ideal.compensator.kind = CompensatorKind::None;
+            for (name, c, decoupled) in [
+                ("paper, exact, AMBC", paper(), false),
+                ("paper, exact, none", paper_none, false),
+                ("paper, exact, lead", lead, false),
+                ("shear20, exact", shipped("shear20"), false),
+                ("shear20, truncated, coupled", shear20, false),
+                ("shear20 Rayleigh, every mode kept", all_kept, true),
+                ("shear20 Rayleigh, truncated", truncated, true),
+                ("benchmark case 1", benchmark(1), false),
+                ("benchmark case 2, ideal rig", ideal, false),
+            ] {
+                let c = quiet(with(c, integrator));
+                if !c.partition.is_displacement() {
+                    assert_eq!(
+                        NumericalSubstructure::new(&c).decoupled(),
+                        decoupled,
+                        "{name}"
+                    );
+                }
+                cases.push((format!("{name}, {integrator:?}"), c));
+            }
+        }
+        cases
     }
 }

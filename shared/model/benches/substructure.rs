@@ -6,10 +6,14 @@
 //! The structures are tapered shear buildings as `examples/shear_model.rs` writes them. The exact
 //! form's tick is a (2(N-1))² mat-vec whatever the matrix holds, so for N ≥ 500 (whose exact
 //! discretisation takes minutes to build here) it is measured on step matrices of the same size.
+//!
+//! `substructure_integrators`: configs/shear200.toml (199 numerical modes, all kept, Rayleigh
+//! damping: independent blocks) with `[substructure] integrator` switched: RK4, ZOH and CR step
+//! 2×2 blocks, KR-α 3×3 (docs/model.md §2a).
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
-use rths_model::config::Integrator;
+use rths_model::config::{Config, Integrator, SubstructureIntegrator};
 use rths_model::lti_dyn::DiscreteDyn;
 use rths_model::structure::{Structure, shear_stiffness, tapered_shear_building};
 use rths_model::substructure::NumericalSubstructure;
@@ -117,10 +121,39 @@ fn step(cr: &mut Criterion) {
     g.finish();
 }
 
+fn integrators(cr: &mut Criterion) {
+    let u = inputs();
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/shear200.toml");
+    let base = Config::load(std::path::Path::new(path)).expect("the shipped shear200 config");
+    let mut g = cr.benchmark_group("substructure_integrators");
+    for (name, integrator, rho) in [
+        ("rk4", SubstructureIntegrator::Rk4, None),
+        ("zoh", SubstructureIntegrator::Zoh, None),
+        ("cr", SubstructureIntegrator::Cr, None),
+        ("kr-alpha", SubstructureIntegrator::KrAlpha, Some(0.5)),
+    ] {
+        let mut c = base.clone();
+        c.substructure.integrator = Some(integrator);
+        c.substructure.rho_infinity = rho;
+        c.validate().expect("a valid integrator");
+        let mut ns = NumericalSubstructure::new(&c);
+        assert!(ns.decoupled(), "shear200 steps independent modal blocks");
+        let mut k = 0usize;
+        g.bench_function(BenchmarkId::new("shear200_modal", name), |b| {
+            b.iter(|| {
+                let [a, x, v] = u[k % u.len()];
+                k += 1;
+                black_box(ns.step(black_box(a), x, v))
+            })
+        });
+    }
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     // Numbers on the terminal; criterion's HTML plots fail on machines without its fonts.
     config = Criterion::default().without_plots().sample_size(30);
-    targets = step
+    targets = step, integrators
 }
 criterion_main!(benches);

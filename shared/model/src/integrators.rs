@@ -60,12 +60,13 @@ impl Method {
     }
 }
 
-/// `a⁻¹ b` by LU; `a` is a combination of M, C, K with positive weights (positive definite).
+/// `a⁻¹ b` by LU. Every `a` here is invertible for M positive definite and C, K semidefinite: M plus
+/// positive multiples of C and K, or KR-α's M(I − α3) = M A⁻¹((1 − αm) M + (1 − αf)(γΔt C + βΔt² K)).
 fn solve(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
     a.clone()
         .lu()
         .solve(b)
-        .expect("M + positive multiples of C and K is invertible")
+        .expect("invertible for a positive definite M")
 }
 
 /// The CR step over state [x; ẋ]: α = 4 (4M + 2Δt C + Δt² K)⁻¹ M,

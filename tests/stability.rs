@@ -21,7 +21,13 @@ fn an_unstable_loop_is_refused_before_arming_naming_the_mode_and_the_margins() {
     let o = rths(&["simulate", "--config", &cfg]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let e = stderr(&o);
-    for words in ["predicted unstable", "least stable mode", "growing", "margins", "--allow-unstable"] {
+    for words in [
+        "predicted unstable",
+        "least stable mode",
+        "growing",
+        "margins",
+        "--allow-unstable",
+    ] {
         assert!(e.contains(words), "{words:?} missing: {e}");
     }
     // Forced, it runs, and the loop does what was predicted: it grows until a check stops it.
@@ -44,9 +50,13 @@ fn run_sh_refuses_an_unstable_loop_before_the_daemons_start() {
     // Nothing ran: no daemon log, no samples; the prediction is kept for the lab to read.
     assert!(!out.join("plant-sim.log").exists() && !out.join("samples.csv").exists());
     let p: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("prediction.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(out.join("prediction.json")).unwrap())
+            .unwrap();
     assert_eq!(p["stable"], false);
-    assert!(p["least_stable"]["rate_per_s"].as_f64().unwrap() > 0.0, "{p}");
+    assert!(
+        p["least_stable"]["rate_per_s"].as_f64().unwrap() > 0.0,
+        "{p}"
+    );
 }
 
 #[test]
@@ -56,7 +66,10 @@ fn the_summary_carries_the_prediction_and_the_ambcs_verdict_at_its_end() {
     assert_eq!(p["stable"], true, "{s}");
     let rho = p["spectral_radius"].as_f64().unwrap();
     assert!(rho < 1.0 && rho > 0.99, "{rho}");
-    assert!(p["margins"]["stiffness_factor_above"].as_f64().unwrap() > 1.0, "{p}");
+    assert!(
+        p["margins"]["stiffness_factor_above"].as_f64().unwrap() > 1.0,
+        "{p}"
+    );
     let end = &s["prediction_at_end"];
     assert_eq!(end["stable"], true, "{s}");
     // Frozen at where the adaptation took it, not at A_ini.
@@ -74,8 +87,14 @@ fn the_prediction_agrees_with_the_simulation_on_a_stable_and_an_unstable_variant
         assert_eq!(row.completed, stable, "{}: {}", v.name, row.status);
         assert!(row.agrees(), "{}: {row:?}", v.name);
         if !stable {
-            let (p, f) = (row.prediction.least_stable.rate_per_s, row.fitted_rate_per_s.unwrap());
-            assert!((f / p - 1.0).abs() < 0.1, "predicted {p} 1/s, fitted {f} 1/s");
+            let (p, f) = (
+                row.prediction.least_stable.rate_per_s,
+                row.fitted_rate_per_s.unwrap(),
+            );
+            assert!(
+                (f / p - 1.0).abs() < 0.1,
+                "predicted {p} 1/s, fitted {f} 1/s"
+            );
         }
     }
 }

@@ -50,7 +50,12 @@ impl Row {
 
 /// The paper's building with stories 2-3 × `stories`, the true spring × `spring`, noise off, El
 /// Centro at 80 %, compensated by `kind`.
-pub fn paper_variant(root: &Path, stories: f64, spring: f64, kind: CompensatorKind) -> Result<Variant, InputError> {
+pub fn paper_variant(
+    root: &Path,
+    stories: f64,
+    spring: f64,
+    kind: CompensatorKind,
+) -> Result<Variant, InputError> {
     let mut c = Config::load(&root.join("configs/paper.toml"))?;
     for k in c.structure.stiffness_kn_per_mm.iter_mut().skip(1) {
         *k *= stories;
@@ -60,14 +65,21 @@ pub fn paper_variant(root: &Path, stories: f64, spring: f64, kind: CompensatorKi
     c.sensors.silence();
     c.validate()?;
     Ok(Variant {
-        name: format!("paper, stories 2-3 x{stories}, spring x{spring}, {}", kind.name()),
+        name: format!(
+            "paper, stories 2-3 x{stories}, spring x{spring}, {}",
+            kind.name()
+        ),
         config: c,
     })
 }
 
 /// A uniform building of `stories` stories of the paper's story-1 wall (10.79 kN/mm, 98.3e-6
 /// kN·s²/mm, 2 % damping in every mode) at 2 % of El Centro, noise off, compensated by `kind`.
-pub fn uniform_variant(root: &Path, stories: usize, kind: CompensatorKind) -> Result<Variant, InputError> {
+pub fn uniform_variant(
+    root: &Path,
+    stories: usize,
+    kind: CompensatorKind,
+) -> Result<Variant, InputError> {
     let mut c = Config::load(&root.join("configs/paper.toml"))?;
     c.structure.mass_kn_s2_per_mm = vec![98.3e-6; stories];
     c.structure.stiffness_kn_per_mm = vec![10.79; stories];
@@ -77,7 +89,10 @@ pub fn uniform_variant(root: &Path, stories: usize, kind: CompensatorKind) -> Re
     c.sensors.silence();
     c.validate()?;
     Ok(Variant {
-        name: format!("uniform {stories} stories of the wall, 2 % El Centro, {}", kind.name()),
+        name: format!(
+            "uniform {stories} stories of the wall, 2 % El Centro, {}",
+            kind.name()
+        ),
         config: c,
     })
 }
@@ -158,7 +173,7 @@ fn growth_rate(c: &Config, ag: &[f64], p: &Prediction) -> Option<f64> {
         |s| {
             peak = peak.max(s.x_c.abs());
             k += 1;
-            if k % window == 0 {
+            if k.is_multiple_of(window) {
                 peaks.push(peak);
                 peak = 0.0;
             }
@@ -169,7 +184,7 @@ fn growth_rate(c: &Config, ag: &[f64], p: &Prediction) -> Option<f64> {
     let top = peaks[last].ln();
     let first = peaks[..last]
         .iter()
-        .rposition(|p| !(p.ln() > top - 8.0))
+        .rposition(|p| p.ln().is_nan() || p.ln() <= top - 8.0)
         .map_or(0, |i| i + 1);
     // The last window may be cut short by the stop: leave it out.
     let pts: Vec<(f64, f64)> = (first..last)
@@ -202,8 +217,13 @@ pub fn table_md(rows: &[Row]) -> String {
             p.spectral_radius,
             p.least_stable.frequency_hz,
             p.least_stable.rate_per_s,
-            if r.completed { "completed".to_string() } else { r.status.clone() },
-            r.fitted_rate_per_s.map_or("-".into(), |f| format!("{f:.3}")),
+            if r.completed {
+                "completed".to_string()
+            } else {
+                r.status.clone()
+            },
+            r.fitted_rate_per_s
+                .map_or("-".into(), |f| format!("{f:.3}")),
             if r.agrees() { "yes" } else { "NO" }
         );
     }

@@ -121,7 +121,7 @@ pub fn modal_substructure(
         &(&ns.rule.k_n * f),
         &ns.rule.c_n,
         c.dt(),
-        c.test.integrator,
+        c.substructure.method(c.test.integrator),
     )
     .linear();
     let r = &ns.rule;

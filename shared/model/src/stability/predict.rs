@@ -261,6 +261,10 @@ fn least_stable(map: &LoopMap, substructure: &DMatrix<f64>, fs: f64) -> (f64, Mo
     )
 }
 
+/// One margin's search: the spectral radius at a parameter, where it starts, the steps to
+/// bracket the edge, and whether it is wanted.
+type Search<'a> = (&'a (dyn Fn(f64) -> f64 + Sync), f64, &'a [f64], bool);
+
 /// The nearest parameter value from `start` along `steps` (factors or delays) where the loop's
 /// spectral radius crosses 1: the first step across brackets it, then regula falsi (Illinois) on
 /// ln ρ to a relative width of `tol`; `rho(p)` gives the spectral radius at p.
@@ -363,7 +367,7 @@ fn prediction(c: &Config, controller: &Controller, with_margins: bool) -> Predic
         && !c.partition.is_displacement()
         && c.rig.kind != crate::config::RigKind::Ideal;
     // Five independent searches, on as many threads as the machine gives.
-    let searches: [(&(dyn Fn(f64) -> f64 + Sync), f64, &[f64], bool); 5] = [
+    let searches: [Search; 5] = [
         (&by_spring, 1.0, &up, spring_matters),
         (&by_spring, 1.0, &down, spring_matters),
         (&by_stiffness, 1.0, &up, with_margins),

@@ -52,7 +52,8 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         })
         .collect::<Result<_, _>>()?;
     let md = table_md(&rows);
-    std::fs::create_dir_all(&a.out).map_err(ToolError::io(format!("create {}", a.out.display())))?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(ToolError::io(format!("create {}", a.out.display())))?;
     let path = a.out.join("table.md");
     std::fs::write(&path, &md).map_err(ToolError::io(format!("write {}", path.display())))?;
     out!("{md}");

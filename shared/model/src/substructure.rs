@@ -85,6 +85,61 @@ enum Form {
     Truncated(ModalModel),
 }
 
+/// A structure split at its interface DOF: the numerical DOFs' matrices, the coupling columns and
+/// the target-force rule, before any discretisation.
+#[derive(Debug, Clone)]
+pub struct Split {
+    /// The numerical DOFs (0-based), the interface left out.
+    pub dofs: Vec<usize>,
+    /// M^N.
+    pub m_n: DMatrix<f64>,
+    /// C^N.
+    pub c_n: DMatrix<f64>,
+    /// K^N.
+    pub k_n: DMatrix<f64>,
+    /// Coupling column C[N, i].
+    pub c_b: DVector<f64>,
+    /// Coupling column K[N, i].
+    pub k_b: DVector<f64>,
+    /// The numerical DOFs' ground load.
+    pub load_n: DVector<f64>,
+    /// The target-force rule.
+    pub rule: TargetForceRule,
+}
+
+impl Split {
+    /// Splits `s` at DOF `i` (0-based), the specimen providing M_ii, damping `ce` and stiffness `ke`.
+    pub fn of(s: &Structure, i: usize, ce: f64, ke: f64) -> Self {
+        let n = s.dofs();
+        let dofs: Vec<usize> = (0..n).filter(|&j| j != i).collect();
+        let sub = |a: &DMatrix<f64>| a.select_rows(&dofs).select_columns(&dofs);
+        let col =
+            |a: &DMatrix<f64>| DVector::from_iterator(dofs.len(), dofs.iter().map(|&r| a[(r, i)]));
+        let row =
+            |a: &DMatrix<f64>| DVector::from_iterator(dofs.len(), dofs.iter().map(|&c| a[(i, c)]));
+        let (m_n, c_n, k_n) = (sub(&s.m), sub(&s.c), sub(&s.k));
+        let (c_b, k_b) = (col(&s.c), col(&s.k));
+        let load_n = DVector::from_iterator(dofs.len(), dofs.iter().map(|&r| s.load[r]));
+        let rule = TargetForceRule {
+            m1: s.load[i],
+            c_e: s.c[(i, i)] - ce,
+            k_e: s.k[(i, i)] - ke,
+            c_n: row(&s.c),
+            k_n: row(&s.k),
+        };
+        Split {
+            dofs,
+            m_n,
+            c_n,
+            k_n,
+            c_b,
+            k_b,
+            load_n,
+            rule,
+        }
+    }
+}
+
 /// The numerical DOFs integrated in real time, driven by the ground and the measured specimen state.
 #[derive(Debug, Clone)]
 pub struct NumericalSubstructure {
@@ -151,23 +206,16 @@ impl NumericalSubstructure {
         truncation_hz: Option<f64>,
     ) -> Self {
         let method = method.into();
-        let n = s.dofs();
-        let dofs: Vec<usize> = (0..n).filter(|&j| j != i).collect();
-        let sub = |a: &DMatrix<f64>| a.select_rows(&dofs).select_columns(&dofs);
-        let col =
-            |a: &DMatrix<f64>| DVector::from_iterator(dofs.len(), dofs.iter().map(|&r| a[(r, i)]));
-        let row =
-            |a: &DMatrix<f64>| DVector::from_iterator(dofs.len(), dofs.iter().map(|&c| a[(i, c)]));
-        let (m_n, c_n, k_n) = (sub(&s.m), sub(&s.c), sub(&s.k));
-        let (c_b, k_b) = (col(&s.c), col(&s.k));
-        let load_n = DVector::from_iterator(dofs.len(), dofs.iter().map(|&r| s.load[r]));
-        let rule = TargetForceRule {
-            m1: s.load[i],
-            c_e: s.c[(i, i)] - ce,
-            k_e: s.k[(i, i)] - ke,
-            c_n: row(&s.c),
-            k_n: row(&s.k),
-        };
+        let Split {
+            dofs,
+            m_n,
+            c_n,
+            k_n,
+            c_b,
+            k_b,
+            load_n,
+            rule,
+        } = Split::of(s, i, ce, ke);
         let nn = dofs.len();
         // Inputs [ẍg, x_e, ẋ_e] enter as the force -[load, K_b, C_b]·u.
         let mut forcing = DMatrix::<f64>::zeros(nn, 3);

@@ -102,7 +102,8 @@ pub fn as_stage(c: &Config, own: LinearBlock) -> LinearBlock {
 /// [`NumericalSubstructure::split`]'s truncated form, which it reproduces at f = 1.
 pub fn modal_substructure(
     c: &Config,
-    ns: &NumericalSubstructure,
+    ns: &crate::substructure::Split,
+    kept: usize,
     omega: &DVector<f64>,
     shapes: &DMatrix<f64>,
     f: f64,
@@ -115,7 +116,7 @@ pub fn modal_substructure(
     let modal = crate::modal::ModalModel::with_modes(
         &(omega * f.sqrt()),
         shapes,
-        ns.modes_integrated(),
+        kept,
         &ns.c_n,
         &forcing,
         &(&ns.rule.k_n * f),
@@ -411,5 +412,38 @@ mod tests {
             }
         }
         cases
+    }
+}
+
+#[cfg(test)]
+mod scaled_tests {
+    use super::*;
+
+    #[test]
+    fn the_truncated_model_rebuilt_from_its_modes_is_the_substructure_it_stands_for() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/shear20.toml");
+        let c = Config::load(&path).unwrap();
+        assert!(c.structure.truncation_hz.is_some());
+        let own = substructure_of(&c);
+        let s = Structure::from_section(&c.structure);
+        let split = crate::substructure::Split::of(
+            &s,
+            c.structure.interface(),
+            c.substructure.specimen_damping_kn_s_per_mm,
+            c.substructure.specimen_stiffness_kn_per_mm,
+        );
+        let (omega, shapes) = crate::structure::modes(&split.m_n, &split.k_n);
+        let kept = NumericalSubstructure::new(&c).modes_integrated();
+        let rebuilt = modal_substructure(&c, &split, kept, &omega, &shapes, 1.0);
+        let u: Vec<Vec<f64>> = (0..2000)
+            .map(|k| {
+                let t = k as f64 / 4096.0;
+                vec![2000.0 * (9.0 * t).sin(), 0.0, 0.05 * (19.0 * t).sin(), 0.0, 0.0]
+            })
+            .collect();
+        let (a, b) = (own.simulate(&u), rebuilt.simulate(&u));
+        let scale = a.iter().map(|y| y[3].abs()).fold(0.0, f64::max);
+        let worst = a.iter().zip(&b).map(|(x, y)| (x[3] - y[3]).abs()).fold(0.0, f64::max);
+        assert!(worst <= 1e-9 * scale, "{worst} of {scale}");
     }
 }

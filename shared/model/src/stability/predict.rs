@@ -417,7 +417,8 @@ enum Scaled<'a> {
     /// The truncated form from the nominal modes.
     Modal {
         config: &'a Config,
-        ns: Box<crate::substructure::NumericalSubstructure>,
+        split: Box<crate::substructure::Split>,
+        kept: usize,
         omega: DVector<f64>,
         phi: DMatrix<f64>,
     },
@@ -425,14 +426,28 @@ enum Scaled<'a> {
 
 impl<'a> Scaled<'a> {
     fn new(c: &'a Config) -> Self {
-        if c.partition.is_displacement() || c.structure.truncation_hz.is_none() {
+        let Some(hz) = c.structure.truncation_hz else {
+            return Scaled::Rebuild(c);
+        };
+        if c.partition.is_displacement() {
             return Scaled::Rebuild(c);
         }
-        let ns = crate::substructure::NumericalSubstructure::new(c);
-        let (omega, phi) = modes(&ns.m_n, &ns.k_n);
+        let s = crate::structure::Structure::from_section(&c.structure);
+        let split = crate::substructure::Split::of(
+            &s,
+            c.structure.interface(),
+            c.substructure.specimen_damping_kn_s_per_mm,
+            c.substructure.specimen_stiffness_kn_per_mm,
+        );
+        // One decomposition for the nominal point and every scaled one (faer's: the 2,000-DOF
+        // model's takes seconds, not the minutes of repeating it).
+        let (omega, phi) = modes(&split.m_n, &split.k_n);
+        let cutoff = 2.0 * std::f64::consts::PI * hz;
+        let kept = omega.iter().filter(|&&w| w < cutoff).count().max(1);
         Scaled::Modal {
             config: c,
-            ns: Box::new(ns),
+            split: Box::new(split),
+            kept,
             omega,
             phi,
         }
@@ -442,13 +457,13 @@ impl<'a> Scaled<'a> {
     fn at(&self, f: f64) -> super::LinearBlock {
         match self {
             Scaled::Rebuild(c) => super::substructure_scaled(c, f),
-            Scaled::Modal { config, ns, .. } if f == 1.0 => super::as_stage(config, ns.linear()),
             Scaled::Modal {
                 config,
-                ns,
+                split,
+                kept,
                 omega,
                 phi,
-            } => super::modal_substructure(config, ns, omega, phi, f),
+            } => super::modal_substructure(config, split, *kept, omega, phi, f),
         }
     }
 }

@@ -43,6 +43,9 @@ pub struct Args {
     /// Output directory for runs.csv, table.md and table.json.
     #[arg(long, default_value = "runs/benchmark")]
     pub out: PathBuf,
+    /// Run the cases even where the hybrid loop is predicted unstable before arming.
+    #[arg(long)]
+    pub allow_unstable: bool,
 }
 
 /// The name of a record in the table: its file name without the extension.
@@ -79,6 +82,13 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
                 c.test.duration_s = Some(d);
             }
             c.validate()?;
+            // Each case's loop, with each compensator of the study, predicted before it runs.
+            for &kind in &a.compensators {
+                let mut k = c.clone();
+                k.compensator.kind = kind;
+                let p = rths_model::stability::predict(&k);
+                crate::predict::gate(&k, &p, a.allow_unstable)?;
+            }
             let ag = rths_model::simulation::ground_motion(&c)?;
             scenarios.push(Scenario {
                 case,

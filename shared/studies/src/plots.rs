@@ -1368,6 +1368,116 @@ pub fn maps(stem: &Path, maps: &[Map]) -> PlotResult {
     both!(stem, (1330, 400 * rows.max(1)), draw_maps(maps))
 }
 
+/// One stability map: the spectral radius over (numerical-stiffness factor, spring factor).
+#[derive(Debug, Clone)]
+pub struct StabilityMap {
+    /// Title (the compensator).
+    pub title: String,
+    /// The numerical-stiffness factors of the grid (x), ascending.
+    pub stiffness: Vec<f64>,
+    /// The spring factors of the grid (y), ascending.
+    pub spring: Vec<f64>,
+    /// The spectral radius at (stiffness[i], spring[j]) as radius[i][j].
+    pub radius: Vec<Vec<f64>>,
+}
+
+/// A cell's colour: green where the loop is stable (darker the faster it decays), red where it grows.
+fn stability_colour(rho: f64, fs: f64) -> RGBColor {
+    let rate = rho.max(1e-300).ln() * fs; // 1/s
+    let t = (rate.abs() / 20.0).clamp(0.0, 1.0);
+    if rate < 0.0 {
+        RGBColor(
+            (200.0 - 150.0 * t) as u8,
+            (235.0 - 80.0 * t) as u8,
+            (200.0 - 150.0 * t) as u8,
+        )
+    } else {
+        RGBColor(
+            (250.0 - 70.0 * t) as u8,
+            (170.0 - 150.0 * t) as u8,
+            (160.0 - 140.0 * t) as u8,
+        )
+    }
+}
+
+fn draw_stability_maps<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    maps: &[StabilityMap],
+    fs: f64,
+) -> Result<(), String> {
+    let areas = root.split_evenly((1, maps.len().max(1)));
+    for (area, m) in areas.iter().zip(maps) {
+        let lx: Vec<f64> = m.stiffness.iter().map(|v| v.log10()).collect();
+        let ly: Vec<f64> = m.spring.iter().map(|v| v.log10()).collect();
+        let half = |v: &[f64]| {
+            if v.len() > 1 {
+                0.5 * (v[1] - v[0])
+            } else {
+                0.5
+            }
+        };
+        let (hx, hy) = (half(&lx), half(&ly));
+        let mut chart = ChartBuilder::on(area)
+            .caption(&m.title, ("sans-serif", 16))
+            .margin(8)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(
+                (lx[0] - hx)..(lx[lx.len() - 1] + hx),
+                (ly[0] - hy)..(ly[ly.len() - 1] + hy),
+            )
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("numerical stiffness factor")
+            .y_desc("true spring factor")
+            .x_label_formatter(&|v: &f64| format!("{:.2}", 10f64.powf(*v)))
+            .y_label_formatter(&|v: &f64| format!("{:.2}", 10f64.powf(*v)))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let cells = lx
+            .iter()
+            .enumerate()
+            .flat_map(|(i, &x)| ly.iter().enumerate().map(move |(j, &y)| (i, j, x, y)));
+        chart
+            .draw_series(cells.map(|(i, j, x, y)| {
+                Rectangle::new(
+                    [(x - hx, y - hy), (x + hx, y + hy)],
+                    stability_colour(m.radius[i][j], fs).filled(),
+                )
+            }))
+            .map_err(|e| e.to_string())?;
+        chart
+            .draw_series(std::iter::once(Cross::new(
+                (0.0, 0.0),
+                7,
+                BLACK.stroke_width(2),
+            )))
+            .map_err(|e| e.to_string())?
+            .label("the config's nominal point")
+            .legend(|(x, y)| Cross::new((x, y), 5, BLACK.stroke_width(2)));
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// The stable region of each compensator over (numerical-stiffness factor, spring factor): green
+/// stable, red unstable (shade: the least stable mode's rate, to ±20 1/s), the nominal point marked.
+pub fn stability_maps(stem: &Path, maps: &[StabilityMap], fs: f64) -> PlotResult {
+    both!(
+        stem,
+        (450 * maps.len().max(1) as u32, 430),
+        draw_stability_maps(maps, fs)
+    )
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]

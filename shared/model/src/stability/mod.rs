@@ -10,7 +10,7 @@ pub mod linear;
 mod predict;
 
 pub use linear::{LinearBlock, pick};
-pub use predict::{Margins, Mode, Part, Prediction, predict, predict_with, verdict_at};
+pub use predict::{Margins, Mode, Part, Prediction, predict, predict_with, radius_at, verdict_at};
 
 use crate::config::{Config, RigKind};
 use crate::controller::Controller;
@@ -421,7 +421,8 @@ mod scaled_tests {
 
     #[test]
     fn the_truncated_model_rebuilt_from_its_modes_is_the_substructure_it_stands_for() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/shear20.toml");
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/shear20.toml");
         let c = Config::load(&path).unwrap();
         assert!(c.structure.truncation_hz.is_some());
         let own = substructure_of(&c);
@@ -438,12 +439,22 @@ mod scaled_tests {
         let u: Vec<Vec<f64>> = (0..2000)
             .map(|k| {
                 let t = k as f64 / 4096.0;
-                vec![2000.0 * (9.0 * t).sin(), 0.0, 0.05 * (19.0 * t).sin(), 0.0, 0.0]
+                vec![
+                    2000.0 * (9.0 * t).sin(),
+                    0.0,
+                    0.05 * (19.0 * t).sin(),
+                    0.0,
+                    0.0,
+                ]
             })
             .collect();
         let (a, b) = (own.simulate(&u), rebuilt.simulate(&u));
         let scale = a.iter().map(|y| y[3].abs()).fold(0.0, f64::max);
-        let worst = a.iter().zip(&b).map(|(x, y)| (x[3] - y[3]).abs()).fold(0.0, f64::max);
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x[3] - y[3]).abs())
+            .fold(0.0, f64::max);
         assert!(worst <= 1e-9 * scale, "{worst} of {scale}");
     }
 }

@@ -492,3 +492,16 @@ fn modes(m: &DMatrix<f64>, k: &DMatrix<f64>) -> (DVector<f64>, DMatrix<f64>) {
     let y = DMatrix::from_fn(n, n, |r, c| vecs[(r, order[c])]);
     (omega, l_inv_t * y)
 }
+
+/// The spectral radius of a config's loop with the numerical substructure's stiffness × `stiffness`
+/// and the true spring × `spring` (the compensator frozen at its initial parameters).
+pub fn radius_at(c: &Config, stiffness: f64, spring: f64) -> f64 {
+    let mut cf = c.clone();
+    cf.spring.kc_true_kn_per_mm *= spring;
+    let s = Stages {
+        rig: super::rig_of(&cf),
+        substructure: super::substructure_scaled(c, stiffness),
+        controller: Controller::new(c, c.compensator.kind).linear(),
+    };
+    radius(&LoopMap::close(&s, 0.0).phi)
+}

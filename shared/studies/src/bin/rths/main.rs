@@ -34,6 +34,7 @@ mod reproduce;
 mod rig_server;
 mod scope;
 mod simulate;
+mod stability_map;
 mod stability_study;
 mod summary;
 mod timer;
@@ -68,6 +69,9 @@ enum Action {
     /// The stability prediction against the simulation over variants of the paper's building,
     /// uniform buildings and the shipped configs: table.md.
     StabilityStudy(stability_study::Args),
+    /// The stable region over (numerical-stiffness factor, spring factor) for each compensator,
+    /// the config's point marked: stability-map.png and .svg.
+    StabilityMap(stability_map::Args),
     /// Watch a running test (tick, misses, latency percentiles, running J2/A2), or the last run.
     Monitor(monitor::Args),
     /// Remove the iceoryx2 resources that dead daemons of an earlier crashed run left behind.
@@ -117,6 +121,7 @@ fn main() -> ExitCode {
         Action::CheckModel(a) => check_model::run(a),
         Action::Predict(a) => predict::run(a),
         Action::StabilityStudy(a) => stability_study::run(a),
+        Action::StabilityMap(a) => stability_map::run(a),
         Action::Monitor(a) => monitor::run(a),
         Action::Clean(a) => clean::run(a),
         Action::Timer(a) => timer::run(a),

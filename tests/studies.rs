@@ -363,13 +363,30 @@ fn benchmark_writes_the_j1_to_j9_table_of_every_case_compensator_and_plant() {
         "--n",
         "2",
         "--compensators",
-        "none,iff",
+        "iff,ambc",
         "--duration",
         "7",
         "--out",
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // Uncompensated, case 1's loop grows (its 3.5 Hz mode at 0.5 1/s; the test trips at 12.8 s):
+    // refused before it runs.
+    let refused = rths(&[
+        "benchmark",
+        "--cases",
+        "1",
+        "--compensators",
+        "none",
+        "--n",
+        "0",
+    ]);
+    assert_eq!(refused.status.code(), Some(2), "{}", stderr(&refused));
+    assert!(
+        stderr(&refused).contains("predicted unstable"),
+        "{}",
+        stderr(&refused)
+    );
     let md = std::fs::read_to_string(out.join("table.md")).unwrap();
     assert!(md.contains("### Case 1, elcentro_1940_ns") && md.contains("### Case 4"));
     let json: serde_json::Value =

@@ -28,6 +28,16 @@ impl CouplingLead {
         }
     }
 
+    /// The lead a config's `[substructure.coupling]` asks for (none when disabled).
+    pub fn of_config(c: &crate::config::Config) -> Self {
+        let coupling = &c.substructure.coupling;
+        if coupling.enabled {
+            Self::new(coupling.lead_ticks, coupling.lowpass_hz, c.test.fs_hz)
+        } else {
+            Self::none()
+        }
+    }
+
     /// A lead of `lead_ticks`, its change low-passed at `lowpass_hz` (0: raw) at rate `fs_hz`.
     pub fn new(lead_ticks: f64, lowpass_hz: f64, fs_hz: f64) -> Self {
         CouplingLead {

@@ -108,6 +108,30 @@ pub struct Split {
 }
 
 impl Split {
+    /// How the inputs [ẍg, x_e, ẋ_e] enter the numerical DOFs: the force -[load, K_b, C_b]·u.
+    pub fn forcing(&self) -> DMatrix<f64> {
+        Self::forcing_of(&self.load_n, &self.k_b, &self.c_b)
+    }
+
+    fn forcing_of(load_n: &DVector<f64>, k_b: &DVector<f64>, c_b: &DVector<f64>) -> DMatrix<f64> {
+        let mut forcing = DMatrix::<f64>::zeros(load_n.len(), 3);
+        forcing.set_column(0, &-load_n);
+        forcing.set_column(1, &-k_b);
+        forcing.set_column(2, &-c_b);
+        forcing
+    }
+
+    /// The same split with the numerical substructure's stiffness scaled by `f`: K^N, K_b and the
+    /// rule's stiffness terms (the specimen's nominal share of K_ii kept out).
+    pub fn with_stiffness(&self, f: f64) -> Self {
+        let mut s = self.clone();
+        s.k_n *= f;
+        s.k_b *= f;
+        s.rule.k_n *= f;
+        s.rule.k_e *= f;
+        s
+    }
+
     /// Splits `s` at DOF `i` (0-based), the specimen providing M_ii, damping `ce` and stiffness `ke`.
     pub fn of(s: &Structure, i: usize, ce: f64, ke: f64) -> Self {
         let n = s.dofs();
@@ -183,14 +207,7 @@ impl NumericalSubstructure {
             config.substructure.method(config.test.integrator),
             config.structure.truncation_hz,
         );
-        let coupling = &config.substructure.coupling;
-        if coupling.enabled {
-            ns.lead = crate::coupling_lead::CouplingLead::new(
-                coupling.lead_ticks,
-                coupling.lowpass_hz,
-                config.test.fs_hz,
-            );
-        }
+        ns.lead = crate::coupling_lead::CouplingLead::of_config(config);
         ns
     }
 
@@ -217,11 +234,7 @@ impl NumericalSubstructure {
             rule,
         } = Split::of(s, i, ce, ke);
         let nn = dofs.len();
-        // Inputs [ẍg, x_e, ẋ_e] enter as the force -[load, K_b, C_b]·u.
-        let mut forcing = DMatrix::<f64>::zeros(nn, 3);
-        forcing.set_column(0, &-&load_n);
-        forcing.set_column(1, &-&k_b);
-        forcing.set_column(2, &-&c_b);
+        let forcing = Split::forcing_of(&load_n, &k_b, &c_b);
         let form = match truncation_hz {
             Some(hz) => Form::Truncated(ModalModel::new(
                 &m_n,

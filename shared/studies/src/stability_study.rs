@@ -130,11 +130,7 @@ pub fn evaluate(v: &Variant) -> Result<Row, InputError> {
     let c = &v.config;
     let prediction = predict(c);
     let ag = ground_motion(c)?;
-    let rig = || match c.rig.kind {
-        RigKind::Ideal => rths_model::rig::ideal_rig(c),
-        _ => rths_model::rig::virtual_rig(c),
-    };
-    let (outcome, _) = run_each(c, rig(), ag.len(), |k| ag[k as usize], |_| true);
+    let (outcome, _) = run_each(c, rig_of(c), ag.len(), |k| ag[k as usize], |_| true);
     let completed = matches!(outcome, Outcome::Completed);
     let fitted_rate_per_s = if completed && prediction.stable {
         None
@@ -148,6 +144,14 @@ pub fn evaluate(v: &Variant) -> Result<Row, InputError> {
         status: format!("{outcome:?}"),
         fitted_rate_per_s,
     })
+}
+
+/// The simulated rig of a config: its ideal rig, else its partition's virtual one.
+fn rig_of(c: &Config) -> Box<dyn rths_model::rig::Rig> {
+    match c.rig.kind {
+        RigKind::Ideal => rths_model::rig::ideal_rig(c),
+        _ => rths_model::rig::virtual_rig(c),
+    }
 }
 
 /// The growth rate of the unbounded run's command: the record, then up to 60 s at rest, the
@@ -167,7 +171,7 @@ fn growth_rate(c: &Config, ag: &[f64], p: &Prediction) -> Option<f64> {
     let mut k = 0usize;
     let _ = run_each(
         &c,
-        rths_model::rig::virtual_rig(&c),
+        rig_of(&c),
         ag.len() + extra,
         |k| ag.get(k as usize).copied().unwrap_or(0.0),
         |s| {

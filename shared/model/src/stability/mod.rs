@@ -102,42 +102,29 @@ pub fn as_stage(c: &Config, own: LinearBlock) -> LinearBlock {
 /// [`NumericalSubstructure::split`]'s truncated form, which it reproduces at f = 1.
 pub fn modal_substructure(
     c: &Config,
-    ns: &crate::substructure::Split,
+    split: &crate::substructure::Split,
     kept: usize,
     omega: &DVector<f64>,
     shapes: &DMatrix<f64>,
     f: f64,
 ) -> LinearBlock {
-    let nn = ns.dofs.len();
-    let mut forcing = DMatrix::<f64>::zeros(nn, 3);
-    forcing.set_column(0, &-&ns.load_n);
-    forcing.set_column(1, &(-f * &ns.k_b));
-    forcing.set_column(2, &-&ns.c_b);
+    let ns = split.with_stiffness(f);
     let modal = crate::modal::ModalModel::with_modes(
         &(omega * f.sqrt()),
         shapes,
         kept,
         &ns.c_n,
-        &forcing,
-        &(&ns.rule.k_n * f),
+        &ns.forcing(),
+        &ns.rule.k_n,
         &ns.rule.c_n,
         c.dt(),
         c.substructure.method(c.test.integrator),
     )
     .linear();
     let r = &ns.rule;
-    let direct = DMatrix::from_row_slice(1, 3, &[-r.m1, -f * r.k_e, -r.c_e]);
+    let direct = DMatrix::from_row_slice(1, 3, &[-r.m1, -r.k_e, -r.c_e]);
     let own = LinearBlock::new(modal.phi, modal.gamma, -modal.c, direct - modal.d);
-    let coupling = &c.substructure.coupling;
-    let lead = if coupling.enabled {
-        crate::coupling_lead::CouplingLead::new(
-            coupling.lead_ticks,
-            coupling.lowpass_hz,
-            c.test.fs_hz,
-        )
-    } else {
-        crate::coupling_lead::CouplingLead::none()
-    };
+    let lead = crate::coupling_lead::CouplingLead::of_config(c);
     as_stage(c, own.then(&lead.linear()))
 }
 

@@ -177,7 +177,7 @@ fn a_parquet_file_cut_short_by_a_full_disk_keeps_its_whole_row_groups_and_reads_
     let kib = size * 3 / 4 / 1024;
     let read = |p: &Path| {
         let mut n = 0u64;
-        rths_model::samples_parquet::for_each_row(p, |_, _| n += 1).map(|()| n)
+        rths_results::parquet::for_each_row(p, |_, _| n += 1).map(|()| n)
     };
 
     // Offline.

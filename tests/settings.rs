@@ -9,7 +9,7 @@ use common::{bin_dir, root, stderr};
 use proptest::prelude::*;
 use rths_model::config::Config;
 use rths_model::rig::VirtualRig;
-use rths_model::simulation::{ground_reader, run_each};
+use rths_model::tick::virtual_test::{ground_reader, run_each};
 use std::path::Path;
 use std::process::Command;
 use std::sync::mpsc;

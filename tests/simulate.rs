@@ -437,8 +437,9 @@ fn floors_of(dir: &std::path::Path, extra: &[&str]) -> ([Vec<f64>; 4], f64) {
         ]
         .concat(),
     ));
-    let (_, samples) = rths_model::output::read_samples(&dir.join("samples.csv")).unwrap();
-    let col = |f: fn(&rths_model::simulation::Sample) -> f64| samples.iter().map(f).collect();
+    let (_, samples) = rths_results::samples::read_samples(&dir.join("samples.csv")).unwrap();
+    let col =
+        |f: fn(&rths_model::tick::virtual_test::Sample) -> f64| samples.iter().map(f).collect();
     (
         [
             col(|s| s.floors[0]),
@@ -452,7 +453,7 @@ fn floors_of(dir: &std::path::Path, extra: &[&str]) -> ([Vec<f64>; 4], f64) {
 
 #[test]
 fn with_the_ideal_rig_the_numerical_floors_2_and_3_track_the_reference_structures() {
-    use rths_model::metrics::nrmse_pct;
+    use rths_model::evaluation::metrics::nrmse_pct;
     let dir = tempfile::tempdir().unwrap();
     let ([x2, x3, x2_ref, x3_ref], j4) =
         floors_of(&dir.path().join("ideal"), &["--rig", "ideal", "--no-noise"]);
@@ -565,7 +566,7 @@ fn a_parquet_samples_file_holds_the_csv_values_to_the_bit_and_the_same_summary()
     let (names, got) = parquet_columns(&pq.join("samples.parquet"));
     assert_eq!(
         names.join(","),
-        rths_model::output::SAMPLES_HEADER,
+        rths_results::samples::SAMPLES_HEADER,
         "the CSV's columns, in order"
     );
     assert_eq!(want[0].len(), 81_921);
@@ -575,8 +576,8 @@ fn a_parquet_samples_file_holds_the_csv_values_to_the_bit_and_the_same_summary()
     // Smaller than the text, and read back by the tool's own reader into the same samples.
     let size = |p: &std::path::Path| std::fs::metadata(p).unwrap().len();
     assert!(size(&pq.join("samples.parquet")) * 2 < size(&csv.join("samples.csv")));
-    let (t1, s1) = rths_model::output::read_samples(&csv.join("samples.csv")).unwrap();
-    let (t2, s2) = rths_model::output::read_samples(&pq.join("samples.parquet")).unwrap();
+    let (t1, s1) = rths_results::samples::read_samples(&csv.join("samples.csv")).unwrap();
+    let (t2, s2) = rths_results::samples::read_samples(&pq.join("samples.parquet")).unwrap();
     assert_eq!(t1, t2);
     assert!(s1.iter().zip(&s2).all(|(a, b)| a.x_p == b.x_p
         && a.a == b.a

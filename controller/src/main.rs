@@ -5,10 +5,10 @@
 //! The loop is the runtime's [`run_follower`]; the tick is the model's [`ControllerStage`].
 
 use clap::Parser;
-use rths_model::controller::Control;
-use rths_model::output::Summary;
-use rths_model::simulation::{Outcome, Sample};
-use rths_model::stages::{ControllerStage, Stop, TargetTick};
+use rths_model::control::Control;
+use rths_model::tick::stages::{ControllerStage, Stop, TargetTick};
+use rths_model::tick::virtual_test::{Outcome, Sample};
+use rths_results::summary::Summary;
 use rths_runtime::daemon::{Daemon, DaemonArgs, Follower, main_of, run_follower, write_json};
 use rths_runtime::error::DaemonError;
 use rths_runtime::ipc::{CommandMsg, RingMessage, Role, StopReason, TargetMsg, TelemetryMsg};
@@ -181,7 +181,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let mut summary = Summary::of(c, &recorded, outcome, None, end.wall_s);
     if c.compensator.kind == rths_model::config::CompensatorKind::Ambc {
         // After the loop: the AMBC's verdict frozen where its adaptation took it.
-        summary.prediction_at_end = Some(rths_model::stability::verdict_at(
+        summary.prediction_at_end = Some(rths_model::preflight::stability::verdict_at(
             c,
             recorded.last_parameters,
         ));

@@ -5,8 +5,8 @@
 //! [`run_follower`]; the tick is the model's [`SubstructureStage`].
 
 use clap::Parser;
-use rths_model::record_reading::GroundMotion;
-use rths_model::stages::{Stop, SubstructureStage};
+use rths_model::ground_motion::reading::GroundMotion;
+use rths_model::tick::stages::{Stop, SubstructureStage};
 use rths_runtime::daemon::{Daemon, DaemonArgs, Follower, main_of, run_follower};
 use rths_runtime::error::DaemonError;
 use rths_runtime::ipc::{MeasurementMsg, RingMessage, Role, TargetMsg};
@@ -51,7 +51,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
     // Taken, not cloned: the record is held once (load keeps it for this role; read again if not).
     let ground = match d.ground.take() {
         Some(g) => g,
-        None => rths_model::simulation::ground_reader(&d.config)?,
+        None => rths_model::tick::virtual_test::ground_reader(&d.config)?,
     };
     let mut stage = Substructure {
         stage: SubstructureStage::new(&d.config),

@@ -6,7 +6,7 @@
 //! the runtime's [`run_clock`]; the tick is the model's [`PlantStage`].
 
 use clap::Parser;
-use rths_model::stages::PlantStage;
+use rths_model::tick::stages::PlantStage;
 use rths_runtime::clock::run_clock;
 use rths_runtime::daemon::{Daemon, DaemonArgs, main_of};
 use rths_runtime::error::DaemonError;

@@ -4,8 +4,8 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rths_model::config::AccelUnit;
-use rths_model::record::Record;
-use rths_model::record_reading::{
+use rths_model::ground_motion::Record;
+use rths_model::ground_motion::reading::{
     GroundMotion, Interpolation, RecordReadingSection, spline_second_derivative,
 };
 use std::hint::black_box;

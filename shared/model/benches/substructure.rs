@@ -14,7 +14,7 @@
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
 use rths_model::config::{Config, Integrator, SubstructureIntegrator};
-use rths_model::lti_dyn::DiscreteDyn;
+use rths_model::numerics::dense::DiscreteDyn;
 use rths_model::structure::{Structure, shear_stiffness, tapered_shear_building};
 use rths_model::substructure::NumericalSubstructure;
 use std::hint::black_box;

@@ -3,7 +3,7 @@
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use rths_model::config::{CompensatorKind, Config};
-use rths_model::simulation::{VirtualTest, ground_motion, run};
+use rths_model::tick::virtual_test::{VirtualTest, ground_motion, run};
 use std::hint::black_box;
 use std::path::Path;
 

@@ -5,11 +5,11 @@
 //!
 //! `cargo run --release -p rths-model --example ambc_trace -- CONFIG [RECORD] [--force-tracking]`
 
-use rths_model::compensator::a_ini;
 use rths_model::config::Config;
-use rths_model::filters::{BackwardDifferences, Butterworth4};
+use rths_model::control::compensator::a_ini;
+use rths_model::numerics::filters::{BackwardDifferences, Butterworth4};
 use rths_model::rig::Command;
-use rths_model::simulation::{VirtualTest, ground_motion};
+use rths_model::tick::virtual_test::{VirtualTest, ground_motion};
 use std::path::PathBuf;
 
 fn main() {

@@ -18,7 +18,7 @@ use crate::timing::{Latency, Misses};
 use rths_model::config::{Overrun, Pacing};
 use rths_model::rig::{Command, Rig, RigFault};
 use rths_model::safety::{Ramp, TestState, Trip};
-use rths_model::stages::{PlantStage, Stop, late};
+use rths_model::tick::stages::{PlantStage, Stop, late};
 use std::time::Duration;
 
 /// The target of the clock's log lines: plant-sim's own, as when this loop was in its binary, so

@@ -13,10 +13,10 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
-use rths_model::controller::Control;
+use rths_model::control::Control;
 use rths_model::rig::{Command, Measurement, Reading};
-use rths_model::stages::TargetTick;
 use rths_model::substructure::Target;
+use rths_model::tick::stages::TargetTick;
 use std::cell::Cell;
 use std::fmt::Debug;
 use std::os::unix::fs::DirBuilderExt;
@@ -169,7 +169,7 @@ pub struct MeasurementMsg {
     pub f_m: f64,
     /// Noise-free spring force, kN, for the SNR of a virtual rig (NaN from hardware).
     pub f_true: f64,
-    /// How the command of tick k-1 was applied ([`rths_model::stages::late`]: 0 on time, 1 late,
+    /// How the command of tick k-1 was applied ([`rths_model::tick::stages::late`]: 0 on time, 1 late,
     /// 2 held): known only once tick k-1 closed, so it rides on the next measurement.
     pub late: u32,
 }

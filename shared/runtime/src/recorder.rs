@@ -3,8 +3,8 @@
 //! takes the same memory.
 
 use rths_model::config::{Config, Pacing};
-use rths_model::output::{Recorded, Rows, SampleSink};
-use rths_model::simulation::Sample;
+use rths_model::tick::virtual_test::Sample;
+use rths_results::samples::{Recorded, Rows, SampleSink};
 use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

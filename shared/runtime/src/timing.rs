@@ -1,7 +1,7 @@
 //! Per-tick timing kept in preallocated histograms, and its report (p50, p99, p99.9, max in µs).
 
 use hdrhistogram::Histogram;
-pub use rths_model::percentiles::Percentiles;
+pub use rths_model::numerics::percentiles::Percentiles;
 use serde::Serialize;
 
 /// Latencies in ns from 100 ns to 100 s at 2 significant digits (1 % resolution).

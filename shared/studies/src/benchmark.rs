@@ -4,11 +4,11 @@
 //! verdict of every run; in parallel, reproducible.
 
 use rayon::prelude::*;
-use rths_model::benchmark::{Criteria, PlantParameters};
 use rths_model::config::{CompensatorKind, Config};
-use rths_model::output::SampleSink;
 use rths_model::rig::virtual_rig;
-use rths_model::simulation::{Outcome, run_each};
+use rths_model::silva2020::{Criteria, PlantParameters};
+use rths_model::tick::virtual_test::{Outcome, run_each};
+use rths_results::samples::SampleSink;
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -455,7 +455,7 @@ mod tests {
     fn a_study_gives_the_same_table_on_any_number_of_threads_and_scores_every_plant() {
         let mut c = case1();
         c.test.duration_s = Some(7.0);
-        let ag = rths_model::simulation::ground_motion(&c).unwrap();
+        let ag = rths_model::tick::virtual_test::ground_motion(&c).unwrap();
         let sc = [Scenario {
             case: 1,
             record: "elcentro".into(),

@@ -4,8 +4,8 @@
 use crate::plots::PlotResult;
 use nalgebra::Complex;
 use rths_model::config::Config;
+use rths_model::numerics::transfer::TransferFunction;
 use rths_model::rig::{RigModel, actuator_against_spring, bare_actuator};
-use rths_model::transfer::TransferFunction;
 use std::path::Path;
 
 /// The frequencies of Fig 6, Hz: 301 points, log-spaced from 0.1 Hz over 2.5 decades.

@@ -3,10 +3,10 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix3x1};
 use rths_model::config::Config;
-use rths_model::lti::Discrete;
-use rths_model::metrics::nrmse_pct;
+use rths_model::evaluation::metrics::nrmse_pct;
+use rths_model::numerics::lti::Discrete;
+use rths_model::numerics::transfer::TransferFunction;
 use rths_model::rig::{Command, Rig, RigFault, VirtualRig};
-use rths_model::transfer::TransferFunction;
 use rustfft::FftPlanner;
 use rustfft::num_complex::Complex;
 
@@ -231,7 +231,7 @@ fn fit_pct(model: &TransferFunction, input: &[f64], output: &[f64], fs: f64) -> 
 /// comment, ready to paste into a config.
 pub fn identified_toml(found: &Identified, chirp: &Chirp, config: &Config) -> String {
     let m = found.model.monic();
-    let taps = rths_model::compensator::Iff::new(&m, config.dt()).taps();
+    let taps = rths_model::control::compensator::Iff::new(&m, config.dt()).taps();
     format!(
         "# Identified by rths identify: chirp 0.1-20 Hz, {} s, {} mm; fit {:.3} % (paper: 99.97 %)\n\
          # IFF taps at {} Hz: 1e4*[{:.4}, {:.4}, {:.4}, {:.4}]\n[compensator.iff]\nmodel_gain = {:.6e}\nmodel_denominator = [1.0, {:.6e}, {:.6e}, {:.6e}]\n",

@@ -1,8 +1,8 @@
 //! `rths monitor`: a terminal view of a running test from the daemons' telemetry, and of the last
 //! finished run when none is running.
 
-use rths_model::output::Summary;
 use rths_model::safety::TestState;
+use rths_results::summary::Summary;
 use rths_runtime::ipc::{IpcError, Receiver, Role, TELEMETRY, TelemetryMsg, node};
 use rths_runtime::run_dir::RealtimeSummary;
 use std::fmt::Write as _;

@@ -6,8 +6,8 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use rths_model::config::{CompensatorKind, Config, Factor, Parameter};
-use rths_model::metrics::Metrics;
-use rths_model::simulation::{Outcome, run};
+use rths_model::evaluation::metrics::Metrics;
+use rths_model::tick::virtual_test::{Outcome, run};
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -310,7 +310,7 @@ pub fn run_study(
                 let scale = c.ground_motion.pga_fraction / base.ground_motion.pga_fraction;
                 let ag: Vec<f64> = ag_base.iter().map(|a| a * scale).collect();
                 let r = run(&c, &ag);
-                let mut check = rths_model::realizability::Realizability::of(&c);
+                let mut check = rths_model::evaluation::realizability::Realizability::of(&c);
                 for (k, s) in r.samples.iter().enumerate() {
                     check.push(k as u64, s.x_c, s.x_t, s.f_m);
                 }

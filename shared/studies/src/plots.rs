@@ -984,15 +984,17 @@ fn draw_history<DB: DrawingBackend>(
 /// command with their errors, each beside a zoom on the peak response; the adaptive parameters; the
 /// command against its target; the synchronisation subspace plots. Returns the files.
 pub fn run_figures(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
-    let path = rths_model::output::samples_file(dir);
-    let (t, s) = rths_model::output::read_samples(&path)?;
+    let path = rths_results::samples::samples_file(dir);
+    let (t, s) = rths_results::samples::read_samples(&path)?;
     if s.is_empty() {
         return Err(format!("{}: no rows", path.display()));
     }
     let out = dir.join("figures");
     std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let title = run_title(dir);
-    let col = |f: fn(&rths_model::simulation::Sample) -> f64| s.iter().map(f).collect::<Vec<f64>>();
+    let col = |f: fn(&rths_model::tick::virtual_test::Sample) -> f64| {
+        s.iter().map(f).collect::<Vec<f64>>()
+    };
     let (f_t, f_m, x_t, x_p, x_e, x1, x_c) = (
         col(|s| s.f_t),
         col(|s| s.f_m),
@@ -1174,7 +1176,7 @@ pub fn montecarlo_figures(out: &Path, r: &crate::montecarlo::StudyResult) -> Plo
     let Some(level) = r.table.iter().map(|row| row.level_pct).reduce(f64::max) else {
         return Ok(());
     };
-    type Criterion = fn(&rths_model::metrics::Metrics) -> f64;
+    type Criterion = fn(&rths_model::evaluation::metrics::Metrics) -> f64;
     let criteria: [(&str, Criterion); 3] = [
         ("A2", |m| m.a2_pct),
         ("J2", |m| m.j2_pct),

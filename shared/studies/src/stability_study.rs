@@ -6,8 +6,8 @@
 
 use rths_model::config::{CompensatorKind, Config, RigKind};
 use rths_model::error::InputError;
-use rths_model::simulation::{Outcome, ground_motion, run_each};
-use rths_model::stability::{Prediction, predict};
+use rths_model::preflight::stability::{Prediction, predict};
+use rths_model::tick::virtual_test::{Outcome, ground_motion, run_each};
 use std::path::Path;
 
 /// One variant: a name and its config.

@@ -56,7 +56,7 @@ pub struct CompensatorSection {
     pub force_loop: ForceLoopSection,
     /// How the target's derivatives are taken (raw or low-passed backward differences).
     #[serde(default)]
-    pub derivatives: crate::compensator::DerivativesSection,
+    pub derivatives: crate::control::compensator::DerivativesSection,
 }
 
 /// Recursive least squares with forgetting on f_m = kc·(x_p - x_e), for every compensator.
@@ -70,7 +70,7 @@ pub struct SpringEstimateSection {
     /// No update while the measured elongation |x_p - x_e| is below this (too little excitation), mm.
     pub min_elongation_mm: f64,
     /// The estimate stays within [lower, upper]·kc_nominal.
-    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
+    #[serde(deserialize_with = "crate::config::arrays::deserialize")]
     pub bounds: [f64; 2],
 }
 
@@ -152,7 +152,7 @@ pub struct IffSection {
     /// Numerator gain of the model.
     pub model_gain: f64,
     /// Denominator coefficients from s³ down to s⁰.
-    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
+    #[serde(deserialize_with = "crate::config::arrays::deserialize")]
     pub model_denominator: [f64; 4],
 }
 
@@ -176,7 +176,7 @@ impl IffSection {
 #[serde(deny_unknown_fields)]
 pub struct AmbcSection {
     /// log10 of the diagonal adaptation gains Γ for a0..a3.
-    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
+    #[serde(deserialize_with = "crate::config::arrays::deserialize")]
     pub log10_gamma: [f64; 4],
     /// Cut-off of the 4th-order Butterworth low-pass on command and measurement.
     pub filter_cutoff_hz: f64,
@@ -192,7 +192,7 @@ pub struct AmbcSection {
     #[serde(
         default,
         skip_serializing_if = "Option::is_none",
-        deserialize_with = "crate::fixed_len::deserialize_option"
+        deserialize_with = "crate::config::arrays::deserialize_option"
     )]
     pub a_ini: Option<[f64; 4]>,
 }
@@ -241,7 +241,7 @@ pub struct RobustSection {
     /// Whether the law is modified at all.
     pub enabled: bool,
     /// Each A_i is projected onto [lower, upper]·A_ini_i (the integrator itself, so it cannot wind up).
-    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
+    #[serde(deserialize_with = "crate::config::arrays::deserialize")]
     pub projection: [f64; 2],
     /// σ-modification: every tick A leaks towards A_ini at this rate, 1/s (0: none).
     pub leakage_per_s: f64,

@@ -35,7 +35,7 @@ impl AccelUnit {
         match self {
             AccelUnit::MPerS2 => 1000.0,
             AccelUnit::MmPerS2 => 1.0,
-            AccelUnit::G => crate::record::G_MM_S2,
+            AccelUnit::G => crate::ground_motion::G_MM_S2,
         }
     }
 }
@@ -53,7 +53,7 @@ pub struct GroundMotionSection {
     pub csv_units: AccelUnit,
     /// Interpolation onto the tick grid and the taper at the start.
     #[serde(default)]
-    pub reading: crate::record_reading::RecordReadingSection,
+    pub reading: crate::ground_motion::reading::RecordReadingSection,
 }
 
 impl GroundMotionSection {

@@ -18,9 +18,11 @@ mod realtime;
 mod rig;
 mod sensors;
 mod structure;
+mod substructure;
 mod test;
 
-pub use crate::structure_config::StructureSection;
+pub mod arrays;
+
 pub use actuator::{ActuatorSection, SpringSection};
 pub use compensator::{
     AmbcSection, CompensatorKind, CompensatorSection, ForceLoopSection, IffSection, RobustSection,
@@ -36,6 +38,9 @@ pub use realtime::{MAX_WAIT_S, Overrun, Pacing, RealtimeSection};
 pub use rig::{EnvelopeSection, RigKind, RigSection, UdpSection};
 pub use sensors::{DacSection, SensorsSection};
 pub use structure::{
+    Damping, LoadedMatrices, MatrixUnits, SYMMETRY_TOLERANCE, StructureSection, first_bad_pivot,
+};
+pub use substructure::{
     CouplingSection, SpecimenSection, SubstructureIntegrator, SubstructureSection,
 };
 pub use test::{Integrator, TestSection};
@@ -83,7 +88,7 @@ pub struct Config {
     pub faults: FaultsSection,
     /// What the summary's realizability verdict is measured against.
     #[serde(default)]
-    pub realizability: crate::realizability::RealizabilitySection,
+    pub realizability: crate::evaluation::realizability::RealizabilitySection,
     /// Which parameters a Monte Carlo study draws; absent, the paper's Table 3 set.
     #[serde(default, skip_serializing_if = "MonteCarloSection::is_default")]
     pub montecarlo: MonteCarloSection,
@@ -167,7 +172,10 @@ impl Config {
         c.force_loop.validate(fs_hz)?;
         c.ambc.robust.validate()?;
         c.derivatives.validate(fs_hz)?;
-        crate::coupling_lead::validate_lowpass(self.substructure.coupling.lowpass_hz, fs_hz)?;
+        crate::substructure::coupling_lead::validate_lowpass(
+            self.substructure.coupling.lowpass_hz,
+            fs_hz,
+        )?;
         self.realizability.validate()?;
         self.rig.udp.validate()?;
         self.faults.validate()?;
@@ -380,7 +388,7 @@ mod tests {
     #[test]
     fn the_substructure_integrator_defaults_to_the_tests_and_kr_alpha_takes_rho_infinity_in_range()
     {
-        use crate::integrators::Method;
+        use crate::numerics::integrators::Method;
         let text = paper_text();
         let c = Config::parse(Path::new("paper.toml"), &text).unwrap();
         assert_eq!(c.substructure.integrator, None);

@@ -2,8 +2,8 @@
 //! weight of its range. Absent, the study draws the paper's Table 3 set.
 
 use super::checks::positive;
+use crate::config::StructureSection;
 use crate::error::InputError;
-use crate::structure_config::StructureSection;
 use serde::{Deserialize, Serialize};
 
 /// The parameters a Monte Carlo study perturbs; without `factors`, the paper's Table 3 set.

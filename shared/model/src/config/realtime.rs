@@ -78,7 +78,7 @@ pub struct RealtimeSection {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cpu: Option<usize>,
     /// SCHED_FIFO priorities of plant-sim, numerical-substructure and controller (0: no change).
-    #[serde(deserialize_with = "crate::fixed_len::deserialize")]
+    #[serde(deserialize_with = "crate::config::arrays::deserialize")]
     pub priorities: [i32; 3],
     /// Lock all memory (mlockall) before the loop.
     pub lock_memory: bool,

@@ -105,10 +105,10 @@ impl DacSection {
     }
 
     /// The converter this section describes.
-    pub fn converter(&self) -> crate::sensors::Dac {
+    pub fn converter(&self) -> crate::rig::sensors::Dac {
         match self.quantum_mm {
-            Some(q) => crate::sensors::Dac::with_quantum(self.range_mm, q),
-            None => crate::sensors::Dac::new(self.range_mm, self.bits),
+            Some(q) => crate::rig::sensors::Dac::with_quantum(self.range_mm, q),
+            None => crate::rig::sensors::Dac::new(self.range_mm, self.bits),
         }
     }
 }

@@ -1,165 +1,501 @@
-//! `[substructure]` and `[specimen]`: the numerical substructure's nominal specimen and the physical
-//! one (`[structure]`, the building of any size, is `crate::structure_config`).
+//! `[structure]`: the lab's building, as a shear building of any number of stories or as matrices
+//! read from files (FE exports), with its damping rule, the ground-load (influence) vector, the
+//! interface DOF where the physical specimen sits, and the modal truncation of large models.
+//! Units: kN, mm, s.
 
-use super::checks::{finite, non_negative, positive};
-use super::test::Integrator;
 use crate::error::InputError;
-use crate::integrators::Method;
+use crate::structure::matrix_file;
+use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-/// How the numerical substructure alone is stepped (the rig and the reference structure keep
-/// `[test] integrator`).
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    Serialize,
-    Deserialize,
-    strum::EnumString,
-    strum::IntoStaticStr,
-    strum::VariantNames,
-)]
-#[serde(rename_all = "kebab-case")]
-#[strum(serialize_all = "kebab-case")]
-pub enum SubstructureIntegrator {
-    /// Fourth-order Runge-Kutta on the state space, inputs held.
-    Rk4,
-    /// Exact zero-order-hold discretisation of the state space.
-    Zoh,
-    /// The CR algorithm (Chen & Ricles 2008): explicit, unconditionally stable, no dissipation.
-    Cr,
-    /// The KR-α algorithm (Kolay & Ricles 2014): explicit, unconditionally stable, dissipation set
-    /// by `rho_infinity`.
-    KrAlpha,
-}
-
-/// What the numerical substructure assumes the specimen provides physically.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The reference structure's section of the config.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
-pub struct SubstructureSection {
-    /// Nominal specimen damping, removed from row 1 of the target force.
-    pub specimen_damping_kn_s_per_mm: f64,
-    /// Nominal specimen stiffness, removed from row 1 of the target force.
-    pub specimen_stiffness_kn_per_mm: f64,
-    /// How the numerical substructure is stepped; absent, as `[test] integrator` says.
+pub struct StructureSection {
+    /// Shear building: floor masses m1..mN, kN·s²/mm.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mass_kn_s2_per_mm: Vec<f64>,
+    /// Shear building: story stiffnesses k1..kN (story 1 with the wall in the paper's case), kN/mm.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub stiffness_kn_per_mm: Vec<f64>,
+    /// Matrix form: the mass matrix file (CSV or `.mtx`, relative to the config), kN·s²/mm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub integrator: Option<SubstructureIntegrator>,
-    /// KR-α's spectral radius at infinite frequency, in [0, 1] (1: no numerical dissipation).
+    pub mass_matrix_kn_s2_per_mm: Option<PathBuf>,
+    /// Matrix form: the stiffness matrix file, kN/mm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rho_infinity: Option<f64>,
-    /// Compensation of the one-tick coupling delay between the substructure and the specimen.
-    #[serde(default)]
-    pub coupling: CouplingSection,
+    pub stiffness_matrix_kn_per_mm: Option<PathBuf>,
+    /// Matrix form: the damping matrix file, kN·s/mm (else a damping rule below).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damping_matrix_kn_s_per_mm: Option<PathBuf>,
+    /// Matrix form: the files' units, `kn-mm-s` (the keys' units, the default) or `si` (kg, N/m,
+    /// N·s/m, as FE exports and the RTHS benchmark's cases give them; scaled by 1e-6 on reading).
+    #[serde(default, skip_serializing_if = "MatrixUnits::is_default")]
+    pub matrix_units: MatrixUnits,
+    /// Modal damping ratios (0.0031 = 0.31 %) of the first modes; later modes take the last one.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub damping_ratio: Vec<f64>,
+    /// Rayleigh damping C = α M + β K: α, 1/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rayleigh_alpha_per_s: Option<f64>,
+    /// Rayleigh damping: β, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rayleigh_beta_s: Option<f64>,
+    /// Matrix form: the influence vector ι file (N values, dimensionless); the ground load is
+    /// p = -M ι ẍg, ι = 1 when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub influence_vector: Option<PathBuf>,
+    /// The DOF (1-based) where the physical specimen acts, between it and the reaction frame.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub interface_dof: usize,
+    /// Modal truncation: the numerical substructure and the reference keep the modes below this
+    /// frequency, with a static correction for the rest (absent: the exact dense model), Hz.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truncation_hz: Option<f64>,
+    /// The matrix files' contents, read once when the config is loaded.
+    #[serde(skip)]
+    pub matrices: Option<Arc<LoadedMatrices>>,
 }
 
-impl SubstructureSection {
-    /// Checks the nominal specimen and the integrator's parameter (the coupling is checked with the
-    /// other extensions, by `Config`).
-    pub(super) fn validate(&self) -> Result<(), InputError> {
-        non_negative(
-            "substructure.specimen_damping_kn_s_per_mm",
-            self.specimen_damping_kn_s_per_mm,
+/// The units a structure's matrix files are written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum MatrixUnits {
+    /// kN·s²/mm, kN/mm, kN·s/mm: the project's units.
+    #[default]
+    KnMmS,
+    /// kg, N/m, N·s/m.
+    Si,
+}
+
+impl MatrixUnits {
+    /// Whether these are the project's own units (then the key is not written out).
+    pub fn is_default(&self) -> bool {
+        *self == MatrixUnits::KnMmS
+    }
+
+    /// The factor to kN, mm, s of mass, stiffness and damping alike (1 kg = 1e-6 kN·s²/mm).
+    pub fn factor(self) -> f64 {
+        match self {
+            MatrixUnits::KnMmS => 1.0,
+            MatrixUnits::Si => 1e-6,
+        }
+    }
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(v: &usize) -> bool {
+    *v == 1
+}
+
+/// The matrices of the matrix form, as read.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadedMatrices {
+    /// M.
+    pub m: DMatrix<f64>,
+    /// K.
+    pub k: DMatrix<f64>,
+    /// C, when given as a file.
+    pub c: Option<DMatrix<f64>>,
+    /// ι, when given as a file.
+    pub influence: Option<DVector<f64>>,
+}
+
+/// How C is made.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Damping<'a> {
+    /// Modal ratios of the first modes (later modes take the last).
+    Modal(&'a [f64]),
+    /// C = α M + β K.
+    Rayleigh(f64, f64),
+    /// C as given.
+    Matrix(&'a DMatrix<f64>),
+}
+
+/// Relative tolerance of "symmetric": round-off of an FE export, not a modelling choice.
+pub const SYMMETRY_TOLERANCE: f64 = 1e-9;
+
+impl StructureSection {
+    /// Whether the structure is given as matrix files.
+    pub fn is_matrix_form(&self) -> bool {
+        self.mass_matrix_kn_s2_per_mm.is_some() || self.stiffness_matrix_kn_per_mm.is_some()
+    }
+
+    /// Number of DOFs.
+    pub fn dofs(&self) -> usize {
+        match &self.matrices {
+            Some(m) => m.m.nrows(),
+            None => self.mass_kn_s2_per_mm.len(),
+        }
+    }
+
+    /// The interface DOF, 0-based.
+    pub fn interface(&self) -> usize {
+        self.interface_dof.saturating_sub(1)
+    }
+
+    /// The damping rule (call after [`StructureSection::validate`]).
+    pub fn damping(&self) -> Damping<'_> {
+        if let Some(c) = self.matrices.as_ref().and_then(|m| m.c.as_ref()) {
+            Damping::Matrix(c)
+        } else if self.damping_ratio.is_empty() {
+            Damping::Rayleigh(
+                self.rayleigh_alpha_per_s.unwrap_or(0.0),
+                self.rayleigh_beta_s.unwrap_or(0.0),
+            )
+        } else {
+            Damping::Modal(&self.damping_ratio)
+        }
+    }
+
+    /// Makes the file paths absolute against `base` (the config's directory) and reads them.
+    pub fn load_files(&mut self, base: &Path) -> Result<(), InputError> {
+        if !self.is_matrix_form() && self.damping_matrix_kn_s_per_mm.is_none() {
+            return Ok(());
+        }
+        let resolve = |p: &mut Option<PathBuf>| {
+            if let Some(p) = p {
+                *p = crate::config::absolute(&base.join(&*p));
+            }
+        };
+        resolve(&mut self.mass_matrix_kn_s2_per_mm);
+        resolve(&mut self.stiffness_matrix_kn_per_mm);
+        resolve(&mut self.damping_matrix_kn_s_per_mm);
+        resolve(&mut self.influence_vector);
+        let need = |p: &Option<PathBuf>, key: &str| {
+            p.clone().ok_or_else(|| {
+                InputError::invalid(
+                    format!("structure.{key}"),
+                    "(missing)",
+                    "the matrix form needs both mass_matrix_kn_s2_per_mm and stiffness_matrix_kn_per_mm",
+                )
+            })
+        };
+        let mp = need(&self.mass_matrix_kn_s2_per_mm, "mass_matrix_kn_s2_per_mm")?;
+        let kp = need(
+            &self.stiffness_matrix_kn_per_mm,
+            "stiffness_matrix_kn_per_mm",
         )?;
-        positive(
-            "substructure.specimen_stiffness_kn_per_mm",
-            self.specimen_stiffness_kn_per_mm,
-        )?;
-        const KEY: &str = "substructure.rho_infinity";
-        match (self.integrator, self.rho_infinity) {
-            (Some(SubstructureIntegrator::KrAlpha), None) => Err(InputError::invalid(
-                KEY,
-                "(absent)",
-                "is required with integrator = \"kr-alpha\" (0: the most dissipation, 1: none)",
-            )),
-            (Some(SubstructureIntegrator::KrAlpha), Some(r)) => {
-                finite(KEY, r)?;
-                if (0.0..=1.0).contains(&r) {
-                    Ok(())
-                } else {
-                    Err(InputError::invalid(KEY, r, "must be between 0 and 1"))
+        let scale = self.matrix_units.factor();
+        let c = match &self.damping_matrix_kn_s_per_mm {
+            Some(p) => Some(matrix_file::read(p)? * scale),
+            None => None,
+        };
+        let influence = match &self.influence_vector {
+            Some(p) => {
+                let v = matrix_file::read(p)?;
+                if v.ncols() != 1 && v.nrows() != 1 {
+                    return Err(InputError::Matrix {
+                        path: p.clone(),
+                        line: None,
+                        message: format!("is {} x {}, not a vector", v.nrows(), v.ncols()),
+                    });
+                }
+                Some(DVector::from_iterator(v.len(), v.iter().copied()))
+            }
+            None => None,
+        };
+        self.matrices = Some(Arc::new(LoadedMatrices {
+            m: matrix_file::read(&mp)? * scale,
+            k: matrix_file::read(&kp)? * scale,
+            c,
+            influence,
+        }));
+        Ok(())
+    }
+
+    /// Checks the section and, for the matrix form, the model the files give: square and matching
+    /// sizes, symmetric M and K, M positive definite, K restraining the structure, the damping rule,
+    /// the interface DOF. The first problem is returned as one line naming the key or file.
+    pub fn validate(&self) -> Result<(), InputError> {
+        let arrays = !self.mass_kn_s2_per_mm.is_empty() || !self.stiffness_kn_per_mm.is_empty();
+        if arrays && self.is_matrix_form() {
+            return Err(InputError::invalid(
+                "structure",
+                "story arrays and matrix files",
+                "give a shear building (mass_kn_s2_per_mm, stiffness_kn_per_mm) or matrix files, not both",
+            ));
+        }
+        let n = if self.is_matrix_form() {
+            self.validate_matrices()?
+        } else {
+            self.validate_arrays()?
+        };
+        self.validate_damping(n)?;
+        if self.interface_dof == 0 || self.interface_dof > n {
+            return Err(InputError::invalid(
+                "structure.interface_dof",
+                self.interface_dof,
+                format!("must be a DOF of the structure, 1 to {n}"),
+            ));
+        }
+        if let Some(f) = self.truncation_hz
+            && !(f.is_finite() && f > 0.0)
+        {
+            return Err(InputError::invalid(
+                "structure.truncation_hz",
+                f,
+                "must be a positive frequency",
+            ));
+        }
+        Ok(())
+    }
+
+    fn validate_arrays(&self) -> Result<usize, InputError> {
+        let (m, k) = (&self.mass_kn_s2_per_mm, &self.stiffness_kn_per_mm);
+        if m.len() < 2 {
+            return Err(InputError::invalid(
+                "structure.mass_kn_s2_per_mm",
+                format!("{} values", m.len()),
+                "a shear building needs at least 2 stories (or give matrix files)",
+            ));
+        }
+        if k.len() != m.len() {
+            return Err(InputError::invalid(
+                "structure.stiffness_kn_per_mm",
+                format!("{} values", k.len()),
+                format!("must have one per story, as mass_kn_s2_per_mm: {}", m.len()),
+            ));
+        }
+        for (key, values) in [("mass_kn_s2_per_mm", m), ("stiffness_kn_per_mm", k)] {
+            for (i, v) in values.iter().enumerate() {
+                let key = format!("structure.{key}[{i}]");
+                if !v.is_finite() {
+                    return Err(InputError::invalid(key, v, "must be a finite number"));
+                }
+                if *v <= 0.0 {
+                    return Err(InputError::invalid(key, v, "must be positive"));
                 }
             }
-            (_, Some(r)) => Err(InputError::invalid(
-                KEY,
-                r,
-                "applies to integrator = \"kr-alpha\" only",
-            )),
-            (_, None) => Ok(()),
         }
-    }
-
-    /// The substructure's stepping method, `test` (`[test] integrator`) when none is given.
-    pub fn method(&self, test: Integrator) -> Method {
-        match self.integrator {
-            None => Method::StateSpace(test),
-            Some(SubstructureIntegrator::Rk4) => Method::StateSpace(Integrator::Rk4),
-            Some(SubstructureIntegrator::Zoh) => Method::StateSpace(Integrator::Zoh),
-            Some(SubstructureIntegrator::Cr) => Method::Cr,
-            Some(SubstructureIntegrator::KrAlpha) => Method::KrAlpha {
-                // Validated: present with kr-alpha.
-                rho_infinity: self.rho_infinity.unwrap_or(1.0),
-            },
-        }
-    }
-}
-
-/// Linear extrapolation of the target force by a fraction of a tick, against the coupling delay.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CouplingSection {
-    /// Whether the target force is extrapolated at all.
-    pub enabled: bool,
-    /// Ticks ahead: f_t + lead·(f_t[k] - f_t[k-1]).
-    pub lead_ticks: f64,
-    /// Low-pass of the change f_t[k] - f_t[k-1] before it is extrapolated, Hz (0: raw).
-    pub lowpass_hz: f64,
-}
-
-impl Default for CouplingSection {
-    fn default() -> Self {
-        CouplingSection {
-            enabled: false,
-            lead_ticks: 0.5,
-            lowpass_hz: 0.0,
-        }
-    }
-}
-
-impl CouplingSection {
-    /// Checks the lead.
-    pub(super) fn validate(&self) -> Result<(), InputError> {
-        let lead = self.lead_ticks;
-        finite("substructure.coupling.lead_ticks", lead)?;
-        if !(0.0..=2.0).contains(&lead) {
+        if self.influence_vector.is_some() {
             return Err(InputError::invalid(
-                "substructure.coupling.lead_ticks",
-                lead,
-                "must be between 0 and 2 ticks",
+                "structure.influence_vector",
+                "(given)",
+                "belongs to the matrix form; a shear building's ground load is M·1",
             ));
+        }
+        Ok(m.len())
+    }
+
+    fn validate_matrices(&self) -> Result<usize, InputError> {
+        let Some(mats) = &self.matrices else {
+            return Err(InputError::invalid(
+                "structure.mass_matrix_kn_s2_per_mm",
+                "(not read)",
+                "the matrix files are read when the config is loaded from a file",
+            ));
+        };
+        let path = |p: &Option<PathBuf>| p.clone().unwrap_or_default();
+        let mp = path(&self.mass_matrix_kn_s2_per_mm);
+        let kp = path(&self.stiffness_matrix_kn_per_mm);
+        let err = |p: &Path, message: String| InputError::Matrix {
+            path: p.to_path_buf(),
+            line: None,
+            message,
+        };
+        let n = mats.m.nrows();
+        for (p, a) in [(&mp, &mats.m), (&kp, &mats.k)] {
+            if a.nrows() != a.ncols() {
+                return Err(err(
+                    p,
+                    format!("is {} x {}, not square", a.nrows(), a.ncols()),
+                ));
+            }
+        }
+        if n < 2 {
+            return Err(err(
+                &mp,
+                format!("is {n} x {n}: a structure needs at least 2 DOFs"),
+            ));
+        }
+        if mats.k.nrows() != n {
+            return Err(err(
+                &kp,
+                format!("is {0} x {0}, the mass matrix is {n} x {n}", mats.k.nrows()),
+            ));
+        }
+        if let Some(c) = &mats.c {
+            let cp = path(&self.damping_matrix_kn_s_per_mm);
+            if c.nrows() != n || c.ncols() != n {
+                return Err(err(
+                    &cp,
+                    format!(
+                        "is {} x {}, the mass matrix is {n} x {n}",
+                        c.nrows(),
+                        c.ncols()
+                    ),
+                ));
+            }
+            if !self.damping_ratio.is_empty()
+                || self.rayleigh_alpha_per_s.is_some()
+                || self.rayleigh_beta_s.is_some()
+            {
+                return Err(InputError::invalid(
+                    "structure.damping_matrix_kn_s_per_mm",
+                    cp.display(),
+                    "give a damping matrix or a damping rule, not both",
+                ));
+            }
+        }
+        if let Some(v) = &mats.influence
+            && v.len() != n
+        {
+            return Err(err(
+                &path(&self.influence_vector),
+                format!("holds {} values, the structure has {n} DOFs", v.len()),
+            ));
+        }
+        for (p, a, name) in [(&mp, &mats.m, "M"), (&kp, &mats.k, "K")] {
+            if let Some(e) = asymmetry(a) {
+                return Err(err(p, format!("{name} is not symmetric: {e}")));
+            }
+        }
+        if let Some((i, pivot)) = first_bad_pivot(&mats.m) {
+            return Err(err(
+                &mp,
+                format!(
+                    "M is not positive definite: pivot {pivot:e} at DOF {}",
+                    i + 1
+                ),
+            ));
+        }
+        if let Some((i, pivot)) = first_bad_pivot(&mats.k) {
+            return Err(err(
+                &kp,
+                format!(
+                    "K leaves the structure unrestrained or unstable (a zero or negative frequency): pivot {pivot:e} at DOF {}",
+                    i + 1
+                ),
+            ));
+        }
+        let i = self.interface_dof.wrapping_sub(1);
+        if i < n {
+            for j in (0..n).filter(|&j| j != i) {
+                if mats.m[(i, j)] != 0.0 {
+                    return Err(err(
+                        &mp,
+                        format!(
+                            "entry ({}, {}) = {}: the interface DOF's mass must be lumped (the specimen carries it)",
+                            i + 1,
+                            j + 1,
+                            mats.m[(i, j)]
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(n)
+    }
+
+    fn validate_damping(&self, n: usize) -> Result<(), InputError> {
+        let rayleigh = self.rayleigh_alpha_per_s.is_some() || self.rayleigh_beta_s.is_some();
+        let matrix = self.damping_matrix_kn_s_per_mm.is_some();
+        if matrix && !self.is_matrix_form() {
+            return Err(InputError::invalid(
+                "structure.damping_matrix_kn_s_per_mm",
+                "(given)",
+                "belongs to the matrix form",
+            ));
+        }
+        if !self.damping_ratio.is_empty() && rayleigh {
+            return Err(InputError::invalid(
+                "structure.damping_ratio",
+                format!("{} values", self.damping_ratio.len()),
+                "give modal ratios or Rayleigh coefficients, not both",
+            ));
+        }
+        if self.damping_ratio.is_empty() && !rayleigh && !matrix {
+            return Err(InputError::invalid(
+                "structure.damping_ratio",
+                "(missing)",
+                "give modal damping ratios, Rayleigh coefficients or a damping matrix",
+            ));
+        }
+        if self.damping_ratio.len() > n {
+            return Err(InputError::invalid(
+                "structure.damping_ratio",
+                format!("{} values", self.damping_ratio.len()),
+                format!("more ratios than the structure's {n} modes"),
+            ));
+        }
+        for (i, z) in self.damping_ratio.iter().enumerate() {
+            if !(z.is_finite() && (0.0..1.0).contains(z)) {
+                return Err(InputError::invalid(
+                    format!("structure.damping_ratio[{i}]"),
+                    z,
+                    "must be a fraction in [0, 1)",
+                ));
+            }
+        }
+        for (key, v) in [
+            ("rayleigh_alpha_per_s", self.rayleigh_alpha_per_s),
+            ("rayleigh_beta_s", self.rayleigh_beta_s),
+        ] {
+            if let Some(v) = v
+                && !(v.is_finite() && v >= 0.0)
+            {
+                return Err(InputError::invalid(
+                    format!("structure.{key}"),
+                    v,
+                    "must be a finite, non-negative number",
+                ));
+            }
         }
         Ok(())
     }
 }
 
-/// The physical specimen's true properties.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SpecimenSection {
-    /// Specimen mass me.
-    pub mass_kn_s2_per_mm: f64,
-    /// Specimen damping ce.
-    pub damping_kn_s_per_mm: f64,
-    /// Specimen stiffness ke.
-    pub stiffness_kn_per_mm: f64,
+/// The worst pair (i, j) with |a_ij - a_ji| beyond round-off, as text.
+fn asymmetry(a: &DMatrix<f64>) -> Option<String> {
+    let scale = a.amax();
+    let n = a.nrows();
+    for i in 0..n {
+        for j in 0..i {
+            let (u, l) = (a[(j, i)], a[(i, j)]);
+            if (u - l).abs() > SYMMETRY_TOLERANCE * scale {
+                return Some(format!(
+                    "entry ({}, {}) = {u} but ({}, {}) = {l}",
+                    j + 1,
+                    i + 1,
+                    i + 1,
+                    j + 1
+                ));
+            }
+        }
+    }
+    None
 }
 
-impl SpecimenSection {
-    /// Checks mass, damping and stiffness.
-    pub(super) fn validate(&self) -> Result<(), InputError> {
-        positive("specimen.mass_kn_s2_per_mm", self.mass_kn_s2_per_mm)?;
-        non_negative("specimen.damping_kn_s_per_mm", self.damping_kn_s_per_mm)?;
-        positive("specimen.stiffness_kn_per_mm", self.stiffness_kn_per_mm)
+/// The first non-positive pivot of a Cholesky factorisation (relative to the diagonal entry, so a
+/// singular K that round-off leaves barely positive is caught too), as (DOF, pivot).
+pub fn first_bad_pivot(a: &DMatrix<f64>) -> Option<(usize, f64)> {
+    let n = a.nrows();
+    // The profile (first non-zero of each row) bounds the fill-in: a banded K costs O(N·b²).
+    let first: Vec<usize> = (0..n)
+        .map(|i| (0..=i).find(|&j| a[(i, j)] != 0.0).unwrap_or(i))
+        .collect();
+    let mut l = a.transpose(); // row i of the factor is column i here: contiguous in memory
+    for j in 0..n {
+        let col_j = l.column(j);
+        let d = l[(j, j)] - (first[j]..j).map(|k| col_j[k] * col_j[k]).sum::<f64>();
+        if !(d.is_finite() && d > 1e-10 * a[(j, j)].abs()) {
+            return Some((j, d));
+        }
+        let s = d.sqrt();
+        l[(j, j)] = s;
+        for i in j + 1..n {
+            if first[i] > j {
+                continue;
+            }
+            let lo = first[i].max(first[j]);
+            let v = l[(j, i)] - (lo..j).map(|k| l[(k, i)] * l[(k, j)]).sum::<f64>();
+            l[(j, i)] = v / s;
+        }
     }
+    None
 }

@@ -1,7 +1,7 @@
 //! `[test]`: sampling, integration, seed and run bounds.
 
 use super::checks::positive_at_most;
-use crate::record::MAX_RECORD_S;
+use crate::ground_motion::MAX_RECORD_S;
 
 /// The highest tick rate, Hz: sixteen times the paper's 4096 Hz.
 pub const MAX_FS_HZ: f64 = 65_536.0;

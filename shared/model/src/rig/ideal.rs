@@ -4,8 +4,8 @@
 
 use super::{Command, Reading, Rig, RigFault};
 use crate::config::Config;
-use crate::lti::Discrete;
-use crate::sensors::Sensors;
+use crate::numerics::lti::Discrete;
+use crate::rig::sensors::Sensors;
 use nalgebra::{Matrix2, Matrix2x1, Vector1, Vector2};
 
 /// The specimen (me, ce, ke) driven by the held target force, read by the configured sensors.
@@ -42,7 +42,7 @@ impl IdealRig {
 impl IdealRig {
     /// The rig as a linear block over inputs [x_c, f_t], state [x_e, ẋ_e, the force held], outputs
     /// the measurement [x_p, x_e, ẋ_e, f_m] (noise left out).
-    pub fn linear(&self) -> crate::stability::LinearBlock {
+    pub fn linear(&self) -> crate::numerics::block::LinearBlock {
         use nalgebra::DMatrix;
         let mut phi = DMatrix::zeros(3, 3);
         let mut gamma = DMatrix::zeros(3, 2);
@@ -60,7 +60,7 @@ impl IdealRig {
             0.0, 1.0, 0.0,
             0.0, 0.0, 1.0,
         ]);
-        crate::stability::LinearBlock::new(phi, gamma, c, DMatrix::zeros(4, 2))
+        crate::numerics::block::LinearBlock::new(phi, gamma, c, DMatrix::zeros(4, 2))
     }
 }
 

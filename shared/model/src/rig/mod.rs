@@ -16,17 +16,19 @@
 //! [`RigFault`]; the host then stops the test, names the rig and keeps every sample up to the fault.
 //! See docs/hil.md for a driver author's obligations.
 
-mod benchmark;
+pub mod sensors;
+
 mod ideal;
 mod servo_hydraulic;
+mod silva2020;
 
-pub use benchmark::{BenchmarkRig, IdealDisplacementRig};
 pub use ideal::IdealRig;
 pub use servo_hydraulic::{
     RIG_STATES, RigModel, VirtualRig, actuator_against_spring, bare_actuator, paper_eq10,
 };
+pub use silva2020::{BenchmarkRig, IdealDisplacementRig};
 
-use crate::percentiles::Percentiles;
+use crate::numerics::percentiles::Percentiles;
 use std::fmt;
 
 /// The simulated rig of a config's partition: the virtual servo-hydraulic rig with its spring

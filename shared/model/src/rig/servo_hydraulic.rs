@@ -12,9 +12,9 @@
 
 use super::{Command, Measurement, Reading, Rig, RigFault};
 use crate::config::{ActuatorSection, Config};
-use crate::lti::Discrete;
-use crate::sensors::{Dac, Sensors};
-use crate::transfer::{TransferFunction, poly_mul};
+use crate::numerics::lti::Discrete;
+use crate::numerics::transfer::{TransferFunction, poly_mul};
+use crate::rig::sensors::{Dac, Sensors};
 use nalgebra::{Complex, DMatrix, SMatrix, SVector};
 
 /// Number of rig states.
@@ -93,7 +93,7 @@ impl RigModel {
 
     /// The rig's poles.
     pub fn poles(&self) -> Vec<Complex<f64>> {
-        crate::transfer::sorted(nalgebra::DVector::from_iterator(
+        crate::numerics::transfer::sorted(nalgebra::DVector::from_iterator(
             RIG_STATES,
             self.a.complex_eigenvalues().iter().copied(),
         ))
@@ -164,7 +164,7 @@ impl VirtualRig {
 
     /// The rig as a linear block over inputs [x_c, f_t] (the D/A and the noise left out) with the
     /// measurement [x_p, x_e, ẋ_e, f_m] as its outputs.
-    pub fn linear(&self) -> crate::stability::LinearBlock {
+    pub fn linear(&self) -> crate::numerics::block::LinearBlock {
         let mut c = DMatrix::zeros(4, RIG_STATES);
         c[(0, XP)] = 1.0;
         c[(1, XE)] = 1.0;

@@ -86,10 +86,10 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
             for &kind in &a.compensators {
                 let mut k = c.clone();
                 k.compensator.kind = kind;
-                let p = rths_model::stability::predict(&k);
+                let p = rths_model::preflight::stability::predict(&k);
                 crate::predict::gate(&k, &p, a.allow_unstable)?;
             }
-            let ag = rths_model::simulation::ground_motion(&c)?;
+            let ag = rths_model::tick::virtual_test::ground_motion(&c)?;
             scenarios.push(Scenario {
                 case,
                 record: record_name(&record),

@@ -2,7 +2,7 @@
 
 use crate::error::ToolError;
 use rths_model::config::Config;
-use rths_model::model_check::ModelCheck;
+use rths_model::preflight::model_check::ModelCheck;
 use std::path::PathBuf;
 
 /// The options of `rths check-model`.
@@ -26,7 +26,7 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         out!("{}", ModelCheck::new(&config).report());
     }
     let started = std::time::Instant::now();
-    let p = rths_model::stability::predict(&config);
+    let p = rths_model::preflight::stability::predict(&config);
     outln!(
         "\nThe hybrid loop, predicted before arming ({:?}, {} states, {:.2} s):\n  {}",
         config.compensator.kind,
@@ -48,10 +48,10 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
 /// The checks of a displacement-based config (docs/model.md §8): the reference, the partition, the
 /// benchmark plant stepped against its transfer function, the compensators' model.
 fn displacement_report(c: &Config) -> String {
-    use rths_model::benchmark::{DisplacementPlant, PlantParameters};
+    use rths_model::numerics::transfer::TransferFunction;
+    use rths_model::silva2020::{DisplacementPlant, PlantParameters};
     use rths_model::structure::Structure;
     use rths_model::substructure::DisplacementSubstructure;
-    use rths_model::transfer::TransferFunction;
     use std::fmt::Write as _;
     let mut r = String::new();
     let s = Structure::from_section(&c.structure);
@@ -110,7 +110,7 @@ fn displacement_report(c: &Config) -> String {
             m.arg().to_degrees()
         );
     }
-    let a = rths_model::compensator::a_ini_of(c);
+    let a = rths_model::control::compensator::a_ini_of(c);
     let _ = writeln!(
         r,
         "\nAMBC A_ini = [{:.6}, {:.4e}, {:.4e}, {:.4e}]",

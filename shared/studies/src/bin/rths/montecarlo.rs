@@ -76,7 +76,7 @@ pub fn study(a: &Args) -> Result<(String, rths_studies::montecarlo::StudyResult)
         config.test.duration_s = Some(d);
         config.validate()?;
     }
-    let ag = rths_model::simulation::ground_motion(&config)?;
+    let ag = rths_model::tick::virtual_test::ground_motion(&config)?;
     let study = Study {
         n: a.n,
         levels_pct: a.levels.clone(),

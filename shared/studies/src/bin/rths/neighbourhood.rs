@@ -49,7 +49,7 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     }
     let config = Config::load(&a.config)?;
     ToolError::force_based_only(&config, &a.config, "neighbourhood")?;
-    let ag = rths_model::simulation::ground_motion(&config)?;
+    let ag = rths_model::tick::virtual_test::ground_motion(&config)?;
     let fs = config.test.fs_hz;
     let win = (
         (window[0] * fs) as usize,

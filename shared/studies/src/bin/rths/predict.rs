@@ -2,7 +2,7 @@
 
 use crate::error::ToolError;
 use rths_model::config::Config;
-use rths_model::stability::{Prediction, predict};
+use rths_model::preflight::stability::{Prediction, predict};
 use rths_runtime::cli::{ConfigArgs, RealtimeArgs};
 use std::path::{Path, PathBuf};
 

@@ -1,8 +1,9 @@
 //! `rths simulate`: the whole virtual test in one process, tick by tick in the daemons' order.
 
 use crate::error::ToolError;
-use rths_model::output::{Rows, SampleSink, Summary};
-use rths_model::simulation::{Outcome, ground_reader_checked, run_each};
+use rths_model::tick::virtual_test::{Outcome, ground_reader_checked, run_each};
+use rths_results::samples::{Rows, SampleSink};
+use rths_results::summary::Summary;
 use rths_runtime::cli::ConfigArgs;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -45,7 +46,7 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         "simulating"
     );
     // Predicted before anything moves: an unstable loop is refused unless forced.
-    let prediction = rths_model::stability::predict(&config);
+    let prediction = rths_model::preflight::stability::predict(&config);
     if !args.json {
         outln!("prediction: {}", prediction.line());
     }
@@ -118,7 +119,7 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
     );
     summary.prediction = Some(prediction);
     if config.compensator.kind == rths_model::config::CompensatorKind::Ambc {
-        summary.prediction_at_end = Some(rths_model::stability::verdict_at(
+        summary.prediction_at_end = Some(rths_model::preflight::stability::verdict_at(
             &config,
             recorded.last_parameters,
         ));

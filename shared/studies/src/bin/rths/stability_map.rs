@@ -45,7 +45,7 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
             .par_iter()
             .map(|&k| {
                 grid.iter()
-                    .map(|&s| rths_model::stability::radius_at(&c, k, s))
+                    .map(|&s| rths_model::preflight::stability::radius_at(&c, k, s))
                     .collect()
             })
             .collect();

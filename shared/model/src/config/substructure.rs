@@ -1,0 +1,165 @@
+//! `[substructure]` and `[specimen]`: the numerical substructure's nominal specimen and the physical
+//! one (`[structure]`, the building of any size, is `crate::config::structure`).
+
+use super::checks::{finite, non_negative, positive};
+use super::test::Integrator;
+use crate::error::InputError;
+use crate::numerics::integrators::Method;
+use serde::{Deserialize, Serialize};
+
+/// How the numerical substructure alone is stepped (the rig and the reference structure keep
+/// `[test] integrator`).
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Serialize,
+    Deserialize,
+    strum::EnumString,
+    strum::IntoStaticStr,
+    strum::VariantNames,
+)]
+#[serde(rename_all = "kebab-case")]
+#[strum(serialize_all = "kebab-case")]
+pub enum SubstructureIntegrator {
+    /// Fourth-order Runge-Kutta on the state space, inputs held.
+    Rk4,
+    /// Exact zero-order-hold discretisation of the state space.
+    Zoh,
+    /// The CR algorithm (Chen & Ricles 2008): explicit, unconditionally stable, no dissipation.
+    Cr,
+    /// The KR-α algorithm (Kolay & Ricles 2014): explicit, unconditionally stable, dissipation set
+    /// by `rho_infinity`.
+    KrAlpha,
+}
+
+/// What the numerical substructure assumes the specimen provides physically.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SubstructureSection {
+    /// Nominal specimen damping, removed from row 1 of the target force.
+    pub specimen_damping_kn_s_per_mm: f64,
+    /// Nominal specimen stiffness, removed from row 1 of the target force.
+    pub specimen_stiffness_kn_per_mm: f64,
+    /// How the numerical substructure is stepped; absent, as `[test] integrator` says.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub integrator: Option<SubstructureIntegrator>,
+    /// KR-α's spectral radius at infinite frequency, in [0, 1] (1: no numerical dissipation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rho_infinity: Option<f64>,
+    /// Compensation of the one-tick coupling delay between the substructure and the specimen.
+    #[serde(default)]
+    pub coupling: CouplingSection,
+}
+
+impl SubstructureSection {
+    /// Checks the nominal specimen and the integrator's parameter (the coupling is checked with the
+    /// other extensions, by `Config`).
+    pub(super) fn validate(&self) -> Result<(), InputError> {
+        non_negative(
+            "substructure.specimen_damping_kn_s_per_mm",
+            self.specimen_damping_kn_s_per_mm,
+        )?;
+        positive(
+            "substructure.specimen_stiffness_kn_per_mm",
+            self.specimen_stiffness_kn_per_mm,
+        )?;
+        const KEY: &str = "substructure.rho_infinity";
+        match (self.integrator, self.rho_infinity) {
+            (Some(SubstructureIntegrator::KrAlpha), None) => Err(InputError::invalid(
+                KEY,
+                "(absent)",
+                "is required with integrator = \"kr-alpha\" (0: the most dissipation, 1: none)",
+            )),
+            (Some(SubstructureIntegrator::KrAlpha), Some(r)) => {
+                finite(KEY, r)?;
+                if (0.0..=1.0).contains(&r) {
+                    Ok(())
+                } else {
+                    Err(InputError::invalid(KEY, r, "must be between 0 and 1"))
+                }
+            }
+            (_, Some(r)) => Err(InputError::invalid(
+                KEY,
+                r,
+                "applies to integrator = \"kr-alpha\" only",
+            )),
+            (_, None) => Ok(()),
+        }
+    }
+
+    /// The substructure's stepping method, `test` (`[test] integrator`) when none is given.
+    pub fn method(&self, test: Integrator) -> Method {
+        match self.integrator {
+            None => Method::StateSpace(test),
+            Some(SubstructureIntegrator::Rk4) => Method::StateSpace(Integrator::Rk4),
+            Some(SubstructureIntegrator::Zoh) => Method::StateSpace(Integrator::Zoh),
+            Some(SubstructureIntegrator::Cr) => Method::Cr,
+            Some(SubstructureIntegrator::KrAlpha) => Method::KrAlpha {
+                // Validated: present with kr-alpha.
+                rho_infinity: self.rho_infinity.unwrap_or(1.0),
+            },
+        }
+    }
+}
+
+/// Linear extrapolation of the target force by a fraction of a tick, against the coupling delay.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CouplingSection {
+    /// Whether the target force is extrapolated at all.
+    pub enabled: bool,
+    /// Ticks ahead: f_t + lead·(f_t[k] - f_t[k-1]).
+    pub lead_ticks: f64,
+    /// Low-pass of the change f_t[k] - f_t[k-1] before it is extrapolated, Hz (0: raw).
+    pub lowpass_hz: f64,
+}
+
+impl Default for CouplingSection {
+    fn default() -> Self {
+        CouplingSection {
+            enabled: false,
+            lead_ticks: 0.5,
+            lowpass_hz: 0.0,
+        }
+    }
+}
+
+impl CouplingSection {
+    /// Checks the lead.
+    pub(super) fn validate(&self) -> Result<(), InputError> {
+        let lead = self.lead_ticks;
+        finite("substructure.coupling.lead_ticks", lead)?;
+        if !(0.0..=2.0).contains(&lead) {
+            return Err(InputError::invalid(
+                "substructure.coupling.lead_ticks",
+                lead,
+                "must be between 0 and 2 ticks",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The physical specimen's true properties.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpecimenSection {
+    /// Specimen mass me.
+    pub mass_kn_s2_per_mm: f64,
+    /// Specimen damping ce.
+    pub damping_kn_s_per_mm: f64,
+    /// Specimen stiffness ke.
+    pub stiffness_kn_per_mm: f64,
+}
+
+impl SpecimenSection {
+    /// Checks mass, damping and stiffness.
+    pub(super) fn validate(&self) -> Result<(), InputError> {
+        positive("specimen.mass_kn_s2_per_mm", self.mass_kn_s2_per_mm)?;
+        non_negative("specimen.damping_kn_s_per_mm", self.damping_kn_s_per_mm)?;
+        positive("specimen.stiffness_kn_per_mm", self.stiffness_kn_per_mm)
+    }
+}

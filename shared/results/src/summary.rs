@@ -1,0 +1,236 @@
+//! A run's summary: how it ended, its criteria and realizability, the prediction, as
+//! `summary.json` holds it and the consoles print it.
+
+use crate::samples::{Recorded, SampleSink};
+use rths_model::config::Config;
+use rths_model::config::{CompensatorKind, Integrator, RigKind};
+use rths_model::evaluation::f64_or_nan;
+use rths_model::evaluation::metrics::Metrics;
+use rths_model::rig::RigFault;
+use rths_model::silva2020::Criteria;
+use rths_model::tick::virtual_test::{Outcome, RunResult};
+use serde::{Deserialize, Serialize};
+
+/// A number missing from an older summary.
+fn nan() -> f64 {
+    f64::NAN
+}
+
+/// How a run ended, as summaries say it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, strum::IntoStaticStr)]
+#[serde(rename_all = "kebab-case")]
+#[strum(serialize_all = "kebab-case")]
+pub enum Status {
+    /// Every tick ran (and, through the daemons, was recorded).
+    Completed,
+    /// A signal left the divergence bound.
+    Diverged,
+    /// The rig reported a fault.
+    RigFault,
+    /// The rig left its envelope.
+    EnvelopeTrip,
+    /// A health check tripped.
+    HealthTrip,
+    /// Rebuilt after a crash from the samples that reached the disk, or samples were lost.
+    Incomplete,
+    /// Stopped by SIGINT or SIGTERM (through the daemons): ramped out.
+    Interrupted,
+    /// Too many consecutive late commands under `overrun = "abort"`.
+    Overrun,
+    /// A daemon failed (died, went silent) and the others stopped.
+    PeerFailed,
+    /// The results could not be written.
+    WriteFailed,
+}
+
+/// The summary of one run, as `rths simulate --json` prints it and `summary.json` holds it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Summary {
+    /// The config's test name.
+    pub test: String,
+    /// none, iff or ambc.
+    pub compensator: CompensatorKind,
+    /// The rig driven: virtual, ideal or udp.
+    pub rig: RigKind,
+    /// How the run ended.
+    pub status: Status,
+    /// The tick at which a diverged run stopped.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diverged_at_tick: Option<usize>,
+    /// The rig's fault that stopped the run, and its tick.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig_fault: Option<String>,
+    /// The envelope limit or health check that stopped the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trip: Option<String>,
+    /// Ticks that ran.
+    pub ticks: usize,
+    /// Tick rate, Hz.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub fs_hz: f64,
+    /// Noise seed.
+    pub seed: u64,
+    /// Whether sensor noise was on.
+    pub noise: bool,
+    /// rk4 or zoh.
+    pub integrator: Integrator,
+    /// The ground-motion record.
+    pub record: String,
+    /// Fraction of the record's PGA applied.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub pga_fraction: f64,
+    /// The peak ground acceleration the test applied (the record scaled, over the ticks run), mm/s².
+    #[serde(default = "nan", deserialize_with = "f64_or_nan")]
+    pub pga_applied_mm_s2: f64,
+    /// The same in g.
+    #[serde(default = "nan", deserialize_with = "f64_or_nan")]
+    pub pga_applied_g: f64,
+    /// The criteria: J2, A2, τ_d, |FEI|, SNR, J4.
+    #[serde(flatten)]
+    pub metrics: Metrics,
+    /// The RTHS benchmark's J1-J9 of a displacement-based test (absent in a force-based one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub benchmark: Option<Criteria>,
+    /// Peak target force, kN.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub peak_f_t_kn: f64,
+    /// Peak piston displacement, mm.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub peak_x_p_mm: f64,
+    /// How the record was put onto the tick grid (interpolation, taper at the start).
+    pub record_reading: rths_model::ground_motion::reading::RecordReadingSection,
+    /// Whether the commands could drive a real rig: D/A range, activity, force capacity.
+    pub realizability: rths_model::evaluation::realizability::RealizabilityReport,
+    /// Wall time of the simulation, s.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub wall_time_s: f64,
+    /// The hybrid loop's stability as predicted before arming (docs/model.md §9).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prediction: Option<rths_model::preflight::stability::Prediction>,
+    /// For the AMBC: the loop's verdict frozen at the parameters the test ended with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prediction_at_end: Option<rths_model::preflight::stability::Prediction>,
+}
+
+impl Summary {
+    /// The summary of a run of `config` whose samples are all in memory.
+    pub fn new(config: &Config, result: &RunResult, wall_time_s: f64) -> Self {
+        let mut sink = SampleSink::new(config, None);
+        for s in &result.samples {
+            // Writing to no file cannot fail.
+            let _ = sink.push(s);
+        }
+        let recorded = sink.finish_unwritten();
+        Summary::of(
+            config,
+            &recorded,
+            result.outcome,
+            result.fault.as_ref(),
+            wall_time_s,
+        )
+    }
+
+    /// The summary of a run of `config` from what its samples made as they came, how it ended, and
+    /// the rig's fault if that ended it.
+    pub fn of(
+        config: &Config,
+        recorded: &Recorded,
+        outcome: Outcome,
+        fault: Option<&RigFault>,
+        wall_time_s: f64,
+    ) -> Self {
+        let (status, diverged_at_tick) = match outcome {
+            Outcome::Completed => (Status::Completed, None),
+            Outcome::Diverged { tick } => (Status::Diverged, Some(tick)),
+            Outcome::RigFault { .. } => (Status::RigFault, None),
+            Outcome::Tripped(t) if t.limit.is_envelope() => (Status::EnvelopeTrip, None),
+            Outcome::Tripped(_) => (Status::HealthTrip, None),
+        };
+        let rig_fault = match (outcome, fault) {
+            (Outcome::RigFault { tick }, Some(f)) => Some(format!("tick {tick}: {f}")),
+            _ => None,
+        };
+        let trip = match outcome {
+            Outcome::Tripped(t) => Some(t.to_string()),
+            _ => None,
+        };
+        let e = &recorded.evaluation;
+        Summary {
+            test: config.test.name.clone(),
+            compensator: config.compensator.kind,
+            rig: config.rig.kind,
+            status,
+            diverged_at_tick,
+            rig_fault,
+            trip,
+            ticks: e.ticks,
+            fs_hz: config.test.fs_hz,
+            seed: config.test.seed,
+            noise: config.sensors.noisy(),
+            integrator: config.test.integrator,
+            record: config.ground_motion.record.display().to_string(),
+            pga_fraction: config.ground_motion.pga_fraction,
+            pga_applied_mm_s2: recorded.peak_ag_mm_s2,
+            pga_applied_g: recorded.peak_ag_mm_s2 / rths_model::ground_motion::G_MM_S2,
+            metrics: e.metrics,
+            benchmark: recorded.benchmark,
+            peak_f_t_kn: e.peak_f_t_kn,
+            peak_x_p_mm: e.peak_x_p_mm,
+            record_reading: config.ground_motion.reading.clone(),
+            realizability: match outcome {
+                Outcome::Completed => recorded.realizability.clone(),
+                _ => recorded.realizability.clone().stopped(status.into()),
+            },
+            wall_time_s,
+            prediction: None,
+            prediction_at_end: None,
+        }
+    }
+
+    /// The summary as one line of JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// The summary in one line for a person, of a test of `total_ticks`.
+    pub fn one_line(&self, total_ticks: usize) -> String {
+        let m = &self.metrics;
+        let line = format!(
+            "{} ({}): {} of {total_ticks} ticks, J2 {}, A2 {}, tau_d {}, SNR {}, J4 {}",
+            self.test,
+            self.compensator.name(),
+            self.ticks,
+            shown(m.j2_pct, 3, "%"),
+            shown(m.a2_pct, 3, "%"),
+            shown(m.tau_d_ms, 3, "ms"),
+            shown(m.snr_db, 2, "dB"),
+            shown(m.j4_pct, 3, "%"),
+        );
+        match &self.benchmark {
+            Some(b) => format!(
+                "{line}; benchmark J1 {}, J2-J9 {} %",
+                shown(b.j1_ms, 2, "ms"),
+                b.values()[1..]
+                    .iter()
+                    .map(|v| if v.is_finite() {
+                        format!("{v:.2}")
+                    } else {
+                        "n/a".into()
+                    })
+                    .collect::<Vec<_>>()
+                    .join(" / ")
+            ),
+            None => line,
+        }
+    }
+}
+
+/// A criterion as the console shows it: the number with its unit, or "n/a" where the summary's JSON
+/// has none (a noise-free run's SNR, a criterion of a run too short to have one).
+fn shown(v: f64, decimals: usize, unit: &str) -> String {
+    if v.is_finite() {
+        format!("{v:.decimals$} {unit}")
+    } else {
+        "n/a".into()
+    }
+}

@@ -566,7 +566,7 @@ fn a_parquet_samples_file_holds_the_csv_values_to_the_bit_and_the_same_summary()
     let (names, got) = parquet_columns(&pq.join("samples.parquet"));
     assert_eq!(
         names.join(","),
-        rths_results::samples::SAMPLES_HEADER,
+        rths_results::columns::SAMPLES_HEADER,
         "the CSV's columns, in order"
     );
     assert_eq!(want[0].len(), 81_921);

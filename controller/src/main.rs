@@ -9,11 +9,12 @@ use rths_model::control::Control;
 use rths_model::tick::stages::{ControllerStage, Stop, TargetTick};
 use rths_model::tick::virtual_test::{Outcome, Sample};
 use rths_results::summary::Summary;
-use rths_runtime::daemon::{Daemon, DaemonArgs, Follower, main_of, run_follower, write_json};
+use rths_runtime::daemon::{Daemon, DaemonArgs, Follower, main_of, run_follower};
 use rths_runtime::error::DaemonError;
 use rths_runtime::ipc::{CommandMsg, RingMessage, Role, StopReason, TargetMsg, TelemetryMsg};
 use rths_runtime::realtime::CountingAllocator;
 use rths_runtime::recorder::SampleRecorder;
+use rths_runtime::report::write_json;
 use rths_runtime::run_dir::realtime_summary;
 use std::process::ExitCode;
 

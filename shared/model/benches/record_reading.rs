@@ -3,11 +3,9 @@
 //! entered, its second derivative solved within the window).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use rths_model::config::AccelUnit;
+use rths_model::config::{AccelUnit, Interpolation, RecordReadingSection};
 use rths_model::ground_motion::Record;
-use rths_model::ground_motion::reading::{
-    GroundMotion, Interpolation, RecordReadingSection, spline_second_derivative,
-};
+use rths_model::ground_motion::reading::{GroundMotion, spline_second_derivative};
 use std::hint::black_box;
 use std::path::Path;
 

@@ -12,7 +12,7 @@
 //! DIR/stiffness.mtx (kN·s²/mm and kN/mm).
 
 use nalgebra::DMatrix;
-use rths_model::structure::matrix_file::to_mtx;
+use rths_model::config::matrix_file::to_mtx;
 use rths_model::structure::{paper_story_shear_building, shear_stiffness, tapered_shear_building};
 use std::path::PathBuf;
 

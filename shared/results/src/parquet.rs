@@ -7,7 +7,7 @@
 //! hundred bytes a group. A write that fails leaves the row groups already on disk readable: the
 //! file is cut back to the last whole group and closed with a footer naming those.
 
-use crate::samples::SAMPLES_HEADER;
+use crate::columns::SAMPLES_HEADER;
 use parquet::basic::{Compression, Encoding};
 use parquet::data_type::{DoubleType, Int32Type};
 use parquet::errors::ParquetError;

@@ -3,37 +3,15 @@
 //! Every writer of samples (the offline tool, the daemons) formats rows here, so that the same
 //! samples give the same bytes.
 
+use crate::columns::{SAMPLES_COLUMNS, SAMPLES_HEADER, samples_columns};
 use rths_model::config::Config;
 use rths_model::evaluation::metrics::{Accumulator, Evaluation};
 use rths_model::evaluation::realizability::{Realizability, RealizabilityReport};
-use rths_model::silva2020::{BenchmarkSample, Criteria, CriteriaAccumulator};
+use rths_model::silva2020::{Criteria, CriteriaAccumulator};
 use rths_model::tick::virtual_test::Sample;
 use std::fs::File;
 use std::io::{self, Write};
 use std::path::Path;
-
-/// Header of `samples.csv`; units in the names. The columns after `force_correction_mm` were added
-/// at the end, so that the earlier ones keep their bytes: the numerical substructure's and the
-/// reference structure's displacements of the structure's DOFs 2 and 3 (NaN where the numerical
-/// substructure has no such DOF), and the clock's late code of the command before the measurement.
-pub const SAMPLES_HEADER: &str = "time_s,ag_mm_s2,f_t_kn,f_m_kn,x_t_mm,x_c_mm,x_p_mm,x_e_mm,a0,a1,a2,a3,x1_ref_mm,kc_kn_per_mm,force_correction_mm,x2_mm,x3_mm,x2_ref_mm,x3_ref_mm,late";
-
-/// Header of the `samples.csv` of earlier versions (15 columns, read back with the new columns NaN
-/// and `late` 0); a prefix of [`SAMPLES_HEADER`].
-pub const SAMPLES_HEADER_15: &str = "time_s,ag_mm_s2,f_t_kn,f_m_kn,x_t_mm,x_c_mm,x_p_mm,x_e_mm,a0,a1,a2,a3,x1_ref_mm,kc_kn_per_mm,force_correction_mm";
-
-/// Columns of a row under [`SAMPLES_HEADER`].
-pub const SAMPLES_COLUMNS: usize = 20;
-
-/// Columns of a row under `header`, if it is a header of `samples.csv` (this version's or the
-/// earlier one).
-pub fn samples_columns(header: &str) -> Option<usize> {
-    match header {
-        SAMPLES_HEADER => Some(SAMPLES_COLUMNS),
-        SAMPLES_HEADER_15 => Some(15),
-        _ => None,
-    }
-}
 
 /// Writes one row of `samples.csv` for tick `k` (shortest round-trip decimal form of each value).
 pub fn write_sample_row(w: &mut impl Write, k: usize, fs_hz: f64, s: &Sample) -> io::Result<()> {
@@ -200,7 +178,7 @@ impl SampleSink {
         self.peak_ag_mm_s2 = self.peak_ag_mm_s2.max(s.ag.abs());
         self.last_parameters = s.a;
         if let Some(b) = &mut self.benchmark {
-            b.push(&BenchmarkSample::of(s));
+            b.push(&s.benchmark());
         }
         match self.rows.as_mut() {
             Some(Rows::Csv(w)) => {
@@ -420,7 +398,11 @@ mod tests {
         let row = std::str::from_utf8(&row).unwrap();
         // The same row as an earlier version wrote it: the first 15 columns.
         let old: Vec<&str> = row.trim_end().split(',').take(15).collect();
-        std::fs::write(&path, format!("{SAMPLES_HEADER_15}\n{}\n", old.join(","))).unwrap();
+        std::fs::write(
+            &path,
+            format!("{}\n{}\n", crate::columns::SAMPLES_HEADER_15, old.join(",")),
+        )
+        .unwrap();
         let (_, s) = read_samples(&path).unwrap();
         assert_eq!((s[0].x_p, s[0].kc, s[0].late), (3.0, 0.5397, 0));
         assert!(

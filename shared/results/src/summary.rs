@@ -98,7 +98,7 @@ pub struct Summary {
     #[serde(deserialize_with = "f64_or_nan")]
     pub peak_x_p_mm: f64,
     /// How the record was put onto the tick grid (interpolation, taper at the start).
-    pub record_reading: rths_model::ground_motion::reading::RecordReadingSection,
+    pub record_reading: rths_model::config::RecordReadingSection,
     /// Whether the commands could drive a real rig: D/A range, activity, force capacity.
     pub realizability: rths_model::evaluation::realizability::RealizabilityReport,
     /// Wall time of the simulation, s.
@@ -171,7 +171,7 @@ impl Summary {
             record: config.ground_motion.record.display().to_string(),
             pga_fraction: config.ground_motion.pga_fraction,
             pga_applied_mm_s2: recorded.peak_ag_mm_s2,
-            pga_applied_g: recorded.peak_ag_mm_s2 / rths_model::ground_motion::G_MM_S2,
+            pga_applied_g: recorded.peak_ag_mm_s2 / rths_model::config::G_MM_S2,
             metrics: e.metrics,
             benchmark: recorded.benchmark,
             peak_f_t_kn: e.peak_f_t_kn,

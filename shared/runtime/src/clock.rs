@@ -7,13 +7,14 @@
 //! armed before the ring starts and disarmed whatever ends the test; whatever ends it, the command
 //! first ramps to a safe hold, and the stop goes round the ring after the report is on disk.
 
-use crate::daemon::{ClockReport, Daemon, Outputs, SafeHold, Telemetry, final_state};
+use crate::daemon::{Daemon, Outputs, Telemetry, final_state};
 use crate::error::{DaemonError, PeerCause};
 use crate::ipc::{
     CommandMsg, Header, Kind, MeasurementMsg, Receiver, Role, Sender, StopReason, TARGET,
     TargetMsg, TelemetryMsg,
 };
 use crate::realtime::{now_ns, sleep_until_ns};
+use crate::report::{ClockReport, SafeHold};
 use crate::timing::{Latency, Misses};
 use rths_model::config::{Overrun, Pacing};
 use rths_model::rig::{Command, Rig, RigFault};

@@ -4,7 +4,7 @@
 //!
 //! The two daemons without a clock (numerical-substructure, controller) are a [`Follower`] each and
 //! run [`run_follower`], the one loop they share; plant-sim, the clock, runs
-//! [`crate::clock::run_clock`] on the same pieces ([`Outputs`], [`Telemetry`], [`LoopStats`], the
+//! `clock::run_clock` on the same pieces ([`Outputs`], [`Telemetry`], [`LoopStats`], the
 //! report).
 
 use crate::cli::{ConfigArgs, RealtimeArgs};
@@ -15,16 +15,16 @@ use crate::ipc::{
 };
 use crate::peer_watch::PeerWatch;
 use crate::realtime::{RealtimeSetup, now_ns};
-use crate::timing::{Latency, Percentiles};
+use crate::report::{StageReport, peak_rss_mib, write_json};
+use crate::timing::Latency;
 use iceoryx2::prelude::{Node, ZeroCopySend, ipc};
 use rths_model::config::{Config, FaultStage};
 use rths_model::ground_motion::reading::GroundMotion;
 use rths_model::safety::TestState;
 use rths_model::tick::stages::Stop;
 use rths_model::tick::virtual_test::ground_reader_checked;
-use serde::{Deserialize, Serialize};
 use std::fmt::Debug;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -701,107 +701,6 @@ pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEn
         failure: failure.or(report_error),
         wall_s,
     })
-}
-
-/// Writes pretty JSON to a file.
-pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), DaemonError> {
-    let text = serde_json::to_string_pretty(value).map_err(|e| DaemonError::Io {
-        what: format!("serialise {}", path.display()),
-        source: e.into(),
-    })? + "\n";
-    std::fs::write(path, text).map_err(|e| {
-        // No empty or torn file is left to be read as a report or summary.
-        let _ = std::fs::remove_file(path);
-        DaemonError::io(format!("write {}", path.display()))(e)
-    })
-}
-
-/// What one daemon reports when it stops.
-#[derive(Debug, Clone, Serialize, Deserialize, Default)]
-pub struct StageReport {
-    /// The daemon.
-    pub role: Role,
-    /// Ticks it executed.
-    pub ticks: u64,
-    /// Why the test stopped, as this daemon saw it.
-    pub stop_reason: StopReason,
-    /// The error that stopped it, if any.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub error: Option<String>,
-    /// Its compute time per tick, µs.
-    pub compute_us: Percentiles,
-    /// Heap allocations of the loop thread in steady state (from tick 1024 on), all of them.
-    pub loop_allocations: u64,
-    /// Of those, the ones made inside iceoryx2's send path.
-    pub loop_allocations_iceoryx2: u64,
-    /// Real-time facilities obtained.
-    pub realtime_obtained: Vec<String>,
-    /// Real-time facilities the OS refused.
-    pub realtime_refused: Vec<String>,
-    /// The clock's timing (plant-sim only).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub clock: Option<ClockReport>,
-    /// The state the test ended in, as this daemon saw it: done or latched.
-    pub final_state: TestState,
-    /// The ramp to a safe hold (plant-sim only).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub safe_hold: Option<SafeHold>,
-    /// The process's peak resident memory when it stopped, MiB (`VmHWM`).
-    #[serde(default)]
-    pub peak_rss_mib: Option<f64>,
-}
-
-/// The calling process's peak resident memory so far, MiB, from `/proc/self/status`.
-pub fn peak_rss_mib() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
-}
-
-/// How the rig was brought to a safe hold at the end of a test.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, Default, PartialEq)]
-pub struct SafeHold {
-    /// The tick of the fault or stop the ramp started from.
-    pub from_tick: u64,
-    /// Ticks of the ramp until the hold was reached.
-    pub ramp_ticks: u64,
-    /// The command the ramp started from, mm.
-    pub from_mm: f64,
-    /// The hold: the piston's measured position when the ramp started, mm.
-    pub hold_mm: f64,
-    /// Seconds from the fault or stop to the hold (wall clock).
-    pub seconds: f64,
-}
-
-/// The clock's view of the ring (plant-sim).
-#[derive(Debug, Clone, Serialize, Deserialize, Default, PartialEq)]
-pub struct ClockReport {
-    /// Tick slots of the wall clock from the first tick to the last (executed + skipped).
-    pub expected_ticks: u64,
-    /// Ticks whose command came after the next slot started, or never (hold).
-    pub late_ticks: u64,
-    /// Tick slots that passed without a tick.
-    pub skipped_ticks: u64,
-    /// Longest run of consecutive late ticks.
-    pub max_consecutive_misses: u64,
-    /// Wake-up lateness t_wake - t_slot, µs.
-    pub wake_us: Percentiles,
-    /// Ring closure t_command - t_slot, µs.
-    pub ring_us: Percentiles,
-    /// Round trip t_command - t_measurement_sent, µs.
-    pub round_trip_us: Percentiles,
-    /// The rig driven (virtual, ideal, udp).
-    pub rig: String,
-    /// UDP rig: command sent → its reading taken, µs. Under realtime pacing the reading is taken at
-    /// the next tick slot, so this sits near one period unless the target is late.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rig_round_trip_us: Option<Percentiles>,
-    /// UDP rig: datagrams dropped as not this test's own (forged, replayed, another session).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rig_refused_datagrams: Option<u64>,
-    /// Wall time from the first tick to the last, s.
-    pub wall_time_s: f64,
 }
 
 /// The loop state every daemon keeps: its compute-time histogram and allocation baseline.

@@ -7,7 +7,8 @@
 //! - [`realtime`]: clock, sleeps, scheduling, locked memory, allocation counting; [`timing`]: histograms;
 //!   [`buckets`]: their coarse copies in telemetry.
 //! - [`peer_watch`]: which peers iceoryx2 sees dead, scanned off the loop's thread.
-//! - [`recorder`]: the samples writer off the loop's thread; [`run_dir`]: the merged summary of a run.
+//! - [`recorder`]: the samples writer off the loop's thread; [`report`]: what each daemon writes when
+//!   it stops; [`run_dir`]: the merged summary of a run.
 //! - [`rigs`]: the rig a config names; [`udp`]: the bridge to an outside real-time target.
 //! - [`cli`]: the command line every binary shares; [`error`]: the daemons' errors and the exit codes.
 //! - [`bench_lock`]: which test holds a bench's iceoryx2 prefix.
@@ -22,6 +23,7 @@ pub mod ipc;
 pub mod peer_watch;
 pub mod realtime;
 pub mod recorder;
+pub mod report;
 pub mod rigs;
 pub mod run_dir;
 pub mod timing;

@@ -2,7 +2,8 @@
 
 use crate::udp::UdpRig;
 use rths_model::config::{Config, RigKind};
-use rths_model::rig::{Rig, RigFault, ideal_rig, virtual_rig};
+use rths_model::rig::{Rig, RigFault};
+use rths_model::tick::{ideal_rig, virtual_rig};
 
 /// The rig a config names, connected and ready to arm.
 pub fn build(c: &Config) -> Result<Box<dyn Rig>, RigFault> {

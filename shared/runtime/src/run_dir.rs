@@ -1,8 +1,8 @@
 //! A run directory of the three daemons: the merged `summary.json`, and its recovery after a crash.
 
-use crate::daemon::{ClockReport, SafeHold, StageReport, write_json};
 use crate::error::{DaemonError, Exit};
 use crate::ipc::{Role, StopReason};
+use crate::report::{ClockReport, SafeHold, StageReport, write_json};
 use rths_model::config::{Config, RealtimeSection};
 use rths_model::numerics::percentiles::Percentiles;
 use rths_model::safety::TestState;

@@ -5,8 +5,8 @@
 
 use rayon::prelude::*;
 use rths_model::config::{CompensatorKind, Config};
-use rths_model::rig::virtual_rig;
 use rths_model::silva2020::{Criteria, PlantParameters};
+use rths_model::tick::virtual_rig;
 use rths_model::tick::virtual_test::{Outcome, run_each};
 use rths_results::samples::SampleSink;
 use serde::Serialize;

@@ -377,7 +377,7 @@ mod tests {
         };
         for (name, at_least) in [("paper.toml", 99.9), ("benchmark-case1.toml", 96.0)] {
             let c = shipped(name);
-            let mut rig = rths_model::rig::virtual_rig(&c);
+            let mut rig = rths_model::tick::virtual_rig(&c);
             let (first, refined) = identify_rig_both(&c, &chirp, rig.as_mut()).unwrap();
             let refined = refined.unwrap();
             eprintln!(

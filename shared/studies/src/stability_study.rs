@@ -149,8 +149,8 @@ pub fn evaluate(v: &Variant) -> Result<Row, InputError> {
 /// The simulated rig of a config: its ideal rig, else its partition's virtual one.
 fn rig_of(c: &Config) -> Box<dyn rths_model::rig::Rig> {
     match c.rig.kind {
-        RigKind::Ideal => rths_model::rig::ideal_rig(c),
-        _ => rths_model::rig::virtual_rig(c),
+        RigKind::Ideal => rths_model::tick::ideal_rig(c),
+        _ => rths_model::tick::virtual_rig(c),
     }
 }
 

@@ -56,7 +56,7 @@ pub struct CompensatorSection {
     pub force_loop: ForceLoopSection,
     /// How the target's derivatives are taken (raw or low-passed backward differences).
     #[serde(default)]
-    pub derivatives: crate::control::compensator::DerivativesSection,
+    pub derivatives: crate::config::DerivativesSection,
 }
 
 /// Recursive least squares with forgetting on f_m = kc·(x_p - x_e), for every compensator.
@@ -266,5 +266,43 @@ impl RobustSection {
         bounds_around_one("compensator.ambc.robust.projection", self.projection)?;
         non_negative("compensator.ambc.robust.leakage_per_s", self.leakage_per_s)?;
         non_negative("compensator.ambc.robust.dead_zone_mm", self.dead_zone_mm)
+    }
+}
+
+/// `[compensator.derivatives]`: the low-pass in front of each derivative order of x_t.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DerivativesSection {
+    /// Cut-off of the 4th-order Butterworth before the 1st, 2nd and 3rd backward difference, Hz
+    /// (0: the raw difference, the paper's).
+    pub lowpass_hz: [f64; 3],
+}
+
+impl Default for DerivativesSection {
+    fn default() -> Self {
+        DerivativesSection {
+            lowpass_hz: [0.0; 3],
+        }
+    }
+}
+
+impl DerivativesSection {
+    /// Whether any order is filtered.
+    pub fn filtered(&self) -> bool {
+        self.lowpass_hz.iter().any(|&f| f > 0.0)
+    }
+
+    /// Each cut-off is 0 or positive and below the Nyquist frequency.
+    pub fn validate(&self, fs_hz: f64) -> Result<(), InputError> {
+        for (i, &f) in self.lowpass_hz.iter().enumerate() {
+            if !(f.is_finite() && f >= 0.0 && f < fs_hz / 2.0) {
+                return Err(InputError::invalid(
+                    format!("compensator.derivatives.lowpass_hz[{i}]"),
+                    f,
+                    format!("must be 0 (off) or in (0, fs/2 = {} Hz)", fs_hz / 2.0),
+                ));
+            }
+        }
+        Ok(())
     }
 }

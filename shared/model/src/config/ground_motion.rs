@@ -35,7 +35,7 @@ impl AccelUnit {
         match self {
             AccelUnit::MPerS2 => 1000.0,
             AccelUnit::MmPerS2 => 1.0,
-            AccelUnit::G => crate::ground_motion::G_MM_S2,
+            AccelUnit::G => crate::config::G_MM_S2,
         }
     }
 }
@@ -53,7 +53,7 @@ pub struct GroundMotionSection {
     pub csv_units: AccelUnit,
     /// Interpolation onto the tick grid and the taper at the start.
     #[serde(default)]
-    pub reading: crate::ground_motion::reading::RecordReadingSection,
+    pub reading: crate::config::RecordReadingSection,
 }
 
 impl GroundMotionSection {
@@ -63,3 +63,61 @@ impl GroundMotionSection {
         self.reading.validate()
     }
 }
+
+/// Interpolation between the record's samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Interpolation {
+    /// Straight lines between samples (the paper's reading).
+    #[default]
+    Linear,
+    /// A natural cubic spline through the samples (continuous second derivative).
+    CubicSpline,
+}
+
+impl Interpolation {
+    /// The name used in configs and summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Interpolation::Linear => "linear",
+            Interpolation::CubicSpline => "cubic-spline",
+        }
+    }
+}
+
+/// `[ground_motion.reading]`: the interpolation and the taper at the record's start.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordReadingSection {
+    /// Interpolation onto the tick grid.
+    pub interpolation: Interpolation,
+    /// Length of a cosine (Hann) taper 0.5·(1 - cos(π t / T)) over the first T seconds, s (0: none).
+    pub taper_in_s: f64,
+}
+
+impl Default for RecordReadingSection {
+    fn default() -> Self {
+        RecordReadingSection {
+            interpolation: Interpolation::Linear,
+            taper_in_s: 0.0,
+        }
+    }
+}
+
+impl RecordReadingSection {
+    /// Checks the taper length.
+    pub fn validate(&self) -> Result<(), InputError> {
+        let t = self.taper_in_s;
+        if !(t.is_finite() && t >= 0.0) {
+            return Err(InputError::invalid(
+                "ground_motion.reading.taper_in_s",
+                t,
+                "must be a finite number of seconds, 0 or more",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Standard gravity in mm/s².
+pub const G_MM_S2: f64 = 9806.65;

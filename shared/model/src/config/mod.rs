@@ -14,6 +14,7 @@ mod health;
 mod montecarlo;
 mod output;
 mod partition;
+mod realizability;
 mod realtime;
 mod rig;
 mod sensors;
@@ -22,18 +23,23 @@ mod substructure;
 mod test;
 
 pub mod arrays;
+pub mod matrix_file;
 
+pub use crate::numerics::lti::Integrator;
 pub use actuator::{ActuatorSection, SpringSection};
 pub use compensator::{
-    AmbcSection, CompensatorKind, CompensatorSection, ForceLoopSection, IffSection, RobustSection,
-    SpringEstimateSection,
+    AmbcSection, CompensatorKind, CompensatorSection, DerivativesSection, ForceLoopSection,
+    IffSection, RobustSection, SpringEstimateSection,
 };
 pub use faults::{FaultStage, FaultsSection, MAX_SLEEP_US};
-pub use ground_motion::{AccelUnit, GroundMotionSection};
+pub use ground_motion::{
+    AccelUnit, G_MM_S2, GroundMotionSection, Interpolation, RecordReadingSection,
+};
 pub use health::HealthSection;
 pub use montecarlo::{Factor, FactorSpec, MonteCarloSection, Parameter, paper_factors};
 pub use output::{OutputSection, SampleFormat};
 pub use partition::{PartitionKind, PartitionSection};
+pub use realizability::RealizabilitySection;
 pub use realtime::{MAX_WAIT_S, Overrun, Pacing, RealtimeSection};
 pub use rig::{EnvelopeSection, RigKind, RigSection, UdpSection};
 pub use sensors::{DacSection, SensorsSection};
@@ -41,9 +47,9 @@ pub use structure::{
     Damping, LoadedMatrices, MatrixUnits, SYMMETRY_TOLERANCE, StructureSection, first_bad_pivot,
 };
 pub use substructure::{
-    CouplingSection, SpecimenSection, SubstructureIntegrator, SubstructureSection,
+    CouplingSection, SpecimenSection, SubstructureIntegrator, SubstructureSection, validate_lowpass,
 };
-pub use test::{Integrator, TestSection};
+pub use test::{MAX_RECORD_S, TestSection};
 
 use crate::error::InputError;
 use serde::{Deserialize, Serialize};
@@ -88,7 +94,7 @@ pub struct Config {
     pub faults: FaultsSection,
     /// What the summary's realizability verdict is measured against.
     #[serde(default)]
-    pub realizability: crate::evaluation::realizability::RealizabilitySection,
+    pub realizability: crate::config::RealizabilitySection,
     /// Which parameters a Monte Carlo study draws; absent, the paper's Table 3 set.
     #[serde(default, skip_serializing_if = "MonteCarloSection::is_default")]
     pub montecarlo: MonteCarloSection,
@@ -172,10 +178,7 @@ impl Config {
         c.force_loop.validate(fs_hz)?;
         c.ambc.robust.validate()?;
         c.derivatives.validate(fs_hz)?;
-        crate::substructure::coupling_lead::validate_lowpass(
-            self.substructure.coupling.lowpass_hz,
-            fs_hz,
-        )?;
+        crate::config::validate_lowpass(self.substructure.coupling.lowpass_hz, fs_hz)?;
         self.realizability.validate()?;
         self.rig.udp.validate()?;
         self.faults.validate()?;

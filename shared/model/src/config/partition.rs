@@ -87,16 +87,15 @@ impl super::Config {
                 ));
             }
         }
-        let s = crate::structure::Structure::from_section(&self.structure);
         let i = self.structure.interface();
         let me = self.specimen.mass_kn_s2_per_mm;
-        if me >= s.m[(i, i)] {
+        if me >= self.structure.mass_at(i) {
             return Err(InputError::invalid(
                 "specimen.mass_kn_s2_per_mm",
                 me,
                 format!(
                     "a displacement-based specimen must be lighter than its floor's mass {:e}",
-                    s.m[(i, i)]
+                    self.structure.mass_at(i)
                 ),
             ));
         }

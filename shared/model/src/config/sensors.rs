@@ -103,12 +103,4 @@ impl DacSection {
         }
         Ok(())
     }
-
-    /// The converter this section describes.
-    pub fn converter(&self) -> crate::rig::sensors::Dac {
-        match self.quantum_mm {
-            Some(q) => crate::rig::sensors::Dac::with_quantum(self.range_mm, q),
-            None => crate::rig::sensors::Dac::new(self.range_mm, self.bits),
-        }
-    }
 }

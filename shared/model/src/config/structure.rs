@@ -3,8 +3,8 @@
 //! interface DOF where the physical specimen sits, and the modal truncation of large models.
 //! Units: kN, mm, s.
 
+use crate::config::matrix_file;
 use crate::error::InputError;
-use crate::structure::matrix_file;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -130,6 +130,14 @@ impl StructureSection {
         match &self.matrices {
             Some(m) => m.m.nrows(),
             None => self.mass_kn_s2_per_mm.len(),
+        }
+    }
+
+    /// The diagonal mass of DOF `i`, kN·s²/mm (call after [`StructureSection::load_files`]).
+    pub fn mass_at(&self, i: usize) -> f64 {
+        match &self.matrices {
+            Some(m) => m.m[(i, i)],
+            None => self.mass_kn_s2_per_mm[i],
         }
     }
 

@@ -2,9 +2,9 @@
 //! one (`[structure]`, the building of any size, is `crate::config::structure`).
 
 use super::checks::{finite, non_negative, positive};
-use super::test::Integrator;
 use crate::error::InputError;
 use crate::numerics::integrators::Method;
+use crate::numerics::lti::Integrator;
 use serde::{Deserialize, Serialize};
 
 /// How the numerical substructure alone is stepped (the rig and the reference structure keep
@@ -161,5 +161,18 @@ impl SpecimenSection {
         positive("specimen.mass_kn_s2_per_mm", self.mass_kn_s2_per_mm)?;
         non_negative("specimen.damping_kn_s_per_mm", self.damping_kn_s_per_mm)?;
         positive("specimen.stiffness_kn_per_mm", self.stiffness_kn_per_mm)
+    }
+}
+
+/// The lead's low-pass is 0 (off) or a frequency below Nyquist.
+pub fn validate_lowpass(lowpass_hz: f64, fs_hz: f64) -> Result<(), InputError> {
+    if lowpass_hz.is_finite() && lowpass_hz >= 0.0 && lowpass_hz < fs_hz / 2.0 {
+        Ok(())
+    } else {
+        Err(InputError::invalid(
+            "substructure.coupling.lowpass_hz",
+            lowpass_hz,
+            format!("must be 0 (off) or in (0, fs/2 = {} Hz)", fs_hz / 2.0),
+        ))
     }
 }

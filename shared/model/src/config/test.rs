@@ -1,36 +1,12 @@
 //! `[test]`: sampling, integration, seed and run bounds.
 
 use super::checks::positive_at_most;
-use crate::ground_motion::MAX_RECORD_S;
 
 /// The highest tick rate, Hz: sixteen times the paper's 4096 Hz.
 pub const MAX_FS_HZ: f64 = 65_536.0;
 use crate::error::InputError;
+use crate::numerics::lti::Integrator;
 use serde::{Deserialize, Serialize};
-
-/// How each subsystem's continuous model is turned into a per-tick step.
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    Serialize,
-    Deserialize,
-    Default,
-    strum::EnumString,
-    strum::IntoStaticStr,
-    strum::VariantNames,
-)]
-#[serde(rename_all = "lowercase")]
-#[strum(serialize_all = "lowercase")]
-pub enum Integrator {
-    /// Fixed-step fourth-order Runge-Kutta with inputs held over the step (the paper's solver).
-    #[default]
-    Rk4,
-    /// Exact zero-order-hold discretisation.
-    Zoh,
-}
 
 /// Sampling, integration, seed and run bounds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -71,3 +47,7 @@ impl TestSection {
         Ok(())
     }
 }
+
+/// The longest record a test reads, s: a day, far beyond any earthquake's or any test's length, and
+/// a bound on the ticks a test can ask for.
+pub const MAX_RECORD_S: f64 = 86_400.0;

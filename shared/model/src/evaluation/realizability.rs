@@ -10,52 +10,8 @@
 //! x_c[k] - 2·x_c[k-1] + x_c[k-2], is what a servo-valve amplifier sees of noise and spikes: a smooth
 //! 8 Hz command of 4 mm has 6e-4 mm of it, white noise of rms σ has √6·σ.
 
-use crate::error::InputError;
+use crate::config::RealizabilitySection;
 use serde::{Deserialize, Serialize};
-
-/// `[realizability]`: what the verdict is measured against, beyond the D/A range of `[sensors.dac]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RealizabilitySection {
-    /// Start of the record's quiet tail, s (El Centro: 35); no tail figure when absent.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub quiet_tail_from_s: Option<f64>,
-    /// The actuator's force capacity, kN (the benchmark actuator's 8.9 kN).
-    pub actuator_capacity_kn: f64,
-}
-
-impl Default for RealizabilitySection {
-    fn default() -> Self {
-        RealizabilitySection {
-            quiet_tail_from_s: None,
-            actuator_capacity_kn: 8.9,
-        }
-    }
-}
-
-impl RealizabilitySection {
-    /// The tail's start is not negative and the capacity positive.
-    pub fn validate(&self) -> Result<(), InputError> {
-        if let Some(t) = self.quiet_tail_from_s
-            && !(t.is_finite() && t >= 0.0)
-        {
-            return Err(InputError::invalid(
-                "realizability.quiet_tail_from_s",
-                t,
-                "must be a time in s, 0 or more",
-            ));
-        }
-        let c = self.actuator_capacity_kn;
-        if !(c.is_finite() && c > 0.0) {
-            return Err(InputError::invalid(
-                "realizability.actuator_capacity_kn",
-                c,
-                "must be positive",
-            ));
-        }
-        Ok(())
-    }
-}
 
 /// The verdict and the figures behind it, as the summary holds them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -3,17 +3,10 @@
 pub mod columns;
 pub mod reading;
 
-use crate::config::AccelUnit;
+use crate::config::{AccelUnit, G_MM_S2, MAX_RECORD_S};
 use crate::error::InputError;
 use crate::ground_motion::columns::Column;
 use std::path::{Path, PathBuf};
-
-/// Standard gravity in mm/s².
-pub const G_MM_S2: f64 = 9806.65;
-
-/// The longest record a test reads, s: a day, far beyond any earthquake's or any test's length, and
-/// a bound on the ticks a test can ask for.
-pub const MAX_RECORD_S: f64 = 86_400.0;
 
 /// The range of peak ground accelerations, g, of the strong motions tests are run with; a peak
 /// outside it is warned about, not refused: a record in g read as m/s² peaks 9.8 times too low

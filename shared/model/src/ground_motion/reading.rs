@@ -7,66 +7,11 @@
 //! so its differences stay bounded. A record that does not start at rest is a step of the target force
 //! at tick 0; it is either tapered in or refused.
 
+use crate::config::{Interpolation, RecordReadingSection};
 use crate::error::InputError;
 use crate::ground_motion::Record;
 use crate::ground_motion::columns::Column;
-use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
-
-/// Interpolation between the record's samples.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Interpolation {
-    /// Straight lines between samples (the paper's reading).
-    #[default]
-    Linear,
-    /// A natural cubic spline through the samples (continuous second derivative).
-    CubicSpline,
-}
-
-impl Interpolation {
-    /// The name used in configs and summaries.
-    pub fn name(self) -> &'static str {
-        match self {
-            Interpolation::Linear => "linear",
-            Interpolation::CubicSpline => "cubic-spline",
-        }
-    }
-}
-
-/// `[ground_motion.reading]`: the interpolation and the taper at the record's start.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RecordReadingSection {
-    /// Interpolation onto the tick grid.
-    pub interpolation: Interpolation,
-    /// Length of a cosine (Hann) taper 0.5·(1 - cos(π t / T)) over the first T seconds, s (0: none).
-    pub taper_in_s: f64,
-}
-
-impl Default for RecordReadingSection {
-    fn default() -> Self {
-        RecordReadingSection {
-            interpolation: Interpolation::Linear,
-            taper_in_s: 0.0,
-        }
-    }
-}
-
-impl RecordReadingSection {
-    /// Checks the taper length.
-    pub fn validate(&self) -> Result<(), InputError> {
-        let t = self.taper_in_s;
-        if !(t.is_finite() && t >= 0.0) {
-            return Err(InputError::invalid(
-                "ground_motion.reading.taper_in_s",
-                t,
-                "must be a finite number of seconds, 0 or more",
-            ));
-        }
-        Ok(())
-    }
-}
 
 /// A record's first sample counts as at rest when it is within this fraction of the record's peak.
 pub const AT_REST_FRACTION: f64 = 1e-3;

@@ -2,7 +2,7 @@
 //! DOFs): the same step matrices, stepped in place with preallocated buffers, so a tick never
 //! allocates whatever the size.
 
-use crate::config::Integrator;
+use crate::numerics::lti::Integrator;
 use nalgebra::{DMatrix, DVector};
 
 /// Above this size products go through nalgebra's blocked kernel; at or below it they keep the

@@ -7,8 +7,8 @@
 //! - KR-α: state [x; ẋ; ẍ] (3n states), the acceleration carried from step to step, with ρ∞ the
 //!   spectral radius at infinite frequency (1: no numerical dissipation, 0: the most).
 
-use crate::config::Integrator;
 use crate::numerics::dense::DiscreteDyn;
+use crate::numerics::lti::Integrator;
 use nalgebra::DMatrix;
 
 /// How a second-order block (the numerical substructure) is stepped.

@@ -4,8 +4,32 @@
 //! x⁺ = (Σ₀⁴ (hA)ⁱ/i!) x + h (Σ₀³ (hA)ⁱ/(i+1)!) B u, so each block precomputes one step matrix
 //! and a tick is a matrix-vector product: no allocation, no branching.
 
-use crate::config::Integrator;
 use nalgebra::{DMatrix, SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+/// How each subsystem's continuous model is turned into a per-tick step.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Serialize,
+    Deserialize,
+    Default,
+    strum::EnumString,
+    strum::IntoStaticStr,
+    strum::VariantNames,
+)]
+#[serde(rename_all = "lowercase")]
+#[strum(serialize_all = "lowercase")]
+pub enum Integrator {
+    /// Fixed-step fourth-order Runge-Kutta with inputs held over the step (the paper's solver).
+    #[default]
+    Rk4,
+    /// Exact zero-order-hold discretisation.
+    Zoh,
+}
 
 /// A discretised block x⁺ = Φ x + Γ u with N states and M inputs.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,10 +1,9 @@
 //! The numerical tools every model steps with: fixed-step discretisation of linear blocks, the
-//! explicit integrators of the numerical substructure, modal form, filters, transfer functions.
+//! explicit integrators of the numerical substructure, linear blocks, filters, transfer functions.
 //!
 //! - [`lti`]: fixed-step discretisation of small blocks (RK4 with held inputs, exact ZOH);
 //!   [`dense`]: the same for blocks whose size is data.
 //! - [`integrators`]: the second-order explicit CR and KR-α steps.
-//! - [`modal`]: modal form and truncation of a structure.
 //! - [`block`]: one tick of a stage as a discrete linear block, composed into the closed loop.
 //! - [`filters`]: backward differences and Butterworth low-passes; [`transfer`]: transfer functions.
 //! - [`percentiles`]: percentiles as timing reports give them.
@@ -14,6 +13,5 @@ pub mod dense;
 pub mod filters;
 pub mod integrators;
 pub mod lti;
-pub mod modal;
 pub mod percentiles;
 pub mod transfer;

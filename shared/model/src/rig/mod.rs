@@ -20,36 +20,14 @@ pub mod sensors;
 
 mod ideal;
 mod servo_hydraulic;
-mod silva2020;
 
 pub use ideal::IdealRig;
 pub use servo_hydraulic::{
     RIG_STATES, RigModel, VirtualRig, actuator_against_spring, bare_actuator, paper_eq10,
 };
-pub use silva2020::{BenchmarkRig, IdealDisplacementRig};
 
 use crate::numerics::percentiles::Percentiles;
 use std::fmt;
-
-/// The simulated rig of a config's partition: the virtual servo-hydraulic rig with its spring
-/// (force-based) or the benchmark's plant (displacement-based).
-pub fn virtual_rig(c: &crate::config::Config) -> Box<dyn Rig> {
-    if c.partition.is_displacement() {
-        Box::new(BenchmarkRig::new(c))
-    } else {
-        Box::new(VirtualRig::new(c))
-    }
-}
-
-/// The perfect rig of a config's partition: the target force applied exactly (force-based) or the
-/// specimen at the command exactly (displacement-based).
-pub fn ideal_rig(c: &crate::config::Config) -> Box<dyn Rig> {
-    if c.partition.is_displacement() {
-        Box::new(IdealDisplacementRig::new(c))
-    } else {
-        Box::new(IdealRig::new(c))
-    }
-}
 
 /// What the rig's sensors read at a tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -98,6 +98,14 @@ pub struct Dac {
 }
 
 impl Dac {
+    /// The converter a `[sensors.dac]` section describes.
+    pub fn of_section(s: &crate::config::DacSection) -> Self {
+        match s.quantum_mm {
+            Some(q) => Dac::with_quantum(s.range_mm, q),
+            None => Dac::new(s.range_mm, s.bits),
+        }
+    }
+
     /// A converter over ±`range` with `bits` of resolution.
     pub fn new(range: f64, bits: u32) -> Self {
         Dac {

@@ -144,7 +144,7 @@ impl VirtualRig {
             state: SVector::zeros(),
             kc_true: c.spring.kc_true_kn_per_mm,
             sensors: Sensors::new(c),
-            dac: n.dac.enabled.then(|| n.dac.converter()),
+            dac: n.dac.enabled.then(|| Dac::of_section(&n.dac)),
         }
     }
 

@@ -8,8 +8,8 @@
 use super::plant::SI_TO_KN_MM;
 #[cfg(test)]
 use super::plant::Specimen;
+use crate::config::matrix_file;
 use crate::error::InputError;
-use crate::structure::matrix_file;
 use crate::structure::modes;
 use nalgebra::{DMatrix, DVector};
 use std::path::Path;

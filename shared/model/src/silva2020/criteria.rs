@@ -228,20 +228,6 @@ impl Criteria {
     }
 }
 
-impl BenchmarkSample {
-    /// The signals of one tick's sample: the measured displacement x_p against the target x_t, the
-    /// substructure's floors 2-3 and the reference's floors 1-3.
-    #[inline]
-    pub fn of(s: &crate::tick::virtual_test::Sample) -> Self {
-        BenchmarkSample {
-            measured: s.x_p,
-            target: s.x_t,
-            upper: s.floors,
-            reference: [s.x1_ref, s.floors_ref[0], s.floors_ref[1]],
-        }
-    }
-}
-
 /// J1-J9 accumulated one tick at a time; memory does not grow with the test.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CriteriaAccumulator {

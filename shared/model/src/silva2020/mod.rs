@@ -10,9 +10,11 @@
 pub mod cases;
 pub mod criteria;
 pub mod plant;
+mod rig;
 
 pub use cases::BuildingCase;
 #[cfg(test)]
 pub use cases::Partition;
 pub use criteria::{BenchmarkSample, Criteria, CriteriaAccumulator};
 pub use plant::{DisplacementPlant, PlantOutput, PlantParameters, Specimen};
+pub use rig::{BenchmarkRig, IdealDisplacementRig};

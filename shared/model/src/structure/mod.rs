@@ -1,12 +1,12 @@
 //! The reference structure: a building of any number of DOFs, from story arrays (a shear building)
 //! or from matrix files, with modal, Rayleigh or given damping (Sec 2.1, Table 1 for the paper).
 
-pub mod matrix_file;
+pub mod modal;
 
-use crate::config::{Damping, StructureSection};
 use crate::config::{Config, Integrator};
+use crate::config::{Damping, StructureSection};
 use crate::numerics::dense::{DiscreteDyn, mat_mul};
-use crate::numerics::modal::ModalModel;
+use crate::structure::modal::ModalModel;
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 
 /// Mass, damping and stiffness matrices of a structure relative to the ground, and its ground load.

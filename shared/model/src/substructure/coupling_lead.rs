@@ -7,7 +7,6 @@
 //! the structure's response, a few Hz, so a low-pass well above it removes the noise and the jumps
 //! and shifts the lead by a negligible fraction of a tick.
 
-use crate::error::InputError;
 use crate::numerics::filters::Butterworth4;
 
 /// f_t + L·Δf, Δf raw or through a 4th-order Butterworth low-pass.
@@ -73,22 +72,10 @@ impl CouplingLead {
     }
 }
 
-/// The lead's low-pass is 0 (off) or a frequency below Nyquist.
-pub fn validate_lowpass(lowpass_hz: f64, fs_hz: f64) -> Result<(), InputError> {
-    if lowpass_hz.is_finite() && lowpass_hz >= 0.0 && lowpass_hz < fs_hz / 2.0 {
-        Ok(())
-    } else {
-        Err(InputError::invalid(
-            "substructure.coupling.lowpass_hz",
-            lowpass_hz,
-            format!("must be 0 (off) or in (0, fs/2 = {} Hz)", fs_hz / 2.0),
-        ))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::validate_lowpass;
 
     #[test]
     fn no_lead_passes_the_force_and_raw_lead_extrapolates_linearly() {

@@ -6,8 +6,8 @@ pub mod coupling_lead;
 use crate::config::Config;
 use crate::numerics::dense::{DiscreteDyn, mat_mul};
 use crate::numerics::integrators::Method;
-use crate::numerics::modal::ModalModel;
 use crate::structure::Structure;
+use crate::structure::modal::ModalModel;
 use nalgebra::{DMatrix, DVector};
 
 /// The interface row of the reference equation of motion minus what the specimen provides:

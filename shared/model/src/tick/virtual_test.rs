@@ -7,9 +7,10 @@ use crate::error::InputError;
 use crate::evaluation::metrics::{Accumulator, Metrics, TickSignals};
 use crate::ground_motion::Record;
 use crate::ground_motion::reading::GroundMotion;
-use crate::rig::{Command, Rig, RigFault, virtual_rig};
+use crate::rig::{Command, Rig, RigFault};
 use crate::safety::Trip;
 use crate::tick::stages::{ControllerStage, PlantStage, SubstructureStage, TargetTick};
+use crate::tick::virtual_rig;
 
 /// One row of `samples.csv`: everything a tick produced.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -273,6 +274,20 @@ pub fn evaluate(samples: &[Sample], fs_hz: f64) -> Metrics {
     criteria.finish().metrics
 }
 
+impl Sample {
+    /// The benchmark's signals of this sample: the measured displacement x_p against the target
+    /// x_t, the substructure's floors 2-3 and the reference's floors 1-3.
+    #[inline]
+    pub fn benchmark(&self) -> crate::silva2020::BenchmarkSample {
+        crate::silva2020::BenchmarkSample {
+            measured: self.x_p,
+            target: self.x_t,
+            upper: self.floors,
+            reference: [self.x1_ref, self.floors_ref[0], self.floors_ref[1]],
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -386,9 +401,9 @@ mod tests {
         c.test.fs_hz = fs_hz;
         let ag = ground_motion(&c).unwrap();
         let rig = if ideal {
-            crate::rig::ideal_rig(&c)
+            crate::tick::ideal_rig(&c)
         } else {
-            crate::rig::virtual_rig(&c)
+            crate::tick::virtual_rig(&c)
         };
         run_on(&c, &ag, rig)
     }
@@ -396,7 +411,7 @@ mod tests {
     fn benchmark_criteria(r: &RunResult) -> crate::silva2020::Criteria {
         let mut acc = crate::silva2020::CriteriaAccumulator::new(r.fs_hz);
         for s in &r.samples {
-            acc.push(&crate::silva2020::BenchmarkSample::of(s));
+            acc.push(&s.benchmark());
         }
         acc.criteria()
     }

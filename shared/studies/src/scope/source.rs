@@ -3,7 +3,7 @@
 //! where the last read stopped. Nothing here talks to the daemons: a slow or absent scope costs them
 //! nothing.
 
-use rths_results::samples::{SAMPLES_HEADER_15, samples_columns};
+use rths_results::columns::{SAMPLES_HEADER_15, samples_columns};
 use rths_runtime::ipc::{Role, TelemetryMsg};
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -368,7 +368,7 @@ impl Daemons {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rths_results::samples::SAMPLES_HEADER;
+    use rths_results::columns::SAMPLES_HEADER;
 
     #[test]
     fn a_single_tick_spike_survives_decimation() {

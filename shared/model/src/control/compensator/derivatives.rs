@@ -7,47 +7,8 @@
 //! fc^(n+1/2). The term a3·x⃛_t is 3 % of the command at the structure's 8 Hz, so its low-pass's lag
 //! (2.6/(2π fc) s) costs little tracking; the lower orders carry the lead and are best left raw.
 
-use crate::error::InputError;
+use crate::config::DerivativesSection;
 use crate::numerics::filters::{BackwardDifferences, Butterworth4};
-use serde::{Deserialize, Serialize};
-
-/// `[compensator.derivatives]`: the low-pass in front of each derivative order of x_t.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DerivativesSection {
-    /// Cut-off of the 4th-order Butterworth before the 1st, 2nd and 3rd backward difference, Hz
-    /// (0: the raw difference, the paper's).
-    pub lowpass_hz: [f64; 3],
-}
-
-impl Default for DerivativesSection {
-    fn default() -> Self {
-        DerivativesSection {
-            lowpass_hz: [0.0; 3],
-        }
-    }
-}
-
-impl DerivativesSection {
-    /// Whether any order is filtered.
-    pub fn filtered(&self) -> bool {
-        self.lowpass_hz.iter().any(|&f| f > 0.0)
-    }
-
-    /// Each cut-off is 0 or positive and below the Nyquist frequency.
-    pub fn validate(&self, fs_hz: f64) -> Result<(), InputError> {
-        for (i, &f) in self.lowpass_hz.iter().enumerate() {
-            if !(f.is_finite() && f >= 0.0 && f < fs_hz / 2.0) {
-                return Err(InputError::invalid(
-                    format!("compensator.derivatives.lowpass_hz[{i}]"),
-                    f,
-                    format!("must be 0 (off) or in (0, fs/2 = {} Hz)", fs_hz / 2.0),
-                ));
-            }
-        }
-        Ok(())
-    }
-}
 
 /// [x, ẋ, ẍ, x⃛] of the target, each order by raw or low-passed backward differences.
 #[derive(Debug, Clone)]

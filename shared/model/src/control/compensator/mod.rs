@@ -9,7 +9,7 @@ pub mod derivatives;
 mod iff;
 
 pub use ambc::Ambc;
-pub use derivatives::{DerivativesSection, TargetDerivatives};
+pub use derivatives::TargetDerivatives;
 pub use iff::Iff;
 
 use crate::config::{CompensatorKind, Config};

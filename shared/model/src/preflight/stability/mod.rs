@@ -11,9 +11,10 @@ mod predict;
 pub use predict::{Margins, Mode, Part, Prediction, predict, predict_with, radius_at, verdict_at};
 
 use crate::config::{Config, RigKind};
-use crate::numerics::block::LinearBlock;
 use crate::control::Controller;
-use crate::rig::{BenchmarkRig, IdealDisplacementRig, IdealRig, VirtualRig};
+use crate::numerics::block::LinearBlock;
+use crate::rig::{IdealRig, VirtualRig};
+use crate::silva2020::{BenchmarkRig, IdealDisplacementRig};
 use crate::structure::Structure;
 use crate::substructure::{DisplacementSubstructure, NumericalSubstructure};
 use nalgebra::{DMatrix, DVector};
@@ -108,7 +109,7 @@ pub fn modal_substructure(
     f: f64,
 ) -> LinearBlock {
     let ns = split.with_stiffness(f);
-    let modal = crate::numerics::modal::ModalModel::with_modes(
+    let modal = crate::structure::modal::ModalModel::with_modes(
         &(omega * f.sqrt()),
         shapes,
         kept,
@@ -275,8 +276,8 @@ mod tests {
     fn mismatch(c: &Config, ticks: usize) -> f64 {
         let map = LoopMap::close(&Stages::of_config(c), 0.0);
         let rig = match c.rig.kind {
-            RigKind::Ideal => crate::rig::ideal_rig(c),
-            _ => crate::rig::virtual_rig(c),
+            RigKind::Ideal => crate::tick::ideal_rig(c),
+            _ => crate::tick::virtual_rig(c),
         };
         let mut test = VirtualTest::with_rig(c, rig);
         let mut z = DVector::zeros(map.states());

@@ -130,7 +130,7 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         std::fs::write(dir.join("summary.json"), json + "\n").map_err(ToolError::io(what()))?;
         tracing::info!(
             dir = %dir.display(),
-            peak_rss_mib = ?rths_runtime::daemon::peak_rss_mib(),
+            peak_rss_mib = ?rths_runtime::report::peak_rss_mib(),
             "results written"
         );
     }

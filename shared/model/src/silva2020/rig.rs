@@ -8,9 +8,9 @@
 //! default; the benchmark measures none and the numerical substructure does not use it) as `v_e`, and
 //! the force transducer's reading of the actuator force on the specimen as `f_m`.
 
-use super::{Command, Measurement, Reading, Rig, RigFault};
 use crate::config::Config;
 use crate::rig::sensors::{Dac, Sensors};
+use crate::rig::{Command, Measurement, Reading, Rig, RigFault};
 use crate::silva2020::{DisplacementPlant, PlantParameters, Specimen};
 
 impl PlantParameters {
@@ -83,7 +83,11 @@ impl BenchmarkRig {
         BenchmarkRig {
             plant: DisplacementPlant::new(p, c.dt(), c.test.integrator),
             sensors: Sensors::new(c),
-            converter: c.sensors.dac.enabled.then(|| c.sensors.dac.converter()),
+            converter: c
+                .sensors
+                .dac
+                .enabled
+                .then(|| Dac::of_section(&c.sensors.dac)),
         }
     }
 }

@@ -137,12 +137,18 @@ fn eigenvalues(phi: &DMatrix<f64>) -> Vec<Complex<f64>> {
     }
 }
 
+/// The eigenvalue of largest modulus (0 for none); among equal radii the one with the higher
+/// frequency (of conjugates, the positive one).
+fn top(eig: &[Complex<f64>]) -> Complex<f64> {
+    eig.iter()
+        .copied()
+        .max_by(|a, b| a.norm().total_cmp(&b.norm()).then(a.im.total_cmp(&b.im)))
+        .unwrap_or(Complex::new(0.0, 0.0))
+}
+
 /// The spectral radius of the one-tick map (0 for no states).
 fn radius(phi: &DMatrix<f64>) -> f64 {
-    eigenvalues(phi)
-        .iter()
-        .map(|l| l.norm())
-        .fold(0.0, f64::max)
+    top(&eigenvalues(phi)).norm()
 }
 
 /// The right eigenvector of `phi` for its eigenvalue `lambda` (of `phiᵀ` for the left one), by
@@ -197,17 +203,9 @@ fn block(phi: &DMatrix<f64>, (at, len): (usize, usize)) -> DMatrix<f64> {
     phi.view((at, at), (len, len)).into_owned()
 }
 
-/// The least stable mode of a closed loop, located.
-fn least_stable(map: &LoopMap, substructure: &DMatrix<f64>, fs: f64) -> (f64, Mode) {
-    let eig = eigenvalues(&map.phi);
-    let top = eig
-        .iter()
-        .copied()
-        .max_by(|a, b| {
-            // Among equal radii, the one with the higher frequency (conjugates: the positive one).
-            a.norm().total_cmp(&b.norm()).then(a.im.total_cmp(&b.im))
-        })
-        .unwrap_or(Complex::new(0.0, 0.0));
+/// The least stable mode of a closed loop, located: `eig` its map's eigenvalues.
+fn least_stable(map: &LoopMap, eig: &[Complex<f64>], substructure: &DMatrix<f64>, fs: f64) -> Mode {
+    let top = top(eig);
     let rho = top.norm();
     let v = eigenvector(&map.phi, top, false);
     let w = eigenvector(&map.phi, top, true);
@@ -247,68 +245,120 @@ fn least_stable(map: &LoopMap, substructure: &DMatrix<f64>, fs: f64) -> (f64, Mo
             numerical_mode_hz = Some(p.arg() * fs / (2.0 * std::f64::consts::PI));
         }
     }
-    (
-        rho,
-        Mode {
-            radius: rho,
-            frequency_hz,
-            rate_per_s: rho.ln() * fs,
-            part,
-            shares: sh,
-            numerical_mode,
-            numerical_mode_hz,
-        },
-    )
+    Mode {
+        radius: rho,
+        frequency_hz,
+        rate_per_s: rho.ln() * fs,
+        part,
+        shares: sh,
+        numerical_mode,
+        numerical_mode_hz,
+    }
 }
 
-/// One margin's search: the spectral radius at a parameter, where it starts, the steps to
-/// bracket the edge, and whether it is wanted.
-type Search<'a> = (&'a (dyn Fn(f64) -> f64 + Sync), f64, &'a [f64], bool);
+/// One margin's search: the loop's eigenvalues at a parameter, the nominal point's parameter, the
+/// steps to bracket the edge from it, and whether it is wanted.
+type Search<'a> = (
+    &'a (dyn Fn(f64) -> Vec<Complex<f64>> + Sync),
+    f64,
+    &'a [f64],
+    bool,
+);
+
+/// One point of a search: the parameter, the value regula falsi interpolates, and ln ρ there.
+#[derive(Clone, Copy)]
+struct Point {
+    p: f64,
+    h: f64,
+    g: f64,
+}
 
 /// The nearest parameter value from `start` along `steps` (factors or delays) where the loop's
-/// spectral radius crosses 1: the first step across brackets it, then regula falsi (Illinois) on
-/// ln ρ to a relative width of `tol`; `rho(p)` gives the spectral radius at p.
-fn edge(rho: &dyn Fn(f64) -> f64, start: f64, steps: &[f64], tol: f64) -> Option<f64> {
-    let g = |p: f64| rho(p).ln();
-    let mut a = (start, g(start));
+/// spectral radius crosses 1: the first step across brackets it, then regula falsi (Illinois) to a
+/// relative width of `tol`; `spectrum(p)` gives the loop's eigenvalues at p, `at_start` those at
+/// `start` (the nominal point's, already known).
+fn edge(
+    spectrum: &dyn Fn(f64) -> Vec<Complex<f64>>,
+    (start, at_start): (f64, &[Complex<f64>]),
+    steps: &[f64],
+    tol: f64,
+) -> Option<f64> {
+    let mut a = (start, at_start.to_vec());
     for &p in steps {
-        let b = (p, g(p));
-        if (a.1 < 0.0) != (b.1 < 0.0) {
-            return Some(illinois(&g, a, b, tol));
+        let b = (p, spectrum(p));
+        if (top(&a.1).norm() < 1.0) != (top(&b.1).norm() < 1.0) {
+            return Some(illinois(spectrum, a, b, tol));
         }
         a = b;
     }
     None
 }
 
-/// Regula falsi with the Illinois modification on a bracket (a, g(a)), (b, g(b)) of a sign change.
-fn illinois(g: &dyn Fn(f64) -> f64, mut a: (f64, f64), mut b: (f64, f64), tol: f64) -> f64 {
+/// Regula falsi with the Illinois modification on a bracket of the edge, each end given with its
+/// eigenvalues. On the unstable side it interpolates ln ρ; on the stable side ln |λ| of the mode
+/// nearest to the one that is unstable at the bracket's unstable end: ρ there is mostly another
+/// mode's, flat in the parameter until the crossing one overtakes it, which would stall the
+/// interpolation at that end. Both are negative on the stable side, so the bracket is the same.
+fn illinois(
+    spectrum: &dyn Fn(f64) -> Vec<Complex<f64>>,
+    a: (f64, Vec<Complex<f64>>),
+    b: (f64, Vec<Complex<f64>>),
+    tol: f64,
+) -> f64 {
+    let ln_rho = |e: &[Complex<f64>]| top(e).norm().ln();
+    let crossing = |e: &[Complex<f64>], unstable: Complex<f64>| {
+        e.iter()
+            .map(|l| ((l - unstable).norm(), l.norm().ln()))
+            .min_by(|x, y| x.0.total_cmp(&y.0))
+            .map(|(_, h)| h)
+    };
+    // The unstable end's least stable mode: the one that crosses.
+    let mut unstable = if ln_rho(&a.1) < 0.0 {
+        top(&b.1)
+    } else {
+        top(&a.1)
+    };
+    let point = |p: f64, e: &[Complex<f64>], unstable: Complex<f64>| {
+        let g = ln_rho(e);
+        let h = if g < 0.0 {
+            crossing(e, unstable).unwrap_or(g)
+        } else {
+            g
+        };
+        Point { p, h, g }
+    };
+    let mut a = point(a.0, &a.1, unstable);
+    let mut b = point(b.0, &b.1, unstable);
     let mut side = 0i8;
     for _ in 0..30 {
-        if (b.0 - a.0).abs() <= tol * a.0.abs().max(b.0.abs()).max(1e-3) {
+        if (b.p - a.p).abs() <= tol * a.p.abs().max(b.p.abs()).max(1e-3) {
             break;
         }
-        let p = (a.0 * b.1 - b.0 * a.1) / (b.1 - a.1);
-        let gp = g(p);
-        if (gp < 0.0) == (b.1 < 0.0) {
-            b = (p, gp);
+        let p = (a.p * b.h - b.p * a.h) / (b.h - a.h);
+        let e = spectrum(p);
+        if ln_rho(&e) >= 0.0 {
+            unstable = top(&e);
+        }
+        let x = point(p, &e, unstable);
+        if (x.g < 0.0) == (b.g < 0.0) {
+            b = x;
             if side == -1 {
-                a.1 /= 2.0;
+                a.h /= 2.0;
             }
             side = -1;
         } else {
-            a = (p, gp);
+            a = x;
             if side == 1 {
-                b.1 /= 2.0;
+                b.h /= 2.0;
             }
             side = 1;
         }
     }
-    let (ga, gb) = (a.1.abs(), b.1.abs());
-    if ga + gb > 0.0 {
-        (a.0 * gb + b.0 * ga) / (ga + gb)
+    let (ha, hb) = (a.h.abs(), b.h.abs());
+    if ha + hb > 0.0 {
+        (a.p * hb + b.p * ha) / (ha + hb)
     } else {
-        0.5 * (a.0 + b.0)
+        0.5 * (a.p + b.p)
     }
 }
 
@@ -343,7 +393,8 @@ fn prediction(c: &Config, controller: &Controller, with_margins: bool) -> Predic
         controller: controller.linear(),
     };
     let map = LoopMap::close(&stages, 0.0);
-    let (rho, mode) = least_stable(&map, &stages.substructure.phi, fs);
+    let nominal = eigenvalues(&map.phi);
+    let rho = top(&nominal).norm();
     let up = [1.5, 3.0, 16.0];
     let down = [0.67, 0.33, 0.0625];
     let by_spring = |f: f64| {
@@ -353,20 +404,21 @@ fn prediction(c: &Config, controller: &Controller, with_margins: bool) -> Predic
             rig: super::rig_of(&cf),
             ..stages.clone()
         };
-        radius(&LoopMap::close(&s, 0.0).phi)
+        eigenvalues(&LoopMap::close(&s, 0.0).phi)
     };
     let by_stiffness = |f: f64| {
         let s = Stages {
             substructure: scaled.at(f),
             ..stages.clone()
         };
-        radius(&LoopMap::close(&s, 0.0).phi)
+        eigenvalues(&LoopMap::close(&s, 0.0).phi)
     };
-    let by_delay = |d: f64| radius(&LoopMap::close(&stages, d).phi);
+    let by_delay = |d: f64| eigenvalues(&LoopMap::close(&stages, d).phi);
     let spring_matters = with_margins
         && !c.partition.is_displacement()
         && c.rig.kind != crate::config::RigKind::Ideal;
-    // Five independent searches, on as many threads as the machine gives.
+    // Five independent searches from the nominal point (factor 1, no delay), on threads of their
+    // own beside the nominal mode's location.
     let searches: [Search; 5] = [
         (&by_spring, 1.0, &up, spring_matters),
         (&by_spring, 1.0, &down, spring_matters),
@@ -379,17 +431,20 @@ fn prediction(c: &Config, controller: &Controller, with_margins: bool) -> Predic
             with_margins && rho < 1.0,
         ),
     ];
-    let found: Vec<Option<f64>> = std::thread::scope(|scope| {
+    let (mode, found) = std::thread::scope(|scope| {
         let handles: Vec<_> = searches
             .iter()
             .map(|&(f, start, steps, on)| {
-                scope.spawn(move || if on { edge(f, start, steps, TOL) } else { None })
+                let nominal = &nominal;
+                on.then(|| scope.spawn(move || edge(f, (start, nominal), steps, TOL)))
             })
             .collect();
-        handles
+        let mode = least_stable(&map, &nominal, &stages.substructure.phi, fs);
+        let found: Vec<Option<f64>> = handles
             .into_iter()
-            .map(|h| h.join().unwrap_or(None))
-            .collect()
+            .map(|h| h.and_then(|h| h.join().unwrap_or(None)))
+            .collect();
+        (mode, found)
     });
     let margins = with_margins.then_some(Margins {
         spring_factor_above: found[0],

@@ -123,8 +123,55 @@ impl Prediction {
     }
 }
 
-/// The eigenvalues of a square matrix.
+/// The eigenvalues of a square matrix, group by group where its states fall into groups that do
+/// not act on one another (a decoupled modal substructure: its 2 × 2 blocks, not one dense problem
+/// of hundreds of states).
 fn eigenvalues(phi: &DMatrix<f64>) -> Vec<Complex<f64>> {
+    let groups = independent_groups(phi);
+    if groups.len() <= 1 {
+        return dense_eigenvalues(phi);
+    }
+    groups
+        .iter()
+        .flat_map(|g| dense_eigenvalues(&phi.select_rows(g).select_columns(g)))
+        .collect()
+}
+
+/// The states of `phi` split into groups with no entry between any two (the connected components
+/// of its sparsity pattern), each ascending; one group when everything is coupled.
+fn independent_groups(phi: &DMatrix<f64>) -> Vec<Vec<usize>> {
+    let n = phi.nrows();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for c in 0..n {
+        for r in 0..n {
+            if r != c && phi[(r, c)] != 0.0 {
+                let (a, b) = (root(&mut parent, r), root(&mut parent, c));
+                parent[a.max(b)] = a.min(b);
+            }
+        }
+    }
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut slot = vec![usize::MAX; n];
+    for i in 0..n {
+        let r = root(&mut parent, i);
+        if slot[r] == usize::MAX {
+            slot[r] = groups.len();
+            groups.push(Vec::new());
+        }
+        groups[slot[r]].push(i);
+    }
+    groups
+}
+
+/// The eigenvalues of a square matrix as one dense problem.
+fn dense_eigenvalues(phi: &DMatrix<f64>) -> Vec<Complex<f64>> {
     let n = phi.nrows();
     if n == 0 {
         return Vec::new();

@@ -199,30 +199,34 @@ fn radius(phi: &DMatrix<f64>) -> f64 {
 }
 
 /// The right eigenvector of `phi` for its eigenvalue `lambda` (of `phiᵀ` for the left one), by
-/// inverse iteration.
+/// inverse iteration (faer's blocked LU: nalgebra's took a tenth of the prediction at 400 states).
 fn eigenvector(phi: &DMatrix<f64>, lambda: Complex<f64>, left: bool) -> DVector<Complex<f64>> {
+    use faer::linalg::solvers::Solve;
     let n = phi.nrows();
     let shift = lambda * (1.0 + 1e-10) + Complex::new(1e-14, 1e-14);
-    let m = DMatrix::from_fn(n, n, |r, c| {
+    let m = faer::Mat::<Complex<f64>>::from_fn(n, n, |r, c| {
         let v = Complex::new(if left { phi[(c, r)] } else { phi[(r, c)] }, 0.0);
         if r == c { v - shift } else { v }
     });
-    let lu = m.lu();
-    let mut v = DVector::from_element(n, Complex::new(1.0, 0.0));
+    let lu = m.partial_piv_lu();
+    let mut v = faer::Mat::<Complex<f64>>::from_fn(n, 1, |_, _| Complex::new(1.0, 0.0));
     for _ in 0..3 {
-        match lu.solve(&v) {
-            Some(w) if w.iter().all(|x| x.re.is_finite() && x.im.is_finite()) => {
-                let norm = w.norm();
-                v = if norm > 0.0 {
-                    w / Complex::new(norm, 0.0)
-                } else {
-                    w
-                };
-            }
-            _ => break,
+        let w = lu.solve(&v);
+        if !w
+            .col(0)
+            .iter()
+            .all(|x| x.re.is_finite() && x.im.is_finite())
+        {
+            break;
         }
+        let norm = w.norm_l2();
+        v = if norm > 0.0 {
+            w * faer::Scale(Complex::new(1.0 / norm, 0.0))
+        } else {
+            w
+        };
     }
-    v
+    DVector::from_fn(n, |r, _| v[(r, 0)])
 }
 
 /// The participation of each part of the layout in a mode: Σ |wᵢ vᵢ| over the part's states, w and

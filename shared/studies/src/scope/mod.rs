@@ -8,7 +8,9 @@
 //!
 //! - [`source`]: the telemetry and the run directory followed as it grows.
 //! - [`server`]: the HTTP server, the page and its server-sent events.
+//! - [`cpu`]: keeping the scope off the daemons' CPU.
 
+pub mod cpu;
 pub mod server;
 pub mod source;
 
@@ -16,7 +18,8 @@ use rths_model::safety::TestState;
 use rths_runtime::buckets::{BUCKETS, Buckets};
 use rths_runtime::ipc::{Receiver, Role, TELEMETRY, TelemetryMsg, node};
 use serde_json::{Value, json};
-use source::{CHANNELS, Daemons, Run, Series, check_run_dir, newest_run};
+use source::{CHANNELS, Daemons, Run, Series, check_run_dir, locked_run, newest_run};
+use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime};
@@ -32,6 +35,10 @@ pub struct ScopeArgs {
     pub ipc_prefix: String,
     /// Address to listen on, host:port.
     pub listen: String,
+    /// Connections served at once (more get 503).
+    pub max_clients: usize,
+    /// Other names the scope answers as (the `Host` of a request), `name` or `name:port`.
+    pub allow_hosts: Vec<String>,
 }
 
 /// Why the scope could not start: bad input (exit 2) or anything else (exit 1).
@@ -65,6 +72,54 @@ pub struct Scope {
     pub daemons: Daemons,
     /// A problem reading the run directory, shown on the page.
     pub error: Option<String>,
+    /// The CPUs the scope started with, and what it did about the daemons' CPU.
+    pub cpus: Cpus,
+}
+
+/// The scope's CPUs: those it started with, and those it runs on now, off the daemons' CPU.
+#[derive(Debug, Clone, Default)]
+pub struct Cpus {
+    /// The CPUs the scope may run on at its start.
+    pub start: BTreeSet<usize>,
+    /// The daemons' CPU as the followed run's config.toml names it.
+    pub daemons: Option<usize>,
+    /// The CPUs it runs on now (the start's, less the daemons').
+    pub now: BTreeSet<usize>,
+    /// Why it could not keep off the daemons' CPU.
+    pub warning: Option<String>,
+}
+
+impl Cpus {
+    /// Keeps the scope's threads off `daemons_cpu` (none: back to the CPUs it started with).
+    fn follow(&mut self, daemons_cpu: Option<usize>) {
+        if daemons_cpu == self.daemons && !self.now.is_empty() {
+            return;
+        }
+        self.daemons = daemons_cpu;
+        self.warning = None;
+        match cpu::avoid(&self.start, daemons_cpu) {
+            cpu::Avoid::Nothing => {
+                if self.now != self.start {
+                    cpu::restrict(&self.start);
+                }
+                self.now = self.start.clone();
+            }
+            cpu::Avoid::Done(now) => self.now = now,
+            cpu::Avoid::Cannot(why) => {
+                eprintln!("warning: {why}");
+                self.warning = Some(why);
+                self.now = cpu::allowed();
+            }
+        }
+    }
+}
+
+/// The CPU the daemons of a run are pinned to, from its config.toml (`[realtime] cpu`).
+fn daemons_cpu(run: &std::path::Path) -> Option<usize> {
+    rths_model::config::Config::load(&run.join("config.toml"))
+        .ok()?
+        .realtime
+        .cpu
 }
 
 /// Where a page is in the streams: generation, fine, coarse and sync points it has.
@@ -107,8 +162,9 @@ impl Cursor {
     }
 }
 
+/// The points of `s` from index `from` of its stream (points dropped from its front are gone).
 fn slice(s: &Series, from: usize) -> Value {
-    let from = from.min(s.len());
+    let from = from.saturating_sub(s.base).min(s.len());
     json!({
         "t": &s.t[from..],
         "cols": s.cols.iter().map(|c| &c[from..]).collect::<Vec<_>>(),
@@ -163,6 +219,17 @@ impl Scope {
             "channels": CHANNELS,
         });
         let summary = self.run.as_ref().and_then(|r| r.summary.as_ref());
+        // One source for the header's state and the daemons table: the telemetry while the
+        // daemons speak, or when they fell silent with no summary to say how the test ended;
+        // else the summary.
+        let from_telemetry = use_telemetry
+            && (live || summary.is_none())
+            && self.daemons.latest.iter().any(Option::is_some);
+        out["source"] = match (from_telemetry, summary) {
+            (true, _) => json!("telemetry"),
+            (false, Some(_)) => json!("summary"),
+            (false, None) => Value::Null,
+        };
         let status = match (&self.run, live, summary) {
             (_, true, _) => "test running".to_string(),
             (Some(_), false, Some(s)) => format!(
@@ -173,7 +240,7 @@ impl Scope {
                     .unwrap_or("?")
             ),
             (Some(_), false, None) if self.fixed => "no test writing to this run directory".into(),
-            (Some(_), false, None) => "the test has stopped".into(),
+            (Some(_), false, None) => "the test has stopped (its daemons fell silent)".into(),
             (None, _, _) => format!("no test running on bench {}; waiting for one", self.prefix),
         };
         out["status"] = json!(status);
@@ -186,19 +253,21 @@ impl Scope {
             // A new page gets the last seconds of the fine points (an even index: pairs stay whole).
             let fine_from = if fresh {
                 let cut = run.last_t - RECENT_S;
-                run.fine.t.partition_point(|&t| t < cut) & !1
+                run.fine.base + (run.fine.t.partition_point(|&t| t < cut) & !1)
             } else {
                 c.fine
             };
             out["run"] = json!(run.dir.display().to_string());
+            out["a_start"] = json!(run.a_start);
+            out["skimmed"] = json!(run.skimmed);
             out["rows"] = json!(run.rows);
             out["last_t"] = json!(run.last_t);
             out["fine"] = slice(&run.fine, fine_from);
             out["coarse"] = slice(&run.coarse, c.coarse);
             out["sync"] = slice(&run.sync, c.sync);
-            next.fine = run.fine.len();
-            next.coarse = run.coarse.len();
-            next.sync = run.sync.len();
+            next.fine = run.fine.end();
+            next.coarse = run.coarse.end();
+            next.sync = run.sync.end();
             if let Some(s) = summary {
                 out["summary"] = json!({
                     "stop_reason": s["stop_reason"],
@@ -231,18 +300,26 @@ impl Scope {
             _ => None,
         };
         out["tick"] = json!(tick);
-        let state = if live || (use_telemetry && summary.is_none()) {
-            self.daemons.latest.iter().flatten().next().map(|_| {
-                let m = self.daemons.latest[Role::PlantSim as usize]
-                    .or(self.daemons.latest[Role::Controller as usize])
-                    .or(self.daemons.latest[Role::NumericalSubstructure as usize]);
-                TestState::from_code(m.map_or(0, |(m, _)| m.state)).name()
-            })
+        // The clock's state (plant-sim's row of the table), else the first daemon heard.
+        let state = if from_telemetry {
+            [
+                Role::PlantSim,
+                Role::Controller,
+                Role::NumericalSubstructure,
+            ]
+            .iter()
+            .find_map(|&r| self.daemons.latest[r as usize])
+            .map(|(m, _)| TestState::from_code(m.state).name())
         } else {
             summary.and_then(|s| s["test_state"].as_str())
         };
         out["state"] = json!(state);
-        if use_telemetry {
+        out["cpus"] = json!({
+            "scope": self.cpus.now,
+            "daemons": self.cpus.daemons,
+            "warning": self.cpus.warning,
+        });
+        if from_telemetry {
             out["daemons"] = Value::Array(
                 Role::ALL
                     .iter()
@@ -276,9 +353,11 @@ impl Scope {
         }
         if !self.fixed && self.daemons.live(now) {
             let since = SystemTime::now() - FRESH;
-            if let Some(dir) = newest_run(runs, since)
+            // The run the bench's lock names (wherever --out put it), else the newest under runs/.
+            if let Some(dir) = locked_run(&self.prefix, since).or_else(|| newest_run(runs, since))
                 && self.run.as_ref().is_none_or(|r| r.dir != dir)
             {
+                self.cpus.follow(daemons_cpu(&dir));
                 self.run = Some(Run::new(dir));
                 self.generation += 1;
                 self.error = None;
@@ -288,6 +367,10 @@ impl Scope {
             match run.poll() {
                 Ok(_) => {}
                 Err(e) => self.error = Some(e),
+            }
+            if run.take_reshaped() {
+                // The whole-test points were thinned: pages take them afresh.
+                self.generation += 1;
             }
         }
     }
@@ -305,6 +388,15 @@ pub fn run(args: &ScopeArgs) -> Result<(), ScopeError> {
             args.listen
         ))
     })?;
+    // Before any thread starts, so that all inherit it: the scope yields to everything else.
+    if !cpu::lower_priority() {
+        eprintln!("warning: the scope could not lower its priority (nice)");
+    }
+    let mut cpus = Cpus {
+        start: cpu::allowed(),
+        ..Cpus::default()
+    };
+    cpus.now = cpus.start.clone();
     let scope = Arc::new(Mutex::new(Scope {
         prefix: args.ipc_prefix.clone(),
         fixed: args.run.is_some(),
@@ -312,18 +404,30 @@ pub fn run(args: &ScopeArgs) -> Result<(), ScopeError> {
         generation: 1,
         daemons: Daemons::default(),
         error: None,
+        cpus,
     }));
-    let _server = server::serve(addr, scope.clone()).map_err(ScopeError::Input)?;
+    let options = server::Options {
+        max_clients: args.max_clients,
+        allow_hosts: args.allow_hosts.clone(),
+    };
+    let server = server::serve(addr, scope.clone(), options).map_err(ScopeError::Input)?;
+    let addr = server.addr;
     let node = node("scope", &args.ipc_prefix).map_err(|e| ScopeError::Other(e.to_string()))?;
     let rx: Receiver<TelemetryMsg> =
         Receiver::open(&node, TELEMETRY).map_err(|e| ScopeError::Other(e.to_string()))?;
     if !addr.ip().is_loopback() {
         eprintln!(
             "warning: the scope listens on {addr}, reachable from other hosts; it is read-only but \
-             shows the test to anyone who can connect"
+             shows the test to anyone who can connect (a browser must name it as {addr}, or as a \
+             name given with --allow-host)"
         );
     }
+    // The address bound, with the port the system chose for port 0.
     eprintln!("rths scope: http://{addr}/ (Ctrl-C to quit)");
+    if let Some(dir) = &args.run {
+        let c = daemons_cpu(dir);
+        lock(&scope).cpus.follow(c);
+    }
     let mut msgs = Vec::with_capacity(64);
     loop {
         msgs.clear();
@@ -331,12 +435,13 @@ pub fn run(args: &ScopeArgs) -> Result<(), ScopeError> {
             msgs.push(m);
         }
         let now = Instant::now();
-        scope
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .poll(&msgs, &args.runs, now);
+        lock(&scope).poll(&msgs, &args.runs, now);
         std::thread::sleep(POLL);
     }
+}
+
+fn lock(scope: &Mutex<Scope>) -> std::sync::MutexGuard<'_, Scope> {
+    scope.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 #[cfg(test)]
@@ -365,10 +470,68 @@ mod tests {
             generation: 1,
             daemons: Daemons::default(),
             error: None,
+            cpus: Cpus::default(),
         };
         let (v, _) = s.event(None, Instant::now());
         assert_eq!(v["live"], false);
         assert!(v["status"].as_str().unwrap().contains("no test running"));
         assert!(v["tick"].is_null());
+    }
+
+    /// A test that ended with its summary while plant-sim's last message still said "running":
+    /// the header and the daemons table both tell the summary, and both the telemetry while the
+    /// daemons speak.
+    #[test]
+    fn the_header_and_the_table_tell_one_source() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(
+            dir.path().join("samples.csv"),
+            format!("{}\n", rths_model::output::SAMPLES_HEADER),
+        )
+        .unwrap();
+        std::fs::write(
+            dir.path().join("summary.json"),
+            r#"{"stop_reason":"stopped","test_state":"done","ticks":158261}"#,
+        )
+        .unwrap();
+        let mut run = Run::new(dir.path().to_path_buf());
+        run.poll().unwrap();
+        let t0 = Instant::now();
+        let mut s = Scope {
+            prefix: "bench_".into(),
+            fixed: false,
+            run: Some(run),
+            generation: 1,
+            daemons: Daemons::default(),
+            error: None,
+            cpus: Cpus::default(),
+        };
+        s.daemons.update(
+            TelemetryMsg {
+                role: Role::PlantSim as u32,
+                state: TestState::Running as u32,
+                tick: 158_260,
+                ticks_total: 168_674,
+                fs_hz: 4096.0,
+                ..TelemetryMsg::default()
+            },
+            t0,
+        );
+        let (live, _) = s.event(None, t0 + Duration::from_millis(100));
+        assert_eq!(live["source"], "telemetry");
+        assert_eq!(live["state"], "running");
+        assert_eq!(
+            live["daemons"][0]["state"], "running",
+            "{}",
+            live["daemons"]
+        );
+        let (after, _) = s.event(None, t0 + Duration::from_secs(5));
+        assert!(after["status"].as_str().unwrap().starts_with("finished"));
+        assert_eq!(after["source"], "summary");
+        assert_eq!(after["state"], "done");
+        assert!(
+            after["daemons"].is_null(),
+            "no stale telemetry beside the summary"
+        );
     }
 }

@@ -41,12 +41,18 @@ function drawMisses(u) {
   ctx.restore();
 }
 
+// uPlot draws the series in order, the last on top: a target goes after its measurement, dashed
+// and wider, so that where they coincide both show (the measured line through the dash's gaps);
+// f_t − f_m likewise goes dashed over x_t − x_p.
 const STRIPS = [
-  { title: "Displacement (mm): target x_t, measured x_p", series: [["x_t", COLORS.target, [5, 3]], ["x_p", COLORS.measured]] },
-  { title: "Force (kN): target f_t, measured f_m", series: [["f_t", COLORS.target, [5, 3]], ["f_m", COLORS.measured]] },
+  { title: "Displacement (mm): measured x_p, target x_t (dashed)", series: [["x_p", COLORS.measured], ["x_t", COLORS.target, [6, 4], null, 1.8]] },
+  { title: "Force (kN): measured f_m, target f_t (dashed)", series: [["f_m", COLORS.measured], ["f_t", COLORS.target, [6, 4], null, 1.8]] },
   { title: "Command x_c (mm)", series: [["x_c", COLORS.command]] },
-  { title: "Tracking error: x_t − x_p (mm, left), f_t − f_m (kN, right)", series: [["e_x", COLORS.ex, null, "mm"], ["e_f", COLORS.ef, null, "kN"]] },
-  { title: "Compensator parameters a0 … a3", series: [["a0", COLORS.a[0]], ["a1", COLORS.a[1]], ["a2", COLORS.a[2]], ["a3", COLORS.a[3]]] },
+  { title: "Tracking error: x_t − x_p (mm, left), f_t − f_m (kN, right, dashed)", series: [["e_x", COLORS.ex, null, "mm"], ["e_f", COLORS.ef, [6, 4], "kN", 1.6]] },
+  // The parameters differ by decades: each as its change from its first value, as rths plot does
+  // (the server sends them so; one that starts at 0 is sent raw).
+  { title: "Compensator parameters a0 … a3: change from the start (%)", params: true,
+    series: [["a0", COLORS.a[0]], ["a1", COLORS.a[1]], ["a2", COLORS.a[2]], ["a3", COLORS.a[3]]] },
 ];
 
 const strips = [];
@@ -58,8 +64,8 @@ function stripOpts(def, title, el, isRecent) {
   const axes = [{ label: "test time (s)", size: 36, stroke: AXIS }];
   const seenScales = [];
   const series = [{ label: "t (s)" }];
-  for (const [name, stroke, dash, scale] of def.series) {
-    const s = { label: name, stroke, width: 1.2, scale: scale || "y", points: { show: false } };
+  for (const [name, stroke, dash, scale, w] of def.series) {
+    const s = { label: name, stroke, width: w || 1.2, scale: scale || "y", points: { show: false } };
     if (dash) s.dash = dash;
     series.push(s);
     if (!seenScales.includes(s.scale)) {
@@ -80,11 +86,33 @@ function buildStrips() {
     a.className = b.className = "chart";
     box.append(a, b);
     const empty = [[], ...def.series.map(() => [])];
-    strips.push({
+    const s = {
       def,
       recent: new uPlot(stripOpts(def, def.title + " — last 10 s", a, true), empty, a),
       whole: new uPlot(stripOpts(def, def.title + " — whole test", b, false), empty, b),
-    });
+    };
+    strips.push(s);
+    // What uPlot was given, in its drawing order, for a reader of the page (and its tests).
+    for (const [el, u] of [[a, s.recent], [b, s.whole]]) {
+      el.dataset.strip = def.series.map(([n]) => n).join(",");
+      el.dataset.order = u.series.slice(1).map(x => x.label).join(",");
+      el.dataset.dashed = u.series.slice(1).filter(x => x.dash).map(x => x.label).join(",");
+      el.dataset.title = u.root.querySelector(".u-title").textContent;
+    }
+  }
+}
+
+// The parameters' first values, under the charts' titles (the traces are changes from them).
+function paramTitles(aStart) {
+  if (!aStart) return;
+  const text = aStart.map((a, i) => `a${i} ${a === 0 ? "raw (starts at 0)" : "from " + Number(a).toPrecision(4)}`).join(", ");
+  for (const s of strips) {
+    if (!s.def.params) continue;
+    for (const [u, tail] of [[s.recent, " — last 10 s"], [s.whole, " — whole test"]]) {
+      const t = u.root.querySelector(".u-title");
+      t.textContent = `${s.def.title}${tail}: ${text}`;
+      u.root.parentElement.dataset.title = t.textContent;
+    }
   }
 }
 
@@ -219,11 +247,21 @@ function trimRecent() {
   if (k > 0) { recent.t.splice(0, k); recent.cols.forEach(c => c.splice(0, k)); }
 }
 
+// Each series' lowest and highest value as drawn, "lo,hi" (for a reader of the page).
+function spreads(el, u) {
+  u.series.slice(1).forEach((s, i) => {
+    let lo = Infinity, hi = -Infinity;
+    for (const v of u.data[i + 1]) if (v !== null && isFinite(v)) { lo = Math.min(lo, v); hi = Math.max(hi, v); }
+    el.dataset["range_" + s.label] = isFinite(lo) ? `${lo},${hi}` : "";
+  });
+}
+
 function drawStrips() {
   for (const s of strips) {
     const idx = s.def.series.map(([name]) => ch(name));
     s.recent.setData([recent.t, ...idx.map(i => recent.cols[i] || [])]);
     s.whole.setData([whole.t, ...idx.map(i => whole.cols[i] || [])]);
+    if (s.def.params) spreads(s.whole.root.parentElement, s.whole);
   }
   for (const { def, u } of syncCharts) u.setData([null, [sync.cols[def.x], sync.cols[def.y]]]);
   statusEl.dataset.pointsRecent = String(recent.t.length);
@@ -270,7 +308,7 @@ function drawDaemons(ev) {
       const p = d.wake_us ? `${fmt(d.wake_us[0])} / ${fmt(d.wake_us[1])} / ${fmt(d.wake_us[3])}` : "";
       const r = d.ring_us ? `${fmt(d.ring_us[0])} / ${fmt(d.ring_us[1])} / ${fmt(d.ring_us[3])}` : "";
       const j = d.running_pct ? `${fmt(d.running_pct[0], 3)} / ${fmt(d.running_pct[1], 3)}` : "";
-      rows += `<tr data-role="${d.name}" data-tick="${d.tick}"><td>${d.name}${stale}</td><td>${d.state}</td><td>${d.tick} / ${d.ticks_total}</td>` +
+      rows += `<tr data-role="${d.name}" data-state="${d.state}" data-tick="${d.tick}"><td>${d.name}${stale}</td><td>${d.state}</td><td>${d.tick} / ${d.ticks_total}</td>` +
         `<td>${fmt(d.compute_us[0], 2)} / ${fmt(d.compute_us[1], 2)}</td><td>${d.late_ticks ?? ""}</td><td>${d.skipped_ticks ?? ""}</td>` +
         `<td>${d.max_consecutive_misses ?? ""}</td><td>${p}</td><td>${r}</td><td>${j}</td></tr>`;
     }
@@ -279,7 +317,7 @@ function drawDaemons(ev) {
     for (const name of ["plant-sim", "numerical-substructure", "controller"]) {
       const c = s.compute_us && s.compute_us[name];
       const clock = name === "plant-sim";
-      rows += `<tr data-role="${name}"><td>${name}</td><td>${s.test_state ?? "–"}</td><td>${s.ticks}</td>` +
+      rows += `<tr data-role="${name}" data-state="${s.test_state ?? ""}"><td>${name}</td><td>${s.test_state ?? "–"}</td><td>${s.ticks}</td>` +
         `<td>p50 ${c ? fmt(c.p50, 2) : "–"} / max ${c ? fmt(c.max, 2) : "–"}</td><td>${clock ? s.late_ticks ?? "–" : ""}</td>` +
         `<td>${clock ? s.skipped_ticks ?? "–" : ""}</td><td>${clock ? s.max_consecutive_misses ?? "–" : ""}</td>` +
         `<td>${clock ? pc(s.wake_us) : ""}</td><td>${clock ? pc(s.ring_us) : ""}</td><td>${name === "controller" ? fmt(s.j2_pct, 3) + " / " + fmt(s.a2_pct, 3) : ""}</td></tr>`;
@@ -306,9 +344,11 @@ function onEvent(ev) {
   if (now - lastHistDraw >= 1000 || ev.reset) {
     lastHistDraw = now;
     drawHists(ev.hist);
-    drawDaemons(ev);
   }
+  // With every event, as the header's state: both come from the same source (ev.source).
+  drawDaemons(ev);
   drawStates(ev.state, ev.summary);
+  paramTitles(ev.a_start);
   let text = ev.status;
   if (ev.tick !== null && ev.tick !== undefined) {
     const fs = ev.fs_hz || (ev.summary && ev.summary.fs_hz) || 4096;
@@ -321,6 +361,7 @@ function onEvent(ev) {
   statusEl.dataset.live = String(!!ev.live);
   statusEl.dataset.tick = ev.tick === null || ev.tick === undefined ? "" : String(ev.tick);
   statusEl.dataset.state = ev.state || "";
+  statusEl.dataset.source = ev.source || "";
   statusEl.dataset.events = String(events);
   document.getElementById("run").textContent = ev.run ? ev.run : "";
 }

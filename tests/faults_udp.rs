@@ -687,3 +687,97 @@ fn a_udp_rig_with_no_target_says_what_it_waits_for_and_who_did_not_answer() {
         assert!(!printed.contains(word), "{word} printed: {printed}");
     }
 }
+
+/// `rths rig-server --once` and `rths simulate --rig udp` on a config naming `key`: both refuse
+/// it before anything moves (exit 2, one line naming the file); returns the server's line.
+fn key_refused(dir: &Path, key: &Path) -> String {
+    // Written unchecked: loading it is what is refused.
+    let mut c = common::paper();
+    c.rig.udp.key_file = Some(key.to_path_buf());
+    let cfg = common::write_config(dir, "bad-key.toml", &c);
+    let mut texts = Vec::new();
+    for args in [
+        vec![
+            "rig-server".to_string(),
+            "--once".into(),
+            "--listen".into(),
+            format!("127.0.0.1:{}", common::free_udp_port()),
+        ],
+        vec![
+            "simulate".into(),
+            "--rig".into(),
+            "udp".into(),
+            "--duration".into(),
+            "1".into(),
+        ],
+    ] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_rths"))
+            .args(&args)
+            .args(["--config", &cfg])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // A FIFO opened for reading would block for ever: a hang fails here, not the suite.
+        let (code, _) = common::wait_within(&mut child, Duration::from_secs(30), "rths");
+        let mut text = String::new();
+        child
+            .stderr
+            .take()
+            .unwrap()
+            .read_to_string(&mut text)
+            .unwrap();
+        assert_eq!(code, Some(2), "{args:?}: {text}");
+        assert!(
+            text.contains(key.to_str().unwrap()) && text.contains("rig.udp.key_file"),
+            "{text}"
+        );
+        assert_eq!(text.trim().lines().count(), 1, "one line: {text}");
+        texts.push(text);
+    }
+    texts.swap_remove(0)
+}
+
+#[test]
+fn a_key_file_that_is_a_fifo_huge_or_another_users_is_refused_by_host_and_server() {
+    use std::os::unix::fs::MetadataExt;
+    let dir = tempfile::tempdir().unwrap();
+    // A FIFO: refused at once, never opened for a blocking read.
+    let fifo = dir.path().join("fifo.key");
+    let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    std::fs::set_permissions(&fifo, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let text = key_refused(dir.path(), &fifo);
+    assert!(text.contains("not a regular file"), "{text}");
+    // 1 GiB (sparse): refused by its size, not read.
+    let huge = dir.path().join("huge.key");
+    std::fs::File::create(&huge)
+        .unwrap()
+        .set_len(1 << 30)
+        .unwrap();
+    std::fs::set_permissions(&huge, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let text = key_refused(dir.path(), &huge);
+    assert!(
+        text.contains("1073741824 bytes") && text.contains("at most 4096"),
+        "{text}"
+    );
+    // Another user's key, through a symlink: that user could arm and drive the rig.
+    let euid = std::fs::metadata("/proc/self").unwrap().uid();
+    let theirs = if euid == 0 {
+        // Root can make a file of another user's: nobody's, 0600.
+        let p = dir.path().join("theirs.key");
+        std::fs::write(&p, [7u8; 32]).unwrap();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
+        std::os::unix::fs::chown(&p, Some(65_534), Some(65_534)).unwrap();
+        p
+    } else {
+        // Anyone else can read a file of root's.
+        Path::new("/etc/passwd").to_path_buf()
+    };
+    let owner = std::fs::metadata(&theirs).unwrap().uid();
+    assert_ne!(owner, euid);
+    let link = dir.path().join("link.key");
+    std::os::unix::fs::symlink(&theirs, &link).unwrap();
+    let text = key_refused(dir.path(), &link);
+    assert!(text.contains(&format!("owned by uid {owner}")), "{text}");
+}

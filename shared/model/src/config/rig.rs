@@ -115,7 +115,8 @@ pub struct UdpSection {
     /// Longest wait for the target to answer the arming, ms.
     pub arm_timeout_ms: f64,
     /// The link's shared key (the file's bytes, at least 16), relative to the config; without it
-    /// datagrams carry the session id but no keyed MAC. The file must be readable by its owner only.
+    /// datagrams carry the session id but no keyed MAC. The file must be a regular file of at most
+    /// 4 KiB, owned by the user running the process and readable by that user only.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub key_file: Option<PathBuf>,
 }
@@ -173,10 +174,14 @@ impl UdpSection {
 /// Shortest shared key accepted, bytes.
 pub const MIN_KEY_LEN: usize = 16;
 
+/// Longest key file accepted, bytes: a key is tens of bytes, and nothing bigger is read.
+pub const MAX_KEY_FILE_BYTES: u64 = 4096;
+
 impl UdpSection {
-    /// The shared key of the link, read from `key_file`: refused when the file is readable or
-    /// writable by group or others (a key others can read authenticates nobody) or shorter than
-    /// [`MIN_KEY_LEN`] bytes. `None` without a key file.
+    /// The shared key of the link, read from `key_file`: refused unless it is a regular file of at
+    /// most [`MAX_KEY_FILE_BYTES`] owned by the user running the process and readable or writable
+    /// by nobody else (a key others can read authenticates nobody), and at least [`MIN_KEY_LEN`]
+    /// bytes long. `None` without a key file.
     pub fn read_key(&self) -> Result<Option<Vec<u8>>, InputError> {
         let Some(path) = &self.key_file else {
             return Ok(None);
@@ -185,27 +190,85 @@ impl UdpSection {
     }
 }
 
-/// The bytes of a key file, refused unless only its owner can read it.
+/// The effective user id of this process: who the key file must belong to.
+fn effective_uid() -> u32 {
+    // SAFETY: geteuid takes nothing, cannot fail and touches no memory of ours.
+    unsafe { libc::geteuid() }
+}
+
+/// The bytes of a key file, refused unless it is a small regular file of this process's user that
+/// only that user can read.
 pub fn read_key_file(path: &Path) -> Result<Vec<u8>, InputError> {
-    use std::os::unix::fs::PermissionsExt;
+    read_key_file_as(path, effective_uid())
+}
+
+/// [`read_key_file`] for a process whose effective user id is `euid`.
+fn read_key_file_as(path: &Path, euid: u32) -> Result<Vec<u8>, InputError> {
+    use std::io::Read;
+    use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};
     let io = |e: std::io::Error| InputError::Io {
         path: path.to_path_buf(),
         message: e.to_string(),
     };
-    let mode = std::fs::metadata(path).map_err(io)?.permissions().mode() & 0o777;
-    if mode & 0o077 != 0 {
-        return Err(InputError::invalid(
+    let refuse = |what: String, why: &str| {
+        InputError::invalid(
             "rig.udp.key_file",
-            format!("{} (mode {mode:o})", path.display()),
+            format!("{} ({what})", path.display()),
+            why,
+        )
+    };
+    // Non-blocking, so that a FIFO (or a device) named as the key cannot hang the open; a symlink is
+    // followed, and what is checked below is the file it leads to, as opened.
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK | libc::O_NOCTTY)
+        .open(path)
+        .map_err(io)?;
+    let meta = file.metadata().map_err(io)?;
+    if !meta.is_file() {
+        return Err(refuse(
+            "not a regular file".into(),
+            "must be a regular file (a FIFO, device or directory is no key)",
+        ));
+    }
+    if meta.uid() != euid {
+        // Another user's key is that user's to use: whoever owns it can arm and drive the rig.
+        return Err(refuse(
+            format!(
+                "owned by uid {}, this process runs as uid {euid}",
+                meta.uid()
+            ),
+            "must belong to the user running the daemon (chown it, or make a key of your own)",
+        ));
+    }
+    let mode = meta.permissions().mode() & 0o777;
+    if mode & 0o077 != 0 {
+        return Err(refuse(
+            format!("mode {mode:o}"),
             "must be readable by its owner only (chmod 600)",
         ));
     }
-    let key = std::fs::read(path).map_err(io)?;
+    if meta.len() > MAX_KEY_FILE_BYTES {
+        return Err(refuse(
+            format!("{} bytes", meta.len()),
+            &format!("must hold at most {MAX_KEY_FILE_BYTES} bytes (a key is 32)"),
+        ));
+    }
+    // Bounded whatever the file does after the check (it may grow).
+    let mut key = Vec::new();
+    file.take(MAX_KEY_FILE_BYTES + 1)
+        .read_to_end(&mut key)
+        .map_err(io)?;
+    if key.len() as u64 > MAX_KEY_FILE_BYTES {
+        return Err(refuse(
+            format!("more than {MAX_KEY_FILE_BYTES} bytes"),
+            &format!("must hold at most {MAX_KEY_FILE_BYTES} bytes (a key is 32)"),
+        ));
+    }
     if key.len() < MIN_KEY_LEN {
-        return Err(InputError::invalid(
-            "rig.udp.key_file",
-            format!("{} ({} bytes)", path.display(), key.len()),
-            format!("must hold at least {MIN_KEY_LEN} bytes (head -c 32 /dev/urandom > FILE)"),
+        return Err(refuse(
+            format!("{} bytes", key.len()),
+            &format!("must hold at least {MIN_KEY_LEN} bytes (head -c 32 /dev/urandom > FILE)"),
         ));
     }
     Ok(key)
@@ -241,5 +304,37 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("absent.key"), "{e}");
+    }
+
+    #[test]
+    fn a_key_file_must_be_a_small_regular_file_of_the_user_running_the_process() {
+        use std::os::unix::fs::MetadataExt;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rig.key");
+        std::fs::write(&path, [7u8; 32]).unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+        let owner = std::fs::metadata(&path).unwrap().uid();
+        // Through a symlink: the target is what counts, and here it is the owner's own.
+        let link = dir.path().join("link.key");
+        std::os::unix::fs::symlink(&path, &link).unwrap();
+        assert_eq!(read_key_file_as(&link, owner).unwrap(), vec![7u8; 32]);
+        // Seen by a process of another user, the same file (direct or through the link) is refused.
+        for p in [&path, &link] {
+            let e = read_key_file_as(p, owner + 1).unwrap_err().to_string();
+            assert!(
+                e.contains(&format!("owned by uid {owner}")) && e.contains("rig.udp.key_file"),
+                "{e}"
+            );
+        }
+        // Larger than a key file can be: refused before it is read.
+        std::fs::write(&path, vec![7u8; MAX_KEY_FILE_BYTES as usize + 1]).unwrap();
+        let e = read_key_file_as(&path, owner).unwrap_err().to_string();
+        assert!(
+            e.contains("4097 bytes") && e.contains("at most 4096"),
+            "{e}"
+        );
+        // A directory is no key.
+        let e = read_key_file_as(dir.path(), owner).unwrap_err().to_string();
+        assert!(e.contains("not a regular file"), "{e}");
     }
 }

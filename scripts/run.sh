@@ -193,7 +193,10 @@ if [ ! -f "$out/summary.json" ] && { [ -f "$out/samples.csv" ] || [ -f "$out/sam
    && [ -n "$first_failed" ]; then
   # The config as run (with the command line's overrides) when the controller got to write it.
   as_run=(--config "$config"); [ -f "$out/config.toml" ] && as_run=()
-  "$bin/rths" recover "$out" "${as_run[@]}" --reason "$first_failed failed first (exit $first_code)" || true
+  # What only this script saw: who failed first, its code, how the controller itself ended.
+  "$bin/rths" recover "$out" "${as_run[@]}" --reason "$first_failed failed first (exit $first_code)" \
+    --culprit "$first_failed" --exit-code "$first_code" \
+    ${codes[controller]:+--controller-exit "${codes[controller]}"} || true
 fi
 if [ -f "$out/summary.json" ]; then
   "$bin/rths" summary "$out"

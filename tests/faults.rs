@@ -139,6 +139,17 @@ fn kill_9_under_run_sh_is_named_and_the_summary_is_rebuilt() {
         if role == "controller" {
             assert_eq!(s["recovered"], true, "rebuilt by run.sh: {s}");
             assert_eq!(s["ticks"].as_u64(), Some(rows(&out)));
+            // What run.sh saw, not a code of recover's own.
+            assert_eq!(s["exit_code"], 137, "{s}");
+            assert_eq!(s["culprit"], "controller", "{s}");
+            let r = &s["recovery"];
+            assert_eq!(r["controller_end"], "killed by signal 9 (exit 137)", "{s}");
+            let commanded = r["rig_commanded_ticks"].as_u64().unwrap();
+            assert_eq!(r["rows_lost"].as_u64(), Some(commanded - rows(&out)), "{s}");
+            assert_eq!(
+                json(&out.join("plant-sim.json"))["clock"]["commanded_ticks"].as_u64(),
+                Some(commanded)
+            );
         }
     }
     // A new run right after the crashes needs no clean-up.

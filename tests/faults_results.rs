@@ -425,6 +425,18 @@ fn a_summary_says_one_thing_about_how_the_test_ended() {
     );
     assert_eq!(s["status"], "incomplete", "{s}");
     agrees(&s);
+    // Nobody told recover how the controller ended: it says so, and makes up no code or culprit.
+    assert!(s["exit_code"].is_null() && s["culprit"].is_null(), "{s}");
+    let r = &s["recovery"];
+    assert_eq!(r["controller_end"], "unknown", "{s}");
+    // The rows kept against what plant-sim applied: the rest died with the controller's memory.
+    let commanded = json(&out.join("plant-sim.json"))["clock"]["commanded_ticks"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(r["rows_kept"].as_u64(), Some(kept), "{s}");
+    assert_eq!(r["rig_commanded_ticks"].as_u64(), Some(commanded), "{s}");
+    assert_eq!(r["rows_lost"].as_u64(), Some(commanded - kept), "{s}");
+    assert!(commanded >= kept, "{commanded} commanded, {kept} rows");
     let said = rths(&["summary", out.to_str().unwrap()]);
     assert!(
         String::from_utf8_lossy(&said.stdout).contains(&format!("{kept} of {planned} ticks")),
@@ -469,4 +481,70 @@ fn recover_refuses_a_completed_run_and_never_drops_what_its_summary_said() {
     assert_eq!(after["snr_db"], before["snr_db"]);
     assert_eq!(after["git_commit"], before["git_commit"]);
     agrees(&after);
+}
+
+#[test]
+fn recover_cuts_a_torn_last_row_says_how_many_bytes_and_rebuilds_the_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_config(dir.path(), 1.0);
+    let out = dir.path().join("torn");
+    let o = rths(&["simulate", "--config", &cfg, "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let samples = out.join("samples.csv");
+    let whole = std::fs::read(&samples).unwrap();
+    let rows_whole = rows(&out);
+    // The last row written part-way, as by a controller killed mid-write: 37 bytes short.
+    let torn = &whole[..whole.len() - 37];
+    std::fs::write(&samples, torn).unwrap();
+    std::fs::remove_file(out.join("summary.json")).unwrap();
+    let o = rths(&[
+        "recover",
+        out.to_str().unwrap(),
+        "--config",
+        &cfg,
+        "--reason",
+        "torn",
+    ]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let last_row = whole[..whole.len() - 1]
+        .iter()
+        .rposition(|&b| b == b'\n')
+        .unwrap()
+        + 1;
+    let dropped = torn.len() - last_row;
+    assert!(
+        err.contains(&format!("{dropped} bytes cut"))
+            && err.contains(&format!("{} whole rows", rows_whole - 1)),
+        "{err}"
+    );
+    // The file now ends on its last whole row, and the summary is over exactly those rows.
+    assert_eq!(std::fs::read(&samples).unwrap(), whole[..last_row]);
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["ticks"].as_u64(), Some(rows_whole - 1), "{s}");
+    assert_eq!(
+        s["recovery"]["torn_bytes_dropped"].as_u64(),
+        Some(dropped as u64)
+    );
+    assert!(
+        s["incomplete_reason"]
+            .as_str()
+            .unwrap()
+            .contains(&format!("torn last row of {dropped} bytes cut")),
+        "{s}"
+    );
+    // A second recovery finds nothing torn.
+    let o = rths(&[
+        "recover",
+        out.to_str().unwrap(),
+        "--config",
+        &cfg,
+        "--reason",
+        "again",
+    ]);
+    assert!(
+        o.status.success() && !stderr(&o).contains("torn"),
+        "{}",
+        stderr(&o)
+    );
 }

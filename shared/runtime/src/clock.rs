@@ -333,6 +333,8 @@ fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<()
     };
     // How the last tick's command was applied, told with the next measurement.
     let mut late_code = late::ON_TIME;
+    // Ticks up to the last one the controller commanded (holds after it do not count).
+    let mut commanded: u64 = 0;
     let mut k: u64 = 0;
     while k < ticks {
         let (t_slot, t_wake) = schedule.wake(&mut timing);
@@ -374,6 +376,7 @@ fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<()
                     end.trip = Some(t);
                     break;
                 }
+                commanded = k + 1;
                 ports.out.tick(k, compute_measure + (now_ns() - t0_apply));
                 timing.ring.record_ns(t_closed - t_slot);
                 timing.round_trip.record_ns(t_closed - header.sent_ns);
@@ -470,6 +473,7 @@ fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<()
         rig_round_trip_us: plant.rig().round_trip_us(),
         rig_refused_datagrams: plant.rig().refused_datagrams(),
         wall_time_s: wall,
+        commanded_ticks: Some(commanded),
     });
     // The report is on disk before the stop goes round, so the controller can merge it; one that
     // cannot be written (a full disk) fails plant-sim after the stop went round.

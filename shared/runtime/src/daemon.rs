@@ -802,6 +802,10 @@ pub struct ClockReport {
     pub rig_refused_datagrams: Option<u64>,
     /// Wall time from the first tick to the last, s.
     pub wall_time_s: f64,
+    /// Ticks up to and including the last whose command came from the controller (not a hold):
+    /// what a rebuilt summary compares the rows kept with.
+    #[serde(default)]
+    pub commanded_ticks: Option<u64>,
 }
 
 /// The loop state every daemon keeps: its compute-time histogram and allocation baseline.

@@ -65,6 +65,53 @@ pub struct RealtimeSummary {
     /// Whether the summary was rebuilt by `rths recover`.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub recovered: bool,
+    /// What `rths recover` found: the rows kept against the ticks the rig applied, a torn row cut,
+    /// how the controller ended.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recovery: Option<Recovery>,
+}
+
+/// What a rebuilt summary knows of the samples the controller took with it when it died.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Recovery {
+    /// Whole rows in the samples file: the ticks the rebuilt criteria are over.
+    pub rows_kept: u64,
+    /// Bytes of a torn last row cut from `samples.csv` (a row the controller was writing when it
+    /// died; the rows before it are whole).
+    pub torn_bytes_dropped: u64,
+    /// Ticks whose command from the controller the rig applied, from plant-sim's report (none
+    /// without the report).
+    #[serde(default)]
+    pub rig_commanded_ticks: Option<u64>,
+    /// Ticks the rig applied whose row is not in the file: their samples were still in the
+    /// controller's memory (its ring, and the writer's time between drains, 20 ms) when it died.
+    #[serde(default)]
+    pub rows_lost: Option<u64>,
+    /// How the controller ended, as its launcher saw it ("killed by signal 9 (exit 137)", "exit 1"),
+    /// or "unknown" when nobody told `rths recover`.
+    pub controller_end: String,
+}
+
+/// What the launcher of a run knows of how it ended, for `rths recover`.
+#[derive(Debug, Clone, Default)]
+pub struct RecoverFacts {
+    /// Why the run is incomplete, in words.
+    pub reason: String,
+    /// The daemon that failed first, if known.
+    pub culprit: Option<Role>,
+    /// The run's exit code (run.sh's), if known.
+    pub exit_code: Option<u8>,
+    /// The controller's own exit status as a shell reports it (128 + n: killed by signal n).
+    pub controller_exit: Option<u8>,
+}
+
+/// How [`recover_summary`] went.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recovered {
+    /// What the summary says of the recovery.
+    pub recovery: Recovery,
+    /// Planned ticks of the test.
+    pub ticks_planned: usize,
 }
 
 /// The clock's timing in a summary (plant-sim's [`ClockReport`] without what the summary has already).
@@ -336,6 +383,7 @@ pub fn realtime_summary(
         kernel: kernel.into(),
         missing_reports: Vec::new(),
         recovered: false,
+        recovery: None,
     };
     for role in Role::ALL {
         let Some(report) = read_report(dir, role) else {
@@ -364,13 +412,48 @@ pub fn realtime_summary(
     s
 }
 
+/// Cuts a CSV samples file back to its last whole row (a controller killed mid-write leaves a
+/// torn one); returns the bytes dropped. A Parquet file is left as it is (its reader keeps the whole
+/// row groups).
+fn cut_torn_row(path: &Path) -> Result<u64, DaemonError> {
+    if rths_model::output::is_parquet(path) {
+        return Ok(0);
+    }
+    let what = || format!("cut the torn last row of {}", path.display());
+    let before = std::fs::metadata(path)
+        .map_err(DaemonError::io(what()))?
+        .len();
+    rths_model::output::truncate_csv_to_whole_rows(path).map_err(DaemonError::io(what()))?;
+    let after = std::fs::metadata(path)
+        .map_err(DaemonError::io(what()))?
+        .len();
+    Ok(before - after)
+}
+
+/// How the controller ended, in words, from its exit status as a shell reports it.
+fn controller_end(status: Option<u8>) -> String {
+    match status {
+        None => "unknown".into(),
+        Some(s) if s > 128 => format!("killed by signal {} (exit {s})", s - 128),
+        Some(s) => format!("exit {s}"),
+    }
+}
+
 /// Rebuilds `summary.json` for a run whose controller died before writing it: the criteria over the
-/// samples that reached `samples.csv` (or `samples.parquet`: its whole row groups), the reports that exist, marked incomplete with `reason`.
-/// What an earlier summary of the run said and the samples cannot (the SNR needs the noise-free
-/// force, the commit the binaries were built from) is kept. Returns the number of samples recovered.
-pub fn recover_summary(dir: &Path, config: &Config, reason: &str) -> Result<usize, DaemonError> {
+/// samples that reached `samples.csv` (cut back to its last whole row first) or `samples.parquet`
+/// (its whole row groups), the reports that exist, marked incomplete with `facts.reason`; the
+/// culprit and exit code the launcher gives (none, not a guess, without them), and the ticks the
+/// rig applied that have no row. What an earlier summary of the run said and the samples cannot
+/// (the SNR needs the noise-free force, the commit the binaries were built from) is kept.
+pub fn recover_summary(
+    dir: &Path,
+    config: &Config,
+    facts: &RecoverFacts,
+) -> Result<Recovered, DaemonError> {
+    let file = samples_file(dir);
+    let torn = cut_torn_row(&file)?;
     let mut sink = SampleSink::new(config, None);
-    for_each_sample(&samples_file(dir), |s| {
+    for_each_sample(&file, |s| {
         let _ = sink.push(s); // writing to no file cannot fail
     })
     .map_err(|e| DaemonError::Io {
@@ -392,7 +475,30 @@ pub fn recover_summary(dir: &Path, config: &Config, reason: &str) -> Result<usiz
         "unknown",
     )
     .with_outcome(&RunOutcome::Recovered);
-    s.incomplete_reason = Some(format!("{reason}; {n} of {total} ticks recorded"));
+    // Only what the launcher saw: a code made up here would contradict run.sh's.
+    s.culprit = facts.culprit;
+    s.exit_code = facts.exit_code;
+    let commanded = read_report(dir, Role::PlantSim)
+        .map(|r| r.clock.and_then(|c| c.commanded_ticks).unwrap_or(r.ticks));
+    let recovery = Recovery {
+        rows_kept: n as u64,
+        torn_bytes_dropped: torn,
+        rig_commanded_ticks: commanded,
+        rows_lost: commanded.map(|m| m.saturating_sub(n as u64)),
+        controller_end: controller_end(facts.controller_exit),
+    };
+    let mut reason = format!("{}; {n} of {total} ticks recorded", facts.reason);
+    if let (Some(m), Some(lost)) = (recovery.rig_commanded_ticks, recovery.rows_lost) {
+        reason += &format!(
+            "; the rig applied {m} commanded ticks, {lost} of them without a row (in the \
+             controller's memory when it died)"
+        );
+    }
+    if torn > 0 {
+        reason += &format!("; a torn last row of {torn} bytes cut");
+    }
+    s.incomplete_reason = Some(reason);
+    s.recovery = Some(recovery.clone());
     if !dir.join("config.toml").exists() {
         std::fs::write(dir.join("config.toml"), config.to_toml())
             .map_err(DaemonError::io("write config.toml"))?;
@@ -420,7 +526,10 @@ pub fn recover_summary(dir: &Path, config: &Config, reason: &str) -> Result<usiz
         }
     }
     write_json(&path, &value)?;
-    Ok(n)
+    Ok(Recovered {
+        recovery,
+        ticks_planned: total,
+    })
 }
 
 #[cfg(test)]

@@ -208,6 +208,24 @@ pub fn describe_run(dir: &Path) -> Result<String, String> {
     if let Some(state) = r.test_state {
         let _ = writeln!(s, "  test state: {}", state.name());
     }
+    if let Some(rec) = &r.recovery {
+        let _ = writeln!(
+            s,
+            "  recovered: {} rows kept{}{}; the controller: {}",
+            rec.rows_kept,
+            match (rec.rig_commanded_ticks, rec.rows_lost) {
+                (Some(m), Some(lost)) =>
+                    format!(", the rig applied {m} commanded ticks ({lost} without a row)"),
+                _ => String::new(),
+            },
+            if rec.torn_bytes_dropped > 0 {
+                format!(", a torn row of {} bytes cut", rec.torn_bytes_dropped)
+            } else {
+                String::new()
+            },
+            rec.controller_end
+        );
+    }
     if !r.complete {
         let _ = writeln!(
             s,

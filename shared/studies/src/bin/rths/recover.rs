@@ -2,6 +2,8 @@
 
 use crate::error::ToolError;
 use rths_model::config::Config;
+use rths_runtime::ipc::Role;
+use rths_runtime::run_dir::RecoverFacts;
 use std::path::PathBuf;
 
 /// The options of `rths recover`.
@@ -15,6 +17,15 @@ pub struct Args {
     /// Why the run is incomplete (put into the summary).
     #[arg(long)]
     reason: String,
+    /// The daemon that failed first, as the launcher saw it (default: unknown).
+    #[arg(long, value_parser = |s: &str| s.parse::<Role>())]
+    culprit: Option<Role>,
+    /// The run's exit code, as the launcher exits with it (default: unknown).
+    #[arg(long)]
+    exit_code: Option<u8>,
+    /// The controller's exit status as the shell reports it (137: killed by signal 9).
+    #[arg(long)]
+    controller_exit: Option<u8>,
     /// Rebuild the summary of a run that completed, too.
     #[arg(long)]
     force: bool,
@@ -38,10 +49,28 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         .clone()
         .unwrap_or_else(|| a.dir.join("config.toml"));
     let config = Config::load(&path)?;
-    let n = rths_runtime::run_dir::recover_summary(&a.dir, &config, &a.reason)?;
+    let facts = RecoverFacts {
+        reason: a.reason.clone(),
+        culprit: a.culprit,
+        exit_code: a.exit_code,
+        controller_exit: a.controller_exit,
+    };
+    let r = rths_runtime::run_dir::recover_summary(&a.dir, &config, &facts)?.recovery;
+    if r.torn_bytes_dropped > 0 {
+        eprintln!(
+            "samples: the last row was torn: {} bytes cut, {} whole rows kept",
+            r.torn_bytes_dropped, r.rows_kept
+        );
+    }
+    if let (Some(m), Some(lost)) = (r.rig_commanded_ticks, r.rows_lost) {
+        eprintln!(
+            "the rig applied {m} commanded ticks; {lost} of them have no row (their samples were \
+             in the controller's memory when it died)"
+        );
+    }
     eprintln!(
-        "summary.json rebuilt from {n} samples: incomplete ({})",
-        a.reason
+        "summary.json rebuilt from {} samples: incomplete ({}); the controller: {}",
+        r.rows_kept, a.reason, r.controller_end
     );
     Ok(())
 }

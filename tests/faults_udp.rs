@@ -12,6 +12,7 @@ use rths_model::config::{Config, RigKind};
 use rths_model::rig::{Measurement, Reading};
 use rths_runtime::udp::{
     Authenticator, CommandDatagram, CommandKind, FAULT_ENVELOPE, READING_LEN, ReadingDatagram,
+    Refusal, RefusalDatagram,
 };
 use std::io::{BufRead, BufReader, Read};
 use std::net::{SocketAddr, UdpSocket};
@@ -552,7 +553,21 @@ fn an_idle_server_moves_for_no_forger_with_a_key_and_never_past_its_envelope_wit
         };
         let (mut peak_x_p, mut peak_f_m, mut applied, mut refused_steps) = (0.0f64, 0.0f64, 0, 0);
         let mut tripped = false;
-        let armed = ask(&forger, command(CommandKind::Arm, 1, 0, 0.0), &auth);
+        let armed = if keyed {
+            // Told why, and nothing more: the arming's tag does not hold under the server's key.
+            forger
+                .send(&command(CommandKind::Arm, 1, 0, 0.0).encode(&auth))
+                .unwrap();
+            let mut buf = [0u8; READING_LEN];
+            let n = forger
+                .recv(&mut buf)
+                .expect("an arming refused is answered");
+            let r = RefusalDatagram::decode(&buf[..n]).unwrap();
+            assert_eq!((r.why, r.session, r.seq), (Refusal::Key, half, 1));
+            None
+        } else {
+            ask(&forger, command(CommandKind::Arm, 1, 0, 0.0), &auth)
+        };
         if let Some(a) = &armed {
             // The session the forger agreed with an idle keyless target.
             session.set(half ^ a.target_half);
@@ -615,7 +630,7 @@ fn an_idle_server_moves_for_no_forger_with_a_key_and_never_past_its_envelope_wit
             armed.is_some()
         );
         if keyed {
-            assert!(armed.is_none(), "a keyed server answered a forged arming");
+            assert!(armed.is_none(), "a keyed server armed for a forged arming");
             // One test: the genuine arming; the forged datagrams (the arming, 4096 steps) refused,
             // those the kernel kept (a full socket buffer drops the rest).
             assert_eq!((tests, steps, trips), (1, 0, 0), "{text}");
@@ -686,6 +701,301 @@ fn a_udp_rig_with_no_target_says_what_it_waits_for_and_who_did_not_answer() {
     for word in ["NaN", "inf"] {
         assert!(!printed.contains(word), "{word} printed: {printed}");
     }
+}
+
+/// What a [`Dropper`] loses on the way, by the tick of the datagram.
+#[derive(Clone, Default)]
+struct Losses {
+    /// Readings (server to host) of these ticks.
+    readings: Vec<u64>,
+    /// Steps (host to server) of these ticks.
+    steps: Vec<u64>,
+    /// From the reading of this tick on, nothing more reaches the host (the target fell silent).
+    silent_from: Option<u64>,
+}
+
+/// A relay on loopback between the host (bound at `host`) and the server that forwards every
+/// datagram but those `losses` names, as a lossy link would.
+struct Dropper {
+    port: u16,
+    stop: Arc<AtomicBool>,
+    thread: JoinHandle<()>,
+}
+
+impl Dropper {
+    fn start(host: SocketAddr, server: SocketAddr, link: Authenticator, losses: Losses) -> Self {
+        let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+        socket
+            .set_read_timeout(Some(Duration::from_millis(20)))
+            .unwrap();
+        let port = socket.local_addr().unwrap().port();
+        let stop = Arc::new(AtomicBool::new(false));
+        let s = stop.clone();
+        let thread = std::thread::spawn(move || {
+            let mut buf = [0u8; 256];
+            let (mut readings, mut steps) = (losses.readings.clone(), losses.steps.clone());
+            while !s.load(Ordering::Relaxed) {
+                let Ok((n, from)) = socket.recv_from(&mut buf) else {
+                    continue;
+                };
+                let d = &buf[..n];
+                if from == server {
+                    let tick = ReadingDatagram::decode(d, &link).unwrap().tick;
+                    // Each named reading is lost once: a retried one (the ramp's) gets through.
+                    if let Some(i) = readings.iter().position(|&t| t == tick) {
+                        readings.swap_remove(i);
+                        continue;
+                    }
+                    if losses.silent_from.is_some_and(|t| tick >= t) {
+                        continue;
+                    }
+                    socket.send_to(d, host).unwrap();
+                } else if from == host {
+                    let c = CommandDatagram::decode(d, &link).unwrap();
+                    if c.kind == CommandKind::Step
+                        && let Some(i) = steps.iter().position(|&t| t == c.tick)
+                    {
+                        steps.swap_remove(i);
+                        continue;
+                    }
+                    socket.send_to(d, server).unwrap();
+                }
+            }
+        });
+        Dropper { port, stop, thread }
+    }
+
+    fn finish(self) {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.join().unwrap();
+    }
+}
+
+/// A 4 s test through a [`Dropper`] with `losses`, a reading timeout of `timeout_ms`; returns
+/// run.sh's output and the run directory.
+fn lossy_test(
+    dir: &Path,
+    cfg: &str,
+    port: u16,
+    losses: Losses,
+    timeout_ms: f64,
+    name: &str,
+) -> (std::process::Output, std::path::PathBuf) {
+    let link = Authenticator::of(&Config::load(Path::new(cfg)).unwrap()).unwrap();
+    let bind = common::free_udp_port();
+    let host: SocketAddr = format!("127.0.0.1:{bind}").parse().unwrap();
+    let server: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    let dropper = Dropper::start(host, server, link, losses);
+    let mut c = Config::load(Path::new(&udp_config(dir, cfg, dropper.port, bind))).unwrap();
+    c.rig.udp.timeout_ms = timeout_ms;
+    // Longer than every wait for a lost reading, the ramp's included: the peers wait for plant-sim.
+    c.realtime.input_timeout_s = 60.0;
+    let udp_cfg = common::write_config(dir, &format!("{name}.toml"), &c);
+    let out = dir.join(name);
+    let o = run_sh(
+        &[
+            &udp_cfg,
+            "--pacing",
+            "free",
+            "--duration",
+            "4",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &format!("h15_{name}_"),
+    );
+    dropper.finish();
+    (o, out)
+}
+
+/// The `x_p_mm` column of a run's samples.
+fn x_p(out: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(out.join("samples.csv")).unwrap();
+    let mut lines = text.lines();
+    let at = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "x_p_mm")
+        .unwrap();
+    lines
+        .map(|l| l.split(',').nth(at).unwrap().to_string())
+        .collect()
+}
+
+#[test]
+fn lost_readings_up_to_the_limit_are_held_and_counted_and_one_more_stops_the_test_after_a_full_ramp()
+ {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, |c| c.rig.udp.max_lost_ticks = 3);
+    let port = common::free_udp_port();
+    let server = rig_server(&cfg, port);
+    // A long timeout: a loaded machine's stall is not taken for a loss, so the counts are exact.
+    let timeout_ms = 2000.0;
+
+    // One reading lost (the defect report's tick 2426), three in a row, and one step: the step's
+    // tick is held by the server, and the host misses the reading that step would have brought.
+    let losses = Losses {
+        readings: vec![2426, 5000, 5001, 5002],
+        steps: vec![8000],
+        silent_from: None,
+    };
+    let (o, out) = lossy_test(dir.path(), &cfg, port, losses, timeout_ms, "held");
+    assert!(o.status.success(), "{}\n{}", stderr(&o), logs(&out));
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["complete"], true, "{s}");
+    assert_eq!(s["rig_lost_readings"], 5, "{s}");
+    assert_eq!(s["rig_longest_lost_run"], 3, "{s}");
+    assert_eq!(rows(&out), 16_385);
+    // A lost reading is the one before it, held.
+    let x = x_p(&out);
+    assert_eq!(x[2426], x[2425]);
+    assert_eq!(
+        (&x[5000], &x[5001], &x[5002]),
+        (&x[4999], &x[4999], &x[4999])
+    );
+    assert_ne!(x[2427], x[2426], "the next reading is the rig's own again");
+    assert!(
+        String::from_utf8_lossy(&o.stdout)
+            .contains("rig readings lost and held: 5 (longest run 3)"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+
+    // Four in a row: the test stops on the fourth (exit 4), and the ramp to the hold runs whole.
+    let losses = Losses {
+        readings: vec![3000, 3001, 3002, 3003],
+        ..Losses::default()
+    };
+    let (o, out) = lossy_test(dir.path(), &cfg, port, losses, timeout_ms, "four");
+    assert_eq!(o.status.code(), Some(4), "{}\n{}", stderr(&o), logs(&out));
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["rig_lost_readings"], 3, "{s}");
+    assert!(
+        s["errors"]["plant-sim"]
+            .as_str()
+            .unwrap()
+            .contains("no reading of tick 3003"),
+        "{s}"
+    );
+    let hold = &s["safe_hold"];
+    assert_eq!(
+        (hold["ramp_ticks"].as_u64(), hold["complete"].as_bool()),
+        (Some(1024), Some(true)),
+        "{s}"
+    );
+    let text = stop_server(server);
+    assert!(
+        text.contains("held the last command over 1 ticks"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_target_that_falls_silent_stops_the_test_and_the_incomplete_ramp_is_flagged() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), true, |c| c.rig.udp.max_lost_ticks = 3);
+    let port = common::free_udp_port();
+    let server = rig_server(&cfg, port);
+    let losses = Losses {
+        silent_from: Some(3000),
+        ..Losses::default()
+    };
+    let (o, out) = lossy_test(dir.path(), &cfg, port, losses, 300.0, "silent");
+    assert_eq!(o.status.code(), Some(4), "{}\n{}", stderr(&o), logs(&out));
+    let s = json(&out.join("summary.json"));
+    let hold = &s["safe_hold"];
+    // The ramp passes over as many lost readings as the test did, and one more, then gives up.
+    assert_eq!(hold["complete"], false, "{s}");
+    assert_eq!(
+        (hold["ramp_ticks"].as_u64(), hold["planned_ticks"].as_u64()),
+        (Some(4), Some(1024)),
+        "{s}"
+    );
+    assert!(
+        s["errors"]["plant-sim"]
+            .as_str()
+            .unwrap()
+            .contains("the ramp to the safe hold did not complete: 4 of 1024 ticks"),
+        "{s}"
+    );
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(said.contains("SAFE HOLD INCOMPLETE"), "{said}");
+    let log = std::fs::read_to_string(out.join("plant-sim.log")).unwrap();
+    assert!(log.contains("did not complete"), "{log}");
+    drop(stop_server(server));
+}
+
+#[test]
+fn an_arming_under_another_key_or_to_a_busy_target_says_what_the_target_answered() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let server_dir = dir.path().join("server");
+    std::fs::create_dir_all(&server_dir).unwrap();
+    let server_key = key_file(&server_dir);
+    let server_cfg = config(&server_dir, true, |c| {
+        c.rig.udp.key_file = Some(server_key.clone().into())
+    });
+    let port = common::free_udp_port();
+    let server = rig_server(&server_cfg, port);
+    let host = |dir: &Path, key: Option<String>| {
+        let mut c = common::paper();
+        c.rig.kind = RigKind::Udp;
+        c.rig.udp.target = format!("127.0.0.1:{port}");
+        c.rig.udp.arm_timeout_ms = 500.0;
+        c.rig.udp.key_file = key.map(Into::into);
+        common::write_config(dir, "host.toml", &c)
+    };
+    let simulate = |cfg: &str| common::rths(&["simulate", "--config", cfg, "--duration", "1"]);
+    // Another key, and none: refused for the key, not "is anyone listening".
+    let other_dir = dir.path().join("other");
+    std::fs::create_dir_all(&other_dir).unwrap();
+    let other = key_file(&other_dir);
+    for (what, cfg) in [
+        ("another key", host(&other_dir, Some(other))),
+        ("no key", host(dir.path(), None)),
+    ] {
+        let o = simulate(&cfg);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(4), "{what}: {err}");
+        assert!(
+            err.contains("refused the arming") && err.contains("different keys"),
+            "{what}: {err}"
+        );
+        assert!(!err.contains("listening there"), "{what}: {err}");
+    }
+    // Armed by another host (which holds it for its 10 s of silence), busy for this one.
+    let link = Authenticator::of(&Config::load(Path::new(&server_cfg)).unwrap()).unwrap();
+    let first = UdpSocket::bind("127.0.0.1:0").unwrap();
+    first.connect(("127.0.0.1", port)).unwrap();
+    first
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .unwrap();
+    let arm = CommandDatagram {
+        kind: CommandKind::Arm,
+        session: guess() | 1,
+        seq: 1,
+        tick: 0,
+        x_c: 0.0,
+        f_t: 0.0,
+        host_ns: 0,
+    };
+    let answer = ask(&first, arm, &link).expect("the first host is armed");
+    assert_eq!(answer.tick, 0);
+    let same_key = dir.path().join("same");
+    std::fs::create_dir_all(&same_key).unwrap();
+    let copy = same_key.join("rig.key");
+    std::fs::copy(&server_key, &copy).unwrap();
+    let o = simulate(&host(&same_key, Some(copy.to_str().unwrap().into())));
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    assert!(
+        err.contains("refused the arming") && err.contains("busy"),
+        "{err}"
+    );
+    drop(stop_server(server));
 }
 
 /// `rths rig-server --once` and `rths simulate --rig udp` on a config naming `key`: both refuse

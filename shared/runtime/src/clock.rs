@@ -472,6 +472,8 @@ fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<()
         rig: plant.rig().name().into(),
         rig_round_trip_us: plant.rig().round_trip_us(),
         rig_refused_datagrams: plant.rig().refused_datagrams(),
+        rig_lost_readings: plant.rig().lost_readings().map(|l| l.total),
+        rig_longest_lost_run: plant.rig().lost_readings().map(|l| l.longest_run),
         wall_time_s: wall,
         commanded_ticks: Some(commanded),
     });
@@ -524,18 +526,44 @@ fn safe_hold(
         Ramp::new(from, hold, ticks),
         Ramp::new(last.f_t, 0.0, ticks),
     );
-    let mut n = 0;
+    // The ramp needs its commands through, not its readings: lost readings are passed over, up to
+    // one more in a row than the test tolerates (the one a rig timeout stopped the test on
+    // included), so that a dead target ends the ramp after a few timeouts rather than 1024.
+    let tolerated = u64::from(c.rig.udp.max_lost_ticks) + 1;
+    let (mut n, mut lost_run) = (0, 0);
+    let mut failure = None;
     loop {
         if c.realtime.pacing == Pacing::Realtime {
             sleep_until_ns(next_slot + n * period);
         }
         let (x_c, f_t) = (ramp.step().0, force.step().0);
         let tick = k + n;
-        let ok = rig.measure(tick).is_ok() && rig.apply(&Command { tick, x_c, f_t }).is_ok();
-        n += 1;
-        if !ok || n >= ticks {
+        match rig.measure(tick) {
+            Ok(_) => lost_run = 0,
+            Err(RigFault::Timeout { .. }) if lost_run < tolerated => lost_run += 1,
+            Err(e) => {
+                failure = Some(e.to_string());
+                break;
+            }
+        }
+        if let Err(e) = rig.apply(&Command { tick, x_c, f_t }) {
+            failure = Some(e.to_string());
             break;
         }
+        n += 1;
+        if n >= ticks {
+            break;
+        }
+    }
+    let complete = n >= ticks;
+    if !complete {
+        tracing::error!(
+            target: LOG,
+            applied = n,
+            planned = ticks,
+            failure = failure.as_deref().unwrap_or("?"),
+            "the ramp to the safe hold did not complete: the rig may not be at the hold"
+        );
     }
     SafeHold {
         from_tick: k,
@@ -543,5 +571,8 @@ fn safe_hold(
         from_mm: from,
         hold_mm: hold,
         seconds: (now_ns() - t_start) as f64 / 1e9,
+        planned_ticks: ticks,
+        complete,
+        failure,
     }
 }

@@ -760,7 +760,7 @@ pub fn peak_rss_mib() -> Option<f64> {
 }
 
 /// How the rig was brought to a safe hold at the end of a test.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, Default, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, Default, PartialEq)]
 pub struct SafeHold {
     /// The tick of the fault or stop the ramp started from.
     pub from_tick: u64,
@@ -772,6 +772,21 @@ pub struct SafeHold {
     pub hold_mm: f64,
     /// Seconds from the fault or stop to the hold (wall clock).
     pub seconds: f64,
+    /// Ticks the ramp was to take (`ramp_s` at the tick rate).
+    #[serde(default)]
+    pub planned_ticks: u64,
+    /// Whether the ramp ran all its ticks; false when the rig failed during it (the rig may not
+    /// be at the hold).
+    #[serde(default = "ramp_complete_by_default")]
+    pub complete: bool,
+    /// What ended an incomplete ramp.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<String>,
+}
+
+/// A report from before ramps were checked says nothing: take it as complete.
+fn ramp_complete_by_default() -> bool {
+    true
 }
 
 /// The clock's view of the ring (plant-sim).
@@ -800,6 +815,12 @@ pub struct ClockReport {
     /// UDP rig: datagrams dropped as not this test's own (forged, replayed, another session).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rig_refused_datagrams: Option<u64>,
+    /// UDP rig: readings lost (none within `timeout_ms`) and replaced by the last one held.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig_lost_readings: Option<u64>,
+    /// UDP rig: the longest run of consecutive lost readings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig_longest_lost_run: Option<u64>,
     /// Wall time from the first tick to the last, s.
     pub wall_time_s: f64,
     /// Ticks up to and including the last whose command came from the controller (not a hold):

@@ -137,6 +137,12 @@ pub struct ClockSummary {
     /// UDP rig: datagrams dropped as not this test's own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rig_refused_datagrams: Option<u64>,
+    /// UDP rig: readings lost and replaced by the last one held.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig_lost_readings: Option<u64>,
+    /// UDP rig: the longest run of consecutive lost readings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig_longest_lost_run: Option<u64>,
 }
 
 impl From<ClockReport> for ClockSummary {
@@ -151,6 +157,8 @@ impl From<ClockReport> for ClockSummary {
             round_trip_us: c.round_trip_us,
             rig_round_trip_us: c.rig_round_trip_us,
             rig_refused_datagrams: c.rig_refused_datagrams,
+            rig_lost_readings: c.rig_lost_readings,
+            rig_longest_lost_run: c.rig_longest_lost_run,
         }
     }
 }
@@ -409,7 +417,29 @@ pub fn realtime_summary(
             base.ticks
         ));
     }
+    if let Some(h) = s.safe_hold.as_ref().filter(|h| !h.complete) {
+        let said = ramp_incomplete(h, s.errors.get(&Role::PlantSim));
+        s.errors.insert(Role::PlantSim, said);
+    }
     s
+}
+
+/// What a summary says of a ramp to the safe hold that did not run all its ticks, after
+/// plant-sim's own error if it had one.
+fn ramp_incomplete(h: &SafeHold, error: Option<&String>) -> String {
+    let said = format!(
+        "the ramp to the safe hold did not complete: {} of {} ticks{} (the rig may not be at the \
+         hold)",
+        h.ramp_ticks,
+        h.planned_ticks,
+        h.failure
+            .as_ref()
+            .map_or(String::new(), |f| format!(", ended by {f}"))
+    );
+    match error {
+        Some(e) => format!("{e}; {said}"),
+        None => said,
+    }
 }
 
 /// Cuts a CSV samples file back to its last whole row (a controller killed mid-write leaves a

@@ -42,7 +42,7 @@ use crate::realtime::{now_ns, wait_readable};
 use crate::timing::{Latency, Percentiles};
 use hmac::{Hmac, KeyInit, Mac};
 use rths_model::config::{Config, EnvelopeSection};
-use rths_model::rig::{Command, Measurement, Reading, Rig, RigFault};
+use rths_model::rig::{Command, LostReadings, Measurement, Reading, Rig, RigFault};
 use rths_model::safety::{Envelope, Ramp};
 use sha2::Sha256;
 use std::collections::HashSet;
@@ -348,6 +348,107 @@ impl ReadingDatagram {
     }
 }
 
+/// Length of a refusal datagram (target -> host): the answer to an arming the target will not take.
+pub const REFUSAL_LEN: usize = 48;
+const REFUSED: u16 = 18;
+
+/// Why a target refused an arming, as it tells the host.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Refusal {
+    /// The arming's tag does not match under the target's key: the two ends hold different keys,
+    /// or one of them has none.
+    Key = 1,
+    /// The target is armed by another test.
+    Busy = 2,
+    /// The target served this arming's host half before (a replayed arming).
+    Replayed = 3,
+}
+
+impl fmt::Display for Refusal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Refusal::Key => {
+                "the arming's tag does not match under its key: the two ends hold different keys \
+                 or one has none (rig.udp.key_file must name the same key on both)"
+            }
+            Refusal::Busy => "it is armed by another test (busy): start again when that one ends",
+            Refusal::Replayed => "it served an arming of this session before (a replayed arming)",
+        })
+    }
+}
+
+/// A refusal datagram, little-endian:
+///
+/// ```text
+///  0  u32  magic "RTHS"
+///  4  u16  version = 2
+///  6  u16  kind: 18 refused
+///  8  u64  session of the arming refused (the host's half)
+/// 16  u64  sequence number of the arming refused
+/// 24  u32  why: 1 another key (or none), 2 busy, 3 a replayed arming
+/// 28  u32  reserved, 0
+/// 32  [16] tag: HMAC-SHA256 of 0..32 under the empty key
+/// ```
+///
+/// Tagged under the empty key whatever the link's key (the two ends may not share one): it carries
+/// no authority. The host only words its error with it when the arming gets no valid answer, and
+/// keeps arming until then, so a forged refusal can neither stop nor arm anything. Shorter than
+/// the arming it answers, so a target cannot be used to amplify traffic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RefusalDatagram {
+    /// The session the refused arming carried.
+    pub session: u64,
+    /// The sequence number of the refused arming.
+    pub seq: u64,
+    /// Why.
+    pub why: Refusal,
+}
+
+impl RefusalDatagram {
+    /// The datagram's bytes.
+    pub fn encode(&self) -> [u8; REFUSAL_LEN] {
+        let mut b = [0u8; REFUSAL_LEN];
+        put(&mut b, 0, &MAGIC);
+        put(&mut b, 4, &VERSION.to_le_bytes());
+        put(&mut b, 6, &REFUSED.to_le_bytes());
+        put(&mut b, 8, &self.session.to_le_bytes());
+        put(&mut b, 16, &self.seq.to_le_bytes());
+        put(&mut b, 24, &(self.why as u32).to_le_bytes());
+        Authenticator::new(None).seal(&mut b);
+        b
+    }
+
+    /// Decodes a refusal datagram and checks its layout and (keyless) tag.
+    pub fn decode(b: &[u8]) -> Result<Self, Reject> {
+        let kind = check(b, REFUSAL_LEN, &Authenticator::new(None))?;
+        if kind != REFUSED {
+            return Err(Reject::Kind(kind));
+        }
+        let why = match u32_at(b, 24) {
+            1 => Refusal::Key,
+            2 => Refusal::Busy,
+            3 => Refusal::Replayed,
+            _ => return Err(Reject::Status),
+        };
+        Ok(RefusalDatagram {
+            session: u64_at(b, 8),
+            seq: u64_at(b, 16),
+            why,
+        })
+    }
+}
+
+/// The session and sequence number of a datagram laid out as an arming (length, magic, version
+/// and kind), whether or not its tag holds: what a refusal answers.
+fn arming_fields(b: &[u8]) -> Option<(u64, u64)> {
+    (b.len() == COMMAND_LEN
+        && b[0..4] == MAGIC
+        && u16_at(b, 4) == VERSION
+        && u16_at(b, 6) == CommandKind::Arm as u16)
+        .then(|| (u64_at(b, 8), u64_at(b, 16)))
+}
+
 /// Receive buffer asked for on both ends, bytes: a burst of datagrams (a forger's spray, a stall of
 /// the receiving thread) should not push out the peer's own.
 const RECEIVE_BUFFER: libc::c_int = 4 << 20;
@@ -400,6 +501,16 @@ pub struct UdpRig {
     /// Datagrams dropped as not this session's own (forged, replayed, corrupt).
     refused: u64,
     last_refusal: Option<Reject>,
+    /// The target's refusal of this arming, if it sent one: what the error says when the arming
+    /// gets no valid answer.
+    refused_arming: Option<Refusal>,
+    /// Most consecutive readings that may be lost, each replaced by the last one.
+    max_lost: u64,
+    /// Readings lost so far, and the current run of them.
+    lost: LostReadings,
+    lost_run: u64,
+    /// The last reading taken: what a lost one is replaced by.
+    last_reading: Reading,
 }
 
 impl UdpRig {
@@ -438,6 +549,11 @@ impl UdpRig {
             round_trip: Latency::new(),
             refused: 0,
             last_refusal: None,
+            refused_arming: None,
+            max_lost: u64::from(u.max_lost_ticks),
+            lost: LostReadings::default(),
+            lost_run: 0,
+            last_reading: Reading::default(),
         })
     }
 
@@ -480,6 +596,15 @@ impl UdpRig {
         let mut buf = [0u8; READING_LEN + 1];
         loop {
             match self.socket.recv(&mut buf) {
+                Ok(REFUSAL_LEN) => match RefusalDatagram::decode(&buf[..REFUSAL_LEN]) {
+                    // The target's refusal of this arming: kept to say why, if no answer comes.
+                    Ok(r) if self.session == self.half && r.session == self.half => {
+                        self.refused_arming = Some(r.why);
+                        self.refuse(Reject::Session);
+                    }
+                    Ok(_) => self.refuse(Reject::Session),
+                    Err(why) => self.refuse(why),
+                },
                 Ok(n) => match ReadingDatagram::decode(&buf[..n], &self.auth) {
                     Err(why) => self.refuse(why),
                     // The answer to an arming retried after its first answer: already taken.
@@ -540,6 +665,7 @@ impl Rig for UdpRig {
     fn arm(&mut self) -> Result<(), RigFault> {
         self.half = new_session()?;
         self.session = self.half;
+        self.refused_arming = None;
         tracing::info!(
             target_addr = %self.target,
             timeout_ms = self.arm_timeout.as_millis() as u64,
@@ -563,7 +689,14 @@ impl Rig for UdpRig {
                 Err(RigFault::Timeout { .. }) if start.elapsed() < self.arm_timeout => continue,
                 Err(RigFault::Timeout { .. }) => {
                     let waited_ms = start.elapsed().as_secs_f64() * 1e3;
-                    // Answers that were all refused say more than silence: another version or key.
+                    // The target's own refusal says most; answers that were all refused say more
+                    // than silence: another version or key.
+                    if let Some(why) = self.refused_arming {
+                        return Err(RigFault::Protocol(format!(
+                            "the target {} refused the arming: {why} (waited {waited_ms:.0} ms)",
+                            self.target
+                        )));
+                    }
                     return Err(match self.last_refusal {
                         Some(why) => RigFault::Protocol(format!(
                             "no valid answer to the arming within {waited_ms:.0} ms; {} datagrams \
@@ -581,13 +714,28 @@ impl Rig for UdpRig {
         }
     }
 
+    /// The reading of `tick`; one that does not come within the timeout is lost, and up to
+    /// `max_lost_ticks` of them in a row are each replaced by the last reading taken (counted).
     #[inline]
     fn measure(&mut self, tick: u64) -> Result<Reading, RigFault> {
-        let d = match self.pending.take() {
-            Some(d) if d.tick == tick => d,
-            _ => self.receive(tick, self.timeout)?,
+        let got = match self.pending.take() {
+            Some(d) if d.tick == tick => Ok(d),
+            _ => self.receive(tick, self.timeout),
         };
-        Ok(d.reading)
+        match got {
+            Ok(d) => {
+                self.lost_run = 0;
+                self.last_reading = d.reading;
+                Ok(d.reading)
+            }
+            Err(RigFault::Timeout { .. }) if self.lost_run < self.max_lost => {
+                self.lost_run += 1;
+                self.lost.total += 1;
+                self.lost.longest_run = self.lost.longest_run.max(self.lost_run);
+                Ok(self.last_reading)
+            }
+            Err(e) => Err(e),
+        }
     }
 
     #[inline]
@@ -606,6 +754,10 @@ impl Rig for UdpRig {
     fn refused_datagrams(&self) -> Option<u64> {
         Some(self.refused)
     }
+
+    fn lost_readings(&self) -> Option<LostReadings> {
+        Some(self.lost)
+    }
 }
 
 /// What [`serve`] did.
@@ -622,7 +774,13 @@ pub struct ServeStats {
     pub trips: u64,
     /// Tests given up because the armed peer fell silent.
     pub lapsed: u64,
+    /// Ticks whose step was lost on the way, over which the rig held the last command.
+    pub held: u64,
 }
+
+/// Most ticks of lost steps in a row a server holds the last command over; a step further ahead
+/// is out of sequence.
+pub const MAX_HELD_TICKS: u64 = rths_model::config::MAX_LOST_TICKS as u64;
 
 /// Fault code of a step out of sequence.
 pub const FAULT_SEQUENCE: u32 = 1;
@@ -719,6 +877,35 @@ impl Session {
             stats.refused += 1;
             return (c.tick + 1, self.last, FAULT_ENVELOPE);
         }
+        if c.tick > self.next && c.tick - self.next <= MAX_HELD_TICKS {
+            // The steps before it were lost on the way: the rig holds the last command over
+            // their ticks, as hardware left without a command does, and stays in step with the host.
+            while self.next < c.tick {
+                let held = Command {
+                    tick: self.next,
+                    x_c: self.last_x_c,
+                    f_t: self.last_f_t,
+                };
+                if self.rig.apply(&held).is_err() {
+                    return (c.tick, Reading::default(), FAULT_RIG);
+                }
+                self.next += 1;
+                self.rig_tick = self.next;
+                match self.rig.measure(self.next) {
+                    Ok(r) => self.last = r,
+                    Err(_) => return (c.tick, Reading::default(), FAULT_RIG),
+                }
+                stats.held += 1;
+                if let Some(e) = &mut self.envelope
+                    && e.check_measurement(self.next, &self.last.measurement)
+                        .is_err()
+                {
+                    stats.trips += 1;
+                    self.ramp_out();
+                    return (c.tick + 1, self.last, FAULT_ENVELOPE);
+                }
+            }
+        }
         if c.tick != self.next {
             stats.refused += 1;
             return (c.tick, Reading::default(), FAULT_SEQUENCE);
@@ -799,10 +986,28 @@ pub fn serve(
             }
             Err(e) => return Err(io(e)),
         };
+        // An arming refused is answered with why, unless it is from the armed peer (whose own
+        // retries are answered below); nothing else refused is ever answered.
+        let refuse_arming = |why: Refusal, armed: &Option<Session>| -> Result<(), RigFault> {
+            let Some((session, seq)) = arming_fields(&buf[..n]) else {
+                return Ok(());
+            };
+            if armed.as_ref().is_some_and(|s| s.peer == from) {
+                return Ok(());
+            }
+            let d = RefusalDatagram { session, seq, why };
+            match socket.send_to(&d.encode(), from) {
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Ok(()),
+                r => r.map(|_| ()).map_err(io),
+            }
+        };
         let c = match CommandDatagram::decode(&buf[..n], auth) {
             Ok(c) => c,
-            Err(_) => {
+            Err(why) => {
                 stats.refused += 1;
+                if why == Reject::Tag {
+                    refuse_arming(Refusal::Key, &armed)?;
+                }
                 continue;
             }
         };
@@ -822,6 +1027,16 @@ pub fn serve(
                 r => r.map(|_| ()).map_err(io),
             }
         };
+        if armed.is_none() && c.kind == CommandKind::Arm && served.contains(&c.session) {
+            stats.refused += 1;
+            refuse_arming(Refusal::Replayed, &armed)?;
+            continue;
+        }
+        if armed.as_ref().is_some_and(|s| s.peer != from) && c.kind == CommandKind::Arm {
+            stats.refused += 1;
+            refuse_arming(Refusal::Busy, &armed)?;
+            continue;
+        }
         let Some(s) = armed.as_mut() else {
             if c.kind != CommandKind::Arm || c.session == 0 || !served.insert(c.session) {
                 stats.refused += 1;
@@ -1060,6 +1275,76 @@ mod tests {
         let second = answer(&host, &auth).unwrap();
         assert_eq!((second.tick, second.seq, second.status), (2, 4, 0));
         stop.store(true, Ordering::Relaxed);
+    }
+
+    #[test]
+    fn a_server_given_a_step_after_lost_ones_holds_over_their_ticks_and_stays_in_step() {
+        let auth = Authenticator::new(None);
+        let (addr, host, stop) = server(None);
+        let send = |d: CommandDatagram| {
+            host.send_to(&d.encode(&auth), addr).unwrap();
+        };
+        send(CommandDatagram {
+            kind: CommandKind::Arm,
+            ..step(11, 1, 0, 0.0)
+        });
+        let id = 11 ^ answer(&host, &auth).unwrap().target_half;
+        send(step(id, 2, 0, 0.1));
+        assert_eq!(answer(&host, &auth).unwrap().tick, 1);
+        // The steps of ticks 1 and 2 never arrive; the step of tick 3 is taken after two holds.
+        send(step(id, 5, 3, 0.1));
+        let a = answer(&host, &auth).unwrap();
+        assert_eq!((a.tick, a.status), (4, 0), "{a:?}");
+        send(step(id, 6, 4, 0.1));
+        assert_eq!(answer(&host, &auth).unwrap().tick, 5);
+        // Further ahead than a server holds over: out of sequence.
+        send(step(id, 7, 5 + MAX_HELD_TICKS + 1, 0.1));
+        assert_eq!(answer(&host, &auth).unwrap().status, FAULT_SEQUENCE);
+        stop.store(true, Ordering::Relaxed);
+    }
+
+    /// The refusal `socket` gets for `arm`, if any within its timeout.
+    fn refusal(socket: &UdpSocket, addr: SocketAddr, arm: &[u8]) -> Option<RefusalDatagram> {
+        socket.send_to(arm, addr).unwrap();
+        let mut buf = [0u8; READING_LEN];
+        let n = socket.recv(&mut buf).ok()?;
+        Some(RefusalDatagram::decode(&buf[..n]).unwrap())
+    }
+
+    #[test]
+    fn an_arming_a_server_will_not_take_is_answered_with_why_and_only_that() {
+        let key = b"0123456789abcdef";
+        let (link, other) = (
+            Authenticator::new(Some(key)),
+            Authenticator::new(Some(b"0123456789abcdeF")),
+        );
+        let (addr, host, stop) = server(Some(key));
+        let arm = |half| CommandDatagram {
+            kind: CommandKind::Arm,
+            ..step(half, 1, 0, 0.0)
+        };
+        // Under another key (or none): the tag does not hold.
+        let r = refusal(&host, addr, &arm(21).encode(&other)).unwrap();
+        assert_eq!((r.why, r.session, r.seq), (Refusal::Key, 21, 1));
+        let r = refusal(&host, addr, &arm(22).encode(&Authenticator::new(None))).unwrap();
+        assert_eq!(r.why, Refusal::Key);
+        // A refused step is never answered, whatever its tag.
+        host.send_to(&step(23, 2, 0, 1.0).encode(&other), addr)
+            .unwrap();
+        let mut buf = [0u8; READING_LEN];
+        assert!(host.recv(&mut buf).is_err());
+        // Armed by one host, busy for another.
+        host.send_to(&arm(24).encode(&link), addr).unwrap();
+        assert_eq!(answer(&host, &link).unwrap().tick, 0);
+        let second = UdpSocket::bind("127.0.0.1:0").unwrap();
+        second
+            .set_read_timeout(Some(Duration::from_millis(300)))
+            .unwrap();
+        let r = refusal(&second, addr, &arm(25).encode(&link)).unwrap();
+        assert_eq!((r.why, r.session), (Refusal::Busy, 25));
+        stop.store(true, Ordering::Relaxed);
+        // A refusal is shorter than the arming it answers: no amplification.
+        const { assert!(REFUSAL_LEN < COMMAND_LEN) };
     }
 
     #[test]

@@ -205,8 +205,27 @@ pub fn describe_run(dir: &Path) -> Result<String, String> {
             c.wake_us.p99,
         );
     }
+    if let Some(c) = r
+        .clock
+        .as_ref()
+        .filter(|c| c.rig_lost_readings.unwrap_or(0) > 0)
+    {
+        let _ = writeln!(
+            s,
+            "  rig readings lost and held: {} (longest run {})",
+            c.rig_lost_readings.unwrap_or(0),
+            c.rig_longest_lost_run.unwrap_or(0)
+        );
+    }
     if let Some(state) = r.test_state {
         let _ = writeln!(s, "  test state: {}", state.name());
+    }
+    if let Some(h) = r.safe_hold.as_ref().filter(|h| !h.complete) {
+        let _ = writeln!(
+            s,
+            "  SAFE HOLD INCOMPLETE: the ramp ran {} of {} ticks; check the rig",
+            h.ramp_ticks, h.planned_ticks
+        );
     }
     if let Some(rec) = &r.recovery {
         let _ = writeln!(

@@ -33,7 +33,7 @@ pub use montecarlo::{Factor, FactorSpec, MonteCarloSection, Parameter, paper_fac
 pub use output::{OutputSection, SampleFormat};
 pub use partition::{PartitionKind, PartitionSection};
 pub use realtime::{MAX_WAIT_S, Overrun, Pacing, RealtimeSection};
-pub use rig::{EnvelopeSection, RigKind, RigSection, UdpSection};
+pub use rig::{EnvelopeSection, MAX_LOST_TICKS, RigKind, RigSection, UdpSection};
 pub use sensors::{DacSection, SensorsSection};
 pub use structure::{
     CouplingSection, SpecimenSection, SubstructureIntegrator, SubstructureSection,

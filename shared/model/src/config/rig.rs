@@ -110,8 +110,12 @@ pub struct UdpSection {
     pub target: String,
     /// The local address to bind, host:port (port 0: any).
     pub bind: String,
-    /// Longest wait for a tick's reading before the test stops, ms.
+    /// Longest wait for a tick's reading before it counts as lost, ms.
     pub timeout_ms: f64,
+    /// Most consecutive ticks whose reading may be lost (each replaced by the last reading, held)
+    /// before the test stops; 0: the first lost reading stops it. A server given a step after
+    /// lost ones holds its last command over their ticks.
+    pub max_lost_ticks: u32,
     /// Longest wait for the target to answer the arming, ms.
     pub arm_timeout_ms: f64,
     /// The link's shared key (the file's bytes, at least 16), relative to the config; without it
@@ -127,6 +131,7 @@ impl Default for UdpSection {
             target: "127.0.0.1:47100".into(),
             bind: "0.0.0.0:0".into(),
             timeout_ms: 100.0,
+            max_lost_ticks: 3,
             arm_timeout_ms: 5000.0,
             key_file: None,
         }
@@ -147,6 +152,15 @@ impl UdpSection {
                     "must be an IP address with a port, like 127.0.0.1:47100",
                 ));
             }
+        }
+        if self.max_lost_ticks > MAX_LOST_TICKS {
+            return Err(InputError::invalid(
+                "rig.udp.max_lost_ticks",
+                self.max_lost_ticks,
+                format!(
+                    "must be at most {MAX_LOST_TICKS} (a rig without readings that long has failed)"
+                ),
+            ));
         }
         positive_at_most("rig.udp.timeout_ms", self.timeout_ms, 60_000.0)
     }
@@ -170,6 +184,9 @@ impl UdpSection {
         )
     }
 }
+
+/// Most consecutive lost readings `rig.udp.max_lost_ticks` may tolerate.
+pub const MAX_LOST_TICKS: u32 = 64;
 
 /// Shortest shared key accepted, bytes.
 pub const MIN_KEY_LEN: usize = 16;

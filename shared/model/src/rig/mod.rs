@@ -148,4 +148,18 @@ pub trait Rig: Send {
     fn refused_datagrams(&self) -> Option<u64> {
         None
     }
+    /// Readings lost on the rig's link and replaced by the last one held: how many, and the
+    /// longest run of them; for rigs behind a link.
+    fn lost_readings(&self) -> Option<LostReadings> {
+        None
+    }
+}
+
+/// Readings a rig behind a link did not get in time and replaced by the last one it had.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LostReadings {
+    /// Readings lost (and held) over the test.
+    pub total: u64,
+    /// The longest run of consecutive lost readings.
+    pub longest_run: u64,
 }

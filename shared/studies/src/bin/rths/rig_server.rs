@@ -65,5 +65,11 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         "served {} test(s), {} steps, {} datagrams refused, {} envelope trips, {} lapsed",
         stats.tests, stats.steps, stats.refused, stats.trips, stats.lapsed
     );
+    if stats.held > 0 {
+        eprintln!(
+            "held the last command over {} ticks whose steps were lost on the way",
+            stats.held
+        );
+    }
     Ok(())
 }

@@ -36,7 +36,10 @@
 //! before; the host accepts only readings of its session answering a command it sent and not
 //! answered yet. Anything else is dropped and counted, never answered, so a
 //! forged or replayed datagram neither moves the rig nor stops the test. The target keeps its own
-//! envelope besides the host's.
+//! envelope besides the host's. The one exception to silence: an arming the target will not take
+//! (another key, busy, replayed) is answered with a short [`RefusalDatagram`], so that the host
+//! can say why rather than ask whether anything listens. A reading lost on the way is replaced by
+//! the last one, up to `max_lost_ticks` in a row; a step lost on the way is held over by the target.
 
 use crate::realtime::{now_ns, wait_readable};
 use crate::timing::{Latency, Percentiles};

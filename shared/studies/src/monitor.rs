@@ -205,8 +205,45 @@ pub fn describe_run(dir: &Path) -> Result<String, String> {
             c.wake_us.p99,
         );
     }
+    if let Some(c) = r
+        .clock
+        .as_ref()
+        .filter(|c| c.rig_lost_readings.unwrap_or(0) > 0)
+    {
+        let _ = writeln!(
+            s,
+            "  rig readings lost and held: {} (longest run {})",
+            c.rig_lost_readings.unwrap_or(0),
+            c.rig_longest_lost_run.unwrap_or(0)
+        );
+    }
     if let Some(state) = r.test_state {
         let _ = writeln!(s, "  test state: {}", state.name());
+    }
+    if let Some(h) = r.safe_hold.as_ref().filter(|h| !h.complete) {
+        let _ = writeln!(
+            s,
+            "  SAFE HOLD INCOMPLETE: the ramp ran {} of {} ticks; check the rig",
+            h.ramp_ticks, h.planned_ticks
+        );
+    }
+    if let Some(rec) = &r.recovery {
+        let _ = writeln!(
+            s,
+            "  recovered: {} rows kept{}{}; the controller: {}",
+            rec.rows_kept,
+            match (rec.rig_commanded_ticks, rec.rows_lost) {
+                (Some(m), Some(lost)) =>
+                    format!(", the rig applied {m} commanded ticks ({lost} without a row)"),
+                _ => String::new(),
+            },
+            if rec.torn_bytes_dropped > 0 {
+                format!(", a torn row of {} bytes cut", rec.torn_bytes_dropped)
+            } else {
+                String::new()
+            },
+            rec.controller_end
+        );
     }
     if !r.complete {
         let _ = writeln!(

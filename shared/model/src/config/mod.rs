@@ -41,7 +41,7 @@ pub use output::{OutputSection, SampleFormat};
 pub use partition::{PartitionKind, PartitionSection};
 pub use realizability::RealizabilitySection;
 pub use realtime::{MAX_WAIT_S, Overrun, Pacing, RealtimeSection};
-pub use rig::{EnvelopeSection, RigKind, RigSection, UdpSection};
+pub use rig::{EnvelopeSection, MAX_LOST_TICKS, RigKind, RigSection, UdpSection};
 pub use sensors::{DacSection, SensorsSection};
 pub use structure::{
     Damping, LoadedMatrices, MatrixUnits, SYMMETRY_TOLERANCE, StructureSection, first_bad_pivot,

@@ -668,7 +668,7 @@ fn a_long_run_is_read_in_bounded_memory() {
     {
         let mut w =
             std::io::BufWriter::new(std::fs::File::create(run.join("samples.csv")).unwrap());
-        writeln!(w, "{}", rths_model::output::SAMPLES_HEADER).unwrap();
+        writeln!(w, "{}", rths_results::columns::SAMPLES_HEADER).unwrap();
         for k in 0..n {
             let t = k as f64 / fs;
             let x = (t * 7.3).sin() * 12.345678901234567;

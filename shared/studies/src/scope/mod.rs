@@ -486,7 +486,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(
             dir.path().join("samples.csv"),
-            format!("{}\n", rths_model::output::SAMPLES_HEADER),
+            format!("{}\n", rths_results::columns::SAMPLES_HEADER),
         )
         .unwrap();
         std::fs::write(

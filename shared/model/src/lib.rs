@@ -10,6 +10,7 @@
 //! - [`numerics`]: discretisation, the explicit integrators, linear blocks, filters.
 //! - [`config`]: the test's inputs as given (config, matrix files), every section checked beside its
 //!   struct.
+//! - [`hysteresis`]: hysteretic restoring forces (the Bouc-Wen law), integrated by their owners.
 //! - [`ground_motion`]: records (CSV, PEER `.AT2`), their columns, reading onto the tick grid.
 //! - [`structure`]: the building (shear building or matrix files), its modes, the reference.
 //! - [`substructure`]: the numerical substructure, the target rule, the coupling lead.
@@ -27,6 +28,7 @@ pub mod control;
 pub mod error;
 pub mod evaluation;
 pub mod ground_motion;
+pub mod hysteresis;
 pub mod numerics;
 pub mod preflight;
 pub mod rig;

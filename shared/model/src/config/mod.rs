@@ -11,6 +11,7 @@ mod compensator;
 mod faults;
 mod ground_motion;
 mod health;
+mod hysteresis;
 mod montecarlo;
 mod output;
 mod partition;
@@ -36,6 +37,7 @@ pub use ground_motion::{
     AccelUnit, G_MM_S2, GroundMotionSection, Interpolation, RecordReadingSection,
 };
 pub use health::HealthSection;
+pub use hysteresis::HysteresisSection;
 pub use montecarlo::{Factor, FactorSpec, MonteCarloSection, Parameter, paper_factors};
 pub use output::{OutputSection, SampleFormat};
 pub use partition::{PartitionKind, PartitionSection};

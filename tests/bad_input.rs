@@ -216,3 +216,45 @@ fn force_based_studies_refuse_a_displacement_based_config() {
         assert!(!out.exists(), "{study} made its output before refusing");
     }
 }
+
+#[test]
+fn bad_hysteresis_parameters_and_zoh_with_a_hysteretic_specimen_are_refused_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let hysteresis = "[specimen.hysteresis]\nalpha = 0.1\na = 1.0\nbeta_per_mm_n = 78.125\ngamma_per_mm_n = 78.125\nn = 2.0\n\n[actuator]";
+    for (from, to, needle) in [
+        ("alpha = 0.1", "alpha = 1.5", "specimen.hysteresis.alpha"),
+        ("n = 2.0", "n = 0.5", "specimen.hysteresis.n"),
+        ("a = 1.0", "a = -1.0", "specimen.hysteresis.a"),
+        (
+            "beta_per_mm_n = 78.125",
+            "beta_per_mm_n = -5.0",
+            "specimen.hysteresis.beta_per_mm_n",
+        ),
+        (
+            "gamma_per_mm_n = 78.125",
+            "gamma_per_mm_n = -100.0",
+            "specimen.hysteresis.gamma_per_mm_n",
+        ),
+        (
+            "gamma_per_mm_n = 78.125",
+            "gamma_per_mm_n = nan",
+            "specimen.hysteresis.gamma_per_mm_n",
+        ),
+        ("n = 2.0", "n = 2.0\nk = 1.0", "k"),
+    ] {
+        let text = hysteresis.replace(from, to);
+        let path = text_with(dir.path(), "[actuator]", &text);
+        let err = rejected(&["simulate", "--config", &path]);
+        assert!(err.contains(needle), "{needle:?} not in {err}");
+    }
+    let path = text_with(dir.path(), "[actuator]", hysteresis);
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("integrator = \"rk4\"", "integrator = \"zoh\"");
+    std::fs::write(&path, text).unwrap();
+    let err = rejected(&["simulate", "--config", &path]);
+    assert!(
+        err.contains("test.integrator") && err.contains("ZOH is exact only for a linear rig"),
+        "{err}"
+    );
+}

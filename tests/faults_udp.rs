@@ -180,6 +180,8 @@ impl Relay {
                                     f_m: 25.5,
                                 },
                                 f_true: 25.5,
+                                f_r: f64::NAN,
+                                z: f64::NAN,
                             },
                             ..real
                         };

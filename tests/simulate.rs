@@ -92,21 +92,32 @@ fn run_directory_holds_samples_summary_and_a_config_that_reproduces_the_run() {
     let csv = std::fs::read_to_string(d.join("samples.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(header.len(), 20);
+    assert_eq!(header.len(), 22);
     assert_eq!(header[0], "time_s");
     assert_eq!(header[12], "x1_ref_mm");
     assert_eq!(header[14], "force_correction_mm");
     assert_eq!(
         header[15..],
-        ["x2_mm", "x3_mm", "x2_ref_mm", "x3_ref_mm", "late"]
+        [
+            "x2_mm",
+            "x3_mm",
+            "x2_ref_mm",
+            "x3_ref_mm",
+            "late",
+            "f_r_kn",
+            "z_mm"
+        ]
     );
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len() as u64, first["ticks"].as_u64().unwrap());
-    assert!(rows.iter().all(|r| r.split(',').count() == 20));
+    assert!(rows.iter().all(|r| r.split(',').count() == 22));
     assert!(
-        rows.iter().all(|r| r.ends_with(",0")),
+        rows.iter().all(|r| r.split(',').nth(19) == Some("0")),
         "offline, no command is ever late"
     );
+    // A linear specimen has no hysteretic displacement, and its summary no energy or ductility.
+    assert!(rows.iter().all(|r| r.ends_with(",NaN")));
+    assert!(first["specimen_energy_kn_mm"].is_null() && first["peak_ductility"].is_null());
     let on_disk: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
     assert_eq!(on_disk["j2_pct"], first["j2_pct"]);
@@ -646,4 +657,26 @@ fn a_reader_that_goes_away_ends_the_tool_quietly_and_a_full_stdout_is_an_error()
         .unwrap();
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("writing to stdout"), "{}", stderr(&o));
+}
+
+#[test]
+fn the_hysteretic_case_completes_with_each_compensator_and_reports_its_dissipation() {
+    for compensator in ["none", "iff", "ambc"] {
+        let s = summary(&rths(&[
+            "simulate",
+            "--config",
+            "configs/hysteretic.toml",
+            "--compensator",
+            compensator,
+            "--duration",
+            "4",
+            "--json",
+        ]));
+        assert_eq!(s["status"], "completed", "{compensator}: {s}");
+        let energy = metric(&s, "specimen_energy_kn_mm");
+        let reference = metric(&s, "specimen_energy_ref_kn_mm");
+        // A loop is walked clockwise: the specimen takes energy out, in the test and the reference.
+        assert!(energy > 0.0 && reference > 0.0, "{compensator}: {s}");
+        assert!(metric(&s, "peak_ductility") > 0.0, "{compensator}: {s}");
+    }
 }

@@ -7,7 +7,7 @@
 //! hundred bytes a group. A write that fails leaves the row groups already on disk readable: the
 //! file is cut back to the last whole group and closed with a footer naming those.
 
-use crate::columns::SAMPLES_HEADER;
+use crate::columns::{SAMPLES_HEADER, SAMPLES_HEADER_20};
 use parquet::basic::{Compression, Encoding};
 use parquet::data_type::{DoubleType, Int32Type};
 use parquet::errors::ParquetError;
@@ -26,8 +26,11 @@ use std::sync::Arc;
 /// Rows of one row group: 16 s at 4096 Hz, 10 MiB of column buffers held while it fills.
 pub const ROW_GROUP_ROWS: usize = 1 << 16;
 
-/// Columns of a row: every one a DOUBLE but the last, `late`, an INT32.
-const DOUBLES: usize = 19;
+/// Columns of a row: every one a DOUBLE but `late` (the 20th), an INT32.
+const DOUBLES: usize = 21;
+
+/// The schema position of `late`: the doubles before it, then it, then the specimen's columns.
+const LATE: usize = 19;
 
 /// The schema: the columns of [`SAMPLES_HEADER`], in order.
 fn schema() -> TypePtr {
@@ -36,10 +39,10 @@ fn schema() -> TypePtr {
         .split(',')
         .enumerate()
         .map(|(i, name)| {
-            let physical = if i < DOUBLES {
-                Physical::DOUBLE
-            } else {
+            let physical = if i == LATE {
                 Physical::INT32
+            } else {
+                Physical::DOUBLE
             };
             Arc::new(
                 Type::primitive_type_builder(name, physical)
@@ -139,6 +142,8 @@ impl ParquetRows {
             s.floors[1],
             s.floors_ref[0],
             s.floors_ref[1],
+            s.f_r,
+            s.z,
         ];
         let i = self.filled;
         for (col, v) in self.doubles.iter_mut().zip(row) {
@@ -163,15 +168,17 @@ impl ParquetRows {
         };
         let mut group = writer.next_row_group().map_err(io_error)?;
         let mut c = 0;
+        let mut double = 0;
         while let Some(mut col) = group.next_column().map_err(io_error)? {
-            if c < DOUBLES {
-                col.typed::<DoubleType>()
-                    .write_batch(&self.doubles[c][..n], None, None)
-                    .map_err(io_error)?;
-            } else {
+            if c == LATE {
                 col.typed::<Int32Type>()
                     .write_batch(&self.late[..n], None, None)
                     .map_err(io_error)?;
+            } else {
+                col.typed::<DoubleType>()
+                    .write_batch(&self.doubles[double][..n], None, None)
+                    .map_err(io_error)?;
+                double += 1;
             }
             col.close().map_err(io_error)?;
             c += 1;
@@ -254,28 +261,34 @@ pub fn for_each_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), 
         .iter()
         .map(|c| c.name())
         .collect();
-    if names != SAMPLES_HEADER.split(',').collect::<Vec<_>>() {
+    // This version's columns, or the earlier version's without the specimen's two.
+    let doubles_here = if names == SAMPLES_HEADER.split(',').collect::<Vec<_>>() {
+        DOUBLES
+    } else if names == SAMPLES_HEADER_20.split(',').collect::<Vec<_>>() {
+        DOUBLES - 2
+    } else {
         return Err(format!(
             "{}: not a samples.parquet (its columns differ)",
             path.display()
         ));
-    }
-    let mut doubles: Vec<Vec<f64>> = vec![Vec::new(); DOUBLES];
+    };
+    let mut doubles: Vec<Vec<f64>> = vec![Vec::new(); doubles_here];
     let mut late: Vec<i32> = Vec::new();
     for g in 0..reader.num_row_groups() {
         let group = reader.get_row_group(g).map_err(|e| what(&e))?;
         let rows = group.metadata().num_rows() as usize;
         for (c, col) in doubles.iter_mut().enumerate() {
             col.clear();
+            let at = if c < LATE { c } else { c + 1 };
             let mut r = get_typed_column_reader::<DoubleType>(
-                group.get_column_reader(c).map_err(|e| what(&e))?,
+                group.get_column_reader(at).map_err(|e| what(&e))?,
             );
             r.read_records(rows, None, None, col)
                 .map_err(|e| what(&e))?;
         }
         late.clear();
         let mut r = get_typed_column_reader::<Int32Type>(
-            group.get_column_reader(DOUBLES).map_err(|e| what(&e))?,
+            group.get_column_reader(LATE).map_err(|e| what(&e))?,
         );
         r.read_records(rows, None, None, &mut late)
             .map_err(|e| what(&e))?;
@@ -286,7 +299,7 @@ pub fn for_each_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), 
             ));
         }
         for i in 0..rows {
-            let v = |c: usize| doubles[c][i];
+            let v = |c: usize| doubles.get(c).map_or(f64::NAN, |col| col[i]);
             f(
                 v(0),
                 &Sample {
@@ -305,6 +318,9 @@ pub fn for_each_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), 
                     floors_ref: [v(17), v(18)],
                     late: late[i] as u8,
                     f_true: f64::NAN,
+                    f_r: v(19),
+                    z: v(20),
+                    f_r_ref: f64::NAN,
                 },
             );
         }

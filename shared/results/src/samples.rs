@@ -18,7 +18,7 @@ pub fn write_sample_row(w: &mut impl Write, k: usize, fs_hz: f64, s: &Sample) ->
     let t = k as f64 / fs_hz;
     writeln!(
         w,
-        "{t},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        "{t},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
         s.ag,
         s.f_t,
         s.f_m,
@@ -37,7 +37,9 @@ pub fn write_sample_row(w: &mut impl Write, k: usize, fs_hz: f64, s: &Sample) ->
         s.floors[1],
         s.floors_ref[0],
         s.floors_ref[1],
-        s.late
+        s.late,
+        s.f_r,
+        s.z
     )
 }
 
@@ -120,6 +122,36 @@ pub struct SampleSink {
     peak_ag_mm_s2: f64,
     last_parameters: [f64; 4],
     benchmark: Option<CriteriaAccumulator>,
+    dissipation: Dissipation,
+}
+
+/// The energy the specimen dissipates, ∮ f_r dx_e by the trapezoid rule (kN·mm), in the hybrid test
+/// (the measured x_e) and in the reference structure, and the peak |x_e|.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Dissipation {
+    last: Option<(f64, f64, f64, f64)>,
+    /// ∮ f_r dx_e of the hybrid test, kN·mm.
+    pub energy_kn_mm: f64,
+    /// ∮ f_r dx_1 of the reference structure, kN·mm.
+    pub energy_ref_kn_mm: f64,
+    /// The peak |x_e| of the hybrid test, mm.
+    pub peak_x_e_mm: f64,
+    /// The peak |x_1| of the reference structure, mm.
+    pub peak_x1_ref_mm: f64,
+}
+
+impl Dissipation {
+    /// Adds a tick's sample.
+    #[inline]
+    pub fn push(&mut self, s: &Sample) {
+        if let Some((x, f, x_ref, f_ref)) = self.last {
+            self.energy_kn_mm += 0.5 * (f + s.f_r) * (s.x_e - x);
+            self.energy_ref_kn_mm += 0.5 * (f_ref + s.f_r_ref) * (s.x1_ref - x_ref);
+        }
+        self.last = Some((s.x_e, s.f_r, s.x1_ref, s.f_r_ref));
+        self.peak_x_e_mm = self.peak_x_e_mm.max(s.x_e.abs());
+        self.peak_x1_ref_mm = self.peak_x1_ref_mm.max(s.x1_ref.abs());
+    }
 }
 
 /// What a run's samples made: the criteria and the realizability verdict.
@@ -135,6 +167,8 @@ pub struct Recorded {
     pub benchmark: Option<Criteria>,
     /// The compensator's parameters A at the last tick recorded.
     pub last_parameters: [f64; 4],
+    /// The energy the specimen dissipated and its peak displacement.
+    pub dissipation: Dissipation,
 }
 
 impl SampleSink {
@@ -154,6 +188,7 @@ impl SampleSink {
                 .partition
                 .is_displacement()
                 .then(|| CriteriaAccumulator::new(config.test.fs_hz)),
+            dissipation: Dissipation::default(),
         }
     }
 
@@ -177,6 +212,7 @@ impl SampleSink {
         self.check.push(k as u64, s.x_c, s.x_t, s.f_m);
         self.peak_ag_mm_s2 = self.peak_ag_mm_s2.max(s.ag.abs());
         self.last_parameters = s.a;
+        self.dissipation.push(s);
         if let Some(b) = &mut self.benchmark {
             b.push(&s.benchmark());
         }
@@ -243,6 +279,7 @@ impl SampleSink {
             peak_ag_mm_s2: self.peak_ag_mm_s2,
             benchmark: self.benchmark.as_ref().map(CriteriaAccumulator::criteria),
             last_parameters: self.last_parameters,
+            dissipation: self.dissipation,
         }
     }
 }
@@ -343,6 +380,9 @@ fn for_each_csv_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), 
                 floors_ref: [more(17), more(18)],
                 late: v.get(19).map_or(0, |&c| c as u8),
                 f_true: f64::NAN,
+                f_r: more(20),
+                z: more(21),
+                f_r_ref: f64::NAN,
             },
         );
     }
@@ -364,6 +404,8 @@ mod tests {
             floors: [0.75, f64::NAN],
             floors_ref: [0.875, f64::NAN],
             late: 2,
+            f_r: 0.625,
+            z: -0.03125,
             ..Sample::default()
         }
     }
@@ -376,7 +418,10 @@ mod tests {
         let mut row = Vec::new();
         write_sample_row(&mut row, 3, 4096.0, &sample()).unwrap();
         text += std::str::from_utf8(&row).unwrap();
-        assert!(text.ends_with(",0.75,NaN,0.875,NaN,2\n"), "{text}");
+        assert!(
+            text.ends_with(",0.75,NaN,0.875,NaN,2,0.625,-0.03125\n"),
+            "{text}"
+        );
         std::fs::write(&path, &text).unwrap();
         let (t, s) = read_samples(&path).unwrap();
         assert_eq!(t, [3.0 / 4096.0]);
@@ -387,6 +432,25 @@ mod tests {
             (0.75, 0.875, 2)
         );
         assert!(got.floors[1].is_nan() && got.floors_ref[1].is_nan());
+        assert_eq!((got.f_r, got.z), (0.625, -0.03125));
+    }
+
+    #[test]
+    fn an_earlier_20_column_file_reads_with_no_specimen_columns() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("samples.csv");
+        let mut row = Vec::new();
+        write_sample_row(&mut row, 0, 4096.0, &sample()).unwrap();
+        let row = std::str::from_utf8(&row).unwrap();
+        let old: Vec<&str> = row.trim_end().split(',').take(20).collect();
+        std::fs::write(
+            &path,
+            format!("{}\n{}\n", crate::columns::SAMPLES_HEADER_20, old.join(",")),
+        )
+        .unwrap();
+        let (_, s) = read_samples(&path).unwrap();
+        assert_eq!((s[0].x_p, s[0].late, s[0].floors[0]), (3.0, 2, 0.75));
+        assert!(s[0].f_r.is_nan() && s[0].z.is_nan());
     }
 
     #[test]
@@ -414,6 +478,6 @@ mod tests {
         // A new header over old rows is refused, naming the line.
         std::fs::write(&path, format!("{SAMPLES_HEADER}\n{}\n", old.join(","))).unwrap();
         let e = read_samples(&path).unwrap_err();
-        assert!(e.contains("line 2: 15 columns, expected 20"), "{e}");
+        assert!(e.contains("line 2: 15 columns, expected 22"), "{e}");
     }
 }

@@ -104,6 +104,18 @@ pub struct Summary {
     /// Wall time of the simulation, s.
     #[serde(deserialize_with = "f64_or_nan")]
     pub wall_time_s: f64,
+    /// The energy the hysteretic specimen dissipated, ∮ f_r dx_e, kN·mm; null for a linear one.
+    #[serde(default)]
+    pub specimen_energy_kn_mm: Option<f64>,
+    /// The same in the reference structure, ∮ f_r dx_1, kN·mm; null for a linear specimen.
+    #[serde(default)]
+    pub specimen_energy_ref_kn_mm: Option<f64>,
+    /// Peak |x_e| over the yield displacement (A/(β+γ))^(1/n); null for a linear specimen.
+    #[serde(default)]
+    pub peak_ductility: Option<f64>,
+    /// The same of the reference structure's story 1; null for a linear specimen.
+    #[serde(default)]
+    pub peak_ductility_ref: Option<f64>,
     /// The hybrid loop's stability as predicted before arming (docs/model.md §9).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub prediction: Option<rths_model::preflight::stability::Prediction>,
@@ -155,6 +167,12 @@ impl Summary {
             _ => None,
         };
         let e = &recorded.evaluation;
+        let d = &recorded.dissipation;
+        let hysteretic = config.specimen.hysteretic();
+        let yield_mm = hysteretic.map(|h| {
+            rths_model::hysteresis::BoucWen::new(config.specimen.stiffness_kn_per_mm, h)
+                .yield_displacement()
+        });
         Summary {
             test: config.test.name.clone(),
             compensator: config.compensator.kind,
@@ -182,6 +200,10 @@ impl Summary {
                 _ => recorded.realizability.clone().stopped(status.into()),
             },
             wall_time_s,
+            specimen_energy_kn_mm: hysteretic.map(|_| d.energy_kn_mm),
+            specimen_energy_ref_kn_mm: hysteretic.map(|_| d.energy_ref_kn_mm),
+            peak_ductility: yield_mm.map(|y| d.peak_x_e_mm / y),
+            peak_ductility_ref: yield_mm.map(|y| d.peak_x1_ref_mm / y),
             prediction: None,
             prediction_at_end: None,
         }

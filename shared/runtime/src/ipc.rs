@@ -169,6 +169,10 @@ pub struct MeasurementMsg {
     pub f_m: f64,
     /// Noise-free spring force, kN, for the SNR of a virtual rig (NaN from hardware).
     pub f_true: f64,
+    /// The specimen's restoring force, kN (NaN where the rig does not model it).
+    pub f_r: f64,
+    /// The specimen's hysteretic displacement, mm (NaN for a linear specimen).
+    pub z: f64,
     /// How the command of tick k-1 was applied ([`rths_model::tick::stages::late`]: 0 on time, 1 late,
     /// 2 held): known only once tick k-1 closed, so it rides on the next measurement.
     pub late: u32,
@@ -195,6 +199,12 @@ pub struct TargetMsg {
     pub f_m: f64,
     /// The noise-free spring force, kN (NaN from hardware).
     pub f_true: f64,
+    /// The specimen's restoring force, kN (NaN where the rig does not model it).
+    pub f_r: f64,
+    /// The specimen's hysteretic displacement, mm (NaN for a linear specimen).
+    pub z: f64,
+    /// The reference structure's specimen restoring force, kN.
+    pub f_r_ref: f64,
     /// Floors 2-3 displacements, mm.
     pub x_n: [f64; 2],
     /// Floors 2-3 velocities, mm/s.
@@ -269,6 +279,8 @@ impl MeasurementMsg {
             v_e: m.v_e,
             f_m: m.f_m,
             f_true: r.f_true,
+            f_r: r.f_r,
+            z: r.z,
             late: u32::from(late),
         }
     }
@@ -280,16 +292,21 @@ impl MeasurementMsg {
 
     /// The reading it carries.
     pub fn reading(&self) -> Reading {
-        reading(self.x_p, self.x_e, self.v_e, self.f_m, self.f_true)
+        reading(
+            [self.x_p, self.x_e, self.v_e, self.f_m],
+            [self.f_true, self.f_r, self.z],
+        )
     }
 }
 
 /// The reading a message's fields carry.
 #[inline]
-fn reading(x_p: f64, x_e: f64, v_e: f64, f_m: f64, f_true: f64) -> Reading {
+fn reading([x_p, x_e, v_e, f_m]: [f64; 4], [f_true, f_r, z]: [f64; 3]) -> Reading {
     Reading {
         measurement: Measurement { x_p, x_e, v_e, f_m },
         f_true,
+        f_r,
+        z,
     }
 }
 
@@ -306,6 +323,9 @@ impl TargetMsg {
             v_e: m.v_e,
             f_m: m.f_m,
             f_true: t.reading.f_true,
+            f_r: t.reading.f_r,
+            z: t.reading.z,
+            f_r_ref: t.f_r_ref,
             x_n: t.target.x_n,
             v_n: t.target.v_n,
             x_t: t.target.x_t,
@@ -331,10 +351,14 @@ impl TargetMsg {
                 a_t: self.a_t,
             },
             x1_ref: self.x1_ref,
+            f_r_ref: self.f_r_ref,
             floors: self.floors,
             floors_ref: self.floors_ref,
             late: u8::try_from(self.late.min(2)).unwrap_or(2),
-            reading: reading(self.x_p, self.x_e, self.v_e, self.f_m, self.f_true),
+            reading: reading(
+                [self.x_p, self.x_e, self.v_e, self.f_m],
+                [self.f_true, self.f_r, self.z],
+            ),
         }
     }
 }

@@ -340,6 +340,9 @@ impl ReadingDatagram {
                     f_m: f64_at(b, 56),
                 },
                 f_true: f64_at(b, 64),
+                // The wire carries no specimen states: hardware does not know them.
+                f_r: f64::NAN,
+                z: f64::NAN,
             },
             host_ns: u64_at(b, 72),
             status,
@@ -942,6 +945,8 @@ mod tests {
                     f_m: 0.3,
                 },
                 f_true: f64::NAN,
+                f_r: f64::NAN,
+                z: f64::NAN,
             },
             host_ns: 9,
             status: 0,

@@ -188,8 +188,50 @@ impl Config {
         self.health.validate(fs_hz)?;
         self.montecarlo.validate(&self.structure)?;
         self.validate_partition()?;
+        self.validate_hysteresis()?;
         self.rig.udp.validate_arm_timeout()?;
         self.realtime.validate()
+    }
+
+    /// A hysteretic specimen needs the rig and the reference stepped by RK4 (ZOH is exact only for a
+    /// linear block), the dense reference and the force-based partition.
+    fn validate_hysteresis(&self) -> Result<(), InputError> {
+        if self.specimen.hysteretic().is_none() {
+            return Ok(());
+        }
+        if self.test.integrator == Integrator::Zoh {
+            return Err(InputError::invalid(
+                "test.integrator",
+                "zoh",
+                "cannot step a hysteretic specimen ([specimen.hysteresis] with alpha < 1): ZOH is \
+                 exact only for a linear rig; use \"rk4\"",
+            ));
+        }
+        if self.structure.truncation_hz.is_some() {
+            return Err(InputError::invalid(
+                "structure.truncation_hz",
+                self.structure.truncation_hz.unwrap_or(0.0),
+                "cannot be used with a hysteretic specimen: the reference structure carries the \
+                 specimen's Bouc-Wen law, which has no modes",
+            ));
+        }
+        if self.rig.kind == RigKind::Ideal {
+            return Err(InputError::invalid(
+                "rig.kind",
+                "ideal",
+                "cannot carry a hysteretic specimen: the ideal rig's specimen is linear; use \
+                 \"virtual\"",
+            ));
+        }
+        if self.partition.is_displacement() {
+            return Err(InputError::invalid(
+                "specimen.hysteresis",
+                "(present)",
+                "is not supported by the displacement-based partition yet: its plant's specimen \
+                 is linear",
+            ));
+        }
+        Ok(())
     }
 
     /// A hash of the whole config as run (FNV-1a over its TOML form), compared by the daemons at start.

@@ -153,6 +153,9 @@ pub struct SpecimenSection {
     pub damping_kn_s_per_mm: f64,
     /// Specimen stiffness ke.
     pub stiffness_kn_per_mm: f64,
+    /// The specimen's Bouc-Wen hysteresis (docs/model.md §10); absent, a linear spring.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hysteresis: Option<super::HysteresisSection>,
 }
 
 impl SpecimenSection {
@@ -160,7 +163,16 @@ impl SpecimenSection {
     pub(super) fn validate(&self) -> Result<(), InputError> {
         positive("specimen.mass_kn_s2_per_mm", self.mass_kn_s2_per_mm)?;
         non_negative("specimen.damping_kn_s_per_mm", self.damping_kn_s_per_mm)?;
-        positive("specimen.stiffness_kn_per_mm", self.stiffness_kn_per_mm)
+        positive("specimen.stiffness_kn_per_mm", self.stiffness_kn_per_mm)?;
+        match &self.hysteresis {
+            Some(h) => h.validate("specimen.hysteresis"),
+            None => Ok(()),
+        }
+    }
+
+    /// The hysteresis when the specimen has any: absent or α = 1 is the linear spring.
+    pub fn hysteretic(&self) -> Option<&super::HysteresisSection> {
+        self.hysteresis.as_ref().filter(|h| !h.is_linear())
     }
 }
 

@@ -82,6 +82,8 @@ impl Rig for IdealRig {
         Ok(Reading {
             measurement: self.sensors.read(x_p, x_e, v_e, self.force),
             f_true: self.force,
+            f_r: f64::NAN,
+            z: f64::NAN,
         })
     }
 

@@ -49,6 +49,10 @@ pub struct Reading {
     pub measurement: Measurement,
     /// The true spring force, kN; NaN when the rig cannot know it (real hardware).
     pub f_true: f64,
+    /// The specimen's true restoring force, kN; NaN when the rig does not model it.
+    pub f_r: f64,
+    /// The specimen's hysteretic displacement z, mm; NaN for a linear specimen or real hardware.
+    pub z: f64,
 }
 
 /// What the rig receives for tick k.

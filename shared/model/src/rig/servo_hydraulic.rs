@@ -9,9 +9,14 @@
 //! mp ẍ_p = F - kc (x_p - x_e)                 piston
 //! me ẍ_e + ce ẋ_e + ke x_e = kc (x_p - x_e)   specimen
 //! ```
+//!
+//! A hysteretic specimen (docs/model.md §10) replaces ke x_e by the Bouc-Wen force
+//! α ke x_e + (1 − α) ke z and adds z to the states, integrated by one RK4 step a tick with the
+//! command held; a linear one keeps the precomputed step matrix.
 
 use super::{Command, Measurement, Reading, Rig, RigFault};
 use crate::config::{ActuatorSection, Config};
+use crate::hysteresis::BoucWen;
 use crate::numerics::lti::Discrete;
 use crate::numerics::transfer::{TransferFunction, poly_mul};
 use crate::rig::sensors::{Dac, Sensors};
@@ -130,6 +135,8 @@ pub struct VirtualRig {
     step: Discrete<RIG_STATES, 1>,
     state: SVector<f64, RIG_STATES>,
     kc_true: f64,
+    ke: f64,
+    hysteresis: Option<Hysteretic>,
     sensors: Sensors,
     dac: Option<Dac>,
 }
@@ -139,10 +146,16 @@ impl VirtualRig {
     pub fn new(c: &Config) -> Self {
         let model = RigModel::from_config(c);
         let n = &c.sensors;
+        let ke = c.specimen.stiffness_kn_per_mm;
         VirtualRig {
             step: Discrete::new(&model.a, &model.b, c.dt(), c.test.integrator),
             state: SVector::zeros(),
             kc_true: c.spring.kc_true_kn_per_mm,
+            ke,
+            hysteresis: c
+                .specimen
+                .hysteretic()
+                .map(|h| Hysteretic::new(c, BoucWen::new(ke, h))),
             sensors: Sensors::new(c),
             dac: n.dac.enabled.then(|| Dac::of_section(&n.dac)),
         }
@@ -162,16 +175,34 @@ impl VirtualRig {
         self.kc_true * (self.state[XP] - self.state[XE])
     }
 
+    /// The specimen's restoring force now, kN: ke x_e, or the Bouc-Wen force of a hysteretic one.
+    #[inline]
+    pub fn restoring_force(&self) -> f64 {
+        match &self.hysteresis {
+            Some(h) => h.law.force(self.state[XE], h.z),
+            None => self.ke * self.state[XE],
+        }
+    }
+
+    /// The specimen's hysteretic displacement z now, mm; NaN for a linear specimen.
+    #[inline]
+    pub fn hysteretic_displacement(&self) -> f64 {
+        self.hysteresis.as_ref().map_or(f64::NAN, |h| h.z)
+    }
+
     /// The rig as a linear block over inputs [x_c, f_t] (the D/A and the noise left out) with the
-    /// measurement [x_p, x_e, ẋ_e, f_m] as its outputs.
+    /// measurement [x_p, x_e, ẋ_e, f_m] as its outputs; a hysteretic specimen linearised at rest
+    /// (z = 0), where its tangent stiffness is ke·(α + (1 − α)·A).
     pub fn linear(&self) -> crate::numerics::block::LinearBlock {
+        let at_rest = self.hysteresis.as_ref().map(|h| &h.tangent_step);
+        let step = at_rest.unwrap_or(&self.step);
         let mut c = DMatrix::zeros(4, RIG_STATES);
         c[(0, XP)] = 1.0;
         c[(1, XE)] = 1.0;
         c[(2, VE)] = 1.0;
         c[(3, XP)] = self.kc_true;
         c[(3, XE)] = -self.kc_true;
-        let one_input = self.step.linear(c, DMatrix::zeros(4, 1));
+        let one_input = step.linear(c, DMatrix::zeros(4, 1));
         // f_t reaches the virtual rig only through the command.
         one_input.inputs_as(&DMatrix::from_row_slice(1, 2, &[1.0, 0.0]))
     }
@@ -185,7 +216,69 @@ impl VirtualRig {
     #[inline]
     pub fn apply(&mut self, x_c: f64) {
         let u = self.dac.map_or(x_c, |d| d.convert(x_c));
-        self.step.step(&mut self.state, &SVector::<f64, 1>::new(u));
+        match &mut self.hysteresis {
+            Some(h) => h.step(&mut self.state, u),
+            None => self.step.step(&mut self.state, &SVector::<f64, 1>::new(u)),
+        }
+    }
+}
+
+/// The hysteretic specimen's part of the rig: the linear part with α ke in place of ke, the law and z.
+#[derive(Debug, Clone)]
+struct Hysteretic {
+    a: SMatrix<f64, RIG_STATES, RIG_STATES>,
+    b: SMatrix<f64, RIG_STATES, 1>,
+    law: BoucWen,
+    /// (1 − α) ke / me: the hysteretic force's share of the specimen's acceleration, 1/s².
+    z_gain: f64,
+    h: f64,
+    z: f64,
+    /// The step of the rig linearised at rest, for the stability prediction.
+    tangent_step: Discrete<RIG_STATES, 1>,
+}
+
+impl Hysteretic {
+    fn new(c: &Config, law: BoucWen) -> Self {
+        let s = &c.specimen;
+        let kc = c.spring.kc_true_kn_per_mm;
+        let (me, ce) = (s.mass_kn_s2_per_mm, s.damping_kn_s_per_mm);
+        let elastic = RigModel::new(&c.actuator, kc, me, ce, law.alpha * law.k);
+        let tangent = law.k * (law.alpha + (1.0 - law.alpha) * law.a);
+        let at_rest = RigModel::new(&c.actuator, kc, me, ce, tangent);
+        Hysteretic {
+            a: elastic.a,
+            b: elastic.b,
+            law,
+            z_gain: (1.0 - law.alpha) * law.k / me,
+            h: c.dt(),
+            z: 0.0,
+            tangent_step: Discrete::new(&at_rest.a, &at_rest.b, c.dt(), c.test.integrator),
+        }
+    }
+
+    /// The rates of the rig's states and of z at (x, z) under the command u.
+    #[inline]
+    fn rates(
+        &self,
+        x: &SVector<f64, RIG_STATES>,
+        z: f64,
+        u: f64,
+    ) -> (SVector<f64, RIG_STATES>, f64) {
+        let mut dx = self.a * x + self.b * u;
+        dx[VE] -= self.z_gain * z;
+        (dx, self.law.z_rate(x[VE], z))
+    }
+
+    /// One RK4 step of the rig's states and z over a tick, the command held.
+    #[inline]
+    fn step(&mut self, x: &mut SVector<f64, RIG_STATES>, u: f64) {
+        let (h, z) = (self.h, self.z);
+        let (k1, l1) = self.rates(x, z, u);
+        let (k2, l2) = self.rates(&(*x + k1 * (h / 2.0)), z + l1 * (h / 2.0), u);
+        let (k3, l3) = self.rates(&(*x + k2 * (h / 2.0)), z + l2 * (h / 2.0), u);
+        let (k4, l4) = self.rates(&(*x + k3 * h), z + l3 * h, u);
+        *x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+        self.z = z + (l1 + 2.0 * l2 + 2.0 * l3 + l4) * (h / 6.0);
     }
 }
 
@@ -204,6 +297,8 @@ impl Rig for VirtualRig {
         Ok(Reading {
             measurement: VirtualRig::measure(self),
             f_true,
+            f_r: self.restoring_force(),
+            z: self.hysteretic_displacement(),
         })
     }
 
@@ -310,5 +405,94 @@ mod tests {
             (x_p - g0).abs() < 1e-7 && (g0 - 1.0).abs() < 0.01,
             "{x_p} vs {g0}"
         );
+    }
+
+    fn hysteretic(alpha: f64) -> crate::config::HysteresisSection {
+        crate::config::HysteresisSection {
+            alpha,
+            a: 1.0,
+            beta_per_mm_n: 78.125,
+            gamma_per_mm_n: 78.125,
+            n: 2.0,
+        }
+    }
+
+    #[test]
+    fn the_rk4_step_with_alpha_one_is_the_linear_rigs_step_to_rounding() {
+        let mut c = crate::config::tests_support::paper();
+        c.sensors.silence();
+        let mut linear = VirtualRig::new(&c);
+        let mut stepped = VirtualRig::new(&c);
+        // α = 1 is the linear path in a config; forced through the hysteretic step here.
+        let law = BoucWen::new(c.specimen.stiffness_kn_per_mm, &hysteretic(1.0));
+        stepped.hysteresis = Some(Hysteretic::new(&c, law));
+        let mut worst = 0.0f64;
+        for k in 0..8192 {
+            let u = 0.2 * (k as f64 * 0.01).sin();
+            linear.apply(u);
+            stepped.apply(u);
+            let (a, b) = (linear.state(), stepped.state());
+            worst = worst.max((a - b).norm() / a.norm().max(1e-300));
+        }
+        assert!(worst < 1e-12, "{worst}");
+        assert!(linear.hysteretic_displacement().is_nan());
+        assert_eq!(linear.restoring_force(), 10.79 * linear.state()[XE]);
+    }
+
+    #[test]
+    fn a_hysteretic_specimen_yields_and_its_prediction_is_the_loop_at_rest() {
+        let mut c = crate::config::tests_support::paper();
+        c.sensors.silence();
+        c.specimen.hysteresis = Some(hysteretic(0.1));
+        let mut rig = VirtualRig::new(&c);
+        // A slow 2 mm ramp loads the specimen monotonically past its 0.08 mm yield: with n = 2 and
+        // β = γ, dz/dx = 1 − (z/D_y)², so z = D_y·tanh(x_e/D_y) on the virgin curve.
+        for k in 0..4096 * 3 {
+            rig.apply(2.0 * (k as f64 / 4096.0 / 3.0).min(1.0));
+        }
+        let (z, x_e) = (rig.hysteretic_displacement(), rig.state()[XE]);
+        let virgin = 0.08 * (x_e / 0.08).tanh();
+        assert!(
+            x_e > 0.15 && (z - virgin).abs() < 1e-4,
+            "x_e {x_e}, z {z} vs {virgin}"
+        );
+        let f = rig.restoring_force();
+        assert!((f - (0.1 * 10.79 * x_e + 0.9 * 10.79 * z)).abs() < 1e-12);
+        // At rest (z = 0) the tangent is ke (α + (1 − α) A) = ke here: the linear rig's block.
+        let mut linear = c.clone();
+        linear.specimen.hysteresis = None;
+        let (a, b) = (rig.linear(), VirtualRig::new(&linear).linear());
+        assert!(
+            (&a.phi - &b.phi).amax() < 1e-12,
+            "{}",
+            (&a.phi - &b.phi).amax()
+        );
+    }
+
+    proptest::proptest! {
+        /// Any numbers in the section are refused naming a key, or give a rig that steps a second
+        /// of loading without a panic.
+        #[test]
+        fn any_hysteresis_section_is_refused_or_steps(
+            alpha in proptest::num::f64::ANY,
+            a in -2.0f64..1e3,
+            beta in proptest::num::f64::ANY,
+            gamma in -1e6f64..1e6,
+            n in -1.0f64..40.0,
+        ) {
+            let h = crate::config::HysteresisSection { alpha, a, beta_per_mm_n: beta, gamma_per_mm_n: gamma, n };
+            let mut c = crate::config::tests_support::paper();
+            c.specimen.hysteresis = Some(h);
+            match c.validate() {
+                Err(e) => proptest::prop_assert!(e.to_string().contains("specimen.hysteresis."), "{}", e),
+                Ok(()) => {
+                    let mut rig = VirtualRig::new(&c);
+                    for k in 0..512 {
+                        rig.apply((k as f64 * 0.05).sin());
+                        let _ = rig.measure();
+                    }
+                }
+            }
+        }
     }
 }

@@ -49,6 +49,8 @@ fn read(sensors: &mut Sensors, adc: Option<&Dac>, x: f64, v: f64, force: f64) ->
             f_m: m.f_m,
         },
         f_true: force,
+        f_r: f64::NAN,
+        z: f64::NAN,
     }
 }
 

@@ -5,6 +5,7 @@ pub mod modal;
 
 use crate::config::{Config, Integrator};
 use crate::config::{Damping, StructureSection};
+use crate::hysteresis::BoucWen;
 use crate::numerics::dense::{DiscreteDyn, mat_mul};
 use crate::structure::modal::ModalModel;
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
@@ -220,6 +221,111 @@ enum Form {
     Exact(DiscreteDyn),
     /// The modes below the cut-off with a static correction, giving the interface displacement.
     Truncated(ModalModel),
+    /// Every state and the specimen's hysteretic displacement, by RK4 (docs/model.md §10).
+    Hysteretic(HystereticReference),
+}
+
+/// The dense reference whose interface story is the specimen's Bouc-Wen law: the linear part (the
+/// specimen's stiffness α ke) and z, one RK4 step a tick (or `substeps`) with ẍg held.
+#[derive(Debug, Clone)]
+pub struct HystereticReference {
+    a: DMatrix<f64>,
+    b: DVector<f64>,
+    /// The acceleration per mm of z: −M⁻¹ e_i (1 − α) ke under zeros for the displacements.
+    g: DVector<f64>,
+    law: BoucWen,
+    interface: usize,
+    h: f64,
+    substeps: usize,
+    x: DVector<f64>,
+    z: f64,
+    /// RK4's stages and trial state, preallocated.
+    k: [DVector<f64>; 4],
+    trial: DVector<f64>,
+}
+
+impl HystereticReference {
+    /// `s` (the hybrid truth, its interface story the linear specimen ke) at rest, its interface
+    /// stiffness split into α ke and the law's hysteretic part; `substeps` RK4 steps a tick of `dt`.
+    pub fn new(s: &Structure, interface: usize, law: BoucWen, dt: f64, substeps: usize) -> Self {
+        let mut elastic = s.clone();
+        elastic.k[(interface, interface)] -= (1.0 - law.alpha) * law.k;
+        let (a, b) = elastic.state_space();
+        let n = s.dofs();
+        let m_inv =
+            s.m.clone()
+                .try_inverse()
+                .expect("M is validated positive definite");
+        let mut g = DVector::zeros(2 * n);
+        for r in 0..n {
+            g[n + r] = -m_inv[(r, interface)] * (1.0 - law.alpha) * law.k;
+        }
+        let zeros = DVector::zeros(2 * n);
+        HystereticReference {
+            a,
+            b: b.column(0).into_owned(),
+            g,
+            law,
+            interface,
+            h: dt / substeps as f64,
+            substeps,
+            x: zeros.clone(),
+            z: 0.0,
+            k: [zeros.clone(), zeros.clone(), zeros.clone(), zeros.clone()],
+            trial: zeros,
+        }
+    }
+
+    /// The rates at the trial state and `z` into `k[stage]`; ż returned.
+    #[inline]
+    fn rates(&mut self, stage: usize, z: f64, ag: f64) -> f64 {
+        let out = &mut self.k[stage];
+        out.gemv(1.0, &self.a, &self.trial, 0.0);
+        out.axpy(ag, &self.b, 1.0);
+        out.axpy(z, &self.g, 1.0);
+        let n = self.x.len() / 2;
+        self.law.z_rate(self.trial[n + self.interface], z)
+    }
+
+    /// Advances one tick with the ground acceleration (mm/s²) held; no allocation.
+    #[inline]
+    pub fn step(&mut self, ag: f64) {
+        for _ in 0..self.substeps {
+            let (h, z) = (self.h, self.z);
+            self.trial.copy_from(&self.x);
+            let l1 = self.rates(0, z, ag);
+            self.trial.copy_from(&self.x);
+            self.trial.axpy(h / 2.0, &self.k[0], 1.0);
+            let l2 = self.rates(1, z + h / 2.0 * l1, ag);
+            self.trial.copy_from(&self.x);
+            self.trial.axpy(h / 2.0, &self.k[1], 1.0);
+            let l3 = self.rates(2, z + h / 2.0 * l2, ag);
+            self.trial.copy_from(&self.x);
+            self.trial.axpy(h, &self.k[2], 1.0);
+            let l4 = self.rates(3, z + h * l3, ag);
+            let [k1, k2, k3, k4] = &self.k;
+            self.x.axpy(h / 6.0, k1, 1.0);
+            self.x.axpy(h / 3.0, k2, 1.0);
+            self.x.axpy(h / 3.0, k3, 1.0);
+            self.x.axpy(h / 6.0, k4, 1.0);
+            self.z = z + h / 6.0 * (l1 + 2.0 * l2 + 2.0 * l3 + l4);
+        }
+    }
+
+    /// The state now, displacements (mm) then velocities (mm/s).
+    pub fn state(&self) -> &DVector<f64> {
+        &self.x
+    }
+
+    /// The specimen story's restoring force now, kN.
+    pub fn restoring_force(&self) -> f64 {
+        self.law.force(self.x[self.interface], self.z)
+    }
+
+    /// The hysteretic displacement z now, mm.
+    pub fn z(&self) -> f64 {
+        self.z
+    }
 }
 
 /// The reference structure integrated alone under the ground motion: the ground truth for J4.
@@ -246,6 +352,15 @@ impl ReferenceSimulation {
     pub fn of_config(c: &Config) -> Self {
         let s = Structure::hybrid_truth(c);
         let i = c.structure.interface();
+        if let Some(h) = c.specimen.hysteretic() {
+            // Validated: dense, RK4, force-based.
+            let law = BoucWen::new(c.specimen.stiffness_kn_per_mm, h);
+            return ReferenceSimulation {
+                form: Form::Hysteretic(HystereticReference::new(&s, i, law, c.dt(), 1)),
+                dofs: s.dofs(),
+                interface: i,
+            };
+        }
         match c.structure.truncation_hz {
             None => ReferenceSimulation {
                 interface: i,
@@ -280,6 +395,7 @@ impl ReferenceSimulation {
     pub fn state(&self) -> Option<&DVector<f64>> {
         match &self.form {
             Form::Exact(d) => Some(&d.x),
+            Form::Hysteretic(r) => Some(&r.x),
             Form::Truncated(_) => None,
         }
     }
@@ -294,7 +410,16 @@ impl ReferenceSimulation {
     pub fn interface_displacement(&self, ag: f64) -> f64 {
         match &self.form {
             Form::Exact(d) => d.x[self.interface],
+            Form::Hysteretic(r) => r.x[self.interface],
             Form::Truncated(m) => m.output(&[ag]),
+        }
+    }
+
+    /// The specimen story's restoring force now, kN, when it is hysteretic; NaN otherwise.
+    pub fn restoring_force(&self) -> f64 {
+        match &self.form {
+            Form::Hysteretic(r) => r.restoring_force(),
+            _ => f64::NAN,
         }
     }
 
@@ -302,6 +427,7 @@ impl ReferenceSimulation {
     pub fn displacement(&self, j: usize) -> f64 {
         match &self.form {
             Form::Exact(d) if j < self.dofs => d.x[j],
+            Form::Hysteretic(r) if j < self.dofs => r.x[j],
             _ => f64::NAN,
         }
     }
@@ -311,6 +437,7 @@ impl ReferenceSimulation {
     pub fn step(&mut self, ag_mm_s2: f64) {
         match &mut self.form {
             Form::Exact(d) => d.step(&[ag_mm_s2]),
+            Form::Hysteretic(r) => r.step(ag_mm_s2),
             Form::Truncated(m) => m.step(&[ag_mm_s2]),
         }
     }
@@ -435,5 +562,39 @@ mod tests {
         assert!((gram - DMatrix::<f64>::identity(3, 3)).amax() < 1e-12);
         let resid = &st.k * &phi - &m * &phi * DMatrix::from_diagonal(&w.map(|v| v * v));
         assert!(resid.amax() < 1e-9 * st.k.amax());
+    }
+
+    #[test]
+    fn the_hysteretic_reference_is_its_16_substep_integration_within_half_a_percent() {
+        let mut c = crate::config::tests_support::paper();
+        c.specimen.hysteresis = Some(crate::config::HysteresisSection {
+            alpha: 0.1,
+            a: 1.0,
+            beta_per_mm_n: 78.125,
+            gamma_per_mm_n: 78.125,
+            n: 2.0,
+        });
+        let s = Structure::hybrid_truth(&c);
+        let law = BoucWen::new(10.79, c.specimen.hysteresis.as_ref().unwrap());
+        let mut tick = HystereticReference::new(&s, 0, law, c.dt(), 1);
+        let mut fine = HystereticReference::new(&s, 0, law, c.dt(), 16);
+        let ag = crate::tick::virtual_test::ground_motion(&c).unwrap();
+        let (mut err, mut sig, mut peak_z) = (0.0, 0.0, 0.0f64);
+        for &a in ag.iter().take(4096 * 10) {
+            tick.step(a);
+            fine.step(a);
+            err += (tick.state()[0] - fine.state()[0]).powi(2);
+            sig += fine.state()[0].powi(2);
+            peak_z = peak_z.max(fine.z().abs());
+        }
+        let nrms = (err / sig).sqrt();
+        assert!(nrms < 0.005, "{nrms}");
+        // The record yields the story: z reaches most of the way to D_y = 0.08 mm.
+        assert!(peak_z > 0.05, "{peak_z}");
+        // The same through the config's reference.
+        let mut r = ReferenceSimulation::of_config(&c);
+        r.step(ag[0]);
+        r.step(ag[1]);
+        assert!(r.restoring_force().is_finite());
     }
 }

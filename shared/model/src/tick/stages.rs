@@ -99,6 +99,8 @@ pub struct TargetTick {
     pub target: Target,
     /// The reference structure's floor-1 displacement at the tick, mm.
     pub x1_ref: f64,
+    /// The reference structure's specimen restoring force at the tick, kN (NaN when linear).
+    pub f_r_ref: f64,
     /// The numerical substructure's displacements of the structure's DOFs 2 and 3 (1-based) at the
     /// tick, mm; NaN for a DOF the structure lacks, the interface DOF, or in the truncated form.
     pub floors: [f64; 2],
@@ -174,11 +176,13 @@ impl SubstructureStage {
             Numerical::Displacement(ns) => ns.step(ag, m.f_m),
         };
         let x1_ref = self.reference.interface_displacement(ag);
+        let f_r_ref = self.reference.restoring_force();
         self.reference.step(ag);
         TargetTick {
             ag,
             target,
             x1_ref,
+            f_r_ref,
             floors,
             floors_ref,
             late: late::ON_TIME,

@@ -47,6 +47,13 @@ pub struct Sample {
     pub late: u8,
     /// True spring force (noise-free), kN; kept for SNR, not written.
     pub f_true: f64,
+    /// The specimen's restoring force, kN (NaN where the rig does not model it).
+    pub f_r: f64,
+    /// The specimen's hysteretic displacement z, mm (NaN for a linear specimen).
+    pub z: f64,
+    /// The reference structure's specimen restoring force, kN, for the energy it dissipates; not
+    /// written (NaN when linear).
+    pub f_r_ref: f64,
 }
 
 impl Sample {
@@ -90,6 +97,9 @@ impl Sample {
             floors_ref: t.floors_ref,
             late: t.late,
             f_true,
+            f_r: t.reading.f_r,
+            z: t.reading.z,
+            f_r_ref: t.f_r_ref,
         }
     }
 }

@@ -11,14 +11,16 @@
 # controller, numerical-substructure and plant-sim (the clock last), waits, stops all three on
 # Ctrl-C, prints the summary, and exits non-zero if any daemon failed. Results go to
 # runs/<UTC timestamp>-<config name>/ unless --out says otherwise; a directory holding an earlier
-# run is refused (exit 2) unless --replace, which removes that run's files first.
+# run is refused (exit 2) unless --replace, which removes that run's files first. CONFIG is
+# configs/lab.toml unless given: the paper's test as a real rig can run it (configs/paper.toml is
+# the paper's exact case, whose commands no real converter could follow).
 set -uo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
 
 usage() { sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; }
 
-config=configs/paper.toml
+config=configs/lab.toml
 out=""
 prefix="rths_"
 replace=()

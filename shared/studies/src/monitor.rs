@@ -178,6 +178,26 @@ pub fn describe_run(dir: &Path) -> Result<String, String> {
         f(m.snr_db),
         f(m.j4_pct),
     );
+    if let Some(b) = &run.benchmark {
+        let v = b.values();
+        let _ = writeln!(
+            s,
+            "  benchmark (Silva et al. 2020): J1 {} ms, J2-J9 {} %",
+            f(v[0]),
+            v[1..].iter().map(|&x| f(x)).collect::<Vec<_>>().join(" / ")
+        );
+    }
+    let r = &run.realizability;
+    let _ = writeln!(
+        s,
+        "  realizable: {} ({}); x_c peak {} mm against ±{} mm, {} clipped ticks, chatter {} mm rms",
+        if r.realizable { "yes" } else { "NO" },
+        r.reason,
+        f(r.peak_x_c_mm),
+        f(r.converter_range_mm),
+        r.clipped_ticks,
+        f(r.chatter_rms_mm),
+    );
     if run.pga_applied_mm_s2.is_finite() {
         let _ = writeln!(
             s,

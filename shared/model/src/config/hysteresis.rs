@@ -98,7 +98,8 @@ mod tests {
     #[test]
     fn each_bad_parameter_is_refused_naming_its_key() {
         assert!(paper_wall().validate("specimen.hysteresis").is_ok());
-        let cases: [(&str, fn(&mut HysteresisSection)); 9] = [
+        type Spoil = fn(&mut HysteresisSection);
+        let cases: [(&str, Spoil); 9] = [
             ("alpha", |h| h.alpha = 1.5),
             ("alpha", |h| h.alpha = -0.1),
             ("n", |h| h.n = 0.5),

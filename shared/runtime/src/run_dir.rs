@@ -447,14 +447,14 @@ fn ramp_incomplete(h: &SafeHold, error: Option<&String>) -> String {
 /// torn one); returns the bytes dropped. A Parquet file is left as it is (its reader keeps the whole
 /// row groups).
 fn cut_torn_row(path: &Path) -> Result<u64, DaemonError> {
-    if rths_model::output::is_parquet(path) {
+    if rths_results::samples::is_parquet(path) {
         return Ok(0);
     }
     let what = || format!("cut the torn last row of {}", path.display());
     let before = std::fs::metadata(path)
         .map_err(DaemonError::io(what()))?
         .len();
-    rths_model::output::truncate_csv_to_whole_rows(path).map_err(DaemonError::io(what()))?;
+    rths_results::samples::truncate_csv_to_whole_rows(path).map_err(DaemonError::io(what()))?;
     let after = std::fs::metadata(path)
         .map_err(DaemonError::io(what()))?
         .len();

@@ -8,11 +8,41 @@ use crate::error::InputError;
 use nalgebra::DMatrix;
 use std::path::Path;
 
-/// Reads a matrix: Matrix Market when the file starts with `%%MatrixMarket`, dense CSV otherwise.
+/// The largest matrix file read: a dense 2,500-DOF matrix written out in full is some 100 MiB of
+/// text; anything beyond this bound is not a structure the dense model can take.
+pub const MAX_MATRIX_BYTES: u64 = 512 << 20;
+
+/// The most DOFs a structure may have (a matrix's rows and columns, a shear building's stories).
+/// The model is dense: M, C, K and their eigen-decomposition take O(N²) memory and O(N³) work before
+/// arming (a 3,000-DOF model took `check-model` over 5 minutes and 4 GB, 10,000 DOFs over 6 GB), and
+/// one 4096 Hz tick integrates at most a few hundred modes. 2,500 keeps the shipped 2,000-DOF model;
+/// larger FE models are condensed to the DOFs that matter before a hybrid test.
+pub const MAX_DOFS: usize = 2500;
+
+/// Reads a matrix: Matrix Market when the file starts with `%%MatrixMarket`, dense CSV otherwise. The
+/// file must be a regular file (a FIFO would hang the read, a device never end) of at most
+/// [`MAX_MATRIX_BYTES`].
 pub fn read(path: &Path) -> Result<DMatrix<f64>, InputError> {
-    let text = std::fs::read_to_string(path).map_err(|e| InputError::Io {
-        path: path.to_path_buf(),
-        message: e.to_string(),
+    use crate::config::input_file::{Refused, read_text};
+    let text = read_text(path, MAX_MATRIX_BYTES).map_err(|r| match r {
+        Refused::Io(message) => InputError::Io {
+            path: path.to_path_buf(),
+            message,
+        },
+        Refused::NotRegular => error(
+            path,
+            None,
+            "is not a regular file (a FIFO, device or directory is no matrix)",
+        ),
+        Refused::TooLarge(bytes) => error(
+            path,
+            None,
+            format!(
+                "{} MiB is too large for a matrix file (at most {} MiB)",
+                bytes >> 20,
+                MAX_MATRIX_BYTES >> 20
+            ),
+        ),
     })?;
     parse(path, &text)
 }
@@ -36,9 +66,13 @@ fn error(path: &Path, line: Option<usize>, message: impl Into<String>) -> InputE
 
 fn number(path: &Path, line: usize, field: &str) -> Result<f64, InputError> {
     let field = field.trim();
-    let v: f64 = field
-        .parse()
-        .map_err(|_| error(path, Some(line), format!("{field:?} is not a number")))?;
+    let v: f64 = field.parse().map_err(|_| {
+        error(
+            path,
+            Some(line),
+            format!("{:?} is not a number", quoted(field)),
+        )
+    })?;
     if v.is_finite() {
         Ok(v)
     } else {
@@ -50,6 +84,27 @@ fn number(path: &Path, line: usize, field: &str) -> Result<f64, InputError> {
     }
 }
 
+/// A field quoted in an error: its first 40 characters, so that a bad field of a megabyte does not
+/// become a megabyte of message.
+fn quoted(s: &str) -> String {
+    match s.char_indices().nth(40) {
+        Some((end, _)) => format!("{}…", &s[..end]),
+        None => s.to_string(),
+    }
+}
+
+/// The refusal of a dimension beyond [`MAX_DOFS`].
+fn too_many(path: &Path, line: Option<usize>, what: String) -> InputError {
+    error(
+        path,
+        line,
+        format!(
+            "{what}: a structure has at most {MAX_DOFS} DOFs (the dense model's memory and \
+             eigen-decomposition, and the 4096 Hz tick; condense the model first)"
+        ),
+    )
+}
+
 /// Dense CSV: rows separated by lines, values by commas (or blanks); `#` starts a comment.
 fn parse_csv(path: &Path, text: &str) -> Result<DMatrix<f64>, InputError> {
     let mut rows: Vec<Vec<f64>> = Vec::new();
@@ -58,15 +113,30 @@ fn parse_csv(path: &Path, text: &str) -> Result<DMatrix<f64>, InputError> {
         if line.is_empty() {
             continue;
         }
-        let fields: Vec<&str> = if line.contains(',') {
-            line.split(',').collect()
+        if rows.len() == MAX_DOFS {
+            return Err(too_many(
+                path,
+                Some(i + 1),
+                format!("more than {MAX_DOFS} rows"),
+            ));
+        }
+        // Field by field, stopping past the bound: a line of a million values is never split whole.
+        let fields: Box<dyn Iterator<Item = &str>> = if line.contains(',') {
+            Box::new(line.split(','))
         } else {
-            line.split_whitespace().collect()
+            Box::new(line.split_whitespace())
         };
-        let row = fields
-            .iter()
-            .map(|f| number(path, i + 1, f))
-            .collect::<Result<Vec<f64>, _>>()?;
+        let mut row = Vec::new();
+        for f in fields {
+            if row.len() == MAX_DOFS {
+                return Err(too_many(
+                    path,
+                    Some(i + 1),
+                    format!("more than {MAX_DOFS} values in a row"),
+                ));
+            }
+            row.push(number(path, i + 1, f)?);
+        }
         if let Some(first) = rows.first()
             && first.len() != row.len()
         {
@@ -163,11 +233,18 @@ fn parse_mtx(path: &Path, text: &str) -> Result<DMatrix<f64>, InputError> {
         ));
     }
     let (rows, cols) = (parse_dim(dims[0])?, parse_dim(dims[1])?);
-    if rows == 0 || cols == 0 || rows.saturating_mul(cols) > 100_000_000 {
+    if rows == 0 || cols == 0 {
         return Err(error(
             path,
             Some(size_line + 1),
-            format!("size {rows} x {cols} is empty or too large for a dense model"),
+            format!("size {rows} x {cols} is empty"),
+        ));
+    }
+    if rows > MAX_DOFS || cols > MAX_DOFS {
+        return Err(too_many(
+            path,
+            Some(size_line + 1),
+            format!("size {rows} x {cols}"),
         ));
     }
     if symmetric && rows != cols {
@@ -177,9 +254,35 @@ fn parse_mtx(path: &Path, text: &str) -> Result<DMatrix<f64>, InputError> {
             format!("a symmetric matrix must be square, not {rows} x {cols}"),
         ));
     }
+    // What the file holds, counted before the matrix is allocated: a header announcing more than
+    // that is refused without the memory it asks for.
+    let announced = if coordinate {
+        parse_dim(dims[2])?
+    } else if symmetric {
+        rows * (rows + 1) / 2
+    } else {
+        rows * cols
+    };
+    let present = if coordinate {
+        data.clone().count()
+    } else {
+        data.clone()
+            .map(|(_, l)| l.split_whitespace().count())
+            .sum()
+    };
+    if announced > present {
+        return Err(error(
+            path,
+            Some(size_line + 1),
+            format!(
+                "the size line announces {announced} {}, the file holds {present}",
+                if coordinate { "entries" } else { "values" }
+            ),
+        ));
+    }
     let mut m = DMatrix::<f64>::zeros(rows, cols);
     if coordinate {
-        let entries = parse_dim(dims[2])?;
+        let entries = announced;
         let mut seen = 0usize;
         for (i, l) in data {
             let f: Vec<&str> = l.split_whitespace().collect();
@@ -223,35 +326,35 @@ fn parse_mtx(path: &Path, text: &str) -> Result<DMatrix<f64>, InputError> {
         }
     } else {
         // Column-major values; a symmetric array gives the lower triangle column by column.
-        let mut slots = Vec::with_capacity(rows * cols);
-        for c in 0..cols {
-            for r in 0..rows {
-                if !symmetric || r >= c {
-                    slots.push((r, c));
-                }
-            }
-        }
+        let (mut r, mut c) = (0usize, 0usize);
         let mut k = 0usize;
         for (i, l) in data {
             for f in l.split_whitespace() {
-                let Some(&(r, c)) = slots.get(k) else {
+                if c == cols {
                     return Err(error(
                         path,
                         Some(i + 1),
-                        format!("more than the {} values of the size line", slots.len()),
+                        format!("more than the {announced} values of the size line"),
                     ));
-                };
+                }
                 let v = number(path, i + 1, f)?;
                 m[(r, c)] = v;
-                m[(c, r)] = if symmetric { v } else { m[(c, r)] };
+                if symmetric {
+                    m[(c, r)] = v;
+                }
                 k += 1;
+                r += 1;
+                if r == rows {
+                    c += 1;
+                    r = if symmetric { c } else { 0 };
+                }
             }
         }
-        if k != slots.len() {
+        if k != announced {
             return Err(error(
                 path,
                 None,
-                format!("holds {k} values, the size line announces {}", slots.len()),
+                format!("holds {k} values, the size line announces {announced}"),
             ));
         }
     }
@@ -336,6 +439,73 @@ mod tests {
                 "{text:?}: {e}"
             );
         }
+    }
+
+    #[test]
+    fn dimensions_beyond_the_bound_and_headers_beyond_the_values_are_refused_before_allocating() {
+        let cases = [
+            (
+                "%%MatrixMarket matrix array real general\n10000 10000\n",
+                "at most 2500 DOFs",
+            ),
+            (
+                "%%MatrixMarket matrix coordinate real general\n3000 3000 1\n1 1 1\n",
+                "size 3000 x 3000",
+            ),
+            (
+                "%%MatrixMarket matrix array real general\n2000 2000\n1\n2\n",
+                "announces 4000000 values, the file holds 2",
+            ),
+            (
+                "%%MatrixMarket matrix coordinate real general\n2000 2000 4000000\n1 1 1\n",
+                "announces 4000000 entries, the file holds 1",
+            ),
+        ];
+        for (text, want) in cases {
+            let e = parse(p(), text).unwrap_err().to_string();
+            assert!(e.contains(want) && !e.contains('\n'), "{text:?}: {e}");
+        }
+        let wide = vec!["1"; MAX_DOFS + 1].join(",");
+        let e = parse(p(), &wide).unwrap_err().to_string();
+        assert!(e.contains("more than 2500 values in a row"), "{e}");
+        let tall = "1\n".repeat(MAX_DOFS + 1);
+        let e = parse(p(), &tall).unwrap_err().to_string();
+        assert!(e.contains("more than 2500 rows"), "{e}");
+        // A field of a megabyte is quoted by its start, not whole.
+        let e = parse(p(), &"x".repeat(1 << 20)).unwrap_err().to_string();
+        assert!(e.len() < 200, "{} bytes", e.len());
+        // A symmetric array's lower triangle still reads.
+        let sym = "%%MatrixMarket matrix array real symmetric\n2 2\n2\n-1\n3\n";
+        assert_eq!(
+            parse(p(), sym).unwrap(),
+            DMatrix::from_row_slice(2, 2, &[2.0, -1.0, -1.0, 3.0])
+        );
+    }
+
+    #[test]
+    fn a_fifo_or_a_device_is_refused_without_reading() {
+        let e = read(Path::new("/dev/zero")).unwrap_err().to_string();
+        assert!(
+            e.contains("/dev/zero") && e.contains("not a regular file"),
+            "{e}"
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("k.mtx");
+        let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+        // SAFETY: a valid NUL-terminated path; mkfifo touches no memory of ours.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        let e = read(&fifo).unwrap_err().to_string();
+        assert!(
+            e.contains("k.mtx") && e.contains("not a regular file"),
+            "{e}"
+        );
+        let huge = dir.path().join("huge.csv");
+        std::fs::File::create(&huge)
+            .unwrap()
+            .set_len(MAX_MATRIX_BYTES + 1)
+            .unwrap();
+        let e = read(&huge).unwrap_err().to_string();
+        assert!(e.contains("too large") && e.contains("512 MiB"), "{e}");
     }
 
     proptest::proptest! {

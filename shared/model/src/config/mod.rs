@@ -23,6 +23,7 @@ mod substructure;
 mod test;
 
 pub mod arrays;
+pub mod input_file;
 pub mod matrix_file;
 
 pub use crate::numerics::lti::Integrator;
@@ -47,7 +48,8 @@ pub use structure::{
     Damping, LoadedMatrices, MatrixUnits, SYMMETRY_TOLERANCE, StructureSection, first_bad_pivot,
 };
 pub use substructure::{
-    CouplingSection, SpecimenSection, SubstructureIntegrator, SubstructureSection, validate_lowpass,
+    CouplingSection, SPECIMEN_TOLERANCE, SpecimenDifference, SpecimenSection,
+    SubstructureIntegrator, SubstructureSection, specimen_differences, validate_lowpass,
 };
 pub use test::{MAX_RECORD_S, TestSection};
 
@@ -187,7 +189,56 @@ impl Config {
         self.montecarlo.validate(&self.structure)?;
         self.validate_partition()?;
         self.rig.udp.validate_arm_timeout()?;
-        self.realtime.validate()
+        self.realtime.validate()?;
+        self.validate_specimen_against_structure()
+    }
+
+    /// The rig's specimen against the structure's interface story (see [`specimen_differences`]).
+    pub fn specimen_differences(&self) -> [SpecimenDifference; 3] {
+        specimen_differences(
+            &self.specimen,
+            &self.substructure,
+            self.structure.mass_at(self.structure.interface()),
+            self.structure.interface_dof,
+        )
+    }
+
+    /// The largest difference beyond [`SPECIMEN_TOLERANCE`], when there is one.
+    fn specimen_mismatch(&self) -> Option<SpecimenDifference> {
+        self.specimen_differences()
+            .into_iter()
+            .filter(|d| d.relative > SPECIMEN_TOLERANCE)
+            .max_by(|a, b| a.relative.total_cmp(&b.relative))
+    }
+
+    /// A specimen unlike the structure is refused unless `[specimen] unlike_structure` says so: the
+    /// test would measure another structure than the reference it is scored against.
+    fn validate_specimen_against_structure(&self) -> Result<(), InputError> {
+        match self.specimen_mismatch() {
+            Some(d) if !self.specimen.unlike_structure => Err(InputError::invalid(
+                format!("specimen.{}", d.key),
+                d.specimen,
+                format!(
+                    "differs from the structure's interface story by more than {} %: {}; make [specimen] the specimen of [structure] (or set [specimen] unlike_structure = true when the difference is intended)",
+                    100.0 * SPECIMEN_TOLERANCE,
+                    d.describe()
+                ),
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    /// Warnings of a valid config to print on the console: an intended specimen mismatch.
+    pub fn warnings(&self) -> Vec<String> {
+        self.specimen_mismatch()
+            .map(|d| {
+                format!(
+                    "the specimen differs from the structure's interface story (unlike_structure = true): {}",
+                    d.describe()
+                )
+            })
+            .into_iter()
+            .collect()
     }
 
     /// A hash of the whole config as run (FNV-1a over its TOML form), compared by the daemons at start.

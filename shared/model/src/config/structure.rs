@@ -119,6 +119,15 @@ pub enum Damping<'a> {
 /// Relative tolerance of "symmetric": round-off of an FE export, not a modelling choice.
 pub const SYMMETRY_TOLERANCE: f64 = 1e-9;
 
+/// The range of a story's mass or stiffness and of the largest entry of M, K or C, in kN, mm, s: a
+/// gram is 1e-9 kN·s²/mm and 1 N/m 1e-6 kN/mm, so the bounds leave room for any structure while
+/// keeping the dense algebra (determinants, inverses, products of M⁻¹ and K) within f64's range.
+pub const MAGNITUDE_RANGE: (f64, f64) = (1e-20, 1e20);
+
+/// The smallest diagonal entry of M relative to its largest: below it a DOF is massless for the
+/// dense integration (M⁻¹ would be dominated by round-off), whatever the units.
+pub const MASS_RATIO_MIN: f64 = 1e-12;
+
 impl StructureSection {
     /// Whether the structure is given as matrix files.
     pub fn is_matrix_form(&self) -> bool {
@@ -262,6 +271,16 @@ impl StructureSection {
                 "a shear building needs at least 2 stories (or give matrix files)",
             ));
         }
+        if m.len() > matrix_file::MAX_DOFS {
+            return Err(InputError::invalid(
+                "structure.mass_kn_s2_per_mm",
+                format!("{} values", m.len()),
+                format!(
+                    "a structure has at most {} DOFs (the dense model's memory and eigen-decomposition, and the 4096 Hz tick)",
+                    matrix_file::MAX_DOFS
+                ),
+            ));
+        }
         if k.len() != m.len() {
             return Err(InputError::invalid(
                 "structure.stiffness_kn_per_mm",
@@ -277,6 +296,14 @@ impl StructureSection {
                 }
                 if *v <= 0.0 {
                     return Err(InputError::invalid(key, v, "must be positive"));
+                }
+                let (lo, hi) = MAGNITUDE_RANGE;
+                if !(lo..=hi).contains(v) {
+                    return Err(InputError::invalid(
+                        key,
+                        format!("{v:e}"),
+                        format!("must be between {lo:e} and {hi:e} (kN, mm, s)"),
+                    ));
                 }
             }
         }
@@ -358,10 +385,37 @@ impl StructureSection {
                 format!("holds {} values, the structure has {n} DOFs", v.len()),
             ));
         }
-        for (p, a, name) in [(&mp, &mats.m, "M"), (&kp, &mats.k, "K")] {
+        let cp = path(&self.damping_matrix_kn_s_per_mm);
+        let mut named = vec![(&mp, &mats.m, "M"), (&kp, &mats.k, "K")];
+        if let Some(c) = &mats.c {
+            named.push((&cp, c, "C"));
+        }
+        for &(p, a, name) in &named {
             if let Some(e) = asymmetry(a) {
                 return Err(err(p, format!("{name} is not symmetric: {e}")));
             }
+            let (lo, hi) = MAGNITUDE_RANGE;
+            let largest = a.amax();
+            // An all-zero C is an undamped structure; M and K are refused as zero by their pivots.
+            if !(largest == 0.0 || (lo..=hi).contains(&largest)) {
+                return Err(err(
+                    p,
+                    format!(
+                        "{name}'s largest entry is {largest:e}, outside {lo:e} to {hi:e} (kN, mm, s): check the units"
+                    ),
+                ));
+            }
+        }
+        let largest_mass = (0..n).map(|j| mats.m[(j, j)]).fold(0.0, f64::max);
+        if let Some(j) = (0..n).find(|&j| mats.m[(j, j)] < MASS_RATIO_MIN * largest_mass) {
+            return Err(err(
+                &mp,
+                format!(
+                    "entry ({0}, {0}) = {1:e} is below {MASS_RATIO_MIN:e} of the largest mass {largest_mass:e}: a massless DOF the dense integration cannot invert",
+                    j + 1,
+                    mats.m[(j, j)]
+                ),
+            ));
         }
         if let Some((i, pivot)) = first_bad_pivot(&mats.m) {
             return Err(err(
@@ -378,6 +432,18 @@ impl StructureSection {
                 format!(
                     "K leaves the structure unrestrained or unstable (a zero or negative frequency): pivot {pivot:e} at DOF {}",
                     i + 1
+                ),
+            ));
+        }
+        if let Some(c) = &mats.c
+            && let Some((j, pivot)) = first_bad_pivot_semidefinite(c)
+        {
+            return Err(err(
+                &cp,
+                format!(
+                    "C is not positive semi-definite (it would feed energy into the structure): pivot {pivot:e} at DOF {}, entry ({0}, {0}) = {1}",
+                    j + 1,
+                    c[(j, j)]
                 ),
             ));
         }
@@ -477,6 +543,18 @@ fn asymmetry(a: &DMatrix<f64>) -> Option<String> {
         }
     }
     None
+}
+
+/// The first negative pivot of `a` beyond round-off, as (DOF, pivot): [`first_bad_pivot`] of `a`
+/// shifted by 1e-9 of its largest entry, so that a semi-definite matrix (a zero row: an undamped DOF)
+/// passes and an indefinite one does not. `None` for a zero matrix.
+pub fn first_bad_pivot_semidefinite(a: &DMatrix<f64>) -> Option<(usize, f64)> {
+    let shift = SYMMETRY_TOLERANCE * a.amax();
+    if shift == 0.0 {
+        return None;
+    }
+    let shifted = a + DMatrix::<f64>::identity(a.nrows(), a.ncols()) * shift;
+    first_bad_pivot(&shifted).map(|(j, d)| (j, d - shift))
 }
 
 /// The first non-positive pivot of a Cholesky factorisation (relative to the diagonal entry, so a

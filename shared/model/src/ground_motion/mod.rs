@@ -3,7 +3,7 @@
 pub mod columns;
 pub mod reading;
 
-use crate::config::{AccelUnit, G_MM_S2, MAX_RECORD_S};
+use crate::config::{AccelUnit, G_MM_S2, MAX_RECORD_S, input_file};
 use crate::error::InputError;
 use crate::ground_motion::columns::Column;
 use std::path::{Path, PathBuf};
@@ -351,40 +351,30 @@ fn too_large(path: &Path, bytes: u64) -> InputError {
     }
 }
 
+/// The refusal of a record file as an input error naming it.
+fn refused(path: &Path, r: input_file::Refused) -> InputError {
+    match r {
+        input_file::Refused::Io(message) => InputError::Io {
+            path: path.to_path_buf(),
+            message,
+        },
+        input_file::Refused::NotRegular => InputError::Io {
+            path: path.to_path_buf(),
+            message: "is not a regular file".into(),
+        },
+        input_file::Refused::TooLarge(bytes) => too_large(path, bytes),
+    }
+}
+
 /// Opens a record file after checking that it is a regular file within [`MAX_RECORD_BYTES`].
 fn open_bounded(path: &Path) -> Result<std::fs::File, InputError> {
-    let io = |message: String| InputError::Io {
-        path: path.to_path_buf(),
-        message,
-    };
-    let meta = std::fs::metadata(path).map_err(|e| io(e.to_string()))?;
-    if !meta.is_file() {
-        return Err(io("is not a regular file".into()));
-    }
-    if meta.len() > MAX_RECORD_BYTES {
-        return Err(too_large(path, meta.len()));
-    }
-    std::fs::File::open(path).map_err(|e| io(e.to_string()))
+    input_file::open(path, MAX_RECORD_BYTES).map_err(|r| refused(path, r))
 }
 
 /// Reads a record file: a regular file (not a device or a FIFO, which could block or never end) of at
 /// most [`MAX_RECORD_BYTES`].
 fn read_bounded(path: &Path) -> Result<String, InputError> {
-    use std::io::Read;
-    let io = |message: String| InputError::Io {
-        path: path.to_path_buf(),
-        message,
-    };
-    let file = open_bounded(path)?;
-    let mut bytes = Vec::new();
-    // The file may grow between the check and the read: read at most one byte past the bound.
-    file.take(MAX_RECORD_BYTES + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| io(e.to_string()))?;
-    if bytes.len() as u64 > MAX_RECORD_BYTES {
-        return Err(too_large(path, bytes.len() as u64));
-    }
-    String::from_utf8(bytes).map_err(|e| io(format!("is not text: {e}")))
+    input_file::read_text(path, MAX_RECORD_BYTES).map_err(|r| refused(path, r))
 }
 
 /// A piece of a record quoted in an error: its first 40 characters, so that a bad line of a

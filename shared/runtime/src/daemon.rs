@@ -86,6 +86,9 @@ impl Daemon {
         let mut config = args.config.load()?;
         args.realtime.apply(&mut config);
         config.validate()?;
+        for w in config.warnings() {
+            tracing::warn!("{w}");
+        }
         let (ground, warning) = ground_reader_checked(&config)?;
         if let Some(w) = &warning {
             tracing::warn!("{w}");

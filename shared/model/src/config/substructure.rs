@@ -153,6 +153,10 @@ pub struct SpecimenSection {
     pub damping_kn_s_per_mm: f64,
     /// Specimen stiffness ke.
     pub stiffness_kn_per_mm: f64,
+    /// The specimen is meant to differ from the structure's interface story (a study of a mismatched
+    /// specimen): a difference beyond [`SPECIMEN_TOLERANCE`] is then a warning, not an error.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub unlike_structure: bool,
 }
 
 impl SpecimenSection {
@@ -162,6 +166,88 @@ impl SpecimenSection {
         non_negative("specimen.damping_kn_s_per_mm", self.damping_kn_s_per_mm)?;
         positive("specimen.stiffness_kn_per_mm", self.stiffness_kn_per_mm)
     }
+}
+
+/// The largest relative difference between the rig's specimen and the structure's interface story
+/// accepted without `[specimen] unlike_structure = true`: 5 %, beyond a lab's knowledge of its
+/// specimen (a mass or stiffness measured to a few per cent) and already several times the AMBC J4 of
+/// a matched test (0.44 % against 1.30 % for the 22 % mass difference of a 5-story edit).
+pub const SPECIMEN_TOLERANCE: f64 = 0.05;
+
+/// One property of the rig's specimen against what the structure assigns to the physical part.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpecimenDifference {
+    /// The `[specimen]` key.
+    pub key: &'static str,
+    /// Its value.
+    pub specimen: f64,
+    /// What the structure's partition assigns to the physical part.
+    pub structure: f64,
+    /// Where the structure's value comes from (a key or the interface DOF's mass).
+    pub source: String,
+    /// |specimen - structure| / |structure| (infinite against a zero).
+    pub relative: f64,
+}
+
+impl SpecimenDifference {
+    /// The difference as text: "specimen.mass_kn_s2_per_mm = 5e-4 against 1.2e-4 (…): 317 %".
+    pub fn describe(&self) -> String {
+        format!(
+            "specimen.{} = {:e} against {:e} ({}): {:.1} %",
+            self.key,
+            self.specimen,
+            self.structure,
+            self.source,
+            100.0 * self.relative
+        )
+    }
+}
+
+/// The rig's specimen (mass, damping, stiffness) against the structure's interface story: its mass
+/// M_ii (`interface_mass`, which the specimen carries) and the damping and stiffness the partition
+/// leaves to the physical part (`[substructure] specimen_*`, removed from the target force).
+pub fn specimen_differences(
+    specimen: &SpecimenSection,
+    substructure: &SubstructureSection,
+    interface_mass: f64,
+    interface_dof: usize,
+) -> [SpecimenDifference; 3] {
+    let relative = |a: f64, b: f64| {
+        if a == b {
+            0.0
+        } else if b == 0.0 {
+            f64::INFINITY
+        } else {
+            (a - b).abs() / b.abs()
+        }
+    };
+    let one = |key, specimen: f64, structure: f64, source: String| SpecimenDifference {
+        key,
+        specimen,
+        structure,
+        source,
+        relative: relative(specimen, structure),
+    };
+    [
+        one(
+            "mass_kn_s2_per_mm",
+            specimen.mass_kn_s2_per_mm,
+            interface_mass,
+            format!("the structure's mass at interface DOF {interface_dof}"),
+        ),
+        one(
+            "damping_kn_s_per_mm",
+            specimen.damping_kn_s_per_mm,
+            substructure.specimen_damping_kn_s_per_mm,
+            "substructure.specimen_damping_kn_s_per_mm".into(),
+        ),
+        one(
+            "stiffness_kn_per_mm",
+            specimen.stiffness_kn_per_mm,
+            substructure.specimen_stiffness_kn_per_mm,
+            "substructure.specimen_stiffness_kn_per_mm".into(),
+        ),
+    ]
 }
 
 /// The lead's low-pass is 0 (off) or a frequency below Nyquist.

@@ -31,6 +31,9 @@ pub struct ModelCheck {
     /// Largest mismatch of specimen + numerical substructure + target-force rule against the
     /// reference M, C, K, each relative to the matrix's largest entry.
     pub partition_mismatch: [f64; 3],
+    /// The rig's specimen against the structure's interface story, and whether a difference is
+    /// intended (`[specimen] unlike_structure`).
+    pub specimen: ([crate::config::SpecimenDifference; 3], bool),
     /// Numerical modes integrated per tick (all of them unless truncated).
     pub modes_integrated: usize,
     /// Whether they step as independent modal blocks.
@@ -77,6 +80,7 @@ impl ModelCheck {
             natural_frequencies_hz: f.iter().copied().collect(),
             dofs: (structure.dofs(), c.structure.interface_dof),
             partition_mismatch: partition_mismatch(&structure, &ns, c),
+            specimen: (c.specimen_differences(), c.specimen.unlike_structure),
             modes_integrated: ns.modes_integrated(),
             decoupled: ns.decoupled(),
             response,
@@ -119,6 +123,25 @@ impl ModelCheck {
                 "MISMATCH"
             }
         );
+        let (differences, intended) = &self.specimen;
+        let worst = differences
+            .iter()
+            .max_by(|a, b| a.relative.total_cmp(&b.relative));
+        if let Some(w) = worst {
+            let tolerance = crate::config::SPECIMEN_TOLERANCE;
+            let _ = writeln!(
+                s,
+                "Rig's specimen against the structure's interface story (mass, damping, stiffness): largest difference {} ({})",
+                w.describe(),
+                if w.relative <= tolerance {
+                    format!("ok, within {} %", 100.0 * tolerance)
+                } else if *intended {
+                    "UNLIKE THE STRUCTURE, intended: unlike_structure = true".to_string()
+                } else {
+                    "MISMATCH".to_string()
+                }
+            );
+        }
         let _ = writeln!(
             s,
             "Numerical substructure: {} DOFs, {} modes integrated per tick{}",

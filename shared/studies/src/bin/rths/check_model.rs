@@ -19,6 +19,9 @@ pub struct Args {
 /// Prints the checks of the config and draws the Bode plot if asked.
 pub fn run(a: &Args) -> Result<(), ToolError> {
     let config = Config::load(&a.config)?;
+    for w in config.warnings() {
+        tracing::warn!("{w}");
+    }
     if config.partition.is_displacement() {
         // The force-based checks (spring, Eq 10, the target-force rule) do not apply.
         out!("{}", displacement_report(&config));

@@ -35,6 +35,9 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
     let samples_name = config.output.format.file_name();
     // Tick by tick: the ground motion read as the test asks for it, the samples streamed to disk, the
     // criteria accumulated; a test of any length takes the same memory.
+    for w in config.warnings() {
+        tracing::warn!("{w}");
+    }
     let (mut ground, warning) = ground_reader_checked(&config)?;
     if let Some(w) = &warning {
         tracing::warn!("{w}");

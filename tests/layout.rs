@@ -191,7 +191,10 @@ fn the_model_writes_no_files() {
         let text = std::fs::read_to_string(&file).unwrap();
         for writer in [
             "File::create",
-            "OpenOptions",
+            // Opening is allowed (a non-blocking read-only open needs OpenOptions); writing is not.
+            ".write(true)",
+            ".append(true)",
+            ".create(true)",
             "fs::write",
             "create_dir",
             "remove_file",

@@ -216,3 +216,46 @@ fn force_based_studies_refuse_a_displacement_based_config() {
         assert!(!out.exists(), "{study} made its output before refusing");
     }
 }
+
+#[test]
+fn nan_or_softening_beyond_the_stroke_cubic_spring_is_refused_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: [(Edit, &[&str]); 4] = [
+        (
+            |c| c.spring.kc3_true_kn_per_mm3 = f64::NAN,
+            &["spring.kc3_true_kn_per_mm3` = NaN"],
+        ),
+        (
+            |c| c.spring.kc3_nominal_kn_per_mm3 = f64::NAN,
+            &["spring.kc3_nominal_kn_per_mm3` = NaN"],
+        ),
+        // Tangent 0.5397 - 3·0.01·δ² is zero at δ = 4.241 mm, inside the 10 mm stroke.
+        (
+            |c| c.spring.kc3_nominal_kn_per_mm3 = -0.01,
+            &[
+                "spring.kc3_nominal_kn_per_mm3` = -0.01",
+                "4.241 mm",
+                "10 mm",
+            ],
+        ),
+        (
+            |c| {
+                c.spring.kc3_true_kn_per_mm3 = 0.01054;
+                c.test.integrator = rths_model::numerics::lti::Integrator::Zoh;
+            },
+            &["spring.kc3_true_kn_per_mm3` = 0.01054", "rk4"],
+        ),
+    ];
+    for (edit, needles) in cases {
+        let err = rejected(&["simulate", "--config", &config_with(dir.path(), edit)]);
+        for needle in needles {
+            assert!(err.contains(needle), "{needle:?} not in {err}");
+        }
+        assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    }
+    // Softening whose tangent stays positive over the stroke (zero at 10.3 mm) is taken.
+    let mut c = paper();
+    c.spring.kc3_true_kn_per_mm3 = -0.0017;
+    c.spring.kc3_nominal_kn_per_mm3 = -0.0017;
+    assert!(c.validate().is_ok());
+}

@@ -44,6 +44,7 @@ pub fn perturb(base: &Config, factors: &[Factor], f: &[f64]) -> Config {
             Parameter::SpecimenDamping => c.specimen.damping_kn_s_per_mm *= x,
             Parameter::SpecimenStiffness => c.specimen.stiffness_kn_per_mm *= x,
             Parameter::SpringKcTrue => c.spring.kc_true_kn_per_mm *= x,
+            Parameter::SpringKc3True => c.spring.kc3_true_kn_per_mm3 *= x,
             Parameter::StoryMass(j) => {
                 if let Some(m) = c.structure.mass_kn_s2_per_mm.get_mut(j.wrapping_sub(1)) {
                     *m *= x;

@@ -1,6 +1,6 @@
 //! `[actuator]` and `[spring]`: servo-valve, actuator and piston, and the compliance spring.
 
-use super::checks::{non_negative, positive};
+use super::checks::{finite, non_negative, positive};
 use crate::error::InputError;
 use serde::{Deserialize, Serialize};
 
@@ -45,12 +45,54 @@ pub struct SpringSection {
     pub kc_nominal_kn_per_mm: f64,
     /// Stiffness of the spring in the rig, seen by the load cell.
     pub kc_true_kn_per_mm: f64,
+    /// Cubic coefficient of the law the controller inverts, f_s = kc·δ + kc3·δ³ (0: linear).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub kc3_nominal_kn_per_mm3: f64,
+    /// Cubic coefficient of the spring in the rig (0: linear).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub kc3_true_kn_per_mm3: f64,
+}
+
+// A linear spring's config reads and hashes as it did before the cubic term existed.
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl SpringSection {
-    /// Checks both stiffnesses.
-    pub(super) fn validate(&self) -> Result<(), InputError> {
+    /// Checks both stiffnesses and both cubic terms: a softening law (kc3 < 0) must stay increasing
+    /// over the whole `stroke_mm`, where its inverse is unique.
+    pub(super) fn validate(&self, stroke_mm: f64) -> Result<(), InputError> {
         positive("spring.kc_nominal_kn_per_mm", self.kc_nominal_kn_per_mm)?;
-        positive("spring.kc_true_kn_per_mm", self.kc_true_kn_per_mm)
+        positive("spring.kc_true_kn_per_mm", self.kc_true_kn_per_mm)?;
+        for (key, kc, kc3) in [
+            (
+                "spring.kc3_nominal_kn_per_mm3",
+                self.kc_nominal_kn_per_mm,
+                self.kc3_nominal_kn_per_mm3,
+            ),
+            (
+                "spring.kc3_true_kn_per_mm3",
+                self.kc_true_kn_per_mm,
+                self.kc3_true_kn_per_mm3,
+            ),
+        ] {
+            finite(key, kc3)?;
+            if kc3 < 0.0 {
+                // The tangent kc + 3·kc3·δ² reaches zero at this elongation.
+                let peak = (-kc / (3.0 * kc3)).sqrt();
+                if peak <= stroke_mm {
+                    return Err(InputError::invalid(
+                        key,
+                        kc3,
+                        format!(
+                            "the softening spring's tangent kc + 3·kc3·δ² reaches zero at \
+                             δ = {peak:.3} mm, within the envelope's stroke of {stroke_mm} mm \
+                             (rig.envelope.stroke_mm): the law must stay increasing over the stroke"
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 }

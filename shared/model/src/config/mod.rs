@@ -169,7 +169,8 @@ impl Config {
         self.substructure.validate()?;
         self.specimen.validate()?;
         self.actuator.validate()?;
-        self.spring.validate()?;
+        self.spring.validate(self.rig.envelope.stroke_mm)?;
+        self.validate_cubic_spring_integrator()?;
         self.sensors.validate()?;
         c.iff.validate()?;
         c.ambc.validate(fs_hz)?;
@@ -188,6 +189,20 @@ impl Config {
         self.validate_partition()?;
         self.rig.udp.validate_arm_timeout()?;
         self.realtime.validate()
+    }
+
+    /// The rig's cubic spring term is integrated by RK4 only: ZOH is exact for linear blocks alone.
+    fn validate_cubic_spring_integrator(&self) -> Result<(), InputError> {
+        let kc3 = self.spring.kc3_true_kn_per_mm3;
+        if kc3 != 0.0 && self.test.integrator != crate::numerics::lti::Integrator::Rk4 {
+            return Err(InputError::invalid(
+                "spring.kc3_true_kn_per_mm3",
+                kc3,
+                "a nonlinear spring in the rig needs test.integrator = \"rk4\" (ZOH is exact for \
+                 linear blocks only)",
+            ));
+        }
+        Ok(())
     }
 
     /// A hash of the whole config as run (FNV-1a over its TOML form), compared by the daemons at start.

@@ -41,6 +41,8 @@ pub enum Parameter {
     SpecimenStiffness,
     /// `spring.kc_true`: the rig's true spring stiffness.
     SpringKcTrue,
+    /// `spring.kc3_true`: the cubic coefficient of the rig's true spring (not in the paper's set).
+    SpringKc3True,
     /// `structure.mass[J]`: the mass of story J (1-based) of a shear building.
     StoryMass(usize),
     /// `structure.stiffness[J]`: the stiffness of story J (1-based) of a shear building.
@@ -53,6 +55,7 @@ pub enum Parameter {
 
 /// The names [`Parameter::parse`] takes, for error messages.
 const NAMES: &str = "specimen.mass, specimen.damping, specimen.stiffness, spring.kc_true, \
+                     spring.kc3_true, \
                      structure.mass[J], structure.stiffness[J], structure.damping_ratio, \
                      ground_motion.pga_fraction";
 
@@ -70,6 +73,7 @@ impl Parameter {
             "specimen.damping" => Parameter::SpecimenDamping,
             "specimen.stiffness" => Parameter::SpecimenStiffness,
             "spring.kc_true" => Parameter::SpringKcTrue,
+            "spring.kc3_true" => Parameter::SpringKc3True,
             "structure.damping_ratio" => Parameter::DampingRatio,
             "ground_motion.pga_fraction" => Parameter::PgaFraction,
             _ => {
@@ -89,6 +93,7 @@ impl Parameter {
             Parameter::SpecimenDamping => "ce".into(),
             Parameter::SpecimenStiffness => "ke".into(),
             Parameter::SpringKcTrue => "kc_true".into(),
+            Parameter::SpringKc3True => "kc3_true".into(),
             Parameter::StoryMass(j) => format!("m{j}"),
             Parameter::StoryStiffness(j) => format!("k{j}"),
             Parameter::DampingRatio => "zeta".into(),

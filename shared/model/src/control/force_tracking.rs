@@ -5,7 +5,8 @@
 
 use crate::config::{ForceLoopSection, SpringEstimateSection};
 
-/// Recursive least squares with exponential forgetting on f_m = kc·(x_p - x_e).
+/// Recursive least squares with exponential forgetting on f_m - kc3·δ³ = kc·δ, δ = x_p - x_e: the
+/// linear stiffness of the spring's law with its nominal cubic term kc3 (0: f_m = kc·δ).
 ///
 /// The regressor (the measured elongation) carries only the displacement transducers' noise, four
 /// orders below the load cell's relative noise, so the estimate is practically unbiased; updates pause
@@ -19,6 +20,7 @@ pub struct SpringEstimator {
     min_elongation: f64,
     lower: f64,
     upper: f64,
+    kc3: f64,
 }
 
 impl SpringEstimator {
@@ -34,7 +36,14 @@ impl SpringEstimator {
             min_elongation: s.min_elongation_mm,
             lower: s.bounds[0] * kc_nominal,
             upper: s.bounds[1] * kc_nominal,
+            kc3: 0.0,
         }
+    }
+
+    /// The same estimator for a law with the cubic coefficient `kc3` (kN/mm³), taken as known.
+    pub fn with_cubic(mut self, kc3: f64) -> Self {
+        self.kc3 = kc3;
+        self
     }
 
     /// The stiffness estimate now, kN/mm.
@@ -46,6 +55,12 @@ impl SpringEstimator {
     /// One measurement: load-cell force `f_m` (kN) over elongation `dx` = x_p - x_e (mm).
     #[inline]
     pub fn update(&mut self, f_m: f64, dx: f64) -> f64 {
+        // The linear law's force as measured, bit for bit; the cubic's less its known cubic term.
+        let f_m = if self.kc3 == 0.0 {
+            f_m
+        } else {
+            f_m - self.kc3 * dx * dx * dx
+        };
         if dx.abs() >= self.min_elongation && f_m.is_finite() && dx.is_finite() {
             let gain = self.p * dx / (self.lambda + self.p * dx * dx);
             self.kc = (self.kc + gain * (f_m - self.kc * dx)).clamp(self.lower, self.upper);
@@ -129,6 +144,29 @@ mod tests {
         }
         let rel = est.stiffness() / truth - 1.0;
         assert!(rel.abs() < 1e-3, "off by {:.3} %", 100.0 * rel);
+    }
+
+    #[test]
+    fn estimate_of_a_cubic_spring_is_its_linear_stiffness_given_the_cubic_term() {
+        let (nominal, truth, kc3) = (0.5397, 0.9 * 0.5397, 0.01054);
+        let mut with = SpringEstimator::new(nominal, &section()).with_cubic(kc3);
+        let mut without = SpringEstimator::new(nominal, &section());
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0_f64);
+        for k in 0..4096 * 4 {
+            let dx = 3.2 * (k as f64 * 0.01).sin();
+            let f = truth * dx + kc3 * dx * dx * dx;
+            with.update(f, dx);
+            if k > 4096 * 2 {
+                let s = without.update(f, dx);
+                (lo, hi) = (lo.min(s), hi.max(s));
+            } else {
+                without.update(f, dx);
+            }
+        }
+        let rel = with.stiffness() / truth - 1.0;
+        assert!(rel.abs() < 1e-6, "off by {:.3} %", 100.0 * rel);
+        // Without the cubic term the estimate stays above the linear stiffness: the law's secant.
+        assert!(lo > truth * 1.01 && hi < truth * 1.25, "[{lo}, {hi}]");
     }
 
     #[test]

@@ -8,19 +8,21 @@ use crate::config::{CompensatorKind, Config};
 use crate::control::compensator::Compensator;
 use crate::control::force_tracking::{ForceLoop, SpringEstimator};
 use crate::rig::Measurement;
+use crate::rig::spring::SpringLaw;
 use crate::safety::{Health, Trip};
 use crate::substructure::Target;
 
 /// What the controller computes each tick: the target, the command and the compensator's state.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Control {
-    /// Target displacement f_t/kc_nominal + x_e, mm.
+    /// Target displacement δ_t + x_e, δ_t the nominal spring's elongation under f_t (f_t/kc when
+    /// linear), mm.
     pub x_t: f64,
     /// Compensated command, mm.
     pub x_c: f64,
     /// The compensator's coefficients A at this tick.
     pub a: [f64; 4],
-    /// The spring stiffness the target force was divided by, kN/mm.
+    /// The spring's stiffness at rest in the law the target force was inverted through, kN/mm.
     pub kc: f64,
     /// The outer force loop's correction included in x_t, mm.
     pub force_correction: f64,
@@ -31,6 +33,8 @@ pub struct Control {
 #[derive(Debug, Clone)]
 pub struct Controller {
     kc_nominal: f64,
+    // The nominal law's cubic coefficient, kept beside the (nominal or estimated) kc.
+    kc3_nominal: f64,
     spring: Option<SpringEstimator>,
     force_loop: Option<ForceLoop>,
     compensator: Compensator,
@@ -45,9 +49,13 @@ impl Controller {
     pub fn new(c: &Config, kind: CompensatorKind) -> Self {
         let kc_nominal = c.spring.kc_nominal_kn_per_mm;
         let (se, fl) = (&c.compensator.spring_estimate, &c.compensator.force_loop);
+        let kc3_nominal = c.spring.kc3_nominal_kn_per_mm3;
         Controller {
             kc_nominal,
-            spring: se.enabled.then(|| SpringEstimator::new(kc_nominal, se)),
+            kc3_nominal,
+            spring: se
+                .enabled
+                .then(|| SpringEstimator::new(kc_nominal, se).with_cubic(kc3_nominal)),
             force_loop: fl.enabled.then(|| ForceLoop::new(fl, c.dt())),
             health: c.health.enabled.then(|| {
                 Health::new(
@@ -73,7 +81,8 @@ impl Controller {
 
     /// The controller as a linear block over [x_t, v_t, a_t, f_t] of the target and the measurement
     /// [x_p, x_e, ẋ_e, f_m], with outputs [x_c, x_t]: the compensator frozen at its parameters now
-    /// (the AMBC's), the spring at its estimate now, the force loop without its clamp.
+    /// (the AMBC's), the spring at its estimate now and at rest (a cubic law's tangent there is kc),
+    /// the force loop without its clamp.
     pub fn linear(&self) -> crate::numerics::block::LinearBlock {
         use crate::numerics::block::{LinearBlock, pick};
         use nalgebra::DMatrix;
@@ -117,8 +126,9 @@ impl Controller {
         out
     }
 
-    /// x_t = f_t/kc + x_e (measured) + the force loop's correction, then x_c from the compensator;
-    /// kc is the nominal stiffness or, when estimated, the estimate after this tick's measurement.
+    /// x_t = δ_t + x_e (measured) + the force loop's correction, then x_c from the compensator; δ_t
+    /// solves kc·δ + kc3·δ³ = f_t (f_t/kc when kc3 = 0) with kc3 the nominal one and kc the nominal
+    /// stiffness or, when estimated, the estimate after this tick's measurement.
     /// In a displacement-based test x_t is the substructure's target displacement itself (no spring:
     /// kc reads NaN) and x_p the measured specimen displacement the AMBC adapts on.
     #[inline]
@@ -142,7 +152,11 @@ impl Controller {
             Some(fl) => fl.update(target.f_t, m.f_m, kc),
             None => 0.0,
         };
-        let x_t = target.f_t / kc + m.x_e + force_correction;
+        let law = SpringLaw {
+            k: kc,
+            k3: self.kc3_nominal,
+        };
+        let x_t = law.elongation(target.f_t) + m.x_e + force_correction;
         let a = self.compensator.parameters();
         let x_c = self.compensator.step(x_t, m.x_p);
         Control {

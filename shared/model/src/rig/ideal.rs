@@ -6,6 +6,7 @@ use super::{Command, Reading, Rig, RigFault};
 use crate::config::Config;
 use crate::numerics::lti::Discrete;
 use crate::rig::sensors::Sensors;
+use crate::rig::spring::SpringLaw;
 use nalgebra::{Matrix2, Matrix2x1, Vector1, Vector2};
 
 /// The specimen (me, ce, ke) driven by the held target force, read by the configured sensors.
@@ -14,7 +15,7 @@ pub struct IdealRig {
     step: Discrete<2, 1>,
     state: Vector2<f64>,
     force: f64,
-    kc: f64,
+    spring: SpringLaw,
     sensors: Sensors,
 }
 
@@ -33,7 +34,10 @@ impl IdealRig {
             step: Discrete::new(&a, &b, c.dt(), c.test.integrator),
             state: Vector2::zeros(),
             force: 0.0,
-            kc: c.spring.kc_true_kn_per_mm,
+            spring: SpringLaw {
+                k: c.spring.kc_true_kn_per_mm,
+                k3: c.spring.kc3_true_kn_per_mm3,
+            },
             sensors: Sensors::new(c),
         }
     }
@@ -41,7 +45,7 @@ impl IdealRig {
 
 impl IdealRig {
     /// The rig as a linear block over inputs [x_c, f_t], state [x_e, ẋ_e, the force held], outputs
-    /// the measurement [x_p, x_e, ẋ_e, f_m] (noise left out).
+    /// the measurement [x_p, x_e, ẋ_e, f_m] (noise left out); a cubic spring at rest (tangent kc).
     pub fn linear(&self) -> crate::numerics::block::LinearBlock {
         use nalgebra::DMatrix;
         let mut phi = DMatrix::zeros(3, 3);
@@ -55,7 +59,7 @@ impl IdealRig {
         gamma[(2, 1)] = 1.0;
         #[rustfmt::skip]
         let c = DMatrix::from_row_slice(4, 3, &[
-            1.0, 0.0, 1.0 / self.kc,
+            1.0, 0.0, 1.0 / self.spring.k,
             1.0, 0.0, 0.0,
             0.0, 1.0, 0.0,
             0.0, 0.0, 1.0,
@@ -73,12 +77,12 @@ impl Rig for IdealRig {
         Ok(())
     }
 
-    /// The force read is the one that acted over the last tick; the piston sits where a spring of the
-    /// true stiffness would put it under that force.
+    /// The force read is the one that acted over the last tick; the piston sits where the true spring
+    /// would put it under that force.
     #[inline]
     fn measure(&mut self, _tick: u64) -> Result<Reading, RigFault> {
         let (x_e, v_e) = (self.state[0], self.state[1]);
-        let x_p = x_e + self.force / self.kc;
+        let x_p = x_e + self.spring.elongation(self.force);
         Ok(Reading {
             measurement: self.sensors.read(x_p, x_e, v_e, self.force),
             f_true: self.force,

@@ -17,6 +17,7 @@
 //! See docs/hil.md for a driver author's obligations.
 
 pub mod sensors;
+pub mod spring;
 
 mod ideal;
 mod servo_hydraulic;

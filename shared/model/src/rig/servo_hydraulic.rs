@@ -9,12 +9,16 @@
 //! mp ẍ_p = F - kc (x_p - x_e)                 piston
 //! me ẍ_e + ce ẋ_e + ke x_e = kc (x_p - x_e)   specimen
 //! ```
+//!
+//! with kc (x_p - x_e) the linear spring; a cubic spring (kc3 ≠ 0) adds kc3 (x_p - x_e)³ to both
+//! spring forces, stepped by RK4 on the whole right-hand side ([`CubicStep`]).
 
 use super::{Command, Measurement, Reading, Rig, RigFault};
 use crate::config::{ActuatorSection, Config};
 use crate::numerics::lti::Discrete;
 use crate::numerics::transfer::{TransferFunction, poly_mul};
 use crate::rig::sensors::{Dac, Sensors};
+use crate::rig::spring::SpringLaw;
 use nalgebra::{Complex, DMatrix, SMatrix, SVector};
 
 /// Number of rig states.
@@ -124,12 +128,58 @@ pub fn paper_eq10() -> TransferFunction {
     )
 }
 
+/// One RK4 step of the rig with a cubic spring: ẋ = A x + B x_c + s·kc3·(x_p - x_e)³, s the spring
+/// force's entries in the piston's and the specimen's equations (A holds the linear part kc).
+#[derive(Debug, Clone)]
+pub struct CubicStep {
+    a: SMatrix<f64, RIG_STATES, RIG_STATES>,
+    b: SVector<f64, RIG_STATES>,
+    s: SVector<f64, RIG_STATES>,
+    kc3: f64,
+    h: f64,
+}
+
+impl CubicStep {
+    /// The step of `model` with cubic coefficient `kc3` over `h`, piston mass `mp`, specimen mass `me`.
+    pub fn new(model: &RigModel, kc3: f64, mp: f64, me: f64, h: f64) -> Self {
+        let mut s = SVector::<f64, RIG_STATES>::zeros();
+        s[4] = -1.0 / mp;
+        s[VE] = 1.0 / me;
+        CubicStep {
+            a: model.a,
+            b: model.b.column(0).into_owned(),
+            s,
+            kc3,
+            h,
+        }
+    }
+
+    #[inline]
+    fn rate(&self, x: &SVector<f64, RIG_STATES>, u: f64) -> SVector<f64, RIG_STATES> {
+        let d = x[XP] - x[XE];
+        self.a * x + self.b * u + self.s * (self.kc3 * d * d * d)
+    }
+
+    /// Advances `x` by one step with the command `u` held.
+    #[inline]
+    pub fn step(&self, x: &mut SVector<f64, RIG_STATES>, u: f64) {
+        let h = self.h;
+        let k1 = self.rate(x, u);
+        let k2 = self.rate(&(*x + k1 * (h / 2.0)), u);
+        let k3 = self.rate(&(*x + k2 * (h / 2.0)), u);
+        let k4 = self.rate(&(*x + k3 * h), u);
+        *x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+    }
+}
+
 /// The virtual rig: the rig model stepped once per tick, with its sensors and optional D/A stage.
 #[derive(Debug, Clone)]
 pub struct VirtualRig {
     step: Discrete<RIG_STATES, 1>,
+    // The cubic spring's step, used instead of `step` when kc3 ≠ 0 (the linear one stays exact).
+    cubic: Option<CubicStep>,
     state: SVector<f64, RIG_STATES>,
-    kc_true: f64,
+    spring: SpringLaw,
     sensors: Sensors,
     dac: Option<Dac>,
 }
@@ -139,10 +189,18 @@ impl VirtualRig {
     pub fn new(c: &Config) -> Self {
         let model = RigModel::from_config(c);
         let n = &c.sensors;
+        let kc3 = c.spring.kc3_true_kn_per_mm3;
         VirtualRig {
             step: Discrete::new(&model.a, &model.b, c.dt(), c.test.integrator),
+            cubic: (kc3 != 0.0).then(|| {
+                let mp = c.actuator.piston_mass_kn_s2_per_mm;
+                CubicStep::new(&model, kc3, mp, c.specimen.mass_kn_s2_per_mm, c.dt())
+            }),
             state: SVector::zeros(),
-            kc_true: c.spring.kc_true_kn_per_mm,
+            spring: SpringLaw {
+                k: c.spring.kc_true_kn_per_mm,
+                k3: kc3,
+            },
             sensors: Sensors::new(c),
             dac: n.dac.enabled.then(|| Dac::of_section(&n.dac)),
         }
@@ -159,18 +217,18 @@ impl VirtualRig {
     /// The true force in the spring now, kN (what the load cell would read without noise).
     #[inline]
     pub fn spring_force(&self) -> f64 {
-        self.kc_true * (self.state[XP] - self.state[XE])
+        self.spring.force(self.state[XP] - self.state[XE])
     }
 
     /// The rig as a linear block over inputs [x_c, f_t] (the D/A and the noise left out) with the
-    /// measurement [x_p, x_e, ẋ_e, f_m] as its outputs.
+    /// measurement [x_p, x_e, ẋ_e, f_m] as its outputs; a cubic spring linearised at rest (tangent kc).
     pub fn linear(&self) -> crate::numerics::block::LinearBlock {
         let mut c = DMatrix::zeros(4, RIG_STATES);
         c[(0, XP)] = 1.0;
         c[(1, XE)] = 1.0;
         c[(2, VE)] = 1.0;
-        c[(3, XP)] = self.kc_true;
-        c[(3, XE)] = -self.kc_true;
+        c[(3, XP)] = self.spring.k;
+        c[(3, XE)] = -self.spring.k;
         let one_input = self.step.linear(c, DMatrix::zeros(4, 1));
         // f_t reaches the virtual rig only through the command.
         one_input.inputs_as(&DMatrix::from_row_slice(1, 2, &[1.0, 0.0]))
@@ -185,7 +243,10 @@ impl VirtualRig {
     #[inline]
     pub fn apply(&mut self, x_c: f64) {
         let u = self.dac.map_or(x_c, |d| d.convert(x_c));
-        self.step.step(&mut self.state, &SVector::<f64, 1>::new(u));
+        match &self.cubic {
+            None => self.step.step(&mut self.state, &SVector::<f64, 1>::new(u)),
+            Some(cubic) => cubic.step(&mut self.state, u),
+        }
     }
 }
 
@@ -289,6 +350,30 @@ mod tests {
             assert!((got / w - 1.0).abs() < 2e-4, "{:?}", g.den);
         }
         assert!((g.num[0] / 5.035e6 - 1.0).abs() < 2e-4);
+    }
+
+    #[test]
+    fn cubic_step_is_the_linear_rk4_step_at_kc3_zero_and_stiffens_the_spring() {
+        let c = crate::config::tests_support::paper();
+        let model = RigModel::from_config(&c);
+        let (mp, me, h) = (1e-6, c.specimen.mass_kn_s2_per_mm, c.dt());
+        let linear = Discrete::new(&model.a, &model.b, h, crate::numerics::lti::Integrator::Rk4);
+        let zero = CubicStep::new(&model, 0.0, mp, me, h);
+        let hard = CubicStep::new(&model, 0.01054, mp, me, h);
+        let (mut x, mut y, mut z) = (SVector::zeros(), SVector::zeros(), SVector::zeros());
+        for k in 0..4096 {
+            let u = 3.0 * (k as f64 * 0.005).sin();
+            linear.step(&mut x, &SVector::<f64, 1>::new(u));
+            zero.step(&mut y, u);
+            hard.step(&mut z, u);
+        }
+        assert!((x - y).amax() < 1e-12 * x.amax(), "{x} vs {y}");
+        // A stiffer spring under the same actuator: the elongation shrinks, the specimen moves more.
+        let (dx, dz) = (x[XP] - x[XE], z[XP] - z[XE]);
+        assert!(
+            dz.abs() < dx.abs() && z[XE].abs() > x[XE].abs(),
+            "{x} vs {z}"
+        );
     }
 
     #[test]

@@ -99,7 +99,7 @@ fn none_iff_ambc_and_force_tracking_complete_against_the_cubic_spring() {
             args.extend_from_slice(extra);
             let s = simulate(file, &args, &dir.path().join(&name));
             assert_eq!(s["status"], "completed", "{name}: {s}");
-            assert_eq!(s["ticks"], 8 * 4096, "{name}");
+            assert_eq!(s["ticks"], 8 * 4096 + 1, "{name}: 8 s and tick 0");
             let (e, a2) = (metric(&s, "j2_pct"), metric(&s, "a2_pct"));
             assert!(e.is_finite() && a2.is_finite(), "{name}: J2 {e}, A2 {a2}");
             j2.insert(name, e);

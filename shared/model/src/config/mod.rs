@@ -173,7 +173,8 @@ impl Config {
         self.substructure.validate()?;
         self.specimen.validate()?;
         self.actuator.validate()?;
-        self.spring.validate()?;
+        self.spring.validate(self.rig.envelope.stroke_mm)?;
+        self.validate_cubic_spring_integrator()?;
         self.sensors.validate()?;
         c.iff.validate()?;
         c.ambc.validate(fs_hz)?;
@@ -280,6 +281,20 @@ impl Config {
                 "(present)",
                 "is not supported by the displacement-based partition yet: its plant's specimen \
                  is linear",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The rig's cubic spring term is integrated by RK4 only: ZOH is exact for linear blocks alone.
+    fn validate_cubic_spring_integrator(&self) -> Result<(), InputError> {
+        let kc3 = self.spring.kc3_true_kn_per_mm3;
+        if kc3 != 0.0 && self.test.integrator != crate::numerics::lti::Integrator::Rk4 {
+            return Err(InputError::invalid(
+                "spring.kc3_true_kn_per_mm3",
+                kc3,
+                "a nonlinear spring in the rig needs test.integrator = \"rk4\" (ZOH is exact for \
+                 linear blocks only)",
             ));
         }
         Ok(())

@@ -86,6 +86,18 @@ fn three_processes_reproduce_the_offline_samples_byte_for_byte() {
             assert_eq!(rt[key], off[key], "{kind}: {key}");
         }
         assert_eq!(rt["stop_reason"], "completed");
+        // The warnings the same through the daemons as offline, and run.sh's console gives the
+        // realizability verdict and every warning.
+        assert_eq!(rt["warnings"], off["warnings"], "{kind}");
+        let console = String::from_utf8_lossy(&o.stdout);
+        assert!(console.contains("  realizable: "), "{kind}: {console}");
+        for w in rt["warnings"].as_array().into_iter().flatten() {
+            let w = w.as_str().unwrap();
+            assert!(
+                console.contains(&format!("WARNING: {w}")),
+                "{kind}: {w}: {console}"
+            );
+        }
         // A force-based summary has no J1-J9.
         assert!(rt.get("benchmark").is_none() && off.get("benchmark").is_none());
     }
@@ -140,6 +152,12 @@ fn a_displacement_based_test_through_three_processes_reproduces_the_offline_samp
         // J1-J9 in both summaries, the same; the target moved (El Centro starts at 5 s).
         assert!(rt["benchmark"]["j4_pct"].as_f64().unwrap() > 0.0, "{rt}");
         assert_eq!(rt["benchmark"], off["benchmark"], "{kind}");
+        // run.sh's console gives J1-J9 too.
+        let console = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            console.contains("benchmark (Silva et al. 2020): J1 "),
+            "{kind}: {console}"
+        );
         assert_eq!(rt["j2_pct"], off["j2_pct"], "{kind}");
     }
 }

@@ -417,6 +417,26 @@ fn a_record_in_g_read_as_m_s2_is_warned_about_and_the_applied_peak_is_printed() 
     // 80 % of it applied: what the test really shook the structure with.
     let applied = format!("peak {:.4} g", 0.8 * as_m_s2);
     assert!(printed.contains(&applied), "{applied}: {printed}");
+    // The warning is kept in the summary beside the results' own (the paper's commands are not
+    // realizable), and `rths summary`, what run.sh prints, shows both and the verdict.
+    let warnings = common::json(&out.join("summary.json"))["warnings"].clone();
+    let listed: Vec<&str> = warnings
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|w| w.as_str())
+        .collect();
+    assert!(listed.iter().any(|w| w.contains(&said)), "{listed:?}");
+    assert!(
+        listed.iter().any(|w| w.contains("not realizable")),
+        "{listed:?}"
+    );
+    let shown = String::from_utf8(rths(&["summary", out.to_str().unwrap()]).stdout).unwrap();
+    assert!(
+        shown.contains("WARNING: ") && shown.contains(&said),
+        "{shown}"
+    );
+    assert!(shown.contains("realizable: NO"), "{shown}");
     c.ground_motion.csv_units = rths_model::config::AccelUnit::G;
     let (quiet, printed) = run(&c);
     assert!(!quiet.contains("peaks at"), "{quiet}");
@@ -428,8 +448,9 @@ fn a_record_in_g_read_as_m_s2_is_warned_about_and_the_applied_peak_is_printed() 
     // The peak over the ticks run: at most the record's, and near it (a 50 Hz record's peak sample
     // falls between two 4096 Hz ticks).
     assert!(g <= 0.8 * peak_g && g > 0.999 * 0.8 * peak_g, "{g}");
-    let shown = rths(&["summary", out.to_str().unwrap()]);
-    assert!(String::from_utf8(shown.stdout).unwrap().contains(&applied));
+    let shown = String::from_utf8(rths(&["summary", out.to_str().unwrap()]).stdout).unwrap();
+    assert!(shown.contains(&applied), "{shown}");
+    assert!(!shown.contains("peaks at"), "{shown}");
 }
 
 /// Columns 15-18 of samples.csv (the numerical floors 2-3 and the reference's) and J4.

@@ -180,6 +180,8 @@ fn run(args: Args) -> Result<(), DaemonError> {
         Some((_, Stop::Rig(_))) | None => Outcome::Completed,
     };
     let mut summary = Summary::of(c, &recorded, outcome, None, end.wall_s);
+    // What loading warned of; realtime_summary adds the results' own once the prediction is in.
+    summary.warnings = d.warnings.clone();
     if c.compensator.kind == rths_model::config::CompensatorKind::Ambc {
         // After the loop: the AMBC's verdict frozen where its adaptation took it.
         summary.prediction_at_end = Some(rths_model::preflight::stability::verdict_at(

@@ -122,6 +122,10 @@ pub struct Summary {
     /// For the AMBC: the loop's verdict frozen at the parameters the test ended with.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub prediction_at_end: Option<rths_model::preflight::stability::Prediction>,
+    /// Everything the test warned about: the config's and the record's before it ran, then its
+    /// results' (commands not realizable, an unstable loop run anyway).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 impl Summary {
@@ -206,6 +210,33 @@ impl Summary {
             peak_ductility_ref: yield_mm.map(|y| d.peak_x1_ref_mm / y),
             prediction: None,
             prediction_at_end: None,
+            warnings: Vec::new(),
+        }
+    }
+
+    /// Gathers the test's warnings: `before` (the config's and the record's, from loading), then
+    /// what the results themselves warn of. Call once the prediction is in.
+    pub fn gather_warnings(&mut self, before: &[String]) {
+        self.warnings = before.to_vec();
+        let r = &self.realizability;
+        if !r.realizable {
+            self.warnings.push(format!(
+                "the commands are not realizable on a real rig: {}",
+                r.reason
+            ));
+        }
+        if let Some(p) = self.prediction.as_ref().filter(|p| !p.stable) {
+            self.warnings.push(format!(
+                "the hybrid loop was predicted unstable (spectral radius {:.6}) and run anyway",
+                p.spectral_radius
+            ));
+        }
+        if let Some(p) = self.prediction_at_end.as_ref().filter(|p| !p.stable) {
+            self.warnings.push(format!(
+                "the loop is predicted unstable at the parameters the test ended with (spectral \
+                 radius {:.6})",
+                p.spectral_radius
+            ));
         }
     }
 

@@ -75,6 +75,8 @@ pub struct Daemon {
     pub peers: PeerWatch,
     /// The launcher that supervises this daemon (`RTHS_SUPERVISOR_PID`, set by run.sh), if any.
     pub supervisor: Option<u32>,
+    /// What loading the test warned about (the config's and the record's), for the summary.
+    pub warnings: Vec<String>,
 }
 
 /// The environment variable a launcher sets to its pid, so that its daemons stop when it dies.
@@ -86,11 +88,9 @@ impl Daemon {
         let mut config = args.config.load()?;
         args.realtime.apply(&mut config);
         config.validate()?;
-        for w in config.warnings() {
-            tracing::warn!("{w}");
-        }
         let (ground, warning) = ground_reader_checked(&config)?;
-        if let Some(w) = &warning {
+        let warnings: Vec<String> = config.warnings().into_iter().chain(warning).collect();
+        for w in &warnings {
             tracing::warn!("{w}");
         }
         let ticks = ground.ticks();
@@ -144,6 +144,7 @@ impl Daemon {
             peers: PeerWatch::start(&args.ipc_prefix, role)
                 .map_err(DaemonError::io("start the peer watch"))?,
             supervisor,
+            warnings,
         })
     }
 

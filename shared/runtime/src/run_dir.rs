@@ -372,6 +372,8 @@ pub fn realtime_summary(
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok());
     }
+    let before = std::mem::take(&mut run.warnings);
+    run.gather_warnings(&before);
     let mut s = RealtimeSummary {
         run,
         clock: None,

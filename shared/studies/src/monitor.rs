@@ -198,6 +198,9 @@ pub fn describe_run(dir: &Path) -> Result<String, String> {
         r.clipped_ticks,
         f(r.chatter_rms_mm),
     );
+    for w in &run.warnings {
+        let _ = writeln!(s, "  WARNING: {w}");
+    }
     if run.pga_applied_mm_s2.is_finite() {
         let _ = writeln!(
             s,

@@ -35,11 +35,9 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
     let samples_name = config.output.format.file_name();
     // Tick by tick: the ground motion read as the test asks for it, the samples streamed to disk, the
     // criteria accumulated; a test of any length takes the same memory.
-    for w in config.warnings() {
-        tracing::warn!("{w}");
-    }
     let (mut ground, warning) = ground_reader_checked(&config)?;
-    if let Some(w) = &warning {
+    let warnings: Vec<String> = config.warnings().into_iter().chain(warning).collect();
+    for w in &warnings {
         tracing::warn!("{w}");
     }
     let ticks = ground.ticks();
@@ -127,6 +125,7 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
             recorded.last_parameters,
         ));
     }
+    summary.gather_warnings(&warnings);
     if let Some(dir) = &args.out {
         let json =
             serde_json::to_string_pretty(&summary).map_err(|e| ToolError::io(what())(e.into()))?;

@@ -209,6 +209,11 @@ impl Config {
 
     /// The largest difference beyond [`SPECIMEN_TOLERANCE`], when there is one.
     fn specimen_mismatch(&self) -> Option<SpecimenDifference> {
+        // A displacement-based specimen is a part of its floor, lighter than it (checked by the
+        // partition), not the whole interface story: there is nothing to match.
+        if self.partition.is_displacement() {
+            return None;
+        }
         self.specimen_differences()
             .into_iter()
             .filter(|d| d.relative > SPECIMEN_TOLERANCE)

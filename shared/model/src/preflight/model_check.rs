@@ -32,8 +32,9 @@ pub struct ModelCheck {
     /// reference M, C, K, each relative to the matrix's largest entry.
     pub partition_mismatch: [f64; 3],
     /// The rig's specimen against the structure's interface story, and whether a difference is
-    /// intended (`[specimen] unlike_structure`).
-    pub specimen: ([crate::config::SpecimenDifference; 3], bool),
+    /// intended (`[specimen] unlike_structure`); none for a displacement-based test, whose specimen
+    /// is a part of its floor.
+    pub specimen: Option<([crate::config::SpecimenDifference; 3], bool)>,
     /// Numerical modes integrated per tick (all of them unless truncated).
     pub modes_integrated: usize,
     /// Whether they step as independent modal blocks.
@@ -80,7 +81,8 @@ impl ModelCheck {
             natural_frequencies_hz: f.iter().copied().collect(),
             dofs: (structure.dofs(), c.structure.interface_dof),
             partition_mismatch: partition_mismatch(&structure, &ns, c),
-            specimen: (c.specimen_differences(), c.specimen.unlike_structure),
+            specimen: (!c.partition.is_displacement())
+                .then(|| (c.specimen_differences(), c.specimen.unlike_structure)),
             modes_integrated: ns.modes_integrated(),
             decoupled: ns.decoupled(),
             response,
@@ -123,11 +125,13 @@ impl ModelCheck {
                 "MISMATCH"
             }
         );
-        let (differences, intended) = &self.specimen;
-        let worst = differences
-            .iter()
-            .max_by(|a, b| a.relative.total_cmp(&b.relative));
-        if let Some(w) = worst {
+        let worst = self.specimen.as_ref().and_then(|(differences, intended)| {
+            let w = differences
+                .iter()
+                .max_by(|a, b| a.relative.total_cmp(&b.relative))?;
+            Some((w, intended))
+        });
+        if let Some((w, intended)) = worst {
             let tolerance = crate::config::SPECIMEN_TOLERANCE;
             let _ = writeln!(
                 s,

@@ -537,17 +537,26 @@ fn under_wait_late_commands_are_counted_and_the_samples_stay_exact() {
 }
 
 /// Every row but its last column (the late code), the rest byte for byte.
-fn without_late(csv: &str) -> Vec<&str> {
-    csv.lines().map(|l| l.rsplit_once(',').unwrap().0).collect()
+fn without_late(csv: &str) -> Vec<String> {
+    csv.lines()
+        .map(|l| {
+            let mut cols: Vec<&str> = l.split(',').collect();
+            cols.remove(LATE);
+            cols.join(",")
+        })
+        .collect()
 }
+
+/// The column of the late code in samples.csv (the specimen's f_r and z follow it).
+const LATE: usize = 19;
 
 /// The late code of each row of a run's samples.csv.
 fn late_codes(out: &std::path::Path) -> Vec<u8> {
     let csv = std::fs::read_to_string(out.join("samples.csv")).unwrap();
     let mut lines = csv.lines();
-    assert!(lines.next().unwrap().ends_with(",late"));
+    assert_eq!(lines.next().unwrap().split(',').nth(LATE), Some("late"));
     lines
-        .map(|l| l.rsplit_once(',').unwrap().1.parse().unwrap())
+        .map(|l| l.split(',').nth(LATE).unwrap().parse().unwrap())
         .collect()
 }
 
@@ -861,6 +870,17 @@ fn the_virtual_rig_behind_udp_gives_the_virtual_rigs_samples() {
         std::fs::read_to_string(out.join("samples.csv")).unwrap(),
         std::fs::read_to_string(offline.join("samples.csv")).unwrap(),
     );
+    // The wire carries what a real rig's sensors read, not the specimen's restoring force: f_r and
+    // z (the last two columns) are NaN through it; every other column is the virtual rig's.
+    let sensed = |csv: &str| -> String {
+        csv.lines()
+            .map(|l| l.rsplitn(3, ',').nth(2).unwrap().to_owned() + "\n")
+            .collect()
+    };
+    for row in a.lines().skip(1) {
+        assert!(row.ends_with(",NaN,NaN"), "{row}");
+    }
+    let (a, b) = (sensed(&a), sensed(&b));
     let first = a.lines().zip(b.lines()).position(|(x, y)| x != y);
     assert!(
         a == b,

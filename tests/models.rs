@@ -416,19 +416,21 @@ fn matrix_files_that_could_hang_or_exhaust_memory_are_refused() {
             ),
         )
     };
+    // Each config is written as its case runs: they share one file name.
     let cases = [
-        (cfg("k.mtx"), vec!["k.mtx", "not a regular file"]),
-        (cfg("/dev/zero"), vec!["/dev/zero", "not a regular file"]),
+        ("k.mtx", vec!["k.mtx", "not a regular file"]),
+        ("/dev/zero", vec!["/dev/zero", "not a regular file"]),
         (
-            cfg("big.mtx"),
+            "big.mtx",
             vec!["big.mtx", "size 10000 x 10000", "at most 2500 DOFs"],
         ),
         (
-            cfg("short.mtx"),
+            "short.mtx",
             vec!["short.mtx", "announces 4000000 values, the file holds 1"],
         ),
     ];
-    for (path, needles) in cases {
+    for (matrix, needles) in cases {
+        let path = cfg(matrix);
         let (code, _, err) = within(&["check-model", "--config", &path], 30);
         assert_eq!(code, Some(2), "{err}");
         assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");

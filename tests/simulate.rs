@@ -689,8 +689,9 @@ fn the_hysteretic_case_completes_with_each_compensator_and_reports_its_dissipati
             "configs/hysteretic.toml",
             "--compensator",
             compensator,
+            // Past the record's quiet start: the wall must move to yield.
             "--duration",
-            "4",
+            "8",
             "--json",
         ]));
         assert_eq!(s["status"], "completed", "{compensator}: {s}");

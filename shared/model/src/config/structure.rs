@@ -407,7 +407,11 @@ impl StructureSection {
             }
         }
         let largest_mass = (0..n).map(|j| mats.m[(j, j)]).fold(0.0, f64::max);
-        if let Some(j) = (0..n).find(|&j| mats.m[(j, j)] < MASS_RATIO_MIN * largest_mass) {
+        // A negative diagonal is left to the positive-definiteness check below, which says so.
+        if let Some(j) = (0..n).find(|&j| {
+            let m = mats.m[(j, j)];
+            m >= 0.0 && m < MASS_RATIO_MIN * largest_mass
+        }) {
             return Err(err(
                 &mp,
                 format!(

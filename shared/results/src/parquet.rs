@@ -7,7 +7,8 @@
 //! hundred bytes a group. A write that fails leaves the row groups already on disk readable: the
 //! file is cut back to the last whole group and closed with a footer naming those.
 
-use crate::columns::{SAMPLES_HEADER, SAMPLES_HEADER_20};
+use crate::columns::{LATE_COLUMN, SAMPLES_COLUMNS, SAMPLES_HEADER, SAMPLES_HEADER_20};
+use crate::columns::{row_values, sample_of_row};
 use parquet::basic::{Compression, Encoding};
 use parquet::data_type::{DoubleType, Int32Type};
 use parquet::errors::ParquetError;
@@ -30,7 +31,7 @@ pub const ROW_GROUP_ROWS: usize = 1 << 16;
 const DOUBLES: usize = 21;
 
 /// The schema position of `late`: the doubles before it, then it, then the specimen's columns.
-const LATE: usize = 19;
+const LATE: usize = LATE_COLUMN;
 
 /// The schema: the columns of [`SAMPLES_HEADER`], in order.
 fn schema() -> TypePtr {
@@ -122,34 +123,16 @@ impl ParquetRows {
 
     /// Adds the row of tick `k` (a row group is written when it fills).
     pub fn push(&mut self, k: usize, fs_hz: f64, s: &Sample) -> io::Result<()> {
-        let row = [
-            k as f64 / fs_hz,
-            s.ag,
-            s.f_t,
-            s.f_m,
-            s.x_t,
-            s.x_c,
-            s.x_p,
-            s.x_e,
-            s.a[0],
-            s.a[1],
-            s.a[2],
-            s.a[3],
-            s.x1_ref,
-            s.kc,
-            s.force_correction,
-            s.floors[0],
-            s.floors[1],
-            s.floors_ref[0],
-            s.floors_ref[1],
-            s.f_r,
-            s.z,
-        ];
         let i = self.filled;
-        for (col, v) in self.doubles.iter_mut().zip(row) {
+        let row = row_values(k, fs_hz, s);
+        let (doubles, late) = (
+            row[..LATE_COLUMN].iter().chain(&row[LATE_COLUMN + 1..]),
+            row[LATE_COLUMN],
+        );
+        for (col, &v) in self.doubles.iter_mut().zip(doubles) {
             col[i] = v;
         }
-        self.late[i] = i32::from(s.late);
+        self.late[i] = late as i32;
         self.filled += 1;
         if self.filled == ROW_GROUP_ROWS {
             self.write_group()?;
@@ -298,31 +281,20 @@ pub fn for_each_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), 
                 path.display()
             ));
         }
+        let mut row = [f64::NAN; SAMPLES_COLUMNS];
         for i in 0..rows {
-            let v = |c: usize| doubles.get(c).map_or(f64::NAN, |col| col[i]);
-            f(
-                v(0),
-                &Sample {
-                    ag: v(1),
-                    f_t: v(2),
-                    f_m: v(3),
-                    x_t: v(4),
-                    x_c: v(5),
-                    x_p: v(6),
-                    x_e: v(7),
-                    a: [v(8), v(9), v(10), v(11)],
-                    x1_ref: v(12),
-                    kc: v(13),
-                    force_correction: v(14),
-                    floors: [v(15), v(16)],
-                    floors_ref: [v(17), v(18)],
-                    late: late[i] as u8,
-                    f_true: f64::NAN,
-                    f_r: v(19),
-                    z: v(20),
-                    f_r_ref: f64::NAN,
-                },
-            );
+            // An earlier file's row is shorter: the specimen's columns read as NaN.
+            let mut doubles_of_row = doubles.iter().map(|col| col[i]);
+            let n = doubles.len() + 1;
+            for (j, slot) in row.iter_mut().enumerate() {
+                *slot = match j {
+                    LATE_COLUMN => f64::from(late[i]),
+                    j if j < n => doubles_of_row.next().unwrap_or(f64::NAN),
+                    _ => f64::NAN,
+                };
+            }
+            let (t, sample) = sample_of_row(&row[..n]);
+            f(t, &sample);
         }
     }
     Ok(())

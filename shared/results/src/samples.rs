@@ -3,7 +3,7 @@
 //! Every writer of samples (the offline tool, the daemons) formats rows here, so that the same
 //! samples give the same bytes.
 
-use crate::columns::{SAMPLES_COLUMNS, SAMPLES_HEADER, samples_columns};
+use crate::columns::{SAMPLES_COLUMNS, SAMPLES_HEADER, row_values, sample_of_row, samples_columns};
 use rths_model::config::Config;
 use rths_model::evaluation::metrics::{Accumulator, Evaluation};
 use rths_model::evaluation::realizability::{Realizability, RealizabilityReport};
@@ -15,32 +15,12 @@ use std::path::Path;
 
 /// Writes one row of `samples.csv` for tick `k` (shortest round-trip decimal form of each value).
 pub fn write_sample_row(w: &mut impl Write, k: usize, fs_hz: f64, s: &Sample) -> io::Result<()> {
-    let t = k as f64 / fs_hz;
-    writeln!(
-        w,
-        "{t},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-        s.ag,
-        s.f_t,
-        s.f_m,
-        s.x_t,
-        s.x_c,
-        s.x_p,
-        s.x_e,
-        s.a[0],
-        s.a[1],
-        s.a[2],
-        s.a[3],
-        s.x1_ref,
-        s.kc,
-        s.force_correction,
-        s.floors[0],
-        s.floors[1],
-        s.floors_ref[0],
-        s.floors_ref[1],
-        s.late,
-        s.f_r,
-        s.z
-    )
+    let [first, rest @ ..] = row_values(k, fs_hz, s);
+    write!(w, "{first}")?;
+    for v in rest {
+        write!(w, ",{v}")?;
+    }
+    writeln!(w)
 }
 
 /// Where a run's rows go: `samples.csv` through a writer, or `samples.parquet`.
@@ -360,31 +340,9 @@ fn for_each_csv_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), 
                 v.len()
             ));
         }
-        // An earlier file has no floors 2-3 and no late code.
-        let more = |j: usize| v.get(j).copied().unwrap_or(f64::NAN);
-        f(
-            v[0],
-            &Sample {
-                ag: v[1],
-                f_t: v[2],
-                f_m: v[3],
-                x_t: v[4],
-                x_c: v[5],
-                x_p: v[6],
-                x_e: v[7],
-                a: [v[8], v[9], v[10], v[11]],
-                x1_ref: v[12],
-                kc: v[13],
-                force_correction: v[14],
-                floors: [more(15), more(16)],
-                floors_ref: [more(17), more(18)],
-                late: v.get(19).map_or(0, |&c| c as u8),
-                f_true: f64::NAN,
-                f_r: more(20),
-                z: more(21),
-                f_r_ref: f64::NAN,
-            },
-        );
+        // An earlier file has no floors 2-3, no late code and no specimen columns.
+        let (t, sample) = sample_of_row(&v);
+        f(t, &sample);
     }
     Ok(())
 }

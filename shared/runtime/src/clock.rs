@@ -14,7 +14,7 @@ use crate::ipc::{
     TargetMsg, TelemetryMsg,
 };
 use crate::realtime::{now_ns, sleep_until_ns};
-use crate::report::{ClockReport, SafeHold};
+use crate::report::{ClockReport, ClockTiming, SafeHold};
 use crate::timing::{Latency, Misses};
 use rths_model::config::{Overrun, Pacing};
 use rths_model::rig::{Command, Rig, RigFault};
@@ -459,22 +459,24 @@ fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<()
     report.safe_hold = Some(hold);
     let misses = &timing.misses;
     report.clock = Some(ClockReport {
-        expected_ticks: if schedule.realtime {
-            schedule.slot.min(k + misses.skipped_ticks)
-        } else {
-            k
+        timing: ClockTiming {
+            expected_ticks: if schedule.realtime {
+                schedule.slot.min(k + misses.skipped_ticks)
+            } else {
+                k
+            },
+            late_ticks: misses.late_ticks,
+            skipped_ticks: misses.skipped_ticks,
+            max_consecutive_misses: misses.max_consecutive_misses,
+            wake_us: timing.wake.percentiles(),
+            ring_us: timing.ring.percentiles(),
+            round_trip_us: timing.round_trip.percentiles(),
+            rig_round_trip_us: plant.rig().round_trip_us(),
+            rig_refused_datagrams: plant.rig().refused_datagrams(),
+            rig_lost_readings: plant.rig().lost_readings().map(|l| l.total),
+            rig_longest_lost_run: plant.rig().lost_readings().map(|l| l.longest_run),
         },
-        late_ticks: misses.late_ticks,
-        skipped_ticks: misses.skipped_ticks,
-        max_consecutive_misses: misses.max_consecutive_misses,
-        wake_us: timing.wake.percentiles(),
-        ring_us: timing.ring.percentiles(),
-        round_trip_us: timing.round_trip.percentiles(),
         rig: plant.rig().name().into(),
-        rig_round_trip_us: plant.rig().round_trip_us(),
-        rig_refused_datagrams: plant.rig().refused_datagrams(),
-        rig_lost_readings: plant.rig().lost_readings().map(|l| l.total),
-        rig_longest_lost_run: plant.rig().lost_readings().map(|l| l.longest_run),
         wall_time_s: wall,
         commanded_ticks: Some(commanded),
     });

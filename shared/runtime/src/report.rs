@@ -93,9 +93,10 @@ fn ramp_complete_by_default() -> bool {
     true
 }
 
-/// The clock's view of the ring (plant-sim).
+/// The clock's timing: late and skipped ticks, wake-up, ring and round-trip percentiles, and the
+/// UDP rig's counts; what a summary shows of plant-sim's clock.
 #[derive(Debug, Clone, Serialize, Deserialize, Default, PartialEq)]
-pub struct ClockReport {
+pub struct ClockTiming {
     /// Tick slots of the wall clock from the first tick to the last (executed + skipped).
     pub expected_ticks: u64,
     /// Ticks whose command came after the next slot started, or never (hold).
@@ -110,8 +111,6 @@ pub struct ClockReport {
     pub ring_us: Percentiles,
     /// Round trip t_command - t_measurement_sent, µs.
     pub round_trip_us: Percentiles,
-    /// The rig driven (virtual, ideal, udp).
-    pub rig: String,
     /// UDP rig: command sent → its reading taken, µs. Under realtime pacing the reading is taken at
     /// the next tick slot, so this sits near one period unless the target is late.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -125,6 +124,16 @@ pub struct ClockReport {
     /// UDP rig: the longest run of consecutive lost readings.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rig_longest_lost_run: Option<u64>,
+}
+
+/// plant-sim's clock in its report: the timing, the rig driven, the wall time and the ticks commanded.
+#[derive(Debug, Clone, Serialize, Deserialize, Default, PartialEq)]
+pub struct ClockReport {
+    /// The timing, as the summary shows it.
+    #[serde(flatten)]
+    pub timing: ClockTiming,
+    /// The rig driven (virtual, ideal, udp).
+    pub rig: String,
     /// Wall time from the first tick to the last, s.
     pub wall_time_s: f64,
     /// Ticks up to and including the last whose command came from the controller (not a hold):

@@ -2,7 +2,7 @@
 
 use crate::error::{DaemonError, Exit};
 use crate::ipc::{Role, StopReason};
-use crate::report::{ClockReport, SafeHold, StageReport, write_json};
+use crate::report::{ClockTiming, SafeHold, StageReport, write_json};
 use rths_model::config::{Config, RealtimeSection};
 use rths_model::numerics::percentiles::Percentiles;
 use rths_model::safety::TestState;
@@ -22,7 +22,7 @@ pub struct RealtimeSummary {
     pub run: Summary,
     /// The clock's timing: late and skipped ticks, wake-up, ring and round-trip percentiles.
     #[serde(flatten, default, skip_serializing_if = "Option::is_none")]
-    pub clock: Option<ClockSummary>,
+    pub clock: Option<ClockTiming>,
     /// The ramp to a safe hold at the end.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub safe_hold: Option<SafeHold>,
@@ -113,55 +113,6 @@ pub struct Recovered {
     pub recovery: Recovery,
     /// Planned ticks of the test.
     pub ticks_planned: usize,
-}
-
-/// The clock's timing in a summary (plant-sim's [`ClockReport`] without what the summary has already).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct ClockSummary {
-    /// Tick slots of the wall clock from the first tick to the last (executed + skipped).
-    pub expected_ticks: u64,
-    /// Ticks whose command came after the next slot started, or never (hold).
-    pub late_ticks: u64,
-    /// Tick slots that passed without a tick.
-    pub skipped_ticks: u64,
-    /// Longest run of consecutive late ticks.
-    pub max_consecutive_misses: u64,
-    /// Wake-up lateness t_wake - t_slot, µs.
-    pub wake_us: Percentiles,
-    /// Ring closure t_command - t_slot, µs.
-    pub ring_us: Percentiles,
-    /// Round trip t_command - t_measurement_sent, µs.
-    pub round_trip_us: Percentiles,
-    /// UDP rig: command sent → its reading taken, µs.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rig_round_trip_us: Option<Percentiles>,
-    /// UDP rig: datagrams dropped as not this test's own.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rig_refused_datagrams: Option<u64>,
-    /// UDP rig: readings lost and replaced by the last one held.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rig_lost_readings: Option<u64>,
-    /// UDP rig: the longest run of consecutive lost readings.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rig_longest_lost_run: Option<u64>,
-}
-
-impl From<ClockReport> for ClockSummary {
-    fn from(c: ClockReport) -> Self {
-        ClockSummary {
-            expected_ticks: c.expected_ticks,
-            late_ticks: c.late_ticks,
-            skipped_ticks: c.skipped_ticks,
-            max_consecutive_misses: c.max_consecutive_misses,
-            wake_us: c.wake_us,
-            ring_us: c.ring_us,
-            round_trip_us: c.round_trip_us,
-            rig_round_trip_us: c.rig_round_trip_us,
-            rig_refused_datagrams: c.rig_refused_datagrams,
-            rig_lost_readings: c.rig_lost_readings,
-            rig_longest_lost_run: c.rig_longest_lost_run,
-        }
-    }
 }
 
 /// How a test through the daemons ended: the one value a summary's status, completeness, final
@@ -409,7 +360,7 @@ pub fn realtime_summary(
         }
         if role == Role::PlantSim {
             s.safe_hold = report.safe_hold;
-            s.clock = report.clock.map(ClockSummary::from);
+            s.clock = report.clock.map(|c| c.timing);
         }
     }
     let mut s = s.with_outcome(&outcome);

@@ -10,12 +10,11 @@
 //! me ẍ_e + ce ẋ_e + ke x_e = kc (x_p - x_e)   specimen
 //! ```
 //!
-//! A hysteretic specimen (docs/model.md §10) replaces ke x_e by the Bouc-Wen force
-//! α ke x_e + (1 − α) ke z and adds z to the states, integrated by one RK4 step a tick with the
-//! command held; a linear one keeps the precomputed step matrix.
-//!
-//! with kc (x_p - x_e) the linear spring; a cubic spring (kc3 ≠ 0) adds kc3 (x_p - x_e)³ to both
-//! spring forces, stepped by RK4 on the whole right-hand side ([`CubicStep`]).
+//! with kc (x_p - x_e) the linear spring. A cubic spring (kc3 ≠ 0) adds kc3 (x_p - x_e)³ to both
+//! spring forces; a hysteretic specimen (docs/model.md §10) replaces ke x_e by the Bouc-Wen force
+//! α ke x_e + (1 − α) ke z and adds z to the states. Either is stepped by one RK4 step a tick on the
+//! whole right-hand side with the command held ([`NonlinearStep`]); a linear rig keeps the
+//! precomputed step matrix.
 
 use super::{Command, Measurement, Reading, Rig, RigFault};
 use crate::config::{ActuatorSection, Config};
@@ -133,67 +132,103 @@ pub fn paper_eq10() -> TransferFunction {
     )
 }
 
-/// One RK4 step of the rig with a cubic spring: ẋ = A x + B x_c + s·kc3·(x_p - x_e)³, s the spring
-/// force's entries in the piston's and the specimen's equations (A holds the linear part kc).
+/// One RK4 step of the rig with its nonlinear terms, the command held: ẋ = A x + B x_c +
+/// s·kc3·(x_p − x_e)³ − e_VE·(1 − α)·ke·z/me, with ż from the Bouc-Wen law when the specimen is
+/// hysteretic (A then holds α·ke in place of ke) and s the spring force's entries in the piston's
+/// and the specimen's equations.
 #[derive(Debug, Clone)]
-pub struct CubicStep {
+pub struct NonlinearStep {
     a: SMatrix<f64, RIG_STATES, RIG_STATES>,
     b: SVector<f64, RIG_STATES>,
     s: SVector<f64, RIG_STATES>,
     kc3: f64,
     h: f64,
+    hysteresis: Option<SpecimenHysteresis>,
 }
 
-impl CubicStep {
-    /// The step of `model` with cubic coefficient `kc3` over `h`, piston mass `mp`, specimen mass `me`.
-    pub fn new(model: &RigModel, kc3: f64, mp: f64, me: f64, h: f64) -> Self {
+/// The hysteretic specimen's share of the rig's step: the law, its gain on ẋ_e and z.
+#[derive(Debug, Clone)]
+struct SpecimenHysteresis {
+    law: BoucWen,
+    /// (1 − α) ke / me: the hysteretic force's share of the specimen's acceleration, 1/s².
+    z_gain: f64,
+    z: f64,
+}
+
+impl NonlinearStep {
+    /// The step of `model` with cubic coefficient `kc3` over `h`, piston mass `mp`, specimen mass
+    /// `me`; `model` must hold α·ke as the specimen's stiffness when `law` is given.
+    pub fn new(model: &RigModel, kc3: f64, law: Option<BoucWen>, mp: f64, me: f64, h: f64) -> Self {
         let mut s = SVector::<f64, RIG_STATES>::zeros();
         s[4] = -1.0 / mp;
         s[VE] = 1.0 / me;
-        CubicStep {
+        NonlinearStep {
             a: model.a,
             b: model.b.column(0).into_owned(),
             s,
             kc3,
             h,
+            hysteresis: law.map(|law| SpecimenHysteresis {
+                law,
+                z_gain: (1.0 - law.alpha) * law.k / me,
+                z: 0.0,
+            }),
         }
     }
 
+    /// The rates of the rig's states and of z at (x, z) under the command u.
     #[inline]
-    fn rate(&self, x: &SVector<f64, RIG_STATES>, u: f64) -> SVector<f64, RIG_STATES> {
+    fn rates(
+        &self,
+        x: &SVector<f64, RIG_STATES>,
+        z: f64,
+        u: f64,
+    ) -> (SVector<f64, RIG_STATES>, f64) {
         let d = x[XP] - x[XE];
-        self.a * x + self.b * u + self.s * (self.kc3 * d * d * d)
+        let mut dx = self.a * x + self.b * u + self.s * (self.kc3 * d * d * d);
+        let dz = match &self.hysteresis {
+            Some(hy) => {
+                dx[VE] -= hy.z_gain * z;
+                hy.law.z_rate(x[VE], z)
+            }
+            None => 0.0,
+        };
+        (dx, dz)
     }
 
-    /// The cubic term's share of the rates at `x`.
+    /// Advances `x` (and z) by one step with the command `u` held.
     #[inline]
-    fn cubic_rate(&self, x: &SVector<f64, RIG_STATES>) -> SVector<f64, RIG_STATES> {
-        let d = x[XP] - x[XE];
-        self.s * (self.kc3 * d * d * d)
-    }
-
-    /// Advances `x` by one step with the command `u` held.
-    #[inline]
-    pub fn step(&self, x: &mut SVector<f64, RIG_STATES>, u: f64) {
+    pub fn step(&mut self, x: &mut SVector<f64, RIG_STATES>, u: f64) {
         let h = self.h;
-        let k1 = self.rate(x, u);
-        let k2 = self.rate(&(*x + k1 * (h / 2.0)), u);
-        let k3 = self.rate(&(*x + k2 * (h / 2.0)), u);
-        let k4 = self.rate(&(*x + k3 * h), u);
-        *x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+        let z = self.z();
+        let (k1, l1) = self.rates(x, z, u);
+        let (k2, l2) = self.rates(&(*x + k1 * (h / 2.0)), z + l1 * (h / 2.0), u);
+        let (k3, l3) = self.rates(&(*x + k2 * (h / 2.0)), z + l2 * (h / 2.0), u);
+        let (k4, l4) = self.rates(&(*x + k3 * h), z + l3 * h, u);
+        *x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+        if let Some(hy) = &mut self.hysteresis {
+            hy.z = z + (l1 + 2.0 * l2 + 2.0 * l3 + l4) * (h / 6.0);
+        }
+    }
+
+    /// The specimen's hysteretic displacement z, mm (0 for a linear specimen).
+    #[inline]
+    fn z(&self) -> f64 {
+        self.hysteresis.as_ref().map_or(0.0, |hy| hy.z)
     }
 }
 
 /// The virtual rig: the rig model stepped once per tick, with its sensors and optional D/A stage.
 #[derive(Debug, Clone)]
 pub struct VirtualRig {
+    /// The linear rig's exact step, or the one linearised at rest for a hysteretic specimen.
     step: Discrete<RIG_STATES, 1>,
-    // The cubic spring's step, used instead of `step` when kc3 ≠ 0 (the linear one stays exact).
-    cubic: Option<CubicStep>,
+    // The nonlinear step, used instead of `step` for a cubic spring or a hysteretic specimen (the
+    // linear one stays exact).
+    nonlinear: Option<NonlinearStep>,
     state: SVector<f64, RIG_STATES>,
     spring: SpringLaw,
     ke: f64,
-    hysteresis: Option<Hysteretic>,
     sensors: Sensors,
     dac: Option<Dac>,
 }
@@ -201,28 +236,44 @@ pub struct VirtualRig {
 impl VirtualRig {
     /// The rig of a config at rest.
     pub fn new(c: &Config) -> Self {
-        let model = RigModel::from_config(c);
-        let n = &c.sensors;
-        let ke = c.specimen.stiffness_kn_per_mm;
+        let law = c
+            .specimen
+            .hysteretic()
+            .map(|h| BoucWen::new(c.specimen.stiffness_kn_per_mm, h));
+        Self::with_law(c, law)
+    }
+
+    /// The rig of a config at rest with the specimen's law `law` (none: linear).
+    fn with_law(c: &Config, law: Option<BoucWen>) -> Self {
+        let s = &c.specimen;
+        let (me, ce, ke) = (
+            s.mass_kn_s2_per_mm,
+            s.damping_kn_s_per_mm,
+            s.stiffness_kn_per_mm,
+        );
+        let kc = c.spring.kc_true_kn_per_mm;
         let kc3 = c.spring.kc3_true_kn_per_mm3;
+        // The linear model has the specimen's tangent at rest: ke (α + (1 − α) A) for a hysteretic one.
+        let tangent = law.map_or(ke, |l| l.k * (l.alpha + (1.0 - l.alpha) * l.a));
+        let at_rest = RigModel::new(&c.actuator, kc, me, ce, tangent);
+        let nonlinear = (kc3 != 0.0 || law.is_some()).then(|| {
+            // Under hysteresis the linear part holds α ke; the rest of the force is (1 − α) ke z.
+            let elastic = RigModel::new(&c.actuator, kc, me, ce, law.map_or(ke, |l| l.alpha * l.k));
+            let mp = c.actuator.piston_mass_kn_s2_per_mm;
+            NonlinearStep::new(&elastic, kc3, law, mp, me, c.dt())
+        });
         VirtualRig {
-            step: Discrete::new(&model.a, &model.b, c.dt(), c.test.integrator),
-            cubic: (kc3 != 0.0).then(|| {
-                let mp = c.actuator.piston_mass_kn_s2_per_mm;
-                CubicStep::new(&model, kc3, mp, c.specimen.mass_kn_s2_per_mm, c.dt())
-            }),
+            step: Discrete::new(&at_rest.a, &at_rest.b, c.dt(), c.test.integrator),
+            nonlinear,
             state: SVector::zeros(),
-            spring: SpringLaw {
-                k: c.spring.kc_true_kn_per_mm,
-                k3: kc3,
-            },
+            spring: SpringLaw { k: kc, k3: kc3 },
             ke,
-            hysteresis: c
-                .specimen
-                .hysteretic()
-                .map(|h| Hysteretic::new(c, BoucWen::new(ke, h))),
             sensors: Sensors::new(c),
-            dac: n.dac.enabled.then(|| Dac::of_section(&n.dac)),
+            dac: c
+                .sensors
+                .dac
+                .enabled
+                .then(|| Dac::of_section(&c.sensors.dac)),
         }
     }
 
@@ -243,8 +294,8 @@ impl VirtualRig {
     /// The specimen's restoring force now, kN: ke x_e, or the Bouc-Wen force of a hysteretic one.
     #[inline]
     pub fn restoring_force(&self) -> f64 {
-        match &self.hysteresis {
-            Some(h) => h.law.force(self.state[XE], h.z),
+        match self.specimen_hysteresis() {
+            Some(hy) => hy.law.force(self.state[XE], hy.z),
             None => self.ke * self.state[XE],
         }
     }
@@ -252,7 +303,12 @@ impl VirtualRig {
     /// The specimen's hysteretic displacement z now, mm; NaN for a linear specimen.
     #[inline]
     pub fn hysteretic_displacement(&self) -> f64 {
-        self.hysteresis.as_ref().map_or(f64::NAN, |h| h.z)
+        self.specimen_hysteresis().map_or(f64::NAN, |hy| hy.z)
+    }
+
+    /// The hysteretic specimen's law and z, if it is one.
+    fn specimen_hysteresis(&self) -> Option<&SpecimenHysteresis> {
+        self.nonlinear.as_ref().and_then(|n| n.hysteresis.as_ref())
     }
 
     /// The rig as a linear block over inputs [x_c, f_t] (the D/A and the noise left out) with the
@@ -260,8 +316,7 @@ impl VirtualRig {
     /// (z = 0), where its tangent stiffness is ke·(α + (1 − α)·A), and a cubic spring at rest
     /// (tangent kc).
     pub fn linear(&self) -> crate::numerics::block::LinearBlock {
-        let at_rest = self.hysteresis.as_ref().map(|h| &h.tangent_step);
-        let step = at_rest.unwrap_or(&self.step);
+        let step = &self.step;
         let mut c = DMatrix::zeros(4, RIG_STATES);
         c[(0, XP)] = 1.0;
         c[(1, XE)] = 1.0;
@@ -282,79 +337,10 @@ impl VirtualRig {
     #[inline]
     pub fn apply(&mut self, x_c: f64) {
         let u = self.dac.map_or(x_c, |d| d.convert(x_c));
-        match (&mut self.hysteresis, &self.cubic) {
-            (Some(h), _) => h.step(&mut self.state, u),
-            (None, Some(cubic)) => cubic.step(&mut self.state, u),
-            (None, None) => self.step.step(&mut self.state, &SVector::<f64, 1>::new(u)),
+        match &mut self.nonlinear {
+            Some(n) => n.step(&mut self.state, u),
+            None => self.step.step(&mut self.state, &SVector::<f64, 1>::new(u)),
         }
-    }
-}
-
-/// The hysteretic specimen's part of the rig: the linear part with α ke in place of ke, the law and z.
-#[derive(Debug, Clone)]
-struct Hysteretic {
-    a: SMatrix<f64, RIG_STATES, RIG_STATES>,
-    b: SMatrix<f64, RIG_STATES, 1>,
-    law: BoucWen,
-    /// (1 − α) ke / me: the hysteretic force's share of the specimen's acceleration, 1/s².
-    z_gain: f64,
-    h: f64,
-    z: f64,
-    /// The step of the rig linearised at rest, for the stability prediction.
-    tangent_step: Discrete<RIG_STATES, 1>,
-    /// The cubic spring's term, when the spring has one (kc3 ≠ 0): one RK4 carries both laws.
-    cubic: Option<CubicStep>,
-}
-
-impl Hysteretic {
-    fn new(c: &Config, law: BoucWen) -> Self {
-        let s = &c.specimen;
-        let kc = c.spring.kc_true_kn_per_mm;
-        let (me, ce) = (s.mass_kn_s2_per_mm, s.damping_kn_s_per_mm);
-        let elastic = RigModel::new(&c.actuator, kc, me, ce, law.alpha * law.k);
-        let tangent = law.k * (law.alpha + (1.0 - law.alpha) * law.a);
-        let at_rest = RigModel::new(&c.actuator, kc, me, ce, tangent);
-        Hysteretic {
-            a: elastic.a,
-            b: elastic.b,
-            law,
-            z_gain: (1.0 - law.alpha) * law.k / me,
-            h: c.dt(),
-            z: 0.0,
-            tangent_step: Discrete::new(&at_rest.a, &at_rest.b, c.dt(), c.test.integrator),
-            cubic: (c.spring.kc3_true_kn_per_mm3 != 0.0).then(|| {
-                let mp = c.actuator.piston_mass_kn_s2_per_mm;
-                CubicStep::new(&elastic, c.spring.kc3_true_kn_per_mm3, mp, me, c.dt())
-            }),
-        }
-    }
-
-    /// The rates of the rig's states and of z at (x, z) under the command u.
-    #[inline]
-    fn rates(
-        &self,
-        x: &SVector<f64, RIG_STATES>,
-        z: f64,
-        u: f64,
-    ) -> (SVector<f64, RIG_STATES>, f64) {
-        let mut dx = self.a * x + self.b * u;
-        dx[VE] -= self.z_gain * z;
-        if let Some(cubic) = &self.cubic {
-            dx += cubic.cubic_rate(x);
-        }
-        (dx, self.law.z_rate(x[VE], z))
-    }
-
-    /// One RK4 step of the rig's states and z over a tick, the command held.
-    #[inline]
-    fn step(&mut self, x: &mut SVector<f64, RIG_STATES>, u: f64) {
-        let (h, z) = (self.h, self.z);
-        let (k1, l1) = self.rates(x, z, u);
-        let (k2, l2) = self.rates(&(*x + k1 * (h / 2.0)), z + l1 * (h / 2.0), u);
-        let (k3, l3) = self.rates(&(*x + k2 * (h / 2.0)), z + l2 * (h / 2.0), u);
-        let (k4, l4) = self.rates(&(*x + k3 * h), z + l3 * h, u);
-        *x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
-        self.z = z + (l1 + 2.0 * l2 + 2.0 * l3 + l4) * (h / 6.0);
     }
 }
 
@@ -468,8 +454,8 @@ mod tests {
         let model = RigModel::from_config(&c);
         let (mp, me, h) = (1e-6, c.specimen.mass_kn_s2_per_mm, c.dt());
         let linear = Discrete::new(&model.a, &model.b, h, crate::numerics::lti::Integrator::Rk4);
-        let zero = CubicStep::new(&model, 0.0, mp, me, h);
-        let hard = CubicStep::new(&model, 0.01054, mp, me, h);
+        let mut zero = NonlinearStep::new(&model, 0.0, None, mp, me, h);
+        let mut hard = NonlinearStep::new(&model, 0.01054, None, mp, me, h);
         let (mut x, mut y, mut z) = (SVector::zeros(), SVector::zeros(), SVector::zeros());
         for k in 0..4096 {
             let u = 3.0 * (k as f64 * 0.005).sin();
@@ -522,10 +508,9 @@ mod tests {
         let mut c = crate::config::tests_support::paper();
         c.sensors.silence();
         let mut linear = VirtualRig::new(&c);
-        let mut stepped = VirtualRig::new(&c);
         // α = 1 is the linear path in a config; forced through the hysteretic step here.
         let law = BoucWen::new(c.specimen.stiffness_kn_per_mm, &hysteretic(1.0));
-        stepped.hysteresis = Some(Hysteretic::new(&c, law));
+        let mut stepped = VirtualRig::with_law(&c, Some(law));
         let mut worst = 0.0f64;
         for k in 0..8192 {
             let u = 0.2 * (k as f64 * 0.01).sin();

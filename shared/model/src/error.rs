@@ -4,9 +4,10 @@ use std::fmt;
 use std::path::PathBuf;
 
 /// An input problem, reported as one line that names the item and the value.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum InputError {
     /// A file could not be read.
+    #[error("cannot read {}: {message}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
@@ -14,6 +15,7 @@ pub enum InputError {
         message: String,
     },
     /// The configuration text is not valid TOML or does not fit the schema.
+    #[error("config {}{}: {message}", path.display(), at_line(line))]
     Parse {
         /// The config file.
         path: PathBuf,
@@ -23,6 +25,7 @@ pub enum InputError {
         message: String,
     },
     /// A configuration value is out of its range.
+    #[error("config key `{key}` = {value}: {reason}")]
     Invalid {
         /// The key, dotted (`structure.mass_kn_s2_per_mm`).
         key: String,
@@ -32,6 +35,7 @@ pub enum InputError {
         reason: String,
     },
     /// A structural matrix file is malformed, or the model it gives is not a structure.
+    #[error("matrix file {}{}: {message}", path.display(), at_line(line))]
     Matrix {
         /// The matrix file.
         path: PathBuf,
@@ -41,6 +45,7 @@ pub enum InputError {
         message: String,
     },
     /// A ground-motion record is malformed.
+    #[error("record {}{}: {message}", path.display(), at_line(line))]
     Record {
         /// The record file.
         path: PathBuf,
@@ -66,51 +71,7 @@ impl InputError {
     }
 }
 
-impl fmt::Display for InputError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            InputError::Io { path, message } => {
-                write!(f, "cannot read {}: {message}", path.display())
-            }
-            InputError::Parse {
-                path,
-                line: Some(l),
-                message,
-            } => {
-                write!(f, "config {} line {l}: {message}", path.display())
-            }
-            InputError::Parse {
-                path,
-                line: None,
-                message,
-            } => write!(f, "config {}: {message}", path.display()),
-            InputError::Invalid { key, value, reason } => {
-                write!(f, "config key `{key}` = {value}: {reason}")
-            }
-            InputError::Matrix {
-                path,
-                line: Some(l),
-                message,
-            } => write!(f, "matrix file {} line {l}: {message}", path.display()),
-            InputError::Matrix {
-                path,
-                line: None,
-                message,
-            } => write!(f, "matrix file {}: {message}", path.display()),
-            InputError::Record {
-                path,
-                line: Some(l),
-                message,
-            } => {
-                write!(f, "record {} line {l}: {message}", path.display())
-            }
-            InputError::Record {
-                path,
-                line: None,
-                message,
-            } => write!(f, "record {}: {message}", path.display()),
-        }
-    }
+/// " line N" when the line is known, else nothing: the place in an input error's message.
+fn at_line(line: &Option<usize>) -> String {
+    line.map_or(String::new(), |l| format!(" line {l}"))
 }
-
-impl std::error::Error for InputError {}

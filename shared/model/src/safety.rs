@@ -18,7 +18,6 @@
 
 use crate::config::{EnvelopeSection, HealthSection};
 use crate::rig::Measurement;
-use std::fmt;
 
 /// The state of a test, as every daemon reports it.
 #[derive(
@@ -130,7 +129,8 @@ impl Limit {
 }
 
 /// A latched fault: which limit, at which tick, the value against its bound.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("{}", self.words())]
 pub struct Trip {
     /// What tripped.
     pub limit: Limit,
@@ -142,26 +142,24 @@ pub struct Trip {
     pub bound: f64,
 }
 
-impl fmt::Display for Trip {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+impl Trip {
+    /// The trip in words: the limit, the value against its bound, the tick.
+    fn words(&self) -> String {
         match self.limit {
-            Limit::NonFinite => write!(
-                f,
+            Limit::NonFinite => format!(
                 "{} ({}) at tick {}",
                 self.limit.name(),
                 self.value,
                 self.tick
             ),
-            Limit::TrackingIndicator => write!(
-                f,
+            Limit::TrackingIndicator => format!(
                 "{} {:.3} below {:.3} at tick {} (the rig injects energy)",
                 self.limit.name(),
                 self.value,
                 self.bound,
                 self.tick
             ),
-            _ => write!(
-                f,
+            _ => format!(
                 "{} = {:.4} beyond its limit {} at tick {}",
                 self.limit.name(),
                 self.value,

@@ -28,7 +28,6 @@ pub use servo_hydraulic::{
 };
 
 use crate::numerics::percentiles::Percentiles;
-use std::fmt;
 
 /// What the rig's sensors read at a tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -68,9 +67,10 @@ pub struct Command {
 }
 
 /// Why a rig could not do its part of a tick.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RigFault {
     /// No reading of `tick` within the rig's timeout.
+    #[error("no reading of tick {tick} within {waited_ms:.1} ms")]
     Timeout {
         /// The tick whose reading is missing.
         tick: u64,
@@ -78,12 +78,19 @@ pub enum RigFault {
         waited_ms: f64,
     },
     /// The other side answered with something that breaks the protocol.
+    #[error("protocol error: {0}")]
     Protocol(String),
     /// The rig itself reported a fault (interlock, hydraulics, its own limits).
+    #[error("rig tripped: {0}")]
     Tripped(String),
     /// The operating system refused (socket, device).
+    #[error("I/O error: {0}")]
     Io(String),
     /// The outside target never answered the arming: nothing listens where the config says.
+    #[error(
+        "the target {target} did not answer the arming within {waited_ms:.0} ms: is \
+         `rths rig-server` (or the lab's real-time target) listening there?"
+    )]
     Unanswered {
         /// Where the target was looked for.
         target: String,
@@ -91,26 +98,6 @@ pub enum RigFault {
         waited_ms: f64,
     },
 }
-
-impl fmt::Display for RigFault {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            RigFault::Timeout { tick, waited_ms } => {
-                write!(f, "no reading of tick {tick} within {waited_ms:.1} ms")
-            }
-            RigFault::Protocol(m) => write!(f, "protocol error: {m}"),
-            RigFault::Tripped(m) => write!(f, "rig tripped: {m}"),
-            RigFault::Io(m) => write!(f, "I/O error: {m}"),
-            RigFault::Unanswered { target, waited_ms } => write!(
-                f,
-                "the target {target} did not answer the arming within {waited_ms:.0} ms: is \
-                 `rths rig-server` (or the lab's real-time target) listening there?"
-            ),
-        }
-    }
-}
-
-impl std::error::Error for RigFault {}
 
 /// The rig contract: one implementation per kind of rig, called by the host once per tick.
 pub trait Rig: Send {

@@ -6,8 +6,9 @@
 
 use clap::Parser;
 use rths_model::control::Control;
+use rths_model::tick::ending::Ending;
 use rths_model::tick::stages::{ControllerStage, Stop, TargetTick};
-use rths_model::tick::virtual_test::{Outcome, Sample};
+use rths_model::tick::virtual_test::Sample;
 use rths_results::summary::Summary;
 use rths_runtime::daemon::{Daemon, DaemonArgs, Follower, main_of, run_follower};
 use rths_runtime::error::DaemonError;
@@ -171,14 +172,9 @@ fn run(args: Args) -> Result<(), DaemonError> {
     if dropped > 0 {
         tracing::error!(dropped, "the samples writer fell behind: samples lost");
     }
-    let outcome = match &end.own_stop {
-        Some((tick, Stop::Diverged)) => Outcome::Diverged {
-            tick: *tick as usize,
-        },
-        Some((_, Stop::Tripped(t))) => Outcome::Tripped(*t),
-        // A rig fault is plant-sim's to report; it reaches here as a stop reason.
-        Some((_, Stop::Rig(_))) | None => Outcome::Completed,
-    };
+    // The controller's own stop, with its tick and trip; any other ending reaches the summary as the
+    // reason that came round the ring (a rig fault is plant-sim's to report).
+    let outcome = end.own_ending().unwrap_or(Ending::Completed);
     let mut summary = Summary::of(c, &recorded, outcome, None, end.wall_s);
     // What loading warned of; realtime_summary adds the results' own once the prediction is in.
     summary.warnings = d.warnings.clone();

@@ -8,7 +8,7 @@ use rths_model::evaluation::f64_or_nan;
 use rths_model::evaluation::metrics::Metrics;
 use rths_model::rig::RigFault;
 use rths_model::silva2020::Criteria;
-use rths_model::tick::virtual_test::{Outcome, RunResult};
+use rths_model::tick::virtual_test::{Ending, RunResult};
 use serde::{Deserialize, Serialize};
 
 /// A number missing from an older summary.
@@ -16,32 +16,7 @@ fn nan() -> f64 {
     f64::NAN
 }
 
-/// How a run ended, as summaries say it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, strum::IntoStaticStr)]
-#[serde(rename_all = "kebab-case")]
-#[strum(serialize_all = "kebab-case")]
-pub enum Status {
-    /// Every tick ran (and, through the daemons, was recorded).
-    Completed,
-    /// A signal left the divergence bound.
-    Diverged,
-    /// The rig reported a fault.
-    RigFault,
-    /// The rig left its envelope.
-    EnvelopeTrip,
-    /// A health check tripped.
-    HealthTrip,
-    /// Rebuilt after a crash from the samples that reached the disk, or samples were lost.
-    Incomplete,
-    /// Stopped by SIGINT or SIGTERM (through the daemons): ramped out.
-    Interrupted,
-    /// Too many consecutive late commands under `overrun = "abort"`.
-    Overrun,
-    /// A daemon failed (died, went silent) and the others stopped.
-    PeerFailed,
-    /// The results could not be written.
-    WriteFailed,
-}
+pub use rths_model::tick::ending::Status;
 
 /// The summary of one run, as `rths simulate --json` prints it and `summary.json` holds it.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -151,25 +126,20 @@ impl Summary {
     pub fn of(
         config: &Config,
         recorded: &Recorded,
-        outcome: Outcome,
+        outcome: Ending,
         fault: Option<&RigFault>,
         wall_time_s: f64,
     ) -> Self {
-        let (status, diverged_at_tick) = match outcome {
-            Outcome::Completed => (Status::Completed, None),
-            Outcome::Diverged { tick } => (Status::Diverged, Some(tick)),
-            Outcome::RigFault { .. } => (Status::RigFault, None),
-            Outcome::Tripped(t) if t.limit.is_envelope() => (Status::EnvelopeTrip, None),
-            Outcome::Tripped(_) => (Status::HealthTrip, None),
+        let status = outcome.status();
+        let diverged_at_tick = match outcome {
+            Ending::Diverged { tick } => Some(tick as usize),
+            _ => None,
         };
         let rig_fault = match (outcome, fault) {
-            (Outcome::RigFault { tick }, Some(f)) => Some(format!("tick {tick}: {f}")),
+            (Ending::RigFault { tick }, Some(f)) => Some(format!("tick {tick}: {f}")),
             _ => None,
         };
-        let trip = match outcome {
-            Outcome::Tripped(t) => Some(t.to_string()),
-            _ => None,
-        };
+        let trip = outcome.trip().map(|t| t.to_string());
         let e = &recorded.evaluation;
         let d = &recorded.dissipation;
         let hysteretic = config.specimen.hysteretic();
@@ -200,7 +170,7 @@ impl Summary {
             peak_x_p_mm: e.peak_x_p_mm,
             record_reading: config.ground_motion.reading.clone(),
             realizability: match outcome {
-                Outcome::Completed => recorded.realizability.clone(),
+                Ending::Completed => recorded.realizability.clone(),
                 _ => recorded.realizability.clone().stopped(status.into()),
             },
             wall_time_s,

@@ -21,6 +21,7 @@ use iceoryx2::prelude::{Node, ZeroCopySend, ipc};
 use rths_model::config::{Config, FaultStage};
 use rths_model::ground_motion::reading::GroundMotion;
 use rths_model::safety::TestState;
+use rths_model::tick::ending::Ending;
 use rths_model::tick::stages::Stop;
 use rths_model::tick::virtual_test::ground_reader_checked;
 use std::fmt::Debug;
@@ -536,11 +537,7 @@ impl<T: RingMessage> Outputs<T> {
 
 /// The state a test ends in for `reason`: latched after a fault, else done.
 pub fn final_state(reason: StopReason) -> TestState {
-    if reason.is_fault() {
-        TestState::Latched
-    } else {
-        TestState::Done
-    }
+    reason.ending(0, 0).test_state()
 }
 
 /// A stage without a clock, as the skeleton steps it: per tick one input from upstream in, one
@@ -581,6 +578,13 @@ pub struct FollowerEnd {
 }
 
 impl FollowerEnd {
+    /// How the stop this stage raised itself ended the run, with its tick and trip.
+    pub fn own_ending(&self) -> Option<Ending> {
+        self.own_stop
+            .as_ref()
+            .map(|(tick, stop)| Ending::of_stop(*tick, stop))
+    }
+
     /// The daemon's result: its own failure, a peer's, its own stop, or success.
     pub fn result(self, d: &Daemon) -> Result<(), DaemonError> {
         if let Some(e) = self.failure {
@@ -589,28 +593,23 @@ impl FollowerEnd {
         if self.reason == StopReason::PeerFailed {
             return Err(DaemonError::stopped_by(self.culprit, d.role));
         }
-        match self.own_stop {
-            Some((tick, Stop::Diverged)) => Err(DaemonError::Diverged {
+        match self.own_ending() {
+            Some(Ending::Diverged { tick }) => Err(DaemonError::Diverged {
                 tick,
                 t_s: tick as f64 / d.config.test.fs_hz,
                 bound_mm: d.config.test.divergence_bound_mm,
             }),
-            Some((_, Stop::Tripped(t))) if t.limit.is_envelope() => Err(DaemonError::Envelope(t)),
-            Some((_, Stop::Tripped(t))) => Err(DaemonError::Health(t)),
+            Some(Ending::EnvelopeTrip(Some(t))) => Err(DaemonError::Envelope(t)),
+            Some(Ending::HealthTrip(Some(t))) => Err(DaemonError::Health(t)),
             // A rig fault is plant-sim's to find; a follower's stage never raises it.
-            Some((_, Stop::Rig(_))) | None => Ok(()),
+            _ => Ok(()),
         }
     }
 }
 
 /// The stop reason a stage's own stop travels round the ring with.
 pub fn reason_of(stop: &Stop) -> StopReason {
-    match stop {
-        Stop::Diverged => StopReason::Diverged,
-        Stop::Tripped(t) if t.limit.is_envelope() => StopReason::EnvelopeTrip,
-        Stop::Tripped(_) => StopReason::HealthTrip,
-        Stop::Rig(_) => StopReason::PeerFailed,
-    }
+    StopReason::of(&Ending::of_stop(0, stop))
 }
 
 /// The loop of a daemon without a clock, from the start barrier to the stop: inputs, probes, the

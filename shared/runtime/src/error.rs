@@ -6,43 +6,7 @@ use rths_model::rig::RigFault;
 use rths_model::safety::Trip;
 use std::process::ExitCode;
 
-/// The exit codes of every binary of the project, one per kind of ending.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, strum::IntoStaticStr, strum::EnumIter)]
-#[strum(serialize_all = "kebab-case")]
-#[repr(u8)]
-pub enum Exit {
-    /// The test (or the command) completed.
-    Success = 0,
-    /// Results could not be written, or iceoryx2 failed.
-    Failure = 1,
-    /// Bad config, record or arguments, or mismatched configs.
-    BadInput = 2,
-    /// The test diverged and was stopped.
-    Diverged = 3,
-    /// A peer or the rig failed: went silent, died, never came.
-    PeerOrRig = 4,
-    /// Too many consecutive late commands under `overrun = "abort"`.
-    Overrun = 5,
-    /// The rig left its envelope.
-    Envelope = 6,
-    /// An online health check tripped.
-    Health = 7,
-    /// SIGINT or SIGTERM.
-    Interrupted = 130,
-}
-
-impl Exit {
-    /// The numeric code.
-    pub fn code(self) -> u8 {
-        self as u8
-    }
-}
-
-impl From<Exit> for ExitCode {
-    fn from(e: Exit) -> Self {
-        ExitCode::from(e.code())
-    }
-}
+pub use rths_model::tick::ending::Exit;
 
 /// What went wrong with a peer of the ring, as the daemon that noticed it saw it.
 #[derive(Debug, Clone, PartialEq)]

@@ -16,6 +16,7 @@ use iceoryx2::prelude::*;
 use rths_model::control::Control;
 use rths_model::rig::{Command, Measurement, Reading};
 use rths_model::substructure::Target;
+use rths_model::tick::ending::Ending;
 use rths_model::tick::stages::TargetTick;
 use std::cell::Cell;
 use std::fmt::Debug;
@@ -91,7 +92,40 @@ impl StopReason {
 
     /// Whether the stop is a latched fault (the test ends in Abort → Latched, not RampOut → Done).
     pub fn is_fault(self) -> bool {
-        !matches!(self, StopReason::Completed | StopReason::Interrupted)
+        self.ending(0, 0).is_fault()
+    }
+
+    /// The code an ending travels round the ring with (the ring has no code for a rig's fault:
+    /// the other daemons hear of it as a failed peer).
+    pub fn of(ending: &Ending) -> Self {
+        match ending {
+            Ending::Completed | Ending::Incomplete => StopReason::Completed,
+            Ending::Diverged { .. } => StopReason::Diverged,
+            Ending::EnvelopeTrip(_) => StopReason::EnvelopeTrip,
+            Ending::HealthTrip(_) => StopReason::HealthTrip,
+            Ending::Interrupted => StopReason::Interrupted,
+            Ending::Overrun => StopReason::Overrun,
+            Ending::WriteFailed => StopReason::WriteFailed,
+            Ending::RigFault { .. } | Ending::PeerFailed | Ending::Recovered => {
+                StopReason::PeerFailed
+            }
+        }
+    }
+
+    /// The ending of a test that stopped for this reason after `ticks` of `total` ticks (a record
+    /// that ended short lost ticks on the way).
+    pub fn ending(self, ticks: u64, total: u64) -> Ending {
+        match self {
+            StopReason::Completed if ticks == total => Ending::Completed,
+            StopReason::Completed => Ending::Incomplete,
+            StopReason::Diverged => Ending::Diverged { tick: ticks },
+            StopReason::Interrupted => Ending::Interrupted,
+            StopReason::Overrun => Ending::Overrun,
+            StopReason::PeerFailed => Ending::PeerFailed,
+            StopReason::EnvelopeTrip => Ending::EnvelopeTrip(None),
+            StopReason::HealthTrip => Ending::HealthTrip(None),
+            StopReason::WriteFailed => Ending::WriteFailed,
+        }
     }
 }
 

@@ -1,14 +1,14 @@
 //! A run directory of the three daemons: the merged `summary.json`, and its recovery after a crash.
 
-use crate::error::{DaemonError, Exit};
+use crate::error::DaemonError;
 use crate::ipc::{Role, StopReason};
 use crate::report::{ClockTiming, SafeHold, StageReport, write_json};
 use rths_model::config::{Config, RealtimeSection};
 use rths_model::numerics::percentiles::Percentiles;
 use rths_model::safety::TestState;
-use rths_model::tick::virtual_test::{Outcome, ground_reader};
+use rths_model::tick::virtual_test::{Ending, ground_reader};
 use rths_results::samples::{SampleSink, for_each_sample, samples_file};
-use rths_results::summary::{Status, Summary};
+use rths_results::summary::Summary;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -115,99 +115,19 @@ pub struct Recovered {
     pub ticks_planned: usize,
 }
 
-/// How a test through the daemons ended: the one value a summary's status, completeness, final
-/// state and exit code derive from, so that they cannot disagree.
-#[derive(Debug, Clone, PartialEq)]
-pub enum RunOutcome {
-    /// Every tick of the record ran and was recorded.
-    Completed,
-    /// SIGINT or SIGTERM: the rig ramped out, the results so far are kept.
-    StoppedBySignal,
-    /// A fault stopped it (latched): why, and the daemon that failed when one did.
-    Failed {
-        /// The stop reason that went round the ring.
-        reason: StopReason,
-        /// The daemon that failed, if known.
-        culprit: Option<Role>,
-    },
-    /// Rebuilt by `rths recover` after the controller died.
-    Recovered,
-}
-
-impl RunOutcome {
-    /// The outcome of a test that stopped for `reason` after recording `ticks` of `total`.
-    pub fn of(reason: StopReason, culprit: Option<Role>, ticks: usize, total: usize) -> Self {
-        match reason {
-            StopReason::Completed if ticks == total => RunOutcome::Completed,
-            StopReason::Interrupted => RunOutcome::StoppedBySignal,
-            _ => RunOutcome::Failed { reason, culprit },
-        }
-    }
-
-    /// The status a summary says.
-    pub fn status(&self) -> Status {
-        match self {
-            RunOutcome::Completed => Status::Completed,
-            RunOutcome::StoppedBySignal => Status::Interrupted,
-            RunOutcome::Recovered => Status::Incomplete,
-            RunOutcome::Failed { reason, .. } => match reason {
-                StopReason::Diverged => Status::Diverged,
-                StopReason::Overrun => Status::Overrun,
-                StopReason::EnvelopeTrip => Status::EnvelopeTrip,
-                StopReason::HealthTrip => Status::HealthTrip,
-                StopReason::WriteFailed => Status::WriteFailed,
-                // A record that ended short of its ticks lost some on the way.
-                StopReason::Completed => Status::Incomplete,
-                StopReason::PeerFailed | StopReason::Interrupted => Status::PeerFailed,
-            },
-        }
-    }
-
-    /// The state the test ended in.
-    pub fn test_state(&self) -> TestState {
-        match self {
-            RunOutcome::Completed | RunOutcome::StoppedBySignal => TestState::Done,
-            // Samples lost by a slow writer are no fault of the rig's: it ramped out.
-            RunOutcome::Failed { reason, .. } if !reason.is_fault() => TestState::Done,
-            RunOutcome::Failed { .. } | RunOutcome::Recovered => TestState::Latched,
-        }
-    }
-
-    /// The run's exit code, from the one table.
-    pub fn exit(&self) -> Exit {
-        match self {
-            RunOutcome::Completed => Exit::Success,
-            RunOutcome::StoppedBySignal => Exit::Interrupted,
-            RunOutcome::Recovered => Exit::PeerOrRig,
-            RunOutcome::Failed { reason, .. } => match reason {
-                StopReason::Diverged => Exit::Diverged,
-                StopReason::Overrun => Exit::Overrun,
-                StopReason::EnvelopeTrip => Exit::Envelope,
-                StopReason::HealthTrip => Exit::Health,
-                StopReason::WriteFailed | StopReason::Completed => Exit::Failure,
-                StopReason::PeerFailed | StopReason::Interrupted => Exit::PeerOrRig,
-            },
-        }
-    }
-
-    /// The daemon to blame, if one failed.
-    pub fn culprit(&self) -> Option<Role> {
-        match self {
-            RunOutcome::Failed { culprit, .. } => *culprit,
-            _ => None,
-        }
-    }
-}
-
 impl RealtimeSummary {
-    /// Sets everything that says how the test ended from `outcome`.
-    pub fn with_outcome(mut self, outcome: &RunOutcome) -> Self {
-        self.run.status = outcome.status();
-        self.complete = *outcome == RunOutcome::Completed;
-        self.test_state = Some(outcome.test_state());
-        self.exit_code = Some(outcome.exit().code());
-        self.culprit = outcome.culprit();
-        self.recovered = *outcome == RunOutcome::Recovered;
+    /// Sets everything that says how the test ended from `ending`, with `culprit` the daemon that
+    /// failed, if one did.
+    pub fn with_outcome(mut self, ending: &Ending, culprit: Option<Role>) -> Self {
+        self.run.status = ending.status();
+        self.complete = ending.is_complete();
+        self.test_state = Some(ending.test_state());
+        self.exit_code = Some(ending.exit().code());
+        self.culprit = match ending {
+            Ending::Completed | Ending::Interrupted | Ending::Recovered => None,
+            _ => culprit,
+        };
+        self.recovered = *ending == Ending::Recovered;
         self
     }
 
@@ -216,10 +136,7 @@ impl RealtimeSummary {
     pub fn with_lost_samples(mut self, n: u64) -> Self {
         if n > 0 {
             if self.complete {
-                self = self.with_outcome(&RunOutcome::Failed {
-                    reason: StopReason::Completed,
-                    culprit: None,
-                });
+                self = self.with_outcome(&Ending::Incomplete, None);
             }
             self.complete = false;
             let before = self.incomplete_reason.take();
@@ -237,10 +154,7 @@ impl RealtimeSummary {
     /// error in words): incomplete, for that reason.
     pub fn with_write_error(mut self, error: Option<String>) -> Self {
         if let Some(e) = error {
-            self = self.with_outcome(&RunOutcome::Failed {
-                reason: StopReason::WriteFailed,
-                culprit: Some(Role::Controller),
-            });
+            self = self.with_outcome(&Ending::WriteFailed, Some(Role::Controller));
             self.incomplete_reason = Some(e.clone());
             self.errors.insert(Role::Controller, e);
         }
@@ -315,7 +229,7 @@ pub fn realtime_summary(
     git_commit: &str,
     kernel: &str,
 ) -> RealtimeSummary {
-    let outcome = RunOutcome::of(reason, culprit, base.ticks, total_ticks);
+    let ending = reason.ending(base.ticks as u64, total_ticks as u64);
     let mut run = base.clone();
     // The prediction `rths predict` made before the daemons started (run.sh writes it there).
     if run.prediction.is_none() {
@@ -363,7 +277,7 @@ pub fn realtime_summary(
             s.clock = report.clock.map(|c| c.timing);
         }
     }
-    let mut s = s.with_outcome(&outcome);
+    let mut s = s.with_outcome(&ending, culprit);
     if !s.complete {
         s.incomplete_reason = Some(format!(
             "{}: {} of {total_ticks} ticks recorded",
@@ -447,7 +361,7 @@ pub fn recover_summary(
     let recorded = sink.finish_unwritten();
     let n = recorded.evaluation.ticks;
     let total = ground_reader(config)?.ticks();
-    let base = Summary::of(config, &recorded, Outcome::Completed, None, f64::NAN);
+    let base = Summary::of(config, &recorded, Ending::Completed, None, f64::NAN);
     let git = std::env::var("RTHS_GIT_COMMIT").unwrap_or_else(|_| "unknown".into());
     let mut s = realtime_summary(
         &base,
@@ -458,7 +372,7 @@ pub fn recover_summary(
         &git,
         "unknown",
     )
-    .with_outcome(&RunOutcome::Recovered);
+    .with_outcome(&Ending::Recovered, None);
     // Only what the launcher saw: a code made up here would contradict run.sh's.
     s.culprit = facts.culprit;
     s.exit_code = facts.exit_code;
@@ -519,9 +433,20 @@ pub fn recover_summary(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rths_results::summary::Status;
+
+    /// A summary of no ticks of the paper's config, with no reports beside it.
+    fn summary() -> RealtimeSummary {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/paper.toml");
+        let c = Config::load(&path).expect("configs/paper.toml loads");
+        let recorded = SampleSink::new(&c, None).finish_unwritten();
+        let base = Summary::of(&c, &recorded, Ending::Completed, None, f64::NAN);
+        let nowhere = Path::new("/nonexistent/run");
+        realtime_summary(&base, &c, nowhere, (StopReason::Completed, None), 0, "", "")
+    }
 
     #[test]
-    fn every_ending_gives_one_status_one_state_and_one_exit_code_that_agree() {
+    fn every_stop_reason_travels_as_its_ending_and_back() {
         use StopReason::*;
         let reasons = [
             Completed,
@@ -535,24 +460,28 @@ mod tests {
         ];
         for reason in reasons {
             for (ticks, total) in [(10, 10), (7, 10)] {
-                let o = RunOutcome::of(reason, None, ticks, total);
-                let complete = o == RunOutcome::Completed;
+                let e = reason.ending(ticks, total);
+                assert_eq!(StopReason::of(&e), reason, "{reason:?} → {e:?}");
                 assert_eq!(
-                    complete,
+                    e.is_complete(),
                     reason == Completed && ticks == total,
                     "{reason:?}"
                 );
-                assert_eq!(o.status() == Status::Completed, complete, "{reason:?}");
-                assert_eq!(o.exit() == Exit::Success, complete, "{reason:?}");
+                // The ring's fault flag and the ending's agree, so the loop's final state and the
+                // summary's cannot differ.
+                assert_eq!(e.is_fault(), reason.is_fault(), "{reason:?}");
+                let s = summary().with_outcome(&e, Some(Role::PlantSim));
+                assert_eq!(s.complete, e.is_complete());
+                assert_eq!(s.exit_code, Some(e.exit().code()));
                 assert_eq!(
-                    o.test_state() == TestState::Latched,
-                    reason.is_fault(),
-                    "{reason:?}: latched exactly after a fault"
+                    s.culprit.is_some(),
+                    !e.is_complete() && reason != Interrupted
                 );
             }
         }
-        let recovered = RunOutcome::Recovered;
-        assert_eq!(recovered.status(), Status::Incomplete);
-        assert_eq!(recovered.test_state(), TestState::Latched);
+        let recovered = summary().with_outcome(&Ending::Recovered, None);
+        assert_eq!(recovered.run.status, Status::Incomplete);
+        assert_eq!(recovered.test_state, Some(TestState::Latched));
+        assert!(recovered.recovered);
     }
 }

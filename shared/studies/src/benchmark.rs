@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use rths_model::config::{CompensatorKind, Config};
 use rths_model::silva2020::{Criteria, PlantParameters};
 use rths_model::tick::virtual_rig;
-use rths_model::tick::virtual_test::{Outcome, run_each};
+use rths_model::tick::virtual_test::{Ending, run_each};
 use rths_results::samples::SampleSink;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -189,10 +189,11 @@ pub fn run_one(
     let ticks = sink.ticks();
     let recorded = sink.finish_unwritten();
     let status = match outcome {
-        Outcome::Completed => "completed",
-        Outcome::Diverged { .. } => "diverged",
-        Outcome::RigFault { .. } => "rig fault",
-        Outcome::Tripped(_) => "tripped",
+        Ending::Completed => "completed",
+        Ending::Diverged { .. } => "diverged",
+        Ending::RigFault { .. } => "rig fault",
+        Ending::EnvelopeTrip(_) | Ending::HealthTrip(_) => "tripped",
+        other => other.status().into(),
     };
     let mut verdict = recorded.realizability;
     if status != "completed" {

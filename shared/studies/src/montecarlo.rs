@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use rths_model::config::{CompensatorKind, Config, Factor, Parameter};
 use rths_model::evaluation::metrics::Metrics;
-use rths_model::tick::virtual_test::{Outcome, run};
+use rths_model::tick::virtual_test::run;
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -323,11 +323,7 @@ pub fn run_study(
                     compensator: kind.name(),
                     factors: factors.to_vec(),
                     seed: c.test.seed,
-                    diverged_at_tick: match r.outcome {
-                        Outcome::Diverged { tick } | Outcome::RigFault { tick } => Some(tick),
-                        Outcome::Tripped(t) => Some(t.tick as usize),
-                        Outcome::Completed => None,
-                    },
+                    diverged_at_tick: r.outcome.stopped_at().map(|t| t as usize),
                     realizable: verdict.realizable,
                     peak_x_c_mm: verdict.peak_x_c_mm,
                     metrics: r.metrics,

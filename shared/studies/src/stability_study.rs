@@ -7,7 +7,7 @@
 use rths_model::config::{CompensatorKind, Config, RigKind};
 use rths_model::error::InputError;
 use rths_model::preflight::stability::{Prediction, predict};
-use rths_model::tick::virtual_test::{Outcome, ground_motion, run_each};
+use rths_model::tick::virtual_test::{ground_motion, run_each};
 use std::path::Path;
 
 /// One variant: a name and its config.
@@ -131,7 +131,7 @@ pub fn evaluate(v: &Variant) -> Result<Row, InputError> {
     let prediction = predict(c);
     let ag = ground_motion(c)?;
     let (outcome, _) = run_each(c, rig_of(c), ag.len(), |k| ag[k as usize], |_| true);
-    let completed = matches!(outcome, Outcome::Completed);
+    let completed = outcome.is_complete();
     let fitted_rate_per_s = if completed && prediction.stable {
         None
     } else {

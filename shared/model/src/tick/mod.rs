@@ -2,9 +2,11 @@
 //!
 //! - [`stages`]: the three stages of a tick (plant, numerical substructure, controller), each a
 //!   struct with a `tick`, stepped alike by the daemons and offline.
+//! - [`ending`]: how a run ends, the one value its status, final state and exit code derive from.
 //! - [`virtual_test`]: the whole virtual test in one process, and the sample a tick leaves.
 //! - [`virtual_rig`], [`ideal_rig`]: the simulated rigs of a config's partition.
 
+pub mod ending;
 pub mod stages;
 pub mod virtual_test;
 

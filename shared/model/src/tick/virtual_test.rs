@@ -8,7 +8,6 @@ use crate::evaluation::metrics::{Accumulator, Metrics, TickSignals};
 use crate::ground_motion::Record;
 use crate::ground_motion::reading::GroundMotion;
 use crate::rig::{Command, Rig, RigFault};
-use crate::safety::Trip;
 use crate::tick::stages::{ControllerStage, PlantStage, SubstructureStage, TargetTick};
 use crate::tick::virtual_rig;
 
@@ -104,25 +103,7 @@ impl Sample {
     }
 }
 
-/// How a run ended.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Outcome {
-    /// Every tick of the record ran.
-    Completed,
-    /// A signal left the divergence bound (or went non-finite) at this tick; the test stopped there.
-    Diverged {
-        /// The tick.
-        tick: usize,
-    },
-    /// The rig reported a fault at this tick; the test stopped there.
-    RigFault {
-        /// The tick.
-        tick: usize,
-    },
-    /// The envelope or a health check tripped; the test stopped there.
-    Tripped(Trip),
-}
-
+pub use crate::tick::ending::Ending;
 pub use crate::tick::stages::Stop;
 
 /// A finished run: its samples, criteria and how it ended.
@@ -132,8 +113,8 @@ pub struct RunResult {
     pub samples: Vec<Sample>,
     /// Criteria over those ticks.
     pub metrics: Metrics,
-    /// Completed or diverged.
-    pub outcome: Outcome,
+    /// How it ended.
+    pub outcome: Ending,
     /// Tick rate.
     pub fs_hz: f64,
     /// The rig's fault, when it ended the run.
@@ -242,12 +223,12 @@ pub fn run_each(
     ticks: usize,
     mut ag: impl FnMut(u64) -> f64,
     mut each: impl FnMut(&Sample) -> bool,
-) -> (Outcome, Option<RigFault>) {
+) -> (Ending, Option<RigFault>) {
     let mut test = VirtualTest::with_rig(c, rig);
-    let mut outcome = Outcome::Completed;
+    let mut outcome = Ending::Completed;
     let mut fault = test.plant.rig_mut().arm().err();
     if fault.is_some() {
-        outcome = Outcome::RigFault { tick: 0 };
+        outcome = Ending::RigFault { tick: 0 };
     }
     if fault.is_none() {
         for k in 0..ticks {
@@ -258,14 +239,10 @@ pub fn run_each(
                     }
                 }
                 Err(stop) => {
-                    outcome = match stop {
-                        Stop::Diverged => Outcome::Diverged { tick: k },
-                        Stop::Tripped(t) => Outcome::Tripped(t),
-                        Stop::Rig(e) => {
-                            fault = Some(e);
-                            Outcome::RigFault { tick: k }
-                        }
-                    };
+                    outcome = Ending::of_stop(k as u64, &stop);
+                    if let Stop::Rig(e) = stop {
+                        fault = Some(e);
+                    }
                     break;
                 }
             }
@@ -311,7 +288,7 @@ mod tests {
         c.compensator.kind = CompensatorKind::None; // the ideal rig ignores the command
         let ag = ground_motion(&c).unwrap();
         let r = run_on(&c, &ag, Box::new(crate::rig::IdealRig::new(&c)));
-        assert_eq!(r.outcome, Outcome::Completed);
+        assert_eq!(r.outcome, Ending::Completed);
         r.metrics.j4_pct
     }
 
@@ -341,7 +318,7 @@ mod tests {
         let mut c = paper();
         c.sensors.silence();
         let r = run(&c, &[0.0; 1000]);
-        assert_eq!(r.outcome, Outcome::Completed);
+        assert_eq!(r.outcome, Ending::Completed);
         assert!(
             r.samples
                 .iter()
@@ -358,16 +335,17 @@ mod tests {
         c.health.enabled = false;
         let ag = ground_motion(&c).unwrap();
         let r = run(&c, &ag);
-        let Outcome::Diverged { tick } = r.outcome else {
+        let Ending::Diverged { tick } = r.outcome else {
             panic!("gains far above Γ* did not diverge")
         };
+        let tick = tick as usize;
         assert_eq!(r.samples.len(), tick);
         assert!(tick < ag.len());
         // With the safety checks on, the same test is stopped by one of them, and sooner.
         c.rig.envelope.enabled = true;
         c.health.enabled = true;
         let safe = run(&c, &ag);
-        let Outcome::Tripped(t) = safe.outcome else {
+        let Some(t) = safe.outcome.trip() else {
             panic!("no trip: {:?}", safe.outcome)
         };
         assert!((t.tick as usize) < tick, "{t} after divergence at {tick}");
@@ -389,7 +367,7 @@ mod tests {
                 let r = run(&c, &ag);
                 assert_eq!(
                     r.outcome,
-                    Outcome::Completed,
+                    Ending::Completed,
                     "{kind:?}, force tracking {plus}"
                 );
             }
@@ -429,7 +407,7 @@ mod tests {
     #[test]
     fn a_perfect_displacement_rig_tracks_the_reference_structure_closely() {
         let r = quiet_displacement_run(1, CompensatorKind::None, true, 4096.0);
-        assert_eq!(r.outcome, Outcome::Completed);
+        assert_eq!(r.outcome, Ending::Completed);
         let j = benchmark_criteria(&r);
         eprintln!("case 1, perfect rig at 4096 Hz: {j:?}");
         // The rig follows the command exactly a tick late (J1 one tick, J2 the tick's lag alone).
@@ -452,7 +430,7 @@ mod tests {
     #[test]
     fn the_benchmark_plant_lags_the_target_and_iff_removes_most_of_the_lag() {
         let none = quiet_displacement_run(1, CompensatorKind::Iff, false, 4096.0);
-        assert_eq!(none.outcome, Outcome::Completed);
+        assert_eq!(none.outcome, Ending::Completed);
         let iff = benchmark_criteria(&none);
         eprintln!("case 1, IFF, noise-free: {iff:?}");
         assert!(iff.j2_pct < 5.0 && iff.j4_pct < 5.0, "{iff:?}");

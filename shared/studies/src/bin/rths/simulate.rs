@@ -1,7 +1,7 @@
 //! `rths simulate`: the whole virtual test in one process, tick by tick in the daemons' order.
 
 use crate::error::ToolError;
-use rths_model::tick::virtual_test::{Outcome, ground_reader_checked, run_each};
+use rths_model::tick::virtual_test::{Ending, ground_reader_checked, run_each};
 use rths_results::samples::{Rows, SampleSink};
 use rths_results::summary::Summary;
 use rths_runtime::cli::ConfigArgs;
@@ -179,18 +179,19 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
             p.line()
         );
     }
-    match outcome {
-        Outcome::Completed => Ok(()),
-        Outcome::Tripped(t) => Err(ToolError::Tripped(t)),
-        Outcome::RigFault { tick } => Err(ToolError::RigFault {
+    match (outcome, outcome.trip()) {
+        (_, Some(t)) => Err(ToolError::Tripped(t)),
+        (Ending::RigFault { tick }, _) => Err(ToolError::RigFault {
             rig: rig_name,
-            tick,
+            tick: tick as usize,
             fault,
         }),
-        Outcome::Diverged { tick } => Err(ToolError::Diverged {
-            tick,
+        (Ending::Diverged { tick }, _) => Err(ToolError::Diverged {
+            tick: tick as usize,
             t_s: tick as f64 / config.test.fs_hz,
             bound_mm: config.test.divergence_bound_mm,
         }),
+        // An offline run ends completed or at one of the stops above.
+        _ => Ok(()),
     }
 }

@@ -432,20 +432,34 @@ pub const TELEMETRY: &str = "rths/telemetry";
 const BUFFER: usize = 16;
 const MAX_PORTS: usize = 4;
 
-/// An iceoryx2 failure, with what was being done.
-#[derive(Debug, Clone, PartialEq)]
-pub struct IpcError(pub String);
+/// An iceoryx2 failure: what was being done, and iceoryx2's own error as the source.
+#[derive(Debug, thiserror::Error)]
+#[error("iceoryx2: {what}: {source:?}")]
+pub struct IpcError {
+    /// What was being done, in words.
+    pub what: String,
+    /// iceoryx2's error.
+    #[source]
+    pub source: Box<dyn std::error::Error + Send + Sync>,
+}
 
-impl std::fmt::Display for IpcError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "iceoryx2: {}", self.0)
+impl IpcError {
+    /// The failure of `what` with iceoryx2's error `source`.
+    pub fn new(
+        what: impl Into<String>,
+        source: impl std::error::Error + Send + Sync + 'static,
+    ) -> Self {
+        IpcError {
+            what: what.into(),
+            source: Box::new(source),
+        }
     }
 }
 
-impl std::error::Error for IpcError {}
-
-fn ipc_err<E: Debug>(what: &str) -> impl FnOnce(E) -> IpcError + '_ {
-    move |e| IpcError(format!("{what}: {e:?}"))
+fn ipc_err<E: std::error::Error + Send + Sync + 'static>(
+    what: &str,
+) -> impl FnOnce(E) -> IpcError + '_ {
+    move |e| IpcError::new(what, e)
 }
 
 /// The iceoryx2 configuration of a test bench: `prefix` keeps two benches on one host apart, and
@@ -664,14 +678,14 @@ fn services<T: Debug + ZeroCopySend + 'static>(
         .history_size(1)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|e| IpcError(format!("cannot open or create service {name}: {e:?}")))?;
+        .map_err(|e| IpcError::new(format!("cannot open or create service {name}"), e))?;
     let event = node
         .service_builder(&service_name)
         .event()
         .max_notifiers(MAX_PORTS)
         .max_listeners(MAX_PORTS)
         .open_or_create()
-        .map_err(|e| IpcError(format!("cannot open or create event {name}: {e:?}")))?;
+        .map_err(|e| IpcError::new(format!("cannot open or create event {name}"), e))?;
     Ok((pubsub, event))
 }
 
@@ -798,7 +812,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
                 // Consume the notifications, so the next ppoll blocks again.
                 match self.listener.try_wait(|_| {}) {
                     Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-                    Err(e) => return Err(IpcError(format!("wait failed: {e:?}"))),
+                    Err(e) => return Err(IpcError::new("wait failed", e)),
                 }
             }
         }

@@ -197,24 +197,23 @@ impl Config {
         self.validate_specimen_against_structure()
     }
 
-    /// The rig's specimen against the structure's interface story (see [`specimen_differences`]).
-    pub fn specimen_differences(&self) -> [SpecimenDifference; 3] {
-        specimen_differences(
-            &self.specimen,
-            &self.substructure,
-            self.structure.mass_at(self.structure.interface()),
-            self.structure.interface_dof,
-        )
+    /// The rig's specimen against the structure's interface story (see [`specimen_differences`]);
+    /// none for a displacement-based partition, whose specimen is a part of its floor, lighter than
+    /// it (checked by the partition), not the whole interface story: there is nothing to match.
+    pub fn specimen_differences(&self) -> Option<[SpecimenDifference; 3]> {
+        (!self.partition.is_displacement()).then(|| {
+            specimen_differences(
+                &self.specimen,
+                &self.substructure,
+                self.structure.mass_at(self.structure.interface()),
+                self.structure.interface_dof,
+            )
+        })
     }
 
     /// The largest difference beyond [`SPECIMEN_TOLERANCE`], when there is one.
     fn specimen_mismatch(&self) -> Option<SpecimenDifference> {
-        // A displacement-based specimen is a part of its floor, lighter than it (checked by the
-        // partition), not the whole interface story: there is nothing to match.
-        if self.partition.is_displacement() {
-            return None;
-        }
-        self.specimen_differences()
+        self.specimen_differences()?
             .into_iter()
             .filter(|d| d.relative > SPECIMEN_TOLERANCE)
             .max_by(|a, b| a.relative.total_cmp(&b.relative))

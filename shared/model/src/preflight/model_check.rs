@@ -81,8 +81,9 @@ impl ModelCheck {
             natural_frequencies_hz: f.iter().copied().collect(),
             dofs: (structure.dofs(), c.structure.interface_dof),
             partition_mismatch: partition_mismatch(&structure, &ns, c),
-            specimen: (!c.partition.is_displacement())
-                .then(|| (c.specimen_differences(), c.specimen.unlike_structure)),
+            specimen: c
+                .specimen_differences()
+                .map(|d| (d, c.specimen.unlike_structure)),
             modes_integrated: ns.modes_integrated(),
             decoupled: ns.decoupled(),
             response,

@@ -4,6 +4,7 @@
 //! loop's correction has a fixed authority in mm.
 
 use crate::config::{ForceLoopSection, SpringEstimateSection};
+use crate::rig::spring::SpringLaw;
 
 /// Recursive least squares with exponential forgetting on f_m - kc3·δ³ = kc·δ, δ = x_p - x_e: the
 /// linear stiffness of the spring's law with its nominal cubic term kc3 (0: f_m = kc·δ).
@@ -24,8 +25,10 @@ pub struct SpringEstimator {
 }
 
 impl SpringEstimator {
-    /// Starts at the nominal stiffness `kc_nominal` with the section's forgetting, gate and bounds.
-    pub fn new(kc_nominal: f64, s: &SpringEstimateSection) -> Self {
+    /// Starts at the nominal law's stiffness with the section's forgetting, gate and bounds; the
+    /// nominal law's cubic coefficient is taken as known (the estimate is of the linear stiffness).
+    pub fn new(nominal: SpringLaw, s: &SpringEstimateSection) -> Self {
+        let kc_nominal = nominal.k;
         // Initial covariance: a prior of "nominal ± 100 %" seen through a 1 mm elongation.
         let p0 = kc_nominal * kc_nominal;
         SpringEstimator {
@@ -36,14 +39,8 @@ impl SpringEstimator {
             min_elongation: s.min_elongation_mm,
             lower: s.bounds[0] * kc_nominal,
             upper: s.bounds[1] * kc_nominal,
-            kc3: 0.0,
+            kc3: nominal.k3,
         }
-    }
-
-    /// The same estimator for a law with the cubic coefficient `kc3` (kN/mm³), taken as known.
-    pub fn with_cubic(mut self, kc3: f64) -> Self {
-        self.kc3 = kc3;
-        self
     }
 
     /// The stiffness estimate now, kN/mm.
@@ -55,12 +52,8 @@ impl SpringEstimator {
     /// One measurement: load-cell force `f_m` (kN) over elongation `dx` = x_p - x_e (mm).
     #[inline]
     pub fn update(&mut self, f_m: f64, dx: f64) -> f64 {
-        // The linear law's force as measured, bit for bit; the cubic's less its known cubic term.
-        let f_m = if self.kc3 == 0.0 {
-            f_m
-        } else {
-            f_m - self.kc3 * dx * dx * dx
-        };
+        // The force less the law's known cubic term (for a linear law f_m − 0, the force bit for bit).
+        let f_m = f_m - self.kc3 * dx * dx * dx;
         if dx.abs() >= self.min_elongation && f_m.is_finite() && dx.is_finite() {
             let gain = self.p * dx / (self.lambda + self.p * dx * dx);
             self.kc = (self.kc + gain * (f_m - self.kc * dx)).clamp(self.lower, self.upper);
@@ -132,10 +125,14 @@ mod tests {
         }
     }
 
+    fn law(k: f64, k3: f64) -> SpringLaw {
+        SpringLaw { k, k3 }
+    }
+
     #[test]
     fn estimate_converges_to_the_true_stiffness_through_load_cell_noise() {
         let (nominal, truth) = (0.5397, 0.85 * 0.5397);
-        let mut est = SpringEstimator::new(nominal, &section());
+        let mut est = SpringEstimator::new(law(nominal, 0.0), &section());
         let noise = Normal::new(0.0, 2.18e-3).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         for k in 0..4096 * 4 {
@@ -149,8 +146,8 @@ mod tests {
     #[test]
     fn estimate_of_a_cubic_spring_is_its_linear_stiffness_given_the_cubic_term() {
         let (nominal, truth, kc3) = (0.5397, 0.9 * 0.5397, 0.01054);
-        let mut with = SpringEstimator::new(nominal, &section()).with_cubic(kc3);
-        let mut without = SpringEstimator::new(nominal, &section());
+        let mut with = SpringEstimator::new(law(nominal, kc3), &section());
+        let mut without = SpringEstimator::new(law(nominal, 0.0), &section());
         let (mut lo, mut hi) = (f64::INFINITY, 0.0_f64);
         for k in 0..4096 * 4 {
             let dx = 3.2 * (k as f64 * 0.01).sin();
@@ -171,7 +168,7 @@ mod tests {
 
     #[test]
     fn estimate_holds_without_excitation_and_stays_in_its_bounds() {
-        let mut est = SpringEstimator::new(1.0, &section());
+        let mut est = SpringEstimator::new(law(1.0, 0.0), &section());
         for _ in 0..100_000 {
             est.update(5.0, 1e-4); // elongation below the gate: nothing learned
         }

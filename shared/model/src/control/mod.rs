@@ -53,9 +53,15 @@ impl Controller {
         Controller {
             kc_nominal,
             kc3_nominal,
-            spring: se
-                .enabled
-                .then(|| SpringEstimator::new(kc_nominal, se).with_cubic(kc3_nominal)),
+            spring: se.enabled.then(|| {
+                SpringEstimator::new(
+                    SpringLaw {
+                        k: kc_nominal,
+                        k3: kc3_nominal,
+                    },
+                    se,
+                )
+            }),
             force_loop: fl.enabled.then(|| ForceLoop::new(fl, c.dt())),
             health: c.health.enabled.then(|| {
                 Health::new(

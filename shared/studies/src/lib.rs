@@ -5,8 +5,9 @@
 //! - [`neighbourhood`]: the R2 maps of Fig 9 around a point of the gains.
 //! - [`stability_study`]: the stability prediction against the simulation, over variants.
 //! - [`bode`]: the responses of Fig 6; [`reproduce`]: the report against the paper's Table 4.
-//! - [`plots`]: every figure, PNG and SVG; [`monitor`]: the terminal view of a running test;
-//!   [`scope`]: the live scope in the browser; [`stdout`]: the tool's output, quiet on a closed pipe.
+//! - [`plots`]: every figure, PNG and SVG (one file per family); [`monitor`]: the terminal view of a
+//!   running test; [`scope`]: the live scope in the browser; [`stdout`]: the tool's output, quiet on
+//!   a closed pipe.
 
 pub mod benchmark;
 pub mod bode;

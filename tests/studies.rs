@@ -164,8 +164,37 @@ fn plot_draws_every_figure_of_a_run_directory_and_rejects_a_missing_one() {
             assert!(String::from_utf8_lossy(&bytes).contains("<svg"), "{f}");
         }
     }
+    // The subspace panel of the command says it is the command, not a measurement.
+    let ssp = std::fs::read_to_string(run.join("figures/subspace.svg")).unwrap();
+    assert!(
+        ssp.contains("command x_c [mm]: command vs target"),
+        "{ssp:.300}"
+    );
+    assert!(ssp.contains("force [kN]: measured vs target"));
+    assert!(!ssp.contains("x_c [mm]: measured"));
+    // In the time histories each target is drawn over its measurement: the force panel's red f_m
+    // line comes before the black f_t line, the specimen's red x_e before the blue reference x1.
+    let history = std::fs::read_to_string(run.join("figures/time-histories.svg")).unwrap();
+    let lines = polylines(&history);
+    let i = lines.iter().position(|c| c == "#D62728/1").unwrap();
+    assert_eq!(lines[i + 1], "#000000/1", "f_m then f_t: {lines:?}");
+    let i = lines.iter().position(|c| c == "#1F77B4/1").unwrap();
+    assert_eq!(lines[i - 1], "#D62728/1", "x_e then x1: {lines:?}");
     let o = rths(&["plot", dir.path().join("nothing").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
+/// The colour and width of each polyline of an SVG, in drawing order ("#D62728/1": the data lines
+/// and axes are 1 pixel wide, the legends' lines 2).
+fn polylines(svg: &str) -> Vec<String> {
+    svg.split("<polyline ")
+        .skip(1)
+        .filter_map(|p| {
+            let colour = p.split("stroke=\"").nth(1)?.get(..7)?;
+            let width = p.split("stroke-width=\"").nth(1)?.split('"').next()?;
+            Some(format!("{colour}/{width}"))
+        })
+        .collect()
 }
 
 #[test]

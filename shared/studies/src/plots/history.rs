@@ -129,7 +129,8 @@ pub(super) fn time_histories(
             "Force: target f_t and measured f_m",
             &format!("{}, {near}", "f_t, f_m"),
             "kN",
-            &[("f_t", &f_t, black), ("f_m", &f_m, red)],
+            // The target drawn last, over the measurement, as x_t over x_c below.
+            &[("f_m", &f_m, red), ("f_t", &f_t, black)],
         ),
         history_row(
             "Force error f_m - f_t",
@@ -141,7 +142,7 @@ pub(super) fn time_histories(
             "Displacement: target x_t and piston x_p",
             &format!("{}, {near}", "x_t, x_p"),
             "mm",
-            &[("x_t", &x_t, black), ("x_p", &x_p, red)],
+            &[("x_p", &x_p, red), ("x_t", &x_t, black)],
         ),
         history_row(
             "Displacement error x_p - x_t",
@@ -154,7 +155,7 @@ pub(super) fn time_histories(
             "Specimen x_e against the reference structure's x1",
             &format!("{}, {near}", "x1, x_e"),
             "mm",
-            &[("x1 reference", &x1, blue), ("x_e", &x_e, red)],
+            &[("x_e", &x_e, red), ("x1 reference", &x1, blue)],
         ),
         history_row(
             "End-to-end error x_e - x1",

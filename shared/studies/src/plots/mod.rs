@@ -63,4 +63,4 @@ pub use boxes::{BoxCase, Scale, boxes, montecarlo_figures};
 pub use lines::{Panel, convergence, lines};
 pub use maps::{Map, StabilityMap, maps, stability_maps};
 pub use run::run_figures;
-pub use subspace::subspace;
+pub use subspace::{Pair, subspace};

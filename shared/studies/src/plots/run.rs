@@ -70,9 +70,10 @@ pub fn run_figures(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
     subspace(
         &ssp,
         &[
-            ("force [kN]", &f_t, &f_m),
-            ("displacement [mm]", &x_t, &x_p),
-            ("command x_c [mm]", &x_t, &x_c),
+            ("force [kN]", "measured", &f_t, &f_m),
+            ("displacement [mm]", "measured", &x_t, &x_p),
+            // Not a measurement: what the compensator sent for that target.
+            ("command x_c [mm]", "command", &x_t, &x_c),
         ],
     )?;
     Ok([history, params, command, ssp]

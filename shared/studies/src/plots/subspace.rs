@@ -1,4 +1,5 @@
-//! Synchronisation subspace plots: each measured signal against its target, with the 1:1 line.
+//! Synchronisation subspace plots: each measured signal (or the command) against its target, with
+//! the 1:1 line.
 
 use super::PlotResult;
 use super::axes::*;
@@ -8,10 +9,10 @@ use std::path::Path;
 
 fn draw_subspace<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
-    pairs: &[(&str, &[f64], &[f64])],
+    pairs: &[Pair],
 ) -> Result<(), String> {
     let areas = root.split_evenly((1, pairs.len()));
-    for (area, (name, target, measured)) in areas.iter().zip(pairs) {
+    for (area, (name, what, target, measured)) in areas.iter().zip(pairs) {
         let (lo, hi) = range(target.iter().chain(measured.iter()).copied());
         let ticks = linear_ticks(lo, hi, 6.0);
         let step = ticks
@@ -23,7 +24,7 @@ fn draw_subspace<DB: DrawingBackend>(
         let fmt = linear_label(lo, hi, step);
         let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
         let mut chart = ChartBuilder::on(area)
-            .caption(format!("{name}: measured vs target"), ("sans-serif", 18))
+            .caption(format!("{name}: {what} vs target"), ("sans-serif", 18))
             .margin(10)
             .x_label_area_size(36)
             .y_label_area_size(60)
@@ -32,7 +33,7 @@ fn draw_subspace<DB: DrawingBackend>(
         chart
             .configure_mesh()
             .x_desc("target")
-            .y_desc("measured")
+            .y_desc(*what)
             .x_label_formatter(&fmt)
             .y_label_formatter(&fmt)
             .draw()
@@ -54,7 +55,11 @@ fn draw_subspace<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Synchronisation subspace plots (measured against target) side by side, with the 1:1 line.
-pub fn subspace(stem: &Path, pairs: &[(&str, &[f64], &[f64])]) -> PlotResult {
+/// One subspace panel: its name, what its y axis shows ("measured", "command"), the target (x) and
+/// that signal (y).
+pub type Pair<'a> = (&'a str, &'a str, &'a [f64], &'a [f64]);
+
+/// Synchronisation subspace plots (each signal against its target) side by side, with the 1:1 line.
+pub fn subspace(stem: &Path, pairs: &[Pair]) -> PlotResult {
     both!(stem, (600 * pairs.len() as u32, 600), draw_subspace(pairs))
 }

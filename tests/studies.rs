@@ -164,6 +164,8 @@ fn plot_draws_every_figure_of_a_run_directory_and_rejects_a_missing_one() {
             assert!(String::from_utf8_lossy(&bytes).contains("<svg"), "{f}");
         }
     }
+    // The paper's specimen is linear: no hysteresis loop.
+    assert!(!run.join("figures/hysteresis.png").exists());
     // The subspace panel of the command says it is the command, not a measurement.
     let ssp = std::fs::read_to_string(run.join("figures/subspace.svg")).unwrap();
     assert!(
@@ -182,6 +184,37 @@ fn plot_draws_every_figure_of_a_run_directory_and_rejects_a_missing_one() {
     assert_eq!(lines[i - 1], "#D62728/1", "x_e then x1: {lines:?}");
     let o = rths(&["plot", dir.path().join("nothing").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
+#[test]
+fn plot_draws_the_hysteresis_loop_of_a_hysteretic_specimen_with_the_reference_beside_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/hysteretic.toml");
+    // Past the record's quiet first 5 s, where the wall yields.
+    let o = rths(&[
+        "simulate",
+        "--config",
+        config,
+        "--duration",
+        "7",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = rths(&["plot", run.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let files = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(files.lines().count(), 10, "{files}");
+    assert!(files.contains("hysteresis.png") && files.contains("hysteresis.svg"));
+    let png = std::fs::read(run.join("figures/hysteresis.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let svg = std::fs::read_to_string(run.join("figures/hysteresis.svg")).unwrap();
+    assert!(svg.contains("hybrid: f_r against x_e"), "{svg:.300}");
+    // The reference's f_r is not in the samples: the legend says what is drawn instead.
+    assert!(svg.contains("reference: the law along its x1 (its f_r is not recorded)"));
+    let lines = polylines(&svg);
+    assert!(lines.contains(&"#D62728/1".to_string()) && lines.contains(&"#1F77B4/1".to_string()));
 }
 
 /// The colour and width of each polyline of an SVG, in drawing order ("#D62728/1": the data lines

@@ -7,9 +7,9 @@
 //!
 //! One file per family: `axes` the toolkit (ranges and decimation, ticks, labels, colours, the
 //! header legend); `lines` stacked line panels and the swarm's convergence; `run` a run's figures,
-//! drawn by `history` (time histories, the command), `parameters` (the adaptive parameters) and
-//! `subspace`; `bode` (Fig 6); `boxes` (Monte Carlo, Fig 10); `maps` (Fig 9 and the stability
-//! maps).
+//! drawn by `history` (time histories, the command), `parameters` (the adaptive parameters),
+//! `subspace` and `hysteresis` (the specimen's loop); `bode` (Fig 6); `boxes` (Monte Carlo,
+//! Fig 10); `maps` (Fig 9 and the stability maps).
 
 use plotters::prelude::*;
 use std::sync::Once;
@@ -51,6 +51,7 @@ mod axes;
 mod bode;
 mod boxes;
 mod history;
+mod hysteresis;
 mod lines;
 mod maps;
 mod parameters;

@@ -1,5 +1,5 @@
 //! The figures of a run directory, from its samples: time histories, adaptive parameters, the
-//! command, subspace plots.
+//! command, subspace plots, the specimen's hysteresis loop.
 
 use super::subspace::subspace;
 use super::{history, parameters};
@@ -46,7 +46,8 @@ pub(super) fn run_title(dir: &Path) -> String {
 
 /// The figures of a run directory, into `<dir>/figures/`: time histories of force, displacement and
 /// command with their errors, each beside a zoom on the peak response; the adaptive parameters; the
-/// command against its target; the synchronisation subspace plots. Returns the files.
+/// command against its target; the synchronisation subspace plots; the specimen's hysteresis loop
+/// when the run's config.toml has a hysteretic specimen. Returns the files.
 pub fn run_figures(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
     let path = rths_results::samples::samples_file(dir);
     let (t, s) = rths_results::samples::read_samples(&path)?;
@@ -76,8 +77,12 @@ pub fn run_figures(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
             ("command x_c [mm]", "command", &x_t, &x_c),
         ],
     )?;
+    // The specimen's loop, when the run's config (beside its samples) has a hysteretic specimen.
+    let config = rths_model::config::Config::load(&dir.join("config.toml")).ok();
+    let loop_ = super::hysteresis::hysteresis(&out, &title, config.as_ref(), &s)?;
     Ok([history, params, command, ssp]
-        .iter()
+        .into_iter()
+        .chain(loop_)
         .flat_map(|p| [p.with_extension("png"), p.with_extension("svg")])
         .collect())
 }

@@ -372,6 +372,56 @@ fn montecarlo_names_an_unknown_case() {
 }
 
 #[test]
+fn identify_output_error_writes_the_better_fit_and_says_which() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = rths(&[
+        "identify",
+        "--duration",
+        "10",
+        "--output-error",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let console = String::from_utf8(o.stdout).unwrap();
+    let text = std::fs::read_to_string(dir.path().join("identified.toml")).unwrap();
+    let number = |t: &str, after: &str| -> f64 {
+        let tail = t.split(after).nth(1).unwrap();
+        tail.split(' ').next().unwrap().parse().unwrap()
+    };
+    let written = number(&text, "; fit ");
+    let other = number(&text, "the frequency-domain fit: ");
+    // On the paper's rig the refinement fits better (99.977 % against 99.206 % over 60 s).
+    assert!(written > other, "{text}");
+    assert!(
+        text.contains("# The model: the output-error refinement"),
+        "{text}"
+    );
+    assert!(console.starts_with(&text), "{console}");
+    assert!(
+        console.contains("# identified.toml: the output-error refinement"),
+        "{console}"
+    );
+    assert!(
+        console.contains("# Not written, the frequency-domain fit"),
+        "{console}"
+    );
+    // Each option's help line is its own.
+    let o = rths(&["identify", "--help"]);
+    let help = String::from_utf8(o.stdout).unwrap();
+    let line = |flag: &str| help.lines().find(|l| l.contains(flag)).unwrap().to_string();
+    assert!(line("--output-error").contains("Also refine"), "{help}");
+    assert!(
+        !line("--output-error").contains("Output directory"),
+        "{help}"
+    );
+    assert!(
+        line("--out <OUT>").contains("Output directory for identified.toml"),
+        "{help}"
+    );
+}
+
+#[test]
 fn identify_drives_the_rig_the_config_names_and_finds_the_same_model_through_udp() {
     let dir = tempfile::tempdir().unwrap();
     let port = common::free_udp_port();

@@ -209,6 +209,41 @@ pub fn identify_rig_both(
     Ok((first, refined))
 }
 
+/// Which fit an identification's model is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fit {
+    /// The 3-pole model fitted to the measured frequency response ([`fit_three_poles`]).
+    FrequencyDomain,
+    /// Its time-domain refinement ([`refine_three_poles_output_error`]).
+    OutputError,
+}
+
+impl Fit {
+    /// Its name in identified.toml's comment and on the console.
+    pub fn name(self) -> &'static str {
+        match self {
+            Fit::FrequencyDomain => "the frequency-domain fit",
+            Fit::OutputError => "the output-error refinement",
+        }
+    }
+}
+
+/// The model to keep of the two fits of [`identify_rig_both`]: the refinement when it fits the
+/// record better (in the time domain), the frequency-domain fit otherwise; with which it is and the
+/// other one, if any.
+pub fn better_fit(
+    first: Identified,
+    refined: Option<Identified>,
+) -> (Identified, Fit, Option<(Identified, Fit)>) {
+    match refined {
+        Some(r) if r.fit_pct > first.fit_pct => {
+            (r, Fit::OutputError, Some((first, Fit::FrequencyDomain)))
+        }
+        Some(r) => (first, Fit::FrequencyDomain, Some((r, Fit::OutputError))),
+        None => (first, Fit::FrequencyDomain, None),
+    }
+}
+
 /// The 3-pole model of a chirp's response and its time-domain fit.
 fn fit(input: &[f64], output: &[f64], fs: f64, chirp: &Chirp) -> Identified {
     let model = fit_three_poles(input, output, fs, chirp.f0_hz, chirp.f1_hz);
@@ -227,17 +262,28 @@ fn fit_pct(model: &TransferFunction, input: &[f64], output: &[f64], fs: f64) -> 
     100.0 - nrmse_pct(&shifted, &centred)
 }
 
-/// The `[compensator.iff]` section of an identification, as TOML with its fit and IFF taps in a
-/// comment, ready to paste into a config.
-pub fn identified_toml(found: &Identified, chirp: &Chirp, config: &Config) -> String {
+/// The `[compensator.iff]` section of an identification, as TOML with its fit, which fit it is (and
+/// the other one's fit, if any) and its IFF taps in a comment, ready to paste into a config.
+pub fn identified_toml(
+    found: &Identified,
+    fit: Fit,
+    other: Option<&(Identified, Fit)>,
+    chirp: &Chirp,
+    config: &Config,
+) -> String {
     let m = found.model.monic();
     let taps = rths_model::control::compensator::Iff::new(&m, config.dt()).taps();
+    let against = other.map_or(String::new(), |(o, f)| {
+        format!("; {}: {:.3} %", f.name(), o.fit_pct)
+    });
     format!(
         "# Identified by rths identify: chirp 0.1-20 Hz, {} s, {} mm; fit {:.3} % (paper: 99.97 %)\n\
+         # The model: {}{against}\n\
          # IFF taps at {} Hz: 1e4*[{:.4}, {:.4}, {:.4}, {:.4}]\n[compensator.iff]\nmodel_gain = {:.6e}\nmodel_denominator = [1.0, {:.6e}, {:.6e}, {:.6e}]\n",
         chirp.duration_s,
         chirp.amplitude_mm,
         found.fit_pct,
+        fit.name(),
         config.test.fs_hz,
         taps[0] / 1e4,
         taps[1] / 1e4,
@@ -367,6 +413,40 @@ mod tests {
             &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/{name}")),
         )
         .unwrap()
+    }
+
+    #[test]
+    fn the_better_fit_is_kept_and_identified_toml_names_it_beside_the_other() {
+        let model = |g: f64| Identified {
+            model: TransferFunction::new(vec![g], vec![1.0, 436.7, 1.083e5, 4.875e6]),
+            fit_pct: 0.0,
+        };
+        let (mut freq, mut oe) = (model(4.875e6), model(4.9e6));
+        (freq.fit_pct, oe.fit_pct) = (99.206, 99.977);
+        let (kept, fit, other) = better_fit(freq.clone(), Some(oe.clone()));
+        assert_eq!((kept.fit_pct, fit), (99.977, Fit::OutputError));
+        let c = shipped("paper.toml");
+        let text = identified_toml(&kept, fit, other.as_ref(), &Chirp::default(), &c);
+        assert!(text.contains("fit 99.977 %"), "{text}");
+        assert!(
+            text.contains(
+                "# The model: the output-error refinement; the frequency-domain fit: 99.206 %"
+            ),
+            "{text}"
+        );
+        assert!(text.contains("model_gain = 4.900000e6"), "{text}");
+        // A refinement that fits worse is not kept; none at all leaves the frequency-domain fit.
+        oe.fit_pct = 98.0;
+        let (kept, fit, _) = better_fit(freq.clone(), Some(oe));
+        assert_eq!((kept.fit_pct, fit), (99.206, Fit::FrequencyDomain));
+        let (kept, fit, other) = better_fit(freq, None);
+        assert_eq!((kept.fit_pct, fit), (99.206, Fit::FrequencyDomain));
+        assert!(other.is_none());
+        let text = identified_toml(&kept, fit, None, &Chirp::default(), &c);
+        assert!(
+            text.contains("# The model: the frequency-domain fit\n"),
+            "{text}"
+        );
     }
 
     #[test]

@@ -2,7 +2,7 @@
 
 use crate::error::ToolError;
 use rths_model::config::{Config, RigKind};
-use rths_studies::identify::{Chirp, identified_toml, identify_rig, identify_rig_both};
+use rths_studies::identify::{Chirp, better_fit, identified_toml, identify_rig, identify_rig_both};
 use std::path::PathBuf;
 
 /// The options of `rths identify`.
@@ -23,16 +23,17 @@ pub struct Args {
     /// The rig to identify (default: the config's; `udp` drives the target `[rig.udp]` names).
     #[arg(long, value_parser = rths_runtime::cli::choice::<RigKind>())]
     rig: Option<RigKind>,
-    /// Output directory for identified.toml.
     /// Also refine the model in the time domain (output error, as MATLAB's `tfest`) and print both
-    /// fits; identified.toml keeps the frequency-domain model.
+    /// fits; identified.toml keeps the better one and says which.
     #[arg(long)]
     output_error: bool,
+    /// Output directory for identified.toml.
     #[arg(long, default_value = "runs/identify")]
     out: PathBuf,
 }
 
-/// Identifies the config's rig (or `--rig`), writes identified.toml and prints it.
+/// Identifies the config's rig (or `--rig`), writes identified.toml (with `--output-error`, the
+/// better of the two fits) and prints it.
 pub fn run(a: &Args) -> Result<(), ToolError> {
     let (duration, amplitude) = (a.duration, a.amplitude);
     if !(duration.is_finite() && duration >= 10.0 && amplitude.is_finite() && amplitude > 0.0) {
@@ -66,27 +67,37 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
             None,
         )
     };
-    let text = identified_toml(&found, &chirp, &config);
+    let (kept, fit, other) = better_fit(found, refined);
+    let text = identified_toml(&kept, fit, other.as_ref(), &chirp, &config);
     std::fs::create_dir_all(&a.out)
         .map_err(ToolError::io(format!("create {}", a.out.display())))?;
     std::fs::write(a.out.join("identified.toml"), &text)
         .map_err(ToolError::io("write identified.toml"))?;
     out!("{text}");
     if a.output_error {
-        match refined {
-            Some(r) => {
-                let m = r.model.monic();
+        match other {
+            Some((o, f)) => {
+                let m = o.model.monic();
                 outln!(
-                    "# output-error refinement: fit {:.3} %: {:.6e} / (s^3 + {:.6e} s^2 + {:.6e} s + {:.6e})",
-                    r.fit_pct,
+                    "# Not written, {}: fit {:.3} %: {:.6e} / (s^3 + {:.6e} s^2 + {:.6e} s + {:.6e})",
+                    f.name(),
+                    o.fit_pct,
                     m.num[0],
                     m.den[1],
                     m.den[2],
                     m.den[3]
                 );
             }
-            None => outln!("# output-error refinement: could not start from the model above"),
+            None => outln!(
+                "# output-error refinement: could not start from the model above (written: {})",
+                fit.name()
+            ),
         }
+        outln!(
+            "# identified.toml: {} (fit {:.3} %), the better fit",
+            fit.name(),
+            kept.fit_pct
+        );
     }
     Ok(())
 }

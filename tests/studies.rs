@@ -422,6 +422,51 @@ fn identify_output_error_writes_the_better_fit_and_says_which() {
 }
 
 #[test]
+fn identify_reports_the_specimens_tangent_stiffness_soft_at_large_amplitude_only_when_it_yields() {
+    let dir = tempfile::tempdir().unwrap();
+    let tangent = |config: &str| -> (f64, f64) {
+        let path = format!("{}/../../configs/{config}", env!("CARGO_MANIFEST_DIR"));
+        // 3 mm of command: the hysteretic wall well past its 0.08 mm yield behind the spring.
+        let o = rths(&[
+            "identify",
+            "--config",
+            &path,
+            "--duration",
+            "20",
+            "--amplitude",
+            "3",
+            "--out",
+            dir.path().join(config).to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let console = String::from_utf8(o.stdout).unwrap();
+        let line = console
+            .lines()
+            .find(|l| l.starts_with("# Specimen tangent stiffness"))
+            .unwrap()
+            .to_string();
+        let before = |tail: &str| -> f64 {
+            let head = line.split(tail).next().unwrap();
+            head.rsplit(' ').next().unwrap().parse().unwrap()
+        };
+        (
+            before(" kN/mm at small amplitude"),
+            before(" kN/mm at large"),
+        )
+    };
+    let k_e = 10.79;
+    // The paper's linear wall: k_e at every amplitude.
+    let (small, large) = tangent("paper.toml");
+    assert!((small - k_e).abs() < 0.02 * k_e, "{small}");
+    assert!((large - k_e).abs() < 0.02 * k_e, "{large}");
+    // The yielding wall (α = 0.1): far below k_e at large amplitude, softer there than at small.
+    let (small, large) = tangent("hysteretic.toml");
+    assert!(large < 0.25 * k_e, "{large}");
+    assert!(large > 0.05 * k_e, "{large}");
+    assert!(small > 1.5 * large, "{small} {large}");
+}
+
+#[test]
 fn identify_drives_the_rig_the_config_names_and_finds_the_same_model_through_udp() {
     let dir = tempfile::tempdir().unwrap();
     let port = common::free_udp_port();

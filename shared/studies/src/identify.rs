@@ -6,7 +6,7 @@ use rths_model::config::Config;
 use rths_model::evaluation::metrics::nrmse_pct;
 use rths_model::numerics::lti::Discrete;
 use rths_model::numerics::transfer::TransferFunction;
-use rths_model::rig::{Command, Rig, RigFault, VirtualRig};
+use rths_model::rig::{Command, Reading, Rig, RigFault, VirtualRig};
 use rustfft::FftPlanner;
 use rustfft::num_complex::Complex;
 
@@ -72,12 +72,20 @@ pub fn drive_rig(config: &Config, input: &[f64]) -> Vec<f64> {
 /// Drives any rig (a lab's actuator behind the UDP bridge too) open loop with `input`: armed first,
 /// one command a tick, disarmed at the end whatever happened; its measured piston displacement.
 pub fn drive(rig: &mut dyn Rig, input: &[f64]) -> Result<Vec<f64>, RigFault> {
-    let mut each = || -> Result<Vec<f64>, RigFault> {
+    Ok(drive_readings(rig, input)?
+        .iter()
+        .map(|r| r.measurement.x_p)
+        .collect())
+}
+
+/// [`drive`], every reading of each tick kept (the specimen's displacement and force too).
+pub fn drive_readings(rig: &mut dyn Rig, input: &[f64]) -> Result<Vec<Reading>, RigFault> {
+    let mut each = || -> Result<Vec<Reading>, RigFault> {
         rig.arm()?;
         let mut out = Vec::with_capacity(input.len());
         for (k, &x_c) in input.iter().enumerate() {
             let tick = k as u64;
-            out.push(rig.measure(tick)?.measurement.x_p);
+            out.push(rig.measure(tick)?);
             rig.apply(&Command {
                 tick,
                 x_c,
@@ -197,16 +205,104 @@ pub fn identify_rig_both(
     chirp: &Chirp,
     rig: &mut dyn Rig,
 ) -> Result<(Identified, Option<Identified>), RigFault> {
+    let (first, refined, _) = identify_rig_specimen(config, chirp, rig, true)?;
+    Ok((first, refined))
+}
+
+/// Identifies `rig` with a chirp: the frequency-domain fit, its output-error refinement when
+/// `output_error` (None when it cannot start), and the specimen's tangent stiffness over the same
+/// chirp ([`tangent_stiffness`]).
+pub fn identify_rig_specimen(
+    config: &Config,
+    chirp: &Chirp,
+    rig: &mut dyn Rig,
+    output_error: bool,
+) -> Result<(Identified, Option<Identified>, TangentStiffness), RigFault> {
     let fs = config.test.fs_hz;
     let input = chirp_signal(chirp, fs);
-    let output = drive(rig, &input)?;
+    let readings = drive_readings(rig, &input)?;
+    let output: Vec<f64> = readings.iter().map(|r| r.measurement.x_p).collect();
     let first = fit(&input, &output, fs, chirp);
-    let refined =
+    let refined = if output_error {
         refine_three_poles_output_error(&input, &output, fs, &first.model).map(|m| Identified {
             fit_pct: fit_pct(&m, &input, &output, fs),
             model: m,
-        });
-    Ok((first, refined))
+        })
+    } else {
+        None
+    };
+    Ok((first, refined, tangent_stiffness(&readings)))
+}
+
+/// The specimen's stiffness as an identification chirp saw it: the slope of its force against its
+/// displacement x_e while loading (|x_e| growing), over the small-amplitude part of the record
+/// (|x_e| up to a quarter of its peak) and the large-amplitude part (half its peak and beyond). A
+/// linear specimen shows its k_e in both, a softer spring its lower stiffness in both; a yielding one
+/// far less at large amplitude than its k_e (near α·k_e once well past yield). The chirp must drive
+/// the specimen past its yield to show it: behind the paper's compliance spring 1 mm of command
+/// moves it 0.05 mm, below the 0.08 mm yield of configs/hysteretic.toml (3 mm is well past).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TangentStiffness {
+    /// The slope over the small-amplitude part, kN/mm (NaN without enough points).
+    pub small_kn_per_mm: f64,
+    /// The slope over the large-amplitude part, kN/mm (NaN without enough points).
+    pub large_kn_per_mm: f64,
+    /// The peak |x_e|, mm.
+    pub peak_x_e_mm: f64,
+    /// The force the slopes are of: `f_r` (the specimen's restoring force, where the rig models it)
+    /// or `f_m` (the load cell, whose reading holds the specimen's inertia and damping too).
+    pub force: &'static str,
+}
+
+/// The [`TangentStiffness`] of a record's readings: within each stretch of loading ticks of a part,
+/// the force and x_e less their means, so that a loop's shift between stretches is no slope.
+pub fn tangent_stiffness(readings: &[Reading]) -> TangentStiffness {
+    let x: Vec<f64> = readings.iter().map(|r| r.measurement.x_e).collect();
+    let by_f_r = !readings.is_empty() && readings.iter().all(|r| r.f_r.is_finite());
+    let f: Vec<f64> = readings
+        .iter()
+        .map(|r| if by_f_r { r.f_r } else { r.measurement.f_m })
+        .collect();
+    let peak = x
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold(0.0, |m: f64, v| m.max(v.abs()));
+    // The direction of travel over ±16 ticks: the sensor noise does not flip it between samples.
+    let m = 16;
+    let loading = |k: usize| {
+        k >= m && k + m < x.len() && x[k] * (x[k + m] - x[k - m]) > 0.0 && f[k].is_finite()
+    };
+    let slope = |part: &dyn Fn(f64) -> bool| {
+        let (mut sxy, mut sxx) = (0.0, 0.0);
+        let mut stretch: Vec<usize> = Vec::new();
+        let mut flush = |stretch: &mut Vec<usize>| {
+            if stretch.len() >= 3 {
+                let n = stretch.len() as f64;
+                let xm = stretch.iter().map(|&k| x[k]).sum::<f64>() / n;
+                let fm = stretch.iter().map(|&k| f[k]).sum::<f64>() / n;
+                for &k in stretch.iter() {
+                    sxy += (x[k] - xm) * (f[k] - fm);
+                    sxx += (x[k] - xm).powi(2);
+                }
+            }
+            stretch.clear();
+        };
+        for k in 0..x.len() {
+            if loading(k) && part(x[k].abs()) {
+                stretch.push(k);
+            } else {
+                flush(&mut stretch);
+            }
+        }
+        flush(&mut stretch);
+        if sxx > 0.0 { sxy / sxx } else { f64::NAN }
+    };
+    TangentStiffness {
+        small_kn_per_mm: slope(&|a| a <= 0.25 * peak),
+        large_kn_per_mm: slope(&|a| a >= 0.5 * peak),
+        peak_x_e_mm: peak,
+        force: if by_f_r { "f_r" } else { "f_m" },
+    }
 }
 
 /// Which fit an identification's model is.
@@ -413,6 +509,39 @@ mod tests {
             &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/{name}")),
         )
         .unwrap()
+    }
+
+    #[test]
+    fn the_tangent_stiffness_of_a_softer_spring_is_its_stiffness_at_every_amplitude() {
+        // A linear 5 kN/mm spring under a growing sine, through the load cell (no f_r): a lab's rig.
+        let readings: Vec<Reading> = (0..20_000)
+            .map(|k| {
+                let t = f64::from(k) / 4096.0;
+                let x = 0.02 * t * (2.0 * std::f64::consts::PI * 2.0 * t).sin();
+                let mut r = Reading::default();
+                r.measurement.x_e = x;
+                r.measurement.f_m = 5.0 * x + 0.3;
+                r.f_r = f64::NAN;
+                r
+            })
+            .collect();
+        let t = tangent_stiffness(&readings);
+        assert_eq!(t.force, "f_m");
+        assert!((t.small_kn_per_mm - 5.0).abs() < 1e-6, "{t:?}");
+        assert!((t.large_kn_per_mm - 5.0).abs() < 1e-6, "{t:?}");
+        // Softening with amplitude (a yielding law's shape): the large-amplitude slope is lower.
+        let soft: Vec<Reading> = readings
+            .iter()
+            .map(|r| {
+                let mut r = *r;
+                let x = r.measurement.x_e;
+                r.f_r = 5.0 * 0.1 * (x / 0.1).tanh();
+                r
+            })
+            .collect();
+        let t = tangent_stiffness(&soft);
+        assert_eq!(t.force, "f_r");
+        assert!(t.large_kn_per_mm < 0.8 * t.small_kn_per_mm, "{t:?}");
     }
 
     #[test]

@@ -36,6 +36,11 @@ pub fn latin_hypercube_dims(n: usize, dims: usize, rng: &mut ChaCha8Rng) -> Vec<
 /// The config of one sample: each factor `f[i]` multiplies the parameter of `factors[i]` (the
 /// damping ratio factor scales every ratio). Story factors of the paper's default set leave a
 /// structure without that story as it is; named ones were checked against the structure at load.
+///
+/// The Bouc-Wen factors (a hysteretic specimen only) are clipped, not redrawn, into the law's valid
+/// range: α into [0, 1], n to 1 at least, β to 0 at least, γ to just above −β (β + γ > 0: z must
+/// saturate). The Latin hypercube stays whole and runs.csv keeps the factor drawn; at the usual
+/// levels only α near 1 or n near 1 meet a limit.
 pub fn perturb(base: &Config, factors: &[Factor], f: &[f64]) -> Config {
     let mut c = base.clone();
     for (factor, &x) in factors.iter().zip(f) {
@@ -61,9 +66,30 @@ pub fn perturb(base: &Config, factors: &[Factor], f: &[f64]) -> Config {
                 }
             }
             Parameter::PgaFraction => c.ground_motion.pga_fraction *= x,
+            p if p.is_hysteresis() => {
+                if let Some(h) = &mut c.specimen.hysteresis {
+                    perturb_hysteresis(h, p, x);
+                }
+            }
+            _ => {}
         }
     }
     c
+}
+
+/// One Bouc-Wen factor applied, clipped into the law's valid range (see [`perturb`]).
+fn perturb_hysteresis(h: &mut rths_model::config::HysteresisSection, p: Parameter, x: f64) {
+    match p {
+        Parameter::HysteresisAlpha => h.alpha = (h.alpha * x).clamp(0.0, 1.0),
+        Parameter::HysteresisBeta => h.beta_per_mm_n = (h.beta_per_mm_n * x).max(0.0),
+        Parameter::HysteresisGamma => {
+            // β + γ stays a millionth of the law's scale above 0.
+            let floor = -h.beta_per_mm_n + 1e-6 * (h.beta_per_mm_n + h.gamma_per_mm_n.abs());
+            h.gamma_per_mm_n = (h.gamma_per_mm_n * x).max(floor);
+        }
+        Parameter::HysteresisN => h.n = (h.n * x).max(1.0),
+        _ => {}
+    }
 }
 
 /// A row of the study: a compensator as the paper runs it, or with this platform's force tracking.
@@ -590,6 +616,60 @@ mod tests {
         }
         e.ground_motion.pga_fraction *= 1.01;
         assert_eq!(c, e);
+    }
+
+    fn hysteretic_config() -> Config {
+        Config::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/hysteretic.toml"
+        )))
+        .unwrap()
+    }
+
+    #[test]
+    fn a_hysteretic_specimen_draws_its_bouc_wen_factors_clipped_into_the_valid_range() {
+        let base = hysteretic_config();
+        let factors = base.montecarlo_factors();
+        assert_eq!(factors.len(), 14);
+        let study = Study {
+            n: 10,
+            levels_pct: vec![30.0],
+            half_width: 0.5,
+            cases: vec![],
+            seed: 2,
+            factors: factors.clone(),
+        };
+        let h0 = base.specimen.hysteresis.unwrap();
+        for (_, _, f) in samples(&study) {
+            let c = perturb(&base, &factors, &f);
+            let h = c.specimen.hysteresis.unwrap();
+            // α, β, γ, n are the last four factors, each on its parameter.
+            assert_eq!(h.alpha, h0.alpha * f[10]);
+            assert_eq!(h.beta_per_mm_n, h0.beta_per_mm_n * f[11]);
+            assert_eq!(h.gamma_per_mm_n, h0.gamma_per_mm_n * f[12]);
+            assert_eq!(h.n, h0.n * f[13]);
+            assert_ne!(h, h0);
+            h.validate("specimen.hysteresis").unwrap();
+        }
+        // Draws beyond the valid range are clipped to its edge.
+        let mut h = h0;
+        h.alpha = 0.95;
+        perturb_hysteresis(&mut h, Parameter::HysteresisAlpha, 1.1);
+        assert_eq!(h.alpha, 1.0);
+        h.n = 1.05;
+        perturb_hysteresis(&mut h, Parameter::HysteresisN, 0.9);
+        assert_eq!(h.n, 1.0);
+        perturb_hysteresis(&mut h, Parameter::HysteresisBeta, -0.5);
+        assert_eq!(h.beta_per_mm_n, 0.0);
+        h.gamma_per_mm_n = 10.0;
+        perturb_hysteresis(&mut h, Parameter::HysteresisGamma, -1.0);
+        assert!(h.gamma_per_mm_n > 0.0, "{}", h.gamma_per_mm_n);
+        h.validate("specimen.hysteresis").unwrap();
+        // A linear specimen draws the paper's set: nothing new.
+        assert_eq!(
+            paper_config().montecarlo_factors(),
+            rths_model::config::paper_factors()
+        );
     }
 
     #[test]

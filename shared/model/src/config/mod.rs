@@ -39,7 +39,9 @@ pub use ground_motion::{
 };
 pub use health::HealthSection;
 pub use hysteresis::HysteresisSection;
-pub use montecarlo::{Factor, FactorSpec, MonteCarloSection, Parameter, paper_factors};
+pub use montecarlo::{
+    Factor, FactorSpec, MonteCarloSection, Parameter, hysteresis_factors, paper_factors,
+};
 pub use output::{OutputSection, SampleFormat};
 pub use partition::{PartitionKind, PartitionSection};
 pub use realizability::RealizabilitySection;
@@ -189,7 +191,8 @@ impl Config {
         self.faults.validate()?;
         self.rig.envelope.validate()?;
         self.health.validate(fs_hz)?;
-        self.montecarlo.validate(&self.structure)?;
+        self.montecarlo
+            .validate(&self.structure, self.specimen.hysteretic().is_some())?;
         self.validate_partition()?;
         self.validate_hysteresis()?;
         self.rig.udp.validate_arm_timeout()?;

@@ -1,8 +1,9 @@
 //! `[montecarlo]`: which parameters a Monte Carlo study draws (docs/model.md §6), each with the
-//! weight of its range. Absent, the study draws the paper's Table 3 set.
+//! weight of its range. Absent, the study draws the paper's Table 3 set, and with a hysteretic
+//! specimen its Bouc-Wen law's α, β, γ and n too ([`Config::montecarlo_factors`]).
 
 use super::checks::positive;
-use crate::config::StructureSection;
+use crate::config::{Config, StructureSection};
 use crate::error::InputError;
 use serde::{Deserialize, Serialize};
 
@@ -51,13 +52,24 @@ pub enum Parameter {
     DampingRatio,
     /// `ground_motion.pga_fraction`: the record's scale.
     PgaFraction,
+    /// `specimen.hysteresis.alpha`: the Bouc-Wen post-yield stiffness ratio α (a draw is clipped
+    /// into [0, 1]).
+    HysteresisAlpha,
+    /// `specimen.hysteresis.beta`: the Bouc-Wen β (a draw is clipped to 0 at least).
+    HysteresisBeta,
+    /// `specimen.hysteresis.gamma`: the Bouc-Wen γ (a draw is clipped to just above −β: z must
+    /// saturate).
+    HysteresisGamma,
+    /// `specimen.hysteresis.n`: the Bouc-Wen exponent n (a draw is clipped to 1 at least).
+    HysteresisN,
 }
 
 /// The names [`Parameter::parse`] takes, for error messages.
 const NAMES: &str = "specimen.mass, specimen.damping, specimen.stiffness, spring.kc_true, \
                      spring.kc3_true, \
                      structure.mass[J], structure.stiffness[J], structure.damping_ratio, \
-                     ground_motion.pga_fraction";
+                     ground_motion.pga_fraction, specimen.hysteresis.alpha, \
+                     specimen.hysteresis.beta, specimen.hysteresis.gamma, specimen.hysteresis.n";
 
 impl Parameter {
     /// The parameter a config name denotes, if any.
@@ -76,6 +88,10 @@ impl Parameter {
             "spring.kc3_true" => Parameter::SpringKc3True,
             "structure.damping_ratio" => Parameter::DampingRatio,
             "ground_motion.pga_fraction" => Parameter::PgaFraction,
+            "specimen.hysteresis.alpha" => Parameter::HysteresisAlpha,
+            "specimen.hysteresis.beta" => Parameter::HysteresisBeta,
+            "specimen.hysteresis.gamma" => Parameter::HysteresisGamma,
+            "specimen.hysteresis.n" => Parameter::HysteresisN,
             _ => {
                 if let Some(j) = story("structure.mass[") {
                     Parameter::StoryMass(j)
@@ -98,7 +114,22 @@ impl Parameter {
             Parameter::StoryStiffness(j) => format!("k{j}"),
             Parameter::DampingRatio => "zeta".into(),
             Parameter::PgaFraction => "pga_scale".into(),
+            Parameter::HysteresisAlpha => "bw_alpha".into(),
+            Parameter::HysteresisBeta => "bw_beta".into(),
+            Parameter::HysteresisGamma => "bw_gamma".into(),
+            Parameter::HysteresisN => "bw_n".into(),
         }
+    }
+
+    /// Whether it is a factor of the specimen's Bouc-Wen law.
+    pub fn is_hysteresis(self) -> bool {
+        matches!(
+            self,
+            Parameter::HysteresisAlpha
+                | Parameter::HysteresisBeta
+                | Parameter::HysteresisGamma
+                | Parameter::HysteresisN
+        )
     }
 }
 
@@ -136,6 +167,36 @@ pub fn paper_factors() -> Vec<Factor> {
     .collect()
 }
 
+/// The factors of a hysteretic specimen's Bouc-Wen law, in their order: α, β, γ, n (weight 1 each).
+pub fn hysteresis_factors() -> Vec<Factor> {
+    use Parameter::*;
+    [
+        HysteresisAlpha,
+        HysteresisBeta,
+        HysteresisGamma,
+        HysteresisN,
+    ]
+    .into_iter()
+    .map(|parameter| Factor {
+        parameter,
+        weight: 1.0,
+    })
+    .collect()
+}
+
+impl Config {
+    /// The factors a Monte Carlo study of this config draws: the `[montecarlo]` ones when named;
+    /// otherwise the paper's Table 3 set, then (with a hysteretic specimen only) the Bouc-Wen
+    /// factors of [`hysteresis_factors`]: a linear specimen's study draws what it always drew.
+    pub fn montecarlo_factors(&self) -> Vec<Factor> {
+        let mut f = self.montecarlo.factors();
+        if self.montecarlo.factors.is_none() && self.specimen.hysteretic().is_some() {
+            f.extend(hysteresis_factors());
+        }
+        f
+    }
+}
+
 impl MonteCarloSection {
     /// Whether the section is absent (the paper's set), so that a config without it is written
     /// back without it.
@@ -160,8 +221,13 @@ impl MonteCarloSection {
     }
 
     /// Checks every named factor against the structure it perturbs: a known name, a story the
-    /// structure has (as story arrays), ratios to scale, no name twice, a positive weight.
-    pub(super) fn validate(&self, s: &StructureSection) -> Result<(), InputError> {
+    /// structure has (as story arrays), ratios to scale, a Bouc-Wen law to perturb (`hysteretic`:
+    /// the specimen has one), no name twice, a positive weight.
+    pub(super) fn validate(
+        &self,
+        s: &StructureSection,
+        hysteretic: bool,
+    ) -> Result<(), InputError> {
         let Some(list) = &self.factors else {
             return Ok(());
         };
@@ -201,6 +267,13 @@ impl MonteCarloSection {
                 }
                 Parameter::DampingRatio if s.damping_ratio.is_empty() => {
                     return bad("the structure has no damping_ratio to scale".into());
+                }
+                p if p.is_hysteresis() && !hysteretic => {
+                    return bad(
+                        "names the specimen's Bouc-Wen law, but the specimen is linear \
+                                ([specimen.hysteresis] absent or alpha = 1)"
+                            .into(),
+                    );
                 }
                 _ => {}
             }
@@ -274,7 +347,7 @@ mod tests {
     fn absent_factors_are_the_papers_table_3_set_and_named_ones_keep_their_order() {
         assert_eq!(MonteCarloSection::default().factors(), paper_factors());
         let s = naming(&["structure.stiffness[3]", "spring.kc_true"]);
-        s.validate(&paper().structure).unwrap();
+        s.validate(&paper().structure, false).unwrap();
         let p: Vec<Parameter> = s.factors().iter().map(|f| f.parameter).collect();
         assert_eq!(p, [Parameter::StoryStiffness(3), Parameter::SpringKcTrue]);
     }
@@ -315,20 +388,74 @@ mod tests {
             ),
             (vec![], "montecarlo.factors", "names no parameter"),
         ] {
-            let e = naming(&names).validate(&structure).unwrap_err().to_string();
+            let e = naming(&names)
+                .validate(&structure, false)
+                .unwrap_err()
+                .to_string();
             assert!(e.contains(key) && e.contains(words), "{names:?}: {e}");
             assert!(!e.contains('\n'), "{e}");
         }
         let mut s = naming(&["spring.kc_true"]);
         s.factors.as_mut().unwrap()[0].weight = -0.5;
-        let e = s.validate(&structure).unwrap_err().to_string();
+        let e = s.validate(&structure, false).unwrap_err().to_string();
         assert!(e.contains("factors[0].weight") && e.contains("-0.5"), "{e}");
         let mut rayleigh = structure.clone();
         rayleigh.damping_ratio.clear();
         let e = naming(&["structure.damping_ratio"])
-            .validate(&rayleigh)
+            .validate(&rayleigh, false)
             .unwrap_err()
             .to_string();
         assert!(e.contains("no damping_ratio"), "{e}");
+    }
+
+    #[test]
+    fn the_bouc_wen_factors_parse_and_are_refused_on_a_linear_specimen() {
+        let structure = paper().structure;
+        let names = [
+            "specimen.hysteresis.alpha",
+            "specimen.hysteresis.beta",
+            "specimen.hysteresis.gamma",
+            "specimen.hysteresis.n",
+        ];
+        let s = naming(&names);
+        s.validate(&structure, true).unwrap();
+        let p: Vec<Parameter> = s.factors().iter().map(|f| f.parameter).collect();
+        let expected: Vec<Parameter> = hysteresis_factors().iter().map(|f| f.parameter).collect();
+        assert_eq!(p, expected);
+        let labels: Vec<String> = p.iter().map(|p| p.label()).collect();
+        assert_eq!(labels, ["bw_alpha", "bw_beta", "bw_gamma", "bw_n"]);
+        let e = naming(&["spring.kc_true", "specimen.hysteresis.n"])
+            .validate(&structure, false)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("factors[1].parameter") && e.contains("linear"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_hysteretic_specimen_adds_its_bouc_wen_factors_to_the_default_set_only() {
+        let mut c = paper();
+        assert_eq!(c.montecarlo_factors(), paper_factors());
+        c.specimen.hysteresis = Some(crate::config::HysteresisSection {
+            alpha: 0.1,
+            a: 1.0,
+            beta_per_mm_n: 78.125,
+            gamma_per_mm_n: 78.125,
+            n: 2.0,
+        });
+        let mut expected = paper_factors();
+        expected.extend(hysteresis_factors());
+        assert_eq!(c.montecarlo_factors(), expected);
+        // Named factors are drawn as named.
+        c.montecarlo = naming(&["spring.kc_true"]);
+        assert_eq!(c.montecarlo_factors().len(), 1);
+        // α = 1 is the linear spring: nothing new.
+        c.montecarlo = MonteCarloSection::default();
+        if let Some(h) = &mut c.specimen.hysteresis {
+            h.alpha = 1.0;
+        }
+        assert_eq!(c.montecarlo_factors(), paper_factors());
     }
 }

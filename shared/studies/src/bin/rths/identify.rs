@@ -2,7 +2,7 @@
 
 use crate::error::ToolError;
 use rths_model::config::{Config, RigKind};
-use rths_studies::identify::{Chirp, better_fit, identified_toml, identify_rig, identify_rig_both};
+use rths_studies::identify::{Chirp, better_fit, identified_toml, identify_rig_specimen};
 use std::path::PathBuf;
 
 /// The options of `rths identify`.
@@ -59,14 +59,8 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         amplitude_mm: amplitude,
         ..Default::default()
     };
-    let (found, refined) = if a.output_error {
-        identify_rig_both(&config, &chirp, rig.as_mut()).map_err(rig_error)?
-    } else {
-        (
-            identify_rig(&config, &chirp, rig.as_mut()).map_err(rig_error)?,
-            None,
-        )
-    };
+    let (found, refined, tangent) =
+        identify_rig_specimen(&config, &chirp, rig.as_mut(), a.output_error).map_err(rig_error)?;
     let (kept, fit, other) = better_fit(found, refined);
     let text = identified_toml(&kept, fit, other.as_ref(), &chirp, &config);
     std::fs::create_dir_all(&a.out)
@@ -99,5 +93,17 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
             kept.fit_pct
         );
     }
+    // What the specimen showed: a yielding one is stiff at small amplitude and soft at large, a
+    // softer spring as soft in both.
+    outln!(
+        "# Specimen tangent stiffness (loading, {} against x_e): {:.3} kN/mm at small amplitude \
+         (|x_e| up to 1/4 of its peak {:.4} mm), {:.3} kN/mm at large (1/2 of it and beyond); \
+         the config's k_e {:.3} kN/mm",
+        tangent.force,
+        tangent.small_kn_per_mm,
+        tangent.peak_x_e_mm,
+        tangent.large_kn_per_mm,
+        config.specimen.stiffness_kn_per_mm
+    );
     Ok(())
 }

@@ -83,7 +83,7 @@ pub fn study(a: &Args) -> Result<(String, rths_studies::montecarlo::StudyResult)
         half_width: a.half_width,
         cases: a.compensators.clone(),
         seed: a.seed,
-        factors: config.montecarlo.factors(),
+        factors: config.montecarlo_factors(),
     };
     // A factor's half-width is its weight times the level's: each range must stay positive.
     let widest = study.factors.iter().map(|f| f.weight).fold(0.0, f64::max);

@@ -287,8 +287,8 @@ pub fn tangent_stiffness(readings: &[Reading]) -> TangentStiffness {
             }
             stretch.clear();
         };
-        for k in 0..x.len() {
-            if loading(k) && part(x[k].abs()) {
+        for (k, xk) in x.iter().enumerate() {
+            if loading(k) && part(xk.abs()) {
                 stretch.push(k);
             } else {
                 flush(&mut stretch);

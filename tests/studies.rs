@@ -164,8 +164,70 @@ fn plot_draws_every_figure_of_a_run_directory_and_rejects_a_missing_one() {
             assert!(String::from_utf8_lossy(&bytes).contains("<svg"), "{f}");
         }
     }
+    // The paper's specimen is linear: no hysteresis loop.
+    assert!(!run.join("figures/hysteresis.png").exists());
+    // The subspace panel of the command says it is the command, not a measurement.
+    let ssp = std::fs::read_to_string(run.join("figures/subspace.svg")).unwrap();
+    assert!(
+        ssp.contains("command x_c [mm]: command vs target"),
+        "{ssp:.300}"
+    );
+    assert!(ssp.contains("force [kN]: measured vs target"));
+    assert!(!ssp.contains("x_c [mm]: measured"));
+    // In the time histories each target is drawn over its measurement: the force panel's red f_m
+    // line comes before the black f_t line, the specimen's red x_e before the blue reference x1.
+    let history = std::fs::read_to_string(run.join("figures/time-histories.svg")).unwrap();
+    let lines = polylines(&history);
+    let i = lines.iter().position(|c| c == "#D62728/1").unwrap();
+    assert_eq!(lines[i + 1], "#000000/1", "f_m then f_t: {lines:?}");
+    let i = lines.iter().position(|c| c == "#1F77B4/1").unwrap();
+    assert_eq!(lines[i - 1], "#D62728/1", "x_e then x1: {lines:?}");
     let o = rths(&["plot", dir.path().join("nothing").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
+#[test]
+fn plot_draws_the_hysteresis_loop_of_a_hysteretic_specimen_with_the_reference_beside_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/hysteretic.toml");
+    // Past the record's quiet first 5 s, where the wall yields.
+    let o = rths(&[
+        "simulate",
+        "--config",
+        config,
+        "--duration",
+        "7",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = rths(&["plot", run.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let files = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(files.lines().count(), 10, "{files}");
+    assert!(files.contains("hysteresis.png") && files.contains("hysteresis.svg"));
+    let png = std::fs::read(run.join("figures/hysteresis.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let svg = std::fs::read_to_string(run.join("figures/hysteresis.svg")).unwrap();
+    assert!(svg.contains("hybrid: f_r against x_e"), "{svg:.300}");
+    // The reference's f_r is not in the samples: the legend says what is drawn instead.
+    assert!(svg.contains("reference: the law along its x1 (its f_r is not recorded)"));
+    let lines = polylines(&svg);
+    assert!(lines.contains(&"#D62728/1".to_string()) && lines.contains(&"#1F77B4/1".to_string()));
+}
+
+/// The colour and width of each polyline of an SVG, in drawing order ("#D62728/1": the data lines
+/// and axes are 1 pixel wide, the legends' lines 2).
+fn polylines(svg: &str) -> Vec<String> {
+    svg.split("<polyline ")
+        .skip(1)
+        .filter_map(|p| {
+            let colour = p.split("stroke=\"").nth(1)?.get(..7)?;
+            let width = p.split("stroke-width=\"").nth(1)?.split('"').next()?;
+            Some(format!("{colour}/{width}"))
+        })
+        .collect()
 }
 
 #[test]
@@ -307,6 +369,101 @@ fn montecarlo_names_an_unknown_case() {
     assert_eq!(o.status.code(), Some(2));
     let e = stderr(&o);
     assert!(e.contains("ambc++") && e.contains("ambc+"), "{e}");
+}
+
+#[test]
+fn identify_output_error_writes_the_better_fit_and_says_which() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = rths(&[
+        "identify",
+        "--duration",
+        "10",
+        "--output-error",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let console = String::from_utf8(o.stdout).unwrap();
+    let text = std::fs::read_to_string(dir.path().join("identified.toml")).unwrap();
+    let number = |t: &str, after: &str| -> f64 {
+        let tail = t.split(after).nth(1).unwrap();
+        tail.split(' ').next().unwrap().parse().unwrap()
+    };
+    let written = number(&text, "; fit ");
+    let other = number(&text, "the frequency-domain fit: ");
+    // On the paper's rig the refinement fits better (99.977 % against 99.206 % over 60 s).
+    assert!(written > other, "{text}");
+    assert!(
+        text.contains("# The model: the output-error refinement"),
+        "{text}"
+    );
+    assert!(console.starts_with(&text), "{console}");
+    assert!(
+        console.contains("# identified.toml: the output-error refinement"),
+        "{console}"
+    );
+    assert!(
+        console.contains("# Not written, the frequency-domain fit"),
+        "{console}"
+    );
+    // Each option's help line is its own.
+    let o = rths(&["identify", "--help"]);
+    let help = String::from_utf8(o.stdout).unwrap();
+    let line = |flag: &str| help.lines().find(|l| l.contains(flag)).unwrap().to_string();
+    assert!(line("--output-error").contains("Also refine"), "{help}");
+    assert!(
+        !line("--output-error").contains("Output directory"),
+        "{help}"
+    );
+    assert!(
+        line("--out <OUT>").contains("Output directory for identified.toml"),
+        "{help}"
+    );
+}
+
+#[test]
+fn identify_reports_the_specimens_tangent_stiffness_soft_at_large_amplitude_only_when_it_yields() {
+    let dir = tempfile::tempdir().unwrap();
+    let tangent = |config: &str| -> (f64, f64) {
+        let path = format!("{}/../../configs/{config}", env!("CARGO_MANIFEST_DIR"));
+        // 3 mm of command: the hysteretic wall well past its 0.08 mm yield behind the spring.
+        let o = rths(&[
+            "identify",
+            "--config",
+            &path,
+            "--duration",
+            "20",
+            "--amplitude",
+            "3",
+            "--out",
+            dir.path().join(config).to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let console = String::from_utf8(o.stdout).unwrap();
+        let line = console
+            .lines()
+            .find(|l| l.starts_with("# Specimen tangent stiffness"))
+            .unwrap()
+            .to_string();
+        let before = |tail: &str| -> f64 {
+            let head = line.split(tail).next().unwrap();
+            head.rsplit(' ').next().unwrap().parse().unwrap()
+        };
+        (
+            before(" kN/mm at small amplitude"),
+            before(" kN/mm at large"),
+        )
+    };
+    let k_e = 10.79;
+    // The paper's linear wall: k_e at every amplitude.
+    let (small, large) = tangent("paper.toml");
+    assert!((small - k_e).abs() < 0.02 * k_e, "{small}");
+    assert!((large - k_e).abs() < 0.02 * k_e, "{large}");
+    // The yielding wall (α = 0.1): far below k_e at large amplitude, softer there than at small.
+    let (small, large) = tangent("hysteretic.toml");
+    assert!(large < 0.25 * k_e, "{large}");
+    assert!(large > 0.05 * k_e, "{large}");
+    assert!(small > 1.5 * large, "{small} {large}");
 }
 
 #[test]

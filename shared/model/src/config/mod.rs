@@ -47,7 +47,8 @@ pub use realtime::{MAX_WAIT_S, Overrun, Pacing, RealtimeSection};
 pub use rig::{EnvelopeSection, MAX_LOST_TICKS, RigKind, RigSection, UdpSection};
 pub use sensors::{DacSection, SensorsSection};
 pub use structure::{
-    Damping, LoadedMatrices, MatrixUnits, SYMMETRY_TOLERANCE, StructureSection, first_bad_pivot,
+    Damping, LoadedMatrices, MatrixUnits, SYMMETRY_TOLERANCE, StoryHysteresis, StructureSection,
+    first_bad_pivot,
 };
 pub use substructure::{
     CouplingSection, SPECIMEN_TOLERANCE, SpecimenDifference, SpecimenSection,
@@ -192,6 +193,7 @@ impl Config {
         self.montecarlo.validate(&self.structure)?;
         self.validate_partition()?;
         self.validate_hysteresis()?;
+        self.validate_story_hysteresis()?;
         self.rig.udp.validate_arm_timeout()?;
         self.realtime.validate()?;
         self.validate_specimen_against_structure()
@@ -286,6 +288,51 @@ impl Config {
                 "(present)",
                 "is not supported by the displacement-based partition yet: its plant's specimen \
                  is linear",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Hysteretic stories make the numerical substructure and the reference nonlinear: neither may be
+    /// stepped by ZOH (exact only for linear blocks), the reference must be dense (a law on a
+    /// drift has no modes) and the partition force-based.
+    fn validate_story_hysteresis(&self) -> Result<(), InputError> {
+        if self.structure.hysteretic_stories().next().is_none() {
+            return Ok(());
+        }
+        const WHY: &str = "cannot step a hysteretic story ([[structure.hysteresis]] with alpha < 1): \
+                           ZOH is exact only for a linear numerical substructure";
+        if self.substructure.integrator == Some(SubstructureIntegrator::Zoh) {
+            return Err(InputError::invalid(
+                "substructure.integrator",
+                "zoh",
+                format!("{WHY}; use \"rk4\", \"cr\" or \"kr-alpha\""),
+            ));
+        }
+        if self.test.integrator == Integrator::Zoh {
+            return Err(InputError::invalid(
+                "test.integrator",
+                "zoh",
+                format!(
+                    "{WHY} and the reference structure that carries it; use \"rk4\" (and \
+                     [substructure] integrator = \"cr\" or \"kr-alpha\" if wanted)"
+                ),
+            ));
+        }
+        if let Some(hz) = self.structure.truncation_hz {
+            return Err(InputError::invalid(
+                "structure.truncation_hz",
+                hz,
+                "cannot be used with hysteretic stories: the numerical substructure and the \
+                 reference carry the stories' Bouc-Wen law, which has no modes",
+            ));
+        }
+        if self.partition.is_displacement() {
+            return Err(InputError::invalid(
+                "structure.hysteresis",
+                "(present)",
+                "is not supported by the displacement-based partition yet: its numerical \
+                 substructure is linear",
             ));
         }
         Ok(())

@@ -3,6 +3,7 @@
 //! interface DOF where the physical specimen sits, and the modal truncation of large models.
 //! Units: kN, mm, s.
 
+use crate::config::HysteresisSection;
 use crate::config::matrix_file;
 use crate::error::InputError;
 use nalgebra::{DMatrix, DVector};
@@ -53,9 +54,51 @@ pub struct StructureSection {
     /// frequency, with a static correction for the rest (absent: the exact dense model), Hz.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truncation_hz: Option<f64>,
+    /// Bouc-Wen stories of a shear building (`[[structure.hysteresis]]`, docs/model.md §10a): each
+    /// story listed carries the law on its drift in place of its linear spring (absent: all linear).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub hysteresis: Vec<StoryHysteresis>,
     /// The matrix files' contents, read once when the config is loaded.
     #[serde(skip)]
     pub matrices: Option<Arc<LoadedMatrices>>,
+}
+
+/// One hysteretic story of a shear building: the Bouc-Wen law on its inter-story drift
+/// d = x_j − x_(j−1), f = α·k_j·d + (1 − α)·k_j·z, with k_j the story's stiffness.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StoryHysteresis {
+    /// The story, 1-based as in `stiffness_kn_per_mm` (story j between floors j − 1 and j, floor 0
+    /// the ground).
+    pub story: usize,
+    /// Post-yield to elastic stiffness ratio α (1: linear).
+    pub alpha: f64,
+    /// A, dimensionless.
+    #[serde(default = "one_f64")]
+    pub a: f64,
+    /// β, mm^−n.
+    pub beta_per_mm_n: f64,
+    /// γ, mm^−n.
+    pub gamma_per_mm_n: f64,
+    /// The exponent n, dimensionless.
+    pub n: f64,
+}
+
+fn one_f64() -> f64 {
+    1.0
+}
+
+impl StoryHysteresis {
+    /// The law's parameters as the specimen's section holds them.
+    pub fn law(&self) -> HysteresisSection {
+        HysteresisSection {
+            alpha: self.alpha,
+            a: self.a,
+            beta_per_mm_n: self.beta_per_mm_n,
+            gamma_per_mm_n: self.gamma_per_mm_n,
+            n: self.n,
+        }
+    }
 }
 
 /// The units a structure's matrix files are written in.
@@ -259,7 +302,59 @@ impl StructureSection {
                 "must be a positive frequency",
             ));
         }
+        self.validate_hysteresis(n)
+    }
+
+    /// The hysteretic stories: each law checked (naming `structure.hysteresis[i].key`), each story
+    /// one of the building's, listed once, not the physical specimen's; a shear building only.
+    fn validate_hysteresis(&self, n: usize) -> Result<(), InputError> {
+        if self.hysteresis.is_empty() {
+            return Ok(());
+        }
+        if self.is_matrix_form() {
+            return Err(InputError::invalid(
+                "structure.hysteresis",
+                "(present)",
+                "needs a shear building (mass_kn_s2_per_mm, stiffness_kn_per_mm): a structure from \
+                 matrix files has no stories to carry the law",
+            ));
+        }
+        for (i, h) in self.hysteresis.iter().enumerate() {
+            let key = format!("structure.hysteresis[{i}]");
+            if h.story == 0 || h.story > n {
+                return Err(InputError::invalid(
+                    format!("{key}.story"),
+                    h.story,
+                    format!("must be a story of the building, 1 to {n}"),
+                ));
+            }
+            if h.story == self.interface_dof {
+                return Err(InputError::invalid(
+                    format!("{key}.story"),
+                    h.story,
+                    format!(
+                        "is the interface story (structure.interface_dof = {}): the physical \
+                         specimen is that story in the rig; give its hysteresis in \
+                         [specimen.hysteresis]",
+                        self.interface_dof
+                    ),
+                ));
+            }
+            if let Some(j) = self.hysteresis[..i].iter().position(|o| o.story == h.story) {
+                return Err(InputError::invalid(
+                    format!("{key}.story"),
+                    h.story,
+                    format!("is listed twice (also structure.hysteresis[{j}])"),
+                ));
+            }
+            h.law().validate(&key)?;
+        }
         Ok(())
+    }
+
+    /// The stories that are hysteretic (α < 1), in the order listed.
+    pub fn hysteretic_stories(&self) -> impl Iterator<Item = &StoryHysteresis> {
+        self.hysteresis.iter().filter(|h| !h.law().is_linear())
     }
 
     fn validate_arrays(&self) -> Result<usize, InputError> {

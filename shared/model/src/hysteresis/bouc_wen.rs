@@ -58,6 +58,17 @@ impl BoucWen {
         self.a * v - self.beta * v.abs() * azn1_z - self.gamma * v * azn
     }
 
+    /// z after a displacement increment `dd` (mm) from `z`: the law is rate-independent
+    /// (ż = ẋ·h(z, sign ẋ)), so one RK4 step of dz/dx over the increment, mm.
+    #[inline]
+    pub fn z_after(&self, z: f64, dd: f64) -> f64 {
+        let k1 = self.z_rate(dd, z);
+        let k2 = self.z_rate(dd, z + 0.5 * k1);
+        let k3 = self.z_rate(dd, z + 0.5 * k2);
+        let k4 = self.z_rate(dd, z + k3);
+        z + (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+    }
+
     /// The yield displacement D_y = (A/(β+γ))^(1/n), mm: where z saturates on monotonic loading.
     pub fn yield_displacement(&self) -> f64 {
         (self.a / (self.beta + self.gamma)).powf(1.0 / self.n)

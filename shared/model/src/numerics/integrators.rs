@@ -7,7 +7,7 @@
 //! - KR-α: state [x; ẋ; ẍ] (3n states), the acceleration carried from step to step, with ρ∞ the
 //!   spectral radius at infinite frequency (1: no numerical dissipation, 0: the most).
 
-use crate::numerics::dense::DiscreteDyn;
+use crate::numerics::dense::{DiscreteDyn, mat_mul};
 use crate::numerics::lti::Integrator;
 use nalgebra::DMatrix;
 
@@ -58,6 +58,20 @@ impl Method {
         };
         DiscreteDyn::from_matrices(phi, gamma)
     }
+}
+
+/// The first-order state matrix of M ẍ + C ẋ + K x over [x; ẋ], [[0, I], [−M⁻¹K, −M⁻¹C]], from
+/// M⁻¹ (the products in the order of the paper's fixed-size code).
+pub fn state_matrix(m_inv: &DMatrix<f64>, k: &DMatrix<f64>, c: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = m_inv.nrows();
+    let mut a = DMatrix::<f64>::zeros(2 * n, 2 * n);
+    a.view_mut((0, n), (n, n))
+        .copy_from(&DMatrix::identity(n, n));
+    a.view_mut((n, 0), (n, n))
+        .copy_from(&mat_mul(&-m_inv, k));
+    a.view_mut((n, n), (n, n))
+        .copy_from(&mat_mul(&-m_inv, c));
+    a
 }
 
 /// `a⁻¹ b` by LU. Every `a` here is invertible for M positive definite and C, K semidefinite: M plus

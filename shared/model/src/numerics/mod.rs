@@ -6,6 +6,7 @@
 //! - [`integrators`]: the second-order explicit CR and KR-α steps.
 //! - [`block`]: one tick of a stage as a discrete linear block, composed into the closed loop.
 //! - [`filters`]: backward differences and Butterworth low-passes; [`transfer`]: transfer functions.
+//! - [`sparse`]: compressed-row products for the nonlinear steps.
 //! - [`percentiles`]: percentiles as timing reports give them.
 
 pub mod block;
@@ -14,4 +15,5 @@ pub mod filters;
 pub mod integrators;
 pub mod lti;
 pub mod percentiles;
+pub mod sparse;
 pub mod transfer;

@@ -5,8 +5,9 @@ pub mod modal;
 
 use crate::config::{Config, Integrator};
 use crate::config::{Damping, StructureSection};
-use crate::hysteresis::BoucWen;
+use crate::hysteresis::{BoucWen, Element, End, HystereticSystem};
 use crate::numerics::dense::{DiscreteDyn, mat_mul};
+use crate::numerics::integrators::Method;
 use crate::structure::modal::ModalModel;
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 
@@ -217,115 +218,69 @@ impl Structure {
 /// How the reference is stepped.
 #[derive(Debug, Clone)]
 enum Form {
-    /// Every state, dense and exact.
+    /// Every state, dense, its precomputed linear step.
     Exact(DiscreteDyn),
     /// The modes below the cut-off with a static correction, giving the interface displacement.
     Truncated(ModalModel),
-    /// Every state and the specimen's hysteretic displacement, by RK4 (docs/model.md §10).
-    Hysteretic(HystereticReference),
+    /// Every state with the Bouc-Wen springs (the specimen's, the stories'), by RK4
+    /// (docs/model.md §10, §10a).
+    Hysteretic(HystereticSystem),
 }
 
-/// The dense reference whose interface story is the specimen's Bouc-Wen law: the linear part (the
-/// specimen's stiffness α ke) and z, one RK4 step a tick (or `substeps`) with ẍg held.
-#[derive(Debug, Clone)]
-pub struct HystereticReference {
-    a: DMatrix<f64>,
-    b: DVector<f64>,
-    /// The acceleration per mm of z: −M⁻¹ e_i (1 − α) ke under zeros for the displacements.
-    g: DVector<f64>,
-    law: BoucWen,
-    interface: usize,
-    h: f64,
-    substeps: usize,
-    x: DVector<f64>,
-    z: f64,
-    /// RK4's stages and trial state, preallocated.
-    k: [DVector<f64>; 4],
-    trial: DVector<f64>,
+/// The Bouc-Wen laws of a section's hysteretic stories on the structure `s` (its K, perturbed or
+/// not): each story's stiffness k_j read off K (−K[j−1, j−2]; story 1: K[0,0] + K[0,1]), with
+/// the story's lower and upper DOFs (0-based; none below story 1: the ground).
+pub fn story_laws(section: &StructureSection, s: &Structure) -> Vec<(Option<usize>, usize, BoucWen)> {
+    let n = s.dofs();
+    section
+        .hysteretic_stories()
+        .map(|h| {
+            let j = h.story - 1; // validated: 1..=n
+            let k = match j {
+                0 if n > 1 => s.k[(0, 0)] + s.k[(0, 1)],
+                0 => s.k[(0, 0)],
+                _ => -s.k[(j, j - 1)],
+            };
+            (j.checked_sub(1), j, BoucWen::new(k, &h.law()))
+        })
+        .collect()
 }
 
-impl HystereticReference {
-    /// `s` (the hybrid truth, its interface story the linear specimen ke) at rest, its interface
-    /// stiffness split into α ke and the law's hysteretic part; `substeps` RK4 steps a tick of `dt`.
-    pub fn new(s: &Structure, interface: usize, law: BoucWen, dt: f64, substeps: usize) -> Self {
-        let mut elastic = s.clone();
-        elastic.k[(interface, interface)] -= (1.0 - law.alpha) * law.k;
-        let (a, b) = elastic.state_space();
-        let n = s.dofs();
-        let m_inv =
-            s.m.clone()
-                .try_inverse()
-                .expect("M is validated positive definite");
-        let mut g = DVector::zeros(2 * n);
-        for r in 0..n {
-            g[n + r] = -m_inv[(r, interface)] * (1.0 - law.alpha) * law.k;
-        }
-        let zeros = DVector::zeros(2 * n);
-        HystereticReference {
-            a,
-            b: b.column(0).into_owned(),
-            g,
+/// The reference's hysteretic elements for a config: the specimen's law on its interface DOF
+/// (against the reaction frame) when it has one, first, then the stories' on their drifts.
+pub fn reference_elements(c: &Config, s: &Structure) -> Vec<Element> {
+    let i = c.structure.interface();
+    let specimen = c.specimen.hysteretic().map(|h| Element {
+        below: End::Ground,
+        above: End::Dof(i),
+        law: BoucWen::new(c.specimen.stiffness_kn_per_mm, h),
+    });
+    let stories = story_laws(&c.structure, s)
+        .into_iter()
+        .map(|(below, above, law)| Element {
+            below: below.map_or(End::Ground, End::Dof),
+            above: End::Dof(above),
             law,
-            interface,
-            h: dt / substeps as f64,
-            substeps,
-            x: zeros.clone(),
-            z: 0.0,
-            k: [zeros.clone(), zeros.clone(), zeros.clone(), zeros.clone()],
-            trial: zeros,
-        }
-    }
+        });
+    specimen.into_iter().chain(stories).collect()
+}
 
-    /// The rates at the trial state and `z` into `k[stage]`; ż returned.
-    #[inline]
-    fn rates(&mut self, stage: usize, z: f64, ag: f64) -> f64 {
-        let out = &mut self.k[stage];
-        out.gemv(1.0, &self.a, &self.trial, 0.0);
-        out.axpy(ag, &self.b, 1.0);
-        out.axpy(z, &self.g, 1.0);
-        let n = self.x.len() / 2;
-        self.law.z_rate(self.trial[n + self.interface], z)
-    }
-
-    /// Advances one tick with the ground acceleration (mm/s²) held; no allocation.
-    #[inline]
-    pub fn step(&mut self, ag: f64) {
-        for _ in 0..self.substeps {
-            let (h, z) = (self.h, self.z);
-            self.trial.copy_from(&self.x);
-            let l1 = self.rates(0, z, ag);
-            self.trial.copy_from(&self.x);
-            self.trial.axpy(h / 2.0, &self.k[0], 1.0);
-            let l2 = self.rates(1, z + h / 2.0 * l1, ag);
-            self.trial.copy_from(&self.x);
-            self.trial.axpy(h / 2.0, &self.k[1], 1.0);
-            let l3 = self.rates(2, z + h / 2.0 * l2, ag);
-            self.trial.copy_from(&self.x);
-            self.trial.axpy(h, &self.k[2], 1.0);
-            let l4 = self.rates(3, z + h * l3, ag);
-            let [k1, k2, k3, k4] = &self.k;
-            self.x.axpy(h / 6.0, k1, 1.0);
-            self.x.axpy(h / 3.0, k2, 1.0);
-            self.x.axpy(h / 3.0, k3, 1.0);
-            self.x.axpy(h / 6.0, k4, 1.0);
-            self.z = z + h / 6.0 * (l1 + 2.0 * l2 + 2.0 * l3 + l4);
-        }
-    }
-
-    /// The state now, displacements (mm) then velocities (mm/s).
-    pub fn state(&self) -> &DVector<f64> {
-        &self.x
-    }
-
-    /// The specimen story's restoring force now, kN.
-    pub fn restoring_force(&self) -> f64 {
-        self.law.force(self.x[self.interface], self.z)
-    }
-
-    /// The hysteretic displacement z now, mm.
-    pub fn z(&self) -> f64 {
-        self.z
-    }
+/// `s` with hysteretic `elements` (their springs linear in `s`'s K) at rest, by RK4 in `substeps`
+/// steps a tick of `dt`, under the ground load.
+pub fn hysteretic_reference(
+    s: &Structure,
+    elements: Vec<Element>,
+    dt: f64,
+    substeps: usize,
+) -> HystereticSystem {
+    let f = DMatrix::from_column_slice(s.dofs(), 1, (-&s.load).as_slice());
+    HystereticSystem::new(
+        [&s.m, &s.c, &s.k, &f],
+        elements,
+        dt,
+        Method::StateSpace(Integrator::Rk4),
+        substeps,
+    )
 }
 
 /// The reference structure integrated alone under the ground motion: the ground truth for J4.
@@ -334,6 +289,8 @@ pub struct ReferenceSimulation {
     form: Form,
     dofs: usize,
     interface: usize,
+    /// Whether the first hysteretic element is the specimen's.
+    specimen_hysteretic: bool,
 }
 
 impl ReferenceSimulation {
@@ -344,6 +301,7 @@ impl ReferenceSimulation {
             form: Form::Exact(DiscreteDyn::new(&a, &b, dt, method)),
             dofs: s.dofs(),
             interface: 0,
+            specimen_hysteretic: false,
         }
     }
 
@@ -352,13 +310,14 @@ impl ReferenceSimulation {
     pub fn of_config(c: &Config) -> Self {
         let s = Structure::hybrid_truth(c);
         let i = c.structure.interface();
-        if let Some(h) = c.specimen.hysteretic() {
+        let elements = reference_elements(c, &s);
+        if !elements.is_empty() {
             // Validated: dense, RK4, force-based.
-            let law = BoucWen::new(c.specimen.stiffness_kn_per_mm, h);
             return ReferenceSimulation {
-                form: Form::Hysteretic(HystereticReference::new(&s, i, law, c.dt(), 1)),
+                form: Form::Hysteretic(hysteretic_reference(&s, elements, c.dt(), 1)),
                 dofs: s.dofs(),
                 interface: i,
+                specimen_hysteretic: c.specimen.hysteretic().is_some(),
             };
         }
         match c.structure.truncation_hz {
@@ -386,6 +345,7 @@ impl ReferenceSimulation {
                     form: Form::Truncated(model),
                     dofs: n,
                     interface: i,
+                    specimen_hysteretic: false,
                 }
             }
         }
@@ -395,7 +355,7 @@ impl ReferenceSimulation {
     pub fn state(&self) -> Option<&DVector<f64>> {
         match &self.form {
             Form::Exact(d) => Some(&d.x),
-            Form::Hysteretic(r) => Some(&r.x),
+            Form::Hysteretic(r) => Some(r.state()),
             Form::Truncated(_) => None,
         }
     }
@@ -410,7 +370,7 @@ impl ReferenceSimulation {
     pub fn interface_displacement(&self, ag: f64) -> f64 {
         match &self.form {
             Form::Exact(d) => d.x[self.interface],
-            Form::Hysteretic(r) => r.x[self.interface],
+            Form::Hysteretic(r) => r.state()[self.interface],
             Form::Truncated(m) => m.output(&[ag]),
         }
     }
@@ -418,7 +378,7 @@ impl ReferenceSimulation {
     /// The specimen story's restoring force now, kN, when it is hysteretic; NaN otherwise.
     pub fn restoring_force(&self) -> f64 {
         match &self.form {
-            Form::Hysteretic(r) => r.restoring_force(),
+            Form::Hysteretic(r) if self.specimen_hysteretic => r.force(0, 0.0),
             _ => f64::NAN,
         }
     }
@@ -427,7 +387,7 @@ impl ReferenceSimulation {
     pub fn displacement(&self, j: usize) -> f64 {
         match &self.form {
             Form::Exact(d) if j < self.dofs => d.x[j],
-            Form::Hysteretic(r) if j < self.dofs => r.x[j],
+            Form::Hysteretic(r) if j < self.dofs => r.state()[j],
             _ => f64::NAN,
         }
     }
@@ -437,7 +397,7 @@ impl ReferenceSimulation {
     pub fn step(&mut self, ag_mm_s2: f64) {
         match &mut self.form {
             Form::Exact(d) => d.step(&[ag_mm_s2]),
-            Form::Hysteretic(r) => r.step(ag_mm_s2),
+            Form::Hysteretic(r) => r.step(&[ag_mm_s2], 0.0, 0.0),
             Form::Truncated(m) => m.step(&[ag_mm_s2]),
         }
     }
@@ -564,6 +524,40 @@ mod tests {
         assert!(resid.amax() < 1e-9 * st.k.amax());
     }
 
+    /// The NRMS of every DOF of `coarse` (one RK4 step a tick) against `fine` (16) over the first
+    /// 10 s of the paper's record, the largest over the DOFs, and the largest |z| of element `j`.
+    fn against_16_substeps(c: &Config, j: usize) -> (f64, f64) {
+        let s = Structure::hybrid_truth(c);
+        let elements = reference_elements(c, &s);
+        let mut tick = hysteretic_reference(&s, elements.clone(), c.dt(), 1);
+        let mut fine = hysteretic_reference(&s, elements, c.dt(), 16);
+        let ag = crate::tick::virtual_test::ground_motion(c).unwrap();
+        let n = s.dofs();
+        let (mut err, mut sig, mut peak_z) = (vec![0.0; n], vec![0.0; n], 0.0f64);
+        for &a in ag.iter().take(4096 * 10) {
+            tick.step(&[a], 0.0, 0.0);
+            fine.step(&[a], 0.0, 0.0);
+            for d in 0..n {
+                err[d] += (tick.state()[d] - fine.state()[d]).powi(2);
+                sig[d] += fine.state()[d].powi(2);
+            }
+            peak_z = peak_z.max(fine.z(j).abs());
+        }
+        let worst = (0..n).map(|d| (err[d] / sig[d]).sqrt()).fold(0.0, f64::max);
+        (worst, peak_z)
+    }
+
+    fn story_2(alpha: f64) -> crate::config::StoryHysteresis {
+        crate::config::StoryHysteresis {
+            story: 2,
+            alpha,
+            a: 1.0,
+            beta_per_mm_n: 0.34722,
+            gamma_per_mm_n: 0.34722,
+            n: 2.0,
+        }
+    }
+
     #[test]
     fn the_hysteretic_reference_is_its_16_substep_integration_within_half_a_percent() {
         let mut c = crate::config::tests_support::paper();
@@ -574,27 +568,61 @@ mod tests {
             gamma_per_mm_n: 78.125,
             n: 2.0,
         });
-        let s = Structure::hybrid_truth(&c);
-        let law = BoucWen::new(10.79, c.specimen.hysteresis.as_ref().unwrap());
-        let mut tick = HystereticReference::new(&s, 0, law, c.dt(), 1);
-        let mut fine = HystereticReference::new(&s, 0, law, c.dt(), 16);
-        let ag = crate::tick::virtual_test::ground_motion(&c).unwrap();
-        let (mut err, mut sig, mut peak_z) = (0.0, 0.0, 0.0f64);
-        for &a in ag.iter().take(4096 * 10) {
-            tick.step(a);
-            fine.step(a);
-            err += (tick.state()[0] - fine.state()[0]).powi(2);
-            sig += fine.state()[0].powi(2);
-            peak_z = peak_z.max(fine.z().abs());
-        }
-        let nrms = (err / sig).sqrt();
+        c.validate().unwrap();
+        let (nrms, peak_z) = against_16_substeps(&c, 0);
+        eprintln!("specimen: NRMS {nrms:e} against 16 substeps, peak z {peak_z} mm");
         assert!(nrms < 0.005, "{nrms}");
         // The record yields the story: z reaches most of the way to D_y = 0.08 mm.
         assert!(peak_z > 0.05, "{peak_z}");
-        // The same through the config's reference.
+        // Story 2 hysteretic too (yield drift 1.2 mm), then story 2 alone.
+        c.structure.hysteresis = vec![story_2(0.1)];
+        c.validate().unwrap();
+        let (nrms, _) = against_16_substeps(&c, 0);
+        let (nrms2, peak_z2) = against_16_substeps(&c, 1);
+        assert!(nrms < 0.005 && nrms2 < 0.005, "{nrms} {nrms2}");
+        c.specimen.hysteresis = None;
+        c.validate().unwrap();
+        let (nrms, peak_z) = against_16_substeps(&c, 0);
+        eprintln!("story 2: NRMS {nrms:e} against 16 substeps, peak z {peak_z} mm ({peak_z2})");
+        assert!(nrms < 0.005, "{nrms}");
+        assert!(peak_z > 0.8, "story 2 yields: {peak_z}");
+        // Through the config's reference: the specimen's force is NaN when only a story yields.
         let mut r = ReferenceSimulation::of_config(&c);
-        r.step(ag[0]);
-        r.step(ag[1]);
-        assert!(r.restoring_force().is_finite());
+        r.step(1000.0);
+        assert!(r.restoring_force().is_nan() && r.displacement(1).abs() > 0.0);
+    }
+
+    #[test]
+    fn alpha_one_on_every_story_through_the_hysteretic_stepper_is_the_linear_reference() {
+        // The law's elements present but linear (α = 1: the deviation is 0 whatever z), stepped by
+        // the nonlinear RK4 against the precomputed linear RK4 step.
+        let c = crate::config::tests_support::paper();
+        let s = Structure::hybrid_truth(&c);
+        let elements = (1..=3)
+            .map(|story| Element {
+                below: if story == 1 {
+                    End::Ground
+                } else {
+                    End::Dof(story - 2)
+                },
+                above: End::Dof(story - 1),
+                law: BoucWen::new(1.0, &story_2(1.0).law()),
+            })
+            .collect();
+        let mut nonlinear = hysteretic_reference(&s, elements, c.dt(), 1);
+        let mut linear = ReferenceSimulation::new(&s, c.dt(), Integrator::Rk4);
+        let ag = crate::tick::virtual_test::ground_motion(&c).unwrap();
+        let (mut worst, mut scale) = (0.0f64, 0.0f64);
+        for &a in ag.iter().take(4096 * 10) {
+            nonlinear.step(&[a], 0.0, 0.0);
+            linear.step(a);
+            let want = linear.state().unwrap();
+            for (g, w) in nonlinear.state().iter().zip(want.iter()) {
+                worst = worst.max((g - w).abs());
+                scale = scale.max(w.abs());
+            }
+        }
+        assert!(worst <= 1e-12 * scale, "{worst:e} of {scale:e}");
+        assert!(nonlinear.z(1).abs() > 0.1, "z still follows the drift");
     }
 }

@@ -4,8 +4,9 @@
 pub mod coupling_lead;
 
 use crate::config::Config;
+use crate::hysteresis::{Element, End, HystereticSystem};
 use crate::numerics::dense::{DiscreteDyn, mat_mul};
-use crate::numerics::integrators::Method;
+use crate::numerics::integrators::{Method, state_matrix};
 use crate::structure::Structure;
 use crate::structure::modal::ModalModel;
 use nalgebra::{DMatrix, DVector};
@@ -85,6 +86,9 @@ enum Form {
     Exact(DiscreteDyn),
     /// The modes below the cut-off with a static correction, giving the rule's numerical part.
     Truncated(ModalModel),
+    /// Every state with the hysteretic stories' Bouc-Wen springs (docs/model.md §10a): RK4, CR or
+    /// KR-α, state as in the exact form.
+    Hysteretic(HystereticSystem),
 }
 
 /// A structure split at its interface DOF: the numerical DOFs' matrices, the coupling columns and
@@ -210,7 +214,44 @@ impl NumericalSubstructure {
             config.structure.truncation_hz,
         );
         ns.lead = crate::substructure::coupling_lead::CouplingLead::of_config(config);
+        let stories = crate::structure::story_laws(&config.structure, s);
+        if !stories.is_empty() {
+            // Validated: dense, not ZOH, force-based.
+            let method = config.substructure.method(config.test.integrator);
+            ns.form = Form::Hysteretic(ns.with_stories(&stories, config.dt(), method));
+        }
         ns
+    }
+
+    /// The numerical DOFs with Bouc-Wen springs on the stories `stories` (lower and upper DOFs of
+    /// the structure, 0-based, and the law), a story on the interface reading the measured x_e.
+    pub fn with_stories(
+        &self,
+        stories: &[(Option<usize>, usize, crate::hysteresis::BoucWen)],
+        dt: f64,
+        method: Method,
+    ) -> HystereticSystem {
+        let end = |j: Option<usize>| match j {
+            None => End::Ground,
+            Some(j) if j == self.interface => End::Interface,
+            Some(j) => End::Dof(self.dofs.iter().position(|&d| d == j).unwrap_or(0)),
+        };
+        let elements = stories
+            .iter()
+            .map(|&(below, above, law)| Element {
+                below: end(below),
+                above: end(Some(above)),
+                law,
+            })
+            .collect();
+        let forcing = Split::forcing_of(&self.load_n, &self.k_b, &self.c_b);
+        HystereticSystem::new(
+            [&self.m_n, &self.c_n, &self.k_n, &forcing],
+            elements,
+            dt,
+            method,
+            1,
+        )
     }
 
     /// Splits `s` at DOF `i` (0-based), the specimen providing M_ii, damping `ce` and stiffness
@@ -255,13 +296,7 @@ impl NumericalSubstructure {
                     .clone()
                     .try_inverse()
                     .expect("M is validated positive definite");
-                let mut a = DMatrix::<f64>::zeros(2 * nn, 2 * nn);
-                a.view_mut((0, nn), (nn, nn))
-                    .copy_from(&DMatrix::identity(nn, nn));
-                a.view_mut((nn, 0), (nn, nn))
-                    .copy_from(&mat_mul(&-&m_inv, &k_n));
-                a.view_mut((nn, nn), (nn, nn))
-                    .copy_from(&mat_mul(&-&m_inv, &c_n));
+                let a = state_matrix(&m_inv, &k_n, &c_n);
                 let mut b = DMatrix::<f64>::zeros(2 * nn, 3);
                 let as_col = |v: &DVector<f64>| DMatrix::from_column_slice(nn, 1, v.as_slice());
                 b.view_mut((nn, 0), (nn, 1))
@@ -296,7 +331,7 @@ impl NumericalSubstructure {
     /// Modes integrated: all 2(N-1) states' worth in the exact form, the kept ones when truncated.
     pub fn modes_integrated(&self) -> usize {
         match &self.form {
-            Form::Exact(_) => self.dofs.len(),
+            Form::Exact(_) | Form::Hysteretic(_) => self.dofs.len(),
             Form::Truncated(m) => m.kept(),
         }
     }
@@ -309,6 +344,7 @@ impl NumericalSubstructure {
         };
         match &self.form {
             Form::Exact(d) => d.x[a],
+            Form::Hysteretic(h) => h.state()[a],
             Form::Truncated(_) => f64::NAN,
         }
     }
@@ -320,16 +356,22 @@ impl NumericalSubstructure {
         use crate::numerics::block::LinearBlock;
         let r = &self.rule;
         let direct = DMatrix::from_row_slice(1, 3, &[-r.m1, -r.k_e, -r.c_e]);
+        let exact = |phi: DMatrix<f64>, gamma: DMatrix<f64>| {
+            let n = phi.nrows();
+            let nn = self.dofs.len();
+            let mut c = DMatrix::zeros(1, n);
+            for j in 0..nn {
+                c[(0, j)] = -r.k_n[j];
+                c[(0, nn + j)] = -r.c_n[j];
+            }
+            LinearBlock::new(phi, gamma, c, direct.clone())
+        };
         let block = match &self.form {
-            Form::Exact(d) => {
-                let n = d.x.len();
-                let nn = self.dofs.len();
-                let mut c = DMatrix::zeros(1, n);
-                for j in 0..nn {
-                    c[(0, j)] = -r.k_n[j];
-                    c[(0, nn + j)] = -r.c_n[j];
-                }
-                LinearBlock::new(d.phi.clone(), d.gamma.clone(), c, direct)
+            Form::Exact(d) => exact(d.phi.clone(), d.gamma.clone()),
+            // Linearised at rest (z = d: each story its linear spring, exact for A = 1).
+            Form::Hysteretic(h) => {
+                let (phi, gamma) = h.linear_step();
+                exact(phi, gamma)
             }
             Form::Truncated(m) => {
                 let b = m.linear();
@@ -347,6 +389,12 @@ impl NumericalSubstructure {
     #[inline]
     pub fn step(&mut self, ag: f64, x_e: f64, v_e: f64) -> Target {
         let u = [ag, x_e, v_e];
+        let two = |s: &[f64]| {
+            [
+                s.first().copied().unwrap_or(0.0),
+                s.get(1).copied().unwrap_or(0.0),
+            ]
+        };
         let (f, x_n, v_n) = match &mut self.form {
             Form::Exact(d) => {
                 // [x; ẋ] lead the state (KR-α's accelerations follow).
@@ -354,12 +402,6 @@ impl NumericalSubstructure {
                 let (x, rest) = d.x.as_slice().split_at(nn);
                 let v = &rest[..nn];
                 let f = self.rule.force(ag, x_e, v_e, x, v);
-                let two = |s: &[f64]| {
-                    [
-                        s.first().copied().unwrap_or(0.0),
-                        s.get(1).copied().unwrap_or(0.0),
-                    ]
-                };
                 let kin = (two(x), two(v));
                 d.step(&u);
                 (f, kin.0, kin.1)
@@ -369,6 +411,16 @@ impl NumericalSubstructure {
                 let f = -r.m1 * ag - r.c_e * v_e - r.k_e * x_e - m.output(&u);
                 m.step(&u);
                 (f, [0.0; 2], [0.0; 2])
+            }
+            Form::Hysteretic(h) => {
+                let nn = self.dofs.len();
+                let (x, rest) = h.state().as_slice().split_at(nn);
+                let v = &rest[..nn];
+                // The linear rule, then what the stories on the interface add beyond their springs.
+                let f = self.rule.force(ag, x_e, v_e, x, v) + h.interface_force(x_e);
+                let kin = (two(x), two(v));
+                h.step(&u, x_e, v_e);
+                (f, kin.0, kin.1)
             }
         };
         Target {
@@ -454,13 +506,7 @@ impl DisplacementSubstructure {
             .clone()
             .try_inverse()
             .unwrap_or_else(|| DMatrix::zeros(n, n));
-        let mut a = DMatrix::<f64>::zeros(2 * n, 2 * n);
-        a.view_mut((0, n), (n, n))
-            .copy_from(&DMatrix::identity(n, n));
-        a.view_mut((n, 0), (n, n))
-            .copy_from(&mat_mul(&-&mn_inv, &kn));
-        a.view_mut((n, n), (n, n))
-            .copy_from(&mat_mul(&-&mn_inv, &cn));
+        let a = state_matrix(&mn_inv, &kn, &cn);
         let mut b = DMatrix::<f64>::zeros(2 * n, 2);
         let load = DMatrix::from_column_slice(n, 1, s.load.as_slice());
         b.view_mut((n, 0), (n, 1))
@@ -898,6 +944,119 @@ mod tests {
                 (&got - &want).amax() < 1e-9 * want.amax(),
                 "{got} vs {want}"
             );
+        }
+    }
+
+    fn story_2(alpha: f64) -> crate::config::StoryHysteresis {
+        crate::config::StoryHysteresis {
+            story: 2,
+            alpha,
+            a: 1.0,
+            beta_per_mm_n: 0.34722,
+            gamma_per_mm_n: 0.34722,
+            n: 2.0,
+        }
+    }
+
+    /// The paper's case with story 2 hysteretic, stepped by `method`.
+    fn story_2_config(alpha: f64, method: Option<SubstructureIntegrator>) -> Config {
+        let mut c = crate::config::tests_support::paper();
+        c.structure.hysteresis = vec![story_2(alpha)];
+        c.substructure.integrator = method;
+        if method == Some(SubstructureIntegrator::KrAlpha) {
+            c.substructure.rho_infinity = Some(0.5);
+        }
+        c.validate().unwrap();
+        c
+    }
+
+    use crate::config::SubstructureIntegrator;
+    const METHODS: [Option<SubstructureIntegrator>; 3] = [
+        None,
+        Some(SubstructureIntegrator::Cr),
+        Some(SubstructureIntegrator::KrAlpha),
+    ];
+
+    #[test]
+    fn alpha_one_through_the_hysteretic_step_is_the_linear_substructure() {
+        for method in METHODS {
+            let c = story_2_config(1.0, method);
+            let mut linear = NumericalSubstructure::new(&c);
+            assert!(matches!(linear.form, Form::Exact(_)), "α = 1 is linear");
+            // The same stories forced through the nonlinear step (the deviation is 0 at α = 1).
+            let s = Structure::from_section(&c.structure);
+            let laws = (1..=3)
+                .map(|j: usize| {
+                    let law = crate::hysteresis::BoucWen::new(0.7, &story_2(1.0).law());
+                    (j.checked_sub(2), j - 1, law)
+                })
+                .collect::<Vec<_>>();
+            let mut forced = NumericalSubstructure::of_structure(&c, &s);
+            forced.form = Form::Hysteretic(forced.with_stories(
+                &laws,
+                c.dt(),
+                c.substructure.method(c.test.integrator),
+            ));
+            let h = c.dt();
+            let a = target_forces(&mut linear, h);
+            let b = target_forces(&mut forced, h);
+            let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let worst = a
+                .iter()
+                .zip(&b)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            assert!(worst <= 1e-12 * scale, "{method:?}: {worst:e} of {scale:e}");
+        }
+    }
+
+    /// The substructure driven at its interface by the hysteretic reference's own interface motion
+    /// follows the reference's floors: story 2's law is on the drift x2 − x_e, and its force
+    /// reaches the target force. A linear substructure driven the same way does not.
+    #[test]
+    fn driven_by_the_reference_the_hysteretic_substructure_follows_it() {
+        for method in METHODS {
+            let c = story_2_config(0.1, method);
+            let s = Structure::hybrid_truth(&c);
+            let mut reference = crate::structure::hysteretic_reference(
+                &s,
+                crate::structure::reference_elements(&c, &s),
+                c.dt(),
+                16,
+            );
+            let mut ns = NumericalSubstructure::new(&c);
+            assert!(matches!(ns.form, Form::Hysteretic(_)));
+            let mut linear = NumericalSubstructure::of_structure(
+                &story_2_config(1.0, method),
+                &Structure::from_section(&c.structure),
+            );
+            let ag = crate::tick::virtual_test::ground_motion(&c).unwrap();
+            let (mut e_h, mut e_l, mut sig, mut f_err, mut f_sig) = (0.0, 0.0, 0.0, 0.0, 0.0);
+            let mut peak_drift = 0.0f64;
+            let (me, ce, ke) = (98.3e-6, 365.3e-6, 10.79);
+            for &a in ag.iter().take(4096 * 10) {
+                let st = reference.state().clone();
+                let (x_e, v_e, x2) = (st[0], st[3], st[1]);
+                let t = ns.step(a, x_e, v_e);
+                let tl = linear.step(a, x_e, v_e);
+                e_h += (t.x_n[0] - x2).powi(2);
+                e_l += (tl.x_n[0] - x2).powi(2);
+                sig += x2 * x2;
+                peak_drift = peak_drift.max((x2 - x_e).abs());
+                reference.step(&[a], 0.0, 0.0);
+                // What the specimen's row needed over the tick: m1 ẍ1 + ce ẋ1 + ke x1 at its start.
+                let acc = (reference.state()[3] - v_e) * 4096.0;
+                let need = me * acc + ce * v_e + ke * x_e;
+                f_err += (t.f_t - need).powi(2);
+                f_sig += need * need;
+            }
+            let (h, l) = ((e_h / sig).sqrt(), (e_l / sig).sqrt());
+            let f = (f_err / f_sig).sqrt();
+            eprintln!(
+                "{method:?}: x2 NRMS {h:.2e} (linear {l:.2e}), f_t {f:.2e}, peak drift {peak_drift}"
+            );
+            assert!(peak_drift > 1.2, "story 2 yields: {peak_drift}");
+            assert!(h < 0.01 && h < 0.01 * l, "{method:?}: {h} against linear {l}");
+            assert!(f < 0.02, "{method:?}: f_t NRMS {f}");
         }
     }
 }

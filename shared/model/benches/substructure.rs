@@ -10,14 +10,40 @@
 //! `substructure_integrators`: configs/shear200.toml (199 numerical modes, all kept, Rayleigh
 //! damping: independent blocks) with `[substructure] integrator` switched: RK4, ZOH and CR step
 //! 2×2 blocks, KR-α 3×3 (docs/model.md §2a).
+//!
+//! `substructure_hysteretic`: configs/shear200.toml dense (no truncation) with every numerical
+//! story (2 to 200) Bouc-Wen, stepped by RK4, CR and KR-α (docs/model.md §10a). Beside criterion's
+//! mean, each tick of 20 s of a yielding stand-in motion is timed alone and its p50, p99, p99.9 and
+//! maximum printed, with the heap allocations counted over those ticks (there must be none).
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
-use rths_model::config::{Config, Integrator, SubstructureIntegrator};
+use rths_model::config::{Config, Integrator, StoryHysteresis, SubstructureIntegrator};
 use rths_model::numerics::dense::DiscreteDyn;
 use rths_model::structure::{Structure, shear_stiffness, tapered_shear_building};
 use rths_model::substructure::NumericalSubstructure;
 use std::hint::black_box;
+
+/// Counts allocations, to show the hysteretic tick makes none.
+struct Counting;
+
+static ALLOCATIONS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+// SAFETY: forwards every call to the system allocator unchanged; the counter has no effect on memory.
+unsafe impl std::alloc::GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        // SAFETY: the caller's contract for `alloc`, passed on unchanged.
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        // SAFETY: the caller's contract for `dealloc`, passed on unchanged.
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
 
 const SIZES: [usize; 7] = [3, 20, 100, 200, 500, 1000, 2000];
 /// The truncated form keeps the numerical modes below this.
@@ -150,10 +176,84 @@ fn integrators(cr: &mut Criterion) {
     g.finish();
 }
 
+fn hysteretic(cr: &mut Criterion) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/shear200.toml");
+    let mut base = Config::load(std::path::Path::new(path)).expect("the shipped shear200 config");
+    base.structure.truncation_hz = None;
+    // Every story above the interface's (story 1, the specimen), yielding at 0.2 mm of drift.
+    base.structure.hysteresis = (2..=200)
+        .map(|story| StoryHysteresis {
+            story,
+            alpha: 0.1,
+            a: 1.0,
+            beta_per_mm_n: 12.5,
+            gamma_per_mm_n: 12.5,
+            n: 2.0,
+        })
+        .collect();
+    // A stand-in motion that yields the stories: 20 s of a 0.5 Hz ground and interface swing.
+    let ticks = 20 * 4096;
+    let u: Vec<[f64; 3]> = (0..ticks)
+        .map(|k| {
+            let t = k as f64 / 4096.0;
+            let w = 2.0 * std::f64::consts::PI * 0.5;
+            [
+                3000.0 * (w * t).sin(),
+                0.5 * (w * t).sin(),
+                0.5 * w * (w * t).cos(),
+            ]
+        })
+        .collect();
+    let mut g = cr.benchmark_group("substructure_hysteretic");
+    for (name, integrator, rho) in [
+        ("rk4", SubstructureIntegrator::Rk4, None),
+        ("cr", SubstructureIntegrator::Cr, None),
+        ("kr-alpha", SubstructureIntegrator::KrAlpha, Some(0.5)),
+    ] {
+        let mut c = base.clone();
+        c.substructure.integrator = Some(integrator);
+        c.substructure.rho_infinity = rho;
+        c.validate().expect("a valid hysteretic shear200");
+        let mut ns = NumericalSubstructure::new(&c);
+        let mut times = vec![0.0f64; ticks];
+        let before = ALLOCATIONS.load(std::sync::atomic::Ordering::Relaxed);
+        let mut peak = 0.0f64;
+        for (k, [a, x, v]) in u.iter().enumerate() {
+            let t0 = std::time::Instant::now();
+            let target = ns.step(black_box(*a), *x, *v);
+            times[k] = t0.elapsed().as_secs_f64() * 1e6;
+            peak = peak.max((target.x_n[1] - target.x_n[0]).abs());
+        }
+        let allocations = ALLOCATIONS.load(std::sync::atomic::Ordering::Relaxed) - before;
+        times.sort_by(f64::total_cmp);
+        let at = |q: f64| times[((q * ticks as f64) as usize).min(ticks - 1)];
+        println!(
+            "substructure_hysteretic/shear200_dense/{name}: {ticks} ticks, p50 {:.1} µs, p99 {:.1} µs, \
+             p99.9 {:.1} µs, max {:.1} µs (budget {:.1} µs at 4096 Hz); {allocations} allocations; \
+             peak story-3 drift {peak:.2} mm",
+            at(0.5),
+            at(0.99),
+            at(0.999),
+            times[ticks - 1],
+            1e6 / 4096.0
+        );
+        assert_eq!(allocations, 0, "{name}: the hysteretic tick allocated");
+        let mut k = 0usize;
+        g.bench_function(BenchmarkId::new("shear200_dense", name), |b| {
+            b.iter(|| {
+                let [a, x, v] = u[k % u.len()];
+                k += 1;
+                black_box(ns.step(black_box(a), x, v))
+            })
+        });
+    }
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     // Numbers on the terminal; criterion's HTML plots fail on machines without its fonts.
     config = Criterion::default().without_plots().sample_size(30);
-    targets = step, integrators
+    targets = step, integrators, hysteretic
 }
 criterion_main!(benches);

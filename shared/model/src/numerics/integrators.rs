@@ -67,10 +67,8 @@ pub fn state_matrix(m_inv: &DMatrix<f64>, k: &DMatrix<f64>, c: &DMatrix<f64>) ->
     let mut a = DMatrix::<f64>::zeros(2 * n, 2 * n);
     a.view_mut((0, n), (n, n))
         .copy_from(&DMatrix::identity(n, n));
-    a.view_mut((n, 0), (n, n))
-        .copy_from(&mat_mul(&-m_inv, k));
-    a.view_mut((n, n), (n, n))
-        .copy_from(&mat_mul(&-m_inv, c));
+    a.view_mut((n, 0), (n, n)).copy_from(&mat_mul(&-m_inv, k));
+    a.view_mut((n, n), (n, n)).copy_from(&mat_mul(&-m_inv, c));
     a
 }
 

@@ -230,7 +230,10 @@ enum Form {
 /// The Bouc-Wen laws of a section's hysteretic stories on the structure `s` (its K, perturbed or
 /// not): each story's stiffness k_j read off K (−K[j−1, j−2]; story 1: K[0,0] + K[0,1]), with
 /// the story's lower and upper DOFs (0-based; none below story 1: the ground).
-pub fn story_laws(section: &StructureSection, s: &Structure) -> Vec<(Option<usize>, usize, BoucWen)> {
+pub fn story_laws(
+    section: &StructureSection,
+    s: &Structure,
+) -> Vec<(Option<usize>, usize, BoucWen)> {
     let n = s.dofs();
     section
         .hysteretic_stories()

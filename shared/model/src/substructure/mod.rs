@@ -1055,7 +1055,10 @@ mod tests {
                 "{method:?}: x2 NRMS {h:.2e} (linear {l:.2e}), f_t {f:.2e}, peak drift {peak_drift}"
             );
             assert!(peak_drift > 1.2, "story 2 yields: {peak_drift}");
-            assert!(h < 0.01 && h < 0.01 * l, "{method:?}: {h} against linear {l}");
+            assert!(
+                h < 0.01 && h < 0.01 * l,
+                "{method:?}: {h} against linear {l}"
+            );
             assert!(f < 0.02, "{method:?}: f_t NRMS {f}");
         }
     }

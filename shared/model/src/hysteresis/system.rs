@@ -123,8 +123,8 @@ struct Explicit {
 
 #[derive(Debug, Clone)]
 enum Stepper {
-    Rk4(Rk4),
-    Explicit(Explicit),
+    Rk4(Box<Rk4>),
+    Explicit(Box<Explicit>),
 }
 
 /// The system and its elements' hysteretic displacements z, at rest to start.
@@ -163,7 +163,7 @@ impl HystereticSystem {
                 };
                 let (b, g) = (lift(f), lift(&e));
                 let zeros = |len: usize| vec![0.0; len];
-                Stepper::Rk4(Rk4 {
+                Stepper::Rk4(Box::new(Rk4 {
                     a: Sparse::from_dense(&a),
                     b: Sparse::from_dense(&b),
                     g: Sparse::from_dense(&g),
@@ -177,7 +177,7 @@ impl HystereticSystem {
                     trial: zeros(2 * n),
                     trial_z: zeros(ne),
                     e: zeros(ne),
-                })
+                }))
             }
             Method::Cr | Method::KrAlpha { .. } => {
                 let nu = f.ncols();
@@ -197,7 +197,7 @@ impl HystereticSystem {
                     full.phi.clone(),
                     full.gamma.columns(0, nu).into_owned(),
                 );
-                Stepper::Explicit(Explicit {
+                Stepper::Explicit(Box::new(Explicit {
                     step,
                     gamma_e,
                     row0,
@@ -206,7 +206,7 @@ impl HystereticSystem {
                     e_in: vec![0.0; ne],
                     add: vec![0.0; rows],
                     d: vec![0.0; ne],
-                })
+                }))
             }
         };
         HystereticSystem {

@@ -224,7 +224,7 @@ enum Form {
     Truncated(ModalModel),
     /// Every state with the Bouc-Wen springs (the specimen's, the stories'), by RK4
     /// (docs/model.md §10, §10a).
-    Hysteretic(HystereticSystem),
+    Hysteretic(Box<HystereticSystem>),
 }
 
 /// The Bouc-Wen laws of a section's hysteretic stories on the structure `s` (its K, perturbed or
@@ -317,7 +317,7 @@ impl ReferenceSimulation {
         if !elements.is_empty() {
             // Validated: dense, RK4, force-based.
             return ReferenceSimulation {
-                form: Form::Hysteretic(hysteretic_reference(&s, elements, c.dt(), 1)),
+                form: Form::Hysteretic(Box::new(hysteretic_reference(&s, elements, c.dt(), 1))),
                 dofs: s.dofs(),
                 interface: i,
                 specimen_hysteretic: c.specimen.hysteretic().is_some(),

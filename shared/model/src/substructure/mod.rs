@@ -88,7 +88,7 @@ enum Form {
     Truncated(ModalModel),
     /// Every state with the hysteretic stories' Bouc-Wen springs (docs/model.md §10a): RK4, CR or
     /// KR-α, state as in the exact form.
-    Hysteretic(HystereticSystem),
+    Hysteretic(Box<HystereticSystem>),
 }
 
 /// A structure split at its interface DOF: the numerical DOFs' matrices, the coupling columns and
@@ -218,7 +218,7 @@ impl NumericalSubstructure {
         if !stories.is_empty() {
             // Validated: dense, not ZOH, force-based.
             let method = config.substructure.method(config.test.integrator);
-            ns.form = Form::Hysteretic(ns.with_stories(&stories, config.dt(), method));
+            ns.form = Form::Hysteretic(Box::new(ns.with_stories(&stories, config.dt(), method)));
         }
         ns
     }
@@ -992,11 +992,11 @@ mod tests {
                 })
                 .collect::<Vec<_>>();
             let mut forced = NumericalSubstructure::of_structure(&c, &s);
-            forced.form = Form::Hysteretic(forced.with_stories(
+            forced.form = Form::Hysteretic(Box::new(forced.with_stories(
                 &laws,
                 c.dt(),
                 c.substructure.method(c.test.integrator),
-            ));
+            )));
             let h = c.dt();
             let a = target_forces(&mut linear, h);
             let b = target_forces(&mut forced, h);

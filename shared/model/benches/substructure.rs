@@ -11,7 +11,8 @@
 //! damping: independent blocks) with `[substructure] integrator` switched: RK4, ZOH and CR step
 //! 2×2 blocks, KR-α 3×3 (docs/model.md §2a).
 //!
-//! `substructure_hysteretic`: configs/shear200.toml dense (no truncation) with every numerical
+//! `substructure_hysteretic`: configs/shear200.toml's building from its story arrays
+//! (`paper_story_shear_building(200)`), dense (no truncation), with every numerical
 //! story (2 to 200) Bouc-Wen, stepped by RK4, CR and KR-α (docs/model.md §10a). Beside criterion's
 //! mean, each tick of 20 s of a yielding stand-in motion is timed alone and its p50, p99, p99.9 and
 //! maximum printed, with the heap allocations counted over those ticks (there must be none).
@@ -20,7 +21,9 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
 use rths_model::config::{Config, Integrator, StoryHysteresis, SubstructureIntegrator};
 use rths_model::numerics::dense::DiscreteDyn;
-use rths_model::structure::{Structure, shear_stiffness, tapered_shear_building};
+use rths_model::structure::{
+    Structure, paper_story_shear_building, shear_stiffness, tapered_shear_building,
+};
 use rths_model::substructure::NumericalSubstructure;
 use std::hint::black_box;
 
@@ -179,7 +182,18 @@ fn integrators(cr: &mut Criterion) {
 fn hysteretic(cr: &mut Criterion) {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/shear200.toml");
     let mut base = Config::load(std::path::Path::new(path)).expect("the shipped shear200 config");
-    base.structure.truncation_hz = None;
+    // Its matrix files hold no stories: the same building from its story arrays (the paper's
+    // stories above the wall), dense.
+    let (mass, stiffness) = paper_story_shear_building(200);
+    let st = &mut base.structure;
+    st.mass_matrix_kn_s2_per_mm = None;
+    st.stiffness_matrix_kn_per_mm = None;
+    st.matrices = None;
+    st.mass_kn_s2_per_mm = mass;
+    st.stiffness_kn_per_mm = stiffness;
+    st.truncation_hz = None;
+    // The reference carries the law too: RK4 (shear200 steps its linear blocks by ZOH).
+    base.test.integrator = Integrator::Rk4;
     // Every story above the interface's (story 1, the specimen), yielding at 0.2 mm of drift.
     base.structure.hysteresis = (2..=200)
         .map(|story| StoryHysteresis {

@@ -118,6 +118,30 @@ fn bad_records() {
 }
 
 #[test]
+fn a_missing_record_names_its_key_and_what_its_path_is_relative_to() {
+    let dir = tempfile::tempdir().unwrap();
+    // A config copied elsewhere keeps its relative record path: it now points beside the copy.
+    let cfg = config_with(dir.path(), |c| {
+        c.ground_motion.record = "data/elcentro_1940_ns.csv".into();
+    });
+    for command in ["simulate", "check-model", "predict"] {
+        let o = rths(&[command, "--config", &cfg]);
+        let e = stderr(&o);
+        if command != "simulate" && o.status.success() {
+            continue; // a command that needs no record need not read it
+        }
+        assert_eq!(o.status.code(), Some(2), "{command}: {e}");
+        let beside = dir.path().join("data/elcentro_1940_ns.csv");
+        assert!(
+            e.contains(beside.to_str().unwrap())
+                && e.contains("`ground_motion.record`")
+                && e.contains("relative to the config file's directory"),
+            "{command}: {e}"
+        );
+    }
+}
+
+#[test]
 fn bad_arguments() {
     assert!(rejected(&["simulate", "--compensator", "pid"]).contains("pid"));
     assert!(rejected(&["simulate", "--scale=-1"]).contains("ground_motion.pga_fraction"));

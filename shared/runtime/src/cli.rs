@@ -63,6 +63,28 @@ pub struct RealtimeArgs {
     /// What the rig does on a late command (default: the config's).
     #[arg(long, value_parser = choice::<Overrun>())]
     pub overrun: Option<Overrun>,
+    /// The CPU to pin all three daemons to, or `none` for no pinning (default: the config's
+    /// `[realtime] cpu`). scripts/run.sh holds each pinned CPU for its test: a second test on a CPU
+    /// a running test holds is refused.
+    #[arg(long, value_name = "N|none")]
+    pub cpu: Option<CpuPin>,
+}
+
+/// A CPU to pin to (`--cpu N`), or none (`--cpu none`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CpuPin(pub Option<usize>);
+
+impl FromStr for CpuPin {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s == "none" {
+            return Ok(CpuPin(None));
+        }
+        s.parse().map(|n| CpuPin(Some(n))).map_err(|_| {
+            format!("`{s}` is not a CPU: give its number (0, 1, …), or `none` for no pinning")
+        })
+    }
 }
 
 impl ConfigArgs {
@@ -120,5 +142,21 @@ impl RealtimeArgs {
         if let Some(o) = self.overrun {
             c.realtime.overrun = o;
         }
+        if let Some(CpuPin(cpu)) = self.cpu {
+            c.realtime.cpu = cpu;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn a_cpu_is_a_number_or_none() {
+        assert_eq!("1".parse::<CpuPin>(), Ok(CpuPin(Some(1))));
+        assert_eq!("none".parse::<CpuPin>(), Ok(CpuPin(None)));
+        assert!("-1".parse::<CpuPin>().unwrap_err().contains("`-1` is not a CPU"));
     }
 }

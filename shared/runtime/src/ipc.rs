@@ -515,13 +515,13 @@ pub fn check_shm_files(prefix: &str) -> Result<(), String> {
 }
 
 /// Removes this user's leftovers of the bench `prefix` in [`SHM_DIR`] that no dead-node clean-up
-/// removes: the node counter (`…global_mgmt`) and files this user cannot open. Only for a prefix
-/// no daemon runs on. Returns how many were removed.
-pub fn remove_shm_leftovers(prefix: &str) -> usize {
+/// removes: the node counter (`…global_mgmt`, which iceoryx2 leaves behind after every run, clean
+/// or not) and files this user cannot open. Only for a prefix no daemon runs on.
+pub fn remove_shm_leftovers(prefix: &str) -> Leftovers {
     use std::os::unix::fs::MetadataExt;
     // SAFETY: geteuid has no preconditions and cannot fail.
     let me = unsafe { libc::geteuid() };
-    let mut removed = 0;
+    let mut removed = Leftovers::default();
     for path in shm_files(prefix) {
         let mine = std::fs::symlink_metadata(&path).is_ok_and(|m| m.uid() == me);
         let name = path
@@ -533,14 +533,25 @@ pub fn remove_shm_leftovers(prefix: &str) -> usize {
             .write(true)
             .open(&path)
             .is_err();
-        if mine
-            && (name.ends_with(".global_mgmt") || unusable)
-            && std::fs::remove_file(&path).is_ok()
-        {
-            removed += 1;
+        let counter = name.ends_with(".global_mgmt");
+        if mine && (counter || unusable) && std::fs::remove_file(&path).is_ok() {
+            if counter && !unusable {
+                removed.node_counters += 1;
+            } else {
+                removed.unusable += 1;
+            }
         }
     }
     removed
+}
+
+/// What [`remove_shm_leftovers`] removed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Leftovers {
+    /// Node counters (`…global_mgmt`): every run leaves one, so removing it is routine.
+    pub node_counters: usize,
+    /// Files this user could not open: what a run that died, or a foreign process, left.
+    pub unusable: usize,
 }
 
 /// One daemon's iceoryx2 node (signals are the daemon's own business).

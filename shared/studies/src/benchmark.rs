@@ -202,7 +202,7 @@ pub fn run_one(
         j1_ms: f64::NAN,
         j2_pct: f64::NAN,
         j3_pct: f64::NAN,
-        j4_pct: f64::NAN,
+        j4_floor1_nrms_pct: f64::NAN,
         j5_pct: f64::NAN,
         j6_pct: f64::NAN,
         j7_pct: f64::NAN,

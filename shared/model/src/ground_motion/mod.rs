@@ -351,16 +351,22 @@ fn too_large(path: &Path, bytes: u64) -> InputError {
     }
 }
 
+/// Where a record path comes from, for the error of one that cannot be opened: the path in the error
+/// is already absolute, resolved against the config file's directory.
+const RECORD_KEY: &str = "the record is the config's `ground_motion.record`, a path relative to the \
+config file's directory (not to the working directory; `--record` takes one relative to the working \
+directory)";
+
 /// The refusal of a record file as an input error naming it.
 fn refused(path: &Path, r: input_file::Refused) -> InputError {
     match r {
         input_file::Refused::Io(message) => InputError::Io {
             path: path.to_path_buf(),
-            message,
+            message: format!("{message}; {RECORD_KEY}"),
         },
         input_file::Refused::NotRegular => InputError::Io {
             path: path.to_path_buf(),
-            message: "is not a regular file".into(),
+            message: format!("is not a regular file; {RECORD_KEY}"),
         },
         input_file::Refused::TooLarge(bytes) => too_large(path, bytes),
     }

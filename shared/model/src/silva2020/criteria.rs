@@ -5,7 +5,8 @@
 //! - J1: the lag 0…49 samples maximising `corr(x[k+lag], x_t[k])` (Pearson, over the overlapping
 //!   samples), in ms.
 //! - J2 = 100·std(x − x_t)/std(x_t), J3 = 100·max|x − x_t|/max|x_t|.
-//! - J4, J5: the same of x against the reference structure's floor 1.
+//! - J4, J5: the same of x against the reference structure's floor 1 (J4 is `j4_floor1_nrms_pct`
+//!   in a summary's `benchmark`, apart from the project's own `j4_pct`).
 //! - J6, J7: NRMS (the J2 form) of the hybrid's floors 2 and 3 against the reference's.
 //! - J8, J9: peak errors (the J3 form) of floors 2 and 3 against the reference's.
 
@@ -37,9 +38,15 @@ pub struct Criteria {
     /// Peak tracking error, %.
     #[serde(deserialize_with = "crate::evaluation::f64_or_nan")]
     pub j3_pct: f64,
-    /// NRMS error of floor 1 against the reference, %.
-    #[serde(deserialize_with = "crate::evaluation::f64_or_nan")]
-    pub j4_pct: f64,
+    /// NRMS error of floor 1 against the reference, %: the benchmark's J4, 100·std(x − x1)/std(x1),
+    /// named apart from the summary's top-level `j4_pct` (the project's J4, an RMS error without the
+    /// means removed, of x_e against the reference structure). Summaries written before the rename
+    /// called it `j4_pct`.
+    #[serde(
+        alias = "j4_pct",
+        deserialize_with = "crate::evaluation::f64_or_nan"
+    )]
+    pub j4_floor1_nrms_pct: f64,
     /// Peak error of floor 1 against the reference, %.
     #[serde(deserialize_with = "crate::evaluation::f64_or_nan")]
     pub j5_pct: f64,
@@ -218,7 +225,7 @@ impl Criteria {
             self.j1_ms,
             self.j2_pct,
             self.j3_pct,
-            self.j4_pct,
+            self.j4_floor1_nrms_pct,
             self.j5_pct,
             self.j6_pct,
             self.j7_pct,
@@ -274,7 +281,7 @@ impl CriteriaAccumulator {
             j1_ms: 1000.0 * self.delay.best_lag() as f64 / self.fs_hz,
             j2_pct: self.tracking.nrms_pct(),
             j3_pct: self.tracking.peak_pct(),
-            j4_pct: f1.nrms_pct(),
+            j4_floor1_nrms_pct: f1.nrms_pct(),
             j5_pct: f1.peak_pct(),
             j6_pct: f2.nrms_pct(),
             j7_pct: f3.nrms_pct(),
@@ -406,7 +413,7 @@ mod tests {
         let close = |got: f64, want: f64| (got - want).abs() < 1e-9;
         assert!(close(c.j2_pct, 10.0), "J2 {}", c.j2_pct);
         assert!(close(c.j3_pct, 25.0), "J3 {}", c.j3_pct);
-        assert!(close(c.j4_pct, 12.0), "J4 {}", c.j4_pct);
+        assert!(close(c.j4_floor1_nrms_pct, 12.0), "J4 {}", c.j4_floor1_nrms_pct);
         assert!(close(c.j5_pct, 24.0), "J5 {}", c.j5_pct);
         assert!(close(c.j6_pct, 5.0), "J6 {}", c.j6_pct);
         assert!(close(c.j7_pct, 20.0), "J7 {}", c.j7_pct);

@@ -35,9 +35,14 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         eprintln!("removed the resources of {n} dead daemon(s)");
     }
     // Nothing runs on the prefix: this user's leftovers go; another user's are named, with the fix.
+    // The node counter every run leaves, a clean one too, goes silently: a warning is for a run
+    // that died (its dead daemons, above) or for a file nobody can use.
     let removed = rths_runtime::ipc::remove_shm_leftovers(prefix);
-    if removed > 0 {
-        eprintln!("removed {removed} leftover shared-memory file(s) of the prefix {prefix}");
+    if removed.unusable > 0 {
+        eprintln!(
+            "removed {} unusable leftover shared-memory file(s) of the prefix {prefix}",
+            removed.unusable
+        );
     }
     rths_runtime::ipc::check_shm_files(prefix).map_err(ToolError::Usage)?;
     Ok(())

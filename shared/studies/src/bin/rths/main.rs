@@ -26,6 +26,7 @@ mod identify;
 mod monitor;
 mod montecarlo;
 mod neighbourhood;
+mod pinned_cpu;
 mod plot;
 mod predict;
 mod progress;
@@ -98,6 +99,9 @@ enum Action {
     Recover(recover::Args),
     /// Serve a rig over UDP (the stand-in for an external real-time target, docs/hil.md).
     RigServer(rig_server::Args),
+    /// Print the CPU a test of the config pins its daemons to (nothing when none): the CPU
+    /// scripts/run.sh holds for the test.
+    PinnedCpu(pinned_cpu::Args),
     /// Serve a live scope of the running test (or of RUN_DIR) in the browser, on 127.0.0.1.
     Scope(scope::Args),
 }
@@ -136,6 +140,7 @@ fn main() -> ExitCode {
         Action::Recover(a) => recover::run(a),
         Action::Scope(a) => scope::run(a),
         Action::RigServer(a) => rig_server::run(a),
+        Action::PinnedCpu(a) => pinned_cpu::run(a),
     };
     rths_studies::stdout::flush();
     match outcome {

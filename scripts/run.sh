@@ -285,7 +285,7 @@ if [ -n "$first_failed" ]; then
   for role in "${never_came[@]}"; do
     last="$(grep -v '^[[:space:]]*$' "$out/$role.log" | tail -n 1)"
     if [ -n "${alive_at_failure[$role]:-}" ]; then
-      echo "run.sh: $role was not dead but still preparing (its process was alive, not yet on the ring) when $first_failed stopped waiting for it after [realtime] start_timeout_s; it last logged: ${last:-nothing yet}. A large model takes longer to prepare: raise start_timeout_s in the config" >&2
+      echo "run.sh: $role was not dead but still preparing (its process was alive, not yet on the ring) when plant-sim (the clock) stopped waiting for it after [realtime] start_timeout_s; it last logged: ${last:-nothing yet}. A large model takes longer to prepare: raise start_timeout_s in the config" >&2
     else
       echo "run.sh: $role is not running: it ended at start-up (exit ${codes[$role]:-unknown}); the last lines of $out/$role.log:" >&2
       grep -v '^[[:space:]]*$' "$out/$role.log" | tail -n 5 | sed 's/^/  /' >&2

@@ -58,7 +58,7 @@ pub enum ToolError {
     /// The hybrid loop is predicted unstable before arming, and the run was not forced.
     #[error(
         "{config}: the hybrid loop is predicted unstable before arming, so the test was not run.\n  {line}\n  \
-         Change the structure, the integrator or the compensator (README: your own structure), or pass \
+         Change the structure, the integrator or the compensator (docs/measurements.md: your own structure), or pass \
          --allow-unstable to run it anyway."
     )]
     Unstable {

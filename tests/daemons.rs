@@ -5,8 +5,7 @@
 mod common;
 use common::{
     bin_dir, config, json, logs, root, rths, run_sh, run_sh_command, send_signal, stderr,
-    wait_within,
-    wait_for_ticks, write_config,
+    wait_for_ticks, wait_within, write_config,
 };
 use rths_model::config::{Config, FaultStage, RigKind};
 use std::process::Command;
@@ -151,7 +150,10 @@ fn a_displacement_based_test_through_three_processes_reproduces_the_offline_samp
         assert!(s.status.success(), "{}", stderr(&s));
         let (rt, off) = same_samples(&out, &offline, 28_000 * 13, kind);
         // J1-J9 in both summaries, the same; the target moved (El Centro starts at 5 s).
-        assert!(rt["benchmark"]["j4_floor1_nrms_pct"].as_f64().unwrap() > 0.0, "{rt}");
+        assert!(
+            rt["benchmark"]["j4_floor1_nrms_pct"].as_f64().unwrap() > 0.0,
+            "{rt}"
+        );
         assert_eq!(rt["benchmark"], off["benchmark"], "{kind}");
         // run.sh's console gives J1-J9 too.
         let console = String::from_utf8_lossy(&o.stdout);
@@ -801,7 +803,10 @@ fn a_run_right_after_a_crash_needs_no_clean_up() {
     );
     // What the dead daemons left was cleaned, and said so; after that clean run, nothing is.
     let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(err.contains("dead daemon"), "a run that died is told: {err}");
+    assert!(
+        err.contains("dead daemon"),
+        "a run that died is told: {err}"
+    );
     let third = dir.path().join("third");
     let o = run_sh(
         &[
@@ -835,10 +840,22 @@ fn a_second_test_on_a_cpu_a_running_test_holds_is_refused() {
         c.faults.stall_at_tick = Some(12_500);
         c.faults.stall_s = 8.0;
     });
-    assert_eq!(Config::load(std::path::Path::new(&cfg)).unwrap().realtime.cpu, Some(0));
+    assert_eq!(
+        Config::load(std::path::Path::new(&cfg))
+            .unwrap()
+            .realtime
+            .cpu,
+        Some(0)
+    );
     let first_out = dir.path().join("first");
     let mut first = run_sh_command(
-        &[&cfg, "--pacing", "free", "--out", first_out.to_str().unwrap()],
+        &[
+            &cfg,
+            "--pacing",
+            "free",
+            "--out",
+            first_out.to_str().unwrap(),
+        ],
         "cpu_first_",
     )
     .stdout(std::process::Stdio::null())
@@ -851,18 +868,29 @@ fn a_second_test_on_a_cpu_a_running_test_holds_is_refused() {
     // that holds the CPU and the way on.
     let second_out = dir.path().join("second");
     let o = run_sh(
-        &[&cfg, "--duration", "0.5", "--out", second_out.to_str().unwrap()],
+        &[
+            &cfg,
+            "--duration",
+            "0.5",
+            "--out",
+            second_out.to_str().unwrap(),
+        ],
         "cpu_second_",
     );
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
-        err.contains(&format!("CPU 0 is held by the test in {}", first_out.display()))
-            && err.contains("ipc prefix cpu_first_")
+        err.contains(&format!(
+            "CPU 0 is held by the test in {}",
+            first_out.display()
+        )) && err.contains("ipc prefix cpu_first_")
             && err.contains("--cpu"),
         "{err}"
     );
-    assert!(!second_out.join("samples.csv").exists(), "nothing of it ran");
+    assert!(
+        !second_out.join("samples.csv").exists(),
+        "nothing of it ran"
+    );
     assert!(
         first.try_wait().unwrap().is_none(),
         "the first test was still running when the second was refused"
@@ -930,19 +958,27 @@ fn run_sh_tells_a_daemon_still_preparing_from_a_dead_one() {
          sleep 20 </dev/null >/dev/null 2>&1 8>&- 9>&- &\nwait $!\nexec REAL \"$@\"\n",
     );
     let out = dir.path().join("slow");
-    let o = run_sh_command(&[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()], "prep_")
-        .env("RTHS_BIN_DIR", &preparing)
-        .output()
-        .unwrap();
+    let o = run_sh_command(
+        &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
+        "prep_",
+    )
+    .env("RTHS_BIN_DIR", &preparing)
+    .output()
+    .unwrap();
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(4), "{err}\n{}", logs(&out));
     assert!(
         err.contains("numerical-substructure was not dead but still preparing")
-            && err.contains("it last logged: numerical-substructure: building the model: 40 % of the modes")
+            && err.contains(
+                "it last logged: numerical-substructure: building the model: 40 % of the modes"
+            )
             && err.contains("start_timeout_s"),
         "{err}"
     );
-    assert!(!err.contains("numerical-substructure is not running: it ended"), "{err}");
+    assert!(
+        !err.contains("numerical-substructure is not running: it ended"),
+        "{err}"
+    );
 
     // Dead: it ended before joining the ring; its last lines are shown.
     let dead = bin_dir_with_substructure(
@@ -950,10 +986,13 @@ fn run_sh_tells_a_daemon_still_preparing_from_a_dead_one() {
         "echo 'numerical-substructure: read the model, leaving'\nexit 0\n",
     );
     let out = dir.path().join("dead-run");
-    let o = run_sh_command(&[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()], "prep_")
-        .env("RTHS_BIN_DIR", &dead)
-        .output()
-        .unwrap();
+    let o = run_sh_command(
+        &[&cfg, "--pacing", "free", "--out", out.to_str().unwrap()],
+        "prep_",
+    )
+    .env("RTHS_BIN_DIR", &dead)
+    .output()
+    .unwrap();
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(4), "{err}\n{}", logs(&out));
     assert!(
@@ -973,15 +1012,29 @@ fn a_start_refused_before_the_first_tick_leaves_its_run_dir_reusable() {
     let gone = dir.path().join("gone.csv");
     let cfg = config(dir.path(), true, |c| c.ground_motion.record = gone.clone());
     let out = dir.path().join("run");
-    let args = [cfg.as_str(), "--pacing", "free", "--out", out.to_str().unwrap()];
+    let args = [
+        cfg.as_str(),
+        "--pacing",
+        "free",
+        "--out",
+        out.to_str().unwrap(),
+    ];
     let o = run_sh(&args, "refused_");
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(out.join("controller.log").exists(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("`ground_motion.record`"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("`ground_motion.record`"),
+        "{}",
+        stderr(&o)
+    );
     // Again with the same --out: not refused as an earlier run, it fails as the first did.
     let o = run_sh(&args, "refused_");
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(!stderr(&o).contains("from an earlier run"), "{}", stderr(&o));
+    assert!(
+        !stderr(&o).contains("from an earlier run"),
+        "{}",
+        stderr(&o)
+    );
     assert!(stderr(&o).contains("gone.csv"), "{}", stderr(&o));
     // A directory where a test ran is still refused.
     std::fs::write(out.join("summary.json"), "{}").unwrap();
@@ -994,7 +1047,10 @@ fn a_start_refused_before_the_first_tick_leaves_its_run_dir_reusable() {
     );
     // A bad value: clap's whole error on the console, with the valid values and the tip.
     let other = dir.path().join("other");
-    let o = run_sh(&["--compensator", "pid", "--out", other.to_str().unwrap()], "refused_");
+    let o = run_sh(
+        &["--compensator", "pid", "--out", other.to_str().unwrap()],
+        "refused_",
+    );
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     for words in ["'pid'", "[possible values: none, iff, ambc]", "--help"] {
         assert!(stderr(&o).contains(words), "{words}: {}", stderr(&o));

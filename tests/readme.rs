@@ -114,7 +114,10 @@ fn readme_starts_with_the_two_commands_then_ones_own_test_then_the_crates() {
     }
     // The main job's config is the one README names, and the one to copy.
     let run_sh = read(&root().join("scripts/run.sh"));
-    assert!(run_sh.contains("\nconfig=configs/lab.toml\n"), "run.sh's default moved");
+    assert!(
+        run_sh.contains("\nconfig=configs/lab.toml\n"),
+        "run.sh's default moved"
+    );
     let own = &text[text.find("## Run your own").unwrap()..text.find("## Crates").unwrap()];
     for words in [
         "configs/lab.toml",
@@ -135,11 +138,17 @@ fn readme_starts_with_the_two_commands_then_ones_own_test_then_the_crates() {
         "controller/",
     ] {
         assert!(root().join(krate).join("Cargo.toml").exists(), "{krate}");
-        assert!(text.contains(&format!("\n{krate} ")), "{krate} not in the crate list");
+        assert!(
+            text.contains(&format!("\n{krate} ")),
+            "{krate} not in the crate list"
+        );
     }
     // The measurement notes are in docs/, not in the way.
     let lines = text.lines().count();
-    assert!(lines < 150, "README is {lines} lines: the notes belong in docs/");
+    assert!(
+        lines < 150,
+        "README is {lines} lines: the notes belong in docs/"
+    );
     assert!(read(&root().join("docs/measurements.md")).contains("### Faults and what they do"));
 }
 
@@ -165,7 +174,11 @@ fn every_link_of_readme_and_docs_leads_somewhere() {
             };
             checked += 1;
             if !target.exists() {
-                broken.push(format!("{}: {link} (no {})", file.display(), target.display()));
+                broken.push(format!(
+                    "{}: {link} (no {})",
+                    file.display(),
+                    target.display()
+                ));
                 continue;
             }
             if let Some(a) = anchor
@@ -182,7 +195,9 @@ fn every_link_of_readme_and_docs_leads_somewhere() {
 
 #[test]
 fn the_anchors_are_githubs() {
-    let a = anchors("# x\n## The offline tool `rths`\n## samples.csv\n## Before arming: the loop's stability, predicted\n```sh\n# not a heading\n```\n## samples.csv\n");
+    let a = anchors(
+        "# x\n## The offline tool `rths`\n## samples.csv\n## Before arming: the loop's stability, predicted\n```sh\n# not a heading\n```\n## samples.csv\n",
+    );
     for slug in [
         "the-offline-tool-rths",
         "samplescsv",

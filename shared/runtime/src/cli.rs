@@ -157,6 +157,10 @@ mod tests {
     fn a_cpu_is_a_number_or_none() {
         assert_eq!("1".parse::<CpuPin>(), Ok(CpuPin(Some(1))));
         assert_eq!("none".parse::<CpuPin>(), Ok(CpuPin(None)));
-        assert!("-1".parse::<CpuPin>().unwrap_err().contains("`-1` is not a CPU"));
+        assert!(
+            "-1".parse::<CpuPin>()
+                .unwrap_err()
+                .contains("`-1` is not a CPU")
+        );
     }
 }

@@ -390,7 +390,7 @@ impl StudyResult {
     /// Every run as CSV, one line each.
     pub fn runs_csv(&self) -> String {
         let mut s = String::from(
-            "case,record,compensator,plant,beta1_per_s,beta2_per_s2,a3_per_s,ke_kn_per_mm,seed,status,ticks,j1_ms,j2_pct,j3_pct,j4_pct,j5_pct,j6_pct,j7_pct,j8_pct,j9_pct,realizable,clipped_ticks,peak_force_kn\n",
+            "case,record,compensator,plant,beta1_per_s,beta2_per_s2,a3_per_s,ke_kn_per_mm,seed,status,ticks,j1_ms,j2_pct,j3_pct,j4_floor1_nrms_pct,j5_pct,j6_pct,j7_pct,j8_pct,j9_pct,realizable,clipped_ticks,peak_force_kn\n",
         );
         for r in &self.runs {
             let plant = match r.plant {

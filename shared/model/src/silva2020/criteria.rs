@@ -42,10 +42,7 @@ pub struct Criteria {
     /// named apart from the summary's top-level `j4_pct` (the project's J4, an RMS error without the
     /// means removed, of x_e against the reference structure). Summaries written before the rename
     /// called it `j4_pct`.
-    #[serde(
-        alias = "j4_pct",
-        deserialize_with = "crate::evaluation::f64_or_nan"
-    )]
+    #[serde(alias = "j4_pct", deserialize_with = "crate::evaluation::f64_or_nan")]
     pub j4_floor1_nrms_pct: f64,
     /// Peak error of floor 1 against the reference, %.
     #[serde(deserialize_with = "crate::evaluation::f64_or_nan")]
@@ -330,6 +327,27 @@ mod tests {
     use rand_distr::{Distribution, StandardNormal};
     use std::f64::consts::PI;
 
+    #[test]
+    fn the_benchmarks_j4_is_named_apart_and_old_summaries_still_read() {
+        let c = Criteria {
+            j1_ms: 1.0,
+            j2_pct: 2.0,
+            j3_pct: 3.0,
+            j4_floor1_nrms_pct: 4.0,
+            j5_pct: 5.0,
+            j6_pct: 6.0,
+            j7_pct: 7.0,
+            j8_pct: 8.0,
+            j9_pct: 9.0,
+        };
+        let json = serde_json::to_value(c).unwrap();
+        assert_eq!(json["j4_floor1_nrms_pct"], 4.0, "{json}");
+        assert!(json.get("j4_pct").is_none(), "{json}");
+        // A summary written before the rename.
+        let old = r#"{"j1_ms":1,"j2_pct":2,"j3_pct":3,"j4_pct":4,"j5_pct":5,"j6_pct":6,"j7_pct":7,"j8_pct":8,"j9_pct":9}"#;
+        assert_eq!(serde_json::from_str::<Criteria>(old).unwrap(), c);
+    }
+
     const FS: f64 = 4096.0;
 
     /// A broadband target: seeded noise smoothed by a short moving average (so lags are distinct but
@@ -413,7 +431,11 @@ mod tests {
         let close = |got: f64, want: f64| (got - want).abs() < 1e-9;
         assert!(close(c.j2_pct, 10.0), "J2 {}", c.j2_pct);
         assert!(close(c.j3_pct, 25.0), "J3 {}", c.j3_pct);
-        assert!(close(c.j4_floor1_nrms_pct, 12.0), "J4 {}", c.j4_floor1_nrms_pct);
+        assert!(
+            close(c.j4_floor1_nrms_pct, 12.0),
+            "J4 {}",
+            c.j4_floor1_nrms_pct
+        );
         assert!(close(c.j5_pct, 24.0), "J5 {}", c.j5_pct);
         assert!(close(c.j6_pct, 5.0), "J6 {}", c.j6_pct);
         assert!(close(c.j7_pct, 20.0), "J7 {}", c.j7_pct);

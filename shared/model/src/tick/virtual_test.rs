@@ -437,7 +437,10 @@ mod tests {
         assert!(j.j2_pct < 1.0, "{j:?}");
         // What remains is the coupling delay's negative damping (the force read ~1.5 ticks late on a
         // 5 % damped structure): about 2 % on every floor, and it halves with the tick.
-        assert!(j.j4_pct < 2.5 && j.j6_pct < 2.5 && j.j7_pct < 2.5, "{j:?}");
+        assert!(
+            j.j4_floor1_nrms_pct < 2.5 && j.j6_pct < 2.5 && j.j7_pct < 2.5,
+            "{j:?}"
+        );
         let fine = benchmark_criteria(&quiet_displacement_run(
             1,
             CompensatorKind::None,
@@ -445,7 +448,7 @@ mod tests {
             8192.0,
         ));
         eprintln!("case 1, perfect rig at 8192 Hz: {fine:?}");
-        let ratio = fine.j4_pct / j.j4_pct;
+        let ratio = fine.j4_floor1_nrms_pct / j.j4_floor1_nrms_pct;
         assert!((0.4..0.6).contains(&ratio), "J4 ratio {ratio}");
     }
 
@@ -455,7 +458,7 @@ mod tests {
         assert_eq!(none.outcome, Outcome::Completed);
         let iff = benchmark_criteria(&none);
         eprintln!("case 1, IFF, noise-free: {iff:?}");
-        assert!(iff.j2_pct < 5.0 && iff.j4_pct < 5.0, "{iff:?}");
+        assert!(iff.j2_pct < 5.0 && iff.j4_floor1_nrms_pct < 5.0, "{iff:?}");
         // Uncompensated, the plant's ~12 ms lag (J1) is far beyond the perfect rig's tick.
         let mut c = benchmark(1);
         c.sensors.silence();

@@ -134,10 +134,11 @@ mod tests {
 
     #[test]
     fn a_ini_is_the_inverse_of_the_bare_actuator() {
-        // Eq 18 prints A_ini from 5.035e6; the blocks give a1β0/a2 = 5.0355e6, 1e-4 apart.
+        // Eq 18 prints A_ini from 5.035e6 (1.9861e-2, 8.4409e-5, 1.9861e-7); the blocks give
+        // a1β0/a2 = 5.0355e6, 1e-4 apart: the values `rths check-model` prints and the docs quote.
         let a = inverse_coefficients(&bare_actuator(&paper().actuator));
-        for (got, want) in a.iter().zip([1.0, 1.9861e-2, 8.4409e-5, 1.9861e-7]) {
-            assert!((got / want - 1.0).abs() < 2e-4, "{a:?}");
+        for (got, want) in a.iter().zip([1.0, 1.9859e-2, 8.4401e-5, 1.9859e-7]) {
+            assert!((got / want - 1.0).abs() < 3e-5, "{a:?}");
         }
     }
 

@@ -203,7 +203,7 @@ pub fn run_one(
         j1_ms: f64::NAN,
         j2_pct: f64::NAN,
         j3_pct: f64::NAN,
-        j4_pct: f64::NAN,
+        j4_floor1_nrms_pct: f64::NAN,
         j5_pct: f64::NAN,
         j6_pct: f64::NAN,
         j7_pct: f64::NAN,
@@ -391,7 +391,7 @@ impl StudyResult {
     /// Every run as CSV, one line each.
     pub fn runs_csv(&self) -> String {
         let mut s = String::from(
-            "case,record,compensator,plant,beta1_per_s,beta2_per_s2,a3_per_s,ke_kn_per_mm,seed,status,ticks,j1_ms,j2_pct,j3_pct,j4_pct,j5_pct,j6_pct,j7_pct,j8_pct,j9_pct,realizable,clipped_ticks,peak_force_kn\n",
+            "case,record,compensator,plant,beta1_per_s,beta2_per_s2,a3_per_s,ke_kn_per_mm,seed,status,ticks,j1_ms,j2_pct,j3_pct,j4_floor1_nrms_pct,j5_pct,j6_pct,j7_pct,j8_pct,j9_pct,realizable,clipped_ticks,peak_force_kn\n",
         );
         for r in &self.runs {
             let plant = match r.plant {

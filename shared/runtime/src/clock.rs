@@ -91,23 +91,37 @@ impl Schedule {
     /// whole period skips slots (counted in `timing`) and re-anchors.
     #[inline]
     fn wake(&mut self, timing: &mut Timing) -> (u64, u64) {
-        let mut t_slot = self.next_slot_ns();
         if self.realtime {
-            sleep_until_ns(t_slot);
+            sleep_until_ns(self.next_slot_ns());
         }
         let t_wake = now_ns();
+        let (t_slot, skipped) = self.land(t_wake);
         if self.realtime {
-            let behind = (t_wake - t_slot) / self.period;
-            if behind > 0 {
-                timing.misses.skipped_ticks += behind;
-                self.slot += behind;
-                t_slot += behind * self.period;
-            }
+            timing.misses.skipped_ticks += skipped;
             timing.wake.record_ns(t_wake - t_slot);
-        } else {
-            t_slot = t_wake;
         }
         (t_slot, t_wake)
+    }
+
+    /// The slot a wake-up at `t_wake` (not before the current slot) lands in, and how many whole
+    /// slots it skipped: under realtime pacing the current slot re-anchored past the skipped ones,
+    /// under free pacing the wake-up itself and none.
+    #[inline]
+    fn land(&mut self, t_wake: u64) -> (u64, u64) {
+        if !self.realtime {
+            return (t_wake, 0);
+        }
+        let t_slot = self.next_slot_ns();
+        let behind = (t_wake - t_slot) / self.period;
+        self.slot += behind;
+        (t_slot + behind * self.period, behind)
+    }
+
+    /// Whether a tick of the slot starting at `t_slot` that closed at `t_closed` is late: closed
+    /// after its slot ended, under realtime pacing (free pacing has no late ticks).
+    #[inline]
+    fn late(&self, t_slot: u64, t_closed: u64) -> bool {
+        self.realtime && t_closed > t_slot + self.period
     }
 
     /// The start of the current slot, ns.
@@ -366,7 +380,7 @@ fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<()
         let deadline = t_slot + period;
         let command = wait_command(d, ports, k, deadline, &limits, &mut watch, &mut end)?;
         let t_closed = now_ns();
-        let late = schedule.realtime && t_closed > deadline;
+        let late = schedule.late(t_slot, t_closed);
         let applied = match command {
             Some(c) => {
                 watch.last_command_ns = t_closed;
@@ -577,5 +591,62 @@ fn safe_hold(
         planned_ticks: ticks,
         complete,
         failure,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A schedule from t0 = 1000 ns with a 100 ns period.
+    fn schedule(realtime: bool) -> Schedule {
+        Schedule {
+            t0: 1000,
+            period: 100,
+            slot: 0,
+            realtime,
+        }
+    }
+
+    #[test]
+    fn a_wake_up_within_its_slot_stays_in_it_and_skips_nothing() {
+        let mut s = schedule(true);
+        assert_eq!(s.land(1000), (1000, 0));
+        assert_eq!(s.land(1099), (1000, 0));
+        assert_eq!(s.slot, 0);
+        s.slot += 1;
+        assert_eq!(s.next_slot_ns(), 1100);
+        assert_eq!(s.land(1150), (1100, 0));
+    }
+
+    #[test]
+    fn a_wake_up_late_by_whole_periods_skips_them_and_re_anchors() {
+        let mut s = schedule(true);
+        // Slot 0 starts at 1000; a wake-up at 1350 is in slot 3: slots 0, 1 and 2 are skipped.
+        assert_eq!(s.land(1350), (1300, 3));
+        assert_eq!(s.slot, 3);
+        // Exactly one period late: one slot skipped, on its start.
+        let mut s = schedule(true);
+        assert_eq!(s.land(1100), (1100, 1));
+        s.slot += 1;
+        assert_eq!(s.next_slot_ns(), 1200);
+    }
+
+    #[test]
+    fn under_free_pacing_a_slot_is_its_wake_up_and_none_is_skipped() {
+        let mut s = schedule(false);
+        assert_eq!(s.land(5000), (5000, 0));
+        assert_eq!(s.slot, 0);
+        assert!(!s.late(5000, 1_000_000));
+    }
+
+    #[test]
+    fn a_tick_is_late_only_when_it_closes_after_its_slot_ends() {
+        let s = schedule(true);
+        assert!(!s.late(1000, 1050));
+        assert!(!s.late(1000, 1100), "closing at the slot's end is on time");
+        assert!(s.late(1000, 1101));
+        assert!(s.late(1300, 1401));
+        assert!(!s.late(1300, 1399));
     }
 }

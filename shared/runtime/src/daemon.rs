@@ -792,3 +792,130 @@ pub fn main_of(role: Role, body: impl FnOnce() -> Result<(), DaemonError>) -> Ex
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use crate::ipc::{MEASUREMENT, MeasurementMsg, clean_dead_nodes, remove_shm_leftovers};
+    use rths_model::rig::RigFault;
+    use rths_model::safety::{Limit, Trip};
+
+    const REASONS: [StopReason; 8] = [
+        StopReason::Completed,
+        StopReason::Diverged,
+        StopReason::Interrupted,
+        StopReason::Overrun,
+        StopReason::PeerFailed,
+        StopReason::EnvelopeTrip,
+        StopReason::HealthTrip,
+        StopReason::WriteFailed,
+    ];
+
+    #[test]
+    fn a_test_ends_latched_exactly_when_its_ending_is_a_fault() {
+        for r in REASONS {
+            let ending = r.ending(0, 0);
+            assert_eq!(final_state(r), ending.test_state(), "{}", r.name());
+            let latched = final_state(r) == TestState::Latched;
+            assert_eq!(latched, ending.is_fault(), "{}", r.name());
+            assert_eq!(latched, r.is_fault(), "{}", r.name());
+        }
+        assert_eq!(final_state(StopReason::Completed), TestState::Done);
+        assert_eq!(final_state(StopReason::Interrupted), TestState::Done);
+        assert_eq!(final_state(StopReason::Diverged), TestState::Latched);
+        assert_eq!(final_state(StopReason::PeerFailed), TestState::Latched);
+    }
+
+    #[test]
+    fn a_stages_own_stop_travels_as_the_reason_of_its_ending_and_latches() {
+        let trip = |limit| Trip {
+            limit,
+            tick: 3,
+            value: 2.0,
+            bound: 1.0,
+        };
+        let rig = RigFault::Protocol("garbled".into());
+        for (stop, reason) in [
+            (Stop::Diverged, StopReason::Diverged),
+            (Stop::Tripped(trip(Limit::Stroke)), StopReason::EnvelopeTrip),
+            (
+                Stop::Tripped(trip(Limit::RunningJ2)),
+                StopReason::HealthTrip,
+            ),
+            (Stop::Rig(rig), StopReason::PeerFailed),
+        ] {
+            assert_eq!(reason_of(&stop), reason, "{stop:?}");
+            assert_eq!(reason_of(&stop), StopReason::of(&Ending::of_stop(9, &stop)));
+            assert_eq!(
+                final_state(reason_of(&stop)),
+                TestState::Latched,
+                "{stop:?}"
+            );
+        }
+    }
+
+    /// The input wait itself is tested on a hand-built [`Daemon`] (no record, no signal handler:
+    /// [`Daemon::load`] installs one per process) whose node is on a prefix of this test's own.
+    #[test]
+    fn an_input_that_never_comes_is_a_silent_upstream_after_the_input_timeout() {
+        let prefix = format!("rths_unit_daemon_{}_", std::process::id());
+        let role = Role::NumericalSubstructure;
+        let mut config = Config::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/paper.toml"
+        )))
+        .unwrap();
+        config.realtime.input_timeout_s = 0.02;
+        // The grace for the stop of the daemons before this one: the ramp plus a quarter second.
+        config.rig.envelope.ramp_s = 0.0;
+        let error = {
+            let d = Daemon {
+                role,
+                hash: config.hash(),
+                config,
+                ground: None,
+                ticks: 10,
+                out: None,
+                interrupted: Arc::new(AtomicBool::new(false)),
+                ipc_prefix: prefix.clone(),
+                node: node(role.name(), &prefix).unwrap(),
+                peers: PeerWatch::start(&prefix, role).unwrap(),
+                supervisor: None,
+                warnings: Vec::new(),
+            };
+            let rx: Receiver<MeasurementMsg> = Receiver::open(&d.node, MEASUREMENT).unwrap();
+            let mut probes = 0;
+            let got = d.next_input(&rx, role.upstream(), 1, |_| {
+                probes += 1;
+                Ok(())
+            });
+            assert_eq!(probes, 0);
+            got.unwrap_err()
+        };
+        clean_dead_nodes(&prefix).unwrap();
+        remove_shm_leftovers(&prefix);
+        let left: Vec<_> = std::fs::read_dir(crate::ipc::SHM_DIR)
+            .unwrap()
+            .filter_map(Result::ok)
+            .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+            .collect();
+        assert!(left.is_empty(), "left behind: {left:?}");
+        match &error {
+            DaemonError::Peer {
+                reporter,
+                culprit,
+                cause: PeerCause::Silent { tick, seconds },
+            } => {
+                assert_eq!(
+                    (*reporter, *culprit, *tick),
+                    (role, Some(Role::PlantSim), 1)
+                );
+                assert!((seconds - 0.02).abs() < 1e-9, "{seconds} s");
+            }
+            other => panic!("not a silent upstream: {other:?}"),
+        }
+        assert!(error.to_string().contains("plant-sim"), "{error}");
+    }
+}

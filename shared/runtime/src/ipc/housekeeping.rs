@@ -8,7 +8,7 @@ use super::config::root_dir;
 pub const SHM_DIR: &str = "/dev/shm";
 
 /// The files of the bench `prefix` in [`SHM_DIR`]: iceoryx2 names them `<prefix><hash>_…`.
-fn shm_files(prefix: &str) -> Vec<std::path::PathBuf> {
+pub(super) fn shm_files(prefix: &str) -> Vec<std::path::PathBuf> {
     let Ok(dir) = std::fs::read_dir(SHM_DIR) else {
         return Vec::new();
     };

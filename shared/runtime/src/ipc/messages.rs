@@ -509,3 +509,138 @@ pub struct TelemetryMsg {
     /// Ring closure so far, in coarse buckets (plant-sim).
     pub ring_hist: crate::buckets::Buckets,
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    const REASONS: [StopReason; 8] = [
+        StopReason::Completed,
+        StopReason::Diverged,
+        StopReason::Interrupted,
+        StopReason::Overrun,
+        StopReason::PeerFailed,
+        StopReason::EnvelopeTrip,
+        StopReason::HealthTrip,
+        StopReason::WriteFailed,
+    ];
+    const KINDS: [Kind; 3] = [Kind::Data, Kind::Probe, Kind::Stop];
+
+    #[test]
+    fn every_stop_reason_round_trips_through_its_code_and_unknown_codes_read_as_a_failed_peer() {
+        for r in REASONS {
+            assert_eq!(StopReason::from_code(r as u32), r, "{}", r.name());
+        }
+        for c in [8, 9, 100, u32::MAX] {
+            assert_eq!(StopReason::from_code(c), StopReason::PeerFailed, "code {c}");
+        }
+    }
+
+    #[test]
+    fn every_kind_travels_in_a_header_as_its_own_code_and_no_other() {
+        for k in KINDS {
+            let h = Header::new(k, 0, 0);
+            assert_eq!(h.kind, k as u32);
+            for other in KINDS {
+                assert_eq!(h.is(other), k == other, "{k:?} read as {other:?}");
+            }
+        }
+        // A code no kind has is none of them.
+        let unknown = Header {
+            kind: 3,
+            ..Header::default()
+        };
+        assert!(KINDS.iter().all(|k| !unknown.is(*k)));
+    }
+
+    #[test]
+    fn a_new_header_carries_its_kind_tick_and_hash_and_a_stop_its_reason() {
+        let h = Header::new(Kind::Data, 12_345, 0xfeed_beef);
+        assert_eq!(
+            (h.kind, h.tick, h.config_hash),
+            (Kind::Data as u32, 12_345, 0xfeed_beef)
+        );
+        assert_eq!((h.reason, h.culprit), (0, 0));
+        assert_eq!(h.culprit(), None);
+        for r in REASONS {
+            let s = Header::stop(7, r, 3);
+            assert!(s.is(Kind::Stop));
+            assert_eq!((s.tick, s.config_hash), (7, 3));
+            assert_eq!(StopReason::from_code(s.reason), r);
+        }
+    }
+
+    #[test]
+    fn a_header_blames_each_role_and_none() {
+        let h = Header::new(Kind::Stop, 1, 2);
+        for r in Role::ALL {
+            assert_eq!(h.blaming(Some(r)).culprit(), Some(r));
+        }
+        assert_eq!(
+            h.blaming(Some(Role::Controller)).blaming(None).culprit(),
+            None
+        );
+        // A culprit code no role has blames nobody.
+        assert_eq!(Header { culprit: 4, ..h }.culprit(), None);
+    }
+
+    /// `T::only` and `with_header` set the header, and `with_header` keeps the payload `marked` set.
+    fn round_trips<T: RingMessage + PartialEq>(marked: T) {
+        let h = Header::new(Kind::Data, 42, 9).blaming(Some(Role::PlantSim));
+        let probe = Header::new(Kind::Probe, 3, 9);
+        assert_eq!(*T::only(probe).header(), probe);
+        assert_eq!(T::only(probe).with_header(h), T::only(h));
+        let m = marked.with_header(h);
+        assert_eq!(*m.header(), h);
+        assert_ne!(m, T::only(h), "the payload was lost");
+        assert_eq!(m.with_header(probe).with_header(h), m);
+    }
+
+    #[test]
+    fn every_ring_message_keeps_its_payload_under_another_header() {
+        round_trips(MeasurementMsg {
+            x_e: 1.5,
+            late: 1,
+            ..Default::default()
+        });
+        round_trips(TargetMsg {
+            f_t: -2.0,
+            floors: [1.0, 2.0],
+            ..Default::default()
+        });
+        round_trips(CommandMsg {
+            x_c: 0.25,
+            a: [1.0, 0.0, 0.0, 3.0],
+            ..Default::default()
+        });
+    }
+
+    #[test]
+    fn a_late_code_no_tick_has_reads_as_held() {
+        for (code, read) in [(0, 0), (1, 1), (2, 2), (3, 2), (u32::MAX, 2)] {
+            let m = MeasurementMsg {
+                late: code,
+                ..Default::default()
+            };
+            assert_eq!(m.late(), read, "code {code}");
+            let t = TargetMsg {
+                late: code,
+                ..Default::default()
+            };
+            assert_eq!(t.tick().late, read, "code {code}");
+        }
+    }
+
+    #[test]
+    fn the_ring_closes_after_three_upstream_hops_and_each_role_has_its_own_service() {
+        for r in Role::ALL {
+            assert_ne!(r.upstream(), r);
+            assert_eq!(r.upstream().upstream().upstream(), r);
+            assert_eq!(r.name().parse::<Role>().unwrap(), r);
+        }
+        let services: Vec<_> = Role::ALL.iter().map(|r| r.output_service()).collect();
+        assert_eq!(services, [MEASUREMENT, TARGET, COMMAND]);
+    }
+}

@@ -180,3 +180,38 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
         self.publishers.dynamic_config().number_of_publishers()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::super::housekeeping::{remove_shm_leftovers, shm_files};
+    use super::super::messages::{CommandMsg, Header, Kind};
+    use super::super::nodes::{clean_dead_nodes, node};
+    use super::*;
+
+    #[test]
+    fn a_sender_delivers_to_a_receiver_and_an_empty_channel_receives_nothing() {
+        let prefix = format!("rths_unit_ports_{}_", std::process::id());
+        {
+            let n = node("ports-test", &prefix).unwrap();
+            let rx: Receiver<CommandMsg> = Receiver::open(&n, "rths/unit").unwrap();
+            let tx: Sender<CommandMsg> = Sender::open(&n, "rths/unit").unwrap();
+            assert_eq!((tx.subscribers(), rx.publishers()), (1, 1));
+            assert_eq!(rx.try_recv().unwrap(), None);
+            assert_eq!(rx.recv_timeout(Duration::from_millis(1)).unwrap(), None);
+            let sent = CommandMsg {
+                header: Header::new(Kind::Data, 5, 77),
+                x_c: 1.25,
+                ..Default::default()
+            };
+            tx.update_connections().unwrap();
+            tx.send(sent).unwrap();
+            assert_eq!(rx.recv_timeout(Duration::from_secs(5)).unwrap(), Some(sent));
+            assert_eq!(rx.try_recv().unwrap(), None, "one send, one sample");
+        }
+        clean_dead_nodes(&prefix).unwrap();
+        remove_shm_leftovers(&prefix);
+        assert_eq!(shm_files(&prefix), Vec::<std::path::PathBuf>::new());
+    }
+}

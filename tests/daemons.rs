@@ -165,6 +165,132 @@ fn a_displacement_based_test_through_three_processes_reproduces_the_offline_samp
     }
 }
 
+/// `configs/{name}` without the real-time priorities, the memory lock and the DMA latency hold,
+/// written into `dir` (as [`config`] does for the paper's case).
+fn without_rt(dir: &std::path::Path, name: &str) -> String {
+    let mut c = Config::load(&root().join("configs").join(name)).unwrap();
+    let r = &mut c.realtime;
+    r.priorities = [0, 0, 0];
+    r.lock_memory = false;
+    r.hold_dma_latency = false;
+    write_config(dir, name, &c)
+}
+
+/// The largest |value| of the column `column` of the samples.csv in `out`.
+fn peak_of_column(out: &std::path::Path, column: &str) -> f64 {
+    let text = std::fs::read_to_string(out.join("samples.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let i = header.iter().position(|h| *h == column).unwrap();
+    lines
+        .map(|l| l.split(',').nth(i).unwrap().parse::<f64>().unwrap().abs())
+        .fold(0.0, f64::max)
+}
+
+/// Runs `cfg` with `kind` through run.sh (free pacing) and through `rths simulate`, 8 s, seed 11,
+/// asserts that the two wrote the same samples byte for byte and the same criteria, and returns
+/// the three-process run's directory.
+fn through_daemons_and_offline(
+    dir: &std::path::Path,
+    cfg: &str,
+    kind: &str,
+    prefix: &str,
+) -> std::path::PathBuf {
+    let args = [
+        cfg,
+        "--compensator",
+        kind,
+        "--duration",
+        "8",
+        "--seed",
+        "11",
+    ];
+    let out = dir.join(format!("rt-{prefix}{kind}"));
+    let o = run_sh(
+        &[
+            &args[..],
+            &["--pacing", "free", "--out", out.to_str().unwrap()],
+        ]
+        .concat(),
+        &format!("{prefix}{kind}_"),
+    );
+    assert!(
+        o.status.success(),
+        "{kind}: run.sh failed: {}\n{}",
+        String::from_utf8_lossy(&o.stderr),
+        logs(&out)
+    );
+    let offline = dir.join(format!("off-{prefix}{kind}"));
+    let s = rths(
+        &[
+            &["simulate", "--config"],
+            &args[..],
+            &["--out", offline.to_str().unwrap()],
+        ]
+        .concat(),
+    );
+    assert!(s.status.success(), "{}", stderr(&s));
+    let (rt, off) = same_samples(&out, &offline, 32_000 * 13, kind);
+    for key in [
+        "ticks",
+        "j2_pct",
+        "a2_pct",
+        "j4_pct",
+        "specimen_energy_kn_mm",
+        "specimen_energy_ref_kn_mm",
+        "peak_ductility",
+        "peak_ductility_ref",
+    ] {
+        assert_eq!(rt[key], off[key], "{kind}: {key}");
+    }
+    assert_eq!(rt["stop_reason"], "completed", "{kind}");
+    out
+}
+
+#[test]
+fn a_yielding_specimen_through_three_processes_reproduces_the_offline_samples() {
+    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    // The specimen's Bouc-Wen law: yield at (A/(β+γ))^(1/n) = 0.08 mm.
+    let cfg = without_rt(dir.path(), "hysteretic.toml");
+    for kind in ["none", "iff", "ambc"] {
+        let out = through_daemons_and_offline(dir.path(), &cfg, kind, "hy");
+        // The specimen yields within the 8 s, so that the samples compared are those of a
+        // hysteretic test: x_e goes well beyond the yield displacement D_y = 0.08 mm while z, which
+        // a Bouc-Wen law keeps below D_y, saturates at it (NaN, and so failing, for a linear one).
+        let (x_e, z) = (peak_of_column(&out, "x_e_mm"), peak_of_column(&out, "z_mm"));
+        assert!(x_e > 2.0 * 0.08, "{kind}: peak |x_e| {x_e} mm, no yielding");
+        assert!(
+            z > 0.99 * 0.08 && z <= 0.08,
+            "{kind}: peak |z| {z} mm, not a yielded Bouc-Wen specimen"
+        );
+        let s = json(&out.join("summary.json"));
+        assert!(s["peak_ductility"].as_f64().unwrap() > 1.0, "{kind}: {s}");
+        assert!(
+            s["specimen_energy_kn_mm"].as_f64().unwrap() > 0.0,
+            "{kind}: {s}"
+        );
+    }
+    // Story 2 yielding in the numerical substructure and the reference (yield drift 1.2 mm).
+    let cfg = without_rt(dir.path(), "hysteretic-story.toml");
+    let out = through_daemons_and_offline(dir.path(), &cfg, "iff", "hs");
+    let text = std::fs::read_to_string(out.join("samples.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (x1, x2) = (col("x_e_mm"), col("x2_mm"));
+    let drift = lines
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            (v[x2] - v[x1]).abs()
+        })
+        .fold(0.0, f64::max);
+    assert!(
+        drift > 1.2,
+        "peak story-2 drift {drift} mm, the story did not yield"
+    );
+}
+
 #[test]
 fn three_processes_write_the_offline_parquet_file_byte_for_byte() {
     let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());

@@ -730,3 +730,131 @@ fn a_long_run_is_read_in_bounded_memory() {
         size >> 20
     );
 }
+
+/// `rths simulate --config CONFIG --duration 8` into `dir/name`, served by a scope given that run
+/// directory: the scope and its snapshot once it read the run whole (its summary with it).
+fn served_simulation(dir: &Path, config: &str, name: &str) -> (Scope, serde_json::Value) {
+    let run = dir.join(name);
+    let o = rths(&[
+        "simulate",
+        "--config",
+        config,
+        "--duration",
+        "8",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{config}: {}", stderr(&o));
+    let s = scope(&[
+        run.to_str().unwrap(),
+        "--ipc-prefix",
+        &format!("scope_{name}_"),
+    ]);
+    let start = Instant::now();
+    let snap = loop {
+        let snap = snapshot(s.port);
+        if snap["summary"].is_object() {
+            break snap;
+        }
+        assert!(start.elapsed() < Duration::from_secs(60), "{snap}");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert_eq!(snap["rows"], rows(&run), "{name}: every row read");
+    (s, snap)
+}
+
+/// The snapshot's sync column `name` (as its `sync_columns` names them), null as NaN.
+fn sync_column(snap: &serde_json::Value, name: &str) -> Vec<f64> {
+    let i = snap["sync_columns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .position(|c| c == name)
+        .unwrap_or_else(|| panic!("no {name} in {}", snap["sync_columns"]));
+    snap["sync"]["cols"][i]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap_or(f64::NAN))
+        .collect()
+}
+
+/// The signed area the path (x, y) sweeps (the shoelace sum), and that of its bounding box.
+fn swept_area(x: &[f64], y: &[f64]) -> (f64, f64) {
+    let a: f64 = (1..x.len())
+        .map(|i| x[i - 1] * y[i] - x[i] * y[i - 1])
+        .sum::<f64>()
+        / 2.0;
+    let span = |v: &[f64]| {
+        v.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+            - v.iter().copied().fold(f64::INFINITY, f64::min)
+    };
+    (a, span(x) * span(y))
+}
+
+#[test]
+fn the_page_shows_the_loop_of_a_hysteretic_specimen_and_none_for_a_linear_one() {
+    let chromium = chromium();
+    let dir = tempfile::tempdir().unwrap();
+    const TITLE: &str = "specimen hysteresis: f_r against x_e";
+
+    // A hysteretic specimen: f_r and x_e travel in the snapshot, finite, and sweep a loop.
+    let (hy, snap) = served_simulation(dir.path(), "configs/hysteretic.toml", "hysteretic");
+    assert_eq!(snap["specimen"], "hysteretic", "{}", snap["sync_columns"]);
+    let (x_e, f_r) = (sync_column(&snap, "x_e"), sync_column(&snap, "f_r"));
+    // 8 s at 4096 Hz, a point every 32 rows.
+    assert_eq!(x_e.len(), f_r.len());
+    assert!(x_e.len() > 1000, "{}", x_e.len());
+    assert!(
+        x_e.iter().chain(&f_r).all(|v| v.is_finite()),
+        "f_r and x_e finite in every point"
+    );
+    assert!(
+        f_r.iter().any(|&f| f > 0.1) && f_r.iter().any(|&f| f < -0.1),
+        "f_r goes both ways"
+    );
+    let (area, bbox) = swept_area(&x_e, &f_r);
+    assert!(
+        area.abs() > 0.05 * bbox,
+        "a loop: it sweeps {area} of a box of {bbox} (kN mm)"
+    );
+    if let Some(c) = &chromium {
+        let dom = browser(c, hy.port, &["--dump-dom"]);
+        let panel = &tags_with(&dom, "id=\"loop-box\"")[0];
+        assert_eq!(panel["data-specimen"], "hysteretic", "{panel:?}");
+        assert_eq!(panel["data-shown"], "true", "{panel:?}");
+        assert_eq!(
+            panel["data-points"],
+            x_e.len().to_string(),
+            "every point drawn: {panel:?}"
+        );
+        let (lo, hi) = panel["data-range-x"].split_once(',').unwrap();
+        assert!(lo.parse::<f64>().unwrap() < 0.0 && hi.parse::<f64>().unwrap() > 0.0);
+        assert!(dom.contains(TITLE), "the loop's chart is on the page");
+        let none = &tags_with(&dom, "id=\"loop-none\"")[0];
+        assert!(none["style"].contains("display: none"), "{none:?}");
+    }
+    drop(hy);
+
+    // A linear specimen: f_r is finite but k x_e, a line: the page says there is no loop.
+    let (lin, snap) = served_simulation(dir.path(), "configs/paper.toml", "linear");
+    assert_eq!(snap["specimen"], "linear");
+    let (x_e, f_r) = (sync_column(&snap, "x_e"), sync_column(&snap, "f_r"));
+    assert!(x_e.len() > 1000 && f_r.iter().all(|f| f.is_finite()));
+    let (area, bbox) = swept_area(&x_e, &f_r);
+    assert!(area.abs() < 0.01 * bbox, "a line: {area} of {bbox}");
+    if let Some(c) = &chromium {
+        let dom = browser(c, lin.port, &["--dump-dom"]);
+        let panel = &tags_with(&dom, "id=\"loop-box\"")[0];
+        assert_eq!(panel["data-specimen"], "linear", "{panel:?}");
+        assert_eq!(panel["data-shown"], "false", "{panel:?}");
+        assert_eq!(panel["data-points"], "0", "{panel:?}");
+        assert!(!dom.contains(TITLE), "no loop chart");
+        let at = dom.find("id=\"loop-none\"").unwrap();
+        assert!(
+            dom[at..].contains(">linear specimen: no loop"),
+            "{}",
+            &dom[at..at + 200]
+        );
+    }
+}

@@ -2,9 +2,10 @@
 //!
 //! It reads what the daemons already publish (their telemetry over iceoryx2, about ten messages a
 //! second each) and the `samples.csv` the controller's writer already writes, and serves a read-only
-//! page on 127.0.0.1 (by default): strip charts, the synchronisation subspace plots, each daemon's
-//! state and latency histograms, the test's state and its stop reason. The page has no controls; a
-//! slow, absent or killed scope changes nothing in the test.
+//! page on 127.0.0.1 (by default): strip charts, the synchronisation subspace plots, the specimen's
+//! hysteresis loop (f_r against x_e, for a hysteretic specimen), each daemon's state and latency
+//! histograms, the test's state and its stop reason. The page has no controls; a slow, absent or
+//! killed scope changes nothing in the test.
 //!
 //! - [`source`]: the telemetry and the run directory followed as it grows.
 //! - [`server`]: the HTTP server, the page and its server-sent events.
@@ -265,6 +266,8 @@ impl Scope {
             out["fine"] = slice(&run.fine, fine_from);
             out["coarse"] = slice(&run.coarse, c.coarse);
             out["sync"] = slice(&run.sync, c.sync);
+            out["sync_columns"] = json!(source::SYNC_COLUMNS);
+            out["specimen"] = json!(run.specimen.name());
             next.fine = run.fine.end();
             next.coarse = run.coarse.end();
             next.sync = run.sync.end();

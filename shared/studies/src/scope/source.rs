@@ -3,7 +3,7 @@
 //! where the last read stopped. Nothing here talks to the daemons: a slow or absent scope costs them
 //! nothing.
 
-use rths_results::columns::{SAMPLES_HEADER_15, samples_columns};
+use rths_results::columns::{SAMPLES_COLUMNS, SAMPLES_HEADER_15, samples_columns};
 use rths_runtime::ipc::{Role, TelemetryMsg};
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -21,8 +21,11 @@ pub const STALE: Duration = Duration::from_secs(2);
 pub const FINE_BLOCK: usize = 16;
 /// Rows per block of the whole-test charts (32 points per second).
 pub const COARSE_BLOCK: usize = 256;
-/// Rows between two points of the synchronisation subspace plots.
+/// Rows between two points of the synchronisation subspace plots (and of the specimen's loop).
 pub const SYNC_EVERY: usize = 32;
+/// The columns of the sync points, in the order they are sent: the subspace plots' and the
+/// specimen's loop (x_e against f_r).
+pub const SYNC_COLUMNS: [&str; 6] = ["x_t", "x_p", "f_t", "f_m", "x_e", "f_r"];
 
 /// Points of the whole-test charts held at most: past this its blocks double, so that memory and a
 /// page's first event stay bounded whatever the test's length.
@@ -216,14 +219,53 @@ impl MinMax {
     }
 }
 
-/// One row's time, its channels and its subspace values (x_t, x_p, f_t, f_m), the parameters
+/// What a run's rows say of its specimen's loop, in the order a row showing more wins.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Default)]
+pub enum Specimen {
+    /// No row read yet.
+    #[default]
+    Unknown,
+    /// f_r is NaN in every row: the rig does not model the specimen's force (or an earlier
+    /// version's samples.csv, without the column).
+    NotModelled,
+    /// f_r is finite but z is NaN: a linear specimen, f_r = k x_e, a line and no loop.
+    Linear,
+    /// f_r and z finite: a hysteretic specimen, whose f_r against x_e is a loop.
+    Hysteretic,
+}
+
+impl Specimen {
+    /// The name the snapshot gives it.
+    pub fn name(self) -> Option<&'static str> {
+        match self {
+            Specimen::Unknown => None,
+            Specimen::NotModelled => Some("not modelled"),
+            Specimen::Linear => Some("linear"),
+            Specimen::Hysteretic => Some("hysteretic"),
+        }
+    }
+
+    /// Takes one row's f_r and z: a row showing more wins (a row of a hysteretic specimen makes the
+    /// run's so).
+    fn see(&mut self, f_r: f64, z: f64) {
+        let this = match (f_r.is_finite(), z.is_finite()) {
+            (true, true) => Specimen::Hysteretic,
+            (true, false) => Specimen::Linear,
+            _ => Specimen::NotModelled,
+        };
+        *self = (*self).max(this);
+    }
+}
+
+/// One row's time, its channels, its sync values (as [`SYNC_COLUMNS`]) and its z, the parameters
 /// still raw.
-fn parse_row(line: &str) -> ([f64; CHANNELS.len()], f64, [f64; 4]) {
-    let mut v = [f64::NAN; 15];
+fn parse_row(line: &str) -> ([f64; CHANNELS.len()], f64, [f64; SYNC_COLUMNS.len()], f64) {
+    let mut v = [f64::NAN; SAMPLES_COLUMNS];
     for (slot, field) in v.iter_mut().zip(line.split(',')) {
         *slot = field.parse().unwrap_or(f64::NAN);
     }
-    let [t, _ag, f_t, f_m, x_t, x_c, x_p, _x_e, a0, a1, a2, a3, ..] = v;
+    let [t, _ag, f_t, f_m, x_t, x_c, x_p, x_e, a0, a1, a2, a3, ..] = v;
+    let (f_r, z) = (v[20], v[21]);
     let ch = [
         x_t,
         x_p,
@@ -237,7 +279,7 @@ fn parse_row(line: &str) -> ([f64; CHANNELS.len()], f64, [f64; 4]) {
         a2,
         a3,
     ];
-    (ch, t, [x_t, x_p, f_t, f_m])
+    (ch, t, [x_t, x_p, f_t, f_m, x_e, f_r], z)
 }
 
 /// Index of the first parameter channel (a0) in [`CHANNELS`].
@@ -270,8 +312,10 @@ pub struct Run {
     pub fine: Series,
     /// The whole-test charts' points.
     pub coarse: Series,
-    /// The synchronisation subspace points: x_t, x_p, f_t, f_m.
+    /// The synchronisation subspace points and the specimen's loop: [`SYNC_COLUMNS`].
     pub sync: Series,
+    /// What the rows read so far say of the specimen (whether it has a loop to show).
+    pub specimen: Specimen,
     sync_every: usize,
     fine_mm: MinMax,
     coarse_mm: MinMax,
@@ -336,7 +380,8 @@ impl Run {
             skimmed: false,
             fine: Series::new(CHANNELS.len()),
             coarse: Series::new(CHANNELS.len()),
-            sync: Series::new(4),
+            sync: Series::new(SYNC_COLUMNS.len()),
+            specimen: Specimen::Unknown,
             sync_every: SYNC_EVERY,
             fine_mm: MinMax::new(FINE_BLOCK),
             coarse_mm: MinMax::new(COARSE_BLOCK),
@@ -447,7 +492,8 @@ impl Run {
                 continue;
             };
             let line = String::from_utf8_lossy(&b[s + 1..s + 1 + e]).into_owned();
-            let (ch, t, s4) = parse_row(&line);
+            let (ch, t, sy, z) = parse_row(&line);
+            self.specimen.see(sy[5], z);
             let ch = self.relative(ch);
             // One row stands for its stretch: both points of its pair.
             for _ in 0..2 {
@@ -457,7 +503,7 @@ impl Run {
                 }
             }
             self.sync.t.push(t);
-            for (c, x) in s4.into_iter().enumerate() {
+            for (c, x) in sy.into_iter().enumerate() {
                 self.sync.cols[c].push(short(x));
             }
             self.set_rows_from(t);
@@ -523,7 +569,8 @@ impl Run {
             self.header_seen = true;
             return Ok(());
         }
-        let (ch, t, s4) = parse_row(line);
+        let (ch, t, sy, z) = parse_row(line);
+        self.specimen.see(sy[5], z);
         match self.first_t {
             None => {
                 self.first_t = Some(t);
@@ -537,7 +584,7 @@ impl Run {
         self.coarse_mm.push(t, &ch, &mut self.coarse);
         if (self.rows as usize).is_multiple_of(self.sync_every) {
             self.sync.t.push(t);
-            for (c, x) in s4.into_iter().enumerate() {
+            for (c, x) in sy.into_iter().enumerate() {
                 self.sync.cols[c].push(short(x));
             }
         }
@@ -701,6 +748,56 @@ mod tests {
         assert_eq!(run.sync.len(), 4, "rows 0, 32, 64, 96");
         assert_eq!(run.sync.cols[1][0], 5.0, "x_p");
         assert_eq!(run.fine.cols[5][0], -2.0, "e_x = x_t - x_p");
+    }
+
+    #[test]
+    fn the_specimen_loop_travels_with_the_sync_points() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("samples.csv");
+        let row = |k: usize, z: &str| {
+            let x_e = (k as f64 / 10.0).sin();
+            format!(
+                "{},0,1,2,3,4,5,{x_e},7,8,9,10,11,12,13,0,0,0,0,0,{},{z}\n",
+                k as f64 / 4096.0,
+                0.5 * x_e
+            )
+        };
+        // A linear specimen: f_r finite, z NaN.
+        let mut text = format!("{SAMPLES_HEADER}\n");
+        for k in 0..64 {
+            text += &row(k, "NaN");
+        }
+        std::fs::write(&path, &text).unwrap();
+        let mut run = Run::new(dir.path().to_path_buf());
+        assert_eq!(run.specimen, Specimen::Unknown);
+        run.poll().unwrap();
+        assert_eq!(run.specimen, Specimen::Linear);
+        assert_eq!(run.sync.cols.len(), SYNC_COLUMNS.len());
+        assert_eq!(run.sync.cols[4][1], short((32.0f64 / 10.0).sin()), "x_e");
+        assert_eq!(
+            run.sync.cols[5][1],
+            short(0.5 * (32.0f64 / 10.0).sin()),
+            "f_r"
+        );
+        // Then rows with z: hysteretic, and it stays so.
+        for k in 64..128 {
+            text += &row(k, if k == 64 { "0.1" } else { "NaN" });
+        }
+        std::fs::write(&path, &text).unwrap();
+        run.poll().unwrap();
+        assert_eq!(run.specimen, Specimen::Hysteretic);
+        // Rows of the 20-column layout: no f_r at all.
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(
+            dir.path().join("samples.csv"),
+            format!("{SAMPLES_HEADER}\n0,0,1,2,3,4,5,6,7,8,9,10,11,12,13,0,0,0,0,0\n"),
+        )
+        .unwrap();
+        let mut run = Run::new(dir.path().to_path_buf());
+        run.poll().unwrap();
+        assert_eq!(run.specimen, Specimen::NotModelled);
+        assert!(run.sync.cols[5][0].is_nan());
+        assert_eq!(run.sync.cols[4][0], 6.0, "x_e");
     }
 
     #[test]

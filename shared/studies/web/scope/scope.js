@@ -10,7 +10,8 @@ const COLORS = { target: "#1f77b4", measured: "#d62728", command: "#2ca02c", ex:
 let channels = [];          // names, from the server
 const recent = { t: [], cols: [] };
 const whole = { t: [], cols: [] };
-const sync = { t: [], cols: [[], [], [], []] };
+const sync = { t: [], cols: [] };   // columns as ev.sync_columns names them
+let syncColumns = ["x_t", "x_p", "f_t", "f_m", "x_e", "f_r"];
 let misses = [];            // [t, late, skipped]
 let lastHistDraw = 0;
 let events = 0;
@@ -142,9 +143,10 @@ function trajectory(u, si) {
 }
 
 const SYNCS = [
-  { title: "x_p against x_t (mm)", x: 0, y: 1, xl: "target x_t (mm)", yl: "measured x_p (mm)" },
-  { title: "f_m against f_t (kN)", x: 2, y: 3, xl: "target f_t (kN)", yl: "measured f_m (kN)" },
+  { title: "x_p against x_t (mm)", x: "x_t", y: "x_p", xl: "target x_t (mm)", yl: "measured x_p (mm)" },
+  { title: "f_m against f_t (kN)", x: "f_t", y: "f_m", xl: "target f_t (kN)", yl: "measured f_m (kN)" },
 ];
+function syncCol(name) { return sync.cols[syncColumns.indexOf(name)] || []; }
 const syncCharts = [];
 
 function buildSync() {
@@ -162,6 +164,54 @@ function buildSync() {
       legend: { show: false }, cursor: { show: false }, hooks: { draw: [diagonal] },
     }, [null, [[], []]], el) });
   }
+}
+
+// The specimen's loop, f_r against x_e, from the sync points: drawn only for a hysteretic specimen
+// (a linear one's f_r = k x_e is a line; a rig that does not model f_r has none).
+const LOOP_TITLE = "specimen hysteresis: f_r against x_e";
+let specimen = null;        // "hysteretic", "linear", "not modelled", or null before any row
+let loopChart = null;
+
+function drawLoop() {
+  const box = document.getElementById("loop-box"), el = document.getElementById("loop");
+  const none = document.getElementById("loop-none");
+  const xe = syncCol("x_e"), fr = syncCol("f_r");
+  // The points where both are finite, in order.
+  const xs = [], ys = [];
+  for (let i = 0; i < Math.min(xe.length, fr.length); i++) {
+    if (xe[i] !== null && fr[i] !== null && isFinite(xe[i]) && isFinite(fr[i])) { xs.push(xe[i]); ys.push(fr[i]); }
+  }
+  const shown = specimen === "hysteretic" && xs.length > 0;
+  box.dataset.specimen = specimen || "";
+  box.dataset.shown = String(shown);
+  box.dataset.points = String(shown ? xs.length : 0);
+  if (!shown) {
+    el.style.display = "none";
+    none.style.display = "";
+    none.textContent = specimen === "linear" ? "linear specimen: no loop (its f_r is k·x_e)"
+      : specimen === "not modelled" ? "the rig does not model the specimen's restoring force f_r: no loop"
+      : specimen === "hysteretic" ? "no finite f_r yet" : "no rows yet";
+    box.dataset.rangeX = box.dataset.rangeF = "";
+    return;
+  }
+  el.style.display = "";
+  none.style.display = "none";
+  if (!loopChart) {
+    const c = document.createElement("div");
+    c.className = "chart";
+    el.append(c);
+    loopChart = new uPlot({
+      mode: 2, title: LOOP_TITLE, width: 480, height: 380,
+      scales: { x: { time: false, auto: true }, y: { auto: true } },
+      series: [{}, { label: LOOP_TITLE, stroke: COLORS.target, width: 1, points: { show: false }, paths: trajectory,
+        facets: [{ scale: "x", auto: true }, { scale: "y", auto: true }] }],
+      axes: [{ label: "x_e (mm)", size: 40, stroke: AXIS }, { label: "f_r (kN)", size: 56, stroke: AXIS }],
+      legend: { show: false }, cursor: { show: false },
+    }, [null, [[], []]], c);
+  }
+  loopChart.setData([null, [xs, ys]]);
+  box.dataset.rangeX = `${Math.min(...xs)},${Math.max(...xs)}`;
+  box.dataset.rangeF = `${Math.min(...ys)},${Math.max(...ys)}`;
 }
 
 const HISTS = [
@@ -263,7 +313,8 @@ function drawStrips() {
     s.whole.setData([whole.t, ...idx.map(i => whole.cols[i] || [])]);
     if (s.def.params) spreads(s.whole.root.parentElement, s.whole);
   }
-  for (const { def, u } of syncCharts) u.setData([null, [sync.cols[def.x], sync.cols[def.y]]]);
+  for (const { def, u } of syncCharts) u.setData([null, [syncCol(def.x), syncCol(def.y)]]);
+  drawLoop();
   statusEl.dataset.pointsRecent = String(recent.t.length);
   statusEl.dataset.pointsWhole = String(whole.t.length);
   statusEl.dataset.pointsSync = String(sync.t.length);
@@ -332,10 +383,13 @@ function onEvent(ev) {
   channels = ev.channels || channels;
   if (ev.reset) {
     for (const s of [recent, whole]) { s.t.length = 0; s.cols = []; }
-    sync.t.length = 0; sync.cols = [[], [], [], []];
+    sync.t.length = 0; sync.cols = [];
+    specimen = null;
   }
   append(recent, ev.fine);
   append(whole, ev.coarse);
+  syncColumns = ev.sync_columns || syncColumns;
+  specimen = ev.specimen === undefined ? specimen : ev.specimen;
   append(sync, ev.sync);
   trimRecent();
   misses = ev.misses || misses;

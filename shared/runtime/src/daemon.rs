@@ -801,21 +801,11 @@ mod tests {
     use crate::ipc::{MEASUREMENT, MeasurementMsg, clean_dead_nodes, remove_shm_leftovers};
     use rths_model::rig::RigFault;
     use rths_model::safety::{Limit, Trip};
-
-    const REASONS: [StopReason; 8] = [
-        StopReason::Completed,
-        StopReason::Diverged,
-        StopReason::Interrupted,
-        StopReason::Overrun,
-        StopReason::PeerFailed,
-        StopReason::EnvelopeTrip,
-        StopReason::HealthTrip,
-        StopReason::WriteFailed,
-    ];
+    use strum::IntoEnumIterator;
 
     #[test]
     fn a_test_ends_latched_exactly_when_its_ending_is_a_fault() {
-        for r in REASONS {
+        for r in StopReason::iter() {
             let ending = r.ending(0, 0);
             assert_eq!(final_state(r), ending.test_state(), "{}", r.name());
             let latched = final_state(r) == TestState::Latched;

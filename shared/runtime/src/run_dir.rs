@@ -447,24 +447,14 @@ mod tests {
 
     #[test]
     fn every_stop_reason_travels_as_its_ending_and_back() {
-        use StopReason::*;
-        let reasons = [
-            Completed,
-            Diverged,
-            Interrupted,
-            Overrun,
-            PeerFailed,
-            EnvelopeTrip,
-            HealthTrip,
-            WriteFailed,
-        ];
-        for reason in reasons {
+        use strum::IntoEnumIterator;
+        for reason in StopReason::iter() {
             for (ticks, total) in [(10, 10), (7, 10)] {
                 let e = reason.ending(ticks, total);
                 assert_eq!(StopReason::of(&e), reason, "{reason:?} → {e:?}");
                 assert_eq!(
                     e.is_complete(),
-                    reason == Completed && ticks == total,
+                    reason == StopReason::Completed && ticks == total,
                     "{reason:?}"
                 );
                 // The ring's fault flag and the ending's agree, so the loop's final state and the
@@ -475,7 +465,7 @@ mod tests {
                 assert_eq!(s.exit_code, Some(e.exit().code()));
                 assert_eq!(
                     s.culprit.is_some(),
-                    !e.is_complete() && reason != Interrupted
+                    !e.is_complete() && reason != StopReason::Interrupted
                 );
             }
         }

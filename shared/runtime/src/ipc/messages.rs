@@ -32,6 +32,7 @@ pub enum Kind {
     serde::Serialize,
     serde::Deserialize,
     strum::IntoStaticStr,
+    strum::EnumIter,
 )]
 #[serde(rename_all = "kebab-case")]
 #[strum(serialize_all = "kebab-case")]
@@ -515,22 +516,13 @@ mod tests {
     #![allow(clippy::unwrap_used)]
 
     use super::*;
+    use strum::IntoEnumIterator;
 
-    const REASONS: [StopReason; 8] = [
-        StopReason::Completed,
-        StopReason::Diverged,
-        StopReason::Interrupted,
-        StopReason::Overrun,
-        StopReason::PeerFailed,
-        StopReason::EnvelopeTrip,
-        StopReason::HealthTrip,
-        StopReason::WriteFailed,
-    ];
     const KINDS: [Kind; 3] = [Kind::Data, Kind::Probe, Kind::Stop];
 
     #[test]
     fn every_stop_reason_round_trips_through_its_code_and_unknown_codes_read_as_a_failed_peer() {
-        for r in REASONS {
+        for r in StopReason::iter() {
             assert_eq!(StopReason::from_code(r as u32), r, "{}", r.name());
         }
         for c in [8, 9, 100, u32::MAX] {
@@ -564,7 +556,7 @@ mod tests {
         );
         assert_eq!((h.reason, h.culprit), (0, 0));
         assert_eq!(h.culprit(), None);
-        for r in REASONS {
+        for r in StopReason::iter() {
             let s = Header::stop(7, r, 3);
             assert!(s.is(Kind::Stop));
             assert_eq!((s.tick, s.config_hash), (7, 3));

@@ -2,21 +2,19 @@
 //! AMBC) and sends the command; it also records the test, since it is the one stage that sees the
 //! measurement, the target and the command of every tick.
 //!
-//! The loop is the runtime's [`run_follower`]; the tick is the model's [`ControllerStage`].
+//! The loop, the recording and the summary are the runtime's [`run`]; the tick is the model's
+//! [`ControllerStage`].
 
 use clap::Parser;
 use rths_model::control::Control;
-use rths_model::tick::ending::Ending;
 use rths_model::tick::stages::{ControllerStage, Stop, TargetTick};
 use rths_model::tick::virtual_test::Sample;
-use rths_results::summary::Summary;
-use rths_runtime::daemon::{Daemon, DaemonArgs, Follower, main_of, run_follower};
+use rths_runtime::daemon::{Daemon, DaemonArgs, main_of};
 use rths_runtime::error::DaemonError;
-use rths_runtime::ipc::{CommandMsg, RingMessage, Role, StopReason, TargetMsg, TelemetryMsg};
+use rths_runtime::follower::{Follow, Follower};
+use rths_runtime::ipc::{CommandMsg, RingMessage, Role, TargetMsg};
 use rths_runtime::realtime::CountingAllocator;
-use rths_runtime::recorder::SampleRecorder;
-use rths_runtime::report::write_json;
-use rths_runtime::run_dir::realtime_summary;
+use rths_runtime::tick_loop::run;
 use std::process::ExitCode;
 
 #[global_allocator]
@@ -33,64 +31,17 @@ struct Args {
     daemon: DaemonArgs,
 }
 
-/// Running sums of J2 and A2 for telemetry.
-struct Running {
-    e_x: f64,
-    n_x: f64,
-    e_f: f64,
-    n_f: f64,
-    ticks: u64,
-    /// The rms of x_t below which the running criteria mean nothing (a record's quiet start).
-    min_rms_mm: f64,
-}
-
-impl Running {
-    fn new(min_rms_mm: f64) -> Self {
-        Running {
-            e_x: 0.0,
-            n_x: 0.0,
-            e_f: 0.0,
-            n_f: 0.0,
-            ticks: 0,
-            min_rms_mm,
-        }
-    }
-
-    fn add(&mut self, s: &Sample) {
-        self.e_x += (s.x_p - s.x_t) * (s.x_p - s.x_t);
-        self.n_x += s.x_t * s.x_t;
-        self.e_f += (s.f_m - s.f_t) * (s.f_m - s.f_t);
-        self.n_f += s.f_t * s.f_t;
-        self.ticks += 1;
-    }
-
-    /// Running J2 and A2, %; NaN (shown as none) while the target has not moved: during a record's
-    /// quiet start they would divide noise by nothing and read thousands of percent.
-    fn pct(&self) -> [f64; 2] {
-        let rms_x_t = (self.n_x / self.ticks.max(1) as f64).sqrt();
-        if self.ticks == 0 || rms_x_t < self.min_rms_mm {
-            return [f64::NAN; 2];
-        }
-        [
-            100.0 * (self.e_x / self.n_x).sqrt(),
-            100.0 * (self.e_f / self.n_f).sqrt(),
-        ]
-    }
-}
-
-/// The controller stage, the samples writer and the running criteria.
+/// The controller stage, with this tick's input and output kept for the sample.
 struct Controlling {
     stage: ControllerStage,
-    /// This tick's input and output, kept from `tick` for `after`.
     tick: TargetTick,
     last: Control,
-    recorder: SampleRecorder,
-    running: Running,
 }
 
 impl Follower for Controlling {
     type In = TargetMsg;
     type Out = CommandMsg;
+    const RECORDS: bool = true;
 
     #[inline]
     fn tick(&mut self, k: u64, t: &TargetMsg) -> Result<CommandMsg, Stop> {
@@ -100,164 +51,22 @@ impl Follower for Controlling {
     }
 
     #[inline]
-    fn after(&mut self, k: u64, _t: &TargetMsg, _c: &CommandMsg) {
-        let sample = Sample::of(&self.tick, &self.last);
-        self.recorder.push(k, sample);
-        self.running.add(&sample);
-    }
-
-    fn telemetry(&self, m: &mut TelemetryMsg) {
-        m.running_pct = self.running.pct();
-    }
-
-    #[inline]
-    fn results_failed(&self) -> bool {
-        self.recorder.failed()
+    fn sample(&self) -> Sample {
+        Sample::of(&self.tick, &self.last)
     }
 }
 
-fn kernel() -> String {
-    std::fs::read_to_string("/proc/sys/kernel/osrelease")
-        .map_or_else(|_| "unknown".into(), |s| s.trim().to_string())
-}
-
-fn git_commit() -> String {
-    std::env::var("RTHS_GIT_COMMIT")
-        .ok()
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "unknown".into())
-}
-
-fn run(args: Args) -> Result<(), DaemonError> {
+fn run_controller(args: Args) -> Result<(), DaemonError> {
     let d = Daemon::load(Role::Controller, &args.daemon)?;
-    let c = &d.config;
-    let samples_name = c.output.format.file_name();
-    let samples_path = d.out.as_ref().map(|dir| dir.join(samples_name));
-    if let Some(dir) = &d.out {
-        // Written first, so that a run whose controller dies is recovered with the config as run.
-        std::fs::write(dir.join("config.toml"), c.to_toml())
-            .map_err(DaemonError::io("write config.toml"))?;
-    }
-    // Started before the loop raises its priority, so that the writer stays an ordinary thread.
-    let recorder = SampleRecorder::start(samples_path.as_deref(), c)
-        .map_err(DaemonError::io("start the samples writer"))?;
-    let mut stage = Controlling {
-        stage: ControllerStage::new(c),
+    let stage = Controlling {
+        stage: ControllerStage::new(&d.config),
         tick: TargetTick::default(),
         last: Control::default(),
-        recorder,
-        running: Running::new(c.health.min_rms_mm),
     };
-    tracing::info!(compensator = c.compensator.kind.name(), "controller");
-    let end = run_follower(&d, &mut stage)?;
-
-    let dropped = stage.recorder.dropped();
-    let written = stage
-        .recorder
-        .finish()
-        .map_err(DaemonError::io(format!("write {samples_name}")))?;
-    let recorded = written.recorded;
-    // A write that failed stopped the test: the samples kept end on a whole row, the summary says
-    // why, and the controller fails with the OS's words for it.
-    let write_error = written.error.map(|source| DaemonError::Io {
-        what: format!(
-            "write {} (results could not be written; the test was stopped and the rig ramped to a safe hold{})",
-            samples_path.as_deref().unwrap_or(std::path::Path::new(samples_name)).display(),
-            written.rows_kept.map_or(String::new(), |n| format!("; {n} whole rows kept"))
-        ),
-        source,
-    });
-    // Samples that found the ring full after the writer stopped are not lost by a slow writer.
-    let dropped = if write_error.is_some() { 0 } else { dropped };
-    if dropped > 0 {
-        tracing::error!(dropped, "the samples writer fell behind: samples lost");
-    }
-    // The controller's own stop, with its tick and trip; any other ending reaches the summary as the
-    // reason that came round the ring (a rig fault is plant-sim's to report).
-    let outcome = end.own_ending().unwrap_or(Ending::Completed);
-    let mut summary = Summary::of(c, &recorded, outcome, None, end.wall_s);
-    // What loading warned of; realtime_summary adds the results' own once the prediction is in.
-    summary.warnings = d.warnings.clone();
-    if c.compensator.kind == rths_model::config::CompensatorKind::Ambc {
-        // After the loop: the AMBC's verdict frozen where its adaptation took it.
-        summary.prediction_at_end = Some(rths_model::preflight::stability::verdict_at(
-            c,
-            recorded.last_parameters,
-        ));
-    }
-    println!("{}", summary.one_line(d.ticks()));
-    if let Some(dir) = &d.out {
-        // On a stop signal every daemon stops on its own, and plant-sim ramps the rig before it writes
-        // its report: give the others' reports a moment to land so the summary can merge them.
-        let waited = std::time::Instant::now();
-        while end.reason == StopReason::Interrupted
-            && Role::ALL
-                .iter()
-                .any(|r| !dir.join(format!("{}.json", r.name())).exists())
-            && waited.elapsed() < std::time::Duration::from_secs(2)
-        {
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
-        let full = realtime_summary(
-            &summary,
-            c,
-            dir,
-            (end.reason, end.culprit),
-            d.ticks(),
-            &git_commit(),
-            &kernel(),
-        )
-        .with_lost_samples(dropped)
-        .with_write_error(write_error.as_ref().map(ToString::to_string));
-        // After a failed write the samples' error is the one to name; the summary's is logged.
-        match (write_json(&dir.join("summary.json"), &full), &write_error) {
-            (Err(e), None) => return Err(e),
-            (Err(e), Some(_)) => tracing::error!(%e, "summary not written"),
-            (Ok(()), _) => {}
-        }
-    }
-    if let Some(e) = write_error {
-        return Err(e);
-    }
-    end.result(&d)
+    run(&d, &mut Follow::new(stage))
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    main_of(Role::Controller, || run(args))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn sample(x_t: f64, x_p: f64) -> Sample {
-        Sample {
-            x_t,
-            x_p,
-            f_t: x_t,
-            f_m: x_p,
-            ..Sample::default()
-        }
-    }
-
-    #[test]
-    fn running_criteria_wait_for_the_target_to_move() {
-        let mut r = Running::new(0.05);
-        // A record's quiet start: noise on a target at rest.
-        for k in 0..4096 {
-            r.add(&sample(1e-4 * (k as f64).sin(), 2e-4));
-        }
-        assert!(r.pct().iter().all(|p| p.is_nan()), "{:?}", r.pct());
-        // Then the motion: x_p 10 % off a target of 1 mm amplitude.
-        for k in 0..40_960 {
-            let x = (k as f64 / 100.0).sin();
-            r.add(&sample(x, 1.1 * x));
-        }
-        let [j2, a2] = r.pct();
-        assert!(
-            (9.0..10.5).contains(&j2) && (9.0..10.5).contains(&a2),
-            "{j2} {a2}"
-        );
-    }
+    main_of(Role::Controller, || run_controller(args))
 }

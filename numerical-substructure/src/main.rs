@@ -2,15 +2,17 @@
 //!
 //! Per tick k it takes the measurement y_k, emits the target force f_t,k with the boundary kinematics,
 //! and integrates one step. It has no timer: it blocks on its input. The loop is the runtime's
-//! [`run_follower`]; the tick is the model's [`SubstructureStage`].
+//! [`run`], paced by its input; the tick is the model's [`SubstructureStage`].
 
 use clap::Parser;
 use rths_model::ground_motion::reading::GroundMotion;
 use rths_model::tick::stages::{Stop, SubstructureStage};
-use rths_runtime::daemon::{Daemon, DaemonArgs, Follower, main_of, run_follower};
+use rths_runtime::daemon::{Daemon, DaemonArgs, main_of};
 use rths_runtime::error::DaemonError;
+use rths_runtime::follower::{Follow, Follower};
 use rths_runtime::ipc::{MeasurementMsg, RingMessage, Role, TargetMsg};
 use rths_runtime::realtime::CountingAllocator;
+use rths_runtime::tick_loop::run;
 use std::process::ExitCode;
 
 #[global_allocator]
@@ -46,21 +48,21 @@ impl Follower for Substructure {
     }
 }
 
-fn run(args: Args) -> Result<(), DaemonError> {
+fn run_substructure(args: Args) -> Result<(), DaemonError> {
     let mut d = Daemon::load(Role::NumericalSubstructure, &args.daemon)?;
     // Taken, not cloned: the record is held once (load keeps it for this role; read again if not).
     let ground = match d.ground.take() {
         Some(g) => g,
         None => rths_model::tick::virtual_test::ground_reader(&d.config)?,
     };
-    let mut stage = Substructure {
+    let stage = Substructure {
         stage: SubstructureStage::new(&d.config),
         ground,
     };
-    run_follower(&d, &mut stage)?.result(&d)
+    run(&d, &mut Follow::new(stage))
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    main_of(Role::NumericalSubstructure, || run(args))
+    main_of(Role::NumericalSubstructure, || run_substructure(args))
 }

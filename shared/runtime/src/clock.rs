@@ -1,5 +1,4 @@
-//! The loop of the test's only clock (plant-sim), the stage skeleton's counterpart of
-//! [`crate::daemon::run_follower`] for the one daemon with a timer.
+//! The pace of the test's only clock (plant-sim): the [`crate::tick_loop`] on the wall clock.
 //!
 //! Per tick k it wakes at its slot (or at once under free pacing), has the [`PlantStage`] read the
 //! rig and publishes the measurement y_k, waits for the command x_c,k and hands it to the rig over
@@ -7,18 +6,19 @@
 //! armed before the ring starts and disarmed whatever ends the test; whatever ends it, the command
 //! first ramps to a safe hold, and the stop goes round the ring after the report is on disk.
 
-use crate::daemon::{Daemon, Outputs, Telemetry, final_state};
+use crate::daemon::Daemon;
 use crate::error::{DaemonError, PeerCause};
 use crate::ipc::{
-    CommandMsg, Header, Kind, MeasurementMsg, Receiver, Role, Sender, StopReason, TARGET,
-    TargetMsg, TelemetryMsg,
+    CommandMsg, Header, Kind, MeasurementMsg, Receiver, Role, StopReason, TARGET, TargetMsg,
+    TelemetryMsg,
 };
 use crate::realtime::{now_ns, sleep_until_ns};
-use crate::report::{ClockReport, ClockTiming, SafeHold};
+use crate::report::{ClockReport, ClockTiming, SafeHold, StageReport};
+use crate::tick_loop::{Flow, LoopEnd, Pace, Ring};
 use crate::timing::{Latency, Misses};
 use rths_model::config::{Overrun, Pacing};
 use rths_model::rig::{Command, Rig, RigFault};
-use rths_model::safety::{Ramp, TestState, Trip};
+use rths_model::safety::{Ramp, Trip};
 use rths_model::tick::stages::{PlantStage, Stop, late};
 use std::time::Duration;
 
@@ -28,28 +28,6 @@ const LOG: &str = "rths_plant_sim";
 
 /// Longest single wait for a command, so that a stop signal is seen while a peer is slow.
 const SLICE_NS: u64 = 10_000_000;
-
-/// The ports of the clock.
-struct Ports {
-    /// The measurements out, with telemetry and the loop's statistics.
-    out: Outputs<MeasurementMsg>,
-    command: Receiver<CommandMsg>,
-    /// Only read when a command is missing, to tell which peer is silent.
-    target: Receiver<TargetMsg>,
-}
-
-impl Ports {
-    fn open(d: &Daemon) -> Result<Ports, DaemonError> {
-        let measurement = Sender::open(&d.node, Role::PlantSim.output_service())?;
-        let command = Receiver::open(&d.node, Role::PlantSim.upstream().output_service())?;
-        let target = Receiver::open(&d.node, TARGET)?;
-        Ok(Ports {
-            out: Outputs::of(measurement, Telemetry::open(d)?),
-            command,
-            target,
-        })
-    }
-}
 
 /// The clock's view of the ring so far: wake-ups, ring closures and round trips, misses.
 #[derive(Default)]
@@ -131,15 +109,6 @@ impl Schedule {
     }
 }
 
-/// How the test is ending, as the loop finds out.
-struct End {
-    reason: StopReason,
-    /// The daemon blamed by the stop that came round, or by this one's failure.
-    culprit: Option<Role>,
-    failure: Option<DaemonError>,
-    trip: Option<Trip>,
-}
-
 /// When the clock last saw a command, and when it next asks which peers died.
 struct Watch {
     last_command_ns: u64,
@@ -154,33 +123,292 @@ struct Limits {
     bounded_wait: bool,
 }
 
-/// The clock's loop around `plant`, from arming the rig to disarming it: the start barrier, the
-/// ticks, the safe hold, the report and the stop that goes round the ring.
-pub fn run_clock(d: &Daemon, plant: &mut PlantStage) -> Result<(), DaemonError> {
-    let mut ports = Ports::open(d)?;
-    let rig = plant.rig().name();
-    let rig_failed = |fault| DaemonError::Rig {
-        rig,
-        tick: None,
-        fault,
-    };
-    plant.rig_mut().arm().map_err(rig_failed)?;
-    let result = tick_loop(d, &mut ports, plant);
-    plant.rig_mut().disarm();
-    result
+/// The ring as the clock sees it: the commands in, the measurements out.
+type ClockRing = Ring<CommandMsg, MeasurementMsg>;
+
+/// The pace of the test's only clock: the [`PlantStage`] ticked on the wall clock's slots.
+pub struct Clock {
+    plant: PlantStage,
+    /// Only read when a command is missing, to tell which peer is silent.
+    target: Receiver<TargetMsg>,
+    timing: Timing,
+    schedule: Schedule,
+    limits: Limits,
+    watch: Watch,
+    /// The command the rig holds.
+    last_command: Command,
+    /// The piston's last measured position: where the safe hold holds.
+    last_x_p: f64,
+    /// How the last tick's command was applied, told with the next measurement.
+    late_code: u8,
+    /// Ticks up to the last one the controller commanded (holds after it do not count).
+    commanded: u64,
+    /// The envelope trip that ended the test, if one did.
+    trip: Option<Trip>,
+}
+
+impl Clock {
+    /// The clock of daemon `d` around `plant`.
+    pub fn new(d: &Daemon, plant: PlantStage) -> Result<Clock, DaemonError> {
+        let r = &d.config.realtime;
+        let period = (1e9 / d.config.test.fs_hz).round() as u64;
+        Ok(Clock {
+            plant,
+            target: Receiver::open(&d.node, TARGET)?,
+            timing: Timing::default(),
+            schedule: Schedule {
+                t0: 0,
+                period,
+                slot: 0,
+                realtime: r.pacing == Pacing::Realtime,
+            },
+            limits: Limits {
+                input_timeout: d.input_timeout().as_nanos() as u64,
+                input_timeout_s: r.input_timeout_s,
+                bounded_wait: r.pacing == Pacing::Realtime && r.overrun != Overrun::Wait,
+            },
+            watch: Watch {
+                last_command_ns: 0,
+                next_dead_check: 0,
+            },
+            last_command: Command::default(),
+            last_x_p: 0.0,
+            late_code: late::ON_TIME,
+            commanded: 0,
+            trip: None,
+        })
+    }
+
+    /// The rig's failure at tick `tick`.
+    fn rig_failed(&self, tick: u64, fault: RigFault) -> DaemonError {
+        DaemonError::Rig {
+            rig: self.plant.rig().name(),
+            tick: Some(tick),
+            fault,
+        }
+    }
+}
+
+impl Pace for Clock {
+    type In = CommandMsg;
+    type Out = MeasurementMsg;
+
+    fn arm(&mut self, _d: &Daemon) -> Result<(), DaemonError> {
+        let rig = self.plant.rig().name();
+        self.plant
+            .rig_mut()
+            .arm()
+            .map_err(|fault| DaemonError::Rig {
+                rig,
+                tick: None,
+                fault,
+            })
+    }
+
+    fn disarm(&mut self) {
+        self.plant.rig_mut().disarm();
+    }
+
+    fn start(&mut self, d: &Daemon, ring: &mut ClockRing) -> Result<(), DaemonError> {
+        let r = &d.config.realtime;
+        tracing::info!(
+            target: LOG,
+            ticks = d.ticks(),
+            pacing = ?r.pacing,
+            overrun = ?r.overrun,
+            "waiting for the ring"
+        );
+        start_barrier(d, ring)?;
+        tracing::info!(target: LOG, "ring closed, ticking");
+        let t0 = now_ns();
+        self.schedule.t0 = t0;
+        self.watch.last_command_ns = t0;
+        Ok(())
+    }
+
+    #[inline]
+    fn tick(
+        &mut self,
+        d: &Daemon,
+        ring: &mut ClockRing,
+        k: u64,
+        end: &mut LoopEnd,
+    ) -> Result<Flow, DaemonError> {
+        if k >= d.ticks() as u64 {
+            return Ok(Flow::Stop);
+        }
+        let (t_slot, t_wake) = self.schedule.wake(&mut self.timing);
+        if d.interrupted() {
+            end.reason = StopReason::Interrupted;
+            return Ok(Flow::Stop);
+        }
+        let reading = match self.plant.measure(k) {
+            Ok(r) => r,
+            Err(Stop::Tripped(t)) => {
+                self.trip = Some(t);
+                return Ok(Flow::Stop);
+            }
+            Err(Stop::Rig(e)) => {
+                end.failure = Some(self.rig_failed(k, e));
+                return Ok(Flow::Stop);
+            }
+            Err(Stop::Diverged) => unreachable!("the plant stage never diverges"),
+        };
+        self.last_x_p = reading.measurement.x_p;
+        let header = Header::new(Kind::Data, k, d.hash);
+        let compute_measure = now_ns() - t_wake;
+        ring.out
+            .tx
+            .send(MeasurementMsg::of(header, &reading, self.late_code))?;
+
+        let deadline = t_slot + self.schedule.period;
+        let command = wait_command(
+            d,
+            ring,
+            &self.target,
+            k,
+            deadline,
+            &self.limits,
+            &mut self.watch,
+            end,
+        )?;
+        let t_closed = now_ns();
+        let late = self.schedule.late(t_slot, t_closed);
+        let applied = match command {
+            Some(c) => {
+                self.watch.last_command_ns = t_closed;
+                let t0_apply = now_ns();
+                self.last_command = c.command();
+                let applied = self.plant.apply(&self.last_command);
+                if let Err(Stop::Tripped(t)) = applied {
+                    self.trip = Some(t);
+                    return Ok(Flow::Stop);
+                }
+                self.commanded = k + 1;
+                ring.out.tick(k, compute_measure + (now_ns() - t0_apply));
+                let timing = &mut self.timing;
+                timing.ring.record_ns(t_closed - t_slot);
+                timing.round_trip.record_ns(t_closed - header.sent_ns);
+                timing.misses.tick(late);
+                self.late_code = if late { late::LATE } else { late::ON_TIME };
+                applied
+            }
+            None if end.failure.is_none()
+                && end.reason == StopReason::Completed
+                && self.limits.bounded_wait =>
+            {
+                // Hold: the command missed its slot; the rig keeps the last one.
+                self.timing.misses.tick(true);
+                self.late_code = late::HELD;
+                self.last_command.tick = k;
+                self.plant.hold(&self.last_command)
+            }
+            None => return Ok(Flow::Stop),
+        };
+        if let Err(Stop::Rig(e)) = applied {
+            end.failure = Some(self.rig_failed(k, e));
+            return Ok(Flow::Last);
+        }
+        let r = &d.config.realtime;
+        if r.overrun == Overrun::Abort
+            && self.timing.misses.consecutive >= u64::from(r.abort_after_misses)
+        {
+            end.reason = StopReason::Overrun;
+            return Ok(Flow::Last);
+        }
+        d.inject_fault(k);
+        self.schedule.slot += 1;
+        Ok(Flow::Next)
+    }
+
+    #[inline]
+    fn telemetry(&self, m: &mut TelemetryMsg) {
+        self.timing.fill(m);
+    }
+
+    fn conclude(&mut self, _d: &Daemon, end: &mut LoopEnd) {
+        if end.reason == StopReason::PeerFailed && end.failure.is_none() {
+            end.failure = Some(DaemonError::stopped_by(end.culprit, Role::PlantSim));
+        }
+        if let Some(f) = &end.failure {
+            end.reason = StopReason::PeerFailed;
+            // A failure of plant-sim's own (its rig) blames plant-sim, so the others name it too.
+            let own = (!matches!(f, DaemonError::Peer { .. })).then_some(Role::PlantSim);
+            end.culprit = end.culprit.or(f.culprit()).or(own);
+        }
+        if let Some(t) = self.trip {
+            end.reason = StopReason::EnvelopeTrip;
+            tracing::error!(target: LOG, %t, "envelope left: latched");
+            end.failure = Some(DaemonError::Envelope(t));
+        }
+        if end.reason == StopReason::Overrun && end.failure.is_none() {
+            end.overrun_misses = Some(self.timing.misses.consecutive);
+        }
+    }
+
+    fn hold(&mut self, d: &Daemon, _ring: &mut ClockRing, end: &LoopEnd, report: &mut StageReport) {
+        let k = end.ticks;
+        report.safe_hold = Some(safe_hold(
+            d,
+            self.plant.rig_mut(),
+            k,
+            &self.last_command,
+            self.last_x_p,
+            self.schedule.next_slot_ns(),
+            self.schedule.period,
+        ));
+        let (timing, misses, rig) = (&self.timing, &self.timing.misses, self.plant.rig());
+        report.clock = Some(ClockReport {
+            timing: ClockTiming {
+                expected_ticks: if self.schedule.realtime {
+                    self.schedule.slot.min(k + misses.skipped_ticks)
+                } else {
+                    k
+                },
+                late_ticks: misses.late_ticks,
+                skipped_ticks: misses.skipped_ticks,
+                max_consecutive_misses: misses.max_consecutive_misses,
+                wake_us: timing.wake.percentiles(),
+                ring_us: timing.ring.percentiles(),
+                round_trip_us: timing.round_trip.percentiles(),
+                rig_round_trip_us: rig.round_trip_us(),
+                rig_refused_datagrams: rig.refused_datagrams(),
+                rig_lost_readings: rig.lost_readings().map(|l| l.total),
+                rig_longest_lost_run: rig.lost_readings().map(|l| l.longest_run),
+            },
+            rig: rig.name().into(),
+            wall_time_s: end.wall_s,
+            commanded_ticks: Some(self.commanded),
+        });
+    }
+
+    fn log_stopped(&self, end: &LoopEnd) {
+        if let Some(n) = self.plant.rig().refused_datagrams() {
+            tracing::info!(target: LOG, refused = n, "rig datagrams refused as not this test's own");
+        }
+        let misses = &self.timing.misses;
+        tracing::info!(
+            target: LOG,
+            ticks = end.ticks,
+            reason = end.reason.name(),
+            late = misses.late_ticks,
+            skipped = misses.skipped_ticks,
+            "stopped"
+        );
+    }
 }
 
 /// Sends probes round the ring until `rounds` came back, or names the peer that is missing.
-fn start_barrier(d: &Daemon, ports: &Ports) -> Result<(), DaemonError> {
+fn start_barrier(d: &Daemon, ring: &ClockRing) -> Result<(), DaemonError> {
     let deadline = now_ns() + d.start_timeout().as_nanos() as u64;
     let rounds = u64::from(d.config.realtime.warmup_rounds.max(1));
     let mut seq = 0;
     while seq < rounds {
-        ports.out.tx.update_connections()?;
-        ports.out.probe(d, seq)?;
-        while let Some(c) = ports
-            .command
-            .recv_timeout(Duration::from_millis(if seq == 0 { 20 } else { 200 }))?
+        ring.out.tx.update_connections()?;
+        ring.out.probe(d, seq)?;
+        while let Some(c) =
+            ring.rx
+                .recv_timeout(Duration::from_millis(if seq == 0 { 20 } else { 200 }))?
         {
             if c.header.is(Kind::Probe) && c.header.tick == seq {
                 d.check_hash(Role::Controller, c.header.config_hash)?;
@@ -192,9 +420,9 @@ fn start_barrier(d: &Daemon, ports: &Ports) -> Result<(), DaemonError> {
             return Err(DaemonError::Interrupted);
         }
         if now_ns() > deadline {
-            let missing = if ports.out.tx.subscribers() == 0 {
+            let missing = if ring.out.tx.subscribers() == 0 {
                 "numerical-substructure is not running (nobody subscribes to the measurements)"
-            } else if ports.command.publishers() == 0 {
+            } else if ring.rx.publishers() == 0 {
                 "controller is not running (nobody publishes commands)"
             } else {
                 "the ring does not close (a peer does not answer the start probes)"
@@ -213,9 +441,9 @@ fn start_barrier(d: &Daemon, ports: &Ports) -> Result<(), DaemonError> {
 }
 
 /// Which peer is silent when the command of tick k does not come.
-fn silent_peer(ports: &Ports, k: u64) -> Role {
+fn silent_peer(target: &Receiver<TargetMsg>, k: u64) -> Role {
     let mut target_seen = false;
-    while let Ok(Some(t)) = ports.target.try_recv() {
+    while let Ok(Some(t)) = target.try_recv() {
         target_seen |= t.header.is(Kind::Data) && t.header.tick >= k;
     }
     if target_seen {
@@ -229,14 +457,16 @@ fn silent_peer(ports: &Ports, k: u64) -> Role {
 /// timeout. None if it did not come: a stop, a failure or a signal is in `end`; with none of them
 /// the command missed its slot.
 #[inline]
+#[allow(clippy::too_many_arguments)] // the wait's inputs, each read on the hot path
 fn wait_command(
     d: &Daemon,
-    ports: &Ports,
+    ring: &ClockRing,
+    target: &Receiver<TargetMsg>,
     k: u64,
     deadline: u64,
     limits: &Limits,
     watch: &mut Watch,
-    end: &mut End,
+    end: &mut LoopEnd,
 ) -> Result<Option<CommandMsg>, DaemonError> {
     // The timeout is judged after a look at the input: a clock that was itself stopped a while
     // finds the command waiting rather than blaming a peer.
@@ -244,7 +474,7 @@ fn wait_command(
     loop {
         let now = now_ns();
         if looked && now - watch.last_command_ns > limits.input_timeout {
-            let culprit = silent_peer(ports, k);
+            let culprit = silent_peer(target, k);
             end.failure = Some(DaemonError::Peer {
                 reporter: Role::PlantSim,
                 culprit: Some(culprit),
@@ -261,7 +491,7 @@ fn wait_command(
             limits.input_timeout
         };
         let slice = limit.min(limits.input_timeout).min(SLICE_NS);
-        match ports.command.recv_timeout(Duration::from_nanos(slice))? {
+        match ring.rx.recv_timeout(Duration::from_nanos(slice))? {
             Some(c) if c.header.is(Kind::Data) && c.header.tick == k => return Ok(Some(c)),
             Some(c) if c.header.is(Kind::Stop) => {
                 end.reason = StopReason::from_code(c.header.reason);
@@ -293,232 +523,6 @@ fn wait_command(
                 }
             }
         }
-    }
-}
-
-/// The 4096 Hz loop: from the start barrier to the stop message.
-fn tick_loop(d: &Daemon, ports: &mut Ports, plant: &mut PlantStage) -> Result<(), DaemonError> {
-    let mut timing = Timing::default();
-    let mut last_x_p = 0.0;
-    let rt = d.realtime_setup();
-    let r = &d.config.realtime;
-    let period = (1e9 / d.config.test.fs_hz).round() as u64;
-    let ticks = d.ticks() as u64;
-    let limits = Limits {
-        input_timeout: d.input_timeout().as_nanos() as u64,
-        input_timeout_s: r.input_timeout_s,
-        bounded_wait: r.pacing == Pacing::Realtime && r.overrun != Overrun::Wait,
-    };
-    tracing::info!(
-        target: LOG,
-        ticks,
-        pacing = ?r.pacing,
-        overrun = ?r.overrun,
-        "waiting for the ring"
-    );
-    ports
-        .out
-        .send_telemetry(TestState::RampIn, 0, |t| timing.fill(t));
-    start_barrier(d, ports)?;
-    tracing::info!(target: LOG, "ring closed, ticking");
-
-    let t0 = now_ns();
-    let mut schedule = Schedule {
-        t0,
-        period,
-        slot: 0,
-        realtime: r.pacing == Pacing::Realtime,
-    };
-    let mut last_command = Command::default();
-    let mut watch = Watch {
-        last_command_ns: t0,
-        next_dead_check: 0,
-    };
-    let mut end = End {
-        reason: StopReason::Completed,
-        culprit: None,
-        failure: None,
-        trip: None,
-    };
-    let rig_name = plant.rig().name();
-    let rig_failed = |tick, fault: RigFault| DaemonError::Rig {
-        rig: rig_name,
-        tick: Some(tick),
-        fault,
-    };
-    // How the last tick's command was applied, told with the next measurement.
-    let mut late_code = late::ON_TIME;
-    // Ticks up to the last one the controller commanded (holds after it do not count).
-    let mut commanded: u64 = 0;
-    let mut k: u64 = 0;
-    while k < ticks {
-        let (t_slot, t_wake) = schedule.wake(&mut timing);
-        if d.interrupted() {
-            end.reason = StopReason::Interrupted;
-            break;
-        }
-        let reading = match plant.measure(k) {
-            Ok(r) => r,
-            Err(Stop::Tripped(t)) => {
-                end.trip = Some(t);
-                break;
-            }
-            Err(Stop::Rig(e)) => {
-                end.failure = Some(rig_failed(k, e));
-                break;
-            }
-            Err(Stop::Diverged) => unreachable!("the plant stage never diverges"),
-        };
-        last_x_p = reading.measurement.x_p;
-        let header = Header::new(Kind::Data, k, d.hash);
-        let compute_measure = now_ns() - t_wake;
-        ports
-            .out
-            .tx
-            .send(MeasurementMsg::of(header, &reading, late_code))?;
-
-        let deadline = t_slot + period;
-        let command = wait_command(d, ports, k, deadline, &limits, &mut watch, &mut end)?;
-        let t_closed = now_ns();
-        let late = schedule.late(t_slot, t_closed);
-        let applied = match command {
-            Some(c) => {
-                watch.last_command_ns = t_closed;
-                let t0_apply = now_ns();
-                last_command = c.command();
-                let applied = plant.apply(&last_command);
-                if let Err(Stop::Tripped(t)) = applied {
-                    end.trip = Some(t);
-                    break;
-                }
-                commanded = k + 1;
-                ports.out.tick(k, compute_measure + (now_ns() - t0_apply));
-                timing.ring.record_ns(t_closed - t_slot);
-                timing.round_trip.record_ns(t_closed - header.sent_ns);
-                timing.misses.tick(late);
-                late_code = if late { late::LATE } else { late::ON_TIME };
-                applied
-            }
-            None if end.failure.is_none()
-                && end.reason == StopReason::Completed
-                && limits.bounded_wait =>
-            {
-                // Hold: the command missed its slot; the rig keeps the last one.
-                timing.misses.tick(true);
-                late_code = late::HELD;
-                last_command.tick = k;
-                plant.hold(&last_command)
-            }
-            None => break,
-        };
-        if let Err(Stop::Rig(e)) = applied {
-            end.failure = Some(rig_failed(k, e));
-            k += 1;
-            break;
-        }
-        if r.overrun == Overrun::Abort
-            && timing.misses.consecutive >= u64::from(r.abort_after_misses)
-        {
-            end.reason = StopReason::Overrun;
-            k += 1;
-            break;
-        }
-        d.inject_fault(k);
-        if ports.out.telemetry.due(k) {
-            ports
-                .out
-                .send_telemetry(TestState::Running, k, |t| timing.fill(t));
-        }
-        k += 1;
-        schedule.slot += 1;
-    }
-    let wall = (now_ns() - t0) as f64 / 1e9;
-    let End {
-        mut reason,
-        culprit: mut stop_culprit,
-        mut failure,
-        trip,
-    } = end;
-    if reason == StopReason::PeerFailed && failure.is_none() {
-        failure = Some(DaemonError::stopped_by(stop_culprit, Role::PlantSim));
-    }
-    if let Some(f) = &failure {
-        reason = StopReason::PeerFailed;
-        // A failure of plant-sim's own (its rig) blames plant-sim, so the others name it too.
-        let own = (!matches!(f, DaemonError::Peer { .. })).then_some(Role::PlantSim);
-        stop_culprit = stop_culprit.or(f.culprit()).or(own);
-    }
-    if let Some(t) = trip {
-        reason = StopReason::EnvelopeTrip;
-        tracing::error!(target: LOG, %t, "envelope left: latched");
-        failure = Some(DaemonError::Envelope(t));
-    }
-    // Whatever ended the test, the command ramps from the last one to where the piston is, and holds.
-    let state = if reason.is_fault() {
-        TestState::Abort
-    } else {
-        TestState::RampOut
-    };
-    ports.out.send_telemetry(state, k, |t| timing.fill(t));
-    let hold = safe_hold(
-        d,
-        plant.rig_mut(),
-        k,
-        &last_command,
-        last_x_p,
-        schedule.next_slot_ns(),
-        period,
-    );
-    let mut report = ports.out.report(d, k, reason, &rt, failure.as_ref());
-    report.safe_hold = Some(hold);
-    let misses = &timing.misses;
-    report.clock = Some(ClockReport {
-        timing: ClockTiming {
-            expected_ticks: if schedule.realtime {
-                schedule.slot.min(k + misses.skipped_ticks)
-            } else {
-                k
-            },
-            late_ticks: misses.late_ticks,
-            skipped_ticks: misses.skipped_ticks,
-            max_consecutive_misses: misses.max_consecutive_misses,
-            wake_us: timing.wake.percentiles(),
-            ring_us: timing.ring.percentiles(),
-            round_trip_us: timing.round_trip.percentiles(),
-            rig_round_trip_us: plant.rig().round_trip_us(),
-            rig_refused_datagrams: plant.rig().refused_datagrams(),
-            rig_lost_readings: plant.rig().lost_readings().map(|l| l.total),
-            rig_longest_lost_run: plant.rig().lost_readings().map(|l| l.longest_run),
-        },
-        rig: plant.rig().name().into(),
-        wall_time_s: wall,
-        commanded_ticks: Some(commanded),
-    });
-    // The report is on disk before the stop goes round, so the controller can merge it; one that
-    // cannot be written (a full disk) fails plant-sim after the stop went round.
-    let report_error = d.write_report(&report).err();
-    ports
-        .out
-        .send_telemetry(final_state(reason), k, |t| timing.fill(t));
-    ports.out.stop(d, k, reason, stop_culprit)?;
-    if let Some(n) = plant.rig().refused_datagrams() {
-        tracing::info!(target: LOG, refused = n, "rig datagrams refused as not this test's own");
-    }
-    tracing::info!(
-        target: LOG,
-        ticks = k,
-        reason = reason.name(),
-        late = misses.late_ticks,
-        skipped = misses.skipped_ticks,
-        "stopped"
-    );
-    match (failure.or(report_error), reason) {
-        (Some(e), _) => Err(e),
-        (None, StopReason::Overrun) => Err(DaemonError::Overrun {
-            misses: misses.consecutive,
-            tick: k,
-        }),
-        _ => Ok(()),
     }
 }
 

@@ -1,11 +1,7 @@
-//! The stage skeleton every daemon runs around its stage of the model: the command line, start-up,
-//! the wait for input (probes, stops, dead and silent peers, signals), telemetry, loop statistics,
-//! the stop that goes round the ring and the report each daemon writes when it stops.
-//!
-//! The two daemons without a clock (numerical-substructure, controller) are a [`Follower`] each and
-//! run [`run_follower`], the one loop they share; plant-sim, the clock, runs
-//! `clock::run_clock` on the same pieces ([`Outputs`], [`Telemetry`], [`LoopStats`], the
-//! report).
+//! What every daemon has around its stage of the model: the command line, start-up, the wait for
+//! input (probes, stops, dead and silent peers, signals), telemetry, loop statistics, the stop that
+//! goes round the ring and the report each daemon writes when it stops. The loop that uses them is
+//! `tick_loop::run`.
 
 use crate::cli::{ConfigArgs, RealtimeArgs};
 use crate::error::{DaemonError, PeerCause};
@@ -14,15 +10,13 @@ use crate::ipc::{
     TelemetryMsg, node,
 };
 use crate::peer_watch::PeerWatch;
-use crate::realtime::{RealtimeSetup, now_ns};
+use crate::realtime::RealtimeSetup;
 use crate::report::{StageReport, peak_rss_mib, write_json};
 use crate::timing::Latency;
 use iceoryx2::prelude::{Node, ZeroCopySend, ipc};
 use rths_model::config::{Config, FaultStage};
 use rths_model::ground_motion::reading::GroundMotion;
 use rths_model::safety::TestState;
-use rths_model::tick::ending::Ending;
-use rths_model::tick::stages::Stop;
 use rths_model::tick::virtual_test::ground_reader_checked;
 use std::fmt::Debug;
 use std::path::PathBuf;
@@ -540,172 +534,6 @@ pub fn final_state(reason: StopReason) -> TestState {
     reason.ending(0, 0).test_state()
 }
 
-/// A stage without a clock, as the skeleton steps it: per tick one input from upstream in, one
-/// output downstream out.
-pub trait Follower {
-    /// What it receives from upstream.
-    type In: RingMessage;
-    /// What it sends downstream.
-    type Out: RingMessage;
-    /// Tick `k`: the output for the input (its header is set by the skeleton), or a stop.
-    fn tick(&mut self, k: u64, input: &Self::In) -> Result<Self::Out, Stop>;
-    /// After tick `k`'s output went out, off the tick's compute time: recording, running criteria.
-    fn after(&mut self, _k: u64, _input: &Self::In, _output: &Self::Out) {}
-    /// The stage's own fields of a telemetry message.
-    fn telemetry(&self, _m: &mut TelemetryMsg) {}
-    /// Whether the stage's results can no longer be written (polled every tick: one atomic load);
-    /// the test then stops as on any other fault, the rig ramping to a safe hold.
-    fn results_failed(&self) -> bool {
-        false
-    }
-}
-
-/// How a follower's loop ended.
-#[derive(Debug)]
-pub struct FollowerEnd {
-    /// Ticks executed.
-    pub ticks: u64,
-    /// Why the test stopped.
-    pub reason: StopReason,
-    /// The daemon that failed, if one did.
-    pub culprit: Option<Role>,
-    /// The stop this stage itself raised, and its tick.
-    pub own_stop: Option<(u64, Stop)>,
-    /// This daemon's own failure, if any.
-    pub failure: Option<DaemonError>,
-    /// Wall time of the loop, s.
-    pub wall_s: f64,
-}
-
-impl FollowerEnd {
-    /// How the stop this stage raised itself ended the run, with its tick and trip.
-    pub fn own_ending(&self) -> Option<Ending> {
-        self.own_stop
-            .as_ref()
-            .map(|(tick, stop)| Ending::of_stop(*tick, stop))
-    }
-
-    /// The daemon's result: its own failure, a peer's, its own stop, or success.
-    pub fn result(self, d: &Daemon) -> Result<(), DaemonError> {
-        if let Some(e) = self.failure {
-            return Err(e);
-        }
-        if self.reason == StopReason::PeerFailed {
-            return Err(DaemonError::stopped_by(self.culprit, d.role));
-        }
-        match self.own_ending() {
-            Some(Ending::Diverged { tick }) => Err(DaemonError::Diverged {
-                tick,
-                t_s: tick as f64 / d.config.test.fs_hz,
-                bound_mm: d.config.test.divergence_bound_mm,
-            }),
-            Some(Ending::EnvelopeTrip(Some(t))) => Err(DaemonError::Envelope(t)),
-            Some(Ending::HealthTrip(Some(t))) => Err(DaemonError::Health(t)),
-            // A rig fault is plant-sim's to find; a follower's stage never raises it.
-            _ => Ok(()),
-        }
-    }
-}
-
-/// The stop reason a stage's own stop travels round the ring with.
-pub fn reason_of(stop: &Stop) -> StopReason {
-    StopReason::of(&Ending::of_stop(0, stop))
-}
-
-/// The loop of a daemon without a clock, from the start barrier to the stop: inputs, probes, the
-/// stage's tick, stops raised by the stage or by a signal, telemetry, statistics and the report.
-pub fn run_follower<F: Follower>(d: &Daemon, stage: &mut F) -> Result<FollowerEnd, DaemonError> {
-    let upstream = d.role.upstream();
-    let rx: Receiver<F::In> = Receiver::open(&d.node, upstream.output_service())?;
-    let mut out: Outputs<F::Out> = Outputs::open(d)?;
-    let rt = d.realtime_setup();
-    out.send_telemetry(TestState::RampIn, 0, |m| stage.telemetry(m));
-    tracing::info!(ticks = d.ticks(), "waiting for {}", upstream.name());
-
-    let start = now_ns();
-    let mut k: u64 = 0;
-    let mut stop_sent = false;
-    let mut own_stop = None;
-    let mut failure = None;
-    let (reason, culprit) = loop {
-        let probe = |seq| Ok(out.probe(d, seq)?);
-        let input = match d.next_input(&rx, upstream, k, probe) {
-            Ok(Input::Data(m)) => m,
-            Ok(Input::Stop(reason, culprit)) => break (reason, culprit),
-            Err(e) => {
-                // Downstream hears of it at once (plant-sim ramps the rig to a safe hold); the
-                // report is still written below.
-                let culprit = e.culprit();
-                let _ = out.stop(d, k, StopReason::PeerFailed, culprit);
-                failure = Some(e);
-                break (StopReason::PeerFailed, culprit);
-            }
-        };
-        let t_recv = now_ns();
-        if stop_sent {
-            continue; // a stop is on its way round the ring
-        }
-        if d.interrupted() {
-            // Replace this tick's output by a stop; it comes back round the ring.
-            out.stop(d, k, StopReason::Interrupted, None)?;
-            stop_sent = true;
-            continue;
-        }
-        if stage.results_failed() {
-            out.stop(d, k, StopReason::WriteFailed, None)?;
-            tracing::error!(tick = k, "the results cannot be written: stopping the test");
-            stop_sent = true;
-            continue;
-        }
-        let mut output = match stage.tick(k, &input) {
-            Ok(output) => output,
-            Err(stop) => {
-                out.stop(d, k, reason_of(&stop), None)?;
-                if let Stop::Tripped(t) = &stop {
-                    tracing::error!(%t, "tripped");
-                }
-                own_stop = Some((k, stop));
-                stop_sent = true;
-                continue;
-            }
-        };
-        output = F::Out::with_header(output, Header::new(Kind::Data, k, d.hash));
-        let t_ready = now_ns();
-        d.inject_fault(k);
-        out.tx.send(output)?;
-        stage.after(k, &input, &output);
-        out.tick(k, t_ready - t_recv);
-        if out.telemetry.due(k) {
-            out.send_telemetry(TestState::Running, k, |m| stage.telemetry(m));
-        }
-        k += 1;
-    };
-    let wall_s = (now_ns() - start) as f64 / 1e9;
-    let mut report = out.report(d, k, reason, &rt, failure.as_ref());
-    if let Some((_, stop)) = &own_stop {
-        report.stop_reason = reason_of(stop);
-        if let Stop::Tripped(t) = stop {
-            report.error = Some(t.to_string());
-        }
-    }
-    // The report is on disk before the stop goes on, so the controller can merge it; one that
-    // cannot be written (a full disk) fails the daemon after the stop went on, not before.
-    let report_error = d.write_report(&report).err();
-    if failure.is_none() {
-        let _ = out.stop(d, k, reason, culprit);
-    }
-    out.send_telemetry(final_state(reason), k, |m| stage.telemetry(m));
-    tracing::info!(ticks = k, reason = reason.name(), "stopped");
-    Ok(FollowerEnd {
-        ticks: k,
-        reason,
-        culprit,
-        own_stop,
-        failure: failure.or(report_error),
-        wall_s,
-    })
-}
-
 /// The loop state every daemon keeps: its compute-time histogram and allocation baseline.
 #[derive(Default)]
 pub struct LoopStats {
@@ -799,8 +627,11 @@ mod tests {
 
     use super::*;
     use crate::ipc::{MEASUREMENT, MeasurementMsg, clean_dead_nodes, remove_shm_leftovers};
+    use crate::loop_end::reason_of;
     use rths_model::rig::RigFault;
     use rths_model::safety::{Limit, Trip};
+    use rths_model::tick::ending::Ending;
+    use rths_model::tick::stages::Stop;
     use strum::IntoEnumIterator;
 
     #[test]

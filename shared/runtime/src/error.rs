@@ -3,7 +3,7 @@
 use crate::ipc::{IpcError, Role};
 use rths_model::error::InputError;
 use rths_model::rig::RigFault;
-use rths_model::safety::Trip;
+use rths_model::safety::{IllegalTransition, Trip};
 use std::process::ExitCode;
 
 pub use rths_model::tick::ending::Exit;
@@ -149,6 +149,9 @@ pub enum DaemonError {
     /// An online health check tripped: latched, ramped to a safe hold.
     #[error("health check tripped: {0}; the test was stopped and the rig ramped to a safe hold")]
     Health(Trip),
+    /// The loop asked the safety state machine for a transition it does not have (a defect).
+    #[error(transparent)]
+    Safety(#[from] IllegalTransition),
 }
 
 fn peer_message(reporter: Role, culprit: Option<Role>, cause: &PeerCause) -> String {
@@ -185,7 +188,7 @@ impl DaemonError {
             DaemonError::Overrun { .. } => Exit::Overrun,
             DaemonError::Envelope(_) => Exit::Envelope,
             DaemonError::Health(_) => Exit::Health,
-            DaemonError::Ipc(_) | DaemonError::Io { .. } => Exit::Failure,
+            DaemonError::Ipc(_) | DaemonError::Io { .. } | DaemonError::Safety(_) => Exit::Failure,
             DaemonError::Interrupted => Exit::Interrupted,
         }
     }

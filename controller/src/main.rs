@@ -2,12 +2,12 @@
 //! AMBC) and sends the command; it also records the test, since it is the one stage that sees the
 //! measurement, the target and the command of every tick.
 //!
-//! The loop is the runtime's [`run_follower`]; the tick is the model's [`ControllerStage`].
+//! The loop is the runtime's [`run_follower`]; the tick is the model's [`ControlStage`].
 
 use clap::Parser;
 use rths_model::control::Control;
 use rths_model::tick::ending::Ending;
-use rths_model::tick::stages::{ControllerStage, Stop, TargetTick};
+use rths_model::tick::stages::{ControlStage, Stop, TargetTick};
 use rths_model::tick::virtual_test::Sample;
 use rths_results::summary::Summary;
 use rths_runtime::daemon::{Daemon, DaemonArgs, Follower, main_of, run_follower};
@@ -80,7 +80,7 @@ impl Running {
 
 /// The controller stage, the samples writer and the running criteria.
 struct Controlling {
-    stage: ControllerStage,
+    stage: ControlStage,
     /// This tick's input and output, kept from `tick` for `after`.
     tick: TargetTick,
     last: Control,
@@ -142,7 +142,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
     let recorder = SampleRecorder::start(samples_path.as_deref(), c)
         .map_err(DaemonError::io("start the samples writer"))?;
     let mut stage = Controlling {
-        stage: ControllerStage::new(c),
+        stage: ControlStage::new(c),
         tick: TargetTick::default(),
         last: Control::default(),
         recorder,
@@ -156,7 +156,7 @@ fn run(args: Args) -> Result<(), DaemonError> {
         .recorder
         .finish()
         .map_err(DaemonError::io(format!("write {samples_name}")))?;
-    let recorded = written.recorded;
+    let assessment = written.assessment;
     // A write that failed stopped the test: the samples kept end on a whole row, the summary says
     // why, and the controller fails with the OS's words for it.
     let write_error = written.error.map(|source| DaemonError::Io {
@@ -175,14 +175,14 @@ fn run(args: Args) -> Result<(), DaemonError> {
     // The controller's own stop, with its tick and trip; any other ending reaches the summary as the
     // reason that came round the ring (a rig fault is plant-sim's to report).
     let outcome = end.own_ending().unwrap_or(Ending::Completed);
-    let mut summary = Summary::of(c, &recorded, outcome, None, end.wall_s);
+    let mut summary = Summary::of(c, &assessment, outcome, None, end.wall_s);
     // What loading warned of; realtime_summary adds the results' own once the prediction is in.
     summary.warnings = d.warnings.clone();
     if c.compensator.kind == rths_model::config::CompensatorKind::Ambc {
         // After the loop: the AMBC's verdict frozen where its adaptation took it.
         summary.prediction_at_end = Some(rths_model::preflight::stability::verdict_at(
             c,
-            recorded.last_parameters,
+            assessment.last_parameters,
         ));
     }
     println!("{}", summary.one_line(d.ticks()));

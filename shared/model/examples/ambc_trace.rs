@@ -71,7 +71,7 @@ fn main() {
         let terms: [f64; 4] = std::array::from_fn(|i| dt_gamma[i] * xm[i] * xm[i] / norm);
         let mu: f64 = terms.iter().sum();
         let t = test.substructure.tick(g, &reading);
-        let cmd = match test.controller.tick(k as u64, &t) {
+        let cmd = match test.control.tick(k as u64, &t) {
             Ok(cmd) => cmd,
             Err(e) => {
                 println!("# stop at tick {k} ({:.4} s): {e:?}", k as f64 * dt);

@@ -134,9 +134,9 @@ impl Dissipation {
     }
 }
 
-/// What a run's samples made: the criteria and the realizability verdict.
+/// The assessment of a run from its samples: the criteria and the realizability verdict.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Recorded {
+pub struct Assessment {
     /// The criteria, the ticks and the peaks.
     pub evaluation: Evaluation,
     /// Whether the commands could drive a real rig.
@@ -246,14 +246,14 @@ impl SampleSink {
     }
 
     /// Closes the rows and returns what the samples made.
-    pub fn finish(mut self) -> io::Result<Recorded> {
+    pub fn finish(mut self) -> io::Result<Assessment> {
         self.close()?;
         Ok(self.finish_unwritten())
     }
 
     /// What the samples made, without flushing (for a sink that wrote no rows).
-    pub fn finish_unwritten(self) -> Recorded {
-        Recorded {
+    pub fn finish_unwritten(self) -> Assessment {
+        Assessment {
             realizability: self.check.report(),
             evaluation: self.criteria.finish(),
             peak_ag_mm_s2: self.peak_ag_mm_s2,

@@ -1,7 +1,7 @@
 //! A run's summary: how it ended, its criteria and realizability, the prediction, as
 //! `summary.json` holds it and the consoles print it.
 
-use crate::samples::{Recorded, SampleSink};
+use crate::samples::{Assessment, SampleSink};
 use rths_model::config::Config;
 use rths_model::config::{CompensatorKind, Integrator, RigKind};
 use rths_model::evaluation::f64_or_nan;
@@ -111,10 +111,10 @@ impl Summary {
             // Writing to no file cannot fail.
             let _ = sink.push(s);
         }
-        let recorded = sink.finish_unwritten();
+        let assessment = sink.finish_unwritten();
         Summary::of(
             config,
-            &recorded,
+            &assessment,
             result.outcome,
             result.fault.as_ref(),
             wall_time_s,
@@ -125,7 +125,7 @@ impl Summary {
     /// the rig's fault if that ended it.
     pub fn of(
         config: &Config,
-        recorded: &Recorded,
+        assessment: &Assessment,
         outcome: Ending,
         fault: Option<&RigFault>,
         wall_time_s: f64,
@@ -140,8 +140,8 @@ impl Summary {
             _ => None,
         };
         let trip = outcome.trip().map(|t| t.to_string());
-        let e = &recorded.evaluation;
-        let d = &recorded.dissipation;
+        let e = &assessment.evaluation;
+        let d = &assessment.dissipation;
         let hysteretic = config.specimen.hysteretic();
         let yield_mm = hysteretic.map(|h| {
             rths_model::hysteresis::BoucWen::new(config.specimen.stiffness_kn_per_mm, h)
@@ -162,16 +162,16 @@ impl Summary {
             integrator: config.test.integrator,
             record: config.ground_motion.record.display().to_string(),
             pga_fraction: config.ground_motion.pga_fraction,
-            pga_applied_mm_s2: recorded.peak_ag_mm_s2,
-            pga_applied_g: recorded.peak_ag_mm_s2 / rths_model::config::G_MM_S2,
+            pga_applied_mm_s2: assessment.peak_ag_mm_s2,
+            pga_applied_g: assessment.peak_ag_mm_s2 / rths_model::config::G_MM_S2,
             metrics: e.metrics,
-            benchmark: recorded.benchmark,
+            benchmark: assessment.benchmark,
             peak_f_t_kn: e.peak_f_t_kn,
             peak_x_p_mm: e.peak_x_p_mm,
             record_reading: config.ground_motion.reading.clone(),
             realizability: match outcome {
-                Ending::Completed => recorded.realizability.clone(),
-                _ => recorded.realizability.clone().stopped(status.into()),
+                Ending::Completed => assessment.realizability.clone(),
+                _ => assessment.realizability.clone().stopped(status.into()),
             },
             wall_time_s,
             specimen_energy_kn_mm: hysteretic.map(|_| d.energy_kn_mm),

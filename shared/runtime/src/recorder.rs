@@ -4,7 +4,7 @@
 
 use rths_model::config::{Config, Pacing};
 use rths_model::tick::virtual_test::Sample;
-use rths_results::samples::{Recorded, Rows, SampleSink};
+use rths_results::samples::{Assessment, Rows, SampleSink};
 use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -39,7 +39,7 @@ pub struct SampleRecorder {
 #[derive(Debug)]
 pub struct Written {
     /// The criteria of the samples the writer took (up to the failure, if any).
-    pub recorded: Recorded,
+    pub assessment: Assessment,
     /// The OS error of the write that failed; the writer stopped there.
     pub error: Option<io::Error>,
     /// Whole rows the file kept after a failure, when it is a regular file.
@@ -90,9 +90,9 @@ impl SampleRecorder {
                     (Some(_), Some(p)) => sink.keep_whole_rows(p).ok().flatten(),
                     _ => None,
                 };
-                let recorded = sink.finish_unwritten();
+                let assessment = sink.finish_unwritten();
                 Written {
-                    recorded,
+                    assessment,
                     error,
                     rows_kept,
                 }

@@ -358,10 +358,10 @@ pub fn recover_summary(
         what: "recover the run".into(),
         source: std::io::Error::other(e),
     })?;
-    let recorded = sink.finish_unwritten();
-    let n = recorded.evaluation.ticks;
+    let assessment = sink.finish_unwritten();
+    let n = assessment.evaluation.ticks;
     let total = ground_reader(config)?.ticks();
-    let base = Summary::of(config, &recorded, Ending::Completed, None, f64::NAN);
+    let base = Summary::of(config, &assessment, Ending::Completed, None, f64::NAN);
     let git = std::env::var("RTHS_GIT_COMMIT").unwrap_or_else(|_| "unknown".into());
     let mut s = realtime_summary(
         &base,
@@ -439,8 +439,8 @@ mod tests {
     fn summary() -> RealtimeSummary {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/paper.toml");
         let c = Config::load(&path).expect("configs/paper.toml loads");
-        let recorded = SampleSink::new(&c, None).finish_unwritten();
-        let base = Summary::of(&c, &recorded, Ending::Completed, None, f64::NAN);
+        let assessment = SampleSink::new(&c, None).finish_unwritten();
+        let base = Summary::of(&c, &assessment, Ending::Completed, None, f64::NAN);
         let nowhere = Path::new("/nonexistent/run");
         realtime_summary(&base, &c, nowhere, (StopReason::Completed, None), 0, "", "")
     }

@@ -47,7 +47,7 @@ pub fn with_plant(base: &Config, p: &PlantParameters) -> Config {
 
 /// What a study runs.
 #[derive(Debug, Clone)]
-pub struct Study {
+pub struct BenchmarkStudy {
     /// Perturbed plants per case and record.
     pub n: usize,
     /// The compensators, each on the same plants.
@@ -152,7 +152,7 @@ pub struct Row {
 
 /// A finished study.
 #[derive(Debug, Clone, Serialize)]
-pub struct StudyResult {
+pub struct BenchmarkStudyResult {
     /// Perturbed plants per case and record.
     pub n: usize,
     /// Seed.
@@ -187,7 +187,7 @@ pub fn run_one(
         |s| sink.push(s).is_ok(),
     );
     let ticks = sink.ticks();
-    let recorded = sink.finish_unwritten();
+    let assessment = sink.finish_unwritten();
     let status = match outcome {
         Ending::Completed => "completed",
         Ending::Diverged { .. } => "diverged",
@@ -195,7 +195,7 @@ pub fn run_one(
         Ending::EnvelopeTrip(_) | Ending::HealthTrip(_) => "tripped",
         other => other.status().into(),
     };
-    let mut verdict = recorded.realizability;
+    let mut verdict = assessment.realizability;
     if status != "completed" {
         verdict = verdict.stopped(status);
     }
@@ -224,7 +224,7 @@ pub fn run_one(
         seed,
         status,
         ticks,
-        criteria: recorded.benchmark.unwrap_or(nan),
+        criteria: assessment.benchmark.unwrap_or(nan),
         realizable: verdict.realizable,
         reason: verdict.reason,
         clipped_ticks: verdict.clipped_ticks,
@@ -236,10 +236,10 @@ pub fn run_one(
 /// result does not depend on `jobs`: every run has its own seed and the runs keep a fixed order.
 pub fn run_study(
     scenarios: &[Scenario],
-    study: &Study,
+    study: &BenchmarkStudy,
     jobs: usize,
     progress: &(dyn Fn() + Sync),
-) -> Result<StudyResult, String> {
+) -> Result<BenchmarkStudyResult, String> {
     let mut work = Vec::new();
     for (si, _) in scenarios.iter().enumerate() {
         for &kind in &study.compensators {
@@ -307,7 +307,7 @@ pub fn run_study(
             });
         }
     }
-    Ok(StudyResult {
+    Ok(BenchmarkStudyResult {
         n: study.n,
         seed: study.seed,
         table,
@@ -327,7 +327,7 @@ fn cell(v: f64, j: usize) -> String {
     }
 }
 
-impl StudyResult {
+impl BenchmarkStudyResult {
     /// The table as Markdown: per case and record, each compensator's nominal run and the mean,
     /// std, min and max over the completed perturbed runs.
     pub fn markdown(&self) -> String {
@@ -463,7 +463,7 @@ mod tests {
             config: c,
             ag,
         }];
-        let study = Study {
+        let study = BenchmarkStudy {
             n: 2,
             compensators: vec![CompensatorKind::None, CompensatorKind::Iff],
             seed: 5,

@@ -154,7 +154,7 @@ impl Case {
 
 /// What a study runs.
 #[derive(Debug, Clone)]
-pub struct Study {
+pub struct MonteCarloStudy {
     /// Samples per uncertainty level.
     pub n: usize,
     /// Uncertainty levels, % (the total width of each factor's range under the default reading).
@@ -171,7 +171,7 @@ pub struct Study {
 
 /// One run of the study.
 #[derive(Debug, Clone, Serialize)]
-pub struct RunRecord {
+pub struct MonteCarloRun {
     /// Uncertainty level, %.
     pub level_pct: f64,
     /// Sample index within the level.
@@ -262,7 +262,7 @@ pub struct TableRow {
 
 /// A finished study.
 #[derive(Debug, Clone, Serialize)]
-pub struct StudyResult {
+pub struct MonteCarloStudyResult {
     /// Half-width of the factor ranges as a fraction of the level.
     pub half_width: f64,
     /// Samples per level.
@@ -272,13 +272,13 @@ pub struct StudyResult {
     /// The factors' column labels (me, ce, ke, ...), in the order of each run's factors.
     pub factor_labels: Vec<String>,
     /// Every run, in a fixed order (level, sample, compensator).
-    pub runs: Vec<RunRecord>,
+    pub runs: Vec<MonteCarloRun>,
     /// The table.
     pub table: Vec<TableRow>,
 }
 
 /// The samples of every level, drawn in a fixed order from the seed.
-pub fn samples(study: &Study) -> Vec<(f64, usize, Vec<f64>)> {
+pub fn samples(study: &MonteCarloStudy) -> Vec<(f64, usize, Vec<f64>)> {
     let mut rng = ChaCha8Rng::seed_from_u64(study.seed);
     let mut out = Vec::new();
     for &level in &study.levels_pct {
@@ -306,10 +306,10 @@ pub fn samples(study: &Study) -> Vec<(f64, usize, Vec<f64>)> {
 pub fn run_study(
     base: &Config,
     ag_base: &[f64],
-    study: &Study,
+    study: &MonteCarloStudy,
     jobs: usize,
     progress: &(dyn Fn() + Sync),
-) -> Result<StudyResult, String> {
+) -> Result<MonteCarloStudyResult, String> {
     let draws = samples(study);
     let work: Vec<(f64, usize, &[f64], Case)> = draws
         .iter()
@@ -324,7 +324,7 @@ pub fn run_study(
         .num_threads(jobs.max(1))
         .build()
         .map_err(|e| e.to_string())?;
-    let runs: Vec<RunRecord> = pool.install(|| {
+    let runs: Vec<MonteCarloRun> = pool.install(|| {
         work.par_iter()
             .map(|&(level, sample, factors, kind)| {
                 let mut c = perturb(base, &study.factors, factors);
@@ -343,7 +343,7 @@ pub fn run_study(
                 }
                 let verdict = check.report();
                 progress();
-                RunRecord {
+                MonteCarloRun {
                     level_pct: level,
                     sample,
                     compensator: kind.name(),
@@ -360,11 +360,11 @@ pub fn run_study(
     let mut table = Vec::new();
     for &level in &study.levels_pct {
         for &kind in &study.cases {
-            let row: Vec<&RunRecord> = runs
+            let row: Vec<&MonteCarloRun> = runs
                 .iter()
                 .filter(|r| r.level_pct == level && r.compensator == kind.name())
                 .collect();
-            let ok: Vec<&&RunRecord> = row
+            let ok: Vec<&&MonteCarloRun> = row
                 .iter()
                 .filter(|r| r.diverged_at_tick.is_none())
                 .collect();
@@ -385,7 +385,7 @@ pub fn run_study(
             });
         }
     }
-    Ok(StudyResult {
+    Ok(MonteCarloStudyResult {
         half_width: study.half_width,
         n: study.n,
         seed: study.seed,
@@ -405,7 +405,7 @@ pub fn paper_table4(kind: &str) -> Option<[f64; 4]> {
     }
 }
 
-impl StudyResult {
+impl MonteCarloStudyResult {
     /// The table as Markdown, in the layout of Table 4, with the paper's values beside the 30 % rows.
     pub fn markdown(&self) -> String {
         let mut s = String::new();
@@ -462,7 +462,7 @@ impl StudyResult {
                 );
             }
         }
-        let diverged: Vec<&RunRecord> = self
+        let diverged: Vec<&MonteCarloRun> = self
             .runs
             .iter()
             .filter(|r| r.diverged_at_tick.is_some())
@@ -538,7 +538,7 @@ mod tests {
 
     #[test]
     fn samples_respect_the_total_width_reading() {
-        let study = Study {
+        let study = MonteCarloStudy {
             n: 20,
             levels_pct: vec![30.0],
             half_width: 0.5,
@@ -569,7 +569,7 @@ mod tests {
             weight: 0.5,
         }]);
         base.validate().unwrap();
-        let study = Study {
+        let study = MonteCarloStudy {
             n: 8,
             levels_pct: vec![30.0],
             half_width: 0.5,
@@ -627,7 +627,7 @@ mod tests {
         let base = hysteretic_config();
         let factors = base.montecarlo_factors();
         assert_eq!(factors.len(), 14);
-        let study = Study {
+        let study = MonteCarloStudy {
             n: 10,
             levels_pct: vec![30.0],
             half_width: 0.5,

@@ -6,7 +6,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use rths_model::config::{CompensatorKind, Config};
-use rths_model::control::Controller;
+use rths_model::control::ControlLaw;
 use rths_model::evaluation::metrics::nrmse_pct;
 use rths_model::rig::VirtualRig;
 use rths_model::structure::{ReferenceSimulation, Structure};
@@ -88,7 +88,7 @@ pub fn open_loop_j2(c: &Config, ag: &[f64], window: (usize, usize)) -> f64 {
     // The rule of row 1 evaluated on the reference's own states.
     let rule = NumericalSubstructure::new(c).rule;
     let mut rig = VirtualRig::new(c);
-    let mut controller = Controller::new(c, CompensatorKind::Ambc);
+    let mut controller = ControlLaw::new(c, CompensatorKind::Ambc);
     let (start, end) = (window.0.min(ag.len()), window.1.min(ag.len()));
     for &a in &ag[..start] {
         reference.step(a);

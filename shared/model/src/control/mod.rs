@@ -28,10 +28,10 @@ pub struct Control {
     pub force_correction: f64,
 }
 
-/// The controller stage: force to displacement through the spring (nominal or estimated), an
-/// optional outer force loop, then compensation.
+/// The control law: force to displacement through the spring (nominal or estimated), an optional
+/// outer force loop, then compensation (the [`crate::tick::stages::ControlStage`] adds the checks).
 #[derive(Debug, Clone)]
-pub struct Controller {
+pub struct ControlLaw {
     kc_nominal: f64,
     // The nominal law's cubic coefficient, kept beside the (nominal or estimated) kc.
     kc3_nominal: f64,
@@ -44,13 +44,13 @@ pub struct Controller {
     displacement: bool,
 }
 
-impl Controller {
+impl ControlLaw {
     /// The controller of a config running `kind`.
     pub fn new(c: &Config, kind: CompensatorKind) -> Self {
         let kc_nominal = c.spring.kc_nominal_kn_per_mm;
         let (se, fl) = (&c.compensator.spring_estimate, &c.compensator.force_loop);
         let kc3_nominal = c.spring.kc3_nominal_kn_per_mm3;
-        Controller {
+        ControlLaw {
             kc_nominal,
             kc3_nominal,
             spring: se.enabled.then(|| {

@@ -3,7 +3,7 @@
 //! 1. [`PlantStage::measure`]: the rig's sensors at tick k (checked against the envelope);
 //! 2. [`SubstructureStage::tick`]: the target force f_t,k from the ground and the measurement, with the
 //!    reference structure stepped beside it;
-//! 3. [`ControllerStage::tick`]: the command x_c,k (checked against the divergence bound and the health
+//! 3. [`ControlStage::tick`]: the command x_c,k (checked against the divergence bound and the health
 //!    checks);
 //! 4. [`PlantStage::apply`]: the command checked against the envelope and held by the rig over [k, k+1).
 //!
@@ -11,7 +11,7 @@
 //! this order: the offline run and the run through the daemons are the same code, tick for tick.
 
 use crate::config::Config;
-use crate::control::{Control, Controller, within_bound};
+use crate::control::{Control, ControlLaw, within_bound};
 use crate::rig::{Command, Measurement, Reading, Rig, RigFault};
 use crate::safety::{Envelope, Trip};
 use crate::structure::ReferenceSimulation;
@@ -213,18 +213,19 @@ impl Numerical {
     }
 }
 
-/// The controller: force to displacement, compensation, and the checks on the command.
+/// The control stage: the control law (force to displacement, compensation) and the checks on the
+/// command.
 #[derive(Debug, Clone)]
-pub struct ControllerStage {
-    controller: Controller,
+pub struct ControlStage {
+    law: ControlLaw,
     bound: f64,
 }
 
-impl ControllerStage {
+impl ControlStage {
     /// The stage of a config running its compensator, at rest.
     pub fn new(c: &Config) -> Self {
-        ControllerStage {
-            controller: Controller::new(c, c.compensator.kind),
+        ControlStage {
+            law: ControlLaw::new(c, c.compensator.kind),
             bound: c.test.divergence_bound_mm,
         }
     }
@@ -233,11 +234,11 @@ impl ControllerStage {
     #[inline]
     pub fn tick(&mut self, k: u64, t: &TargetTick) -> Result<Control, Stop> {
         let m: &Measurement = &t.reading.measurement;
-        let cmd = self.controller.step(&t.target, m);
+        let cmd = self.law.step(&t.target, m);
         if !within_bound(self.bound, &cmd, m) {
             return Err(Stop::Diverged);
         }
-        self.controller
+        self.law
             .check(k, &cmd, m, t.target.f_t)
             .map_err(Stop::Tripped)?;
         Ok(cmd)

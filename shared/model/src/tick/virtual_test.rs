@@ -8,7 +8,7 @@ use crate::evaluation::metrics::{Accumulator, Metrics, TickSignals};
 use crate::ground_motion::Record;
 use crate::ground_motion::reading::GroundMotion;
 use crate::rig::{Command, Rig, RigFault};
-use crate::tick::stages::{ControllerStage, PlantStage, SubstructureStage, TargetTick};
+use crate::tick::stages::{ControlStage, PlantStage, SubstructureStage, TargetTick};
 use crate::tick::virtual_rig;
 
 /// One row of `samples.csv`: everything a tick produced.
@@ -152,7 +152,7 @@ pub struct VirtualTest {
     /// The numerical substructure and the reference structure.
     pub substructure: SubstructureStage,
     /// Force-to-displacement, compensation and the checks on the command.
-    pub controller: ControllerStage,
+    pub control: ControlStage,
 }
 
 impl VirtualTest {
@@ -166,7 +166,7 @@ impl VirtualTest {
         VirtualTest {
             plant: PlantStage::new(c, rig),
             substructure: SubstructureStage::new(c),
-            controller: ControllerStage::new(c),
+            control: ControlStage::new(c),
         }
     }
 
@@ -175,7 +175,7 @@ impl VirtualTest {
     pub fn tick(&mut self, k: u64, ag: f64) -> Result<Sample, Stop> {
         let reading = self.plant.measure(k)?;
         let t = self.substructure.tick(ag, &reading);
-        let cmd = self.controller.tick(k, &t)?;
+        let cmd = self.control.tick(k, &t)?;
         self.plant.apply(&Command {
             tick: k,
             x_c: cmd.x_c,

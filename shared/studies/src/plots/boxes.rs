@@ -224,7 +224,7 @@ pub fn boxes(stem: &Path, y_label: &str, cases: &[BoxCase], scale: Scale) -> Plo
 /// R2 box plots of a Monte Carlo study, one panel per case and one box per level (Fig 10), and A2, J2
 /// and J4 of every case side by side at the highest level, on a log axis (the uncompensated case is
 /// two decades above the others).
-pub fn montecarlo_figures(out: &Path, r: &crate::montecarlo::StudyResult) -> PlotResult {
+pub fn montecarlo_figures(out: &Path, r: &crate::montecarlo::MonteCarloStudyResult) -> PlotResult {
     let mut cases: Vec<BoxCase> = Vec::new();
     for row in &r.table {
         let values: Vec<f64> = r

@@ -11,7 +11,7 @@ mod predict;
 pub use predict::{Margins, Mode, Part, Prediction, predict, predict_with, radius_at, verdict_at};
 
 use crate::config::{Config, RigKind};
-use crate::control::Controller;
+use crate::control::ControlLaw;
 use crate::numerics::block::LinearBlock;
 use crate::rig::{IdealRig, VirtualRig};
 use crate::silva2020::{BenchmarkRig, IdealDisplacementRig};
@@ -39,11 +39,11 @@ impl Stages {
     /// The stages of a config at rest, the AMBC frozen at its initial parameters. A `udp` rig is
     /// predicted with the config's own rig model (the virtual rig it stands in for).
     pub fn of_config(c: &Config) -> Self {
-        Self::with_controller(c, &Controller::new(c, c.compensator.kind))
+        Self::with_controller(c, &ControlLaw::new(c, c.compensator.kind))
     }
 
     /// The same with the controller given (its AMBC at other parameters).
-    pub fn with_controller(c: &Config, controller: &Controller) -> Self {
+    pub fn with_controller(c: &Config, controller: &ControlLaw) -> Self {
         Stages {
             rig: rig_of(c),
             substructure: substructure_of(c),

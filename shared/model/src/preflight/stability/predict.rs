@@ -2,7 +2,7 @@
 
 use super::{Layout, LoopMap, Stages};
 use crate::config::Config;
-use crate::control::Controller;
+use crate::control::ControlLaw;
 use nalgebra::{Complex, DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
@@ -415,22 +415,22 @@ fn illinois(
 
 /// The prediction for a config's test, the compensator frozen at its initial parameters.
 pub fn predict(c: &Config) -> Prediction {
-    predict_with(c, &Controller::new(c, c.compensator.kind))
+    predict_with(c, &ControlLaw::new(c, c.compensator.kind))
 }
 
 /// The prediction with the controller given (an AMBC at other parameters).
-pub fn predict_with(c: &Config, controller: &Controller) -> Prediction {
+pub fn predict_with(c: &Config, controller: &ControlLaw) -> Prediction {
     prediction(c, controller, true)
 }
 
 /// The verdict alone, without the margins: the loop frozen at the AMBC parameters `a` (the ones a
 /// test ended with), its spectral radius and least stable mode.
 pub fn verdict_at(c: &Config, a: [f64; 4]) -> Prediction {
-    let controller = Controller::new(c, c.compensator.kind).with_parameters(a);
+    let controller = ControlLaw::new(c, c.compensator.kind).with_parameters(a);
     prediction(c, &controller, false)
 }
 
-fn prediction(c: &Config, controller: &Controller, with_margins: bool) -> Prediction {
+fn prediction(c: &Config, controller: &ControlLaw, with_margins: bool) -> Prediction {
     const TOL: f64 = 5e-3;
     let fs = c.test.fs_hz;
     let scaled = if with_margins {
@@ -607,7 +607,7 @@ pub fn radius_at(c: &Config, stiffness: f64, spring: f64) -> f64 {
     let s = Stages {
         rig: super::rig_of(&cf),
         substructure: super::substructure_scaled(c, stiffness),
-        controller: Controller::new(c, c.compensator.kind).linear(),
+        controller: ControlLaw::new(c, c.compensator.kind).linear(),
     };
     radius(&LoopMap::close(&s, 0.0).phi)
 }

@@ -3,7 +3,7 @@
 
 use crate::error::ToolError;
 use rths_model::config::{CompensatorKind, Config};
-use rths_studies::benchmark::{Scenario, Study, run_study};
+use rths_studies::benchmark::{BenchmarkStudy, Scenario, run_study};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -98,7 +98,7 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
             });
         }
     }
-    let study = Study {
+    let study = BenchmarkStudy {
         n: a.n,
         compensators: a.compensators.clone(),
         seed: a.seed,

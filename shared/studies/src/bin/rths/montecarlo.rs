@@ -2,7 +2,7 @@
 
 use crate::error::ToolError;
 use rths_model::config::Config;
-use rths_studies::montecarlo::{Case, Study, run_study};
+use rths_studies::montecarlo::{Case, MonteCarloStudy, run_study};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -50,7 +50,9 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
 }
 
 /// [`run`], giving back the table as written: table.md's text and table.json's value.
-pub fn study(a: &Args) -> Result<(String, rths_studies::montecarlo::StudyResult), ToolError> {
+pub fn study(
+    a: &Args,
+) -> Result<(String, rths_studies::montecarlo::MonteCarloStudyResult), ToolError> {
     if a.n == 0 {
         return Err(ToolError::Usage("--n must be at least 1".into()));
     }
@@ -77,7 +79,7 @@ pub fn study(a: &Args) -> Result<(String, rths_studies::montecarlo::StudyResult)
         config.validate()?;
     }
     let ag = rths_model::tick::virtual_test::ground_motion(&config)?;
-    let study = Study {
+    let study = MonteCarloStudy {
         n: a.n,
         levels_pct: a.levels.clone(),
         half_width: a.half_width,

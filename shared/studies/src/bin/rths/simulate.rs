@@ -110,10 +110,10 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
         }
         return Err(ToolError::io(what())(e));
     }
-    let recorded = sink.finish_unwritten();
+    let assessment = sink.finish_unwritten();
     let mut summary = Summary::of(
         &config,
-        &recorded,
+        &assessment,
         outcome,
         fault.as_ref(),
         start.elapsed().as_secs_f64(),
@@ -122,7 +122,7 @@ pub fn run(args: &Args) -> Result<(), ToolError> {
     if config.compensator.kind == rths_model::config::CompensatorKind::Ambc {
         summary.prediction_at_end = Some(rths_model::preflight::stability::verdict_at(
             &config,
-            recorded.last_parameters,
+            assessment.last_parameters,
         ));
     }
     summary.gather_warnings(&warnings);

@@ -6,8 +6,12 @@
 //!   bytes, the sink that writes them and accumulates the criteria, and the readers.
 //! - [`parquet`]: the same samples as Apache Parquet.
 //! - [`summary`]: how a run ended, its criteria, realizability and prediction, as `summary.json`.
+//! - [`ResultsError`]: why a samples file could not be read back.
 
 pub mod columns;
+pub mod error;
 pub mod parquet;
 pub mod samples;
 pub mod summary;
+
+pub use error::ResultsError;

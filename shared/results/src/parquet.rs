@@ -7,6 +7,7 @@
 //! hundred bytes a group. A write that fails leaves the row groups already on disk readable: the
 //! file is cut back to the last whole group and closed with a footer naming those.
 
+use crate::ResultsError;
 use crate::columns::{LATE_COLUMN, SAMPLES_COLUMNS, SAMPLES_HEADER, SAMPLES_HEADER_20};
 use crate::columns::{row_values, sample_of_row};
 use parquet::basic::{Compression, Encoding};
@@ -231,11 +232,17 @@ impl ParquetRows {
 
 /// Reads a `samples.parquet` row group by row group (the memory of one group), handing each row's
 /// time and sample to `f`.
-pub fn for_each_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), String> {
+pub fn for_each_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), ResultsError> {
     use parquet::column::reader::get_typed_column_reader;
-    let what = |e: &dyn std::fmt::Display| format!("cannot read {}: {e}", path.display());
-    let file = File::open(path).map_err(|e| what(&e))?;
-    let reader = SerializedFileReader::new(file).map_err(|e| what(&e))?;
+    let what = |source| ResultsError::Parquet {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = File::open(path).map_err(|source| ResultsError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let reader = SerializedFileReader::new(file).map_err(what)?;
     let names: Vec<&str> = reader
         .metadata()
         .file_metadata()
@@ -250,36 +257,32 @@ pub fn for_each_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), 
     } else if names == SAMPLES_HEADER_20.split(',').collect::<Vec<_>>() {
         DOUBLES - 2
     } else {
-        return Err(format!(
-            "{}: not a samples.parquet (its columns differ)",
-            path.display()
-        ));
+        return Err(ResultsError::NotSamplesParquet {
+            path: path.to_path_buf(),
+        });
     };
     let mut doubles: Vec<Vec<f64>> = vec![Vec::new(); doubles_here];
     let mut late: Vec<i32> = Vec::new();
     for g in 0..reader.num_row_groups() {
-        let group = reader.get_row_group(g).map_err(|e| what(&e))?;
+        let group = reader.get_row_group(g).map_err(what)?;
         let rows = group.metadata().num_rows() as usize;
         for (c, col) in doubles.iter_mut().enumerate() {
             col.clear();
             let at = if c < LATE { c } else { c + 1 };
-            let mut r = get_typed_column_reader::<DoubleType>(
-                group.get_column_reader(at).map_err(|e| what(&e))?,
-            );
-            r.read_records(rows, None, None, col)
-                .map_err(|e| what(&e))?;
+            let mut r =
+                get_typed_column_reader::<DoubleType>(group.get_column_reader(at).map_err(what)?);
+            r.read_records(rows, None, None, col).map_err(what)?;
         }
         late.clear();
-        let mut r = get_typed_column_reader::<Int32Type>(
-            group.get_column_reader(LATE).map_err(|e| what(&e))?,
-        );
-        r.read_records(rows, None, None, &mut late)
-            .map_err(|e| what(&e))?;
+        let mut r =
+            get_typed_column_reader::<Int32Type>(group.get_column_reader(LATE).map_err(what)?);
+        r.read_records(rows, None, None, &mut late).map_err(what)?;
         if doubles.iter().any(|c| c.len() != rows) || late.len() != rows {
-            return Err(format!(
-                "{}: row group {g} holds fewer values than its {rows} rows",
-                path.display()
-            ));
+            return Err(ResultsError::ShortRowGroup {
+                path: path.to_path_buf(),
+                group: g,
+                rows,
+            });
         }
         let mut row = [f64::NAN; SAMPLES_COLUMNS];
         for i in 0..rows {

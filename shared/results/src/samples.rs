@@ -3,6 +3,7 @@
 //! Every writer of samples (the offline tool, the daemons) formats rows here, so that the same
 //! samples give the same bytes.
 
+use crate::ResultsError;
 use crate::columns::{SAMPLES_COLUMNS, SAMPLES_HEADER, row_values, sample_of_row, samples_columns};
 use rths_model::config::Config;
 use rths_model::evaluation::metrics::{Accumulator, Evaluation};
@@ -266,7 +267,7 @@ impl SampleSink {
 
 /// Reads a samples file back (`samples.csv`, or `samples.parquet` by its extension): the time of each
 /// row and its sample (the noise-free force, not written, reads as NaN).
-pub fn read_samples(path: &Path) -> Result<(Vec<f64>, Vec<Sample>), String> {
+pub fn read_samples(path: &Path) -> Result<(Vec<f64>, Vec<Sample>), ResultsError> {
     let (mut t, mut s) = (Vec::new(), Vec::new());
     for_each_row(path, |time, sample| {
         t.push(time);
@@ -277,7 +278,7 @@ pub fn read_samples(path: &Path) -> Result<(Vec<f64>, Vec<Sample>), String> {
 
 /// Reads a samples file row by row (CSV in the memory of one row, Parquet of one row group), handing
 /// each sample to `f`.
-pub fn for_each_sample(path: &Path, mut f: impl FnMut(&Sample)) -> Result<(), String> {
+pub fn for_each_sample(path: &Path, mut f: impl FnMut(&Sample)) -> Result<(), ResultsError> {
     for_each_row(path, |_, s| f(s))
 }
 
@@ -299,7 +300,7 @@ pub fn is_parquet(path: &Path) -> bool {
 
 /// Reads a samples file row by row (`samples.csv`, or `samples.parquet` by its extension): the time
 /// of each row and its sample.
-fn for_each_row(path: &Path, f: impl FnMut(f64, &Sample)) -> Result<(), String> {
+fn for_each_row(path: &Path, f: impl FnMut(f64, &Sample)) -> Result<(), ResultsError> {
     if is_parquet(path) {
         crate::parquet::for_each_row(path, f)
     } else {
@@ -308,37 +309,38 @@ fn for_each_row(path: &Path, f: impl FnMut(f64, &Sample)) -> Result<(), String> 
 }
 
 /// Reads a `samples.csv` row by row: the time of each row and its sample.
-fn for_each_csv_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), String> {
+fn for_each_csv_row(path: &Path, mut f: impl FnMut(f64, &Sample)) -> Result<(), ResultsError> {
     use std::io::BufRead;
-    let file = File::open(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let read = |source| ResultsError::Read {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = File::open(path).map_err(read)?;
     let mut lines = io::BufReader::new(file).lines();
-    let header = lines
-        .next()
-        .transpose()
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let header = lines.next().transpose().map_err(read)?;
     let Some(columns) = header.as_deref().and_then(samples_columns) else {
-        return Err(format!(
-            "{}: not a samples.csv (its header differs)",
-            path.display()
-        ));
+        return Err(ResultsError::NotSamplesCsv {
+            path: path.to_path_buf(),
+        });
     };
     let mut v = Vec::with_capacity(SAMPLES_COLUMNS);
     for (i, line) in lines.enumerate() {
-        let line = line.map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let line = line.map_err(read)?;
         v.clear();
         for x in line.split(',') {
-            v.push(
-                x.parse::<f64>()
-                    .map_err(|e| format!("{} line {}: {e}", path.display(), i + 2))?,
-            );
+            v.push(x.parse::<f64>().map_err(|source| ResultsError::Value {
+                path: path.to_path_buf(),
+                line: i + 2,
+                source,
+            })?);
         }
         if v.len() != columns {
-            return Err(format!(
-                "{} line {}: {} columns, expected {columns}",
-                path.display(),
-                i + 2,
-                v.len()
-            ));
+            return Err(ResultsError::Columns {
+                path: path.to_path_buf(),
+                line: i + 2,
+                found: v.len(),
+                expected: columns,
+            });
         }
         // An earlier file has no floors 2-3, no late code and no specimen columns.
         let (t, sample) = sample_of_row(&v);
@@ -435,7 +437,7 @@ mod tests {
         );
         // A new header over old rows is refused, naming the line.
         std::fs::write(&path, format!("{SAMPLES_HEADER}\n{}\n", old.join(","))).unwrap();
-        let e = read_samples(&path).unwrap_err();
+        let e = read_samples(&path).unwrap_err().to_string();
         assert!(e.contains("line 2: 15 columns, expected 22"), "{e}");
     }
 }

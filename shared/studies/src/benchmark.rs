@@ -3,6 +3,7 @@
 //! from its own seed), every compensator on the same plants, scored by J1-J9, with the realizability
 //! verdict of every run; in parallel, reproducible.
 
+use crate::StudiesError;
 use rayon::prelude::*;
 use rths_model::config::{CompensatorKind, Config};
 use rths_model::silva2020::{Criteria, PlantParameters};
@@ -239,7 +240,7 @@ pub fn run_study(
     study: &BenchmarkStudy,
     jobs: usize,
     progress: &(dyn Fn() + Sync),
-) -> Result<BenchmarkStudyResult, String> {
+) -> Result<BenchmarkStudyResult, StudiesError> {
     let mut work = Vec::new();
     for (si, _) in scenarios.iter().enumerate() {
         for &kind in &study.compensators {
@@ -257,8 +258,7 @@ pub fn run_study(
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.max(1))
-        .build()
-        .map_err(|e| e.to_string())?;
+        .build()?;
     let runs: Vec<BenchmarkRun> = pool.install(|| {
         work.par_iter()
             .map(|(si, kind, plant, p, seed)| {

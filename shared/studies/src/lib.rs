@@ -8,9 +8,12 @@
 //! - [`plots`]: every figure, PNG and SVG (one file per family); [`monitor`]: the terminal view of a
 //!   running test; [`scope`]: the live scope in the browser; [`stdout`]: the tool's output, quiet on
 //!   a closed pipe.
+//! - [`StudiesError`]: why a study could not run or a run directory could not be read; the
+//!   figures' own is [`plots::PlotError`].
 
 pub mod benchmark;
 pub mod bode;
+pub mod error;
 pub mod identify;
 pub mod monitor;
 pub mod montecarlo;
@@ -21,3 +24,5 @@ pub mod scope;
 pub mod stability_study;
 pub mod stdout;
 pub mod tuning;
+
+pub use error::StudiesError;

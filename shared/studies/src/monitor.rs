@@ -1,6 +1,7 @@
 //! `rths monitor`: a terminal view of a running test from the daemons' telemetry, and of the last
 //! finished run when none is running.
 
+use crate::StudiesError;
 use rths_model::safety::TestState;
 use rths_results::summary::Summary;
 use rths_runtime::ipc::{IpcError, Receiver, Role, TELEMETRY, TelemetryMsg, node};
@@ -139,15 +140,17 @@ pub fn last_run(prefix: &str, runs: &Path) -> Option<PathBuf> {
 /// A run directory's summary in a few lines, or why there is none: a summary of the three daemons
 /// (with the clock's timing and the test's outcome) or of `rths simulate`, read as typed, so that a
 /// renamed field is a compile error here rather than a dash on the screen.
-pub fn describe_run(dir: &Path) -> Result<String, String> {
+pub fn describe_run(dir: &Path) -> Result<String, StudiesError> {
     let path = dir.join("summary.json");
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let text = std::fs::read_to_string(&path).map_err(|source| StudiesError::Read {
+        path: path.clone(),
+        source,
+    })?;
     let realtime = serde_json::from_str::<RealtimeSummary>(&text);
     let run = match &realtime {
         Ok(r) => r.run.clone(),
         Err(_) => serde_json::from_str::<Summary>(&text)
-            .map_err(|e| format!("{} is not a run's summary: {e}", path.display()))?,
+            .map_err(|source| StudiesError::NotSummary { path, source })?,
     };
     let f = |x: f64| {
         if x.is_finite() {
@@ -311,7 +314,7 @@ pub fn run(prefix: &str, runs: &Path, once: bool, interval: Duration) -> Result<
             screen += "\n\n";
             if let Some(dir) = last_run(prefix, runs) {
                 screen += "last run: ";
-                screen += &describe_run(&dir).unwrap_or_else(|e| e + "\n");
+                screen += &describe_run(&dir).unwrap_or_else(|e| format!("{e}\n"));
             }
         }
         if once {

@@ -1,6 +1,7 @@
 //! Robustness by Monte Carlo (Sec 5.1, Table 4, docs/model.md §6): Latin hypercube samples of the
 //! uncertain parameters, every compensator run on the same samples, in parallel, reproducible.
 
+use crate::StudiesError;
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -135,13 +136,11 @@ impl Case {
     }
 
     /// Parses a case name (`none`, `iff`, `ambc`, each optionally followed by `+`).
-    pub fn parse(s: &str) -> Result<Case, String> {
+    pub fn parse(s: &str) -> Result<Case, StudiesError> {
         Case::ALL
             .into_iter()
             .find(|c| c.name() == s)
-            .ok_or_else(|| {
-                format!("unknown case {s:?}: expected one of none, iff, ambc, none+, iff+, ambc+")
-            })
+            .ok_or_else(|| StudiesError::UnknownCase(s.to_string()))
     }
 
     /// The config of this case: the compensator set, the extensions switched on or off (their
@@ -309,7 +308,7 @@ pub fn run_study(
     study: &MonteCarloStudy,
     jobs: usize,
     progress: &(dyn Fn() + Sync),
-) -> Result<MonteCarloStudyResult, String> {
+) -> Result<MonteCarloStudyResult, StudiesError> {
     let draws = samples(study);
     let work: Vec<(f64, usize, &[f64], Case)> = draws
         .iter()
@@ -322,8 +321,7 @@ pub fn run_study(
         .collect();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.max(1))
-        .build()
-        .map_err(|e| e.to_string())?;
+        .build()?;
     let runs: Vec<MonteCarloRun> = pool.install(|| {
         work.par_iter()
             .map(|&(level, sample, factors, kind)| {
@@ -671,9 +669,14 @@ mod tests {
     #[test]
     fn case_names_parse_back_and_plus_switches_every_extension() {
         for case in Case::ALL {
-            assert_eq!(Case::parse(case.name()), Ok(case));
+            assert_eq!(Case::parse(case.name()).ok(), Some(case));
         }
-        assert!(Case::parse("ambc++").unwrap_err().contains("ambc+"));
+        assert!(
+            Case::parse("ambc++")
+                .unwrap_err()
+                .to_string()
+                .contains("ambc+")
+        );
         let mut c = rths_model::config::Config::load(std::path::Path::new(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../../configs/paper.toml"

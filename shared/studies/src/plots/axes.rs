@@ -2,6 +2,7 @@
 //! number axes, their labels, the axis type that puts ticks where it is told, colours and the
 //! header legend.
 
+use super::PlotResult;
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
 use plotters::prelude::*;
@@ -277,25 +278,22 @@ pub(super) const SHADE: RGBColor = RGBColor(255, 190, 60);
 
 /// A row of legend entries (a short line in the colour, the name), right-aligned at the top of
 /// `area`: in the panel's header, beside its title, never over the data.
-pub(super) fn header_legend<DB: DrawingBackend>(
+pub(super) fn header_legend<DB: DrawingBackend<ErrorType: 'static>>(
     area: &DrawingArea<DB, Shift>,
     entries: &[(&str, RGBColor)],
-) -> Result<(), String> {
+) -> PlotResult {
     let font = TextStyle::from(("sans-serif", 14).into_font());
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     let mut x = area.dim_in_pixel().0 as i32 - 20;
     for (name, colour) in entries.iter().rev() {
-        let (w, _) = area.estimate_text_size(name, &font).map_err(err)?;
+        let (w, _) = area.estimate_text_size(name, &font)?;
         // The estimate runs a little short of what is drawn.
         x -= (1.15 * w as f64) as i32 + 4;
-        area.draw(&Text::new(name.to_string(), (x, 6), font.clone()))
-            .map_err(err)?;
+        area.draw(&Text::new(name.to_string(), (x, 6), font.clone()))?;
         x -= 26;
         area.draw(&PathElement::new(
             vec![(x, 13), (x + 20, 13)],
             colour.stroke_width(2),
-        ))
-        .map_err(err)?;
+        ))?;
         x -= 16;
     }
     Ok(())

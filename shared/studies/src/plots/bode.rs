@@ -1,17 +1,17 @@
 //! The Bode plot of the rig's models (Fig 6).
 
-use super::PlotResult;
 use super::axes::*;
 use super::lines::*;
+use super::{PlotError, PlotResult};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
-fn draw_bode<DB: DrawingBackend>(
+fn draw_bode<DB: DrawingBackend<ErrorType: 'static>>(
     root: &DrawingArea<DB, Shift>,
     x: &[f64],
     panels: &[Panel],
-) -> Result<(), String> {
+) -> PlotResult {
     // The legend in a row of its own above both panels: the curves fill every corner.
     let (top, rest) = root.split_vertically(30);
     if let Some(p) = panels.first() {
@@ -40,7 +40,9 @@ pub fn bode(
     curves: &[(&str, Vec<nalgebra::Complex<f64>>)],
 ) -> PlotResult {
     if f_hz.is_empty() {
-        return Err(format!("{}: no frequencies", stem.display()));
+        return Err(PlotError::NoFrequencies {
+            stem: stem.to_path_buf(),
+        });
     }
     let x: Vec<f64> = f_hz.iter().map(|f| f.log10()).collect();
     let mag: Vec<Vec<f64>> = curves

@@ -46,13 +46,13 @@ impl Scale {
 
 /// One box of a box plot: quartiles, whiskers at 1.5 IQR, and the outliers, computed on the values
 /// and drawn where `scale` puts them.
-pub(super) fn draw_box<DB: DrawingBackend>(
+pub(super) fn draw_box<DB: DrawingBackend<ErrorType: 'static>>(
     chart: &mut ChartContext<DB, Coords>,
     x: f64,
     values: &[f64],
     colour: RGBColor,
     scale: Scale,
-) -> Result<(), String> {
+) -> PlotResult {
     let mut v: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
     if v.is_empty() {
         return Ok(());
@@ -78,60 +78,49 @@ pub(super) fn draw_box<DB: DrawingBackend>(
         .unwrap_or(q3);
     let at = |y: f64| scale.at(y);
     let w = 0.15;
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-    chart
-        .draw_series(std::iter::once(Rectangle::new(
-            [(x - w, at(q1)), (x + w, at(q3))],
-            colour.mix(0.3).filled(),
-        )))
-        .map_err(err)?;
-    chart
-        .draw_series(std::iter::once(Rectangle::new(
-            [(x - w, at(q1)), (x + w, at(q3))],
-            colour.stroke_width(1),
-        )))
-        .map_err(err)?;
+    chart.draw_series(std::iter::once(Rectangle::new(
+        [(x - w, at(q1)), (x + w, at(q3))],
+        colour.mix(0.3).filled(),
+    )))?;
+    chart.draw_series(std::iter::once(Rectangle::new(
+        [(x - w, at(q1)), (x + w, at(q3))],
+        colour.stroke_width(1),
+    )))?;
     let segments = [
         vec![(x - w, at(q2)), (x + w, at(q2))],
         vec![(x, at(q3)), (x, at(hi))],
         vec![(x, at(q1)), (x, at(lo))],
     ];
-    chart
-        .draw_series(
-            segments
-                .into_iter()
-                .map(|p| PathElement::new(p, colour.stroke_width(2))),
-        )
-        .map_err(err)?;
+    chart.draw_series(
+        segments
+            .into_iter()
+            .map(|p| PathElement::new(p, colour.stroke_width(2))),
+    )?;
     // Outliers beyond the panel's top are counted at the top edge rather than squashing the boxes.
     let top = chart.y_range().end;
-    chart
-        .draw_series(
-            v.iter()
-                .filter(|&&y| (y < lo || y > hi) && at(y) <= top)
-                .map(|&y| Cross::new((x, at(y)), 3, colour)),
-        )
-        .map_err(err)?;
+    chart.draw_series(
+        v.iter()
+            .filter(|&&y| (y < lo || y > hi) && at(y) <= top)
+            .map(|&y| Cross::new((x, at(y)), 3, colour)),
+    )?;
     let above = v.iter().filter(|&&y| at(y) > top).count();
     if above > 0 {
         let label = format!("{above} above ▲");
-        chart
-            .draw_series(std::iter::once(Text::new(
-                label,
-                (x - w, top),
-                ("sans-serif", 13).into_font().color(&colour),
-            )))
-            .map_err(err)?;
+        chart.draw_series(std::iter::once(Text::new(
+            label,
+            (x - w, top),
+            ("sans-serif", 13).into_font().color(&colour),
+        )))?;
     }
     Ok(())
 }
 
-fn draw_boxes<DB: DrawingBackend>(
+fn draw_boxes<DB: DrawingBackend<ErrorType: 'static>>(
     root: &DrawingArea<DB, Shift>,
     y_label: &str,
     cases: &[BoxCase],
     scale: Scale,
-) -> Result<(), String> {
+) -> PlotResult {
     let areas = root.split_evenly((1, cases.len()));
     for (ci, (area, (case, groups))) in areas.iter().zip(cases).enumerate() {
         let all = || groups.iter().flat_map(|(_, v)| v.iter().copied());
@@ -164,7 +153,6 @@ fn draw_boxes<DB: DrawingBackend>(
             bold: (0..groups.len()).map(|i| i as f64).collect(),
             light: Vec::new(),
         };
-        let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
         let mut chart = ChartBuilder::on(area)
             .caption(*case, ("sans-serif", 20))
             .margin(10)
@@ -173,8 +161,7 @@ fn draw_boxes<DB: DrawingBackend>(
             .build_cartesian_2d(
                 axis(-0.5, groups.len() as f64 - 0.5, &x_ticks),
                 axis(y0, y1, &ticks),
-            )
-            .map_err(err)?;
+            )?;
         let step = ticks
             .bold
             .windows(2)
@@ -196,8 +183,7 @@ fn draw_boxes<DB: DrawingBackend>(
             })
             .y_label_formatter(&y_fmt)
             .y_desc(y_label)
-            .draw()
-            .map_err(err)?;
+            .draw()?;
         for (i, (_, v)) in groups.iter().enumerate() {
             draw_box(
                 &mut chart,

@@ -4,6 +4,7 @@
 use super::axes::*;
 use super::lines::*;
 use super::run::column;
+use super::{PlotError, PlotResult};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use rths_model::tick::virtual_test::Sample;
@@ -49,16 +50,14 @@ pub(super) fn history_row<'a>(
     }
 }
 
-fn draw_history<DB: DrawingBackend>(
+fn draw_history<DB: DrawingBackend<ErrorType: 'static>>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
     t: &[f64],
     zoom: (f64, f64),
     rows: &[HistoryRow],
-) -> Result<(), String> {
-    let root = root
-        .titled(title, ("sans-serif", 22))
-        .map_err(|e| e.to_string())?;
+) -> PlotResult {
+    let root = root.titled(title, ("sans-serif", 22))?;
     let full_span = range(t.iter().copied());
     let areas = root.split_evenly((rows.len(), 1));
     for (area, row) in areas.iter().zip(rows) {
@@ -91,7 +90,7 @@ pub(super) fn time_histories(
     title: &str,
     t: &[f64],
     s: &[Sample],
-) -> Result<PathBuf, String> {
+) -> Result<PathBuf, PlotError> {
     let (f_t, f_m, x_t, x_p, x_e, x1, x_c) = (
         column(s, |s| s.f_t),
         column(s, |s| s.f_m),
@@ -175,7 +174,12 @@ pub(super) fn time_histories(
 
 /// What the converter must put out: the command against the target it compensates, and their
 /// difference, into `<out>/command`; returns its stem.
-pub(super) fn command(out: &Path, title: &str, t: &[f64], s: &[Sample]) -> Result<PathBuf, String> {
+pub(super) fn command(
+    out: &Path,
+    title: &str,
+    t: &[f64],
+    s: &[Sample],
+) -> Result<PathBuf, PlotError> {
     let (x_t, x_c) = (column(s, |s| s.x_t), column(s, |s| s.x_c));
     let activity: Vec<f64> = x_c.iter().zip(&x_t).map(|(c, t)| c - t).collect();
     let command = out.join("command");

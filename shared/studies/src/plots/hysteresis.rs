@@ -2,6 +2,7 @@
 //! test's beside the reference structure's.
 
 use super::axes::*;
+use super::{PlotError, PlotResult};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use rths_model::config::Config;
@@ -70,14 +71,12 @@ pub(super) fn replay(law: &BoucWen, x: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-fn draw_hysteresis<DB: DrawingBackend>(
+fn draw_hysteresis<DB: DrawingBackend<ErrorType: 'static>>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
     loops: &[Loop],
-) -> Result<(), String> {
-    let root = root
-        .titled(title, ("sans-serif", 20))
-        .map_err(|e| e.to_string())?;
+) -> PlotResult {
+    let root = root.titled(title, ("sans-serif", 20))?;
     let (top, area) = root.split_vertically(30);
     let entries: Vec<(&str, RGBColor)> =
         loops.iter().map(|(n, _, _, c)| (n.as_str(), *c)).collect();
@@ -96,28 +95,23 @@ fn draw_hysteresis<DB: DrawingBackend>(
         linear_label(x0, x1, step(&xt, x1 - x0)),
         linear_label(y0, y1, step(&yt, y1 - y0)),
     );
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     let mut chart = ChartBuilder::on(&area)
         .margin(10)
         .margin_right(20)
         .x_label_area_size(40)
         .y_label_area_size(70)
-        .build_cartesian_2d(axis(x0, x1, &xt), axis(y0, y1, &yt))
-        .map_err(err)?;
+        .build_cartesian_2d(axis(x0, x1, &xt), axis(y0, y1, &yt))?;
     chart
         .configure_mesh()
         .x_desc("specimen displacement [mm]")
         .y_desc("restoring force f_r [kN]")
         .x_label_formatter(&xf)
         .y_label_formatter(&yf)
-        .draw()
-        .map_err(err)?;
+        .draw()?;
     let size = area.dim_in_pixel();
     for (_, x, f, colour) in loops {
         let points = thin_path(x, f, (x0, x1), (y0, y1), size);
-        chart
-            .draw_series(LineSeries::new(points, colour.stroke_width(1)))
-            .map_err(err)?;
+        chart.draw_series(LineSeries::new(points, colour.stroke_width(1)))?;
     }
     Ok(())
 }
@@ -132,7 +126,7 @@ pub(super) fn hysteresis(
     title: &str,
     config: Option<&Config>,
     s: &[Sample],
-) -> Result<Option<std::path::PathBuf>, String> {
+) -> Result<Option<std::path::PathBuf>, PlotError> {
     let Some(c) = config else {
         return Ok(None);
     };

@@ -51,12 +51,12 @@ pub(super) struct Frame<'a> {
 
 /// One panel of lines over the frame's span, decimated to its pixel columns; its legend in its
 /// header when asked.
-pub(super) fn draw_panel<DB: DrawingBackend>(
+pub(super) fn draw_panel<DB: DrawingBackend<ErrorType: 'static>>(
     area: &DrawingArea<DB, Shift>,
     frame: &Frame,
     p: &Panel,
     legend: bool,
-) -> Result<(), String> {
+) -> PlotResult {
     let (x0, x1) = frame.span;
     let columns = area.dim_in_pixel().0 as usize;
     let mut series: Vec<Vec<(f64, f64)>> = p
@@ -84,15 +84,13 @@ pub(super) fn draw_panel<DB: DrawingBackend>(
     }
     let x_ticks = frame.axis.ticks(x0, x1);
     let y_ticks = linear_ticks(y0, y1, 6.0);
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     let mut chart = ChartBuilder::on(area)
         .caption(&title, ("sans-serif", 17))
         .margin(8)
         .margin_right(16)
         .x_label_area_size(36)
         .y_label_area_size(80)
-        .build_cartesian_2d(axis(x0, x1, &x_ticks), axis(y0, y1, &y_ticks))
-        .map_err(err)?;
+        .build_cartesian_2d(axis(x0, x1, &x_ticks), axis(y0, y1, &y_ticks))?;
     let x_step = x_ticks
         .bold
         .windows(2)
@@ -119,20 +117,15 @@ pub(super) fn draw_panel<DB: DrawingBackend>(
         .y_desc(&p.y_label)
         .x_label_formatter(&x_fmt)
         .y_label_formatter(&y_fmt)
-        .draw()
-        .map_err(err)?;
+        .draw()?;
     if let Some((a, b)) = frame.shade {
-        chart
-            .draw_series(std::iter::once(Rectangle::new(
-                [(a.max(x0), y0), (b.min(x1), y1)],
-                SHADE.mix(0.25).filled(),
-            )))
-            .map_err(err)?;
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(a.max(x0), y0), (b.min(x1), y1)],
+            SHADE.mix(0.25).filled(),
+        )))?;
     }
     for (points, (_, _, colour)) in series.into_iter().zip(&p.lines) {
-        chart
-            .draw_series(LineSeries::new(points, colour.stroke_width(1)))
-            .map_err(err)?;
+        chart.draw_series(LineSeries::new(points, colour.stroke_width(1)))?;
     }
     if legend {
         let entries: Vec<(&str, RGBColor)> = p.lines.iter().map(|(n, _, c)| (*n, *c)).collect();
@@ -141,19 +134,18 @@ pub(super) fn draw_panel<DB: DrawingBackend>(
     Ok(())
 }
 
-fn draw_lines<DB: DrawingBackend>(
+fn draw_lines<DB: DrawingBackend<ErrorType: 'static>>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
     x: &[f64],
     x_label: &str,
     x_axis: XAxis,
     panels: &[Panel],
-) -> Result<(), String> {
+) -> PlotResult {
     let root = if title.is_empty() {
         root.clone()
     } else {
-        root.titled(title, ("sans-serif", 20))
-            .map_err(|e| e.to_string())?
+        root.titled(title, ("sans-serif", 20))?
     };
     let areas = root.split_evenly((panels.len(), 1));
     let exact = x

@@ -29,10 +29,10 @@ pub(super) fn map_colour(r: f64) -> RGBColor {
     ViridisRGB::get_color(((r.max(0.1).log10() + 1.0) / 3.0).clamp(0.0, 1.0))
 }
 
-fn draw_maps<DB: DrawingBackend>(
+fn draw_maps<DB: DrawingBackend<ErrorType: 'static>>(
     root: &DrawingArea<DB, Shift>,
     maps: &[Map],
-) -> Result<(), String> {
+) -> PlotResult {
     let (root, bar) = root.split_horizontally(root.dim_in_pixel().0 - 130);
     draw_colour_bar(&bar)?;
     let cols = 3.min(maps.len()).max(1);
@@ -55,39 +55,32 @@ fn draw_maps<DB: DrawingBackend>(
             .build_cartesian_2d(
                 (m.x[0] - hx)..(m.x[m.x.len() - 1] + hx),
                 (m.y[0] - hy)..(m.y[m.y.len() - 1] + hy),
-            )
-            .map_err(|e| e.to_string())?;
+            )?;
         chart
             .configure_mesh()
             .disable_mesh()
             .x_desc(&m.labels.0)
             .y_desc(&m.labels.1)
-            .draw()
-            .map_err(|e| e.to_string())?;
+            .draw()?;
         let cells =
             m.x.iter()
                 .enumerate()
                 .flat_map(|(i, &x)| m.y.iter().enumerate().map(move |(j, &y)| (i, j, x, y)));
-        chart
-            .draw_series(cells.map(|(i, j, x, y)| {
-                Rectangle::new(
-                    [(x - hx, y - hy), (x + hx, y + hy)],
-                    map_colour(m.z[i][j]).filled(),
-                )
-            }))
-            .map_err(|e| e.to_string())?;
-        chart
-            .draw_series(std::iter::once(Cross::new(m.mark, 6, RED.stroke_width(2))))
-            .map_err(|e| e.to_string())?;
+        chart.draw_series(cells.map(|(i, j, x, y)| {
+            Rectangle::new(
+                [(x - hx, y - hy), (x + hx, y + hy)],
+                map_colour(m.z[i][j]).filled(),
+            )
+        }))?;
+        chart.draw_series(std::iter::once(Cross::new(m.mark, 6, RED.stroke_width(2))))?;
     }
     Ok(())
 }
 
 /// The maps' colour scale: R2 from 0.1 % to 100 % and more, on a log axis.
-pub(super) fn draw_colour_bar<DB: DrawingBackend>(
+pub(super) fn draw_colour_bar<DB: DrawingBackend<ErrorType: 'static>>(
     area: &DrawingArea<DB, Shift>,
-) -> Result<(), String> {
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+) -> PlotResult {
     let (lo, hi) = (-1.0, 2.0);
     let none = Ticks {
         bold: Vec::new(),
@@ -100,8 +93,7 @@ pub(super) fn draw_colour_bar<DB: DrawingBackend>(
         .margin_top(30)
         .margin_bottom(40)
         .set_label_area_size(LabelAreaPosition::Right, 56)
-        .build_cartesian_2d(axis(0.0, 1.0, &none), axis(lo, hi, &ticks))
-        .map_err(err)?;
+        .build_cartesian_2d(axis(0.0, 1.0, &none), axis(lo, hi, &ticks))?;
     chart
         .configure_mesh()
         .disable_mesh()
@@ -113,19 +105,16 @@ pub(super) fn draw_colour_bar<DB: DrawingBackend>(
                 log_label(*v)
             }
         })
-        .draw()
-        .map_err(err)?;
+        .draw()?;
     let steps = 150;
     let dv = (hi - lo) / steps as f64;
-    chart
-        .draw_series((0..steps).map(|i| {
-            let v = lo + i as f64 * dv;
-            Rectangle::new(
-                [(0.0, v), (1.0, v + dv)],
-                map_colour(10f64.powf(v + 0.5 * dv)).filled(),
-            )
-        }))
-        .map_err(err)?;
+    chart.draw_series((0..steps).map(|i| {
+        let v = lo + i as f64 * dv;
+        Rectangle::new(
+            [(0.0, v), (1.0, v + dv)],
+            map_colour(10f64.powf(v + 0.5 * dv)).filled(),
+        )
+    }))?;
     Ok(())
 }
 
@@ -168,11 +157,11 @@ pub(super) fn stability_colour(rho: f64, fs: f64) -> RGBColor {
     }
 }
 
-fn draw_stability_maps<DB: DrawingBackend>(
+fn draw_stability_maps<DB: DrawingBackend<ErrorType: 'static>>(
     root: &DrawingArea<DB, Shift>,
     maps: &[StabilityMap],
     fs: f64,
-) -> Result<(), String> {
+) -> PlotResult {
     let areas = root.split_evenly((1, maps.len().max(1)));
     for (area, m) in areas.iter().zip(maps) {
         let lx: Vec<f64> = m.stiffness.iter().map(|v| v.log10()).collect();
@@ -193,8 +182,7 @@ fn draw_stability_maps<DB: DrawingBackend>(
             .build_cartesian_2d(
                 (lx[0] - hx)..(lx[lx.len() - 1] + hx),
                 (ly[0] - hy)..(ly[ly.len() - 1] + hy),
-            )
-            .map_err(|e| e.to_string())?;
+            )?;
         chart
             .configure_mesh()
             .disable_mesh()
@@ -202,27 +190,23 @@ fn draw_stability_maps<DB: DrawingBackend>(
             .y_desc("true spring factor")
             .x_label_formatter(&|v: &f64| format!("{:.2}", 10f64.powf(*v)))
             .y_label_formatter(&|v: &f64| format!("{:.2}", 10f64.powf(*v)))
-            .draw()
-            .map_err(|e| e.to_string())?;
+            .draw()?;
         let cells = lx
             .iter()
             .enumerate()
             .flat_map(|(i, &x)| ly.iter().enumerate().map(move |(j, &y)| (i, j, x, y)));
-        chart
-            .draw_series(cells.map(|(i, j, x, y)| {
-                Rectangle::new(
-                    [(x - hx, y - hy), (x + hx, y + hy)],
-                    stability_colour(m.radius[i][j], fs).filled(),
-                )
-            }))
-            .map_err(|e| e.to_string())?;
+        chart.draw_series(cells.map(|(i, j, x, y)| {
+            Rectangle::new(
+                [(x - hx, y - hy), (x + hx, y + hy)],
+                stability_colour(m.radius[i][j], fs).filled(),
+            )
+        }))?;
         chart
             .draw_series(std::iter::once(Cross::new(
                 (0.0, 0.0),
                 7,
                 BLACK.stroke_width(2),
-            )))
-            .map_err(|e| e.to_string())?
+            )))?
             .label("the config's nominal point")
             .legend(|(x, y)| Cross::new((x, y), 5, BLACK.stroke_width(2)));
         chart
@@ -230,8 +214,7 @@ fn draw_stability_maps<DB: DrawingBackend>(
             .position(SeriesLabelPosition::LowerLeft)
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
-            .draw()
-            .map_err(|e| e.to_string())?;
+            .draw()?;
     }
     Ok(())
 }

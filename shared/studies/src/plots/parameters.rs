@@ -1,5 +1,6 @@
 //! The adaptive parameters of a run, each as its change from its first value.
 
+use super::PlotError;
 use super::axes::*;
 use super::lines::*;
 use rths_model::tick::virtual_test::Sample;
@@ -12,7 +13,7 @@ pub(super) fn parameters(
     title: &str,
     t: &[f64],
     s: &[Sample],
-) -> Result<PathBuf, String> {
+) -> Result<PathBuf, PlotError> {
     // Each parameter as its change from the first tick's value, in %: they differ by seven decades.
     let a: Vec<Vec<f64>> = (0..4)
         .map(|i| {

@@ -1,6 +1,7 @@
 //! The figures of a run directory, from its samples: time histories, adaptive parameters, the
 //! command, subspace plots, the specimen's hysteresis loop.
 
+use super::PlotError;
 use super::subspace::subspace;
 use super::{history, parameters};
 use rths_model::tick::virtual_test::Sample;
@@ -48,14 +49,17 @@ pub(super) fn run_title(dir: &Path) -> String {
 /// command with their errors, each beside a zoom on the peak response; the adaptive parameters; the
 /// command against its target; the synchronisation subspace plots; the specimen's hysteresis loop
 /// when the run's config.toml has a hysteretic specimen. Returns the files.
-pub fn run_figures(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
+pub fn run_figures(dir: &Path) -> Result<Vec<std::path::PathBuf>, PlotError> {
     let path = rths_results::samples::samples_file(dir);
     let (t, s) = rths_results::samples::read_samples(&path)?;
     if s.is_empty() {
-        return Err(format!("{}: no rows", path.display()));
+        return Err(PlotError::NoRows { path });
     }
     let out = dir.join("figures");
-    std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    std::fs::create_dir_all(&out).map_err(|source| PlotError::CreateDir {
+        path: out.clone(),
+        source,
+    })?;
     let title = run_title(dir);
     let history = history::time_histories(&out, &title, &t, &s)?;
     let params = parameters::parameters(&out, &title, &t, &s)?;

@@ -7,10 +7,10 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
-fn draw_subspace<DB: DrawingBackend>(
+fn draw_subspace<DB: DrawingBackend<ErrorType: 'static>>(
     root: &DrawingArea<DB, Shift>,
     pairs: &[Pair],
-) -> Result<(), String> {
+) -> PlotResult {
     let areas = root.split_evenly((1, pairs.len()));
     for (area, (name, what, target, measured)) in areas.iter().zip(pairs) {
         let (lo, hi) = range(target.iter().chain(measured.iter()).copied());
@@ -22,35 +22,28 @@ fn draw_subspace<DB: DrawingBackend>(
             .next()
             .unwrap_or(hi - lo);
         let fmt = linear_label(lo, hi, step);
-        let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
         let mut chart = ChartBuilder::on(area)
             .caption(format!("{name}: {what} vs target"), ("sans-serif", 18))
             .margin(10)
             .x_label_area_size(36)
             .y_label_area_size(60)
-            .build_cartesian_2d(axis(lo, hi, &ticks), axis(lo, hi, &ticks))
-            .map_err(err)?;
+            .build_cartesian_2d(axis(lo, hi, &ticks), axis(lo, hi, &ticks))?;
         chart
             .configure_mesh()
             .x_desc("target")
             .y_desc(*what)
             .x_label_formatter(&fmt)
             .y_label_formatter(&fmt)
-            .draw()
-            .map_err(err)?;
-        chart
-            .draw_series(LineSeries::new(vec![(lo, lo), (hi, hi)], BLACK))
-            .map_err(err)?;
+            .draw()?;
+        chart.draw_series(LineSeries::new(vec![(lo, lo), (hi, hi)], BLACK))?;
         // One dot per 4 × 4 pixels, each as wide: what overlapping dots would have drawn anyway, and
         // at most ~22 000 dots a panel however widely the loop spreads.
         let cells = (area.dim_in_pixel().0 / 4) as usize;
-        chart
-            .draw_series(
-                thin_scatter(target, measured, lo, hi, cells)
-                    .into_iter()
-                    .map(|p| Circle::new(p, 2, COLOURS[1].filled())),
-            )
-            .map_err(err)?;
+        chart.draw_series(
+            thin_scatter(target, measured, lo, hi, cells)
+                .into_iter()
+                .map(|p| Circle::new(p, 2, COLOURS[1].filled())),
+        )?;
     }
     Ok(())
 }

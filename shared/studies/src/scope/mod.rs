@@ -15,9 +15,10 @@ pub mod cpu;
 pub mod server;
 pub mod source;
 
+use crate::StudiesError;
 use rths_model::safety::TestState;
 use rths_runtime::buckets::{BUCKETS, Buckets};
-use rths_runtime::ipc::{Receiver, Role, TELEMETRY, TelemetryMsg, node};
+use rths_runtime::ipc::{IpcError, Receiver, Role, TELEMETRY, TelemetryMsg, node};
 use serde_json::{Value, json};
 use source::{CHANNELS, Daemons, Run, Series, check_run_dir, locked_run, newest_run};
 use std::collections::BTreeSet;
@@ -42,13 +43,32 @@ pub struct ScopeArgs {
     pub allow_hosts: Vec<String>,
 }
 
-/// Why the scope could not start: bad input (exit 2) or anything else (exit 1).
-#[derive(Debug, Clone, PartialEq)]
+/// Why the scope could not start: bad input (exit 2, [`ScopeError::is_input`]) or iceoryx2 (exit 1).
+#[derive(Debug, thiserror::Error)]
 pub enum ScopeError {
-    /// A bad argument: the run directory, the address.
-    Input(String),
-    /// iceoryx2 or the system refused.
-    Other(String),
+    /// The `--listen` address is not host:port.
+    #[error("--listen {listen}: not an address host:port ({source})")]
+    Address {
+        /// The address as given.
+        listen: String,
+        /// Why it does not parse.
+        #[source]
+        source: std::net::AddrParseError,
+    },
+    /// The run directory is not one to follow, or the server could not listen or start.
+    #[error(transparent)]
+    Input(#[from] StudiesError),
+    /// iceoryx2 refused.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+}
+
+impl ScopeError {
+    /// Whether this is bad input (the arguments, the run directory, the address) rather than the
+    /// system refusing.
+    pub fn is_input(&self) -> bool {
+        !matches!(self, ScopeError::Ipc(_))
+    }
 }
 
 /// How often the scope reads its sources.
@@ -369,7 +389,7 @@ impl Scope {
         if let Some(run) = self.run.as_mut() {
             match run.poll() {
                 Ok(_) => {}
-                Err(e) => self.error = Some(e),
+                Err(e) => self.error = Some(e.to_string()),
             }
             if run.take_reshaped() {
                 // The whole-test points were thinned: pages take them afresh.
@@ -383,13 +403,11 @@ impl Scope {
 /// second.
 pub fn run(args: &ScopeArgs) -> Result<(), ScopeError> {
     if let Some(dir) = &args.run {
-        check_run_dir(dir).map_err(ScopeError::Input)?;
+        check_run_dir(dir)?;
     }
-    let addr: std::net::SocketAddr = args.listen.parse().map_err(|e| {
-        ScopeError::Input(format!(
-            "--listen {}: not an address host:port ({e})",
-            args.listen
-        ))
+    let addr: std::net::SocketAddr = args.listen.parse().map_err(|source| ScopeError::Address {
+        listen: args.listen.clone(),
+        source,
     })?;
     // Before any thread starts, so that all inherit it: the scope yields to everything else.
     if !cpu::lower_priority() {
@@ -413,11 +431,10 @@ pub fn run(args: &ScopeArgs) -> Result<(), ScopeError> {
         max_clients: args.max_clients,
         allow_hosts: args.allow_hosts.clone(),
     };
-    let server = server::serve(addr, scope.clone(), options).map_err(ScopeError::Input)?;
+    let server = server::serve(addr, scope.clone(), options)?;
     let addr = server.addr;
-    let node = node("scope", &args.ipc_prefix).map_err(|e| ScopeError::Other(e.to_string()))?;
-    let rx: Receiver<TelemetryMsg> =
-        Receiver::open(&node, TELEMETRY).map_err(|e| ScopeError::Other(e.to_string()))?;
+    let node = node("scope", &args.ipc_prefix)?;
+    let rx: Receiver<TelemetryMsg> = Receiver::open(&node, TELEMETRY)?;
     if !addr.ip().is_loopback() {
         eprintln!(
             "warning: the scope listens on {addr}, reachable from other hosts; it is read-only but \

@@ -10,6 +10,7 @@
 //! refused (421, or 403 for a foreign Origin).
 
 use super::{Cursor, Scope};
+use crate::StudiesError;
 use std::io::{Read, Write};
 use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -149,11 +150,10 @@ pub fn serve(
     addr: SocketAddr,
     scope: Arc<Mutex<Scope>>,
     options: Options,
-) -> Result<Server, String> {
-    let listener = TcpListener::bind(addr).map_err(|e| format!("cannot listen on {addr}: {e}"))?;
-    let bound = listener
-        .local_addr()
-        .map_err(|e| format!("cannot listen on {addr}: {e}"))?;
+) -> Result<Server, StudiesError> {
+    let listen = |source| StudiesError::Listen { addr, source };
+    let listener = TcpListener::bind(addr).map_err(listen)?;
+    let bound = listener.local_addr().map_err(listen)?;
     let shared = Arc::new(Shared {
         scope,
         hosts: Hosts::new(bound, &options.allow_hosts),
@@ -163,7 +163,7 @@ pub fn serve(
     let thread = std::thread::Builder::new()
         .name("scope-http".into())
         .spawn(move || accept(&listener, &shared))
-        .map_err(|e| format!("cannot start the server thread: {e}"))?;
+        .map_err(StudiesError::ServerThread)?;
     Ok(Server {
         addr: bound,
         thread,

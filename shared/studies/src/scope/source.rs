@@ -3,6 +3,7 @@
 //! where the last read stopped. Nothing here talks to the daemons: a slow or absent scope costs them
 //! nothing.
 
+use crate::StudiesError;
 use rths_results::columns::{SAMPLES_COLUMNS, SAMPLES_HEADER_15, samples_columns};
 use rths_runtime::ipc::{Role, TelemetryMsg};
 use std::io::{Read, Seek, SeekFrom};
@@ -328,9 +329,11 @@ pub struct Run {
 /// Whether `dir` is a run directory: a directory with a `samples.csv` that starts with our header
 /// (the scope follows CSV only; a Parquet run is refused, saying so). The error names the directory
 /// and what is wrong.
-pub fn check_run_dir(dir: &Path) -> Result<(), String> {
+pub fn check_run_dir(dir: &Path) -> Result<(), StudiesError> {
     if !dir.is_dir() {
-        return Err(format!("{}: not a directory", dir.display()));
+        return Err(StudiesError::NotDirectory {
+            dir: dir.to_path_buf(),
+        });
     }
     let samples = dir.join("samples.csv");
     // The earlier 15-column header is a prefix of this version's: either starts so.
@@ -343,23 +346,17 @@ pub fn check_run_dir(dir: &Path) -> Result<(), String> {
         return Ok(());
     }
     if samples.exists() {
-        return Err(format!(
-            "{}: not a samples.csv of rths (its header differs)",
-            samples.display()
-        ));
+        return Err(StudiesError::NotSamples { path: samples });
     }
     if dir.join("samples.parquet").exists() {
         // Parquet goes to disk a row group of 16 s at a time: nothing to follow live.
-        return Err(format!(
-            "{}: the scope reads samples.csv only, and this run wrote samples.parquet (run with \
-             --format csv to watch it; rths plot, summary and recover read either)",
-            dir.display()
-        ));
+        return Err(StudiesError::ParquetRun {
+            dir: dir.to_path_buf(),
+        });
     }
-    Err(format!(
-        "{}: not a run directory (no samples.csv)",
-        dir.display()
-    ))
+    Err(StudiesError::NotRunDirectory {
+        dir: dir.to_path_buf(),
+    })
 }
 
 impl Run {
@@ -397,14 +394,17 @@ impl Run {
 
     /// Reads what was appended to samples.csv since the last call, a chunk at a time (a long
     /// stretch skimmed), and summary.json once it is there. Returns whether anything changed.
-    pub fn poll(&mut self) -> Result<bool, String> {
+    pub fn poll(&mut self) -> Result<bool, StudiesError> {
         let path = self.dir.join("samples.csv");
-        let err = |e: std::io::Error| format!("{}: {e}", path.display());
+        let err = |source| StudiesError::Follow {
+            path: path.clone(),
+            source,
+        };
         let mut changed = false;
         if let Ok(mut f) = std::fs::File::open(&path) {
             let len = f.metadata().map(|m| m.len()).unwrap_or(0);
             if len < self.offset {
-                return Err(format!("{} was truncated", path.display()));
+                return Err(StudiesError::Truncated { path: path.clone() });
             }
             let mut buf = std::mem::take(&mut self.buf);
             while self.offset < len {
@@ -437,10 +437,10 @@ impl Run {
                     changed = true;
                 }
                 if self.partial.len() > MAX_LINE {
-                    return Err(format!(
-                        "{}: a line longer than {MAX_LINE} bytes is not a row of rths",
-                        path.display()
-                    ));
+                    return Err(StudiesError::LongLine {
+                        path: path.clone(),
+                        max: MAX_LINE,
+                    });
                 }
                 self.trim_fine();
             }
@@ -558,13 +558,12 @@ impl Run {
         }
     }
 
-    fn line(&mut self, line: &str) -> Result<(), String> {
+    fn line(&mut self, line: &str) -> Result<(), StudiesError> {
         if !self.header_seen {
             if samples_columns(line).is_none() {
-                return Err(format!(
-                    "{}: not a samples.csv of rths (its header differs)",
-                    self.dir.join("samples.csv").display()
-                ));
+                return Err(StudiesError::NotSamples {
+                    path: self.dir.join("samples.csv"),
+                });
             }
             self.header_seen = true;
             return Ok(());
@@ -806,17 +805,20 @@ mod tests {
         assert!(
             check_run_dir(dir.path())
                 .unwrap_err()
+                .to_string()
                 .contains("no samples.csv")
         );
         std::fs::write(dir.path().join("samples.csv"), "a,b\n1,2\n").unwrap();
         assert!(
             check_run_dir(dir.path())
                 .unwrap_err()
+                .to_string()
                 .contains("header differs")
         );
         assert!(
             check_run_dir(&dir.path().join("nope"))
                 .unwrap_err()
+                .to_string()
                 .contains("not a directory")
         );
     }

@@ -5,6 +5,9 @@ use rths_model::rig::RigFault;
 use rths_model::safety::Trip;
 use rths_runtime::error::{DaemonError, Exit};
 use rths_runtime::ipc::IpcError;
+use rths_studies::StudiesError;
+use rths_studies::plots::PlotError;
+use rths_studies::scope::ScopeError;
 use std::path::PathBuf;
 
 /// Why a subcommand of `rths` failed; [`ToolError::exit`] gives its exit code.
@@ -38,9 +41,12 @@ pub enum ToolError {
         /// The checkpoint file.
         path: PathBuf,
     },
-    /// A run directory could not be read or drawn.
+    /// A run directory's summary could not be read.
     #[error("{0}")]
-    RunDir(String),
+    RunDir(#[source] StudiesError),
+    /// A run directory's figures could not be drawn (its samples unreadable, most often).
+    #[error("{0}")]
+    RunFigures(#[source] PlotError),
     /// Results could not be written.
     #[error("cannot {what}: {source}")]
     Io {
@@ -51,10 +57,13 @@ pub enum ToolError {
     },
     /// A figure could not be drawn.
     #[error("{0}")]
-    Figure(String),
+    Figure(#[source] PlotError),
     /// A study could not run.
     #[error("{0}")]
-    Study(String),
+    Study(#[source] StudiesError),
+    /// The scope could not start.
+    #[error(transparent)]
+    Scope(#[from] ScopeError),
     /// The hybrid loop is predicted unstable before arming, and the run was not forced.
     #[error(
         "{config}: the hybrid loop is predicted unstable before arming, so the test was not run.\n  {line}\n  \
@@ -162,10 +171,13 @@ impl ToolError {
             | ToolError::Checkpoint { .. }
             | ToolError::CheckpointSettings { .. }
             | ToolError::RunDir(_)
+            | ToolError::RunFigures(_)
             | ToolError::Unstable { .. } => Exit::BadInput,
+            ToolError::Scope(e) if e.is_input() => Exit::BadInput,
             ToolError::Io { .. }
             | ToolError::Figure(_)
             | ToolError::Study(_)
+            | ToolError::Scope(_)
             | ToolError::Threads(_)
             | ToolError::Signal(_)
             | ToolError::Ipc(_) => Exit::Failure,

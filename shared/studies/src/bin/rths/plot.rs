@@ -12,7 +12,7 @@ pub struct Args {
 
 /// Draws the figures and prints their paths.
 pub fn run(a: &Args) -> Result<(), ToolError> {
-    for f in rths_studies::plots::run_figures(&a.dir).map_err(ToolError::RunDir)? {
+    for f in rths_studies::plots::run_figures(&a.dir).map_err(ToolError::RunFigures)? {
         outln!("{}", f.display());
     }
     Ok(())

@@ -1,7 +1,7 @@
 //! `rths scope`: the live scope of a running test, or of a run directory, in the browser.
 
 use crate::error::ToolError;
-use rths_studies::scope::{ScopeArgs, ScopeError};
+use rths_studies::scope::ScopeArgs;
 use std::path::PathBuf;
 
 /// The options of `rths scope`.
@@ -39,8 +39,5 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         max_clients: usize::from(a.max_clients),
         allow_hosts: a.allow_hosts.clone(),
     })
-    .map_err(|e| match e {
-        ScopeError::Input(m) => ToolError::Usage(m),
-        ScopeError::Other(m) => ToolError::Study(m),
-    })
+    .map_err(ToolError::Scope)
 }

@@ -3,11 +3,11 @@
 //! measurement, the target and the command of every tick.
 //!
 //! The loop, the recording and the summary are the runtime's [`run`]; the tick is the model's
-//! [`ControllerStage`].
+//! [`ControlStage`].
 
 use clap::Parser;
 use rths_model::control::Control;
-use rths_model::tick::stages::{ControllerStage, Stop, TargetTick};
+use rths_model::tick::stages::{ControlStage, Stop, TargetTick};
 use rths_model::tick::virtual_test::Sample;
 use rths_runtime::daemon::{Daemon, DaemonArgs, main_of};
 use rths_runtime::error::DaemonError;
@@ -33,7 +33,7 @@ struct Args {
 
 /// The controller stage, with this tick's input and output kept for the sample.
 struct Controlling {
-    stage: ControllerStage,
+    stage: ControlStage,
     tick: TargetTick,
     last: Control,
 }
@@ -59,7 +59,7 @@ impl Follower for Controlling {
 fn run_controller(args: Args) -> Result<(), DaemonError> {
     let d = Daemon::load(Role::Controller, &args.daemon)?;
     let stage = Controlling {
-        stage: ControllerStage::new(&d.config),
+        stage: ControlStage::new(&d.config),
         tick: TargetTick::default(),
         last: Control::default(),
     };

@@ -130,7 +130,7 @@ pub fn finish_recording(d: &Daemon, recording: Recording, end: LoopEnd) -> Resul
     let written = recorder
         .finish()
         .map_err(DaemonError::io(format!("write {samples_name}")))?;
-    let recorded = written.recorded;
+    let assessment = written.assessment;
     // A write that failed stopped the test: the samples kept end on a whole row, the summary says
     // why, and the daemon fails with the OS's words for it.
     let write_error = written.error.map(|source| DaemonError::Io {
@@ -149,14 +149,14 @@ pub fn finish_recording(d: &Daemon, recording: Recording, end: LoopEnd) -> Resul
     // This stage's own stop, with its tick and trip; any other ending reaches the summary as the
     // reason that came round the ring (a rig fault is plant-sim's to report).
     let outcome = end.own_ending().unwrap_or(Ending::Completed);
-    let mut summary = Summary::of(c, &recorded, outcome, None, end.wall_s);
+    let mut summary = Summary::of(c, &assessment, outcome, None, end.wall_s);
     // What loading warned of; realtime_summary adds the results' own once the prediction is in.
     summary.warnings = d.warnings.clone();
     if c.compensator.kind == CompensatorKind::Ambc {
         // After the loop: the AMBC's verdict frozen where its adaptation took it.
         summary.prediction_at_end = Some(rths_model::preflight::stability::verdict_at(
             c,
-            recorded.last_parameters,
+            assessment.last_parameters,
         ));
     }
     println!("{}", summary.one_line(d.ticks()));

@@ -3,6 +3,7 @@
 //! from its own seed), every compensator on the same plants, scored by J1-J9, with the realizability
 //! verdict of every run; in parallel, reproducible.
 
+use crate::StudiesError;
 use rayon::prelude::*;
 use rths_model::config::{CompensatorKind, Config};
 use rths_model::silva2020::{Criteria, PlantParameters};
@@ -47,7 +48,7 @@ pub fn with_plant(base: &Config, p: &PlantParameters) -> Config {
 
 /// What a study runs.
 #[derive(Debug, Clone)]
-pub struct Study {
+pub struct BenchmarkStudy {
     /// Perturbed plants per case and record.
     pub n: usize,
     /// The compensators, each on the same plants.
@@ -152,7 +153,7 @@ pub struct Row {
 
 /// A finished study.
 #[derive(Debug, Clone, Serialize)]
-pub struct StudyResult {
+pub struct BenchmarkStudyResult {
     /// Perturbed plants per case and record.
     pub n: usize,
     /// Seed.
@@ -187,7 +188,7 @@ pub fn run_one(
         |s| sink.push(s).is_ok(),
     );
     let ticks = sink.ticks();
-    let recorded = sink.finish_unwritten();
+    let assessment = sink.finish_unwritten();
     let status = match outcome {
         Ending::Completed => "completed",
         Ending::Diverged { .. } => "diverged",
@@ -195,7 +196,7 @@ pub fn run_one(
         Ending::EnvelopeTrip(_) | Ending::HealthTrip(_) => "tripped",
         other => other.status().into(),
     };
-    let mut verdict = recorded.realizability;
+    let mut verdict = assessment.realizability;
     if status != "completed" {
         verdict = verdict.stopped(status);
     }
@@ -224,7 +225,7 @@ pub fn run_one(
         seed,
         status,
         ticks,
-        criteria: recorded.benchmark.unwrap_or(nan),
+        criteria: assessment.benchmark.unwrap_or(nan),
         realizable: verdict.realizable,
         reason: verdict.reason,
         clipped_ticks: verdict.clipped_ticks,
@@ -236,10 +237,10 @@ pub fn run_one(
 /// result does not depend on `jobs`: every run has its own seed and the runs keep a fixed order.
 pub fn run_study(
     scenarios: &[Scenario],
-    study: &Study,
+    study: &BenchmarkStudy,
     jobs: usize,
     progress: &(dyn Fn() + Sync),
-) -> Result<StudyResult, String> {
+) -> Result<BenchmarkStudyResult, StudiesError> {
     let mut work = Vec::new();
     for (si, _) in scenarios.iter().enumerate() {
         for &kind in &study.compensators {
@@ -257,8 +258,7 @@ pub fn run_study(
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.max(1))
-        .build()
-        .map_err(|e| e.to_string())?;
+        .build()?;
     let runs: Vec<BenchmarkRun> = pool.install(|| {
         work.par_iter()
             .map(|(si, kind, plant, p, seed)| {
@@ -307,7 +307,7 @@ pub fn run_study(
             });
         }
     }
-    Ok(StudyResult {
+    Ok(BenchmarkStudyResult {
         n: study.n,
         seed: study.seed,
         table,
@@ -327,7 +327,7 @@ fn cell(v: f64, j: usize) -> String {
     }
 }
 
-impl StudyResult {
+impl BenchmarkStudyResult {
     /// The table as Markdown: per case and record, each compensator's nominal run and the mean,
     /// std, min and max over the completed perturbed runs.
     pub fn markdown(&self) -> String {
@@ -463,7 +463,7 @@ mod tests {
             config: c,
             ag,
         }];
-        let study = Study {
+        let study = BenchmarkStudy {
             n: 2,
             compensators: vec![CompensatorKind::None, CompensatorKind::Iff],
             seed: 5,

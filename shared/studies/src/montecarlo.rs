@@ -1,6 +1,7 @@
 //! Robustness by Monte Carlo (Sec 5.1, Table 4, docs/model.md §6): Latin hypercube samples of the
 //! uncertain parameters, every compensator run on the same samples, in parallel, reproducible.
 
+use crate::StudiesError;
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -135,13 +136,11 @@ impl Case {
     }
 
     /// Parses a case name (`none`, `iff`, `ambc`, each optionally followed by `+`).
-    pub fn parse(s: &str) -> Result<Case, String> {
+    pub fn parse(s: &str) -> Result<Case, StudiesError> {
         Case::ALL
             .into_iter()
             .find(|c| c.name() == s)
-            .ok_or_else(|| {
-                format!("unknown case {s:?}: expected one of none, iff, ambc, none+, iff+, ambc+")
-            })
+            .ok_or_else(|| StudiesError::UnknownCase(s.to_string()))
     }
 
     /// The config of this case: the compensator set, the extensions switched on or off (their
@@ -154,7 +153,7 @@ impl Case {
 
 /// What a study runs.
 #[derive(Debug, Clone)]
-pub struct Study {
+pub struct MonteCarloStudy {
     /// Samples per uncertainty level.
     pub n: usize,
     /// Uncertainty levels, % (the total width of each factor's range under the default reading).
@@ -171,7 +170,7 @@ pub struct Study {
 
 /// One run of the study.
 #[derive(Debug, Clone, Serialize)]
-pub struct RunRecord {
+pub struct MonteCarloRun {
     /// Uncertainty level, %.
     pub level_pct: f64,
     /// Sample index within the level.
@@ -262,7 +261,7 @@ pub struct TableRow {
 
 /// A finished study.
 #[derive(Debug, Clone, Serialize)]
-pub struct StudyResult {
+pub struct MonteCarloStudyResult {
     /// Half-width of the factor ranges as a fraction of the level.
     pub half_width: f64,
     /// Samples per level.
@@ -272,13 +271,13 @@ pub struct StudyResult {
     /// The factors' column labels (me, ce, ke, ...), in the order of each run's factors.
     pub factor_labels: Vec<String>,
     /// Every run, in a fixed order (level, sample, compensator).
-    pub runs: Vec<RunRecord>,
+    pub runs: Vec<MonteCarloRun>,
     /// The table.
     pub table: Vec<TableRow>,
 }
 
 /// The samples of every level, drawn in a fixed order from the seed.
-pub fn samples(study: &Study) -> Vec<(f64, usize, Vec<f64>)> {
+pub fn samples(study: &MonteCarloStudy) -> Vec<(f64, usize, Vec<f64>)> {
     let mut rng = ChaCha8Rng::seed_from_u64(study.seed);
     let mut out = Vec::new();
     for &level in &study.levels_pct {
@@ -306,10 +305,10 @@ pub fn samples(study: &Study) -> Vec<(f64, usize, Vec<f64>)> {
 pub fn run_study(
     base: &Config,
     ag_base: &[f64],
-    study: &Study,
+    study: &MonteCarloStudy,
     jobs: usize,
     progress: &(dyn Fn() + Sync),
-) -> Result<StudyResult, String> {
+) -> Result<MonteCarloStudyResult, StudiesError> {
     let draws = samples(study);
     let work: Vec<(f64, usize, &[f64], Case)> = draws
         .iter()
@@ -322,9 +321,8 @@ pub fn run_study(
         .collect();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.max(1))
-        .build()
-        .map_err(|e| e.to_string())?;
-    let runs: Vec<RunRecord> = pool.install(|| {
+        .build()?;
+    let runs: Vec<MonteCarloRun> = pool.install(|| {
         work.par_iter()
             .map(|&(level, sample, factors, kind)| {
                 let mut c = perturb(base, &study.factors, factors);
@@ -343,7 +341,7 @@ pub fn run_study(
                 }
                 let verdict = check.report();
                 progress();
-                RunRecord {
+                MonteCarloRun {
                     level_pct: level,
                     sample,
                     compensator: kind.name(),
@@ -360,11 +358,11 @@ pub fn run_study(
     let mut table = Vec::new();
     for &level in &study.levels_pct {
         for &kind in &study.cases {
-            let row: Vec<&RunRecord> = runs
+            let row: Vec<&MonteCarloRun> = runs
                 .iter()
                 .filter(|r| r.level_pct == level && r.compensator == kind.name())
                 .collect();
-            let ok: Vec<&&RunRecord> = row
+            let ok: Vec<&&MonteCarloRun> = row
                 .iter()
                 .filter(|r| r.diverged_at_tick.is_none())
                 .collect();
@@ -385,7 +383,7 @@ pub fn run_study(
             });
         }
     }
-    Ok(StudyResult {
+    Ok(MonteCarloStudyResult {
         half_width: study.half_width,
         n: study.n,
         seed: study.seed,
@@ -405,7 +403,7 @@ pub fn paper_table4(kind: &str) -> Option<[f64; 4]> {
     }
 }
 
-impl StudyResult {
+impl MonteCarloStudyResult {
     /// The table as Markdown, in the layout of Table 4, with the paper's values beside the 30 % rows.
     pub fn markdown(&self) -> String {
         let mut s = String::new();
@@ -462,7 +460,7 @@ impl StudyResult {
                 );
             }
         }
-        let diverged: Vec<&RunRecord> = self
+        let diverged: Vec<&MonteCarloRun> = self
             .runs
             .iter()
             .filter(|r| r.diverged_at_tick.is_some())
@@ -538,7 +536,7 @@ mod tests {
 
     #[test]
     fn samples_respect_the_total_width_reading() {
-        let study = Study {
+        let study = MonteCarloStudy {
             n: 20,
             levels_pct: vec![30.0],
             half_width: 0.5,
@@ -569,7 +567,7 @@ mod tests {
             weight: 0.5,
         }]);
         base.validate().unwrap();
-        let study = Study {
+        let study = MonteCarloStudy {
             n: 8,
             levels_pct: vec![30.0],
             half_width: 0.5,
@@ -627,7 +625,7 @@ mod tests {
         let base = hysteretic_config();
         let factors = base.montecarlo_factors();
         assert_eq!(factors.len(), 14);
-        let study = Study {
+        let study = MonteCarloStudy {
             n: 10,
             levels_pct: vec![30.0],
             half_width: 0.5,
@@ -671,9 +669,14 @@ mod tests {
     #[test]
     fn case_names_parse_back_and_plus_switches_every_extension() {
         for case in Case::ALL {
-            assert_eq!(Case::parse(case.name()), Ok(case));
+            assert_eq!(Case::parse(case.name()).ok(), Some(case));
         }
-        assert!(Case::parse("ambc++").unwrap_err().contains("ambc+"));
+        assert!(
+            Case::parse("ambc++")
+                .unwrap_err()
+                .to_string()
+                .contains("ambc+")
+        );
         let mut c = rths_model::config::Config::load(std::path::Path::new(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../../configs/paper.toml"

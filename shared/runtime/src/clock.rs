@@ -31,14 +31,14 @@ const SLICE_NS: u64 = 10_000_000;
 
 /// The clock's view of the ring so far: wake-ups, ring closures and round trips, misses.
 #[derive(Default)]
-struct Timing {
+struct RingTiming {
     wake: Latency,
     ring: Latency,
     round_trip: Latency,
     misses: Misses,
 }
 
-impl Timing {
+impl RingTiming {
     /// The clock's fields of a telemetry message.
     #[inline]
     fn fill(&self, t: &mut TelemetryMsg) {
@@ -68,7 +68,7 @@ impl Schedule {
     /// Wakes at the current slot and returns it with the wake-up time, ns; a wake-up later than a
     /// whole period skips slots (counted in `timing`) and re-anchors.
     #[inline]
-    fn wake(&mut self, timing: &mut Timing) -> (u64, u64) {
+    fn wake(&mut self, timing: &mut RingTiming) -> (u64, u64) {
         if self.realtime {
             sleep_until_ns(self.next_slot_ns());
         }
@@ -131,7 +131,7 @@ pub struct Clock {
     plant: PlantStage,
     /// Only read when a command is missing, to tell which peer is silent.
     target: Receiver<TargetMsg>,
-    timing: Timing,
+    timing: RingTiming,
     schedule: Schedule,
     limits: Limits,
     watch: Watch,
@@ -155,7 +155,7 @@ impl Clock {
         Ok(Clock {
             plant,
             target: Receiver::open(&d.node, TARGET)?,
-            timing: Timing::default(),
+            timing: RingTiming::default(),
             schedule: Schedule {
                 t0: 0,
                 period,

@@ -124,7 +124,7 @@ impl Daemon {
                 }
             }
         }
-        crate::ipc::check_shm_files(&args.ipc_prefix).map_err(DaemonError::ForeignResource)?;
+        crate::ipc::check_shm_files(&args.ipc_prefix)?;
         refuse_a_second_bench(role, &args.ipc_prefix, supervisor)?;
         Ok(Daemon {
             role,

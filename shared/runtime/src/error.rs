@@ -68,8 +68,8 @@ pub enum DaemonError {
     Ipc(#[from] IpcError),
     /// A shared-memory file of the bench's prefix is another user's, or unusable: in words, with the
     /// file, its owner and the fix.
-    #[error("{0}")]
-    ForeignResource(String),
+    #[error(transparent)]
+    ForeignResource(#[from] crate::ipc::ForeignResource),
     /// Another test holds this bench's iceoryx2 prefix (a daemon of this role runs on it, or a
     /// launcher holds its lock).
     #[error(

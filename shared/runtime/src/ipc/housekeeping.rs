@@ -32,10 +32,56 @@ fn user_name(uid: u32) -> String {
         .map_or_else(|| format!("uid {uid}"), |f| format!("{} (uid {uid})", f[0]))
 }
 
+/// A shared-memory file or directory of a prefix that no test can use, in words with the fix.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ForeignResource {
+    /// This user's iceoryx2 directory is not this user's alone.
+    #[error(
+        "{} (this user's iceoryx2 directory) belongs to {owner} with mode {mode:03o}: it must be this user's alone; remove it, or set XDG_RUNTIME_DIR to a directory of this user's",
+        dir.display()
+    )]
+    Directory {
+        /// The directory.
+        dir: std::path::PathBuf,
+        /// Its owner's name.
+        owner: String,
+        /// Its permission bits.
+        mode: u32,
+    },
+    /// A file of the prefix belongs to another user.
+    #[error(
+        "{shown} (iceoryx2 shared memory of the prefix {prefix}) belongs to {owner}, not to this user {me}: no test can start on this prefix; remove it as root or as its owner (rm {shown}), or choose another --ipc-prefix",
+        shown = path.display()
+    )]
+    OthersFile {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The prefix.
+        prefix: String,
+        /// Its owner's name.
+        owner: String,
+        /// This user's name.
+        me: String,
+    },
+    /// A file of the prefix this user cannot open for reading and writing.
+    #[error(
+        "{} (iceoryx2 shared memory of the prefix {prefix}) cannot be opened for reading and writing (mode {mode:03o}): no test can start on this prefix; `rths clean --ipc-prefix {prefix}` removes it",
+        path.display()
+    )]
+    Unusable {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The prefix.
+        prefix: String,
+        /// Its permission bits.
+        mode: u32,
+    },
+}
+
 /// Checks that every shared-memory file of the bench `prefix` is this user's and usable: another
 /// user's file (or one this user cannot open) makes every node creation on the prefix fail
 /// ("UnableToGenerateUniqueNodeId"). The error names the file, its owner and the fix.
-pub fn check_shm_files(prefix: &str) -> Result<(), String> {
+pub fn check_shm_files(prefix: &str) -> Result<(), ForeignResource> {
     use std::os::unix::fs::MetadataExt;
     // SAFETY: geteuid has no preconditions and cannot fail.
     let me = unsafe { libc::geteuid() };
@@ -44,34 +90,34 @@ pub fn check_shm_files(prefix: &str) -> Result<(), String> {
             continue; // iceoryx2 makes it
         };
         if meta.uid() != me || meta.mode() & 0o022 != 0 || !meta.is_dir() {
-            return Err(format!(
-                "{} (this user's iceoryx2 directory) belongs to {} with mode {:03o}: it must be this user's alone; remove it, or set XDG_RUNTIME_DIR to a directory of this user's",
-                dir.display(),
-                user_name(meta.uid()),
-                meta.mode() & 0o777
-            ));
+            return Err(ForeignResource::Directory {
+                dir,
+                owner: user_name(meta.uid()),
+                mode: meta.mode() & 0o777,
+            });
         }
     }
     for path in shm_files(prefix) {
         let Ok(meta) = std::fs::symlink_metadata(&path) else {
             continue; // gone meanwhile
         };
-        let shown = path.display();
         if meta.uid() != me {
-            return Err(format!(
-                "{shown} (iceoryx2 shared memory of the prefix {prefix}) belongs to {}, not to this user {}: no test can start on this prefix; remove it as root or as its owner (rm {shown}), or choose another --ipc-prefix",
-                user_name(meta.uid()),
-                user_name(me)
-            ));
+            return Err(ForeignResource::OthersFile {
+                path,
+                prefix: prefix.to_string(),
+                owner: user_name(meta.uid()),
+                me: user_name(me),
+            });
         }
         let c_path =
             std::ffi::CString::new(path.as_os_str().as_encoded_bytes()).unwrap_or_default();
         // SAFETY: a NUL-terminated path that lives across the call.
         if unsafe { libc::access(c_path.as_ptr(), libc::R_OK | libc::W_OK) } != 0 {
-            return Err(format!(
-                "{shown} (iceoryx2 shared memory of the prefix {prefix}) cannot be opened for reading and writing (mode {:03o}): no test can start on this prefix; `rths clean --ipc-prefix {prefix}` removes it",
-                meta.mode() & 0o777
-            ));
+            return Err(ForeignResource::Unusable {
+                path,
+                prefix: prefix.to_string(),
+                mode: meta.mode() & 0o777,
+            });
         }
     }
     Ok(())

@@ -44,6 +44,6 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
             removed.unusable
         );
     }
-    rths_runtime::ipc::check_shm_files(prefix).map_err(ToolError::Usage)?;
+    rths_runtime::ipc::check_shm_files(prefix).map_err(|e| ToolError::Usage(e.to_string()))?;
     Ok(())
 }

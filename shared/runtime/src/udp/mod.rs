@@ -1,9 +1,9 @@
 //! A bridge to an external real-time target over UDP, the way labs reach a Speedgoat, a LabVIEW
-//! target or a servo-controller process, and [`serve`], the other end for any [`Rig`].
+//! target or a servo-controller process, and [`serve`], the other end for any [`Rig`](rths_model::rig::Rig).
 //!
 //! The host keeps the clock; the target is stepped by commands (lockstep). Per tick k the host sends
-//! `Step(k, x_c, f_t)` in [`Rig::apply`], the target applies it over [k, k+1) and answers with the
-//! reading of tick k+1, which [`Rig::measure`]`(k+1)` waits for at the next tick. `Arm` is answered
+//! `Step(k, x_c, f_t)` in [`Rig::apply`](rths_model::rig::Rig::apply), the target applies it over [k, k+1) and answers with the
+//! reading of tick k+1, which [`Rig::measure`](rths_model::rig::Rig::measure)`(k+1)` waits for at the next tick. `Arm` is answered
 //! with the reading of tick 0; `Disarm` is not answered. Datagram layout, version 2, little-endian:
 //!
 //! ```text

@@ -143,6 +143,38 @@ impl Daemon {
         })
     }
 
+    /// A daemon of `role` on its own iceoryx2 `prefix` for a unit test: `ticks` ticks of `config`, no
+    /// record, no signal handler ([`Daemon::load`] installs one per process), no OS real-time
+    /// facility asked for.
+    #[cfg(test)]
+    pub(crate) fn for_test(
+        role: Role,
+        prefix: &str,
+        mut config: Config,
+        ticks: usize,
+        out: Option<PathBuf>,
+    ) -> Daemon {
+        config.realtime.cpu = None;
+        config.realtime.priorities = [0; 3];
+        config.realtime.lock_memory = false;
+        config.realtime.hold_dma_latency = false;
+        #[allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
+        Daemon {
+            role,
+            hash: config.hash(),
+            config,
+            ground: None,
+            ticks,
+            out,
+            interrupted: Arc::new(AtomicBool::new(false)),
+            ipc_prefix: prefix.to_string(),
+            node: node(role.name(), prefix).unwrap(),
+            peers: PeerWatch::start(prefix, role).unwrap(),
+            supervisor: None,
+            warnings: Vec::new(),
+        }
+    }
+
     /// Ticks of the whole test.
     pub fn ticks(&self) -> usize {
         self.ticks
@@ -692,20 +724,7 @@ mod tests {
         // The grace for the stop of the daemons before this one: the ramp plus a quarter second.
         config.rig.envelope.ramp_s = 0.0;
         let error = {
-            let d = Daemon {
-                role,
-                hash: config.hash(),
-                config,
-                ground: None,
-                ticks: 10,
-                out: None,
-                interrupted: Arc::new(AtomicBool::new(false)),
-                ipc_prefix: prefix.clone(),
-                node: node(role.name(), &prefix).unwrap(),
-                peers: PeerWatch::start(&prefix, role).unwrap(),
-                supervisor: None,
-                warnings: Vec::new(),
-            };
+            let d = Daemon::for_test(role, &prefix, config, 10, None);
             let rx: Receiver<MeasurementMsg> = Receiver::open(&d.node, MEASUREMENT).unwrap();
             let mut probes = 0;
             let got = d.next_input(&rx, role.upstream(), 1, |_| {

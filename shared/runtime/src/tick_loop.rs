@@ -227,3 +227,125 @@ fn telemetry<P: Pace>(pace: &P, recording: Option<&Recording>, m: &mut Telemetry
         m.running_pct = r.running.pct();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use crate::ipc::{
+        MeasurementMsg, Role, StopReason, TELEMETRY, TargetMsg, clean_dead_nodes,
+        remove_shm_leftovers,
+    };
+    use crate::report::StageReport;
+    use rths_model::config::Config;
+    use rths_model::safety::TestState;
+
+    /// A pace that ticks `ticks` times, then ends the test for `reason`.
+    struct Counting {
+        ticks: u64,
+        reason: StopReason,
+        ticked: Vec<u64>,
+    }
+
+    impl Pace for Counting {
+        type In = MeasurementMsg;
+        type Out = TargetMsg;
+
+        fn tick(
+            &mut self,
+            _d: &Daemon,
+            _ring: &mut Ring<MeasurementMsg, TargetMsg>,
+            k: u64,
+            end: &mut LoopEnd,
+        ) -> Result<Flow, DaemonError> {
+            if k == self.ticks {
+                end.reason = self.reason;
+                return Ok(Flow::Stop);
+            }
+            self.ticked.push(k);
+            Ok(Flow::Next)
+        }
+    }
+
+    /// The states the loop sent in telemetry, and the report it wrote, for a test of `ticks` that
+    /// ends for `reason`.
+    fn run_counting(ticks: u64, reason: StopReason, tag: &str) -> (Vec<TestState>, StageReport) {
+        let prefix = format!("rths_unit_loop_{tag}_{}_", std::process::id());
+        let dir = std::env::temp_dir().join(&prefix);
+        std::fs::create_dir_all(&dir).unwrap();
+        let config = Config::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/paper.toml"
+        )))
+        .unwrap();
+        let role = Role::NumericalSubstructure;
+        // A watcher on a node of its own, as `rths monitor` is: what a sender sent is received while
+        // the sender lives.
+        let (ready, subscribed) = std::sync::mpsc::channel();
+        let watched = prefix.clone();
+        let watcher = std::thread::spawn(move || {
+            let n = crate::ipc::node("watcher", &watched).unwrap();
+            let telemetry: Receiver<TelemetryMsg> = Receiver::open(&n, TELEMETRY).unwrap();
+            ready.send(()).unwrap();
+            let mut states = Vec::new();
+            let until = std::time::Instant::now() + std::time::Duration::from_secs(10);
+            while std::time::Instant::now() < until {
+                if let Some(m) = telemetry
+                    .recv_timeout(std::time::Duration::from_millis(10))
+                    .unwrap()
+                {
+                    states.push(TestState::from_code(m.state));
+                    if states.last().is_some_and(|s| s.is_final()) {
+                        break;
+                    }
+                }
+            }
+            states
+        });
+        subscribed.recv().unwrap();
+        let (result, ticked) = {
+            let d = Daemon::for_test(role, &prefix, config, 100, Some(dir.clone()));
+            let mut pace = Counting {
+                ticks,
+                reason,
+                ticked: Vec::new(),
+            };
+            (run(&d, &mut pace), pace.ticked)
+        };
+        let states = watcher.join().unwrap();
+        clean_dead_nodes(&prefix).unwrap();
+        remove_shm_leftovers(&prefix);
+        let text = std::fs::read_to_string(dir.join(format!("{}.json", role.name()))).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(ticked, (0..ticks).collect::<Vec<_>>());
+        // A fault that came round the ring is a peer's failure for this daemon; a clean end is not.
+        assert_eq!(
+            result.is_err(),
+            reason == StopReason::PeerFailed,
+            "{result:?}"
+        );
+        (states, serde_json::from_str(&text).unwrap())
+    }
+
+    #[test]
+    fn a_clean_test_goes_through_every_state_of_the_diagram_in_order() {
+        let (states, report) = run_counting(3, StopReason::Completed, "clean");
+        use TestState as S;
+        // Telemetry is due at tick 0 (then every ~400 ticks): the barrier, the run, the ramp, the end.
+        assert_eq!(states, [S::RampIn, S::Running, S::RampOut, S::Done]);
+        assert_eq!((report.ticks, report.final_state), (3, S::Done));
+        assert_eq!(report.stop_reason, StopReason::Completed);
+    }
+
+    #[test]
+    fn a_fault_aborts_and_latches_and_a_stop_before_tick_0_never_runs() {
+        use TestState as S;
+        let (states, report) = run_counting(2, StopReason::PeerFailed, "fault");
+        assert_eq!(states, [S::RampIn, S::Running, S::Abort, S::Latched]);
+        assert_eq!(report.final_state, S::Latched);
+        let (states, report) = run_counting(0, StopReason::Interrupted, "early");
+        assert_eq!(states, [S::RampIn, S::RampOut, S::Done]);
+        assert_eq!((report.ticks, report.final_state), (0, S::Done));
+    }
+}

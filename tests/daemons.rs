@@ -907,7 +907,7 @@ fn a_run_right_after_a_crash_needs_no_clean_up() {
     // pkill matched run.sh too: it can be gone while a killed daemon is still being torn down by
     // the kernel, holding the prefix's lock a moment longer. The crash is over once none holds it.
     let start = std::time::Instant::now();
-    while rths_runtime::bench_lock::holder("crash_").is_some() {
+    while rths_runtime::prefix_lock::holder("crash_").is_some() {
         assert!(
             start.elapsed().as_secs() < 30,
             "the killed test holds its lock"

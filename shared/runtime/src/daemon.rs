@@ -379,7 +379,7 @@ fn refuse_a_second_bench(
     prefix: &str,
     supervisor: Option<u32>,
 ) -> Result<(), DaemonError> {
-    let holder = crate::bench_lock::holder(prefix);
+    let holder = crate::prefix_lock::holder(prefix);
     let foreign = holder
         .as_ref()
         .filter(|h| h.pid.is_none() || h.pid != supervisor);

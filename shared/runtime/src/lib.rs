@@ -13,9 +13,8 @@
 //!   when it stops; [`run_dir`]: the merged summary of a run.
 //! - [`rigs`]: the rig a config names; [`udp`]: the bridge to an outside real-time target.
 //! - [`cli`]: the command line every binary shares; [`error`]: the daemons' errors and the exit codes.
-//! - [`bench_lock`]: which test holds a bench's iceoryx2 prefix.
+//! - [`prefix_lock`]: which test holds an iceoryx2 prefix (the lock run.sh takes).
 
-pub mod bench_lock;
 pub mod buckets;
 pub mod cli;
 pub mod clock;
@@ -25,6 +24,7 @@ pub mod follower;
 pub mod ipc;
 pub mod loop_end;
 pub mod peer_watch;
+pub mod prefix_lock;
 pub mod realtime;
 pub mod recorder;
 pub mod recording;

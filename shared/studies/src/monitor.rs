@@ -126,7 +126,7 @@ pub fn last_run(prefix: &str, runs: &Path) -> Option<PathBuf> {
             .and_then(|m| m.modified())
             .ok()
     };
-    let named = rths_runtime::bench_lock::last_run(prefix).filter(|d| summary_time(d).is_some());
+    let named = rths_runtime::prefix_lock::last_run(prefix).filter(|d| summary_time(d).is_some());
     match (named, latest_run(runs)) {
         (Some(a), Some(b)) => Some(if summary_time(&a) >= summary_time(&b) {
             a

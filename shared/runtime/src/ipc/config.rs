@@ -43,7 +43,7 @@ pub fn ipc_config(prefix: &str) -> Result<Config, IpcError> {
         FileName::new(prefix.as_bytes()).map_err(ipc_err("invalid ipc prefix"))?;
     let root = root_dir();
     // Made 0700 if missing; one that is not this user's alone is refused by `check_shm_files`.
-    for dir in [crate::bench_lock::lock_dir(), root.clone()] {
+    for dir in [crate::prefix_lock::lock_dir(), root.clone()] {
         if !dir.exists() {
             let _ = std::fs::DirBuilder::new().mode(0o700).create(&dir);
         }
@@ -57,5 +57,5 @@ pub fn ipc_config(prefix: &str) -> Result<Config, IpcError> {
 /// iceoryx2's root path for this user's benches: `iceoryx2/` in the lock directory
 /// (`$XDG_RUNTIME_DIR/rths/`, else `/tmp/rths-<uid>/`).
 pub fn root_dir() -> std::path::PathBuf {
-    crate::bench_lock::lock_dir().join("iceoryx2")
+    crate::prefix_lock::lock_dir().join("iceoryx2")
 }

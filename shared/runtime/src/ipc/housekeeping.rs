@@ -85,7 +85,7 @@ pub fn check_shm_files(prefix: &str) -> Result<(), ForeignResource> {
     use std::os::unix::fs::MetadataExt;
     // SAFETY: geteuid has no preconditions and cannot fail.
     let me = unsafe { libc::geteuid() };
-    for dir in [crate::bench_lock::lock_dir(), root_dir()] {
+    for dir in [crate::prefix_lock::lock_dir(), root_dir()] {
         let Ok(meta) = std::fs::symlink_metadata(&dir) else {
             continue; // iceoryx2 makes it
         };

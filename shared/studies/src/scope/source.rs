@@ -602,7 +602,7 @@ impl Run {
 /// `--out` put it), if its samples.csv changed after `since`. The file is read, not locked: a
 /// lock taken here could make a run.sh starting at that instant refuse the bench.
 pub fn locked_run(prefix: &str, since: SystemTime) -> Option<PathBuf> {
-    let dir = rths_runtime::bench_lock::last_run(prefix)?;
+    let dir = rths_runtime::prefix_lock::last_run(prefix)?;
     let m = std::fs::metadata(dir.join("samples.csv"))
         .and_then(|m| m.modified())
         .ok()?;

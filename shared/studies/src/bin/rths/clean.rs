@@ -14,7 +14,7 @@ pub struct Args {
 /// running test holds (except for the launcher that holds it, which cleans before it starts).
 pub fn run(a: &Args) -> Result<(), ToolError> {
     let prefix = &a.ipc_prefix;
-    let holder = rths_runtime::bench_lock::holder(prefix);
+    let holder = rths_runtime::prefix_lock::holder(prefix);
     let parent = rths_runtime::realtime::parent_pid();
     if let Some(h) = holder.filter(|h| h.pid != Some(parent)) {
         return Err(ToolError::Usage(format!(

@@ -29,7 +29,7 @@ pub struct Control {
 }
 
 /// The control law: force to displacement through the spring (nominal or estimated), an optional
-/// outer force loop, then compensation (the [`crate::tick::stages::ControlStage`] adds the checks).
+/// outer force loop, then compensation (the tick's control stage adds the checks).
 #[derive(Debug, Clone)]
 pub struct ControlLaw {
     kc_nominal: f64,

@@ -1,6 +1,6 @@
-//! The ring's messages and their wire codes ([`Kind`], [`StopReason`], [`Header`]), the daemons'
-//! [`Role`]s with the services they publish on, and the telemetry message.
+//! The ring's messages and their wire codes ([`Kind`], [`StopReason`], [`Header`]).
 
+use super::roles::Role;
 use iceoryx2::prelude::ZeroCopySend;
 use rths_model::control::Control;
 use rths_model::rig::{Command, Measurement, Reading};
@@ -406,116 +406,12 @@ impl CommandMsg {
     }
 }
 
-/// Service name of the measurements.
-pub const MEASUREMENT: &str = "rths/measurement";
-/// Service name of the targets.
-pub const TARGET: &str = "rths/target";
-/// Service name of the commands.
-pub const COMMAND: &str = "rths/command";
-/// Service name of the telemetry.
-pub const TELEMETRY: &str = "rths/telemetry";
-
-/// The daemon a telemetry message comes from.
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    PartialOrd,
-    Ord,
-    Default,
-    serde::Serialize,
-    serde::Deserialize,
-    strum::IntoStaticStr,
-    strum::EnumString,
-)]
-#[serde(rename_all = "kebab-case")]
-#[strum(serialize_all = "kebab-case")]
-#[repr(u32)]
-pub enum Role {
-    /// The rig and the clock.
-    #[default]
-    PlantSim = 0,
-    /// Floors 2-3.
-    NumericalSubstructure = 1,
-    /// Compensation.
-    Controller = 2,
-}
-
-impl Role {
-    /// All roles in ring order.
-    pub const ALL: [Role; 3] = [
-        Role::PlantSim,
-        Role::NumericalSubstructure,
-        Role::Controller,
-    ];
-
-    /// The daemon before this one in the ring, whose output is this one's input.
-    pub fn upstream(self) -> Role {
-        match self {
-            Role::PlantSim => Role::Controller,
-            Role::NumericalSubstructure => Role::PlantSim,
-            Role::Controller => Role::NumericalSubstructure,
-        }
-    }
-
-    /// The service this daemon publishes its tick's output on.
-    pub fn output_service(self) -> &'static str {
-        match self {
-            Role::PlantSim => MEASUREMENT,
-            Role::NumericalSubstructure => TARGET,
-            Role::Controller => COMMAND,
-        }
-    }
-
-    /// The daemon's name, as in its binary `rths-<name>` and its report `<name>.json`.
-    pub fn name(self) -> &'static str {
-        self.into()
-    }
-}
-
-/// Telemetry of one daemon, published about ten times a second outside the ring's messages.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[repr(C)]
-pub struct TelemetryMsg {
-    /// A [`Role`] code.
-    pub role: u32,
-    /// A [`rths_model::safety::TestState`] code.
-    pub state: u32,
-    /// Ticks done.
-    pub tick: u64,
-    /// Ticks of the whole test.
-    pub ticks_total: u64,
-    /// Tick rate, Hz.
-    pub fs_hz: f64,
-    /// Late ticks so far (plant-sim).
-    pub late_ticks: u64,
-    /// Skipped tick slots so far (plant-sim).
-    pub skipped_ticks: u64,
-    /// Longest run of consecutive misses (plant-sim).
-    pub max_consecutive_misses: u64,
-    /// Wake-up lateness p50, p99, p99.9, max, µs (plant-sim).
-    pub wake_us: [f64; 4],
-    /// Ring closure after the tick p50, p99, p99.9, max, µs (plant-sim).
-    pub ring_us: [f64; 4],
-    /// This stage's compute time: last and max, µs.
-    pub compute_us: [f64; 2],
-    /// Running J2 and A2, % (controller).
-    pub running_pct: [f64; 2],
-    /// This stage's compute times so far, in coarse buckets.
-    pub compute_hist: crate::buckets::Buckets,
-    /// Wake-up lateness so far, in coarse buckets (plant-sim).
-    pub wake_hist: crate::buckets::Buckets,
-    /// Ring closure so far, in coarse buckets (plant-sim).
-    pub ring_hist: crate::buckets::Buckets,
-}
-
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
 
     use super::*;
+    use crate::ipc::roles::{COMMAND, MEASUREMENT, TARGET};
     use strum::IntoEnumIterator;
 
     const KINDS: [Kind; 3] = [Kind::Data, Kind::Probe, Kind::Stop];

@@ -6,7 +6,8 @@
 //! arrives instead of polling.
 //!
 //! - [`messages`]: the ring's messages ([`MeasurementMsg`], [`TargetMsg`], [`CommandMsg`]) and their
-//!   wire codes ([`Kind`], [`StopReason`], [`Header`]), the [`Role`]s and their services, telemetry.
+//!   wire codes ([`Kind`], [`StopReason`], [`Header`]); [`roles`]: the daemons in ring order and
+//!   their services; [`telemetry`]: what each daemon publishes beside the ring.
 //! - [`ports`]: the ends of a channel, [`Sender`] and [`Receiver`].
 //! - [`nodes`]: a daemon's [`node`]; which daemons iceoryx2 sees alive or dead; cleaning dead nodes.
 //! - [`housekeeping`]: /dev/shm: [`check_shm_files`], [`remove_shm_leftovers`].
@@ -17,9 +18,13 @@ pub mod housekeeping;
 pub mod messages;
 pub mod nodes;
 pub mod ports;
+pub mod roles;
+pub mod telemetry;
 
 pub use config::*;
 pub use housekeeping::*;
 pub use messages::*;
 pub use nodes::*;
 pub use ports::*;
+pub use roles::*;
+pub use telemetry::*;

@@ -1,7 +1,7 @@
 //! A daemon's iceoryx2 node, and which daemons of a bench iceoryx2 sees alive or dead.
 
 use super::config::{IpcError, ipc_config, ipc_err};
-use super::messages::Role;
+use super::roles::Role;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 

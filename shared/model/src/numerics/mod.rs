@@ -6,9 +6,11 @@
 //! - [`integrators`]: the second-order explicit CR and KR-α steps.
 //! - [`block`]: one tick of a stage as a discrete linear block, composed into the closed loop.
 //! - [`filters`]: backward differences and Butterworth low-passes; [`transfer`]: transfer functions.
-//! - [`sparse`]: compressed-row products for the nonlinear steps.
+//! - [`sparse`]: compressed-row products for the nonlinear steps; [`banded`]: band Cholesky
+//!   solves for their explicit integrators.
 //! - [`percentiles`]: percentiles as timing reports give them.
 
+pub mod banded;
 pub mod block;
 pub mod dense;
 pub mod filters;

@@ -255,7 +255,8 @@ impl Config {
     }
 
     /// A hysteretic specimen needs the rig and the reference stepped by RK4 (ZOH is exact only for a
-    /// linear block), the dense reference and the force-based partition.
+    /// linear block), the dense reference and a simulated rig that carries the law (the virtual rig
+    /// or the benchmark plant, not an ideal rig).
     fn validate_hysteresis(&self) -> Result<(), InputError> {
         if self.specimen.hysteretic().is_none() {
             return Ok(());
@@ -282,14 +283,6 @@ impl Config {
                 "ideal",
                 "cannot carry a hysteretic specimen: the ideal rig's specimen is linear; use \
                  \"virtual\"",
-            ));
-        }
-        if self.partition.is_displacement() {
-            return Err(InputError::invalid(
-                "specimen.hysteresis",
-                "(present)",
-                "is not supported by the displacement-based partition yet: its plant's specimen \
-                 is linear",
             ));
         }
         Ok(())

@@ -9,11 +9,15 @@
 //! me ẍ + ce ẋ + ke x = sat(F)           specimen, sat = ±8.9 kN
 //! ```
 //!
+//! A hysteretic specimen (`[specimen.hysteresis]`, docs/model.md §10) replaces ke x by the Bouc-Wen
+//! force α ke x + (1 − α) ke z, the states and z stepped by RK4 with the inputs held.
+//!
 //! Dimensions (F in kN, x in mm): Ḟ and q are kN/s, so a2 = q/ẋ is kN/mm and a1β0 = q̈/e is
 //! kN/(mm·s³); the benchmark's SI values (N/m and N/(m·s³)) scale by 1e-6, as the project's
 //! `[actuator]` does (a1β0 = 2.13e7, a2 = 4.23 in configs/paper.toml).
 
 use crate::config::Integrator;
+use crate::hysteresis::{BlockSpecimen, BoucWen};
 use crate::numerics::lti::Discrete;
 use crate::numerics::transfer::{TransferFunction, poly_add, poly_mul};
 use nalgebra::{Complex, DMatrix, SMatrix, SVector};
@@ -221,25 +225,77 @@ pub struct PlantOutput {
 /// start the specimen is driven by the limit force, held over that tick, and the actuator runs on.
 #[derive(Debug, Clone)]
 pub struct DisplacementPlant {
+    /// The linear loop's step; for a hysteretic specimen the loop linearised at rest.
     linear: Discrete<PLANT_STATES, 2>,
     saturated: Discrete<PLANT_STATES, 2>,
+    /// A hysteretic specimen's step, used instead of `linear` and `saturated`.
+    hysteretic: Option<Box<HystereticPlant>>,
     state: SVector<f64, PLANT_STATES>,
     limit: f64,
     dt: f64,
 }
 
+/// The loop with the specimen's elastic part α ke (below the limit and saturated), and the law.
+#[derive(Debug, Clone)]
+struct HystereticPlant {
+    a: SMatrix<f64, PLANT_STATES, PLANT_STATES>,
+    b: SMatrix<f64, PLANT_STATES, 2>,
+    a_saturated: SMatrix<f64, PLANT_STATES, PLANT_STATES>,
+    b_saturated: SMatrix<f64, PLANT_STATES, 2>,
+    specimen: BlockSpecimen,
+}
+
 impl DisplacementPlant {
     /// The plant of `p` at rest, stepped at `dt` s with `method`.
     pub fn new(p: &PlantParameters, dt: f64, method: Integrator) -> Self {
-        let (a, b) = p.state_space(false);
-        let (a_sat, b_sat) = p.state_space(true);
+        Self::with_law(p, dt, method, None)
+    }
+
+    /// The plant of `p` at rest with the specimen's Bouc-Wen law `law` (none: linear, stepped by
+    /// `method`; a law: by RK4, its linear model at rest the tangent ke (α + (1 − α) A)).
+    pub fn with_law(
+        p: &PlantParameters,
+        dt: f64,
+        method: Integrator,
+        law: Option<BoucWen>,
+    ) -> Self {
+        let with_stiffness = |k: f64| {
+            let mut q = *p;
+            q.specimen.stiffness_kn_per_mm = k;
+            q
+        };
+        let at_rest = law.map_or(*p, |l| {
+            with_stiffness(l.k * (l.alpha + (1.0 - l.alpha) * l.a))
+        });
+        let (a, b) = at_rest.state_space(false);
+        let (a_sat, b_sat) = at_rest.state_space(true);
+        let hysteretic = law.map(|l| {
+            let elastic = with_stiffness(l.alpha * l.k);
+            let (a, b) = elastic.state_space(false);
+            let (a_saturated, b_saturated) = elastic.state_space(true);
+            Box::new(HystereticPlant {
+                a,
+                b,
+                a_saturated,
+                b_saturated,
+                specimen: BlockSpecimen::new(l, p.specimen.mass_kn_s2_per_mm, V),
+            })
+        });
         DisplacementPlant {
             linear: Discrete::new(&a, &b, dt, method),
             saturated: Discrete::new(&a_sat, &b_sat, dt, method),
+            hysteretic,
             state: SVector::zeros(),
             limit: p.force_limit_kn,
             dt,
         }
+    }
+
+    /// A hysteretic specimen's restoring force (kN) and z (mm) now; none for a linear one.
+    pub fn hysteresis(&self) -> Option<(f64, f64)> {
+        self.hysteretic
+            .as_ref()
+            .map(|h| (h.specimen.force(self.state[X]), h.specimen.z()))
     }
 
     /// The force on the specimen now: F clamped to the capacity.
@@ -259,13 +315,20 @@ impl DisplacementPlant {
     /// Advances one tick under the command `u_mm` and returns the outputs at the tick's end.
     pub fn tick(&mut self, u_mm: f64) -> PlantOutput {
         let f = self.state[F];
-        if f.abs() <= self.limit {
-            self.linear
-                .step(&mut self.state, &SVector::<f64, 2>::new(u_mm, 0.0));
+        let held = if f.abs() <= self.limit {
+            None
         } else {
-            let held = self.limit.copysign(f);
-            self.saturated
-                .step(&mut self.state, &SVector::<f64, 2>::new(u_mm, held));
+            Some(self.limit.copysign(f))
+        };
+        let u = SVector::<f64, 2>::new(u_mm, held.unwrap_or(0.0));
+        match (&mut self.hysteretic, held) {
+            (None, None) => self.linear.step(&mut self.state, &u),
+            (None, Some(_)) => self.saturated.step(&mut self.state, &u),
+            (Some(h), None) => h.specimen.step(&h.a, &h.b, &mut self.state, &u, self.dt),
+            (Some(h), Some(_)) => {
+                h.specimen
+                    .step(&h.a_saturated, &h.b_saturated, &mut self.state, &u, self.dt)
+            }
         }
         self.output()
     }
@@ -417,5 +480,99 @@ mod tests {
             let sd = (sq[i] / n as f64).sqrt();
             assert!((sd / PERTURBATION_SIGMA[i] - 1.0).abs() < 0.05, "{i}: {sd}");
         }
+    }
+
+    /// A Bouc-Wen law on the nominal specimen: D_y = (1/(0.5 + 0.5))^(1/2) = 1 mm.
+    fn law(alpha: f64) -> BoucWen {
+        BoucWen {
+            k: PlantParameters::nominal().specimen.stiffness_kn_per_mm,
+            alpha,
+            a: 1.0,
+            beta: 0.5,
+            gamma: 0.5,
+            n: 2.0,
+        }
+    }
+
+    #[test]
+    fn alpha_one_through_the_hysteretic_step_is_the_linear_plant() {
+        let p = PlantParameters::nominal();
+        let mut linear = DisplacementPlant::new(&p, DT, Integrator::Rk4);
+        let mut forced = DisplacementPlant::with_law(&p, DT, Integrator::Rk4, Some(law(1.0)));
+        let (mut err, mut peak) = ([0.0f64; 3], [0.0f64; 3]);
+        for k in 0..3 * 4096 {
+            let t = k as f64 * DT;
+            // A sine, then a step far beyond the force capacity (12 mm · 1.19 kN/mm > 8.9 kN).
+            let u = if t < 2.0 {
+                3.0 * (2.0 * std::f64::consts::PI * 2.0 * t).sin()
+            } else {
+                12.0
+            };
+            let (a, b) = (forced.tick(u), linear.tick(u));
+            for (i, (a, b)) in [
+                (a.x_mm, b.x_mm),
+                (a.v_mm_per_s, b.v_mm_per_s),
+                (a.force_kn, b.force_kn),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                err[i] = err[i].max((a - b).abs());
+                peak[i] = peak[i].max(b.abs());
+            }
+        }
+        assert_eq!(
+            peak[2], p.force_limit_kn,
+            "the saturated branch was stepped too"
+        );
+        for i in 0..3 {
+            assert!(
+                err[i] <= 1e-12 * peak[i],
+                "output {i}: {} of {}",
+                err[i],
+                peak[i]
+            );
+        }
+    }
+
+    #[test]
+    fn a_hysteretic_specimen_yields_and_dissipates_energy() {
+        let p = PlantParameters::nominal();
+        let l = law(0.1);
+        let d_y = l.yield_displacement();
+        assert!((d_y - 1.0).abs() < 1e-12);
+        let mut plant = DisplacementPlant::with_law(&p, DT, Integrator::Rk4, Some(l));
+        let (mut z_peak, mut x_peak, mut energy) = (0.0f64, 0.0f64, 0.0);
+        let (mut x0, mut f0) = (0.0, 0.0);
+        let cycles = 3;
+        for k in 0..cycles * 4096 {
+            let t = (k + 1) as f64 * DT;
+            // 4 mm at 1 Hz: 4 D_y, the force far below the capacity (≈ 1.5 kN).
+            let out = plant.tick(4.0 * (2.0 * std::f64::consts::PI * t).sin());
+            let (f_r, z) = plant.hysteresis().expect("a hysteretic specimen");
+            energy += 0.5 * (f_r + f0) * (out.x_mm - x0);
+            (x0, f0) = (out.x_mm, f_r);
+            z_peak = z_peak.max(z.abs());
+            x_peak = x_peak.max(out.x_mm.abs());
+        }
+        // z saturates at D_y on loading, never beyond it.
+        assert!(
+            z_peak > 0.97 * d_y && z_peak <= d_y + 1e-9,
+            "peak |z| {z_peak}"
+        );
+        assert!(x_peak > 3.0 * d_y, "peak x {x_peak}");
+        // The loop's area: positive, and within the elastic-perfectly-plastic loop of the same
+        // yield force (1 − α)·k·D_y, 4·(1 − α)·k·D_y·(X − D_y) a cycle (the smooth law's knee
+        // cuts its corners).
+        let epp = 4.0 * (1.0 - l.alpha) * l.k * d_y * (x_peak - d_y) * cycles as f64;
+        assert!(
+            energy > 0.5 * epp && energy < epp,
+            "{energy} kN·mm of {epp}"
+        );
+        assert!(
+            DisplacementPlant::new(&p, DT, Integrator::Rk4)
+                .hysteresis()
+                .is_none()
+        );
     }
 }

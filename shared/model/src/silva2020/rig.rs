@@ -9,6 +9,7 @@
 //! the force transducer's reading of the actuator force on the specimen as `f_m`.
 
 use crate::config::Config;
+use crate::hysteresis::BoucWen;
 use crate::rig::sensors::{Dac, Sensors};
 use crate::rig::{Command, Measurement, Reading, Rig, RigFault};
 use crate::silva2020::{DisplacementPlant, PlantParameters, Specimen};
@@ -35,9 +36,16 @@ impl PlantParameters {
     }
 }
 
-/// One displacement transducer read as the measurement of a spring-less rig.
+/// One displacement transducer read as the measurement of a spring-less rig; `hysteresis`: a
+/// hysteretic specimen's restoring force and z (NaN for a linear one, as before).
 #[inline]
-fn read(sensors: &mut Sensors, adc: Option<&Dac>, x: f64, v: f64, force: f64) -> Reading {
+fn read(
+    sensors: &mut Sensors,
+    adc: Option<&Dac>,
+    [x, v, force]: [f64; 3],
+    hysteresis: Option<(f64, f64)>,
+) -> Reading {
+    let (f_r, z) = hysteresis.unwrap_or((f64::NAN, f64::NAN));
     // One noise sample per channel in the usual order; the piston channel's is not used.
     let m = sensors.read(x, x, v, force);
     let x_m = adc.map_or(m.x_e, |a| a.convert(m.x_e));
@@ -49,8 +57,8 @@ fn read(sensors: &mut Sensors, adc: Option<&Dac>, x: f64, v: f64, force: f64) ->
             f_m: m.f_m,
         },
         f_true: force,
-        f_r: f64::NAN,
-        z: f64::NAN,
+        f_r,
+        z,
     }
 }
 
@@ -80,10 +88,15 @@ impl BenchmarkRig {
         Self::of_plant(c, &PlantParameters::of_config(c))
     }
 
-    /// The rig of the plant `p` with a config's sensors, converters and integrator.
+    /// The rig of the plant `p` with a config's sensors, converters and integrator; a hysteretic
+    /// `[specimen]` carries its law on the plant's specimen stiffness.
     pub fn of_plant(c: &Config, p: &PlantParameters) -> Self {
+        let law = c
+            .specimen
+            .hysteretic()
+            .map(|h| BoucWen::new(p.specimen.stiffness_kn_per_mm, h));
         BenchmarkRig {
-            plant: DisplacementPlant::new(p, c.dt(), c.test.integrator),
+            plant: DisplacementPlant::with_law(p, c.dt(), c.test.integrator, law),
             sensors: Sensors::new(c),
             converter: c
                 .sensors
@@ -124,9 +137,8 @@ impl Rig for BenchmarkRig {
         Ok(read(
             &mut self.sensors,
             self.converter.as_ref(),
-            o.x_mm,
-            o.v_mm_per_s,
-            o.force_kn,
+            [o.x_mm, o.v_mm_per_s, o.force_kn],
+            self.plant.hysteresis(),
         ))
     }
 
@@ -217,9 +229,8 @@ impl Rig for IdealDisplacementRig {
         Ok(read(
             &mut self.sensors,
             None,
-            x0,
-            v,
-            me * a + ce * v + ke * x0,
+            [x0, v, me * a + ce * v + ke * x0],
+            None,
         ))
     }
 
@@ -231,4 +242,58 @@ impl Rig for IdealDisplacementRig {
     }
 
     fn disarm(&mut self) {}
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::structure::ReferenceSimulation;
+
+    fn config(name: &str) -> Config {
+        let path = format!("{}/../../configs/{name}", env!("CARGO_MANIFEST_DIR"));
+        Config::load(std::path::Path::new(&path)).expect("a shipped config")
+    }
+
+    #[test]
+    fn the_hysteretic_benchmark_carries_the_law_in_the_plant_and_in_the_reference() {
+        let c = config("benchmark-hysteretic.toml");
+        assert!(c.partition.is_displacement());
+        let mut rig = BenchmarkRig::new(&c);
+        let mut reference = ReferenceSimulation::of_config(&c);
+        let (mut z_rig, mut z_ref) = (0.0f64, 0.0f64);
+        for k in 0..2 * 4096u64 {
+            let t = k as f64 / c.test.fs_hz;
+            // 3 mm at 1 Hz, the reference under a ground motion of the same period.
+            let w = 2.0 * std::f64::consts::PI;
+            let r = rig.measure(k).expect("a reading");
+            assert!(r.f_r.is_finite() && r.z.is_finite(), "tick {k}");
+            z_rig = z_rig.max(r.z.abs());
+            rig.apply(&Command {
+                tick: k,
+                x_c: 3.0 * (w * t).sin(),
+                f_t: 0.0,
+            })
+            .expect("a finite command");
+            assert!(reference.restoring_force().is_finite());
+            reference.step(3000.0 * (w * t).sin());
+            // z = (f_r − α·k_e·x_1) / ((1 − α)·k_e), α = 0.1, k_e = 1.19 kN/mm.
+            let f_elastic = 0.1 * 1.19 * reference.displacement(0);
+            z_ref = z_ref.max((reference.restoring_force() - f_elastic).abs() / (0.9 * 1.19));
+        }
+        // Both yield: z reaches D_y = 1 mm, recovered in the reference from its restoring force.
+        assert!(z_rig > 0.95 && z_rig <= 1.0 + 1e-9, "rig: peak |z| {z_rig}");
+        assert!(
+            z_ref > 0.95 && z_ref <= 1.0 + 1e-9,
+            "reference: peak |z| {z_ref}"
+        );
+        // The linear case keeps NaN for both, as its samples always had.
+        let linear = config("benchmark-case1.toml");
+        let r = BenchmarkRig::new(&linear).measure(0).expect("a reading");
+        assert!(r.f_r.is_nan() && r.z.is_nan());
+        assert!(
+            ReferenceSimulation::of_config(&linear)
+                .restoring_force()
+                .is_nan()
+        );
+    }
 }

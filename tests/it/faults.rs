@@ -1,22 +1,15 @@
 //! The fault-injection suite: one scripted scenario per fault, each asserting who stopped, how fast,
 //! the exit codes, and what the run directory holds. The daemons run with this build's binaries,
 //! free pacing, no real-time settings (so that the machine running the tests stays usable).
-// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
-#![allow(clippy::unwrap_used)]
 
-mod common;
-use common::{
-    ROLES, config, json, logs, rows, run_sh, run_sh_command, send_signal, spawn_all, stderr,
+use crate::common::{
+    ROLES, bench, config, json, logs, rows, run_sh, run_sh_command, send_signal, spawn_all, stderr,
     wait_for_ticks, wait_within,
 };
 use rths_model::config::{Config, FaultStage};
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
-
-/// One bench at a time: the scenarios share the iceoryx2 prefix space and the CPUs.
-static BENCH: Mutex<()> = Mutex::new(());
 
 /// Every line of samples.csv has all its columns (nothing half-written).
 fn samples_are_whole(out: &Path) -> bool {
@@ -28,7 +21,7 @@ fn samples_are_whole(out: &Path) -> bool {
 
 #[test]
 fn kill_9_of_each_daemon_at_three_ticks_is_seen_dead_by_its_peers_long_before_any_timeout() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     // A 30 s input timeout: a peer found within a second was found by iceoryx2, not by the timeout.
     let cfg = config(dir.path(), true, |c| c.realtime.input_timeout_s = 30.0);
@@ -105,7 +98,7 @@ fn kill_9_of_each_daemon_at_three_ticks_is_seen_dead_by_its_peers_long_before_an
 
 #[test]
 fn kill_9_under_run_sh_is_named_and_the_summary_is_rebuilt() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
     for role in ROLES {
@@ -171,7 +164,7 @@ fn kill_9_under_run_sh_is_named_and_the_summary_is_rebuilt() {
 
 #[test]
 fn sigterm_to_run_sh_ramps_out_and_keeps_the_data() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
     let out = dir.path().join("term");
@@ -202,7 +195,7 @@ fn sigterm_to_run_sh_ramps_out_and_keeps_the_data() {
 
 #[test]
 fn each_envelope_limit_and_a_nan_measurement_latch_ramp_and_exit_6() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     type Edit = fn(&mut Config);
     let cases: [(&str, Edit, &str); 6] = [
@@ -271,7 +264,7 @@ fn each_envelope_limit_and_a_nan_measurement_latch_ramp_and_exit_6() {
 
 #[test]
 fn a_diverging_ambc_trips_the_health_check_with_exit_7() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |c| {
         c.compensator.ambc.log10_gamma = [7.0, 7.0, 5.0, 3.0];
@@ -295,7 +288,7 @@ fn a_diverging_ambc_trips_the_health_check_with_exit_7() {
 
 #[test]
 fn a_stalled_stage_is_named_after_its_timeout() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |c| {
         c.realtime.input_timeout_s = 0.5;
@@ -325,7 +318,7 @@ fn a_stalled_stage_is_named_after_its_timeout() {
 
 #[test]
 fn sigterm_to_any_one_daemon_stops_all_three_cleanly() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
     for (victim, role) in ROLES.iter().enumerate() {

@@ -1,9 +1,7 @@
 //! Commands a real rig can take: the rig-ready config runs every case realizable, the paper's reading
 //! does not, and a record that does not start at rest is refused or tapered in.
-#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod common;
-use common::{root, rths, stderr, summary};
+use crate::common::{root, rths, stderr, summary};
 
 fn run(config: &str, extra: &[&str]) -> serde_json::Value {
     let mut args = vec!["simulate", "--config", config, "--seed", "0", "--json"];

@@ -1,9 +1,8 @@
 //! Bouc-Wen stories in the numerical substructure and the reference (docs/model.md §10a): bad
 //! parameters refused naming the key, α = 1 the linear case, the shipped config's story yielding.
-#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod common;
-use common::{paper, rths, stderr, write_config};
+use crate::common;
+use crate::common::{paper, rths, stderr, write_config};
 use rths_model::config::{Config, StoryHysteresis, SubstructureIntegrator};
 use rths_model::tick::virtual_test;
 

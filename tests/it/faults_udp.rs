@@ -3,11 +3,9 @@
 //! (without the session) and replayed from an earlier test, and the test's samples stay those of an
 //! undisturbed run; an idle server moves for no forger with a key, and never past its own envelope
 //! without one. No traffic leaves the machine.
-// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
-#![allow(clippy::unwrap_used)]
 
-mod common;
-use common::{config, json, logs, rows, run_sh, send_signal, stderr};
+use crate::common;
+use crate::common::{bench, config, json, logs, rows, run_sh, send_signal, stderr};
 use rths_model::config::{Config, RigKind};
 use rths_model::rig::{Measurement, Reading};
 use rths_runtime::udp::{
@@ -19,13 +17,10 @@ use std::net::{SocketAddr, UdpSocket};
 use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
 use std::process::{Child, ChildStderr, Command, Stdio};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
-
-/// One bench at a time: the tests share the CPUs with the daemons they start.
-static BENCH: Mutex<()> = Mutex::new(());
 
 /// A random u64 from the test's own source (what a blind forger guesses).
 fn guess() -> u64 {
@@ -383,7 +378,7 @@ fn one_test(
 
 /// An undisturbed test, then the same test under forgery on the same server; the samples must agree.
 fn forgery_leaves_the_test_as_it_was(keyed: bool, name: &str) {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let key = keyed.then(|| key_file(dir.path()));
     let cfg = config(dir.path(), true, |c| {
@@ -526,7 +521,7 @@ fn ask(socket: &UdpSocket, d: CommandDatagram, auth: &Authenticator) -> Option<R
 
 #[test]
 fn an_idle_server_moves_for_no_forger_with_a_key_and_never_past_its_envelope_without() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     for keyed in [true, false] {
         let key = keyed.then(|| key_file(dir.path()));
@@ -828,7 +823,7 @@ fn x_p(out: &Path) -> Vec<String> {
 #[test]
 fn lost_readings_up_to_the_limit_are_held_and_counted_and_one_more_stops_the_test_after_a_full_ramp()
  {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |c| c.rig.udp.max_lost_ticks = 3);
     let port = common::free_udp_port();
@@ -896,7 +891,7 @@ fn lost_readings_up_to_the_limit_are_held_and_counted_and_one_more_stops_the_tes
 
 #[test]
 fn a_target_that_falls_silent_stops_the_test_and_the_incomplete_ramp_is_flagged() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |c| c.rig.udp.max_lost_ticks = 3);
     let port = common::free_udp_port();
@@ -932,7 +927,7 @@ fn a_target_that_falls_silent_stops_the_test_and_the_incomplete_ramp_is_flagged(
 
 #[test]
 fn an_arming_under_another_key_or_to_a_busy_target_says_what_the_target_answered() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let server_dir = dir.path().join("server");
     std::fs::create_dir_all(&server_dir).unwrap();

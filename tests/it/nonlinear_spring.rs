@@ -1,10 +1,7 @@
 //! The cubic compliance spring (configs/nonlinear-spring.toml): every compensator and the
 //! force-tracking variants complete against it, and a zero cubic term changes no sample.
-// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
-#![allow(clippy::unwrap_used)]
 
-mod common;
-use common::{root, rths, stderr, summary, write_config};
+use crate::common::{root, rths, stderr, summary, write_config};
 use rths_model::config::Config;
 use std::path::Path;
 

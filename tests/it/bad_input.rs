@@ -1,9 +1,6 @@
 //! Bad input gets one clear line naming the item and the value, exit code 2, and no panic.
-// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
-#![allow(clippy::unwrap_used)]
 
-mod common;
-use common::{paper, root, rths, stderr, write_config};
+use crate::common::{paper, root, rths, stderr, write_config};
 use rths_model::config::Config;
 
 /// Runs `rths simulate` and checks it failed as bad input, returning the message.

@@ -1,9 +1,7 @@
 //! The offline virtual test on the paper's case, through the real `rths` binary.
-// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
-#![allow(clippy::unwrap_used)]
 
-mod common;
-use common::{paper, root, rows, rths, stderr, summary, write_config};
+use crate::common;
+use crate::common::{paper, root, rows, rths, stderr, summary, write_config};
 
 fn metric(s: &serde_json::Value, key: &str) -> f64 {
     s[key]

@@ -1,21 +1,15 @@
 //! Faults of the bench around the test: the launcher, the iceoryx2 prefix, the start-up, the culprit.
 //! Each scenario runs this build's binaries with free pacing and no real-time settings, on its own
 //! iceoryx2 prefix.
-// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
-#![allow(clippy::unwrap_used)]
 
-mod common;
-use common::{
-    bin_dir, config, json, logs, rths, run_sh, run_sh_command, send_signal, stderr, wait_for_ticks,
-    wait_within,
+use crate::common;
+use crate::common::{
+    bench, bin_dir, config, json, logs, rths, run_sh, run_sh_command, send_signal, stderr,
+    wait_for_ticks, wait_within,
 };
 use rths_model::config::FaultStage;
 use std::process::{Child, Stdio};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
-
-/// One bench at a time: the scenarios share the CPUs.
-static BENCH: Mutex<()> = Mutex::new(());
 
 /// A child's stderr, read to the end.
 fn child_stderr(child: &mut Child) -> String {
@@ -26,7 +20,7 @@ fn child_stderr(child: &mut Child) -> String {
 
 #[test]
 fn run_sh_ends_every_time_the_three_daemons_fail_together_at_start_up() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     // A one-row record: every daemon refuses it within milliseconds of the others.
     let record = dir.path().join("one-row.csv");
@@ -84,7 +78,7 @@ fn alive(pid: u32) -> bool {
 
 #[test]
 fn kill_9_of_run_sh_stops_all_three_daemons_with_a_ramp_out_and_an_incomplete_summary() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
     let out = dir.path().join("orphan");
@@ -130,7 +124,7 @@ fn kill_9_of_run_sh_stops_all_three_daemons_with_a_ramp_out_and_an_incomplete_su
 
 #[test]
 fn a_second_bench_on_a_prefix_in_use_is_refused_and_the_first_completes_byte_identical() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     // A 3 s stall at tick 12,500 keeps the first test running while the second is tried, however
     // fast the machine (the samples do not depend on time under free pacing).
@@ -220,7 +214,7 @@ fn a_second_bench_on_a_prefix_in_use_is_refused_and_the_first_completes_byte_ide
 
 #[test]
 fn a_daemon_stopped_for_5_s_is_named_the_culprit_by_run_sh_and_the_summary() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |c| c.realtime.input_timeout_s = 1.0);
     for (i, victim) in [
@@ -311,7 +305,7 @@ fn shm_files(prefix: &str) -> Vec<std::path::PathBuf> {
 #[test]
 fn a_shared_memory_file_of_the_prefix_another_user_owns_is_named_with_the_fix() {
     use std::os::unix::fs::PermissionsExt;
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
     let prefix = "h2_foreign_";
@@ -404,7 +398,7 @@ fn effective_uid() -> u32 {
 
 #[test]
 fn a_killed_rig_server_is_blamed_on_plant_sim_by_every_daemon_and_by_run_sh() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
     let port = common::free_udp_port();
@@ -451,7 +445,7 @@ fn a_killed_rig_server_is_blamed_on_plant_sim_by_every_daemon_and_by_run_sh() {
 
 #[test]
 fn daemons_started_by_hand_hold_their_prefix_against_run_sh_and_a_second_daemon() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     // A stall keeps the test running while the others are tried.
     let cfg = config(dir.path(), true, |c| {

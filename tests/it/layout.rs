@@ -2,16 +2,10 @@
 //! model's modules used only in the order its `lib.rs` lists them, the model writing no files, and
 //! the daemons linking no plotting, parallelism or progress crate.
 
-#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
-
+use crate::common::root;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-/// The workspace's root.
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
 
 /// Every `.rs` file under `dir`, recursively.
 fn sources(dir: &Path) -> Vec<PathBuf> {

@@ -1,10 +1,8 @@
 //! README is the way in: the set-up and the two commands first, then how to run one's own test, then
 //! the crates; the measurements are in docs/. Every link of README and docs/ leads somewhere, and the
 //! numbers the docs quote from `rths check-model` are what it prints.
-#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod common;
-use common::{root, rths, stderr};
+use crate::common::{root, rths, stderr};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 

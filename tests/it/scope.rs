@@ -1,9 +1,8 @@
 //! `rths scope` in a real browser: headless Chromium opens the page during a test through the three
 //! daemons and after it, and reads what the page shows (the status element's data attributes).
-#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod common;
-use common::{config, logs, rows, rths, run_sh_command, stderr};
+use crate::common;
+use crate::common::{config, logs, rows, rths, run_sh_command, stderr};
 use std::collections::HashMap;
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};

@@ -1,10 +1,9 @@
 //! The hybrid loop's stability predicted before arming: an unstable loop refused by `rths simulate`
 //! and by `scripts/run.sh` before anything moves, the prediction in the summary, and the prediction
 //! against what the simulation does.
-#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod common;
-use common::{root, rths, run_sh, stderr, summary};
+use crate::common;
+use crate::common::{root, rths, run_sh, stderr, summary};
 use rths_model::config::CompensatorKind;
 use rths_studies::stability_study::{evaluate, paper_variant, uniform_variant};
 

@@ -1,9 +1,7 @@
 //! The lab's own structure: story arrays of any length, matrix files, an interface DOF, and bad
 //! models refused before anything runs (exit 2, one line naming the file or key, the entry and value).
-#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod common;
-use common::{config, root, rths, stderr, summary};
+use crate::common::{config, root, rths, stderr, summary};
 use std::path::Path;
 
 /// The paper config with its `[structure]` section replaced by `structure`.

@@ -3,17 +3,31 @@
 use rths_model::config::Config;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
+use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
+/// The bench lock: a test holds it for its whole length when it starts the daemons (by hand or
+/// through `scripts/run.sh`), a `rths rig-server` or UDP rig on loopback, or a `rths scope` on an
+/// iceoryx2 prefix, or when it times how fast something stops. Such tests share the machine's CPU 0
+/// (the daemons' pin, at real-time priority in some tests), run.sh's lock on that CPU (a second
+/// pinned test is refused while one holds it), iceoryx2's directory and loopback's ports, and
+/// their time limits assume nothing else of theirs runs. The tests are threads of one process:
+/// this lock runs them one at a time.
+static BENCH: Mutex<()> = Mutex::new(());
+
+/// Takes [`BENCH`] until the guard is dropped; a test that failed holding it does not block the
+/// next.
+pub fn bench() -> MutexGuard<'static, ()> {
+    BENCH.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// The workspace root, where `configs/` and `data/` live.
-#[allow(dead_code)]
 pub fn root() -> PathBuf {
     // The tests belong to shared/studies; the workspace is two levels up.
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
 /// Runs `rths` with `args` from the workspace root.
-#[allow(dead_code)]
 pub fn rths(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_rths"))
         .args(args)
@@ -28,14 +42,12 @@ pub fn stderr(o: &Output) -> String {
 }
 
 /// The JSON summary a `--json` run printed.
-#[allow(dead_code)] // not every test binary that includes this module uses it
 pub fn summary(o: &Output) -> serde_json::Value {
     assert!(o.status.success(), "rths failed: {}", stderr(o));
     serde_json::from_slice(&o.stdout).expect("one JSON object on stdout")
 }
 
 /// Where the binaries of this build are.
-#[allow(dead_code)]
 pub fn bin_dir() -> PathBuf {
     Path::new(env!("CARGO_BIN_EXE_rths"))
         .parent()
@@ -44,14 +56,12 @@ pub fn bin_dir() -> PathBuf {
 }
 
 /// The paper config as loaded: validated, its record path made absolute.
-#[allow(dead_code)]
 pub fn paper() -> Config {
     Config::load(&root().join("configs/paper.toml")).expect("configs/paper.toml loads")
 }
 
 /// Writes `config` as `dir/name` and returns the file's path; nothing is checked, so that a test of
 /// bad input can write a bad value.
-#[allow(dead_code)]
 pub fn write_config(dir: &Path, name: &str, config: &Config) -> String {
     let path = dir.join(name);
     std::fs::write(&path, config.to_toml()).unwrap();
@@ -62,7 +72,6 @@ pub fn write_config(dir: &Path, name: &str, config: &Config) -> String {
 /// the memory lock and the DMA latency hold, so that a free-running ring does not starve the machine
 /// the tests run on (the daemons stay pinned to CPU 0, as paper.toml says).
 /// The file is read back to check that it holds exactly the config meant.
-#[allow(dead_code)]
 pub fn config(dir: &Path, no_rt: bool, edit: impl FnOnce(&mut Config)) -> String {
     let mut c = paper();
     if no_rt {
@@ -79,7 +88,6 @@ pub fn config(dir: &Path, no_rt: bool, edit: impl FnOnce(&mut Config)) -> String
 }
 
 /// Waits until the samples.csv in `out` holds at least `ticks` rows; fails after a minute.
-#[allow(dead_code)]
 pub fn wait_for_ticks(out: &Path, ticks: u64) {
     let start = Instant::now();
     while rows(out) < ticks {
@@ -93,7 +101,6 @@ pub fn wait_for_ticks(out: &Path, ticks: u64) {
 }
 
 /// `scripts/run.sh` with `args`, this build's binaries and the bench `prefix`, ready to run or spawn.
-#[allow(dead_code)]
 pub fn run_sh_command(args: &[&str], prefix: &str) -> Command {
     // Through `env --default-signal=INT`: a test runner started in the background has SIGINT
     // ignored, which run.sh would inherit and could not trap (bash keeps signals ignored at entry),
@@ -109,20 +116,17 @@ pub fn run_sh_command(args: &[&str], prefix: &str) -> Command {
 }
 
 /// Runs `scripts/run.sh` with this build's binaries on the bench `prefix`.
-#[allow(dead_code)]
 pub fn run_sh(args: &[&str], prefix: &str) -> Output {
     run_sh_command(args, prefix).output().expect("run.sh runs")
 }
 
 /// Rows of a run's samples.csv (0 when it is missing).
-#[allow(dead_code)]
 pub fn rows(out: &Path) -> u64 {
     std::fs::read_to_string(out.join("samples.csv"))
         .map_or(0, |t| t.lines().count().saturating_sub(1) as u64)
 }
 
 /// A JSON file, parsed.
-#[allow(dead_code)]
 pub fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(
         &std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
@@ -131,7 +135,6 @@ pub fn json(path: &Path) -> serde_json::Value {
 }
 
 /// The three daemons' logs of a run directory, for failure messages.
-#[allow(dead_code)]
 pub fn logs(out: &Path) -> String {
     ["plant-sim", "numerical-substructure", "controller"]
         .iter()
@@ -145,7 +148,6 @@ pub fn logs(out: &Path) -> String {
 }
 
 /// Sends `signal` to process `pid` with the system's kill command.
-#[allow(dead_code)]
 pub fn send_signal(pid: u32, signal: i32) {
     let ok = Command::new("kill")
         .arg(format!("-{signal}"))
@@ -157,7 +159,6 @@ pub fn send_signal(pid: u32, signal: i32) {
 }
 
 /// Waits for a child up to `limit`; kills it and fails the test if it has not ended by then.
-#[allow(dead_code)]
 pub fn wait_within(
     child: &mut std::process::Child,
     limit: Duration,
@@ -177,7 +178,6 @@ pub fn wait_within(
 }
 
 /// A free UDP port on loopback (bound and released; a test's rig-server takes it next).
-#[allow(dead_code)]
 pub fn free_udp_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0")
         .unwrap()
@@ -187,18 +187,15 @@ pub fn free_udp_port() -> u16 {
 }
 
 /// The daemons in the order run.sh starts them.
-#[allow(dead_code)]
 pub const ROLES: [&str; 3] = ["controller", "numerical-substructure", "plant-sim"];
 
 /// Starts the three daemons directly (no run.sh) on a cleaned `prefix`, controller first as run.sh
 /// does, each with free pacing, `--out out`, `extra` and its stderr in `out/<role>.log`.
-#[allow(dead_code)]
 pub fn spawn_all(cfg: &str, out: &Path, prefix: &str, extra: &[&str]) -> Vec<Child> {
     spawn_all_with(cfg, out, prefix, extra, |_, program| Command::new(program))
 }
 
 /// [`spawn_all`], each daemon started by `command(role, program)` (under a limit, say).
-#[allow(dead_code)]
 pub fn spawn_all_with(
     cfg: &str,
     out: &Path,

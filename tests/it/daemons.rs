@@ -1,18 +1,12 @@
 //! The three daemons over iceoryx2, driven through `scripts/run.sh` with the binaries of this build.
-// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
-#![allow(clippy::unwrap_used)]
 
-mod common;
-use common::{
-    bin_dir, config, json, logs, root, rths, run_sh, run_sh_command, send_signal, stderr,
+use crate::common;
+use crate::common::{
+    bench, bin_dir, config, json, logs, root, rths, run_sh, run_sh_command, send_signal, stderr,
     wait_for_ticks, wait_within, write_config,
 };
 use rths_model::config::{Config, FaultStage, RigKind};
 use std::process::Command;
-use std::sync::Mutex;
-
-/// The daemons of one test share the machine's CPU 0 at real-time priority: run one bench at a time.
-static BENCH: Mutex<()> = Mutex::new(());
 
 /// Asserts that the three-process run in `out` wrote the same samples as the offline run in
 /// `offline` (at least `min_bytes` of them), and returns both summaries.
@@ -39,7 +33,7 @@ fn same_samples(
 
 #[test]
 fn three_processes_reproduce_the_offline_samples_byte_for_byte() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
     for kind in ["none", "iff", "ambc"] {
@@ -105,7 +99,7 @@ fn three_processes_reproduce_the_offline_samples_byte_for_byte() {
 
 #[test]
 fn a_displacement_based_test_through_three_processes_reproduces_the_offline_samples() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let mut c = Config::load(&root().join("configs/benchmark-case1.toml")).unwrap();
     let r = &mut c.realtime;
@@ -249,7 +243,7 @@ fn through_daemons_and_offline(
 
 #[test]
 fn a_yielding_specimen_through_three_processes_reproduces_the_offline_samples() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     // The specimen's Bouc-Wen law: yield at (A/(β+γ))^(1/n) = 0.08 mm.
     let cfg = without_rt(dir.path(), "hysteretic.toml");
@@ -293,7 +287,7 @@ fn a_yielding_specimen_through_three_processes_reproduces_the_offline_samples() 
 
 #[test]
 fn three_processes_write_the_offline_parquet_file_byte_for_byte() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     // The format from the config's [output] section through the daemons, from --format offline.
     let cfg = config(dir.path(), true, |c| {
@@ -369,7 +363,7 @@ fn three_processes_write_the_offline_parquet_file_byte_for_byte() {
 
 #[test]
 fn realtime_timing_report_is_complete_and_consistent() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("rt");
     let cfg = config(dir.path(), false, |_| {});
@@ -444,7 +438,7 @@ fn realtime_timing_report_is_complete_and_consistent() {
 
 #[test]
 fn steady_state_ticks_allocate_nothing_beyond_iceoryx2_free_or_in_real_time() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
     // Real-time pacing waits for every input (the path where a peer's death is looked for), free
@@ -497,7 +491,7 @@ fn steady_state_ticks_allocate_nothing_beyond_iceoryx2_free_or_in_real_time() {
 
 #[test]
 fn a_missing_daemon_is_named_and_the_run_fails() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |c| c.realtime.start_timeout_s = 1.0);
     // plant-sim alone: nobody subscribes to its measurements.
@@ -515,7 +509,7 @@ fn a_missing_daemon_is_named_and_the_run_fails() {
 
 #[test]
 fn daemons_started_with_different_configs_refuse_to_run() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |c| c.realtime.start_timeout_s = 2.0);
     let spawn = |bin: &str, seed: &str| {
@@ -554,7 +548,7 @@ fn daemons_started_with_different_configs_refuse_to_run() {
 
 #[test]
 fn ctrl_c_stops_all_three_and_keeps_the_results_so_far() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sigint");
     let cfg = config(dir.path(), false, |_| {});
@@ -596,7 +590,7 @@ fn slow_controller(c: &mut Config, sleep_us: u64) {
 
 #[test]
 fn under_wait_late_commands_are_counted_and_the_samples_stay_exact() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("wait");
     let cfg = config(dir.path(), false, |c| slow_controller(c, 600));
@@ -713,7 +707,7 @@ fn assert_marks_the_late_ticks(late: &[u8], summary: &serde_json::Value, code: u
 
 #[test]
 fn under_hold_the_test_goes_on_and_under_abort_it_stops() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let hold = dir.path().join("hold");
     let cfg = config(dir.path(), false, |c| slow_controller(c, 600));
@@ -787,7 +781,7 @@ fn under_hold_the_test_goes_on_and_under_abort_it_stops() {
 
 #[test]
 fn a_peer_that_goes_silent_mid_test_is_named() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("silent");
     // The substructure stalls for 3 s at tick 5000; the others' input timeout is 1 s.
@@ -819,7 +813,7 @@ fn a_peer_that_goes_silent_mid_test_is_named() {
 
 #[test]
 fn the_monitor_shows_a_running_test_and_then_the_last_run() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let runs = dir.path().join("runs");
     let out = runs.join("watched");
@@ -886,7 +880,7 @@ fn the_monitor_shows_a_running_test_and_then_the_last_run() {
 
 #[test]
 fn a_run_right_after_a_crash_needs_no_clean_up() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
     let crashed = dir.path().join("crashed");
@@ -966,7 +960,7 @@ fn a_run_right_after_a_crash_needs_no_clean_up() {
 
 #[test]
 fn a_second_test_on_a_cpu_a_running_test_holds_is_refused() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     // A long stall keeps the first test running (and holding CPU 0, paper.toml's) while the others
     // are tried, however fast the machine.
@@ -1083,7 +1077,7 @@ fn bin_dir_with_substructure(dir: &std::path::Path, script: &str) -> std::path::
 
 #[test]
 fn run_sh_tells_a_daemon_still_preparing_from_a_dead_one() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |c| c.realtime.start_timeout_s = 1.0);
     // Still preparing: alive, logging its progress, not yet on the ring when the clock gives up.
@@ -1141,7 +1135,7 @@ fn run_sh_tells_a_daemon_still_preparing_from_a_dead_one() {
 
 #[test]
 fn a_start_refused_before_the_first_tick_leaves_its_run_dir_reusable() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     // The daemons refuse a record that is not there, after the prediction passed: their logs are
     // left in the run directory, and no test ran.
@@ -1204,7 +1198,7 @@ fn with_udp_rig(cfg: &str, port: u16, arm_timeout_ms: f64) {
 
 #[test]
 fn the_virtual_rig_behind_udp_gives_the_virtual_rigs_samples() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
     let port = common::free_udp_port();
@@ -1289,7 +1283,7 @@ fn the_virtual_rig_behind_udp_gives_the_virtual_rigs_samples() {
 
 #[test]
 fn the_ideal_rig_runs_through_the_daemons_and_an_absent_udp_target_is_named() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
     let out = dir.path().join("ideal");
@@ -1350,7 +1344,7 @@ fn the_ideal_rig_runs_through_the_daemons_and_an_absent_udp_target_is_named() {
 
 #[test]
 fn run_sh_passes_record_scale_and_no_noise_on_to_the_daemons() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
     // The same record under another name, so that the summary shows which one was run.

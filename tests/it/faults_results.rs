@@ -1,20 +1,15 @@
 //! Faults of the results rather than of the ring: a disk that fills up, a run directory that holds
 //! an earlier run, and summaries that must say one thing about how a test ended. The daemons run
 //! with this build's binaries, free pacing and no real-time settings.
-// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
-#![allow(clippy::unwrap_used)]
 
-mod common;
-use common::{
-    ROLES, bin_dir, config, json, logs, rows, rths, run_sh, spawn_all, spawn_all_with, stderr,
+use crate::common;
+use crate::common::{
+    ROLES, bench, bin_dir, config, json, logs, rows, rths, run_sh, spawn_all, spawn_all_with,
+    stderr,
 };
 use std::path::Path;
 use std::process::{Child, Command};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
-
-/// One bench at a time: the scenarios share the CPUs.
-static BENCH: Mutex<()> = Mutex::new(());
 
 /// Samples the controller's ring holds (4 s at 4096 Hz): a stop later than that would have lost some.
 const RING_SAMPLES: u64 = 1 << 14;
@@ -67,7 +62,7 @@ fn short_config(dir: &Path, seconds: f64) -> String {
 
 #[test]
 fn a_full_disk_stops_the_test_at_once_names_the_cause_and_writes_an_incomplete_summary() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = short_config(dir.path(), 30.0);
     let out = dir.path().join("full");
@@ -108,7 +103,7 @@ fn a_full_disk_stops_the_test_at_once_names_the_cause_and_writes_an_incomplete_s
 
 #[test]
 fn a_write_that_fails_part_way_leaves_samples_ending_on_a_whole_row() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = short_config(dir.path(), 30.0);
     let out = dir.path().join("fsize");
@@ -158,7 +153,7 @@ fn a_write_that_fails_part_way_leaves_samples_ending_on_a_whole_row() {
 
 #[test]
 fn a_parquet_file_cut_short_by_a_full_disk_keeps_its_whole_row_groups_and_reads_back() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     // 30 s: a whole row group of 65,536 rows (16 s) and a second, shorter one.
     let cfg = short_config(dir.path(), 30.0);
@@ -241,7 +236,7 @@ fn a_parquet_file_cut_short_by_a_full_disk_keeps_its_whole_row_groups_and_reads_
 
 #[test]
 fn rths_simulate_fails_on_a_full_disk_and_leaves_whole_rows() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = short_config(dir.path(), 4.0);
     let full = dir.path().join("full");
@@ -284,7 +279,7 @@ fn rths_simulate_fails_on_a_full_disk_and_leaves_whole_rows() {
 
 #[test]
 fn an_earlier_run_is_refused_unless_replace_is_given_and_replace_leaves_nothing_old() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = short_config(dir.path(), 1.0);
     let out = dir.path().join("run");
@@ -368,7 +363,7 @@ fn agrees(s: &serde_json::Value) {
 
 #[test]
 fn a_summary_says_one_thing_about_how_the_test_ended() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = short_config(dir.path(), 12.0);
     let planned = 12 * 4096 + 1;
@@ -447,7 +442,7 @@ fn a_summary_says_one_thing_about_how_the_test_ended() {
 
 #[test]
 fn recover_refuses_a_completed_run_and_never_drops_what_its_summary_said() {
-    let _bench = BENCH.lock().unwrap_or_else(|e| e.into_inner());
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = short_config(dir.path(), 1.0);
     let out = dir.path().join("done");

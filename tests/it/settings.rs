@@ -2,10 +2,9 @@
 //! extremes and random values): the config is refused with a message, or it runs; never a panic,
 //! never a hang. The settings are found by walking the paper config, so a new key is covered the
 //! day it is added.
-#![allow(clippy::unwrap_used)]
 
-mod common;
-use common::{bin_dir, root, stderr};
+use crate::common;
+use crate::common::{bin_dir, root, stderr};
 use proptest::prelude::*;
 use rths_model::config::Config;
 use rths_model::rig::VirtualRig;

@@ -1,9 +1,7 @@
 //! The studies through the real `rths` binary.
-// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
-#![allow(clippy::unwrap_used)]
 
-mod common;
-use common::{rths, stderr};
+use crate::common;
+use crate::common::{rths, stderr};
 
 #[test]
 fn montecarlo_is_the_same_whatever_the_number_of_jobs() {

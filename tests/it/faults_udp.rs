@@ -653,6 +653,7 @@ fn an_idle_server_moves_for_no_forger_with_a_key_and_never_past_its_envelope_wit
 
 #[test]
 fn a_key_file_others_can_read_is_refused_naming_the_file_and_its_mode() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let key = key_file(dir.path());
     let cfg = config(dir.path(), true, |c| {
@@ -678,6 +679,7 @@ fn a_key_file_others_can_read_is_refused_naming_the_file_and_its_mode() {
 
 #[test]
 fn a_udp_rig_with_no_target_says_what_it_waits_for_and_who_did_not_answer() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     // A port nobody listens on.
     let port = common::free_udp_port();
@@ -1047,6 +1049,7 @@ fn key_refused(dir: &Path, key: &Path) -> String {
 
 #[test]
 fn a_key_file_that_is_a_fifo_huge_or_another_users_is_refused_by_host_and_server() {
+    let _bench = bench();
     use std::os::unix::fs::MetadataExt;
     let dir = tempfile::tempdir().unwrap();
     // A FIFO: refused at once, never opened for a blocking read.

@@ -2,7 +2,7 @@
 //! daemons and after it, and reads what the page shows (the status element's data attributes).
 
 use crate::common;
-use crate::common::{config, logs, rows, rths, run_sh_command, stderr};
+use crate::common::{bench, config, logs, rows, rths, run_sh_command, stderr};
 use std::collections::HashMap;
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
@@ -285,6 +285,7 @@ fn screenshot(chromium: &Path, port: u16, path: &Path) {
 
 #[test]
 fn the_browser_sees_a_running_test_then_the_finished_run() {
+    let _bench = bench();
     let Some(chromium) = chromium() else { return };
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
@@ -422,6 +423,7 @@ fn the_browser_sees_a_running_test_then_the_finished_run() {
 
 #[test]
 fn bad_input_is_refused_in_one_line() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let junk = dir.path().join("junk");
     std::fs::create_dir(&junk).unwrap();
@@ -472,6 +474,7 @@ fn bad_input_is_refused_in_one_line() {
 
 #[test]
 fn with_no_test_running_the_scope_says_it_waits() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let s = scope(&[
         "--runs",
@@ -497,6 +500,7 @@ fn with_no_test_running_the_scope_says_it_waits() {
 
 #[test]
 fn a_page_naming_another_host_is_refused() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let s = scope(&[
         "--runs",
@@ -557,6 +561,7 @@ fn a_page_naming_another_host_is_refused() {
 
 #[test]
 fn requests_and_clients_are_bounded() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let s = scope(&[
         "--runs",
@@ -657,6 +662,7 @@ fn requests_and_clients_are_bounded() {
 
 #[test]
 fn a_long_run_is_read_in_bounded_memory() {
+    let _bench = bench();
     // About 150 MB of samples.csv (some 100 s at 4096 Hz in 400-byte rows): read whole, it would
     // take twice that; the scope reads its tail and a stride of its rows.
     let dir = tempfile::tempdir().unwrap();
@@ -793,6 +799,7 @@ fn swept_area(x: &[f64], y: &[f64]) -> (f64, f64) {
 
 #[test]
 fn the_page_shows_the_loop_of_a_hysteretic_specimen_and_none_for_a_linear_one() {
+    let _bench = bench();
     let chromium = chromium();
     let dir = tempfile::tempdir().unwrap();
     const TITLE: &str = "specimen hysteresis: f_r against x_e";

@@ -4,7 +4,7 @@
 //! day it is added.
 
 use crate::common;
-use crate::common::{bin_dir, root, stderr};
+use crate::common::{bench, bin_dir, root, stderr};
 use proptest::prelude::*;
 use rths_model::config::Config;
 use rths_model::rig::VirtualRig;
@@ -193,6 +193,7 @@ fn config_with(dir: &Path, steps: &[&str], x: Value) -> String {
 
 #[test]
 fn the_daemons_refuse_waits_a_lab_would_never_set_at_once_with_exit_2_naming_the_key() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cases: [(&[&str], Value); 7] = [
         (&["realtime", "input_timeout_s"], Value::Float(1e300)),

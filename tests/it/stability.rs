@@ -3,7 +3,7 @@
 //! against what the simulation does.
 
 use crate::common;
-use crate::common::{root, rths, run_sh, stderr, summary};
+use crate::common::{bench, root, rths, run_sh, stderr, summary};
 use rths_model::config::CompensatorKind;
 use rths_studies::stability_study::{evaluate, paper_variant, uniform_variant};
 
@@ -40,6 +40,7 @@ fn an_unstable_loop_is_refused_before_arming_naming_the_mode_and_the_margins() {
 
 #[test]
 fn run_sh_refuses_an_unstable_loop_before_the_daemons_start() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = uniform20(dir.path());
     let out = dir.path().join("run");

@@ -1,7 +1,7 @@
 //! The studies through the real `rths` binary.
 
 use crate::common;
-use crate::common::{rths, stderr};
+use crate::common::{bench, rths, stderr};
 
 #[test]
 fn montecarlo_is_the_same_whatever_the_number_of_jobs() {
@@ -466,6 +466,7 @@ fn identify_reports_the_specimens_tangent_stiffness_soft_at_large_amplitude_only
 
 #[test]
 fn identify_drives_the_rig_the_config_names_and_finds_the_same_model_through_udp() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let port = common::free_udp_port();
     let mut c = common::paper();

@@ -183,8 +183,9 @@ proptest! {
     }
 }
 
-/// A config file holding `base` with `key` (a top-level section's key path) set to `x`.
-fn config_with(dir: &Path, steps: &[&str], x: Value) -> String {
+/// A config file holding `base` with one setting, the key path `steps` from a top-level section,
+/// set to `x`; its path.
+fn config_setting(dir: &Path, steps: &[&str], x: Value) -> String {
     let path: Vec<Step> = steps.iter().map(|k| Step::Key(k.to_string())).collect();
     let file = dir.join(format!("{}.toml", steps.join("-")));
     std::fs::write(&file, toml::to_string(&with(&base(), &path, x)).unwrap()).unwrap();
@@ -205,7 +206,7 @@ fn the_daemons_refuse_waits_a_lab_would_never_set_at_once_with_exit_2_naming_the
         (&["rig", "envelope", "ramp_s"], Value::Float(1e300)),
     ];
     for (steps, x) in cases {
-        let cfg = config_with(dir.path(), steps, x);
+        let cfg = config_setting(dir.path(), steps, x);
         for role in ["controller", "numerical-substructure", "plant-sim"] {
             let o = Command::new(bin_dir().join(format!("rths-{role}")))
                 .args([

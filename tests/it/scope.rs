@@ -1,9 +1,8 @@
 //! `rths scope` in a real browser: headless Chromium opens the page during a test through the three
 //! daemons and after it, and reads what the page shows (the status element's data attributes).
-#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod common;
-use common::{config, logs, rows, rths, run_sh_command, stderr};
+use crate::common;
+use crate::common::{bench, config, logs, rows, rths, run_sh_command, stderr};
 use std::collections::HashMap;
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
@@ -286,6 +285,7 @@ fn screenshot(chromium: &Path, port: u16, path: &Path) {
 
 #[test]
 fn the_browser_sees_a_running_test_then_the_finished_run() {
+    let _bench = bench();
     let Some(chromium) = chromium() else { return };
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), true, |_| {});
@@ -423,6 +423,7 @@ fn the_browser_sees_a_running_test_then_the_finished_run() {
 
 #[test]
 fn bad_input_is_refused_in_one_line() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let junk = dir.path().join("junk");
     std::fs::create_dir(&junk).unwrap();
@@ -473,6 +474,7 @@ fn bad_input_is_refused_in_one_line() {
 
 #[test]
 fn with_no_test_running_the_scope_says_it_waits() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let s = scope(&[
         "--runs",
@@ -498,6 +500,7 @@ fn with_no_test_running_the_scope_says_it_waits() {
 
 #[test]
 fn a_page_naming_another_host_is_refused() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let s = scope(&[
         "--runs",
@@ -558,6 +561,7 @@ fn a_page_naming_another_host_is_refused() {
 
 #[test]
 fn requests_and_clients_are_bounded() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let s = scope(&[
         "--runs",
@@ -658,6 +662,7 @@ fn requests_and_clients_are_bounded() {
 
 #[test]
 fn a_long_run_is_read_in_bounded_memory() {
+    let _bench = bench();
     // About 150 MB of samples.csv (some 100 s at 4096 Hz in 400-byte rows): read whole, it would
     // take twice that; the scope reads its tail and a stride of its rows.
     let dir = tempfile::tempdir().unwrap();
@@ -794,6 +799,7 @@ fn swept_area(x: &[f64], y: &[f64]) -> (f64, f64) {
 
 #[test]
 fn the_page_shows_the_loop_of_a_hysteretic_specimen_and_none_for_a_linear_one() {
+    let _bench = bench();
     let chromium = chromium();
     let dir = tempfile::tempdir().unwrap();
     const TITLE: &str = "specimen hysteresis: f_r against x_e";

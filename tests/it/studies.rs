@@ -1,9 +1,7 @@
 //! The studies through the real `rths` binary.
-// Helpers outside #[test] functions too: a failed unwrap in a test crate is a failed test.
-#![allow(clippy::unwrap_used)]
 
-mod common;
-use common::{rths, stderr};
+use crate::common;
+use crate::common::{bench, rths, stderr};
 
 #[test]
 fn montecarlo_is_the_same_whatever_the_number_of_jobs() {
@@ -468,6 +466,7 @@ fn identify_reports_the_specimens_tangent_stiffness_soft_at_large_amplitude_only
 
 #[test]
 fn identify_drives_the_rig_the_config_names_and_finds_the_same_model_through_udp() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let port = common::free_udp_port();
     let mut c = common::paper();

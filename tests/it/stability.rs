@@ -1,10 +1,9 @@
 //! The hybrid loop's stability predicted before arming: an unstable loop refused by `rths simulate`
 //! and by `scripts/run.sh` before anything moves, the prediction in the summary, and the prediction
 //! against what the simulation does.
-#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod common;
-use common::{root, rths, run_sh, stderr, summary};
+use crate::common;
+use crate::common::{bench, root, rths, run_sh, stderr, summary};
 use rths_model::config::CompensatorKind;
 use rths_studies::stability_study::{evaluate, paper_variant, uniform_variant};
 
@@ -41,6 +40,7 @@ fn an_unstable_loop_is_refused_before_arming_naming_the_mode_and_the_margins() {
 
 #[test]
 fn run_sh_refuses_an_unstable_loop_before_the_daemons_start() {
+    let _bench = bench();
     let dir = tempfile::tempdir().unwrap();
     let cfg = uniform20(dir.path());
     let out = dir.path().join("run");

@@ -163,6 +163,9 @@ impl Column {
                     0 => decimal(v, 0).map(|(d, m)| (m, 0, d)),
                     1 => decimal(v, d).and_then(|(d2, m)| {
                         let s = start.checked_mul(10i64.pow(d2 - d))?;
+                        // The first value with more decimals must stay an exact f64 mantissa, as
+                        // every later one is (`mantissa`), or it reads back rounded.
+                        (s.unsigned_abs() < 1 << 53).then_some(())?;
                         Some((s, m.checked_sub(s)?, d2))
                     }),
                     n => mantissa(v, d)
@@ -319,6 +322,23 @@ mod tests {
         assert_eq!(bits(&c), t.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
         let m = Column::multiples(0.01, 4);
         assert_eq!(m.to_vec(), vec![0.0, 0.01, 0.02, 0.03]);
+    }
+
+    #[test]
+    fn a_first_value_that_needs_more_decimals_past_2_pow_53_reads_back_to_the_bit() {
+        // 16 significant digits, then a value with two more decimals: rescaled, the first mantissa
+        // would leave f64's exact integers.
+        for (values, scale) in [
+            ([62106523573158.79, 0.0001], 1000.0),
+            ([7215673813118.415, -0.5401], 1.0),
+        ] {
+            let mut c = Column::new(scale);
+            for v in values {
+                c.push(v);
+            }
+            let want: Vec<u64> = values.iter().map(|v| (v * scale).to_bits()).collect();
+            assert_eq!(bits(&c), want, "{values:?} × {scale}");
+        }
     }
 
     proptest::proptest! {

@@ -12,7 +12,7 @@ mod common;
 mod bad_input;
 mod daemons;
 mod faults;
-mod faults_bench;
+mod faults_launcher;
 mod faults_results;
 mod faults_udp;
 mod hysteretic_story;

@@ -5,7 +5,7 @@
 //! `docs/model.md`.
 //!
 //! The modules in the order a tick uses them; each uses only those above it (checked by
-//! `tests/layout.rs`):
+//! `tests/it/layout.rs`):
 //! - [`error`]: input errors, naming the file or key and the value.
 //! - [`numerics`]: discretisation, the explicit integrators, linear blocks, filters.
 //! - [`config`]: the test's inputs as given (config, matrix files), every section checked beside its

@@ -94,7 +94,7 @@ lockdir="${XDG_RUNTIME_DIR:+$XDG_RUNTIME_DIR/rths}"
 [ -n "$lockdir" ] || lockdir="/tmp/rths-$(id -u)"
 mkdir -p -m 0700 "$lockdir" || exit 1
 if [ ! -O "$lockdir" ] || [ -n "$(find "$lockdir" -maxdepth 0 -perm /022)" ]; then
-  echo "run.sh: $lockdir (the bench locks) is not this user's alone: remove it, or set XDG_RUNTIME_DIR" >&2
+  echo "run.sh: $lockdir (the prefix locks) is not this user's alone: remove it, or set XDG_RUNTIME_DIR" >&2
   exit 2
 fi
 lockfile="$lockdir/$prefix.lock"

@@ -69,9 +69,9 @@ pub fn write_config(dir: &Path, name: &str, config: &Config) -> String {
 }
 
 /// The paper config changed by `edit`, written as `dir/test.toml`; `no_rt` drops the priorities,
-/// the memory lock and the DMA latency hold, so that a free-running ring does not starve the machine
-/// the tests run on (the daemons stay pinned to CPU 0, as paper.toml says).
-/// The file is read back to check that it holds exactly the config meant.
+/// the memory lock and the DMA latency hold, so that a free-running ring does not starve the
+/// machine the tests run on (the daemons stay pinned to CPU 0, as paper.toml says). The file is
+/// read back to check that it holds exactly the config meant.
 pub fn config(dir: &Path, no_rt: bool, edit: impl FnOnce(&mut Config)) -> String {
     let mut c = paper();
     if no_rt {
@@ -100,7 +100,8 @@ pub fn wait_for_ticks(out: &Path, ticks: u64) {
     }
 }
 
-/// `scripts/run.sh` with `args`, this build's binaries and the bench `prefix`, ready to run or spawn.
+/// `scripts/run.sh` with `args`, this build's binaries and the iceoryx2 prefix `prefix`, ready to
+/// run or spawn.
 pub fn run_sh_command(args: &[&str], prefix: &str) -> Command {
     // Through `env --default-signal=INT`: a test runner started in the background has SIGINT
     // ignored, which run.sh would inherit and could not trap (bash keeps signals ignored at entry),
@@ -115,7 +116,7 @@ pub fn run_sh_command(args: &[&str], prefix: &str) -> Command {
     c
 }
 
-/// Runs `scripts/run.sh` with this build's binaries on the bench `prefix`.
+/// Runs `scripts/run.sh` with this build's binaries on the iceoryx2 prefix `prefix`.
 pub fn run_sh(args: &[&str], prefix: &str) -> Output {
     run_sh_command(args, prefix).output().expect("run.sh runs")
 }

@@ -1,4 +1,5 @@
-//! The three daemons over iceoryx2, driven through `scripts/run.sh` with the binaries of this build.
+//! The three daemons over iceoryx2, driven through `scripts/run.sh` with the binaries of this
+//! build.
 
 use crate::common;
 use crate::common::{
@@ -865,7 +866,7 @@ fn the_monitor_shows_a_running_test_and_then_the_last_run() {
         after.contains("no test running") && after.contains("watched") && after.contains("J2"),
         "after the run:\n{after}"
     );
-    // A run whose --out is not under --runs is found by its bench: the launcher named it.
+    // A run whose --out is not under --runs is found by its prefix's lock: the launcher named it.
     let elsewhere = rths(&[
         "monitor",
         "--once",
@@ -889,7 +890,7 @@ fn a_run_right_after_a_crash_needs_no_clean_up() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    // Once the ring runs, kill -9 every daemon of this bench: nothing of theirs is cleaned up on the
+    // Once the ring runs, kill -9 every daemon of this prefix: nothing of theirs is cleaned up on the
     // way out.
     wait_for_ticks(&crashed, 4096);
     let killed = Command::new("pkill")
@@ -994,7 +995,7 @@ fn a_second_test_on_a_cpu_a_running_test_holds_is_refused() {
     .unwrap();
     wait_for_ticks(&first_out, 12_153);
 
-    // Another bench (its own prefix), the same CPU: refused before anything starts, naming the test
+    // Another test (its own prefix), the same CPU: refused before anything starts, naming the test
     // that holds the CPU and the way on.
     let second_out = dir.path().join("second");
     let o = run_sh(

@@ -1,4 +1,4 @@
-//! Faults of the bench around the test: the launcher, the iceoryx2 prefix, the start-up, the culprit.
+//! Faults around the test: the launcher, the iceoryx2 prefix, the start-up, the culprit.
 //! Each scenario runs this build's binaries with free pacing and no real-time settings, on its own
 //! iceoryx2 prefix.
 
@@ -53,7 +53,7 @@ fn run_sh_ends_every_time_the_three_daemons_fail_together_at_start_up() {
     eprintln!("slowest of 30 start-up failures: {slowest:?}");
 }
 
-/// The pids of the daemons of bench `prefix`, found by their command lines.
+/// The pids of the daemons of the prefix `prefix`, found by their command lines.
 fn daemon_pids(prefix: &str) -> Vec<u32> {
     let o = std::process::Command::new("pgrep")
         .args(["-f", &format!("rths-[a-z-]+ .*--ipc-prefix {prefix}$")])
@@ -287,7 +287,7 @@ mod libc_sig {
     pub const SIGCONT: i32 = 18;
 }
 
-/// The shared-memory files of the bench `prefix` in /dev/shm.
+/// The shared-memory files of the iceoryx2 prefix `prefix` in /dev/shm.
 fn shm_files(prefix: &str) -> Vec<std::path::PathBuf> {
     std::fs::read_dir("/dev/shm")
         .unwrap()

@@ -188,7 +188,8 @@ fn check_page(dom: &str, s: &HashMap<String, String>) {
     }
 }
 
-/// Chromium, if installed. In CI (CI=true) its absence fails the test; elsewhere the test is skipped.
+/// Chromium, if installed. In CI (CI=true) its absence fails the test; elsewhere the test is
+/// skipped.
 fn chromium() -> Option<PathBuf> {
     let found = std::env::var_os("PATH").and_then(|paths| {
         std::env::split_paths(&paths)
@@ -291,7 +292,7 @@ fn the_browser_sees_a_running_test_then_the_finished_run() {
     let cfg = config(dir.path(), true, |_| {});
     let runs = dir.path().join("runs");
     std::fs::create_dir(&runs).unwrap();
-    // Outside runs/: the scope finds it by the bench's lock file, which names it.
+    // Outside runs/: the scope finds it by the prefix's lock file, which names it.
     let out = dir.path().join("elsewhere").join("live");
     let prefix = "scope_";
     let live = scope(&["--runs", runs.to_str().unwrap(), "--ipc-prefix", prefix]);

@@ -37,7 +37,7 @@ pub struct DaemonArgs {
     /// Run directory for samples, reports and the summary.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Prefix of every iceoryx2 resource, so that two benches on one host stay apart.
+    /// Prefix of every iceoryx2 resource, so that two tests on one host stay apart.
     #[arg(long, default_value = "rths_")]
     pub ipc_prefix: String,
     /// Overwrite an earlier run in `--out` (the controller refuses one otherwise).
@@ -51,8 +51,8 @@ pub struct Daemon {
     pub role: Role,
     /// The config with every override applied.
     pub config: Config,
-    /// The ground motion, read tick by tick (the memory of the record, not of the test): kept by the
-    /// numerical substructure alone, which takes it; the others need only [`Daemon::ticks`].
+    /// The ground motion, read tick by tick (the memory of the record, not of the test): kept by
+    /// the numerical substructure alone, which takes it; the others need only [`Daemon::ticks`].
     pub ground: Option<GroundMotion>,
     /// Ticks of the whole test.
     ticks: usize,
@@ -62,7 +62,7 @@ pub struct Daemon {
     pub out: Option<PathBuf>,
     /// Set by SIGINT or SIGTERM.
     pub interrupted: Arc<AtomicBool>,
-    /// The bench's iceoryx2 prefix, to ask which peers died.
+    /// The test's iceoryx2 prefix, to ask which peers died.
     pub ipc_prefix: String,
     /// The daemon's iceoryx2 node.
     pub node: Node<ipc::Service>,
@@ -143,8 +143,8 @@ impl Daemon {
         })
     }
 
-    /// A daemon of `role` on its own iceoryx2 `prefix` for a unit test: `ticks` ticks of `config`, no
-    /// record, no signal handler ([`Daemon::load`] installs one per process), no OS real-time
+    /// A daemon of `role` on its own iceoryx2 `prefix` for a unit test: `ticks` ticks of `config`,
+    /// no record, no signal handler ([`Daemon::load`] installs one per process), no OS real-time
     /// facility asked for.
     #[cfg(test)]
     pub(crate) fn for_test(
@@ -257,7 +257,7 @@ impl Daemon {
         self.receive(rx, Duration::from_secs_f64(grace), false)
     }
 
-    /// A peer of this bench that iceoryx2 sees dead, if any; never allocates.
+    /// A peer of this prefix that iceoryx2 sees dead, if any; never allocates.
     #[inline]
     pub fn dead_peer(&self) -> Option<Role> {
         self.peers.dead_peer()
@@ -371,9 +371,9 @@ impl Daemon {
     }
 }
 
-/// Refuses to join the bench `prefix` when another test holds it: a daemon of the same role runs
-/// on it, or a launcher other than this daemon's own holds its lock. A second bench on a prefix
-/// would mix its messages into the first one's ring.
+/// Refuses to join the iceoryx2 prefix `prefix` when another test holds it: a daemon of the same
+/// role runs on it, or a launcher other than this daemon's own holds its lock. A second test on a
+/// prefix would mix its messages into the first one's ring.
 fn refuse_a_second_bench(
     role: Role,
     prefix: &str,
@@ -448,8 +448,8 @@ impl Telemetry {
         k.is_multiple_of(self.every)
     }
 
-    /// Sends the state at tick `k` with the loop's compute times; `fill` adds the daemon's own fields.
-    /// A lost telemetry message is no fault of the test's.
+    /// Sends the state at tick `k` with the loop's compute times; `fill` adds the daemon's own
+    /// fields. A lost telemetry message is no fault of the test's.
     #[inline]
     pub fn send(
         &self,

@@ -66,11 +66,11 @@ pub enum DaemonError {
     /// iceoryx2 failed.
     #[error(transparent)]
     Ipc(#[from] IpcError),
-    /// A shared-memory file of the bench's prefix is another user's, or unusable: in words, with the
+    /// A shared-memory file of the test's prefix is another user's, or unusable: in words, with the
     /// file, its owner and the fix.
     #[error(transparent)]
     ForeignResource(#[from] crate::ipc::ForeignResource),
-    /// Another test holds this bench's iceoryx2 prefix (a daemon of this role runs on it, or a
+    /// Another test holds this daemon's iceoryx2 prefix (a daemon of this role runs on it, or a
     /// launcher holds its lock).
     #[error(
         "the iceoryx2 prefix {prefix} is in use by {holder}: {} not started (wait for that test to end, or choose another --ipc-prefix)",

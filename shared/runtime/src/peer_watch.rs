@@ -1,4 +1,4 @@
-//! A watch on the bench's peers, off the loop's thread: iceoryx2's scan for dead nodes reads
+//! A watch on the prefix's peers, off the loop's thread: iceoryx2's scan for dead nodes reads
 //! directories and allocates (about 900 allocations a scan), so an ordinary thread scans every
 //! [`SCAN_EVERY`] and the loop only reads an atomic.
 
@@ -11,7 +11,7 @@ use std::time::Duration;
 /// How often the watch scans for dead peers.
 pub const SCAN_EVERY: Duration = Duration::from_millis(10);
 
-/// The dead peers of one daemon's bench, as last seen by a scanning thread.
+/// The dead peers of one daemon's prefix, as last seen by a scanning thread.
 pub struct PeerWatch {
     /// One bit per [`Role`] that iceoryx2 sees dead.
     dead: Arc<AtomicU8>,
@@ -20,8 +20,8 @@ pub struct PeerWatch {
 }
 
 impl PeerWatch {
-    /// Starts watching the bench `prefix` for dead peers of `me`. Call before the loop's thread
-    /// raises its priority or pins itself, so that the scans stay an ordinary thread's work.
+    /// Starts watching the iceoryx2 prefix `prefix` for dead peers of `me`. Call before the loop's
+    /// thread raises its priority or pins itself, so that the scans stay an ordinary thread's work.
     pub fn start(prefix: &str, me: Role) -> std::io::Result<PeerWatch> {
         let dead = Arc::new(AtomicU8::new(0));
         let done = Arc::new(AtomicBool::new(false));

@@ -1,4 +1,4 @@
-//! Which test holds a bench's iceoryx2 prefix. `scripts/run.sh` holds a lock file per prefix
+//! Which test holds an iceoryx2 prefix. `scripts/run.sh` holds a lock file per prefix
 //! (`flock`) for the whole test, in a directory only its user can write, with its pid and run
 //! directory inside; the kernel drops the lock when the last process holding it ends (even by
 //! kill -9), so a crash never leaves a stale lock.
@@ -17,13 +17,13 @@ pub fn lock_dir() -> PathBuf {
     }
 }
 
-/// The lock file of the bench `prefix`.
+/// The lock file of the iceoryx2 prefix `prefix`.
 pub fn lock_path(prefix: &str) -> PathBuf {
     lock_dir().join(format!("{prefix}.lock"))
 }
 
-/// Who holds the bench `prefix`, if a live process does: the pid and the run directory the holder
-/// wrote into its lock file.
+/// Who holds the iceoryx2 prefix `prefix`, if a live process does: the pid and the run directory
+/// the holder wrote into its lock file.
 pub fn holder(prefix: &str) -> Option<Holder> {
     let mut file = File::open(lock_path(prefix)).ok()?;
     match file.try_lock_shared() {
@@ -37,14 +37,14 @@ pub fn holder(prefix: &str) -> Option<Holder> {
     }
 }
 
-/// The run directory of the last test run.sh started on the bench `prefix`, running or not (its lock
-/// file stays behind, unlocked, naming it).
+/// The run directory of the last test run.sh started on the iceoryx2 prefix `prefix`, running or
+/// not (its lock file stays behind, unlocked, naming it).
 pub fn last_run(prefix: &str) -> Option<PathBuf> {
     let text = std::fs::read_to_string(lock_path(prefix)).ok()?;
     Holder::parse(&text).out.map(PathBuf::from)
 }
 
-/// The holder of a bench's lock, as it describes itself.
+/// The holder of a prefix's lock, as it describes itself.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Holder {
     /// The pid of the holding launcher.

@@ -118,8 +118,8 @@ pub fn latest_run(runs: &Path) -> Option<PathBuf> {
     dirs.pop()
 }
 
-/// The last run of the bench `prefix`: the newer of the one its launcher last named (wherever its
-/// `--out` put it) and the newest under `runs`.
+/// The last run of the iceoryx2 prefix `prefix`: the newer of the one its launcher last named
+/// (wherever its `--out` put it) and the newest under `runs`.
 pub fn last_run(prefix: &str, runs: &Path) -> Option<PathBuf> {
     let summary_time = |d: &Path| {
         std::fs::metadata(d.join("summary.json"))
@@ -287,7 +287,7 @@ pub fn describe_run(dir: &Path) -> Result<String, StudiesError> {
     Ok(s)
 }
 
-/// Shows the telemetry of the bench `prefix` until interrupted (or once, with `once`).
+/// Shows the telemetry of the iceoryx2 prefix `prefix` until interrupted (or once, with `once`).
 pub fn run(prefix: &str, runs: &Path, once: bool, interval: Duration) -> Result<(), IpcError> {
     let node = node("monitor", prefix)?;
     let rx: Receiver<TelemetryMsg> = Receiver::open(&node, TELEMETRY)?;

@@ -1,4 +1,4 @@
-//! The iceoryx2 configuration of a bench (its prefix and this user's root path) and the error
+//! The iceoryx2 configuration of a test (its prefix and this user's root path) and the error
 //! every iceoryx2 call here fails with.
 
 use iceoryx2::prelude::*;
@@ -34,7 +34,7 @@ pub(super) fn ipc_err<E: std::error::Error + Send + Sync + 'static>(
     move |e| IpcError::new(what, e)
 }
 
-/// The iceoryx2 configuration of a test bench: `prefix` keeps two benches on one host apart, and
+/// The iceoryx2 configuration of a test: `prefix` keeps two tests on one host apart, and
 /// the root path (iceoryx2's nodes, services and sockets) is this user's own directory
 /// ([`root_dir`]), so that another user can neither block nor read it.
 pub fn ipc_config(prefix: &str) -> Result<Config, IpcError> {
@@ -54,7 +54,7 @@ pub fn ipc_config(prefix: &str) -> Result<Config, IpcError> {
     Ok(config)
 }
 
-/// iceoryx2's root path for this user's benches: `iceoryx2/` in the lock directory
+/// iceoryx2's root path for this user's tests: `iceoryx2/` in the lock directory
 /// (`$XDG_RUNTIME_DIR/rths/`, else `/tmp/rths-<uid>/`).
 pub fn root_dir() -> std::path::PathBuf {
     crate::prefix_lock::lock_dir().join("iceoryx2")

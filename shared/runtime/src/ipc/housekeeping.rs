@@ -1,13 +1,14 @@
-//! Housekeeping of /dev/shm: checking that a bench's files are this user's and usable, and
+//! Housekeeping of /dev/shm: checking that a prefix's files are this user's and usable, and
 //! removing the leftovers no dead-node clean-up removes.
 
 use super::config::root_dir;
 
-/// Where iceoryx2 keeps the shared memory of every bench (its node counter `…global_mgmt`, the
+/// Where iceoryx2 keeps the shared memory of every prefix (its node counter `…global_mgmt`, the
 /// services' segments), world-writable and shared by all users.
 pub const SHM_DIR: &str = "/dev/shm";
 
-/// The files of the bench `prefix` in [`SHM_DIR`]: iceoryx2 names them `<prefix><hash>_…`.
+/// The files of the iceoryx2 prefix `prefix` in [`SHM_DIR`]: iceoryx2 names them
+/// `<prefix><hash>_…`.
 pub(super) fn shm_files(prefix: &str) -> Vec<std::path::PathBuf> {
     let Ok(dir) = std::fs::read_dir(SHM_DIR) else {
         return Vec::new();
@@ -78,8 +79,8 @@ pub enum ForeignResource {
     },
 }
 
-/// Checks that every shared-memory file of the bench `prefix` is this user's and usable: another
-/// user's file (or one this user cannot open) makes every node creation on the prefix fail
+/// Checks that every shared-memory file of the iceoryx2 prefix `prefix` is this user's and usable:
+/// another user's file (or one this user cannot open) makes every node creation on the prefix fail
 /// ("UnableToGenerateUniqueNodeId"). The error names the file, its owner and the fix.
 pub fn check_shm_files(prefix: &str) -> Result<(), ForeignResource> {
     use std::os::unix::fs::MetadataExt;
@@ -123,9 +124,9 @@ pub fn check_shm_files(prefix: &str) -> Result<(), ForeignResource> {
     Ok(())
 }
 
-/// Removes this user's leftovers of the bench `prefix` in [`SHM_DIR`] that no dead-node clean-up
-/// removes: the node counter (`…global_mgmt`, which iceoryx2 leaves behind after every run, clean
-/// or not) and files this user cannot open. Only for a prefix no daemon runs on.
+/// Removes this user's leftovers of the iceoryx2 prefix `prefix` in [`SHM_DIR`] that no dead-node
+/// clean-up removes: the node counter (`…global_mgmt`, which iceoryx2 leaves behind after every
+/// run, clean or not) and files this user cannot open. Only for a prefix no daemon runs on.
 pub fn remove_shm_leftovers(prefix: &str) -> Leftovers {
     use std::os::unix::fs::MetadataExt;
     // SAFETY: geteuid has no preconditions and cannot fail.

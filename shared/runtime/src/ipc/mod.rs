@@ -11,7 +11,7 @@
 //! - [`ports`]: the ends of a channel, [`Sender`] and [`Receiver`].
 //! - [`nodes`]: a daemon's [`node`]; which daemons iceoryx2 sees alive or dead; cleaning dead nodes.
 //! - [`housekeeping`]: /dev/shm: [`check_shm_files`], [`remove_shm_leftovers`].
-//! - [`config`]: the iceoryx2 config of a bench ([`ipc_config`], [`root_dir`]) and [`IpcError`].
+//! - [`config`]: the iceoryx2 config of a prefix ([`ipc_config`], [`root_dir`]) and [`IpcError`].
 
 pub mod config;
 pub mod housekeeping;

@@ -1,4 +1,4 @@
-//! A daemon's iceoryx2 node, and which daemons of a bench iceoryx2 sees alive or dead.
+//! A daemon's iceoryx2 node, and which daemons of a prefix iceoryx2 sees alive or dead.
 
 use super::config::{IpcError, ipc_config, ipc_err};
 use super::roles::Role;
@@ -17,7 +17,8 @@ pub fn node(name: &str, prefix: &str) -> Result<Node<ipc::Service>, IpcError> {
         .map_err(ipc_err("cannot create the node"))
 }
 
-/// Calls `f` with every node of the bench `prefix` that iceoryx2 sees dead (its process is gone).
+/// Calls `f` with every node of the iceoryx2 prefix `prefix` that iceoryx2 sees dead (its process
+/// is gone).
 fn for_each_dead_node(
     prefix: &str,
     mut f: impl FnMut(&iceoryx2::node::DeadNodeView<ipc::Service>),
@@ -43,7 +44,7 @@ pub fn clean_dead_nodes(prefix: &str) -> Result<usize, IpcError> {
     Ok(cleaned)
 }
 
-/// The daemons of the bench `prefix` whose processes iceoryx2 sees alive.
+/// The daemons of the iceoryx2 prefix `prefix` whose processes iceoryx2 sees alive.
 pub fn alive_daemons(prefix: &str) -> Result<Vec<Role>, IpcError> {
     let config = ipc_config(prefix)?;
     let mut alive = Vec::new();
@@ -60,8 +61,8 @@ pub fn alive_daemons(prefix: &str) -> Result<Vec<Role>, IpcError> {
     Ok(alive)
 }
 
-/// The daemons of the bench `prefix` that iceoryx2 sees dead. A directory scan: for when a peer is
-/// already late, not for every tick.
+/// The daemons of the iceoryx2 prefix `prefix` that iceoryx2 sees dead. A directory scan: for when
+/// a peer is already late, not for every tick.
 pub fn dead_daemons(prefix: &str) -> Result<Vec<Role>, IpcError> {
     let mut dead = Vec::new();
     for_each_dead_node(prefix, |view| {

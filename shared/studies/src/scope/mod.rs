@@ -29,11 +29,11 @@ use std::time::{Duration, Instant, SystemTime};
 /// What the scope watches and where it listens.
 #[derive(Debug, Clone)]
 pub struct ScopeArgs {
-    /// A run directory to show (finished or growing); none: follow the bench's next test.
+    /// A run directory to show (finished or growing); none: follow the prefix's next test.
     pub run: Option<PathBuf>,
     /// Where run.sh puts run directories, for finding the running test's.
     pub runs: PathBuf,
-    /// Prefix of the bench's iceoryx2 resources.
+    /// Prefix of the test's iceoryx2 resources.
     pub ipc_prefix: String,
     /// Address to listen on, host:port.
     pub listen: String,
@@ -43,7 +43,8 @@ pub struct ScopeArgs {
     pub allow_hosts: Vec<String>,
 }
 
-/// Why the scope could not start: bad input (exit 2, [`ScopeError::is_input`]) or iceoryx2 (exit 1).
+/// Why the scope could not start: bad input (exit 2, [`ScopeError::is_input`]) or iceoryx2 (exit
+/// 1).
 #[derive(Debug, thiserror::Error)]
 pub enum ScopeError {
     /// The `--listen` address is not host:port.
@@ -81,7 +82,7 @@ const RECENT_S: f64 = 10.0;
 /// Everything the page shows, shared between the reader and the server's threads.
 #[derive(Debug)]
 pub struct Scope {
-    /// The bench's prefix, named on the page.
+    /// The iceoryx2 prefix, named on the page.
     pub prefix: String,
     /// Whether the run directory was given (then it is never swapped for another).
     pub fixed: bool,
@@ -220,7 +221,7 @@ fn role_entry(role: Role, latest: &Option<(TelemetryMsg, Instant)>, now: Instant
 
 impl Scope {
     /// Whether the page should show telemetry: not for a finished run given on the command line
-    /// (whatever runs on the bench now is another test).
+    /// (whatever runs on the prefix now is another test).
     fn telemetry_applies(&self) -> bool {
         !(self.fixed && self.run.as_ref().is_some_and(|r| r.summary.is_some()))
     }
@@ -262,7 +263,7 @@ impl Scope {
             ),
             (Some(_), false, None) if self.fixed => "no test writing to this run directory".into(),
             (Some(_), false, None) => "the test has stopped (its daemons fell silent)".into(),
-            (None, _, _) => format!("no test running on bench {}; waiting for one", self.prefix),
+            (None, _, _) => format!("no test running on prefix {}; waiting for one", self.prefix),
         };
         out["status"] = json!(status);
         out["error"] = json!(self.error);
@@ -376,7 +377,7 @@ impl Scope {
         }
         if !self.fixed && self.daemons.live(now) {
             let since = SystemTime::now() - FRESH;
-            // The run the bench's lock names (wherever --out put it), else the newest under runs/.
+            // The run the prefix's lock names (wherever --out put it), else the newest under runs/.
             if let Some(dir) = locked_run(&self.prefix, since).or_else(|| newest_run(runs, since))
                 && self.run.as_ref().is_none_or(|r| r.dir != dir)
             {

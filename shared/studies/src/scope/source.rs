@@ -1,7 +1,7 @@
 //! What the scope shows, gathered outside the ring: the daemons' telemetry (iceoryx2, about ten
 //! messages a second each) and the `samples.csv` the controller's writer already writes, read from
-//! where the last read stopped. Nothing here talks to the daemons: a slow or absent scope costs them
-//! nothing.
+//! where the last read stopped. Nothing here talks to the daemons: a slow or absent scope costs
+//! them nothing.
 
 use crate::StudiesError;
 use rths_results::columns::{SAMPLES_COLUMNS, SAMPLES_HEADER_15, samples_columns};
@@ -18,7 +18,8 @@ pub const CHANNELS: [&str; 11] = [
 /// Telemetry older than this means the daemon is gone.
 pub const STALE: Duration = Duration::from_secs(2);
 
-/// Rows per block of the last-10-s charts (each block gives its min and max: 512 points per second).
+/// Rows per block of the last-10-s charts (each block gives its min and max: 512 points per
+/// second).
 pub const FINE_BLOCK: usize = 16;
 /// Rows per block of the whole-test charts (32 points per second).
 pub const COARSE_BLOCK: usize = 256;
@@ -598,9 +599,9 @@ impl Run {
     }
 }
 
-/// The run directory the bench `prefix`'s lock file names (run.sh writes it there, wherever
-/// `--out` put it), if its samples.csv changed after `since`. The file is read, not locked: a
-/// lock taken here could make a run.sh starting at that instant refuse the bench.
+/// The run directory the iceoryx2 prefix `prefix`'s lock file names (run.sh writes it there,
+/// wherever `--out` put it), if its samples.csv changed after `since`. The file is read, not
+/// locked: a lock taken here could make a run.sh starting at that instant refuse the prefix.
 pub fn locked_run(prefix: &str, since: SystemTime) -> Option<PathBuf> {
     let dir = rths_runtime::prefix_lock::last_run(prefix)?;
     let m = std::fs::metadata(dir.join("samples.csv"))
@@ -649,7 +650,7 @@ impl Daemons {
                 .filter(|(p, _)| p.tick <= m.tick)
                 .map_or((0, 0), |(p, _)| (p.late_ticks, p.skipped_ticks));
             if m.tick == 0 && m.late_ticks == 0 {
-                // A new test on the bench: its misses start afresh.
+                // A new test on the prefix: its misses start afresh.
                 self.misses.clear();
             }
             let (dl, ds) = (

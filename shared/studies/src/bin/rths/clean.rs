@@ -5,7 +5,7 @@ use crate::error::ToolError;
 /// The options of `rths clean`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Prefix of the bench's iceoryx2 resources.
+    /// Prefix of the test's iceoryx2 resources.
     #[arg(long, default_value = "rths_")]
     ipc_prefix: String,
 }
@@ -18,7 +18,7 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     let parent = rths_runtime::realtime::parent_pid();
     if let Some(h) = holder.filter(|h| h.pid != Some(parent)) {
         return Err(ToolError::Usage(format!(
-            "the iceoryx2 prefix {prefix} is in use by {}: not cleaned (a running bench's resources are not stale)",
+            "the iceoryx2 prefix {prefix} is in use by {}: not cleaned (a running test's resources are not stale)",
             h.describe()
         )));
     }

@@ -7,7 +7,7 @@ use std::time::Duration;
 /// The options of `rths monitor`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Prefix of the bench's iceoryx2 resources.
+    /// Prefix of the test's iceoryx2 resources.
     #[arg(long, default_value = "rths_")]
     ipc_prefix: String,
     /// Where run directories are, for the last run when none is running.
@@ -21,7 +21,7 @@ pub struct Args {
     interval_ms: u64,
 }
 
-/// Watches the bench until Ctrl-C (or one screen with `--once`).
+/// Watches the prefix's test until Ctrl-C (or one screen with `--once`).
 pub fn run(a: &Args) -> Result<(), ToolError> {
     rths_studies::monitor::run(
         &a.ipc_prefix,

@@ -7,9 +7,9 @@ use std::path::PathBuf;
 /// The options of `rths scope`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// A run directory to show, finished or growing (default: the bench's running test).
+    /// A run directory to show, finished or growing (default: the prefix's running test).
     dir: Option<PathBuf>,
-    /// Prefix of the bench's iceoryx2 resources.
+    /// Prefix of the test's iceoryx2 resources.
     #[arg(long, default_value = "rths_")]
     ipc_prefix: String,
     /// Where run directories are, for the running test's.

@@ -18,7 +18,8 @@
 
 use super::{Command, Measurement, Reading, Rig, RigFault};
 use crate::config::{ActuatorSection, Config};
-use crate::hysteresis::BoucWen;
+use crate::hysteresis::specimen::rk4_with_z;
+use crate::hysteresis::{BlockSpecimen, BoucWen};
 use crate::numerics::lti::Discrete;
 use crate::numerics::transfer::{TransferFunction, poly_mul};
 use crate::rig::sensors::{Dac, Sensors};
@@ -143,16 +144,7 @@ pub struct NonlinearStep {
     s: SVector<f64, RIG_STATES>,
     kc3: f64,
     h: f64,
-    hysteresis: Option<SpecimenHysteresis>,
-}
-
-/// The hysteretic specimen's share of the rig's step: the law, its gain on ẋ_e and z.
-#[derive(Debug, Clone)]
-struct SpecimenHysteresis {
-    law: BoucWen,
-    /// (1 − α) ke / me: the hysteretic force's share of the specimen's acceleration, 1/s².
-    z_gain: f64,
-    z: f64,
+    hysteresis: Option<BlockSpecimen>,
 }
 
 impl NonlinearStep {
@@ -168,11 +160,7 @@ impl NonlinearStep {
             s,
             kc3,
             h,
-            hysteresis: law.map(|law| SpecimenHysteresis {
-                law,
-                z_gain: (1.0 - law.alpha) * law.k / me,
-                z: 0.0,
-            }),
+            hysteresis: law.map(|law| BlockSpecimen::new(law, me, VE)),
         }
     }
 
@@ -187,10 +175,7 @@ impl NonlinearStep {
         let d = x[XP] - x[XE];
         let mut dx = self.a * x + self.b * u + self.s * (self.kc3 * d * d * d);
         let dz = match &self.hysteresis {
-            Some(hy) => {
-                dx[VE] -= hy.z_gain * z;
-                hy.law.z_rate(x[VE], z)
-            }
+            Some(hy) => hy.add_rates(&mut dx, x, z),
             None => 0.0,
         };
         (dx, dz)
@@ -199,22 +184,16 @@ impl NonlinearStep {
     /// Advances `x` (and z) by one step with the command `u` held.
     #[inline]
     pub fn step(&mut self, x: &mut SVector<f64, RIG_STATES>, u: f64) {
-        let h = self.h;
-        let z = self.z();
-        let (k1, l1) = self.rates(x, z, u);
-        let (k2, l2) = self.rates(&(*x + k1 * (h / 2.0)), z + l1 * (h / 2.0), u);
-        let (k3, l3) = self.rates(&(*x + k2 * (h / 2.0)), z + l2 * (h / 2.0), u);
-        let (k4, l4) = self.rates(&(*x + k3 * h), z + l3 * h, u);
-        *x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+        let z = rk4_with_z(x, self.z(), self.h, |x, z| self.rates(x, z, u));
         if let Some(hy) = &mut self.hysteresis {
-            hy.z = z + (l1 + 2.0 * l2 + 2.0 * l3 + l4) * (h / 6.0);
+            hy.set_z(z);
         }
     }
 
     /// The specimen's hysteretic displacement z, mm (0 for a linear specimen).
     #[inline]
     fn z(&self) -> f64 {
-        self.hysteresis.as_ref().map_or(0.0, |hy| hy.z)
+        self.hysteresis.as_ref().map_or(0.0, BlockSpecimen::z)
     }
 }
 
@@ -295,7 +274,7 @@ impl VirtualRig {
     #[inline]
     pub fn restoring_force(&self) -> f64 {
         match self.specimen_hysteresis() {
-            Some(hy) => hy.law.force(self.state[XE], hy.z),
+            Some(hy) => hy.force(self.state[XE]),
             None => self.ke * self.state[XE],
         }
     }
@@ -303,11 +282,12 @@ impl VirtualRig {
     /// The specimen's hysteretic displacement z now, mm; NaN for a linear specimen.
     #[inline]
     pub fn hysteretic_displacement(&self) -> f64 {
-        self.specimen_hysteresis().map_or(f64::NAN, |hy| hy.z)
+        self.specimen_hysteresis()
+            .map_or(f64::NAN, BlockSpecimen::z)
     }
 
     /// The hysteretic specimen's law and z, if it is one.
-    fn specimen_hysteresis(&self) -> Option<&SpecimenHysteresis> {
+    fn specimen_hysteresis(&self) -> Option<&BlockSpecimen> {
         self.nonlinear.as_ref().and_then(|n| n.hysteresis.as_ref())
     }
 

@@ -6,8 +6,8 @@ use crate::ipc::{Role, StopReason};
 use rths_model::tick::ending::Ending;
 use rths_model::tick::stages::Stop;
 
-/// How a daemon's loop ended, as it found out.
-#[derive(Debug)]
+/// How a daemon's loop ended, as it found out (by default: completed, nobody to blame).
+#[derive(Debug, Default)]
 pub struct LoopEnd {
     /// Ticks executed.
     pub ticks: u64,
@@ -26,21 +26,6 @@ pub struct LoopEnd {
     pub told: bool,
     /// Wall time of the loop, s.
     pub wall_s: f64,
-}
-
-impl Default for LoopEnd {
-    fn default() -> Self {
-        LoopEnd {
-            ticks: 0,
-            reason: StopReason::Completed,
-            culprit: None,
-            own_stop: None,
-            failure: None,
-            overrun_misses: None,
-            told: false,
-            wall_s: 0.0,
-        }
-    }
 }
 
 impl LoopEnd {

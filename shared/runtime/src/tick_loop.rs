@@ -12,7 +12,7 @@ pub use crate::loop_end::{LoopEnd, reason_of};
 use crate::realtime::now_ns;
 use crate::recording::{Recording, finish_recording};
 use crate::report::StageReport;
-use rths_model::safety::{SafetyEvent, StateMachine};
+use rths_model::safety::{SafetyEvent, StateMachine, TestState};
 use rths_model::tick::stages::Stop;
 use rths_model::tick::virtual_test::Sample;
 
@@ -138,9 +138,7 @@ fn run_armed<P: Pace>(
     machine.go(SafetyEvent::Arm).map_err(illegal)?;
     let rt = d.realtime_setup();
     machine.go(SafetyEvent::StartBarrier).map_err(illegal)?;
-    ring.out.send_telemetry(machine.state(), 0, |m| {
-        telemetry(pace, ring.recording.as_ref(), m)
-    });
+    send_telemetry(ring, pace, machine.state(), 0);
     tracing::info!(
         ticks = d.ticks(),
         "waiting for {}",
@@ -164,14 +162,12 @@ fn run_armed<P: Pace>(
         if let Some(r) = &mut ring.recording {
             r.push(k, pace.sample());
         }
+        if flow == Flow::Next && ring.out.telemetry.due(k) {
+            send_telemetry(ring, pace, machine.state(), k);
+        }
         k += 1;
         if flow == Flow::Last {
             break;
-        }
-        if ring.out.telemetry.due(k - 1) {
-            ring.out.send_telemetry(machine.state(), k - 1, |m| {
-                telemetry(pace, ring.recording.as_ref(), m)
-            });
         }
     }
     end.ticks = k;
@@ -180,16 +176,13 @@ fn run_armed<P: Pace>(
 
     // Whatever ended the test, what the stage drives ramps to a hold: RampOut after a clean end,
     // Abort after a fault; then Done or Latched.
-    let fault = end.reason.is_fault();
-    let event = if fault {
+    let event = if end.reason.is_fault() {
         SafetyEvent::Fault
     } else {
         SafetyEvent::Stop
     };
     machine.go(event).map_err(illegal)?;
-    ring.out.send_telemetry(machine.state(), k, |m| {
-        telemetry(pace, ring.recording.as_ref(), m)
-    });
+    send_telemetry(ring, pace, machine.state(), k);
     let mut report = ring.out.report(d, k, end.reason, &rt, end.failure.as_ref());
     if let Some((_, stop)) = &end.own_stop {
         report.stop_reason = reason_of(stop);
@@ -203,9 +196,7 @@ fn run_armed<P: Pace>(
     // The report is on disk before the stop goes on, so the controller can merge it; one that
     // cannot be written (a full disk) fails the daemon after the stop went on, not before.
     let report_error = d.write_report(&report).err();
-    ring.out.send_telemetry(machine.state(), k, |m| {
-        telemetry(pace, ring.recording.as_ref(), m)
-    });
+    send_telemetry(ring, pace, machine.state(), k);
     if !end.told {
         let sent = ring.out.stop(d, k, end.reason, end.culprit);
         if let Err(e) = sent
@@ -219,15 +210,17 @@ fn run_armed<P: Pace>(
     Ok(end)
 }
 
-/// A telemetry message's fields of the stage and of its recording.
+/// Sends telemetry of tick `k` in `state`, with the stage's fields and its recording's.
 #[inline]
-fn telemetry<P: Pace>(pace: &P, recording: Option<&Recording>, m: &mut TelemetryMsg) {
-    pace.telemetry(m);
-    if let Some(r) = recording {
-        m.running_pct = r.running.pct();
-    }
+fn send_telemetry<P: Pace>(ring: &Ring<P::In, P::Out>, pace: &P, state: TestState, k: u64) {
+    let recording = ring.recording.as_ref();
+    ring.out.send_telemetry(state, k, |m| {
+        pace.telemetry(m);
+        if let Some(r) = recording {
+            m.running_pct = r.running.pct();
+        }
+    });
 }
-
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]

@@ -136,32 +136,6 @@ impl StateMachine {
         self.state = self.state.next(event)?;
         Ok(self.state)
     }
-
-    /// Ends the test from wherever it is: a stop or a fault, then the hold if the rig was armed.
-    /// A test already ended stays as it is.
-    pub fn end(&mut self, fault: bool) -> Result<TestState, IllegalTransition> {
-        if self.state.is_final() {
-            return Ok(self.state);
-        }
-        let event = if fault {
-            SafetyEvent::Fault
-        } else {
-            SafetyEvent::Stop
-        };
-        // Already ramping: a clean stop changes nothing, a fault during the ramp out aborts it.
-        let ramping = match self.state {
-            TestState::Abort => true,
-            TestState::RampOut => !fault,
-            _ => false,
-        };
-        if !ramping {
-            self.go(event)?;
-        }
-        if !self.state.is_final() {
-            self.go(SafetyEvent::Held)?;
-        }
-        Ok(self.state)
-    }
 }
 
 #[cfg(test)]
@@ -169,6 +143,31 @@ mod tests {
     use super::*;
 
     use strum::IntoEnumIterator;
+
+    /// Ends a test from wherever it is, as the loop does: the stop or the fault (unless it is
+    /// ramping already), then the hold; an ended test stays as it is.
+    fn end(m: &mut StateMachine, fault: bool) -> Result<TestState, IllegalTransition> {
+        if m.state().is_final() {
+            return Ok(m.state());
+        }
+        let ramping = match m.state() {
+            TestState::Abort => true,
+            TestState::RampOut => !fault,
+            _ => false,
+        };
+        if !ramping {
+            m.go(if fault {
+                SafetyEvent::Fault
+            } else {
+                SafetyEvent::Stop
+            })?;
+        }
+        // From Idle a stop or a fault ends the test at once: nothing was armed to ramp.
+        if m.state().is_final() {
+            return Ok(m.state());
+        }
+        m.go(SafetyEvent::Held)
+    }
 
     const ALL: [TestState; 8] = [
         TestState::Idle,
@@ -202,7 +201,7 @@ mod tests {
     fn a_fault_anywhere_before_the_end_latches_and_an_ended_test_takes_nothing() {
         for from in ALL {
             let mut m = StateMachine { state: from };
-            let ended = m.end(true).unwrap();
+            let ended = end(&mut m, true).unwrap();
             let want = if from == TestState::Done {
                 TestState::Done
             } else {
@@ -267,7 +266,7 @@ mod tests {
             (S::Latched, S::Latched),
         ] {
             let mut m = StateMachine { state: from };
-            assert_eq!(m.end(false).unwrap(), want, "from {from:?}");
+            assert_eq!(end(&mut m, false).unwrap(), want, "from {from:?}");
         }
     }
     #[test]

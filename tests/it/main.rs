@@ -10,6 +10,9 @@
 mod common;
 
 mod bad_input;
+mod cluster;
+#[cfg(feature = "mpi")]
+mod cluster_mpi;
 mod daemons;
 mod faults;
 mod faults_launcher;

@@ -4,7 +4,7 @@
 //! verdict of every run; in parallel, reproducible.
 
 use crate::StudiesError;
-use rayon::prelude::*;
+use crate::cluster::{NotRow, Runs, Workers};
 use rths_model::config::{CompensatorKind, Config};
 use rths_model::silva2020::{Criteria, PlantParameters};
 use rths_model::tick::virtual_rig;
@@ -85,8 +85,8 @@ pub struct BenchmarkRun {
     pub parameters: [f64; 4],
     /// Noise seed.
     pub seed: u64,
-    /// completed, diverged, rig fault.
-    pub status: &'static str,
+    /// completed, diverged, rig fault, tripped, …
+    pub status: String,
     /// Ticks that ran.
     pub ticks: usize,
     /// J1-J9 over those ticks.
@@ -189,7 +189,7 @@ pub fn run_one(
     );
     let ticks = sink.ticks();
     let assessment = sink.finish_unwritten();
-    let status = match outcome {
+    let status: &str = match outcome {
         Ending::Completed => "completed",
         Ending::Diverged { .. } => "diverged",
         Ending::RigFault { .. } => "rig fault",
@@ -223,7 +223,7 @@ pub fn run_one(
             p.specimen.stiffness_kn_per_mm,
         ],
         seed,
-        status,
+        status: status.to_string(),
         ticks,
         criteria: assessment.benchmark.unwrap_or(nan),
         realizable: verdict.realizable,
@@ -233,41 +233,191 @@ pub fn run_one(
     }
 }
 
-/// Runs a study over `scenarios` on `jobs` threads; `progress` is called once per finished run. The
-/// result does not depend on `jobs`: every run has its own seed and the runs keep a fixed order.
+/// The runs of a study: for each scenario and compensator the nominal plant, then draws 1…N, in
+/// that order.
+pub struct BenchmarkRuns<'a> {
+    scenarios: &'a [Scenario],
+    study: &'a BenchmarkStudy,
+}
+
+impl<'a> BenchmarkRuns<'a> {
+    /// The runs of `study` over `scenarios`.
+    pub fn new(scenarios: &'a [Scenario], study: &'a BenchmarkStudy) -> Self {
+        BenchmarkRuns { scenarios, study }
+    }
+
+    /// Run `i`: its scenario, compensator, plant, the plant's parameters and the seed.
+    fn at(&self, i: usize) -> (&Scenario, CompensatorKind, Plant, PlantParameters, u64) {
+        let plants = self.study.n + 1;
+        let per_scenario = plants * self.study.compensators.len();
+        let sc = &self.scenarios[i / per_scenario];
+        let kind = self.study.compensators[i % per_scenario / plants];
+        let (plant, p) = match i % plants {
+            0 => (Plant::Nominal, PlantParameters::nominal()),
+            k => (
+                Plant::Perturbed(k),
+                PlantParameters::perturbed(plant_seed(self.study.seed, k)),
+            ),
+        };
+        (sc, kind, plant, p, plant_seed(self.study.seed, i % plants))
+    }
+}
+
+/// A plant's name in runs.csv: `nominal`, or the draw's number.
+fn plant_name(p: Plant) -> String {
+    match p {
+        Plant::Nominal => "nominal".to_string(),
+        Plant::Perturbed(i) => i.to_string(),
+    }
+}
+
+/// runs.csv's header.
+const CSV_HEADER: &str = "case,record,compensator,plant,beta1_per_s,beta2_per_s2,a3_per_s,ke_kn_per_mm,seed,status,ticks,j1_ms,j2_pct,j3_pct,j4_floor1_nrms_pct,j5_pct,j6_pct,j7_pct,j8_pct,j9_pct,realizable,clipped_ticks,peak_force_kn,reason";
+
+impl Runs for BenchmarkRuns<'_> {
+    type Run = BenchmarkRun;
+
+    fn count(&self) -> usize {
+        self.scenarios.len() * self.study.compensators.len() * (self.study.n + 1)
+    }
+
+    fn run(&self, i: usize) -> BenchmarkRun {
+        let (sc, kind, plant, p, seed) = self.at(i);
+        run_one(sc, plant, &p, kind, seed)
+    }
+
+    fn header(&self) -> String {
+        CSV_HEADER.to_string()
+    }
+
+    fn key(&self, i: usize) -> String {
+        let (sc, kind, plant, _, _) = self.at(i);
+        format!(
+            "{},{},{},{}",
+            sc.case,
+            sc.record,
+            kind.name(),
+            plant_name(plant)
+        )
+    }
+
+    fn describe(&self, i: usize) -> String {
+        let (sc, kind, plant, _, _) = self.at(i);
+        format!(
+            "case {}, {}, {}, {} plant",
+            sc.case,
+            sc.record,
+            kind.name(),
+            plant_name(plant)
+        )
+    }
+
+    fn row(&self, r: &BenchmarkRun) -> String {
+        r.csv_row()
+    }
+
+    fn parse(&self, i: usize, row: &str) -> Result<BenchmarkRun, NotRow> {
+        let (sc, kind, plant, p, seed) = self.at(i);
+        let key = self.key(i);
+        let rest = row
+            .strip_prefix(key.as_str())
+            .and_then(|r| r.strip_prefix(','))
+            .ok_or_else(|| NotRow(format!("it is not the row of {key}")))?;
+        // The reason, last, is quoted (it may hold commas).
+        let (rest, reason) = rest
+            .split_once(",\"")
+            .and_then(|(a, b)| Some((a, b.strip_suffix('"')?)))
+            .ok_or_else(|| NotRow("no quoted reason at its end".into()))?;
+        let cols: Vec<&str> = rest.split(',').collect();
+        if cols.len() != 19 {
+            return Err(NotRow(format!(
+                "{} columns between its name and its reason, not 19",
+                cols.len()
+            )));
+        }
+        let num = |j: usize| -> Result<f64, NotRow> {
+            cols[j]
+                .parse::<f64>()
+                .map_err(|_| NotRow(format!("column {} is {:?}, not a number", j + 5, cols[j])))
+        };
+        let int = |j: usize| -> Result<u64, NotRow> {
+            cols[j]
+                .parse::<u64>()
+                .map_err(|_| NotRow(format!("column {} is {:?}, not a count", j + 5, cols[j])))
+        };
+        let parameters = [
+            p.beta1_per_s,
+            p.beta2_per_s2,
+            p.a3_per_s,
+            p.specimen.stiffness_kn_per_mm,
+        ];
+        for (j, v) in parameters.iter().enumerate() {
+            if num(j)?.to_bits() != v.to_bits() {
+                return Err(NotRow(
+                    "its plant is not this study's draw (another seed?)".into(),
+                ));
+            }
+        }
+        if int(4)? != seed {
+            return Err(NotRow(format!("its seed {} is not this study's", cols[4])));
+        }
+        let mut j = [0.0; 9];
+        for (k, v) in j.iter_mut().enumerate() {
+            *v = num(7 + k)?;
+        }
+        let realizable = match cols[16] {
+            "true" => true,
+            "false" => false,
+            v => return Err(NotRow(format!("realizable is {v:?}"))),
+        };
+        Ok(BenchmarkRun {
+            case: sc.case,
+            record: sc.record.clone(),
+            compensator: kind.name(),
+            plant,
+            parameters,
+            seed,
+            status: cols[5].to_string(),
+            ticks: int(6)? as usize,
+            criteria: Criteria {
+                j1_ms: j[0],
+                j2_pct: j[1],
+                j3_pct: j[2],
+                j4_floor1_nrms_pct: j[3],
+                j5_pct: j[4],
+                j6_pct: j[5],
+                j7_pct: j[6],
+                j8_pct: j[7],
+                j9_pct: j[8],
+            },
+            realizable,
+            reason: reason.replace("\"\"", "\""),
+            clipped_ticks: int(17)?,
+            peak_force_kn: num(18)?,
+        })
+    }
+}
+
+/// Runs a study over `scenarios` on `jobs` threads of this machine, nothing kept on the way;
+/// `progress` is called once per finished run. The result does not depend on `jobs`: every run has
+/// its own seed and the runs keep a fixed order.
 pub fn run_study(
     scenarios: &[Scenario],
     study: &BenchmarkStudy,
     jobs: usize,
     progress: &(dyn Fn() + Sync),
 ) -> Result<BenchmarkStudyResult, StudiesError> {
-    let mut work = Vec::new();
-    for (si, _) in scenarios.iter().enumerate() {
-        for &kind in &study.compensators {
-            for i in 0..=study.n {
-                let (plant, p) = match i {
-                    0 => (Plant::Nominal, PlantParameters::nominal()),
-                    i => {
-                        let s = plant_seed(study.seed, i);
-                        (Plant::Perturbed(i), PlantParameters::perturbed(s))
-                    }
-                };
-                work.push((si, kind, plant, p, plant_seed(study.seed, i)));
-            }
-        }
-    }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
-        .build()?;
-    let runs: Vec<BenchmarkRun> = pool.install(|| {
-        work.par_iter()
-            .map(|(si, kind, plant, p, seed)| {
-                let r = run_one(&scenarios[*si], *plant, p, *kind, *seed);
-                progress();
-                r
-            })
-            .collect()
-    });
+    let runs = BenchmarkRuns::new(scenarios, study);
+    let all = Workers::threads(jobs).run_all(&runs, Vec::new(), None, progress)?;
+    Ok(summarise(scenarios, study, all.unwrap_or_default()))
+}
+
+/// The study's table from its runs (in the order of [`BenchmarkRuns`]).
+pub fn summarise(
+    scenarios: &[Scenario],
+    study: &BenchmarkStudy,
+    runs: Vec<BenchmarkRun>,
+) -> BenchmarkStudyResult {
     let mut table = Vec::new();
     for sc in scenarios {
         for &kind in &study.compensators {
@@ -307,12 +457,12 @@ pub fn run_study(
             });
         }
     }
-    Ok(BenchmarkStudyResult {
+    BenchmarkStudyResult {
         n: study.n,
         seed: study.seed,
         table,
         runs,
-    })
+    }
 }
 
 /// One statistic of a [`Spread`].
@@ -390,44 +540,47 @@ impl BenchmarkStudyResult {
 
     /// Every run as CSV, one line each.
     pub fn runs_csv(&self) -> String {
-        let mut s = String::from(
-            "case,record,compensator,plant,beta1_per_s,beta2_per_s2,a3_per_s,ke_kn_per_mm,seed,status,ticks,j1_ms,j2_pct,j3_pct,j4_floor1_nrms_pct,j5_pct,j6_pct,j7_pct,j8_pct,j9_pct,realizable,clipped_ticks,peak_force_kn\n",
-        );
+        let mut s = format!("{CSV_HEADER}\n");
         for r in &self.runs {
-            let plant = match r.plant {
-                Plant::Nominal => "nominal".to_string(),
-                Plant::Perturbed(i) => i.to_string(),
-            };
-            let p = r.parameters;
-            let j = r.criteria.values();
-            let _ = writeln!(
-                s,
-                "{},{},{},{plant},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                r.case,
-                r.record,
-                r.compensator,
-                p[0],
-                p[1],
-                p[2],
-                p[3],
-                r.seed,
-                r.status,
-                r.ticks,
-                j[0],
-                j[1],
-                j[2],
-                j[3],
-                j[4],
-                j[5],
-                j[6],
-                j[7],
-                j[8],
-                r.realizable,
-                r.clipped_ticks,
-                r.peak_force_kn
-            );
+            s += &r.csv_row();
+            s.push('\n');
         }
         s
+    }
+}
+
+impl BenchmarkRun {
+    /// The run's row of runs.csv (no newline): the reason last, quoted.
+    pub fn csv_row(&self) -> String {
+        let p = self.parameters;
+        let j = self.criteria.values();
+        format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
+            self.case,
+            self.record,
+            self.compensator,
+            plant_name(self.plant),
+            p[0],
+            p[1],
+            p[2],
+            p[3],
+            self.seed,
+            self.status,
+            self.ticks,
+            j[0],
+            j[1],
+            j[2],
+            j[3],
+            j[4],
+            j[5],
+            j[6],
+            j[7],
+            j[8],
+            self.realizable,
+            self.clipped_ticks,
+            self.peak_force_kn,
+            self.reason.replace('"', "\"\"")
+        )
     }
 }
 

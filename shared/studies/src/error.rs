@@ -94,4 +94,37 @@ pub enum StudiesError {
     /// The scope's server thread could not be started.
     #[error("cannot start the server thread: {0}")]
     ServerThread(#[source] std::io::Error),
+    /// A runs.csv that `--resume` cannot go on from.
+    #[error("cannot resume from {}: line {line}: {why}", path.display())]
+    Resume {
+        /// The file.
+        path: PathBuf,
+        /// Its line, from 1.
+        line: usize,
+        /// Why.
+        why: String,
+    },
+    /// A study's file could not be written.
+    #[error("cannot write {}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A rank of an MPI study was lost or silent, or its results did not arrive whole.
+    #[error("{why}")]
+    Rank {
+        /// What happened, naming the rank and what it was running.
+        why: String,
+    },
+    /// A signal stopped the study (Ctrl-C, or `mpirun` ending the job when a rank died).
+    #[error("the study was stopped by a signal with {what}{ranks}")]
+    Stopped {
+        /// The runs done and where they are kept.
+        what: String,
+        /// What each rank was running, and which one had ended.
+        ranks: String,
+    },
 }

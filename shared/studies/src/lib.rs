@@ -2,6 +2,8 @@
 //! - [`identify`]: chirp identification of the rig (Eq 11).
 //! - [`benchmark`]: the RTHS benchmark study: cases × records × perturbed plants, J1-J9.
 //! - [`montecarlo`]: the robustness study of Table 4; [`tuning`]: open-loop R2 and the particle swarm.
+//! - [`cluster`]: where a study's runs go (threads, or the ranks of an MPI job), runs.csv kept as
+//!   they finish, `--resume`.
 //! - [`neighbourhood`]: the R2 maps of Fig 9 around a point of the gains.
 //! - [`stability_study`]: the stability prediction against the simulation, over variants.
 //! - [`bode`]: the responses of Fig 6; [`reproduce`]: the report against the paper's Table 4.
@@ -13,6 +15,7 @@
 
 pub mod benchmark;
 pub mod bode;
+pub mod cluster;
 pub mod error;
 pub mod identify;
 pub mod monitor;

@@ -2,10 +2,10 @@
 //! uncertain parameters, every compensator run on the same samples, in parallel, reproducible.
 
 use crate::StudiesError;
+use crate::cluster::{NotRow, Runs, Workers};
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 use rths_model::config::{CompensatorKind, Config, Factor, Parameter};
 use rths_model::evaluation::metrics::Metrics;
 use rths_model::tick::virtual_test::run;
@@ -300,8 +300,178 @@ pub fn samples(study: &MonteCarloStudy) -> Vec<(f64, usize, Vec<f64>)> {
     out
 }
 
-/// Runs a study on `jobs` threads; `progress` is called once per finished run. The result does not
-/// depend on `jobs`: every run has its own seed and the records keep a fixed order.
+/// The runs of a study: every draw with every case, in a fixed order (level, sample, case).
+pub struct MonteCarloRuns<'a> {
+    base: &'a Config,
+    ag_base: &'a [f64],
+    study: &'a MonteCarloStudy,
+    draws: Vec<(f64, usize, Vec<f64>)>,
+}
+
+impl<'a> MonteCarloRuns<'a> {
+    /// The runs of `study` about `base`, whose record on the tick grid is `ag_base`.
+    pub fn new(base: &'a Config, ag_base: &'a [f64], study: &'a MonteCarloStudy) -> Self {
+        MonteCarloRuns {
+            base,
+            ag_base,
+            study,
+            draws: samples(study),
+        }
+    }
+
+    /// Run `i`: its level, sample, factors and case.
+    fn at(&self, i: usize) -> (f64, usize, &[f64], Case) {
+        let cases = self.study.cases.len().max(1);
+        let (level, sample, f) = &self.draws[i / cases];
+        (*level, *sample, f, self.study.cases[i % cases])
+    }
+
+    /// The noise seed of a sample's runs.
+    fn seed(&self, sample: usize) -> u64 {
+        self.study.seed.wrapping_add(sample as u64)
+    }
+}
+
+impl Runs for MonteCarloRuns<'_> {
+    type Run = MonteCarloRun;
+
+    fn count(&self) -> usize {
+        self.draws.len() * self.study.cases.len()
+    }
+
+    fn run(&self, i: usize) -> MonteCarloRun {
+        let (level, sample, factors, kind) = self.at(i);
+        let base = self.base;
+        let mut c = perturb(base, &self.study.factors, factors);
+        kind.apply(&mut c);
+        // A study scores every run to its end (or divergence); the live test's trips are off.
+        c.rig.envelope.enabled = false;
+        c.health.enabled = false;
+        c.test.seed = self.seed(sample);
+        // The record scales linearly: scale the base tick grid instead of reloading it.
+        let scale = c.ground_motion.pga_fraction / base.ground_motion.pga_fraction;
+        let ag: Vec<f64> = self.ag_base.iter().map(|a| a * scale).collect();
+        let r = run(&c, &ag);
+        let mut check = rths_model::evaluation::realizability::Realizability::of(&c);
+        for (k, s) in r.samples.iter().enumerate() {
+            check.push(k as u64, s.x_c, s.x_t, s.f_m);
+        }
+        let verdict = check.report();
+        MonteCarloRun {
+            level_pct: level,
+            sample,
+            compensator: kind.name(),
+            factors: factors.to_vec(),
+            seed: c.test.seed,
+            diverged_at_tick: r.outcome.stopped_at().map(|t| t as usize),
+            realizable: verdict.realizable,
+            peak_x_c_mm: verdict.peak_x_c_mm,
+            metrics: r.metrics,
+        }
+    }
+
+    fn header(&self) -> String {
+        let labels: Vec<String> = self
+            .study
+            .factors
+            .iter()
+            .map(|f| f.parameter.label())
+            .collect();
+        csv_header(&labels)
+    }
+
+    fn key(&self, i: usize) -> String {
+        let (level, sample, _, kind) = self.at(i);
+        format!("{level},{sample},{}", kind.name())
+    }
+
+    fn describe(&self, i: usize) -> String {
+        let (level, sample, _, kind) = self.at(i);
+        format!("level {level} %, sample {sample}, {}", kind.name())
+    }
+
+    fn row(&self, r: &MonteCarloRun) -> String {
+        r.csv_row()
+    }
+
+    fn parse(&self, i: usize, row: &str) -> Result<MonteCarloRun, NotRow> {
+        let (level, sample, factors, kind) = self.at(i);
+        let key = self.key(i);
+        let rest = row
+            .strip_prefix(key.as_str())
+            .and_then(|r| r.strip_prefix(','))
+            .ok_or_else(|| NotRow(format!("it is not the row of {key}")))?;
+        let cols: Vec<&str> = rest.split(',').collect();
+        let k = factors.len();
+        if cols.len() != k + 10 {
+            return Err(NotRow(format!(
+                "{} columns after the run's name, not {}",
+                cols.len(),
+                k + 10
+            )));
+        }
+        let num = |j: usize| -> Result<f64, NotRow> {
+            cols[j]
+                .parse::<f64>()
+                .map_err(|_| NotRow(format!("column {} is {:?}, not a number", j + 4, cols[j])))
+        };
+        for (j, f) in factors.iter().enumerate() {
+            if num(j)?.to_bits() != f.to_bits() {
+                return Err(NotRow(
+                    "its factors are not this study's draw (another seed, --n or config?)".into(),
+                ));
+            }
+        }
+        if cols[k] != self.seed(sample).to_string() {
+            return Err(NotRow(format!(
+                "its noise seed {} is not this study's",
+                cols[k]
+            )));
+        }
+        let diverged_at_tick = match cols[k + 1] {
+            "" => None,
+            t => Some(
+                t.parse()
+                    .map_err(|_| NotRow(format!("diverged_at_tick {t:?}")))?,
+            ),
+        };
+        let realizable = match cols[k + 2] {
+            "true" => true,
+            "false" => false,
+            v => return Err(NotRow(format!("realizable is {v:?}"))),
+        };
+        Ok(MonteCarloRun {
+            level_pct: level,
+            sample,
+            compensator: kind.name(),
+            factors: factors.to_vec(),
+            seed: self.seed(sample),
+            diverged_at_tick,
+            realizable,
+            peak_x_c_mm: num(k + 3)?,
+            metrics: Metrics {
+                j2_pct: num(k + 4)?,
+                a2_pct: num(k + 5)?,
+                tau_d_ms: num(k + 6)?,
+                snr_db: num(k + 7)?,
+                j4_pct: num(k + 8)?,
+                fei_amplitude: num(k + 9)?,
+            },
+        })
+    }
+}
+
+/// runs.csv's header for factors labelled `labels`.
+fn csv_header(labels: &[String]) -> String {
+    format!(
+        "level_pct,sample,compensator,{},seed,diverged_at_tick,realizable,peak_x_c_mm,j2_pct,a2_pct,tau_d_ms,snr_db,j4_pct,fei_amplitude",
+        labels.join(",")
+    )
+}
+
+/// Runs a study on `jobs` threads of this machine, nothing kept on the way; `progress` is called
+/// once per finished run. The result does not depend on `jobs`: every run has its own seed and the
+/// records keep a fixed order.
 pub fn run_study(
     base: &Config,
     ag_base: &[f64],
@@ -309,52 +479,14 @@ pub fn run_study(
     jobs: usize,
     progress: &(dyn Fn() + Sync),
 ) -> Result<MonteCarloStudyResult, StudiesError> {
-    let draws = samples(study);
-    let work: Vec<(f64, usize, &[f64], Case)> = draws
-        .iter()
-        .flat_map(|(level, i, f)| {
-            study
-                .cases
-                .iter()
-                .map(move |&k| (*level, *i, f.as_slice(), k))
-        })
-        .collect();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
-        .build()?;
-    let runs: Vec<MonteCarloRun> = pool.install(|| {
-        work.par_iter()
-            .map(|&(level, sample, factors, kind)| {
-                let mut c = perturb(base, &study.factors, factors);
-                kind.apply(&mut c);
-                // A study scores every run to its end (or divergence); the live test's trips are off.
-                c.rig.envelope.enabled = false;
-                c.health.enabled = false;
-                c.test.seed = study.seed.wrapping_add(sample as u64);
-                // The record scales linearly: scale the base tick grid instead of reloading it.
-                let scale = c.ground_motion.pga_fraction / base.ground_motion.pga_fraction;
-                let ag: Vec<f64> = ag_base.iter().map(|a| a * scale).collect();
-                let r = run(&c, &ag);
-                let mut check = rths_model::evaluation::realizability::Realizability::of(&c);
-                for (k, s) in r.samples.iter().enumerate() {
-                    check.push(k as u64, s.x_c, s.x_t, s.f_m);
-                }
-                let verdict = check.report();
-                progress();
-                MonteCarloRun {
-                    level_pct: level,
-                    sample,
-                    compensator: kind.name(),
-                    factors: factors.to_vec(),
-                    seed: c.test.seed,
-                    diverged_at_tick: r.outcome.stopped_at().map(|t| t as usize),
-                    realizable: verdict.realizable,
-                    peak_x_c_mm: verdict.peak_x_c_mm,
-                    metrics: r.metrics,
-                }
-            })
-            .collect()
-    });
+    let workers = Workers::threads(jobs);
+    let runs = MonteCarloRuns::new(base, ag_base, study);
+    let all = workers.run_all(&runs, Vec::new(), None, progress)?;
+    Ok(summarise(study, all.unwrap_or_default()))
+}
+
+/// The study's table from its runs (in the order of [`MonteCarloRuns`]).
+pub fn summarise(study: &MonteCarloStudy, runs: Vec<MonteCarloRun>) -> MonteCarloStudyResult {
     let mut table = Vec::new();
     for &level in &study.levels_pct {
         for &kind in &study.cases {
@@ -383,14 +515,14 @@ pub fn run_study(
             });
         }
     }
-    Ok(MonteCarloStudyResult {
+    MonteCarloStudyResult {
         half_width: study.half_width,
         n: study.n,
         seed: study.seed,
         factor_labels: study.factors.iter().map(|f| f.parameter.label()).collect(),
         runs,
         table,
-    })
+    }
 }
 
 /// The paper's Table 4 (30 % level): A2 %, J2 %, τ_d ms, SNR dB.
@@ -490,32 +622,38 @@ impl MonteCarloStudyResult {
 
     /// Every run as CSV: level, sample, compensator, factors, seed, status, criteria.
     pub fn runs_csv(&self) -> String {
-        let mut s = format!(
-            "level_pct,sample,compensator,{},seed,diverged_at_tick,realizable,peak_x_c_mm,j2_pct,a2_pct,tau_d_ms,snr_db,j4_pct\n",
-            self.factor_labels.join(",")
-        );
+        let mut s = csv_header(&self.factor_labels) + "\n";
         for r in &self.runs {
-            let f: Vec<String> = r.factors.iter().map(|v| v.to_string()).collect();
-            let m = &r.metrics;
-            let _ = writeln!(
-                s,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                r.level_pct,
-                r.sample,
-                r.compensator,
-                f.join(","),
-                r.seed,
-                r.diverged_at_tick.map_or(String::new(), |t| t.to_string()),
-                r.realizable,
-                r.peak_x_c_mm,
-                m.j2_pct,
-                m.a2_pct,
-                m.tau_d_ms,
-                m.snr_db,
-                m.j4_pct
-            );
+            s += &r.csv_row();
+            s.push('\n');
         }
         s
+    }
+}
+
+impl MonteCarloRun {
+    /// The run's row of runs.csv (no newline).
+    pub fn csv_row(&self) -> String {
+        let f: Vec<String> = self.factors.iter().map(|v| v.to_string()).collect();
+        let m = &self.metrics;
+        format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            self.level_pct,
+            self.sample,
+            self.compensator,
+            f.join(","),
+            self.seed,
+            self.diverged_at_tick
+                .map_or(String::new(), |t| t.to_string()),
+            self.realizable,
+            self.peak_x_c_mm,
+            m.j2_pct,
+            m.a2_pct,
+            m.tau_d_ms,
+            m.snr_db,
+            m.j4_pct,
+            m.fei_amplitude
+        )
     }
 }
 

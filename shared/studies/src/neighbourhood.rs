@@ -2,8 +2,6 @@
 //! at the config's.
 
 use crate::plots::Map;
-use crate::tuning::{CalibrationSample, r2};
-use rths_model::config::Config;
 
 /// The grid around a point of log10 Γ.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,31 +28,35 @@ pub fn pairs() -> Vec<(usize, usize)> {
         .collect()
 }
 
-/// The maps around the config's log10 Γ, and every point as CSV rows
-/// (`gain_x,gain_y,log10_gamma_x,log10_gamma_y,r2_pct`); `done` is called after each point.
-/// The R2 of each point runs on the caller's rayon pool.
-pub fn maps(
-    config: &Config,
-    ag: &[f64],
-    draws: &[CalibrationSample],
-    window: (usize, usize),
-    grid: Grid,
-    done: &dyn Fn(),
-) -> (String, Vec<Map>) {
-    let centre = config.compensator.ambc.log10_gamma;
+/// Every point of the maps around `centre`, pair by pair, row by row: the gains of each.
+pub fn points(centre: [f64; 4], grid: Grid) -> Vec<[f64; 4]> {
+    let mut out = Vec::new();
+    for (i, j) in pairs() {
+        for x in grid.axis(centre[i]) {
+            for y in grid.axis(centre[j]) {
+                let mut g = centre;
+                g[i] = x;
+                g[j] = y;
+                out.push(g);
+            }
+        }
+    }
+    out
+}
+
+/// The maps around `centre` from the R2 of every one of its [`points`] (in their order), and
+/// every point as CSV rows (`gain_x,gain_y,log10_gamma_x,log10_gamma_y,r2_pct`).
+pub fn maps(centre: [f64; 4], grid: Grid, r2: &[f64]) -> (String, Vec<Map>) {
     let mut csv = String::from("gain_x,gain_y,log10_gamma_x,log10_gamma_y,r2_pct\n");
     let mut maps = Vec::new();
+    let mut values = r2.iter();
     for (i, j) in pairs() {
         let (xs, ys) = (grid.axis(centre[i]), grid.axis(centre[j]));
         let mut z = vec![vec![0.0; grid.points]; grid.points];
         for (a, &x) in xs.iter().enumerate() {
             for (b, &y) in ys.iter().enumerate() {
-                let mut g = centre;
-                g[i] = x;
-                g[j] = y;
-                z[a][b] = r2(config, ag, draws, window, g);
+                z[a][b] = values.next().copied().unwrap_or(f64::NAN);
                 csv += &format!("{i},{j},{x},{y},{}\n", z[a][b]);
-                done();
             }
         }
         maps.push(Map {

@@ -1,6 +1,8 @@
 //! Gain tuning of the AMBC (Sec 4.3): the open-loop calibration set-up of Fig 8 scored over a
 //! Latin hypercube of the Table 3 uncertainties, and a particle swarm over log10 Γ.
 
+use crate::StudiesError;
+use crate::cluster::Workers;
 use crate::montecarlo::latin_hypercube;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -125,7 +127,35 @@ pub fn open_loop_j2(c: &Config, ag: &[f64], window: (usize, usize)) -> f64 {
     nrmse_pct(&x_p, &x_t).min(DIVERGED_J2_PCT)
 }
 
-/// R2 (Eq 19): the mean open-loop J2 over the samples, for gains 10^log10_gamma.
+/// The open-loop J2 of calibration sample `i` for gains 10^log10_gamma: one term of R2.
+pub fn sample_j2(
+    base: &Config,
+    ag: &[f64],
+    samples: &[CalibrationSample],
+    window: (usize, usize),
+    log10_gamma: [f64; 4],
+    i: usize,
+) -> f64 {
+    let s = &samples[i];
+    let mut c = apply(base, s);
+    c.compensator.ambc.log10_gamma = log10_gamma;
+    c.test.seed = base.test.seed.wrapping_add(i as u64);
+    let scale = s.pga_fraction / base.ground_motion.pga_fraction;
+    let scaled: Vec<f64> = ag[..window.1.min(ag.len())]
+        .iter()
+        .map(|a| a * scale)
+        .collect();
+    open_loop_j2(&c, &scaled, window)
+}
+
+/// R2 from the J2 of every sample, summed in sample order (a parallel float sum would depend on
+/// the thread count).
+pub fn mean_j2(j2: &[f64]) -> f64 {
+    j2.iter().sum::<f64>() / j2.len() as f64
+}
+
+/// R2 (Eq 19): the mean open-loop J2 over the samples, for gains 10^log10_gamma, on the caller's
+/// rayon pool.
 pub fn r2(
     base: &Config,
     ag: &[f64],
@@ -133,25 +163,53 @@ pub fn r2(
     window: (usize, usize),
     log10_gamma: [f64; 4],
 ) -> f64 {
-    let total: f64 = samples
-        .par_iter()
-        .enumerate()
-        .map(|(i, s)| {
-            let mut c = apply(base, s);
-            c.compensator.ambc.log10_gamma = log10_gamma;
-            c.test.seed = base.test.seed.wrapping_add(i as u64);
-            let scale = s.pga_fraction / base.ground_motion.pga_fraction;
-            let scaled: Vec<f64> = ag[..window.1.min(ag.len())]
-                .iter()
-                .map(|a| a * scale)
-                .collect();
-            open_loop_j2(&c, &scaled, window)
-        })
-        // Collected first and summed in order: a parallel float sum would depend on the thread count.
-        .collect::<Vec<f64>>()
-        .iter()
-        .sum();
-    total / samples.len() as f64
+    let j2: Vec<f64> = (0..samples.len())
+        .into_par_iter()
+        .map(|i| sample_j2(base, ag, samples, window, log10_gamma, i))
+        .collect();
+    mean_j2(&j2)
+}
+
+/// The open-loop calibration of Fig 8 that R2 is scored on: the base config, its record on the tick
+/// grid, the samples and the scored window of ticks.
+#[derive(Debug, Clone, Copy)]
+pub struct Calibration<'a> {
+    /// The base test config.
+    pub base: &'a Config,
+    /// The record on the tick grid, unscaled.
+    pub ag: &'a [f64],
+    /// The Table 3 samples.
+    pub samples: &'a [CalibrationSample],
+    /// The scored ticks, [start, end).
+    pub window: (usize, usize),
+}
+
+/// R2 of each of `points` over every sample of `set`, as one batch on `workers` (every rank gets
+/// them all); `progress` is called once a simulation, `what` names the batch in a message.
+pub fn r2_batch(
+    workers: &Workers,
+    set: &Calibration<'_>,
+    points: &[[f64; 4]],
+    progress: &dyn Fn(),
+    what: &str,
+) -> Result<Vec<f64>, StudiesError> {
+    let n = set.samples.len();
+    let j2 = workers.evaluate(
+        points.len() * n,
+        &|k| {
+            sample_j2(
+                set.base,
+                set.ag,
+                set.samples,
+                set.window,
+                points[k / n],
+                k % n,
+            )
+        },
+        progress,
+        what,
+    )?;
+    Ok(j2.chunks(n).map(mean_j2).collect())
 }
 
 /// Settings of the particle swarm.
@@ -241,6 +299,11 @@ impl SwarmState {
     /// swarm; the random numbers of a move depend only on the seed and the generation.
     pub fn step(&mut self, cost: &mut dyn FnMut(&[f64; 4]) -> f64) {
         let scores: Vec<f64> = self.position.iter().map(cost).collect();
+        self.step_scored(&scores);
+    }
+
+    /// [`SwarmState::step`] with the particles' scores already computed, in particle order.
+    pub fn step_scored(&mut self, scores: &[f64]) {
         for (i, &r) in scores.iter().enumerate() {
             if r < self.best[i].1 {
                 self.best[i] = (self.position[i], r);

@@ -3,7 +3,8 @@
 
 use crate::error::ToolError;
 use rths_model::config::{CompensatorKind, Config};
-use rths_studies::benchmark::{BenchmarkStudy, Scenario, run_study};
+use rths_studies::benchmark::{BenchmarkRuns, BenchmarkStudy, Scenario, summarise};
+use rths_studies::cluster::journal::Journal;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -34,9 +35,9 @@ pub struct Args {
     /// Seed of the plants and the noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    pub jobs: Option<usize>,
+    /// Where the runs go: threads, ranks.
+    #[command(flatten)]
+    pub cluster: crate::cluster::Options,
     /// Run only the first SECONDS of each record.
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
@@ -46,6 +47,9 @@ pub struct Args {
     /// Run the cases even where the hybrid loop is predicted unstable before arming.
     #[arg(long)]
     pub allow_unstable: bool,
+    /// Finish the study whose runs.csv is in --out: run only the runs it lacks (the same options).
+    #[arg(long)]
+    pub resume: bool,
 }
 
 /// The name of a record in the table: its file name without the extension.
@@ -103,21 +107,43 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         compensators: a.compensators.clone(),
         seed: a.seed,
     };
-    let jobs = crate::worker_threads(a.jobs);
+    let workers = a.cluster.workers()?;
+    let runs = BenchmarkRuns::new(&scenarios, &study);
+    let mut journal = None;
+    let mut resumed = Vec::new();
+    if workers.is_root() {
+        std::fs::create_dir_all(&a.out)
+            .map_err(ToolError::io(format!("create {}", a.out.display())))?;
+        let (j, r) =
+            Journal::open(&runs, &a.out.join("runs.csv"), a.resume).map_err(ToolError::Study)?;
+        (journal, resumed) = (Some(j), r);
+    }
     let total = (scenarios.len() * a.compensators.len() * (a.n + 1)) as u64;
-    let bar = crate::progress::Progress::new(total, "runs");
+    let left = total - resumed.iter().filter(|r| r.is_some()).count() as u64;
+    let bar = crate::progress::Progress::shown(workers.is_root(), left, "runs");
     let start = Instant::now();
-    let result = run_study(&scenarios, &study, jobs, &|| bar.inc()).map_err(ToolError::Study)?;
+    let all = workers
+        .run_all(&runs, resumed, journal.as_mut(), &|| bar.inc())
+        .map_err(ToolError::Study)?;
     bar.finish();
+    let (Some(all), Some(journal)) = (all, journal) else {
+        return Ok(());
+    };
+    let result = summarise(&scenarios, &study, all);
     let wall = start.elapsed().as_secs_f64();
-    let md = result.markdown() + &format!("\n{total} runs in {wall:.1} s on {jobs} thread(s).\n");
+    let jobs = workers.jobs();
+    let md = result.markdown()
+        + &format!(
+            "\n{left} runs in {wall:.1} s {}.\n",
+            crate::cluster::on(&workers)
+        );
     let write = |name: &str, text: &str| {
         let path = a.out.join(name);
         std::fs::write(&path, text).map_err(ToolError::io(format!("write {}", path.display())))
     };
-    std::fs::create_dir_all(&a.out)
-        .map_err(ToolError::io(format!("create {}", a.out.display())))?;
-    write("runs.csv", &result.runs_csv())?;
+    journal
+        .finish(&result.runs_csv())
+        .map_err(ToolError::Study)?;
     write("table.md", &md)?;
     let json = serde_json::json!({
         "n": result.n, "seed": result.seed, "jobs": jobs, "wall_time_s": wall,

@@ -21,6 +21,7 @@ macro_rules! outln {
 mod benchmark;
 mod check_model;
 mod clean;
+mod cluster;
 mod error;
 mod identify;
 mod monitor;
@@ -120,7 +121,17 @@ fn main() -> ExitCode {
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
         )
         .init();
-    let outcome: Result<(), ToolError> = match &Cli::parse().action {
+    let cli = Cli::parse();
+    #[cfg(feature = "mpi")]
+    let job = match &cli.action {
+        Action::Montecarlo(_)
+        | Action::Benchmark(_)
+        | Action::Neighbourhood(_)
+        | Action::Reproduce(_)
+        | Action::Tune(_) => cluster::join_job(),
+        _ => None,
+    };
+    let outcome: Result<(), ToolError> = match &cli.action {
         Action::Simulate(a) => simulate::run(a),
         Action::CheckModel(a) => check_model::run(a),
         Action::Predict(a) => predict::run(a),
@@ -149,6 +160,11 @@ fn main() -> ExitCode {
         Ok(()) => Exit::Success.into(),
         Err(e) => {
             eprintln!("error: {e}");
+            // One rank's failure ends the job's other ranks, which would wait for it.
+            #[cfg(feature = "mpi")]
+            if job.is_some() {
+                rths_studies::cluster::end_job(e.exit().code());
+            }
             e.exit().into()
         }
     }

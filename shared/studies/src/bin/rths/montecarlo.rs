@@ -2,7 +2,10 @@
 
 use crate::error::ToolError;
 use rths_model::config::Config;
-use rths_studies::montecarlo::{Case, MonteCarloStudy, run_study};
+use rths_studies::cluster::journal::Journal;
+use rths_studies::montecarlo::{
+    Case, MonteCarloRuns, MonteCarloStudy, MonteCarloStudyResult, summarise,
+};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -33,15 +36,18 @@ pub struct Args {
     /// Seed of the sampling and the noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    pub jobs: Option<usize>,
+    /// Where the runs go: threads, ranks.
+    #[command(flatten)]
+    pub cluster: crate::cluster::Options,
     /// Run only the first SECONDS of the record.
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
     /// Output directory for runs.csv, table.md and table.json.
     #[arg(long, default_value = "runs/montecarlo")]
     pub out: PathBuf,
+    /// Finish the study whose runs.csv is in --out: run only the runs it lacks (the same options).
+    #[arg(long)]
+    pub resume: bool,
 }
 
 /// Runs the study, writes runs.csv, the box plots, table.md and table.json, prints the table.
@@ -49,10 +55,9 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     study(a).map(|_| ())
 }
 
-/// [`run`], giving back the table as written: table.md's text and table.json's value.
-pub fn study(
-    a: &Args,
-) -> Result<(String, rths_studies::montecarlo::MonteCarloStudyResult), ToolError> {
+/// [`run`], giving back the table as written on rank 0 (table.md's text and table.json's value);
+/// `None` on the other ranks of an MPI job, which write nothing.
+pub fn study(a: &Args) -> Result<Option<(String, MonteCarloStudyResult)>, ToolError> {
     if a.n == 0 {
         return Err(ToolError::Usage("--n must be at least 1".into()));
     }
@@ -100,26 +105,45 @@ pub fn study(
             a.config.display()
         )));
     }
-    let jobs = crate::worker_threads(a.jobs);
+    let workers = a.cluster.workers()?;
+    let runs = MonteCarloRuns::new(&config, &ag, &study);
+    let mut journal = None;
+    let mut resumed = Vec::new();
+    if workers.is_root() {
+        std::fs::create_dir_all(&a.out)
+            .map_err(ToolError::io(format!("create {}", a.out.display())))?;
+        let (j, r) =
+            Journal::open(&runs, &a.out.join("runs.csv"), a.resume).map_err(ToolError::Study)?;
+        (journal, resumed) = (Some(j), r);
+    }
     let total = (a.n * a.levels.len() * a.compensators.len()) as u64;
-    let bar = crate::progress::Progress::new(total, "runs");
+    let left = total - resumed.iter().filter(|r| r.is_some()).count() as u64;
+    let bar = crate::progress::Progress::shown(workers.is_root(), left, "runs");
     let start = Instant::now();
-    let result = run_study(&config, &ag, &study, jobs, &|| bar.inc()).map_err(ToolError::Study)?;
+    let all = workers
+        .run_all(&runs, resumed, journal.as_mut(), &|| bar.inc())
+        .map_err(ToolError::Study)?;
     bar.finish();
+    let (Some(all), Some(journal)) = (all, journal) else {
+        return Ok(None);
+    };
+    let result = summarise(&study, all);
     let wall = start.elapsed().as_secs_f64();
-    let ticks: usize = ag.len() * total as usize;
+    let ticks: usize = ag.len() * left.max(1) as usize;
+    let jobs = workers.jobs();
     let md = result.markdown()
         + &format!(
-            "\n{total} runs in {wall:.1} s on {jobs} thread(s): {:.1} ns per simulated tick (wall / ticks).\n",
+            "\n{left} runs in {wall:.1} s {}: {:.1} ns per simulated tick (wall / ticks).\n",
+            crate::cluster::on(&workers),
             wall * 1e9 / ticks as f64
         );
     let write = |name: &str, text: &str| {
         let path = a.out.join(name);
         std::fs::write(&path, text).map_err(ToolError::io(format!("write {}", path.display())))
     };
-    std::fs::create_dir_all(&a.out)
-        .map_err(ToolError::io(format!("create {}", a.out.display())))?;
-    write("runs.csv", &result.runs_csv())?;
+    journal
+        .finish(&result.runs_csv())
+        .map_err(ToolError::Study)?;
     rths_studies::plots::montecarlo_figures(&a.out, &result).map_err(ToolError::Figure)?;
     write("table.md", &md)?;
     let json = serde_json::json!({
@@ -131,5 +155,5 @@ pub fn study(
         &(serde_json::to_string_pretty(&json).expect("serialises") + "\n"),
     )?;
     out!("{md}");
-    Ok((md, result))
+    Ok(Some((md, result)))
 }

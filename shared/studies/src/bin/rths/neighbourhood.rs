@@ -2,7 +2,8 @@
 
 use crate::error::ToolError;
 use rths_model::config::Config;
-use rths_studies::neighbourhood::{Grid, maps, pairs};
+use rths_studies::neighbourhood::{Grid, maps, points};
+use rths_studies::tuning::{Calibration, r2_batch};
 use std::path::PathBuf;
 
 /// The options of `rths neighbourhood`.
@@ -26,9 +27,9 @@ pub struct Args {
     /// Seed of the samples and the noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    jobs: Option<usize>,
+    /// Where the simulations go: threads, ranks.
+    #[command(flatten)]
+    cluster: crate::cluster::Options,
     /// Output directory: maps.csv and the figure.
     #[arg(long, default_value = "runs/neighbourhood")]
     out: PathBuf,
@@ -60,13 +61,25 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         points: a.grid,
         span,
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(crate::worker_threads(a.jobs))
-        .build()?;
-    let points = pairs().len() * a.grid * a.grid;
-    let bar = crate::progress::Progress::new(points as u64, "grid points");
-    let (csv, maps) = pool.install(|| maps(&config, &ag, &draws, win, grid, &|| bar.inc()));
+    let workers = a.cluster.workers()?;
+    let centre = config.compensator.ambc.log10_gamma;
+    let gains = points(centre, grid);
+    let sims = (gains.len() * a.samples) as u64;
+    let bar = crate::progress::Progress::shown(workers.is_root(), sims, "simulations");
+    let set = Calibration {
+        base: &config,
+        ag: &ag,
+        samples: &draws,
+        window: win,
+    };
+    let r2 =
+        r2_batch(&workers, &set, &gains, &|| bar.inc(), "the maps").map_err(ToolError::Study)?;
     bar.finish();
+    if !workers.is_root() {
+        return Ok(());
+    }
+    let points = gains.len();
+    let (csv, maps) = maps(centre, grid, &r2);
     let out = &a.out;
     std::fs::create_dir_all(out).map_err(ToolError::io(format!("create {}", out.display())))?;
     std::fs::write(out.join("maps.csv"), csv).map_err(ToolError::io("write maps.csv"))?;

@@ -21,13 +21,14 @@ pub struct Progress {
 }
 
 impl Progress {
-    /// Starts counting `total` units called `what` (e.g. "runs").
-    pub fn new(total: u64, what: &'static str) -> Progress {
-        let tty = std::io::stderr().is_terminal();
+    /// Starts counting `total` units called `what` (e.g. "runs"), shown where `shown` (rank 0 of a
+    /// job; the other ranks count and show nothing).
+    pub fn shown(shown: bool, total: u64, what: &'static str) -> Progress {
+        let tty = shown && std::io::stderr().is_terminal();
         let bar = if tty {
             ProgressBar::new(total).with_style(
                 ProgressStyle::with_template(&format!(
-                    "{{elapsed_precise}} [{{bar:40}}] {{pos}}/{{len}} {what}, eta {{eta}} {{msg}}"
+                    "{{elapsed_precise}} [{{bar:40}}] {{pos}}/{{len}} {what}, {{per_sec}}, eta {{eta}} {{msg}}"
                 ))
                 .unwrap_or_else(|_| ProgressStyle::default_bar()),
             )
@@ -40,7 +41,7 @@ impl Progress {
             total,
             done: AtomicU64::new(0),
             started: Instant::now(),
-            last_line: (!tty).then(|| Mutex::new(Instant::now())),
+            last_line: (shown && !tty).then(|| Mutex::new(Instant::now())),
         };
         p.line(0, "");
         p
@@ -87,8 +88,12 @@ impl Progress {
         } else {
             String::new()
         };
+        let rate = match s > 0.0 && done > 0 {
+            true => format!(" ({:.2}/s)", done as f64 / s),
+            false => String::new(),
+        };
         eprintln!(
-            "progress: {done}/{} {} after {s:.0} s{eta}{}{msg}",
+            "progress: {done}/{} {} after {s:.0} s{rate}{eta}{}{msg}",
             self.total,
             self.what,
             if msg.is_empty() { "" } else { "; " }

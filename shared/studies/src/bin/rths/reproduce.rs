@@ -16,27 +16,35 @@ pub struct Args {
     /// Samples per level.
     #[arg(long, default_value_t = 100)]
     n: usize,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    jobs: Option<usize>,
+    /// Where the runs go: threads, ranks.
+    #[command(flatten)]
+    cluster: crate::cluster::Options,
     /// Output directory.
     #[arg(long, default_value = "runs/reproduce-paper")]
     out: PathBuf,
+    /// Finish the Monte Carlo study whose runs.csv is in OUT/montecarlo (the same options).
+    #[arg(long)]
+    resume: bool,
 }
 
 /// Runs the paper's Monte Carlo study and the model checks, writes the figures and report.md.
 pub fn run(a: &Args) -> Result<(), ToolError> {
-    let (md, result) = crate::montecarlo::study(&crate::montecarlo::Args {
+    let study = crate::montecarlo::study(&crate::montecarlo::Args {
         config: a.config.clone(),
         n: a.n,
         levels: vec![10.0, 20.0, 30.0],
         half_width: 0.5,
         compensators: Case::ALL.to_vec(),
         seed: 0,
-        jobs: a.jobs,
+        cluster: a.cluster.clone(),
         duration: None,
         out: a.out.join("montecarlo"),
+        resume: a.resume,
     })?;
+    // The other ranks of an MPI job ran their share; rank 0 writes the rest.
+    let Some((md, result)) = study else {
+        return Ok(());
+    };
     crate::check_model::run(&crate::check_model::Args {
         config: a.config.clone(),
         out: Some(a.out.clone()),

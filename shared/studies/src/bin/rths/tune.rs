@@ -2,7 +2,7 @@
 
 use crate::error::ToolError;
 use rths_model::config::Config;
-use rths_studies::tuning::{Swarm, SwarmState, r2, table3_samples};
+use rths_studies::tuning::{Calibration, Swarm, SwarmState, r2_batch, table3_samples};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -49,9 +49,9 @@ pub struct Args {
     /// Seed of the samples, the noise and the swarm.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    jobs: Option<usize>,
+    /// Where the simulations go: threads, ranks.
+    #[command(flatten)]
+    cluster: crate::cluster::Options,
     /// Continue from the checkpoint in --out.
     #[arg(long)]
     resume: bool,
@@ -136,30 +136,42 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         (a.window[0] * fs) as usize,
         ((a.window[1] * fs) as usize).min(ag.len()),
     );
-    std::fs::create_dir_all(&a.out)
-        .map_err(ToolError::io(format!("create {}", a.out.display())))?;
+    let workers = a.cluster.workers()?;
+    let root = workers.is_root();
+    if root {
+        std::fs::create_dir_all(&a.out)
+            .map_err(ToolError::io(format!("create {}", a.out.display())))?;
+    }
+    // Every rank starts from the same state (a resumed one from the checkpoint, which a cluster's
+    // ranks read from the shared --out) and moves the swarm by the same scores.
     let checkpoint = a.out.join("checkpoint.json");
     let mut state = start(a, settings, &checkpoint)?;
     let samples = table3_samples(a.samples, a.seed);
-    let jobs = crate::worker_threads(a.jobs);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
-    let left = (a.generations.saturating_sub(state.generation) * a.particles) as u64;
-    let bar = crate::progress::Progress::new(left, "particles");
+    let set = Calibration {
+        base: &config,
+        ag: &ag,
+        samples: &samples,
+        window,
+    };
+    let left = (a.generations.saturating_sub(state.generation) * a.particles * a.samples) as u64;
+    let bar = crate::progress::Progress::shown(root, left, "simulations");
     let start = Instant::now();
     let mut evaluated = 0u64;
     while state.generation < a.generations {
-        pool.install(|| {
-            state.step(&mut |p| {
-                let v = r2(&config, &ag, &samples, window, *p);
-                bar.inc();
-                evaluated += 1;
-                v
-            })
-        });
-        bar.note(format!("best R2 {:.3} %", state.global.1));
-        let json = serde_json::to_string_pretty(&state).expect("state serialises");
-        std::fs::write(&checkpoint, json)
-            .map_err(ToolError::io(format!("write {}", checkpoint.display())))?;
+        let what = format!("generation {}", state.generation + 1);
+        let scores = r2_batch(&workers, &set, &state.position, &|| bar.inc(), &what)
+            .map_err(ToolError::Study)?;
+        evaluated += scores.len() as u64;
+        state.step_scored(&scores);
+        if root {
+            bar.note(format!("best R2 {:.3} %", state.global.1));
+            let json = serde_json::to_string_pretty(&state).expect("state serialises");
+            std::fs::write(&checkpoint, json)
+                .map_err(ToolError::io(format!("write {}", checkpoint.display())))?;
+        }
+    }
+    if !root {
+        return Ok(());
     }
     bar.finish();
     let wall = start.elapsed().as_secs_f64();
@@ -172,12 +184,14 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     let ticks = sims * (window.1 - window.0) as u64;
     out!("{best}");
     outln!(
-        "{sims} simulations in {wall:.1} s on {jobs} thread(s) ({:.1} ns per rig tick, wall / ticks); paper: Γ* = [4.311, 5.852, 2.373, -1.726], R2 = 4.55 %",
+        "{sims} simulations in {wall:.1} s {} ({:.1} ns per rig tick, wall / ticks){}; paper: Γ* = [4.311, 5.852, 2.373, -1.726], R2 = 4.55 %",
+        crate::cluster::on(&workers),
         if ticks > 0 {
             wall * 1e9 / ticks as f64
         } else {
             0.0
-        }
+        },
+        workers.exchange_note()
     );
     Ok(())
 }

@@ -1,0 +1,54 @@
+//! Where a study runs: the options every study shares (threads, and the ranks of an MPI job), and
+//! the MPI job itself when the tool is built with the `mpi` feature and started by a launcher.
+
+use crate::error::ToolError;
+use rths_studies::cluster::Workers;
+use std::time::Duration;
+
+/// The options of a study for where it runs.
+#[derive(clap::Args, Clone, Debug)]
+pub struct Options {
+    /// Worker threads (on every rank under MPI; default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Under MPI: end the study when a rank has sent nothing for SECONDS (hung, stopped or lost).
+    #[arg(long, value_name = "SECONDS", default_value_t = 60.0)]
+    pub rank_timeout: f64,
+}
+
+impl Options {
+    /// The workers: these threads, on every rank of the job when there is one.
+    pub fn workers(&self) -> Result<Workers, ToolError> {
+        if !(self.rank_timeout.is_finite() && self.rank_timeout > 0.0) {
+            return Err(ToolError::Usage(format!(
+                "--rank-timeout {} must be a positive number of seconds",
+                self.rank_timeout
+            )));
+        }
+        let jobs = crate::worker_threads(self.jobs);
+        Workers::join(jobs, Duration::from_secs_f64(self.rank_timeout)).map_err(ToolError::Study)
+    }
+}
+
+/// "on 2 thread(s)", or "on 3 ranks × 2 thread(s)".
+pub fn on(w: &Workers) -> String {
+    match w.ranks() {
+        1 => format!("on {} thread(s)", w.jobs()),
+        r => format!("on {r} ranks × {} thread(s)", w.jobs()),
+    }
+}
+
+/// The MPI job, initialised when a launcher (mpirun, mpiexec, srun) started this process; kept
+/// for the process's life (its drop finalises MPI).
+#[cfg(feature = "mpi")]
+pub fn join_job() -> Option<mpi::environment::Universe> {
+    // Launchers name the job's size in the environment: Open MPI, MPICH's Hydra and PMI-2, PMIx.
+    let launched = ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK"]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some());
+    if !launched {
+        return None;
+    }
+    // Only the main thread of a rank talks MPI; its threads run the runs.
+    mpi::initialize_with_threading(mpi::Threading::Funneled).map(|(u, _)| u)
+}

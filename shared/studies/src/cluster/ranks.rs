@@ -1,0 +1,422 @@
+//! The ranks of an MPI study: every rank runs its share on its threads while its main thread talks
+//! to rank 0 (MPI from one thread only: `MPI_THREAD_FUNNELED`). Rank 0 gathers the results, counts
+//! the progress, and watches the others: a rank silent for the timeout (hung, stopped, or dead
+//! where the launcher lets the job go on) ends the study naming it and what it was running; so does
+//! the SIGTERM that `mpirun` sends every rank when one dies, rank 0 then naming the rank on its
+//! node that has gone.
+
+use super::{Collect, Event, Runs, end_now, stopping};
+use crate::StudiesError;
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use std::cell::Cell;
+use std::collections::BTreeSet;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError};
+use std::time::{Duration, Instant};
+
+/// A worker's process id and node, sent once when the study starts.
+const HELLO: i32 = 1;
+/// A worker started a run: its index.
+const STARTED: i32 = 2;
+/// A worker finished a run: its index, then its row of runs.csv.
+const DONE: i32 = 3;
+/// A worker is alive (sent when it has had nothing else to say for [`BEAT_EVERY`]).
+const BEAT: i32 = 4;
+/// A worker's share of the runs is done.
+const FINISHED: i32 = 5;
+/// A worker's share of a batch: (index, value) pairs.
+const VALUES: i32 = 6;
+
+/// How often a worker with nothing to report says it is alive.
+const BEAT_EVERY: Duration = Duration::from_secs(1);
+
+/// How long a worker told to stop stays, so that rank 0 can tell it from a rank that died.
+const LINGER: Duration = Duration::from_secs(3);
+
+/// A rank's process, as rank 0 knows it.
+struct Peer {
+    pid: u32,
+    node: String,
+}
+
+/// This process in an MPI job of more than one rank.
+pub(super) struct Ranks {
+    /// This rank.
+    pub rank: usize,
+    /// Ranks in the job.
+    pub size: usize,
+    world: SimpleCommunicator,
+    /// Every rank's process (rank 0 only).
+    peers: Vec<Peer>,
+    /// The batches' exchanges so far.
+    exchanges: Cell<Exchanges>,
+}
+
+/// Rank 0's time in the batches' exchanges.
+#[derive(Debug, Clone, Copy, Default)]
+struct Exchanges {
+    /// Batches exchanged.
+    batches: u32,
+    /// From its own share done to every rank's values in, s.
+    gather_s: f64,
+    /// The broadcast of the whole batch, s.
+    broadcast_s: f64,
+}
+
+/// Ends the whole job (every rank) with `code`, when there is one of more than one rank.
+pub(super) fn abort(code: i32) {
+    if mpi::environment::is_initialized() && !mpi::environment::is_finalized() {
+        let world = SimpleCommunicator::world();
+        if world.size() > 1 {
+            world.abort(code);
+        }
+    }
+}
+
+impl Ranks {
+    /// The job this process is a rank of, when MPI is initialised with more than one rank; rank 0
+    /// learns every rank's process.
+    pub fn join() -> Result<Option<Ranks>, StudiesError> {
+        if !mpi::environment::is_initialized() {
+            return Ok(None);
+        }
+        let world = SimpleCommunicator::world();
+        let (rank, size) = (world.rank() as usize, world.size() as usize);
+        if size < 2 {
+            return Ok(None);
+        }
+        let node = mpi::environment::processor_name().unwrap_or_default();
+        let me = format!("{} {node}", std::process::id());
+        let mut peers = Vec::new();
+        if rank == 0 {
+            peers.push(Peer {
+                pid: std::process::id(),
+                node,
+            });
+            for r in 1..size {
+                let (bytes, _) = world
+                    .process_at_rank(r as i32)
+                    .receive_vec_with_tag::<u8>(HELLO);
+                let text = String::from_utf8_lossy(&bytes);
+                let (pid, node) = text.split_once(' ').unwrap_or(("0", ""));
+                peers.push(Peer {
+                    pid: pid.parse().unwrap_or(0),
+                    node: node.to_string(),
+                });
+            }
+        } else {
+            world.process_at_rank(0).send_with_tag(me.as_bytes(), HELLO);
+        }
+        Ok(Some(Ranks {
+            rank,
+            size,
+            world,
+            peers,
+            exchanges: Cell::new(Exchanges::default()),
+        }))
+    }
+
+    /// Rank 0's list of the runs already done (resumed), given to every rank.
+    pub fn share_done(&self, done: Vec<bool>) -> Vec<bool> {
+        let mut bytes: Vec<u8> = done.iter().map(|&d| d as u8).collect();
+        self.world.process_at_rank(0).broadcast_into(&mut bytes[..]);
+        bytes.into_iter().map(|b| b != 0).collect()
+    }
+
+    /// Rank 0 gathers every rank's results into `out`; a worker sends its own and gets `None`.
+    pub fn collect<R: Runs>(
+        &self,
+        rx: Receiver<Event<R::Run>>,
+        out: &mut Collect<'_, R>,
+        timeout: Duration,
+    ) -> Result<Option<Vec<R::Run>>, StudiesError> {
+        if self.rank != 0 {
+            self.forward(rx);
+            return Ok(None);
+        }
+        let mut running = vec![BTreeSet::new(); self.size];
+        let mut heard = vec![Instant::now(); self.size];
+        let mut finished = vec![false; self.size];
+        let mut local = true;
+        loop {
+            let mut idle = true;
+            while local {
+                match rx.try_recv() {
+                    Ok(Event::Started(i)) => {
+                        running[0].insert(i);
+                    }
+                    Ok(Event::Done(i, row, run)) => {
+                        running[0].remove(&i);
+                        out.finished(i, row, Some(run))?;
+                    }
+                    Err(TryRecvError::Empty) => break,
+                    Err(TryRecvError::Disconnected) => local = false,
+                }
+                idle = false;
+            }
+            while let Some(m) = self.world.any_process().immediate_matched_probe() {
+                idle = false;
+                let (bytes, status) = m.matched_receive_vec::<u8>();
+                let r = status.source_rank() as usize;
+                heard[r] = Instant::now();
+                match status.tag() {
+                    STARTED => {
+                        running[r].insert(index(&bytes));
+                    }
+                    DONE => {
+                        let i = index(&bytes);
+                        running[r].remove(&i);
+                        let row = String::from_utf8_lossy(&bytes[8..]).into_owned();
+                        out.finished(i, row, None)?;
+                    }
+                    FINISHED => finished[r] = true,
+                    _ => {}
+                }
+            }
+            let who = |i: &usize| format!("run {i} ({})", out.runs.describe(*i));
+            if stopping() {
+                end_now(&StudiesError::Stopped {
+                    what: out.state(),
+                    ranks: self.roll_call(&running, &who),
+                });
+            }
+            if let Some(r) = (1..self.size).find(|&r| !finished[r] && heard[r].elapsed() > timeout)
+            {
+                // A rank frozen between two runs has not said which it took up: its share says.
+                let doing = match running[r].is_empty() {
+                    false => list(&running[r], &who),
+                    true => (r..out.results.len())
+                        .step_by(self.size)
+                        .find(|&i| out.results[i].is_none())
+                        .map_or("nothing".into(), |i| format!("{} (its next)", who(&i))),
+                };
+                end_now(&StudiesError::Rank {
+                    why: format!(
+                        "{} sent nothing for {:.0} s while running {doing}: the study ends with {}",
+                        self.name(r),
+                        timeout.as_secs_f64(),
+                        out.state()
+                    ),
+                });
+            }
+            if !local && finished[1..].iter().all(|&f| f) {
+                return out.results();
+            }
+            if idle {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+    }
+
+    /// A worker: every start and result of its pool to rank 0, a beat when there is nothing else.
+    fn forward<T>(&self, rx: Receiver<Event<T>>) {
+        let zero = self.world.process_at_rank(0);
+        loop {
+            match rx.recv_timeout(BEAT_EVERY) {
+                Ok(Event::Started(i)) => zero.send_with_tag(&(i as u64).to_le_bytes()[..], STARTED),
+                Ok(Event::Done(i, row, _)) => {
+                    let mut bytes = (i as u64).to_le_bytes().to_vec();
+                    bytes.extend_from_slice(row.as_bytes());
+                    zero.send_with_tag(&bytes[..], DONE);
+                }
+                Err(RecvTimeoutError::Timeout) => zero.send_with_tag(&[0u8][..], BEAT),
+                Err(RecvTimeoutError::Disconnected) => break,
+            }
+            linger_if_stopping();
+        }
+        zero.send_with_tag(&[0u8][..], FINISHED);
+    }
+
+    /// Every rank's share of a batch of `n` values, gathered on rank 0 and given to every rank.
+    pub fn evaluate(
+        &self,
+        n: usize,
+        rx: Receiver<(usize, f64)>,
+        progress: &dyn Fn(),
+        what: &str,
+        timeout: Duration,
+    ) -> Result<Vec<f64>, StudiesError> {
+        let mut values = vec![f64::NAN; n];
+        let zero = self.world.process_at_rank(0);
+        if self.rank != 0 {
+            let mut mine = Vec::new();
+            loop {
+                match rx.recv_timeout(BEAT_EVERY) {
+                    Ok((i, v)) => {
+                        mine.extend_from_slice(&(i as u64).to_le_bytes());
+                        mine.extend_from_slice(&v.to_bits().to_le_bytes());
+                    }
+                    Err(RecvTimeoutError::Timeout) => zero.send_with_tag(&[0u8][..], BEAT),
+                    Err(RecvTimeoutError::Disconnected) => break,
+                }
+                linger_if_stopping();
+            }
+            zero.send_with_tag(&mine[..], VALUES);
+        } else {
+            let mut heard = vec![Instant::now(); self.size];
+            let mut finished = vec![false; self.size];
+            let mut local = true;
+            let mut own_done = None;
+            loop {
+                let mut idle = true;
+                while local {
+                    match rx.try_recv() {
+                        Ok((i, v)) => {
+                            values[i] = v;
+                            progress();
+                        }
+                        Err(TryRecvError::Empty) => break,
+                        Err(TryRecvError::Disconnected) => {
+                            local = false;
+                            own_done = Some(Instant::now());
+                        }
+                    }
+                    idle = false;
+                }
+                while let Some(m) = self.world.any_process().immediate_matched_probe() {
+                    idle = false;
+                    let (bytes, status) = m.matched_receive_vec::<u8>();
+                    let r = status.source_rank() as usize;
+                    heard[r] = Instant::now();
+                    if status.tag() == VALUES {
+                        for pair in bytes.chunks_exact(16) {
+                            let i = index(pair);
+                            let bits = u64::from_le_bytes(pair[8..16].try_into().unwrap_or([0; 8]));
+                            if let Some(slot) = values.get_mut(i) {
+                                *slot = f64::from_bits(bits);
+                                progress();
+                            }
+                        }
+                        finished[r] = true;
+                    }
+                }
+                if stopping() {
+                    let busy: Vec<BTreeSet<usize>> = (0..self.size)
+                        .map(|r| match finished[r] || (r == 0 && !local) {
+                            true => BTreeSet::new(),
+                            false => BTreeSet::from([usize::MAX]),
+                        })
+                        .collect();
+                    end_now(&StudiesError::Stopped {
+                        what: format!("{what} unfinished (its values are not kept)"),
+                        ranks: self.roll_call(&busy, &|_| format!("its share of {what}")),
+                    });
+                }
+                if let Some(r) =
+                    (1..self.size).find(|&r| !finished[r] && heard[r].elapsed() > timeout)
+                {
+                    end_now(&StudiesError::Rank {
+                        why: format!(
+                            "{} sent nothing for {:.0} s while computing its share of {what}",
+                            self.name(r),
+                            timeout.as_secs_f64(),
+                        ),
+                    });
+                }
+                if !local && finished[1..].iter().all(|&f| f) {
+                    break;
+                }
+                if idle {
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+            }
+            let mut e = self.exchanges.get();
+            e.batches += 1;
+            e.gather_s += own_done.map_or(0.0, |t| t.elapsed().as_secs_f64());
+            self.exchanges.set(e);
+        }
+        let t = Instant::now();
+        zero.broadcast_into(&mut values[..]);
+        let mut e = self.exchanges.get();
+        e.broadcast_s += t.elapsed().as_secs_f64();
+        self.exchanges.set(e);
+        Ok(values)
+    }
+
+    /// Rank 0's mean exchange a batch, for a closing line.
+    pub fn exchange_note(&self) -> String {
+        let e = self.exchanges.get();
+        if e.batches == 0 {
+            return String::new();
+        }
+        let n = f64::from(e.batches);
+        format!(
+            "; exchange a batch on rank 0: {:.2} ms from its own share done to all {} ranks' values in, {:.3} ms to broadcast them",
+            e.gather_s * 1e3 / n,
+            self.size,
+            e.broadcast_s * 1e3 / n
+        )
+    }
+
+    /// "rank 2 (pid 4711 on node7)".
+    fn name(&self, r: usize) -> String {
+        match self.peers.get(r) {
+            Some(p) => format!("rank {r} (pid {} on {})", p.pid, p.node),
+            None => format!("rank {r}"),
+        }
+    }
+
+    /// What every rank was running when the study stopped, a rank of rank 0's node whose process
+    /// has gone named first: that is the one whose death made the launcher stop the job.
+    fn roll_call(&self, running: &[BTreeSet<usize>], what: &dyn Fn(&usize) -> String) -> String {
+        let here = self.peers.first().map(|p| p.node.as_str());
+        let mut gone = Vec::new();
+        let mut busy = Vec::new();
+        for (r, set) in running.iter().enumerate() {
+            let p = &self.peers[r.min(self.peers.len().saturating_sub(1))];
+            let ended = r != 0 && Some(p.node.as_str()) == here && !alive(p.pid);
+            let doing = match set.is_empty() {
+                true => "nothing".to_string(),
+                false => list(set, what),
+            };
+            match ended {
+                true => gone.push(format!("{} had ended, while running {doing}", self.name(r))),
+                false if !set.is_empty() => {
+                    busy.push(format!("{} was running {doing}", self.name(r)))
+                }
+                false => {}
+            }
+        }
+        gone.into_iter()
+            .chain(busy)
+            .map(|s| format!("; {s}"))
+            .collect()
+    }
+}
+
+/// The runs of a set, named.
+fn list(set: &BTreeSet<usize>, what: &dyn Fn(&usize) -> String) -> String {
+    match set.is_empty() {
+        true => "nothing (between runs)".into(),
+        false => set.iter().map(what).collect::<Vec<_>>().join(", "),
+    }
+}
+
+/// The run index at the head of a message.
+fn index(bytes: &[u8]) -> usize {
+    let mut head = [0u8; 8];
+    for (h, b) in head.iter_mut().zip(bytes) {
+        *h = *b;
+    }
+    u64::from_le_bytes(head) as usize
+}
+
+/// Whether process `pid` of this node still runs (not gone, not a zombie).
+fn alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // The state follows the command's closing parenthesis.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .is_some_and(|(_, rest)| !rest.trim_start().starts_with(['Z', 'X'])),
+        Err(_) => false,
+    }
+}
+
+/// A worker told to stop (SIGTERM from the launcher) stays a moment, then goes: rank 0 tells the
+/// rank that died from the ones still there by their processes.
+fn linger_if_stopping() {
+    if stopping() {
+        std::thread::sleep(LINGER);
+        std::process::exit(130);
+    }
+}

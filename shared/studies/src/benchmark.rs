@@ -606,6 +606,78 @@ mod tests {
     }
 
     #[test]
+    fn a_row_of_runs_csv_reads_back_to_the_same_run_whatever_its_values() {
+        let c = case1();
+        // A record named with a comma and a quote, and a reason with both.
+        let sc = [Scenario {
+            case: 1,
+            record: "el centro, \"ns\"".into(),
+            config: c,
+            ag: vec![0.0; 8],
+        }];
+        let study = BenchmarkStudy {
+            n: 2,
+            compensators: vec![CompensatorKind::Iff, CompensatorKind::Ambc],
+            seed: 3,
+        };
+        let runs = BenchmarkRuns::new(&sc, &study);
+        assert_eq!(runs.count(), 6);
+        for i in 0..runs.count() {
+            let (_, kind, plant, p, seed) = runs.at(i);
+            let odd = [
+                f64::NAN,
+                f64::INFINITY,
+                -0.0,
+                1e-300,
+                -f64::INFINITY,
+                0.1 + 0.2,
+            ];
+            let v = |k: usize| odd[(i + k) % odd.len()];
+            let run = BenchmarkRun {
+                case: 1,
+                record: sc[0].record.clone(),
+                compensator: kind.name(),
+                plant,
+                parameters: [
+                    p.beta1_per_s,
+                    p.beta2_per_s2,
+                    p.a3_per_s,
+                    p.specimen.stiffness_kn_per_mm,
+                ],
+                seed,
+                status: "rig fault".into(),
+                ticks: 17 + i,
+                criteria: Criteria {
+                    j1_ms: v(0),
+                    j2_pct: v(1),
+                    j3_pct: v(2),
+                    j4_floor1_nrms_pct: v(3),
+                    j5_pct: v(4),
+                    j6_pct: v(5),
+                    j7_pct: v(6),
+                    j8_pct: v(7),
+                    j9_pct: v(8),
+                },
+                realizable: i % 2 == 0,
+                reason: format!("peak 9.1 kN, beyond \"capacity\" ({i})"),
+                clipped_ticks: 3,
+                peak_force_kn: v(9),
+            };
+            let row = runs.row(&run);
+            assert!(row.starts_with(&format!("{},", runs.key(i))), "{row}");
+            let back = runs.parse(i, &row).unwrap();
+            assert_eq!(runs.row(&back), row);
+            assert_eq!(back.reason, run.reason);
+            assert_eq!(
+                back.criteria.j3_pct.to_bits(),
+                run.criteria.j3_pct.to_bits()
+            );
+            // Another run's row is not this run's, nor one with another plant.
+            assert!(runs.parse((i + 1) % 6, &row).is_err());
+        }
+    }
+
+    #[test]
     fn a_study_gives_the_same_table_on_any_number_of_threads_and_scores_every_plant() {
         let mut c = case1();
         c.test.duration_s = Some(7.0);

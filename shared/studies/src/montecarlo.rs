@@ -829,6 +829,63 @@ mod tests {
     }
 
     #[test]
+    fn a_row_of_runs_csv_reads_back_to_the_same_run_whatever_its_values() {
+        let base = paper_config();
+        let study = MonteCarloStudy {
+            n: 3,
+            levels_pct: vec![10.0, 30.0],
+            half_width: 0.5,
+            cases: vec![
+                Case::paper(CompensatorKind::None),
+                Case::plus(CompensatorKind::Ambc),
+            ],
+            seed: 7,
+            factors: base.montecarlo_factors(),
+        };
+        let ag = [0.0; 4];
+        let runs = MonteCarloRuns::new(&base, &ag, &study);
+        assert_eq!(runs.count(), 12);
+        let odd = [
+            f64::NAN,
+            f64::INFINITY,
+            -0.0,
+            5e-324,
+            -f64::INFINITY,
+            0.1 + 0.2,
+        ];
+        for i in 0..runs.count() {
+            let (level, sample, factors, kind) = runs.at(i);
+            let v = |k: usize| odd[(i + k) % odd.len()];
+            let run = MonteCarloRun {
+                level_pct: level,
+                sample,
+                compensator: kind.name(),
+                factors: factors.to_vec(),
+                seed: 7 + sample as u64,
+                diverged_at_tick: (i % 3 == 0).then_some(40 + i),
+                realizable: i % 2 == 1,
+                peak_x_c_mm: v(0),
+                metrics: Metrics {
+                    j2_pct: v(1),
+                    a2_pct: v(2),
+                    tau_d_ms: v(3),
+                    fei_amplitude: v(4),
+                    snr_db: v(5),
+                    j4_pct: v(6),
+                },
+            };
+            let row = runs.row(&run);
+            assert!(row.starts_with(&format!("{},", runs.key(i))), "{row}");
+            let back = runs.parse(i, &row).unwrap();
+            assert_eq!(runs.row(&back), row);
+            assert_eq!(back.diverged_at_tick, run.diverged_at_tick);
+            assert_eq!(back.metrics.a2_pct.to_bits(), run.metrics.a2_pct.to_bits());
+            // The same row is not that of another sample's run.
+            assert!(runs.parse((i + 2) % 12, &row).is_err());
+        }
+    }
+
+    #[test]
     fn stats_of_a_small_set() {
         let s = stat(&[1.0, 2.0, 3.0, 10.0, f64::NAN]);
         assert_eq!((s.mean, s.median), (4.0, 2.5));

@@ -160,14 +160,30 @@ fn a_study_stopped_by_a_signal_keeps_its_runs_and_resume_finishes_it_to_the_same
     assert!(again.status.success(), "{}", stderr(&again));
     same_study(&whole, &cut);
 
-    // Another seed's runs are not this study's: refused, naming the line.
-    let mut other = montecarlo(&cut, &["--resume"]);
-    other[8] = "4".into();
-    let refused = rths(&other.iter().map(String::as_str).collect::<Vec<_>>());
-    assert_eq!(refused.status.code(), Some(1), "{}", stderr(&refused));
-    let e = stderr(&refused);
+    // Another seed's study, or another record length, is not this one: refused, saying which.
+    for (at, value, says) in [(8, "4", "--seed 4"), (6, "7", "")] {
+        let mut other = montecarlo(&cut, &["--resume"]);
+        other[at] = value.into();
+        let refused = rths(&other.iter().map(String::as_str).collect::<Vec<_>>());
+        assert_eq!(refused.status.code(), Some(1), "{}", stderr(&refused));
+        let e = stderr(&refused);
+        assert!(
+            e.contains("a study of other inputs") && e.contains(says),
+            "{e}"
+        );
+    }
+    same_study(&whole, &cut);
+    // Without runs.csv there is nothing to resume.
+    let none = dir.path().join("none");
+    let refused = rths(
+        &montecarlo(&none, &["--resume"])
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
     assert!(
-        e.contains("cannot resume from") && e.contains("line 2"),
-        "{e}"
+        stderr(&refused).contains("nothing to resume"),
+        "{}",
+        stderr(&refused)
     );
 }

@@ -275,10 +275,23 @@ fn benchmark_over_2_and_3_ranks_writes_the_bytes_of_one_machine() {
 fn neighbourhood_over_2_ranks_draws_the_maps_of_one_machine() {
     let dir = tempfile::tempdir().unwrap();
     let maps = |jobs: &'static str| {
-        vec!["neighbourhood", "--samples", "2", "--grid", "3", "--jobs", jobs]
+        vec![
+            "neighbourhood",
+            "--samples",
+            "2",
+            "--grid",
+            "3",
+            "--jobs",
+            jobs,
+        ]
     };
     let one = dir.path().join("threads");
-    let o = rths(&args(&maps("2"), &one).iter().map(String::as_str).collect::<Vec<_>>());
+    let o = rths(
+        &args(&maps("2"), &one)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let out = dir.path().join("ranks2");
     let o = mpi(2, &args(&maps("1"), &out));

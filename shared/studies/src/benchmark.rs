@@ -408,7 +408,7 @@ pub fn run_study(
     progress: &(dyn Fn() + Sync),
 ) -> Result<BenchmarkStudyResult, StudiesError> {
     let runs = BenchmarkRuns::new(scenarios, study);
-    let all = Workers::threads(jobs).run_all(&runs, Vec::new(), None, progress)?;
+    let all = Workers::threads(jobs)?.run_all(&runs, Vec::new(), None, progress)?;
     Ok(summarise(scenarios, study, all.unwrap_or_default()))
 }
 

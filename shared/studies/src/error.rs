@@ -127,4 +127,23 @@ pub enum StudiesError {
         /// What each rank was running, and which one had ended.
         ranks: String,
     },
+    /// `--resume` without a runs.csv (or runs.study) to resume from.
+    #[error("nothing to resume: {} is not there (run without --resume to start the study)", path.display())]
+    NothingToResume {
+        /// The file looked for.
+        path: PathBuf,
+    },
+    /// `--resume` with other inputs than the study that wrote runs.csv.
+    #[error("{} was written by a study of other inputs: then {then:?}, now {now:?}; resume with the same config, record and options, or run without --resume", path.display())]
+    OtherInputs {
+        /// runs.study.
+        path: PathBuf,
+        /// The inputs now.
+        now: String,
+        /// What runs.study says.
+        then: String,
+    },
+    /// A study that names a run twice (a level, case, record or compensator given twice).
+    #[error("the study names a run twice: give each level, case, record and compensator once")]
+    TwiceNamed,
 }

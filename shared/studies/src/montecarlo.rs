@@ -479,7 +479,7 @@ pub fn run_study(
     jobs: usize,
     progress: &(dyn Fn() + Sync),
 ) -> Result<MonteCarloStudyResult, StudiesError> {
-    let workers = Workers::threads(jobs);
+    let workers = Workers::threads(jobs)?;
     let runs = MonteCarloRuns::new(base, ag_base, study);
     let all = workers.run_all(&runs, Vec::new(), None, progress)?;
     Ok(summarise(study, all.unwrap_or_default()))

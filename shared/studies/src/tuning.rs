@@ -194,6 +194,9 @@ pub fn r2_batch(
     what: &str,
 ) -> Result<Vec<f64>, StudiesError> {
     let n = set.samples.len();
+    if n == 0 {
+        return Ok(vec![f64::NAN; points.len()]);
+    }
     let j2 = workers.evaluate(
         points.len() * n,
         &|k| {

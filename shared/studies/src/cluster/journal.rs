@@ -1,6 +1,8 @@
 //! runs.csv while a study runs: every finished run's row appended and flushed as it arrives (in the
 //! order the runs finish), so that a study that stops leaves what it finished; `--resume` reads the
-//! rows back and runs only the rest. The finished study rewrites the file in index order.
+//! rows back and runs only the rest. The finished study rewrites the file in index order. Beside it,
+//! runs.study names the study's inputs (a digest of its config, record and options): a resume with
+//! other inputs is refused.
 
 use super::{NotRow, Runs};
 use crate::StudiesError;
@@ -21,41 +23,73 @@ pub type Resumed<T> = Vec<Option<T>>;
 impl Journal {
     /// Starts `path` afresh with the header of `runs`, or with `resume` reads the rows it holds
     /// (each must be one of this study's runs, reading back to the same text) and goes on after
-    /// them, giving back their results. A last line cut short by a stop is dropped.
+    /// them, giving back their results. A last line cut short by a stop is dropped. `inputs` names
+    /// what the study ran from; a resume from other inputs is refused.
     pub fn open<R: Runs>(
         runs: &R,
         path: &Path,
         resume: bool,
+        inputs: &str,
     ) -> Result<(Journal, Resumed<R::Run>), StudiesError> {
         let header = runs.header();
         let mut results: Resumed<R::Run> = (0..runs.count()).map(|_| None).collect();
-        let io = |source| StudiesError::Read {
-            path: path.to_path_buf(),
-            source,
+        let index: HashMap<String, usize> = (0..runs.count()).map(|i| (runs.key(i), i)).collect();
+        if index.len() < runs.count() {
+            return Err(StudiesError::TwiceNamed);
+        }
+        let study = path.with_extension("study");
+        let stamp = format!("{:016x} {inputs}\n", digest(inputs.as_bytes()));
+        let write = |p: &Path| {
+            let p = p.to_path_buf();
+            move |source| StudiesError::Write { path: p, source }
         };
         if !resume {
-            let mut file = File::create(path).map_err(io)?;
-            writeln!(file, "{header}").map_err(io)?;
-            file.flush().map_err(io)?;
+            std::fs::write(&study, &stamp).map_err(write(&study))?;
+            let mut file = File::create(path).map_err(write(path))?;
+            writeln!(file, "{header}").map_err(write(path))?;
+            file.flush().map_err(write(path))?;
             let journal = Journal {
                 path: path.to_path_buf(),
                 file,
             };
             return Ok((journal, results));
         }
-        let text = std::fs::read_to_string(path).map_err(io)?;
+        let read = |p: &Path| {
+            let p = p.to_path_buf();
+            move |source: std::io::Error| match source.kind() {
+                std::io::ErrorKind::NotFound => StudiesError::NothingToResume { path: p.clone() },
+                _ => StudiesError::Read { path: p, source },
+            }
+        };
         let bad = |line: usize, why: String| StudiesError::Resume {
             path: path.to_path_buf(),
             line,
             why,
         };
-        // Only whole lines count: a stop can cut the last one short.
-        let whole = text.rfind('\n').map_or(0, |e| e + 1);
-        let mut lines = text[..whole].lines();
+        let before = std::fs::read_to_string(&study).map_err(read(&study))?;
+        if before != stamp {
+            return Err(StudiesError::OtherInputs {
+                path: study,
+                now: inputs.to_string(),
+                then: before.trim_end().to_string(),
+            });
+        }
+        let bytes = std::fs::read(path).map_err(read(path))?;
+        // Only whole lines count: a stop can cut the last one short, even inside a character.
+        let whole = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |e| e + 1);
+        let text = std::str::from_utf8(&bytes[..whole]).map_err(|e| {
+            bad(
+                1 + bytes[..e.valid_up_to()]
+                    .iter()
+                    .filter(|&&b| b == b'\n')
+                    .count(),
+                "it is not text (UTF-8)".into(),
+            )
+        })?;
+        let mut lines = text.lines();
         if lines.next() != Some(header.as_str()) {
             return Err(bad(1, "its header is not this study's".into()));
         }
-        let index: HashMap<String, usize> = (0..runs.count()).map(|i| (runs.key(i), i)).collect();
         for (n, line) in lines.enumerate() {
             let at = n + 2;
             let i = key_of(line, &index).ok_or_else(|| {
@@ -73,10 +107,15 @@ impl Journal {
             }
             results[i] = Some(run);
         }
-        let file = OpenOptions::new().write(true).open(path).map_err(io)?;
-        file.set_len(whole as u64).map_err(io)?;
-        let mut file = OpenOptions::new().append(true).open(path).map_err(io)?;
-        file.flush().map_err(io)?;
+        let file = OpenOptions::new()
+            .write(true)
+            .open(path)
+            .map_err(write(path))?;
+        file.set_len(whole as u64).map_err(write(path))?;
+        let file = OpenOptions::new()
+            .append(true)
+            .open(path)
+            .map_err(write(path))?;
         let journal = Journal {
             path: path.to_path_buf(),
             file,
@@ -112,6 +151,13 @@ impl Journal {
         std::fs::write(&tmp, text).map_err(fail)?;
         std::fs::rename(&tmp, &self.path).map_err(fail)
     }
+}
+
+/// FNV-1a, 64 bits: a digest of a study's inputs, the same on every machine and build.
+pub fn digest(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 /// The run a line is the row of: its longest leading run of columns that is a key.
@@ -169,7 +215,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("runs.csv");
         let study = Squares(5);
-        let (mut j, none) = Journal::open(&study, &path, false).unwrap();
+        let (mut j, none) = Journal::open(&study, &path, false, "squares").unwrap();
         assert!(none.iter().all(Option::is_none));
         for i in [3, 0] {
             j.append(&study.row(&study.run(i))).unwrap();
@@ -182,7 +228,7 @@ mod tests {
             .unwrap()
             .write_all(b"4,1")
             .unwrap();
-        let (mut j, resumed) = Journal::open(&study, &path, true).unwrap();
+        let (mut j, resumed) = Journal::open(&study, &path, true, "squares").unwrap();
         assert_eq!(resumed, vec![Some(0), None, None, Some(9), None]);
         for i in [1, 2, 4] {
             j.append(&study.row(&study.run(i))).unwrap();
@@ -197,18 +243,72 @@ mod tests {
     fn a_journal_of_another_study_is_refused_with_its_line() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("runs.csv");
+        std::fs::write(
+            dir.path().join("runs.study"),
+            format!("{:016x} s\n", digest(b"s")),
+        )
+        .unwrap();
         std::fs::write(&path, "i,square\n1,1\n2,5\n").unwrap();
-        let e = Journal::open(&Squares(3), &path, true).err().unwrap();
+        let e = Journal::open(&Squares(3), &path, true, "s").err().unwrap();
         assert!(
             e.to_string().contains("line 3") && e.to_string().contains("5 is not"),
             "{e}"
         );
         std::fs::write(&path, "i,cube\n").unwrap();
-        let e = Journal::open(&Squares(3), &path, true).err().unwrap();
+        let e = Journal::open(&Squares(3), &path, true, "s").err().unwrap();
         assert!(e.to_string().contains("header"), "{e}");
         std::fs::write(&path, "i,square\n7,49\n").unwrap();
-        let e = Journal::open(&Squares(3), &path, true).err().unwrap();
+        let e = Journal::open(&Squares(3), &path, true, "s").err().unwrap();
         assert!(e.to_string().contains("names no run"), "{e}");
-        assert!(Journal::open(&Squares(3), &dir.path().join("none.csv"), true).is_err());
+        let e = Journal::open(&Squares(3), &path, true, "t").err().unwrap();
+        assert!(e.to_string().contains("other inputs"), "{e}");
+        std::fs::remove_file(dir.path().join("runs.study")).unwrap();
+        let e = Journal::open(&Squares(3), &path, true, "s").err().unwrap();
+        assert!(e.to_string().contains("nothing to resume"), "{e}");
+    }
+
+    #[test]
+    fn a_row_cut_inside_a_character_is_dropped_and_a_study_naming_a_run_twice_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("runs.csv");
+        let study = Squares(3);
+        drop(Journal::open(&study, &path, false, "squares").unwrap());
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .unwrap();
+        f.write_all(&"1,1\n2,±".as_bytes()[..7]).unwrap();
+        drop(f);
+        let (_, resumed) = Journal::open(&study, &path, true, "squares").unwrap();
+        assert_eq!(resumed, vec![None, Some(1), None]);
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "i,square\n1,1\n");
+        /// Every run named 0.
+        struct Twice;
+        impl Runs for Twice {
+            type Run = u64;
+            fn count(&self) -> usize {
+                2
+            }
+            fn run(&self, _: usize) -> u64 {
+                0
+            }
+            fn header(&self) -> String {
+                "i".into()
+            }
+            fn key(&self, _: usize) -> String {
+                "0".into()
+            }
+            fn describe(&self, _: usize) -> String {
+                "0".into()
+            }
+            fn row(&self, _: &u64) -> String {
+                "0".into()
+            }
+            fn parse(&self, _: usize, _: &str) -> Result<u64, NotRow> {
+                Ok(0)
+            }
+        }
+        let e = Journal::open(&Twice, &path, false, "").err().unwrap();
+        assert!(e.to_string().contains("twice"), "{e}");
     }
 }

@@ -48,17 +48,59 @@ pub trait Runs: Sync {
 #[error("{0}")]
 pub struct NotRow(pub String);
 
-/// Set by SIGINT or SIGTERM (`mpirun` sends SIGTERM to every rank when one of them dies).
+/// Set by SIGINT or SIGTERM during a study's runs (`mpirun` sends SIGTERM to every rank when one
+/// of them dies).
 static STOP: AtomicBool = AtomicBool::new(false);
+
+/// Set while a study's runs are under way: a signal then ends the study with its runs kept;
+/// outside them it ends the process at once, as it would without the handler.
+static ACTIVE: AtomicBool = AtomicBool::new(false);
+
+/// Set when a run failed (panicked): the pool takes up no more runs.
+static FAILED: AtomicBool = AtomicBool::new(false);
 
 /// Whether a signal asked the study to stop.
 fn stopping() -> bool {
     STOP.load(Ordering::Relaxed)
 }
 
+/// Whether the pool should take up no more runs.
+fn halted() -> bool {
+    stopping() || FAILED.load(Ordering::Relaxed)
+}
+
+/// Marks a study's runs under way until dropped.
+struct Active;
+
+impl Active {
+    fn start() -> Active {
+        ACTIVE.store(true, Ordering::Relaxed);
+        Active
+    }
+}
+
+impl Drop for Active {
+    fn drop(&mut self) {
+        ACTIVE.store(false, Ordering::Relaxed);
+    }
+}
+
+/// Runs `f`, a panic caught and given back as its message (a run's failure ends the study with the
+/// run named, rather than after every other run of the share).
+fn guarded<T>(f: impl FnOnce() -> T) -> Result<T, String> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|e| {
+        FAILED.store(true, Ordering::Relaxed);
+        e.downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| e.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "a panic".into())
+    })
+}
+
 /// The workers of a study: this process's threads and, in an MPI job, the other ranks'.
 pub struct Workers {
     jobs: usize,
+    pool: rayon::ThreadPool,
     /// How long a rank may send nothing before the study ends naming it.
     #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
     rank_timeout: Duration,
@@ -68,13 +110,15 @@ pub struct Workers {
 
 impl Workers {
     /// `jobs` threads of this machine, whatever the process is a rank of.
-    pub fn threads(jobs: usize) -> Workers {
-        Workers {
-            jobs: jobs.max(1),
+    pub fn threads(jobs: usize) -> Result<Workers, StudiesError> {
+        let jobs = jobs.max(1);
+        Ok(Workers {
+            jobs,
+            pool: rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?,
             rank_timeout: Duration::MAX,
             #[cfg(feature = "mpi")]
             ranks: None,
-        }
+        })
     }
 
     /// `jobs` threads on every rank of the MPI job this process is part of (feature `mpi`, MPI
@@ -83,13 +127,25 @@ impl Workers {
     /// calls it, in the same order.
     pub fn join(jobs: usize, rank_timeout: Duration) -> Result<Workers, StudiesError> {
         // A tool that set its own handler keeps it; the study then ends as the signal says.
-        let _ = ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed));
+        let _ = ctrlc::set_handler(|| match ACTIVE.load(Ordering::Relaxed) {
+            true => STOP.store(true, Ordering::Relaxed),
+            false => std::process::exit(rths_model::tick::ending::Exit::Interrupted.code().into()),
+        });
         Ok(Workers {
-            jobs: jobs.max(1),
             rank_timeout,
             #[cfg(feature = "mpi")]
             ranks: ranks::Ranks::join()?,
+            ..Workers::threads(jobs)?
         })
+    }
+
+    /// Rank 0's `text`, on every rank (a resumed swarm's checkpoint, read on rank 0 alone).
+    pub fn root_text(&self, text: String) -> String {
+        #[cfg(feature = "mpi")]
+        if let Some(r) = &self.ranks {
+            return r.root_text(text);
+        }
+        text
     }
 
     /// This process's rank (0 without MPI).
@@ -151,9 +207,8 @@ impl Workers {
         };
         let (rank, size) = (self.rank(), self.ranks());
         let mine: Vec<usize> = (0..n).filter(|&i| i % size == rank && !done[i]).collect();
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(self.jobs)
-            .build()?;
+        let pool = &self.pool;
+        let _active = Active::start();
         let (tx, rx) = mpsc::channel::<Event<R::Run>>();
         let mut out = Collect {
             runs,
@@ -166,13 +221,14 @@ impl Workers {
             s.spawn(move || {
                 pool.install(|| {
                     mine.par_iter().for_each_with(tx, |tx, &i| {
-                        if stopping() {
+                        if halted() {
                             return;
                         }
                         let _ = tx.send(Event::Started(i));
-                        let run = runs.run(i);
-                        let row = runs.row(&run);
-                        let _ = tx.send(Event::Done(i, row, run));
+                        let _ = tx.send(match guarded(|| runs.run(i)) {
+                            Ok(run) => Event::Done(i, runs.row(&run), run),
+                            Err(why) => Event::Failed(i, why),
+                        });
                     })
                 })
             });
@@ -196,16 +252,15 @@ impl Workers {
     ) -> Result<Vec<f64>, StudiesError> {
         let (rank, size) = (self.rank(), self.ranks());
         let mine: Vec<usize> = (rank..n).step_by(size).collect();
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(self.jobs)
-            .build()?;
-        let (tx, rx) = mpsc::channel::<(usize, f64)>();
+        let pool = &self.pool;
+        let _active = Active::start();
+        let (tx, rx) = mpsc::channel::<(usize, Result<f64, String>)>();
         std::thread::scope(|s| {
             s.spawn(move || {
                 pool.install(|| {
                     mine.par_iter().for_each_with(tx, |tx, &i| {
-                        if !stopping() {
-                            let _ = tx.send((i, f(i)));
+                        if !halted() {
+                            let _ = tx.send((i, guarded(|| f(i))));
                         }
                     })
                 })
@@ -216,12 +271,12 @@ impl Workers {
             }
             let mut values = vec![f64::NAN; n];
             for (i, v) in rx_until_stop(&rx) {
-                values[i] = v;
+                values[i] = v.unwrap_or_else(|why| end_now(&failed_value(i, what, &why, "")));
                 progress();
             }
             if stopping() {
                 end_now(&StudiesError::Stopped {
-                    what: format!("{what}: its results are not kept"),
+                    what: format!("{what} unfinished (its values are not kept)"),
                     ranks: String::new(),
                 });
             }
@@ -236,6 +291,15 @@ enum Event<T> {
     Started(usize),
     /// Run `i` finished: its row and its result.
     Done(usize, String, T),
+    /// Run `i` failed (panicked), and why.
+    Failed(usize, String),
+}
+
+/// The error of a value of a batch that failed on `rank` ("" for this process).
+fn failed_value(i: usize, what: &str, why: &str, rank: &str) -> StudiesError {
+    StudiesError::Rank {
+        why: format!("value {i} of {what} failed{rank}: {why}"),
+    }
 }
 
 /// Rank 0's gathering of the results: the journal, the progress, the results by index.
@@ -250,22 +314,41 @@ struct Collect<'a, R: Runs> {
 impl<R: Runs> Collect<'_, R> {
     /// One finished run: its row kept, counted. `run` is the result itself when it ran here, or
     /// read back from the row that came from another rank.
-    fn finished(&mut self, i: usize, row: String, run: Option<R::Run>) -> Result<(), StudiesError> {
+    fn finished(&mut self, i: usize, row: String, run: Option<R::Run>) {
         let run = match run {
             Some(r) => r,
-            None => self.runs.parse(i, &row).map_err(|why| StudiesError::Rank {
-                why: format!("the row of run {i} did not read back: {why}"),
-            })?,
+            None => self.runs.parse(i, &row).unwrap_or_else(|why| {
+                end_now(&StudiesError::Rank {
+                    why: format!(
+                        "the row of run {i} ({}) did not read back: {why}; {}",
+                        self.runs.describe(i),
+                        self.state()
+                    ),
+                })
+            }),
         };
-        if let Some(j) = self.journal.as_deref_mut() {
-            j.append(&row)?;
+        // The runs still under way must not go on while the study cannot keep them.
+        if let Some(j) = self.journal.as_deref_mut()
+            && let Err(e) = j.append(&row)
+        {
+            end_now(&e);
         }
         if let Some(slot) = self.results.get_mut(i) {
             *slot = Some(run);
         }
         self.done += 1;
         (self.progress)();
-        Ok(())
+    }
+
+    /// Run `i` failed on `rank` ("" here): the study ends now, naming it.
+    fn failed(&self, i: usize, why: &str, rank: &str) -> ! {
+        end_now(&StudiesError::Rank {
+            why: format!(
+                "run {i} ({}) failed{rank}: {why}; the study ends with {}",
+                self.runs.describe(i),
+                self.state()
+            ),
+        })
     }
 
     /// Every result, resumed ones too, in index order; an error names the first run missing.
@@ -320,8 +403,9 @@ fn local_collect<R: Runs>(
             }
             Event::Done(i, row, run) => {
                 running.remove(&i);
-                out.finished(i, row, Some(run))?;
+                out.finished(i, row, Some(run));
             }
+            Event::Failed(i, why) => out.failed(i, &why, ""),
         }
     }
     if stopping() {
@@ -352,7 +436,8 @@ fn end_now(e: &StudiesError) -> ! {
     let _ = std::io::stderr().flush();
     let code = match e {
         StudiesError::Stopped { .. } => Exit::Interrupted,
-        _ => Exit::PeerOrRig,
+        StudiesError::Rank { .. } => Exit::PeerOrRig,
+        _ => Exit::Failure,
     }
     .code();
     end_job(code);

@@ -5,7 +5,7 @@
 //! the SIGTERM that `mpirun` sends every rank when one dies, rank 0 then naming the rank on its
 //! node that has gone.
 
-use super::{Collect, Event, Runs, end_now, stopping};
+use super::{Collect, Event, Runs, end_now, failed_value, stopping};
 use crate::StudiesError;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
@@ -26,6 +26,8 @@ const BEAT: i32 = 4;
 const FINISHED: i32 = 5;
 /// A worker's share of a batch: (index, value) pairs.
 const VALUES: i32 = 6;
+/// A worker's run or value failed: its index, then why.
+const FAILED: i32 = 7;
 
 /// How often a worker with nothing to report says it is alive.
 const BEAT_EVERY: Duration = Duration::from_secs(1);
@@ -147,8 +149,9 @@ impl Ranks {
                     }
                     Ok(Event::Done(i, row, run)) => {
                         running[0].remove(&i);
-                        out.finished(i, row, Some(run))?;
+                        out.finished(i, row, Some(run));
                     }
+                    Ok(Event::Failed(i, why)) => out.failed(i, &why, ""),
                     Err(TryRecvError::Empty) => break,
                     Err(TryRecvError::Disconnected) => local = false,
                 }
@@ -166,11 +169,17 @@ impl Ranks {
                     DONE => {
                         let i = index(&bytes);
                         running[r].remove(&i);
-                        let row = String::from_utf8_lossy(&bytes[8..]).into_owned();
-                        out.finished(i, row, None)?;
+                        let row = String::from_utf8_lossy(tail(&bytes)).into_owned();
+                        out.finished(i, row, None);
                     }
                     FINISHED => finished[r] = true,
-                    _ => {}
+                    BEAT => {}
+                    FAILED => out.failed(
+                        index(&bytes),
+                        &String::from_utf8_lossy(tail(&bytes)),
+                        &format!(" on {}", self.name(r)),
+                    ),
+                    tag => self.stray(tag, r),
                 }
             }
             let who = |i: &usize| format!("run {i} ({})", out.runs.describe(*i));
@@ -200,12 +209,42 @@ impl Ranks {
                 });
             }
             if !local && finished[1..].iter().all(|&f| f) {
-                return out.results();
+                let results = out.results();
+                self.fence();
+                return results;
             }
             if idle {
                 std::thread::sleep(Duration::from_millis(1));
             }
         }
+    }
+
+    /// The end of a batch on every rank: a worker goes on only when rank 0 has everything, so a
+    /// message of the next batch never meets rank 0 still gathering this one.
+    fn fence(&self) {
+        let mut done = [1u8];
+        self.world.process_at_rank(0).broadcast_into(&mut done[..]);
+    }
+
+    /// A message rank 0 did not expect: a defect of the protocol, which must not pass unseen.
+    fn stray(&self, tag: i32, r: usize) -> ! {
+        end_now(&StudiesError::Rank {
+            why: format!(
+                "{} sent a message rank 0 did not expect (tag {tag})",
+                self.name(r)
+            ),
+        })
+    }
+
+    /// Rank 0's `text` on every rank.
+    pub fn root_text(&self, text: String) -> String {
+        let zero = self.world.process_at_rank(0);
+        let mut len = [text.len() as u64];
+        zero.broadcast_into(&mut len[..]);
+        let mut bytes = text.into_bytes();
+        bytes.resize(len[0] as usize, 0);
+        zero.broadcast_into(&mut bytes[..]);
+        String::from_utf8_lossy(&bytes).into_owned()
     }
 
     /// A worker: every start and result of its pool to rank 0, a beat when there is nothing else.
@@ -214,24 +253,22 @@ impl Ranks {
         loop {
             match rx.recv_timeout(BEAT_EVERY) {
                 Ok(Event::Started(i)) => zero.send_with_tag(&(i as u64).to_le_bytes()[..], STARTED),
-                Ok(Event::Done(i, row, _)) => {
-                    let mut bytes = (i as u64).to_le_bytes().to_vec();
-                    bytes.extend_from_slice(row.as_bytes());
-                    zero.send_with_tag(&bytes[..], DONE);
-                }
+                Ok(Event::Done(i, row, _)) => zero.send_with_tag(&message(i, &row)[..], DONE),
+                Ok(Event::Failed(i, why)) => zero.send_with_tag(&message(i, &why)[..], FAILED),
                 Err(RecvTimeoutError::Timeout) => zero.send_with_tag(&[0u8][..], BEAT),
                 Err(RecvTimeoutError::Disconnected) => break,
             }
             linger_if_stopping();
         }
         zero.send_with_tag(&[0u8][..], FINISHED);
+        self.fence();
     }
 
     /// Every rank's share of a batch of `n` values, gathered on rank 0 and given to every rank.
     pub fn evaluate(
         &self,
         n: usize,
-        rx: Receiver<(usize, f64)>,
+        rx: Receiver<(usize, Result<f64, String>)>,
         progress: &dyn Fn(),
         what: &str,
         timeout: Duration,
@@ -242,10 +279,11 @@ impl Ranks {
             let mut mine = Vec::new();
             loop {
                 match rx.recv_timeout(BEAT_EVERY) {
-                    Ok((i, v)) => {
+                    Ok((i, Ok(v))) => {
                         mine.extend_from_slice(&(i as u64).to_le_bytes());
                         mine.extend_from_slice(&v.to_bits().to_le_bytes());
                     }
+                    Ok((i, Err(why))) => zero.send_with_tag(&message(i, &why)[..], FAILED),
                     Err(RecvTimeoutError::Timeout) => zero.send_with_tag(&[0u8][..], BEAT),
                     Err(RecvTimeoutError::Disconnected) => break,
                 }
@@ -257,12 +295,16 @@ impl Ranks {
             let mut finished = vec![false; self.size];
             let mut local = true;
             let mut own_done = None;
+            let mut filled = vec![false; n];
             loop {
                 let mut idle = true;
                 while local {
                     match rx.try_recv() {
                         Ok((i, v)) => {
-                            values[i] = v;
+                            values[i] = v.unwrap_or_else(|why| {
+                                end_now(&failed_value(i, what, &why, " on rank 0"))
+                            });
+                            filled[i] = true;
                             progress();
                         }
                         Err(TryRecvError::Empty) => break,
@@ -278,16 +320,27 @@ impl Ranks {
                     let (bytes, status) = m.matched_receive_vec::<u8>();
                     let r = status.source_rank() as usize;
                     heard[r] = Instant::now();
-                    if status.tag() == VALUES {
-                        for pair in bytes.chunks_exact(16) {
-                            let i = index(pair);
-                            let bits = u64::from_le_bytes(pair[8..16].try_into().unwrap_or([0; 8]));
-                            if let Some(slot) = values.get_mut(i) {
-                                *slot = f64::from_bits(bits);
-                                progress();
+                    match status.tag() {
+                        VALUES => {
+                            for pair in bytes.chunks_exact(16) {
+                                let i = index(pair);
+                                let bits = index(&pair[8..]) as u64;
+                                if let Some(slot) = values.get_mut(i) {
+                                    *slot = f64::from_bits(bits);
+                                    filled[i] = true;
+                                    progress();
+                                }
                             }
+                            finished[r] = true;
                         }
-                        finished[r] = true;
+                        BEAT => {}
+                        FAILED => end_now(&failed_value(
+                            index(&bytes),
+                            what,
+                            &String::from_utf8_lossy(tail(&bytes)),
+                            &format!(" on {}", self.name(r)),
+                        )),
+                        tag => self.stray(tag, r),
                     }
                 }
                 if stopping() {
@@ -319,6 +372,14 @@ impl Ranks {
                 if idle {
                     std::thread::sleep(Duration::from_millis(1));
                 }
+            }
+            if let Some(i) = filled.iter().position(|f| !f) {
+                end_now(&StudiesError::Rank {
+                    why: format!(
+                        "{} sent its share of {what} without value {i}",
+                        self.name(i % self.size)
+                    ),
+                });
             }
             let mut e = self.exchanges.get();
             e.batches += 1;
@@ -392,7 +453,19 @@ fn list(set: &BTreeSet<usize>, what: &dyn Fn(&usize) -> String) -> String {
     }
 }
 
-/// The run index at the head of a message.
+/// A message of a run: its index, then `text`.
+fn message(i: usize, text: &str) -> Vec<u8> {
+    let mut bytes = (i as u64).to_le_bytes().to_vec();
+    bytes.extend_from_slice(text.as_bytes());
+    bytes
+}
+
+/// What follows the run index of a message.
+fn tail(bytes: &[u8]) -> &[u8] {
+    bytes.get(8..).unwrap_or_default()
+}
+
+/// The run index at the head of a message (a number of 8 bytes, little-endian).
 fn index(bytes: &[u8]) -> usize {
     let mut head = [0u8; 8];
     for (h, b) in head.iter_mut().zip(bytes) {

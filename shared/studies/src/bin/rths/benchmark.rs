@@ -114,8 +114,23 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     if workers.is_root() {
         std::fs::create_dir_all(&a.out)
             .map_err(ToolError::io(format!("create {}", a.out.display())))?;
-        let (j, r) =
-            Journal::open(&runs, &a.out.join("runs.csv"), a.resume).map_err(ToolError::Study)?;
+        let what = format!(
+            "benchmark --n {} --compensators {} --seed {}",
+            a.n,
+            a.compensators
+                .iter()
+                .map(|c| c.name())
+                .collect::<Vec<_>>()
+                .join(","),
+            a.seed
+        );
+        let configs: Vec<(&Config, &[f64])> = scenarios
+            .iter()
+            .map(|s| (&s.config, s.ag.as_slice()))
+            .collect();
+        let inputs = crate::cluster::inputs(&what, &configs);
+        let (j, r) = Journal::open(&runs, &a.out.join("runs.csv"), a.resume, &inputs)
+            .map_err(ToolError::Study)?;
         (journal, resumed) = (Some(j), r);
     }
     let total = (scenarios.len() * a.compensators.len() * (a.n + 1)) as u64;

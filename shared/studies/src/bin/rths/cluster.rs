@@ -19,15 +19,34 @@ pub struct Options {
 impl Options {
     /// The workers: these threads, on every rank of the job when there is one.
     pub fn workers(&self) -> Result<Workers, ToolError> {
-        if !(self.rank_timeout.is_finite() && self.rank_timeout > 0.0) {
-            return Err(ToolError::Usage(format!(
-                "--rank-timeout {} must be a positive number of seconds",
-                self.rank_timeout
-            )));
-        }
+        let timeout = Duration::try_from_secs_f64(self.rank_timeout)
+            .ok()
+            .filter(|t| !t.is_zero())
+            .ok_or_else(|| {
+                ToolError::Usage(format!(
+                    "--rank-timeout {} must be a positive number of seconds",
+                    self.rank_timeout
+                ))
+            })?;
         let jobs = crate::worker_threads(self.jobs);
-        Workers::join(jobs, Duration::from_secs_f64(self.rank_timeout)).map_err(ToolError::Study)
+        Workers::join(jobs, timeout).map_err(ToolError::Study)
     }
+}
+
+/// What a study's results come from, for runs.study: the tool's version, `what` (the study and its
+/// options), a digest of each config (as loaded) and of each record on its tick grid.
+pub fn inputs(what: &str, configs: &[(&rths_model::config::Config, &[f64])]) -> String {
+    use rths_studies::cluster::journal::digest;
+    let mut s = format!("rths {} {what}", env!("CARGO_PKG_VERSION"));
+    for (c, ag) in configs {
+        let record: Vec<u8> = ag.iter().flat_map(|a| a.to_bits().to_le_bytes()).collect();
+        s += &format!(
+            "; config {:016x}, record {:016x}",
+            digest(format!("{c:?}").as_bytes()),
+            digest(&record)
+        );
+    }
+    s
 }
 
 /// "on 2 thread(s)", or "on 3 ranks × 2 thread(s)".
@@ -50,5 +69,12 @@ pub fn join_job() -> Option<mpi::environment::Universe> {
         return None;
     }
     // Only the main thread of a rank talks MPI; its threads run the runs.
-    mpi::initialize_with_threading(mpi::Threading::Funneled).map(|(u, _)| u)
+    let (universe, level) = mpi::initialize_with_threading(mpi::Threading::Funneled)?;
+    if level == mpi::Threading::Single {
+        eprintln!(
+            "warning: this MPI library gives threads no support (MPI_THREAD_SINGLE); each rank talks \
+             MPI from its main thread only, which most libraries allow, but run --jobs 1 if it fails"
+        );
+    }
+    Some(universe)
 }

@@ -112,8 +112,21 @@ pub fn study(a: &Args) -> Result<Option<(String, MonteCarloStudyResult)>, ToolEr
     if workers.is_root() {
         std::fs::create_dir_all(&a.out)
             .map_err(ToolError::io(format!("create {}", a.out.display())))?;
-        let (j, r) =
-            Journal::open(&runs, &a.out.join("runs.csv"), a.resume).map_err(ToolError::Study)?;
+        let what = format!(
+            "montecarlo --n {} --levels {:?} --half-width {} --compensators {} --seed {}",
+            a.n,
+            a.levels,
+            a.half_width,
+            a.compensators
+                .iter()
+                .map(|c| c.name())
+                .collect::<Vec<_>>()
+                .join(","),
+            a.seed
+        );
+        let inputs = crate::cluster::inputs(&what, &[(&config, &ag)]);
+        let (j, r) = Journal::open(&runs, &a.out.join("runs.csv"), a.resume, &inputs)
+            .map_err(ToolError::Study)?;
         (journal, resumed) = (Some(j), r);
     }
     let total = (a.n * a.levels.len() * a.compensators.len()) as u64;

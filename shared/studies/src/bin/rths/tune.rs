@@ -102,14 +102,24 @@ fn settings(a: &Args) -> Result<Swarm, ToolError> {
 }
 
 /// The swarm to run: a new one, or the checkpoint's under `--resume`.
-fn start(a: &Args, settings: Swarm, checkpoint: &std::path::Path) -> Result<SwarmState, ToolError> {
+/// Under MPI rank 0 reads the checkpoint and every rank starts from its text.
+fn start(
+    a: &Args,
+    settings: Swarm,
+    checkpoint: &std::path::Path,
+    workers: &rths_studies::cluster::Workers,
+) -> Result<SwarmState, ToolError> {
     if !a.resume {
         return Ok(SwarmState::new(settings));
     }
-    let text = std::fs::read_to_string(checkpoint).map_err(|source| ToolError::Read {
-        what: format!("resume from {}", checkpoint.display()),
-        source,
-    })?;
+    let text = match workers.is_root() {
+        true => std::fs::read_to_string(checkpoint).map_err(|source| ToolError::Read {
+            what: format!("resume from {}", checkpoint.display()),
+            source,
+        })?,
+        false => String::new(),
+    };
+    let text = workers.root_text(text);
     let mut s: SwarmState =
         serde_json::from_str(&text).map_err(|source| ToolError::Checkpoint {
             path: checkpoint.to_path_buf(),
@@ -142,10 +152,10 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
         std::fs::create_dir_all(&a.out)
             .map_err(ToolError::io(format!("create {}", a.out.display())))?;
     }
-    // Every rank starts from the same state (a resumed one from the checkpoint, which a cluster's
-    // ranks read from the shared --out) and moves the swarm by the same scores.
+    // Every rank starts from the same state (a resumed one from rank 0's checkpoint) and moves the
+    // swarm by the same scores.
     let checkpoint = a.out.join("checkpoint.json");
-    let mut state = start(a, settings, &checkpoint)?;
+    let mut state = start(a, settings, &checkpoint, &workers)?;
     let samples = table3_samples(a.samples, a.seed);
     let set = Calibration {
         base: &config,

@@ -8,7 +8,8 @@ use std::time::Duration;
 /// The options of a study for where it runs.
 #[derive(clap::Args, Clone, Debug)]
 pub struct Options {
-    /// Worker threads (on every rank under MPI; default: all cores).
+    /// Worker threads (on every rank under MPI; default: all cores, shared among the ranks of a
+    /// node, or Slurm's --cpus-per-task).
     #[arg(long)]
     pub jobs: Option<usize>,
     /// Under MPI: end the study when a rank has sent nothing for SECONDS (hung, stopped or lost).
@@ -28,9 +29,27 @@ impl Options {
                     self.rank_timeout
                 ))
             })?;
-        let jobs = crate::worker_threads(self.jobs);
+        let jobs = self.jobs.unwrap_or_else(threads_of_a_rank);
         Workers::join(jobs, timeout).map_err(ToolError::Study)
     }
+}
+
+/// The threads a rank takes by default: Slurm's CPUs per task, or the node's cores shared among the
+/// ranks a launcher put on it (all of them without a launcher).
+fn threads_of_a_rank() -> usize {
+    let var = |name: &str| {
+        std::env::var(name)
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok())
+            .filter(|&n| n > 0)
+    };
+    let cores = crate::worker_threads(None);
+    var("SLURM_CPUS_PER_TASK").unwrap_or_else(|| {
+        let ranks_here = var("OMPI_COMM_WORLD_LOCAL_SIZE")
+            .or_else(|| var("MPI_LOCALNRANKS"))
+            .unwrap_or(1);
+        (cores / ranks_here).max(1)
+    })
 }
 
 /// What a study's results come from, for runs.study: the tool's version, `what` (the study and its

@@ -182,22 +182,27 @@ impl Ranks {
                     tag => self.stray(tag, r),
                 }
             }
+            // What a rank is on: the runs it said it took up or, frozen between two, its next.
             let who = |i: &usize| format!("run {i} ({})", out.runs.describe(*i));
+            let doing = |r: usize| match running[r].is_empty() {
+                false => running[r].iter().map(who).collect::<Vec<_>>().join(", "),
+                true => (r..out.results.len())
+                    .step_by(self.size)
+                    .find(|&i| out.results[i].is_none() && !running.iter().any(|s| s.contains(&i)))
+                    .map_or(String::new(), |i| format!("{} (its next)", who(&i))),
+            };
             if stopping() {
+                let all: Vec<String> = (0..self.size).map(doing).collect();
                 end_now(&StudiesError::Stopped {
                     what: out.state(),
-                    ranks: self.roll_call(&running, &who),
+                    ranks: self.roll_call(&all),
                 });
             }
             if let Some(r) = (1..self.size).find(|&r| !finished[r] && heard[r].elapsed() > timeout)
             {
-                // A rank frozen between two runs has not said which it took up: its share says.
-                let doing = match running[r].is_empty() {
-                    false => list(&running[r], &who),
-                    true => (r..out.results.len())
-                        .step_by(self.size)
-                        .find(|&i| out.results[i].is_none())
-                        .map_or("nothing".into(), |i| format!("{} (its next)", who(&i))),
+                let doing = match doing(r).as_str() {
+                    "" => "nothing".to_string(),
+                    d => d.to_string(),
                 };
                 end_now(&StudiesError::Rank {
                     why: format!(
@@ -344,15 +349,15 @@ impl Ranks {
                     }
                 }
                 if stopping() {
-                    let busy: Vec<BTreeSet<usize>> = (0..self.size)
+                    let busy: Vec<String> = (0..self.size)
                         .map(|r| match finished[r] || (r == 0 && !local) {
-                            true => BTreeSet::new(),
-                            false => BTreeSet::from([usize::MAX]),
+                            true => String::new(),
+                            false => format!("its share of {what}"),
                         })
                         .collect();
                     end_now(&StudiesError::Stopped {
                         what: format!("{what} unfinished (its values are not kept)"),
-                        ranks: self.roll_call(&busy, &|_| format!("its share of {what}")),
+                        ranks: self.roll_call(&busy),
                     });
                 }
                 if let Some(r) =
@@ -417,24 +422,22 @@ impl Ranks {
         }
     }
 
-    /// What every rank was running when the study stopped, a rank of rank 0's node whose process
-    /// has gone named first: that is the one whose death made the launcher stop the job.
-    fn roll_call(&self, running: &[BTreeSet<usize>], what: &dyn Fn(&usize) -> String) -> String {
+    /// What every rank was running when the study stopped (`doing`, by rank: "" for nothing), a
+    /// rank of rank 0's node whose process has gone named first: that is the one whose death made
+    /// the launcher stop the job.
+    fn roll_call(&self, doing: &[String]) -> String {
         let here = self.peers.first().map(|p| p.node.as_str());
         let mut gone = Vec::new();
         let mut busy = Vec::new();
-        for (r, set) in running.iter().enumerate() {
-            let p = &self.peers[r.min(self.peers.len().saturating_sub(1))];
-            let ended = r != 0 && Some(p.node.as_str()) == here && !alive(p.pid);
-            let doing = match set.is_empty() {
-                true => "nothing".to_string(),
-                false => list(set, what),
+        for (r, d) in doing.iter().enumerate() {
+            let Some(p) = self.peers.get(r) else {
+                continue;
             };
+            let ended = r != 0 && Some(p.node.as_str()) == here && !alive(p.pid);
+            let d = if d.is_empty() { "nothing" } else { d };
             match ended {
-                true => gone.push(format!("{} had ended, while running {doing}", self.name(r))),
-                false if !set.is_empty() => {
-                    busy.push(format!("{} was running {doing}", self.name(r)))
-                }
+                true => gone.push(format!("{} had ended, while running {d}", self.name(r))),
+                false if d != "nothing" => busy.push(format!("{} was running {d}", self.name(r))),
                 false => {}
             }
         }
@@ -442,14 +445,6 @@ impl Ranks {
             .chain(busy)
             .map(|s| format!("; {s}"))
             .collect()
-    }
-}
-
-/// The runs of a set, named.
-fn list(set: &BTreeSet<usize>, what: &dyn Fn(&usize) -> String) -> String {
-    match set.is_empty() {
-        true => "nothing (between runs)".into(),
-        false => set.iter().map(what).collect::<Vec<_>>().join(", "),
     }
 }
 

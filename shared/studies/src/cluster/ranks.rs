@@ -219,7 +219,7 @@ impl Ranks {
                 return results;
             }
             if idle {
-                std::thread::sleep(Duration::from_millis(1));
+                std::thread::sleep(Duration::from_millis(5));
             }
         }
     }
@@ -375,7 +375,7 @@ impl Ranks {
                     break;
                 }
                 if idle {
-                    std::thread::sleep(Duration::from_millis(1));
+                    std::thread::sleep(Duration::from_millis(5));
                 }
             }
             if let Some(i) = filled.iter().position(|f| !f) {

@@ -137,8 +137,7 @@ impl Ranks {
             return Ok(None);
         }
         let mut running = vec![BTreeSet::new(); self.size];
-        let mut heard = vec![Instant::now(); self.size];
-        let mut finished = vec![false; self.size];
+        let mut watch = Watch::new(self.size, timeout);
         let mut local = true;
         loop {
             let mut idle = true;
@@ -157,12 +156,9 @@ impl Ranks {
                 }
                 idle = false;
             }
-            while let Some(m) = self.world.any_process().immediate_matched_probe() {
+            while let Some((r, tag, bytes)) = self.next_message(&mut watch) {
                 idle = false;
-                let (bytes, status) = m.matched_receive_vec::<u8>();
-                let r = status.source_rank() as usize;
-                heard[r] = Instant::now();
-                match status.tag() {
+                match tag {
                     STARTED => {
                         running[r].insert(index(&bytes));
                     }
@@ -172,7 +168,7 @@ impl Ranks {
                         let row = String::from_utf8_lossy(tail(&bytes)).into_owned();
                         out.finished(i, row, None);
                     }
-                    FINISHED => finished[r] = true,
+                    FINISHED => watch.finished[r] = true,
                     BEAT => {}
                     FAILED => out.failed(
                         index(&bytes),
@@ -198,8 +194,7 @@ impl Ranks {
                     ranks: self.roll_call(&all),
                 });
             }
-            if let Some(r) = (1..self.size).find(|&r| !finished[r] && heard[r].elapsed() > timeout)
-            {
+            if let Some(r) = watch.silent() {
                 let doing = match doing(r).as_str() {
                     "" => "nothing".to_string(),
                     d => d.to_string(),
@@ -213,14 +208,12 @@ impl Ranks {
                     ),
                 });
             }
-            if !local && finished[1..].iter().all(|&f| f) {
+            if !local && watch.all_in() {
                 let results = out.results();
                 self.fence();
                 return results;
             }
-            if idle {
-                std::thread::sleep(Duration::from_millis(5));
-            }
+            pause(idle);
         }
     }
 
@@ -296,8 +289,7 @@ impl Ranks {
             }
             zero.send_with_tag(&mine[..], VALUES);
         } else {
-            let mut heard = vec![Instant::now(); self.size];
-            let mut finished = vec![false; self.size];
+            let mut watch = Watch::new(self.size, timeout);
             let mut local = true;
             let mut own_done = None;
             let mut filled = vec![false; n];
@@ -320,12 +312,9 @@ impl Ranks {
                     }
                     idle = false;
                 }
-                while let Some(m) = self.world.any_process().immediate_matched_probe() {
+                while let Some((r, tag, bytes)) = self.next_message(&mut watch) {
                     idle = false;
-                    let (bytes, status) = m.matched_receive_vec::<u8>();
-                    let r = status.source_rank() as usize;
-                    heard[r] = Instant::now();
-                    match status.tag() {
+                    match tag {
                         VALUES => {
                             for pair in bytes.chunks_exact(16) {
                                 let i = index(pair);
@@ -336,7 +325,7 @@ impl Ranks {
                                     progress();
                                 }
                             }
-                            finished[r] = true;
+                            watch.finished[r] = true;
                         }
                         BEAT => {}
                         FAILED => end_now(&failed_value(
@@ -350,7 +339,7 @@ impl Ranks {
                 }
                 if stopping() {
                     let busy: Vec<String> = (0..self.size)
-                        .map(|r| match finished[r] || (r == 0 && !local) {
+                        .map(|r| match watch.finished[r] || (r == 0 && !local) {
                             true => String::new(),
                             false => format!("its share of {what}"),
                         })
@@ -360,9 +349,7 @@ impl Ranks {
                         ranks: self.roll_call(&busy),
                     });
                 }
-                if let Some(r) =
-                    (1..self.size).find(|&r| !finished[r] && heard[r].elapsed() > timeout)
-                {
+                if let Some(r) = watch.silent() {
                     end_now(&StudiesError::Rank {
                         why: format!(
                             "{} sent nothing for {:.0} s while computing its share of {what}",
@@ -371,12 +358,10 @@ impl Ranks {
                         ),
                     });
                 }
-                if !local && finished[1..].iter().all(|&f| f) {
+                if !local && watch.all_in() {
                     break;
                 }
-                if idle {
-                    std::thread::sleep(Duration::from_millis(5));
-                }
+                pause(idle);
             }
             if let Some(i) = filled.iter().position(|f| !f) {
                 end_now(&StudiesError::Rank {
@@ -414,6 +399,15 @@ impl Ranks {
         )
     }
 
+    /// The next message from any rank, if one is waiting: its sender (now heard from), tag and bytes.
+    fn next_message(&self, watch: &mut Watch) -> Option<(usize, i32, Vec<u8>)> {
+        let m = self.world.any_process().immediate_matched_probe()?;
+        let (bytes, status) = m.matched_receive_vec::<u8>();
+        let r = status.source_rank() as usize;
+        watch.heard[r] = Instant::now();
+        Some((r, status.tag(), bytes))
+    }
+
     /// "rank 2 (pid 4711 on node7)".
     fn name(&self, r: usize) -> String {
         match self.peers.get(r) {
@@ -445,6 +439,42 @@ impl Ranks {
             .chain(busy)
             .map(|s| format!("; {s}"))
             .collect()
+    }
+}
+
+/// Rank 0's watch over the others during a batch: when each was last heard from, and whether its
+/// share is in.
+struct Watch {
+    heard: Vec<Instant>,
+    finished: Vec<bool>,
+    timeout: Duration,
+}
+
+impl Watch {
+    /// `size` ranks, none heard from yet (all as of now), none finished.
+    fn new(size: usize, timeout: Duration) -> Watch {
+        Watch {
+            heard: vec![Instant::now(); size],
+            finished: vec![false; size],
+            timeout,
+        }
+    }
+
+    /// A rank still owing its share that has been silent past the timeout.
+    fn silent(&self) -> Option<usize> {
+        (1..self.heard.len()).find(|&r| !self.finished[r] && self.heard[r].elapsed() > self.timeout)
+    }
+
+    /// Whether every other rank's share is in.
+    fn all_in(&self) -> bool {
+        self.finished[1..].iter().all(|&f| f)
+    }
+}
+
+/// Rank 0's wait between two looks at its messages, when the last look found nothing.
+fn pause(idle: bool) {
+    if idle {
+        std::thread::sleep(Duration::from_millis(5));
     }
 }
 

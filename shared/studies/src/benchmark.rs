@@ -4,7 +4,7 @@
 //! verdict of every run; in parallel, reproducible.
 
 use crate::StudiesError;
-use crate::cluster::{NotRow, Runs, Workers};
+use crate::cluster::{NotRow, Runs, Workers, after_key, flag};
 use rths_model::config::{CompensatorKind, Config};
 use rths_model::silva2020::{Criteria, PlantParameters};
 use rths_model::tick::virtual_rig;
@@ -319,10 +319,7 @@ impl Runs for BenchmarkRuns<'_> {
     fn parse(&self, i: usize, row: &str) -> Result<BenchmarkRun, NotRow> {
         let (sc, kind, plant, p, seed) = self.at(i);
         let key = self.key(i);
-        let rest = row
-            .strip_prefix(key.as_str())
-            .and_then(|r| r.strip_prefix(','))
-            .ok_or_else(|| NotRow(format!("it is not the row of {key}")))?;
+        let rest = after_key(row, &key)?;
         // The reason, last, is quoted (it may hold commas).
         let (rest, reason) = rest
             .split_once(",\"")
@@ -365,11 +362,7 @@ impl Runs for BenchmarkRuns<'_> {
         for (k, v) in j.iter_mut().enumerate() {
             *v = num(7 + k)?;
         }
-        let realizable = match cols[16] {
-            "true" => true,
-            "false" => false,
-            v => return Err(NotRow(format!("realizable is {v:?}"))),
-        };
+        let realizable = flag(cols[16], "realizable")?;
         Ok(BenchmarkRun {
             case: sc.case,
             record: sc.record.clone(),

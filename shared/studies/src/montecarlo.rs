@@ -2,7 +2,7 @@
 //! uncertain parameters, every compensator run on the same samples, in parallel, reproducible.
 
 use crate::StudiesError;
-use crate::cluster::{NotRow, Runs, Workers};
+use crate::cluster::{NotRow, Runs, Workers, after_key, flag};
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -397,10 +397,7 @@ impl Runs for MonteCarloRuns<'_> {
     fn parse(&self, i: usize, row: &str) -> Result<MonteCarloRun, NotRow> {
         let (level, sample, factors, kind) = self.at(i);
         let key = self.key(i);
-        let rest = row
-            .strip_prefix(key.as_str())
-            .and_then(|r| r.strip_prefix(','))
-            .ok_or_else(|| NotRow(format!("it is not the row of {key}")))?;
+        let rest = after_key(row, &key)?;
         let cols: Vec<&str> = rest.split(',').collect();
         let k = factors.len();
         if cols.len() != k + 10 {
@@ -435,11 +432,7 @@ impl Runs for MonteCarloRuns<'_> {
                     .map_err(|_| NotRow(format!("diverged_at_tick {t:?}")))?,
             ),
         };
-        let realizable = match cols[k + 2] {
-            "true" => true,
-            "false" => false,
-            v => return Err(NotRow(format!("realizable is {v:?}"))),
-        };
+        let realizable = flag(cols[k + 2], "realizable")?;
         Ok(MonteCarloRun {
             level_pct: level,
             sample,

@@ -48,6 +48,22 @@ pub trait Runs: Sync {
 #[error("{0}")]
 pub struct NotRow(pub String);
 
+/// What follows run `key`'s columns in `row`, or why `row` is not that run's.
+pub fn after_key<'a>(row: &'a str, key: &str) -> Result<&'a str, NotRow> {
+    row.strip_prefix(key)
+        .and_then(|r| r.strip_prefix(','))
+        .ok_or_else(|| NotRow(format!("it is not the row of {key}")))
+}
+
+/// A `true` or `false` column called `what`.
+pub fn flag(v: &str, what: &str) -> Result<bool, NotRow> {
+    match v {
+        "true" => Ok(true),
+        "false" => Ok(false),
+        v => Err(NotRow(format!("{what} is {v:?}"))),
+    }
+}
+
 /// Set by SIGINT or SIGTERM during a study's runs (`mpirun` sends SIGTERM to every rank when one
 /// of them dies).
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -99,7 +115,6 @@ fn guarded<T>(f: impl FnOnce() -> T) -> Result<T, String> {
 
 /// The workers of a study: this process's threads and, in an MPI job, the other ranks'.
 pub struct Workers {
-    jobs: usize,
     pool: rayon::ThreadPool,
     /// How long a rank may send nothing before the study ends naming it.
     #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
@@ -111,10 +126,10 @@ pub struct Workers {
 impl Workers {
     /// `jobs` threads of this machine, whatever the process is a rank of.
     pub fn threads(jobs: usize) -> Result<Workers, StudiesError> {
-        let jobs = jobs.max(1);
         Ok(Workers {
-            jobs,
-            pool: rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?,
+            pool: rayon::ThreadPoolBuilder::new()
+                .num_threads(jobs.max(1))
+                .build()?,
             rank_timeout: Duration::MAX,
             #[cfg(feature = "mpi")]
             ranks: None,
@@ -173,7 +188,7 @@ impl Workers {
 
     /// Threads per rank.
     pub fn jobs(&self) -> usize {
-        self.jobs
+        self.pool.current_num_threads()
     }
 
     /// What the batches' exchanges took on rank 0, for a closing line (empty without MPI).
@@ -214,7 +229,6 @@ impl Workers {
             runs,
             journal,
             progress,
-            done: done.iter().filter(|&&d| d).count(),
             results,
         };
         std::thread::scope(|s| {
@@ -307,7 +321,6 @@ struct Collect<'a, R: Runs> {
     runs: &'a R,
     journal: Option<&'a mut Journal>,
     progress: &'a dyn Fn(),
-    done: usize,
     results: Vec<Option<R::Run>>,
 }
 
@@ -336,7 +349,6 @@ impl<R: Runs> Collect<'_, R> {
         if let Some(slot) = self.results.get_mut(i) {
             *slot = Some(run);
         }
-        self.done += 1;
         (self.progress)();
     }
 
@@ -370,7 +382,8 @@ impl<R: Runs> Collect<'_, R> {
             ),
             None => "not kept".into(),
         };
-        format!("{} of {} runs done ({kept})", self.done, self.results.len())
+        let done = self.results.iter().filter(|r| r.is_some()).count();
+        format!("{done} of {} runs done ({kept})", self.results.len())
     }
 }
 

@@ -4,9 +4,7 @@
 use crate::error::ToolError;
 use rths_model::config::{CompensatorKind, Config};
 use rths_studies::benchmark::{BenchmarkRuns, BenchmarkStudy, Scenario, summarise};
-use rths_studies::cluster::journal::Journal;
 use std::path::PathBuf;
-use std::time::Instant;
 
 /// The options of `rths benchmark`.
 #[derive(clap::Args)]
@@ -109,11 +107,7 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
     };
     let workers = a.cluster.workers()?;
     let runs = BenchmarkRuns::new(&scenarios, &study);
-    let mut journal = None;
-    let mut resumed = Vec::new();
-    if workers.is_root() {
-        std::fs::create_dir_all(&a.out)
-            .map_err(ToolError::io(format!("create {}", a.out.display())))?;
+    let inputs = || {
         let what = format!(
             "benchmark --n {} --compensators {} --seed {}",
             a.n,
@@ -128,24 +122,13 @@ pub fn run(a: &Args) -> Result<(), ToolError> {
             .iter()
             .map(|s| (&s.config, s.ag.as_slice()))
             .collect();
-        let inputs = crate::cluster::inputs(&what, &configs);
-        let (j, r) = Journal::open(&runs, &a.out.join("runs.csv"), a.resume, &inputs)
-            .map_err(ToolError::Study)?;
-        (journal, resumed) = (Some(j), r);
-    }
-    let total = (scenarios.len() * a.compensators.len() * (a.n + 1)) as u64;
-    let left = total - resumed.iter().filter(|r| r.is_some()).count() as u64;
-    let bar = crate::progress::Progress::shown(workers.is_root(), left, "runs");
-    let start = Instant::now();
-    let all = workers
-        .run_all(&runs, resumed, journal.as_mut(), &|| bar.inc())
-        .map_err(ToolError::Study)?;
-    bar.finish();
-    let (Some(all), Some(journal)) = (all, journal) else {
+        crate::cluster::inputs(&what, &configs)
+    };
+    let Some(ran) = crate::cluster::run_all(&workers, &runs, &a.out, a.resume, &inputs)? else {
         return Ok(());
     };
-    let result = summarise(&scenarios, &study, all);
-    let wall = start.elapsed().as_secs_f64();
+    let (left, wall, journal) = (ran.ran, ran.wall_s, ran.journal);
+    let result = summarise(&scenarios, &study, ran.runs);
     let jobs = workers.jobs();
     let md = result.markdown()
         + &format!(

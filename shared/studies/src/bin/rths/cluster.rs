@@ -2,8 +2,10 @@
 //! the MPI job itself when the tool is built with the `mpi` feature and started by a launcher.
 
 use crate::error::ToolError;
-use rths_studies::cluster::Workers;
-use std::time::Duration;
+use rths_studies::cluster::journal::Journal;
+use rths_studies::cluster::{Runs, Workers};
+use std::path::Path;
+use std::time::{Duration, Instant};
 
 /// The options of a study for where it runs.
 #[derive(clap::Args, Clone, Debug)]
@@ -50,6 +52,52 @@ fn threads_of_a_rank() -> usize {
             .unwrap_or(1);
         (cores / ranks_here).max(1)
     })
+}
+
+/// A study's runs as rank 0 has them: every result in index order, runs.csv still to be rewritten,
+/// how many ran now (not resumed) and how long they took, s.
+pub struct Ran<T> {
+    /// Every result, resumed ones too, in index order.
+    pub runs: Vec<T>,
+    /// runs.csv as the runs finished.
+    pub journal: Journal,
+    /// Runs run by this invocation.
+    pub ran: u64,
+    /// Their wall time, s.
+    pub wall_s: f64,
+}
+
+/// Runs `runs` on `workers`, rank 0 keeping runs.csv in `out` as they finish (with `resume`, going on
+/// from it; `inputs` names the study for runs.study) and showing the progress. `None` on the other
+/// ranks.
+pub fn run_all<R: Runs>(
+    workers: &Workers,
+    runs: &R,
+    out: &Path,
+    resume: bool,
+    inputs: &dyn Fn() -> String,
+) -> Result<Option<Ran<R::Run>>, ToolError> {
+    let mut journal = None;
+    let mut resumed = Vec::new();
+    if workers.is_root() {
+        std::fs::create_dir_all(out).map_err(ToolError::io(format!("create {}", out.display())))?;
+        let (j, r) = Journal::open(runs, &out.join("runs.csv"), resume, &inputs())
+            .map_err(ToolError::Study)?;
+        (journal, resumed) = (Some(j), r);
+    }
+    let ran = (runs.count() - resumed.iter().filter(|r| r.is_some()).count()) as u64;
+    let bar = crate::progress::Progress::shown(workers.is_root(), ran, "runs");
+    let start = Instant::now();
+    let all = workers
+        .run_all(runs, resumed, journal.as_mut(), &|| bar.inc())
+        .map_err(ToolError::Study)?;
+    bar.finish();
+    Ok(all.zip(journal).map(|(runs, journal)| Ran {
+        runs,
+        journal,
+        ran,
+        wall_s: start.elapsed().as_secs_f64(),
+    }))
 }
 
 /// What a study's results come from, for runs.study: the tool's version, `what` (the study and its

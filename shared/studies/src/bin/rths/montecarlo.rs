@@ -2,12 +2,10 @@
 
 use crate::error::ToolError;
 use rths_model::config::Config;
-use rths_studies::cluster::journal::Journal;
 use rths_studies::montecarlo::{
     Case, MonteCarloRuns, MonteCarloStudy, MonteCarloStudyResult, summarise,
 };
 use std::path::PathBuf;
-use std::time::Instant;
 
 /// The options of `rths montecarlo`.
 #[derive(clap::Args)]
@@ -107,11 +105,7 @@ pub fn study(a: &Args) -> Result<Option<(String, MonteCarloStudyResult)>, ToolEr
     }
     let workers = a.cluster.workers()?;
     let runs = MonteCarloRuns::new(&config, &ag, &study);
-    let mut journal = None;
-    let mut resumed = Vec::new();
-    if workers.is_root() {
-        std::fs::create_dir_all(&a.out)
-            .map_err(ToolError::io(format!("create {}", a.out.display())))?;
+    let inputs = || {
         let what = format!(
             "montecarlo --n {} --levels {:?} --half-width {} --compensators {} --seed {}",
             a.n,
@@ -124,24 +118,13 @@ pub fn study(a: &Args) -> Result<Option<(String, MonteCarloStudyResult)>, ToolEr
                 .join(","),
             a.seed
         );
-        let inputs = crate::cluster::inputs(&what, &[(&config, &ag)]);
-        let (j, r) = Journal::open(&runs, &a.out.join("runs.csv"), a.resume, &inputs)
-            .map_err(ToolError::Study)?;
-        (journal, resumed) = (Some(j), r);
-    }
-    let total = (a.n * a.levels.len() * a.compensators.len()) as u64;
-    let left = total - resumed.iter().filter(|r| r.is_some()).count() as u64;
-    let bar = crate::progress::Progress::shown(workers.is_root(), left, "runs");
-    let start = Instant::now();
-    let all = workers
-        .run_all(&runs, resumed, journal.as_mut(), &|| bar.inc())
-        .map_err(ToolError::Study)?;
-    bar.finish();
-    let (Some(all), Some(journal)) = (all, journal) else {
+        crate::cluster::inputs(&what, &[(&config, &ag)])
+    };
+    let Some(ran) = crate::cluster::run_all(&workers, &runs, &a.out, a.resume, &inputs)? else {
         return Ok(None);
     };
-    let result = summarise(&study, all);
-    let wall = start.elapsed().as_secs_f64();
+    let (left, wall, journal) = (ran.ran, ran.wall_s, ran.journal);
+    let result = summarise(&study, ran.runs);
     let ticks: usize = ag.len() * left.max(1) as usize;
     let jobs = workers.jobs();
     let md = result.markdown()
